@@ -30,6 +30,7 @@ mod cdr;
 mod messages;
 mod reader;
 mod schemas;
+mod stream;
 mod writer;
 
 use std::path::PathBuf;
@@ -42,6 +43,7 @@ pub use schemas::{
     QOS_KEY, SCHEMA_ENCODING, TOPIC_BASE_WRENCH, TOPIC_CYCLE, TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS,
     TOPIC_JOINT_STATES, WRENCH_STAMPED_TYPE,
 };
+pub use stream::{LogStream, StreamMessage, TopicWriter};
 pub use writer::{LogProducer, LogWriter};
 
 /// What a log says about the arm besides the samples (stored in the `kraken` metadata

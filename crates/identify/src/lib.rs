@@ -1,0 +1,135 @@
+//! Identification of the Kraken arm's dynamics from logged runs (thesis ch. 2.3).
+//!
+//! The pipeline, each stage its own module:
+//!
+//! ```text
+//!  MCAP logs --source--> aligned uniform samples (q, wrench, efforts) per segment
+//!            --signal--> zero-phase low-pass, qd and qdd by differentiation (same filter on all)
+//!            --rows-----> regressor rows per channel (base wrench eq. 2.17, torques eq. 2.22-2.25)
+//!            --structure> base parameters: pivoted QR at random states + regrouping (eq. 2.32-2.37)
+//!            --accumulate> streaming QR per channel (bounded memory, TSQR-style)
+//!            --estimate--> weighted least squares, standard deviations, fit statistics
+//!  RESULT.json <--result-- base parameter definitions and values, offset, friction
+//! ```
+//!
+//! [`excite`] designs the Fourier excitation that makes the base regressor well conditioned.
+
+pub mod accumulate;
+pub mod estimate;
+pub mod layout;
+pub mod result;
+pub mod rows;
+pub mod signal;
+pub mod source;
+pub mod structure;
+
+pub use estimate::{Fit, FitOptions, Recording, identify_logs, identify_samples};
+pub use result::IdentificationResult;
+
+pub use layout::{Channels, Layout};
+
+pub use rows::{RowModel, row_model};
+pub use structure::BaseStructure;
+
+use std::path::PathBuf;
+
+/// Why an identification (or its input) failed. Nothing is written when one is returned.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum IdentifyError {
+    /// A log could not be read.
+    #[error(transparent)]
+    Log(#[from] kraken_telemetry::log::LogError),
+    /// A log was cut short (a crash or a copy in progress).
+    #[error("{path} is truncated ({reason}); identification needs complete logs")]
+    Truncated {
+        /// The log.
+        path: PathBuf,
+        /// Why reading stopped.
+        reason: String,
+    },
+    /// A log has no message on a needed topic.
+    #[error("{path}: no messages on `{topic}`")]
+    EmptyTopic {
+        /// The log.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+    },
+    /// The log's joint names do not match the model's.
+    #[error(
+        "{path}: joint {missing:?} of the model is not in the log's joint states (the log has {found:?})"
+    )]
+    JointNames {
+        /// The log.
+        path: PathBuf,
+        /// The model's joint the log lacks.
+        missing: String,
+        /// The log's joint names.
+        found: Vec<String>,
+    },
+    /// A message has a NaN or infinite value, or the wrong number of entries.
+    #[error("{path}: {topic} message {index} (t = {time_s:.3} s): {reason}")]
+    BadSample {
+        /// The log.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Message index on the topic.
+        index: usize,
+        /// Its stamp (s from the log's first joint state).
+        time_s: f64,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Too few samples for the number of unknowns.
+    #[error(
+        "too little data: {samples} usable samples for {unknowns} base parameters (need at least {needed})"
+    )]
+    TooShort {
+        /// Samples after alignment and filtering.
+        samples: usize,
+        /// Base parameters.
+        unknowns: usize,
+        /// Samples needed.
+        needed: usize,
+    },
+    /// The data do not excite every base parameter.
+    #[error(
+        "the logs do not excite the model enough: numerical rank {rank} of {expected} base parameters \
+         (condition number {condition:.3e}); poorly excited: {poorly_excited}. Run a richer excitation (`host-cli excite`)"
+    )]
+    NotExciting {
+        /// Numerical rank of the data's regressor.
+        rank: usize,
+        /// Base parameters of the model.
+        expected: usize,
+        /// Condition number of the weighted base regressor.
+        condition: f64,
+        /// The base parameters worst determined.
+        poorly_excited: String,
+    },
+    /// No column of the regressor is seen by the chosen channels.
+    #[error("the chosen channels see none of the parameters")]
+    NothingToIdentify,
+    /// A setting is out of range.
+    #[error("invalid setting: {0}")]
+    Setting(String),
+    /// A result file is unreadable or does not fit the model.
+    #[error("result file {path}: {reason}")]
+    BadResult {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Writing a file failed.
+    #[error("cannot write {path}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+}

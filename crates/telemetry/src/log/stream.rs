@@ -1,0 +1,390 @@
+//! Reading a log message by message in bounded memory, and writing one topic by topic.
+//!
+//! [`read_log`](super::read_log) holds a whole log in memory; an hour at 500 Hz is too much
+//! for that. [`LogStream`] pulls the file through a buffer (memory bounded by the largest
+//! chunk) and decodes the `sensor_msgs/msg/JointState` and `geometry_msgs/msg/WrenchStamped`
+//! topics it is asked for, whatever their names. [`TopicWriter`] writes such topics at any
+//! rate each, for logs that do not come from the controller's cycle (a JR3 faster than the
+//! encoders, converted recordings, tests).
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+
+use mcap::records::{MessageHeader, Metadata};
+
+use super::messages::{decode_joint_state, decode_wrench, encode_joint_state, encode_wrench};
+use super::schemas::{
+    JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
+    SCHEMA_ENCODING, WRENCH_STAMPED_TYPE, schema_text,
+};
+use super::{JointStateMsg, LogError, LogMeta, WrenchMsg};
+
+/// A decoded message of a [`LogStream`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum StreamMessage {
+    /// A `sensor_msgs/msg/JointState` on topic `topic` (index into the topics asked for).
+    JointState {
+        /// Index of the topic in [`LogStream::open`]'s list.
+        topic: usize,
+        /// The message.
+        msg: JointStateMsg,
+    },
+    /// A `geometry_msgs/msg/WrenchStamped` on topic `topic`.
+    Wrench {
+        /// Index of the topic in [`LogStream::open`]'s list.
+        topic: usize,
+        /// The message.
+        msg: WrenchMsg,
+    },
+}
+
+/// Streams the messages of chosen topics of an MCAP log in file order, in bounded memory.
+///
+/// Chunk CRCs are checked. A file cut short yields its intact messages and then
+/// [`LogStream::truncation`] says why it stopped.
+pub struct LogStream {
+    path: PathBuf,
+    reader: mcap::io::MessageReader<BufReader<File>>,
+    topics: Vec<String>,
+    /// Per channel id: the index of its topic and whether it is a joint state, or `None` for
+    /// a channel not asked for.
+    channels: HashMap<u16, Option<(usize, bool)>>,
+    counts: Vec<usize>,
+    truncation: Option<String>,
+    metadata: BTreeMap<String, String>,
+    done: bool,
+}
+
+impl std::fmt::Debug for LogStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogStream").field("path", &self.path).field("topics", &self.topics).finish()
+    }
+}
+
+impl LogStream {
+    /// Open `path` and stream the messages of `topics`.
+    ///
+    /// When the file has its summary, the topics and their schemas are checked now; a file
+    /// cut short is checked as its channels appear.
+    ///
+    /// # Errors
+    /// [`LogError::Io`], [`LogError::NotMcap`], [`LogError::MissingTopic`] (summary says the
+    /// topic is absent), [`LogError::WrongSchema`] (a topic is neither `JointState` nor
+    /// `WrenchStamped` in `ros2msg`/`cdr`).
+    pub fn open(path: &Path, topics: &[&str]) -> Result<Self, LogError> {
+        let io = |source| LogError::Io { path: path.to_owned(), source };
+        let file = File::open(path).map_err(io)?;
+        let mut magic = [0u8; 8];
+        {
+            use std::io::Read;
+            let mut f = &file;
+            let n = f.read(&mut magic).map_err(io)?;
+            if n < mcap::MAGIC.len() || magic[..mcap::MAGIC.len()] != *mcap::MAGIC {
+                return Err(LogError::NotMcap { path: path.to_owned() });
+            }
+        }
+        let (summary_channels, metadata) = read_summary(path, &file);
+        if let Some(channels) = &summary_channels {
+            for topic in topics {
+                match channels.iter().find(|(t, ..)| t == topic) {
+                    None => return Err(missing(path, topic)),
+                    Some((_, schema, encoding, message_encoding)) => {
+                        check_type(path, topic, schema, encoding, message_encoding)?;
+                    }
+                }
+            }
+        }
+        let file = File::open(path).map_err(io)?;
+        let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file));
+        Ok(Self {
+            path: path.to_owned(),
+            reader,
+            topics: topics.iter().map(|t| (*t).to_owned()).collect(),
+            channels: HashMap::new(),
+            counts: vec![0; topics.len()],
+            truncation: None,
+            metadata: metadata.unwrap_or_default(),
+            done: false,
+        })
+    }
+
+    /// Why reading stopped before the end of the file (after the last message was yielded),
+    /// or `None` for a complete file.
+    pub fn truncation(&self) -> Option<&str> {
+        self.truncation.as_deref()
+    }
+
+    /// Messages yielded so far per topic.
+    pub fn counts(&self) -> &[usize] {
+        &self.counts
+    }
+
+    /// The `kraken` metadata record (model, joint names, frames), when the summary has it.
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.metadata
+    }
+
+    /// Topics asked for that have not had a channel in the file read so far.
+    pub fn unseen_topics(&self) -> Vec<&str> {
+        let seen: Vec<usize> = self.channels.values().flatten().map(|(t, _)| *t).collect();
+        (0..self.topics.len()).filter(|t| !seen.contains(t)).map(|t| self.topics[t].as_str()).collect()
+    }
+
+    fn classify(&mut self, channel: &mcap::Channel<'_>) -> Result<Option<(usize, bool)>, LogError> {
+        let Some(topic) = self.topics.iter().position(|t| *t == channel.topic) else {
+            return Ok(None);
+        };
+        let (name, encoding) =
+            channel.schema.as_ref().map_or(("", ""), |s| (s.name.as_str(), s.encoding.as_str()));
+        check_type(&self.path, &channel.topic, name, encoding, &channel.message_encoding)?;
+        Ok(Some((topic, name == JOINT_STATE_TYPE)))
+    }
+}
+
+impl Iterator for LogStream {
+    type Item = Result<StreamMessage, LogError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while !self.done {
+            let message = match self.reader.next() {
+                None => {
+                    self.done = true;
+                    return None;
+                }
+                Some(Err(e)) => {
+                    // Everything intact has been yielded; say where the file stopped.
+                    self.done = true;
+                    self.truncation = Some(e.to_string());
+                    return None;
+                }
+                Some(Ok(m)) => m,
+            };
+            let kind = match self.channels.get(&message.channel.id) {
+                Some(k) => *k,
+                None => {
+                    let k = match self.classify(&message.channel) {
+                        Ok(k) => k,
+                        Err(e) => {
+                            self.done = true;
+                            return Some(Err(e));
+                        }
+                    };
+                    self.channels.insert(message.channel.id, k);
+                    k
+                }
+            };
+            let Some((topic, is_joint_state)) = kind else { continue };
+            let index = self.counts[topic];
+            self.counts[topic] += 1;
+            let bad = |reason: String| LogError::BadMessage {
+                path: self.path.clone(),
+                topic: leak_topic(&self.topics[topic]),
+                index,
+                reason,
+            };
+            let decoded = if is_joint_state {
+                decode_joint_state(&message.data)
+                    .map(|msg| StreamMessage::JointState { topic, msg })
+                    .map_err(|e| bad(e.to_string()))
+            } else {
+                decode_wrench(&message.data)
+                    .map(|msg| StreamMessage::Wrench { topic, msg })
+                    .map_err(|e| bad(e.to_string()))
+            };
+            if decoded.is_err() {
+                self.done = true;
+            }
+            return Some(decoded);
+        }
+        None
+    }
+}
+
+/// `LogError` names topics with `&'static str` (the log's own topics); a stream's topics
+/// are the caller's. Errors are rare and end the stream, so the few bytes are leaked once.
+fn leak_topic(topic: &str) -> &'static str {
+    Box::leak(topic.to_owned().into_boxed_str())
+}
+
+fn missing(path: &Path, topic: &str) -> LogError {
+    LogError::MissingTopic { path: path.to_owned(), topic: leak_topic(topic) }
+}
+
+fn check_type(
+    path: &Path,
+    topic: &str,
+    schema: &str,
+    encoding: &str,
+    message_encoding: &str,
+) -> Result<(), LogError> {
+    let known = schema == JOINT_STATE_TYPE || schema == WRENCH_STAMPED_TYPE;
+    if known && encoding == SCHEMA_ENCODING && message_encoding == MESSAGE_ENCODING {
+        return Ok(());
+    }
+    Err(LogError::WrongSchema {
+        path: path.to_owned(),
+        topic: leak_topic(topic),
+        found: format!("{schema} ({encoding}), {message_encoding}"),
+        expected: format!(
+            "{JOINT_STATE_TYPE} or {WRENCH_STAMPED_TYPE} ({SCHEMA_ENCODING}), {MESSAGE_ENCODING}"
+        ),
+    })
+}
+
+/// Channels (topic, schema name, schema encoding, message encoding) and the `kraken`
+/// metadata from the summary section, read through a memory map (only the summary's pages
+/// are touched). `None` when the file has no usable summary (cut short).
+type SummaryChannels = Vec<(String, String, String, String)>;
+fn read_summary(path: &Path, file: &File) -> (Option<SummaryChannels>, Option<BTreeMap<String, String>>) {
+    let _ = path;
+    let Some(map) = map_read_only(file) else { return (None, None) };
+    let Ok(Some(summary)) = mcap::Summary::read(&map) else { return (None, None) };
+    let channels = summary
+        .channels
+        .values()
+        .map(|c| {
+            let (name, enc) = c
+                .schema
+                .as_ref()
+                .map_or((String::new(), String::new()), |s| (s.name.clone(), s.encoding.clone()));
+            (c.topic.clone(), name, enc, c.message_encoding.clone())
+        })
+        .collect();
+    let mut metadata = None;
+    for index in &summary.metadata_indexes {
+        if index.name == METADATA_NAME
+            && let Ok(m) = mcap::read::metadata(&map, index)
+        {
+            metadata = Some(m.metadata);
+        }
+    }
+    (Some(channels), metadata)
+}
+
+#[allow(unsafe_code)]
+fn map_read_only(file: &File) -> Option<memmap2::Mmap> {
+    // SAFETY: the map is read only and lives only while the summary is parsed. A log still
+    // being appended to changes bytes past those read here (the summary is written last, so
+    // a file with a valid footer is complete); a file truncated under us could fault, which
+    // is the memmap2 caveat accepted for host tools.
+    unsafe { memmap2::Mmap::map(file) }.ok()
+}
+
+/// Writes `JointState` and `WrenchStamped` messages on topics of the caller's choosing, each
+/// at its own rate, in the same format as the controller's log (profile `ros2`, `ros2msg`
+/// schemas, CDR, zstd chunks, summary). Synchronous: for host tools and tests, not the loop.
+pub struct TopicWriter {
+    path: PathBuf,
+    mcap: mcap::Writer<BufWriter<File>>,
+    channels: HashMap<String, u16>,
+    schemas: HashMap<&'static str, u16>,
+    buf: Vec<u8>,
+    sequence: u32,
+}
+
+impl std::fmt::Debug for TopicWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TopicWriter").field("path", &self.path).finish()
+    }
+}
+
+impl TopicWriter {
+    /// Create `path` with the `kraken` metadata record of `meta`.
+    ///
+    /// # Errors
+    /// [`LogError::Io`] / [`LogError::Mcap`].
+    pub fn create(path: &Path, meta: &LogMeta) -> Result<Self, LogError> {
+        let io = |source| LogError::Io { path: path.to_owned(), source };
+        let mc = |source| LogError::Mcap { path: path.to_owned(), source };
+        let file = File::create(path).map_err(io)?;
+        let mut mcap = mcap::WriteOptions::new()
+            .profile(PROFILE)
+            .library(format!("kraken-telemetry/{} {}", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER))
+            .compression(Some(mcap::Compression::Zstd))
+            .create(BufWriter::new(file))
+            .map_err(mc)?;
+        let metadata = BTreeMap::from([
+            ("format_version".to_string(), "1".to_string()),
+            ("model".to_string(), meta.model.clone()),
+            ("base_frame".to_string(), meta.base_frame.clone()),
+            ("sensor_frame".to_string(), meta.sensor_frame.clone()),
+            ("joint_names".to_string(), meta.joint_names.join(",")),
+            ("time_base".to_string(), "ns".to_string()),
+        ]);
+        mcap.write_metadata(&Metadata { name: METADATA_NAME.into(), metadata }).map_err(mc)?;
+        Ok(Self {
+            path: path.to_owned(),
+            mcap,
+            channels: HashMap::new(),
+            schemas: HashMap::new(),
+            buf: Vec::with_capacity(512),
+            sequence: 0,
+        })
+    }
+
+    fn channel(&mut self, topic: &str, ty: &'static str) -> Result<u16, LogError> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let mc = |source| LogError::Mcap { path: self.path.clone(), source };
+        let schema = match self.schemas.get(ty) {
+            Some(&s) => s,
+            None => {
+                let text = schema_text(ty).expect("JointState and WrenchStamped have schemas");
+                let s = self.mcap.add_schema(ty, SCHEMA_ENCODING, text.as_bytes()).map_err(mc)?;
+                self.schemas.insert(ty, s);
+                s
+            }
+        };
+        let qos = BTreeMap::from([(QOS_KEY.to_string(), OFFERED_QOS_PROFILES.to_string())]);
+        let id = self.mcap.add_channel(schema, topic, MESSAGE_ENCODING, &qos).map_err(mc)?;
+        self.channels.insert(topic.to_owned(), id);
+        Ok(id)
+    }
+
+    fn put(&mut self, channel_id: u16, stamp_ns: u64) -> Result<(), LogError> {
+        let header =
+            MessageHeader { channel_id, sequence: self.sequence, log_time: stamp_ns, publish_time: stamp_ns };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.mcap
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|source| LogError::Mcap { path: self.path.clone(), source })
+    }
+
+    /// Write a joint state on `topic` (log time = its stamp).
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`].
+    pub fn joint_state(&mut self, topic: &str, msg: &JointStateMsg) -> Result<(), LogError> {
+        let id = self.channel(topic, JOINT_STATE_TYPE)?;
+        encode_joint_state(
+            &mut self.buf,
+            msg.stamp_ns,
+            &msg.names,
+            &msg.position,
+            &msg.velocity,
+            &msg.effort,
+        );
+        self.put(id, msg.stamp_ns)
+    }
+
+    /// Write a wrench on `topic` (log time = its stamp).
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`].
+    pub fn wrench(&mut self, topic: &str, msg: &WrenchMsg) -> Result<(), LogError> {
+        let id = self.channel(topic, WRENCH_STAMPED_TYPE)?;
+        encode_wrench(&mut self.buf, msg.stamp_ns, &msg.frame_id, &msg.as_array());
+        self.put(id, msg.stamp_ns)
+    }
+
+    /// Write the summary, statistics and index and close the file.
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`].
+    pub fn finish(mut self) -> Result<(), LogError> {
+        self.mcap.finish().map(|_| ()).map_err(|source| LogError::Mcap { path: self.path.clone(), source })
+    }
+}
