@@ -8,6 +8,11 @@ use kraken_telemetry::ipc::{
 use std::process::ExitCode;
 use std::time::Duration;
 
+/// Frame of the external wrench and the tool force in what host-cli writes and relays.
+pub(crate) const BASE_FRAME: &str = "base";
+/// Frame of the raw force/torque reading.
+pub(crate) const SENSOR_FRAME: &str = "jr3";
+
 /// The global options.
 #[derive(Clone, Debug)]
 pub(crate) struct Context {

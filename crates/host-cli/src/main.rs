@@ -1,10 +1,11 @@
 //! `host-cli`: the operator's command line for a running kraken-ctl. It watches the live
-//! telemetry (`monitor`), records it (`record`) and sends operator commands (`set`, `start`, `stop`, `tare`,
+//! telemetry (`monitor`), records it (`record`), relays it to Foxglove (`foxglove`) and sends operator commands (`set`, `start`, `stop`, `tare`,
 //! `clear`), each answered `accepted` or `refused: <reason>`. This file only wires the
 //! command line to one module per subcommand.
 
 mod clear;
 mod common;
+mod foxglove;
 mod monitor;
 mod record;
 mod set;
@@ -38,6 +39,8 @@ enum Command {
     Monitor(monitor::Args),
     /// Record the live telemetry into an MCAP file.
     Record(record::Args),
+    /// Serve the live telemetry to Foxglove over WebSocket.
+    Foxglove(foxglove::Args),
     /// Set an admittance parameter, the mode or the joint set-point.
     Set(set::Args),
     /// Start a mode from ready.
@@ -56,6 +59,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Monitor(args) => monitor::run(&ctx, &args),
         Command::Record(args) => record::run(&ctx, &args),
+        Command::Foxglove(args) => foxglove::run(&ctx, &args),
         Command::Set(args) => set::run(&ctx, &args),
         Command::Start(args) => start::run(&ctx, &args),
         Command::Stop => stop::run(&ctx),

@@ -1,7 +1,7 @@
 //! `host-cli record OUT.mcap`: a separate process recording the live telemetry of a running
 //! kraken-ctl into the same MCAP format kraken-ctl writes itself.
 
-use crate::common::Context;
+use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
 use anyhow::{Context as _, Result, bail};
 use kraken_telemetry::ipc::TelemetrySubscriber;
 use kraken_telemetry::log::{LogMeta, LogWriter};
@@ -53,8 +53,8 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     };
     let meta = LogMeta {
         joint_names,
-        base_frame: "base".into(),
-        sensor_frame: "jr3".into(),
+        base_frame: BASE_FRAME.into(),
+        sensor_frame: SENSOR_FRAME.into(),
         model: format!("recorded by host-cli from instance {}", ctx.instance),
     };
     let (writer, mut producer) = LogWriter::create(&args.out, meta, 16_384)

@@ -1,0 +1,608 @@
+//! `host-cli foxglove`: a Foxglove WebSocket server (`foxglove.sdk.v1`) that relays the
+//! live telemetry of a running kraken-ctl, so the topside operator plots it in Foxglove over
+//! the tether (*Open connection* -> *Foxglove WebSocket* -> the printed `ws://` URL).
+//!
+//! ```text
+//! kraken-ctl --iceoryx2--> host-cli foxglove --WebSocket (JSON)--> Foxglove app(s)
+//! ```
+//!
+//! # Channels
+//!
+//! The topics, their message fields and their frames are those of the MCAP log
+//! (docs/telemetry-format.md), so one Foxglove layout serves the live view and a recorded
+//! log: `/joint_states.position[0]`, `/base_wrench.wrench.force.z`,
+//! `/kraken/cycle.compute_ns` plot the same either way.
+//!
+//! | topic | schema name | content |
+//! |---|---|---|
+//! | `/joint_states` | `sensor_msgs/msg/JointState` | `name`, `position` = q, `velocity` = qd, `effort` = commanded torque |
+//! | `/joint_commands` | `sensor_msgs/msg/JointState` | `name`, `position` = q_cmd, `velocity` empty, `effort` = commanded torque |
+//! | `/base_wrench` | `geometry_msgs/msg/WrenchStamped` | raw sensor reading, `frame_id` = sensor frame |
+//! | `/external_wrench` | `geometry_msgs/msg/WrenchStamped` | estimated external wrench, `frame_id` = base frame |
+//! | `/kraken/cycle` | `kraken_msgs/msg/Cycle` | the log's cycle fields plus `phase_name`, `mode_name`, `fault_names` |
+//!
+//! Messages are JSON (`encoding: json`) described by a JSON Schema (`schemaEncoding:
+//! jsonschema`): Foxglove's well-known schemas have no wrench and would give joint states
+//! another shape than the log's, while JSON keeps the log's field names and adds the
+//! readable names of phase, mode and faults. JSON has no NaN or infinity: a non-finite
+//! value arrives as `null` (the `not finite` fault names it).
+//!
+//! Each message's log time and `header.stamp` are the sample's `time_ns` (the controller's
+//! monotonic clock since it started, as in the log), so Foxglove shows the time near
+//! 1970-01-01 plus the controller's uptime.
+//!
+//! # Rate
+//!
+//! `--rate HZ` (default 100) relays at most about `HZ` samples per second of controller
+//! time: the first sample at or after each tick of a `1/HZ` grid, not an average (a spike
+//! shows at its true height or not at all). `--rate 0` relays every sample (500 Hz). A
+//! sample is about 1.4 kB of JSON for 2 joints (2.2 kB for 7): 0.15 MB/s per connected app
+//! at 100 Hz, 0.7 MB/s at 500 Hz. Channels nobody subscribes to are not encoded.
+//!
+//! # Lifetime
+//!
+//! No telemetry within `--timeout`: an error, exit 1, before any port is opened. When
+//! kraken-ctl stops publishing while the server runs, the relay says so, keeps the server
+//! and the connected apps, and goes on relaying when a kraken-ctl publishes again on the
+//! instance. Ctrl-C or SIGTERM stops the server and exits 0.
+
+use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
+use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer};
+use anyhow::{Context as _, Result, bail};
+use kraken_telemetry::TelemetrySample;
+use kraken_telemetry::ipc::{
+    TelemetrySubscriber, fault_names, mode_name, phase_name, telemetry_service_name,
+};
+use serde::Serialize;
+use serde_json::json;
+use std::io::{IsTerminal as _, Write as _};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// `foxglove` options.
+#[derive(Debug, clap::Args)]
+pub(crate) struct Args {
+    /// Address to listen on (0.0.0.0: every interface, e.g. the tether's).
+    #[arg(long, default_value = "127.0.0.1")]
+    host: String,
+    /// TCP port to listen on (0: any free port; the URL printed names it).
+    #[arg(long, default_value_t = 8765)]
+    port: u16,
+    /// Samples relayed per second of controller time, 0.1 to 10000; 0 relays every sample.
+    #[arg(long, default_value_t = 100.0, value_parser = parse_rate)]
+    rate: f64,
+    /// Joint names, comma separated (default: joint1, joint2, ...).
+    #[arg(long, value_delimiter = ',')]
+    joints: Vec<String>,
+}
+
+fn parse_rate(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(hz) if hz == 0.0 || (0.1..=10_000.0).contains(&hz) => Ok(hz),
+        _ => Err(format!("{s} is not a rate in 0.1..=10000 Hz (or 0 for every sample)")),
+    }
+}
+
+/// Serve until Ctrl-C / SIGTERM.
+pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handlers")?;
+    }
+    let mut sub = TelemetrySubscriber::create(&ctx.instance).context("cannot subscribe to kraken-ctl")?;
+    let waited = Instant::now();
+    let first = loop {
+        if let Some(s) = sub.latest()? {
+            break s;
+        }
+        if stop.load(Ordering::Relaxed) {
+            return Ok(ExitCode::SUCCESS);
+        }
+        if waited.elapsed() >= ctx.timeout {
+            bail!(
+                "no telemetry on '{}' within {:.1} s: is kraken-ctl running with --instance {}?",
+                telemetry_service_name(&ctx.instance),
+                ctx.timeout.as_secs_f64(),
+                ctx.instance
+            );
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    if !args.joints.is_empty() && args.joints.len() != first.joints() {
+        bail!("--joints: {} names for a {}-joint arm", args.joints.len(), first.joints());
+    }
+
+    // The server's own runtime: one worker is plenty for a few viewers, and this thread
+    // stays free for the relay.
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("foxglove")
+        .enable_all()
+        .build()
+        .context("cannot start the server's runtime")?;
+    let fox = ::foxglove::Context::new();
+    let mut relay = Relay::new(&fox, args.joints.clone())?;
+    let server = runtime
+        .block_on(
+            WebSocketServer::new()
+                .name(format!("kraken-ctl '{}' (host-cli foxglove)", ctx.instance))
+                .bind(args.host.as_str(), args.port)
+                .context(&fox)
+                .start(),
+        )
+        .with_context(|| format!("cannot serve on {}", url(&args.host, args.port)))?;
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "relaying kraken-ctl '{}' to Foxglove at {} ({})",
+        ctx.instance,
+        url(&args.host, server.port()),
+        if args.rate > 0.0 { format!("up to {} samples/s", args.rate) } else { "every sample".to_owned() }
+    )?;
+    out.flush()?;
+
+    let mut decimate = Decimator::new(args.rate);
+    let mut relayed = 0u64;
+    if decimate.take(first.time_ns) {
+        relay.send(&first);
+        relayed += 1;
+    }
+    let quiet_after = ctx.timeout.max(Duration::from_millis(200));
+    let mut last_sample = Instant::now();
+    let mut publishing = true;
+    let terminal = out.is_terminal();
+    // On a terminal the status line is redrawn in place: end it before other output.
+    let nl = if terminal { "\n" } else { "" };
+    let status_every = if terminal { Duration::from_millis(500) } else { Duration::from_secs(10) };
+    let mut next_status = Instant::now() + status_every;
+    while !stop.load(Ordering::Relaxed) {
+        let n = sub.receive_all(|s| {
+            if decimate.take(s.time_ns) {
+                relay.send(s);
+                relayed += 1;
+            }
+        })?;
+        let now = Instant::now();
+        if n > 0 {
+            last_sample = now;
+            if !publishing {
+                publishing = true;
+                eprintln!("{nl}host-cli: kraken-ctl '{}' is publishing again; relaying", ctx.instance);
+            }
+        } else if publishing && now.duration_since(last_sample) > quiet_after {
+            publishing = false;
+            eprintln!(
+                "{nl}host-cli: kraken-ctl '{}' stopped publishing; the server stays up and waits for it",
+                ctx.instance
+            );
+        }
+        if now >= next_status {
+            next_status = now + status_every;
+            let line = status(relayed, sub.lost(), server.client_count());
+            if terminal {
+                write!(out, "\r{line}   ")?;
+            } else {
+                writeln!(out, "{line}")?;
+            }
+            out.flush()?;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let clients = server.client_count();
+    server.stop().wait_blocking();
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    writeln!(out, "{nl}{}; server stopped", status(relayed, sub.lost(), clients))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn status(relayed: u64, lost: u64, clients: usize) -> String {
+    format!("relayed {relayed} samples, lost {lost}, {clients} Foxglove client(s)")
+}
+
+/// The WebSocket URL of `host:port` (IPv6 addresses in brackets).
+fn url(host: &str, port: u16) -> String {
+    if host.contains(':') && !host.starts_with('[') {
+        format!("ws://[{host}]:{port}")
+    } else {
+        format!("ws://{host}:{port}")
+    }
+}
+
+/// Picks the first sample at or after each tick of a grid of `1/rate` of sample time.
+#[derive(Debug)]
+struct Decimator {
+    period_ns: u64,
+    next_ns: Option<u64>,
+}
+
+impl Decimator {
+    fn new(rate_hz: f64) -> Self {
+        let period_ns = if rate_hz > 0.0 { (1e9 / rate_hz).round() as u64 } else { 0 };
+        Self { period_ns, next_ns: None }
+    }
+
+    /// Whether to relay the sample of time `t_ns`.
+    fn take(&mut self, t_ns: u64) -> bool {
+        if self.period_ns == 0 {
+            return true;
+        }
+        let p = self.period_ns;
+        let next = match self.next_ns {
+            // Before the tick, and not so far before it that the clock went back (a
+            // restarted controller): skip.
+            Some(next) if t_ns < next && next - t_ns <= p => return false,
+            // On the grid: the next tick.
+            Some(next) if t_ns >= next && t_ns - next < p => next + p,
+            // First sample, a gap of more than a period, or a restart: a new grid.
+            _ => t_ns.saturating_add(p),
+        };
+        self.next_ns = Some(next);
+        true
+    }
+}
+
+/// `builtin_interfaces/Time`.
+#[derive(Debug, Serialize)]
+struct Time {
+    sec: i32,
+    nanosec: u32,
+}
+
+/// `std_msgs/Header`.
+#[derive(Debug, Serialize)]
+struct Header<'a> {
+    stamp: Time,
+    frame_id: &'a str,
+}
+
+impl<'a> Header<'a> {
+    fn new(t_ns: u64, frame_id: &'a str) -> Self {
+        const NS: u64 = 1_000_000_000;
+        // Seconds saturate in 2038 of controller uptime, as in the log.
+        Self {
+            stamp: Time { sec: i32::try_from(t_ns / NS).unwrap_or(i32::MAX), nanosec: (t_ns % NS) as u32 },
+            frame_id,
+        }
+    }
+}
+
+/// `sensor_msgs/msg/JointState`.
+#[derive(Debug, Serialize)]
+struct JointState<'a> {
+    header: Header<'a>,
+    name: &'a [String],
+    position: &'a [f64],
+    velocity: &'a [f64],
+    effort: &'a [f64],
+}
+
+/// `geometry_msgs/Vector3`.
+#[derive(Debug, Serialize)]
+struct Vector3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+/// `geometry_msgs/Wrench`.
+#[derive(Debug, Serialize)]
+struct Wrench {
+    force: Vector3,
+    torque: Vector3,
+}
+
+/// `geometry_msgs/msg/WrenchStamped`.
+#[derive(Debug, Serialize)]
+struct WrenchStamped<'a> {
+    header: Header<'a>,
+    wrench: Wrench,
+}
+
+impl<'a> WrenchStamped<'a> {
+    fn new(t_ns: u64, frame_id: &'a str, w: &[f64; 6]) -> Self {
+        Self {
+            header: Header::new(t_ns, frame_id),
+            wrench: Wrench {
+                force: Vector3 { x: w[0], y: w[1], z: w[2] },
+                torque: Vector3 { x: w[3], y: w[4], z: w[5] },
+            },
+        }
+    }
+}
+
+/// The log's `kraken_msgs/msg/Cycle` plus the names of phase, mode and faults.
+#[derive(Debug, Serialize)]
+struct Cycle<'a> {
+    header: Header<'a>,
+    cycle: u64,
+    phase: u8,
+    phase_name: &'static str,
+    mode: u8,
+    mode_name: &'static str,
+    faults: u32,
+    fault_names: Vec<&'static str>,
+    sensor_counter: u32,
+    wake_late_ns: u32,
+    compute_ns: u32,
+    period_ns: u32,
+    overruns: u32,
+    unexplained: f64,
+    tool_force: [f64; 3],
+    volts: &'a [f64],
+    acceleration: &'a [f64],
+}
+
+impl<'a> Cycle<'a> {
+    fn new(s: &'a TelemetrySample) -> Self {
+        let n = s.joints();
+        Self {
+            header: Header::new(s.time_ns, BASE_FRAME),
+            cycle: s.cycle,
+            phase: s.phase,
+            phase_name: phase_name(s.phase),
+            mode: s.mode,
+            mode_name: mode_name(u32::from(s.mode)).unwrap_or("none"),
+            faults: s.faults,
+            fault_names: fault_names(s.faults).collect(),
+            sensor_counter: s.sensor_counter,
+            wake_late_ns: s.timing.wake_late_ns,
+            compute_ns: s.timing.compute_ns,
+            period_ns: s.timing.period_ns,
+            overruns: s.timing.overruns,
+            unexplained: s.unexplained,
+            tool_force: s.tool_force,
+            volts: &s.volts[..n],
+            acceleration: &s.qdd[..n],
+        }
+    }
+}
+
+/// The five channels and what the messages need besides the sample.
+struct Relay {
+    joint_states: Arc<RawChannel>,
+    joint_commands: Arc<RawChannel>,
+    base_wrench: Arc<RawChannel>,
+    external_wrench: Arc<RawChannel>,
+    cycle: Arc<RawChannel>,
+    /// Names given with `--joints` (empty: `joint1`...).
+    given_names: Vec<String>,
+    names: Vec<String>,
+    buf: Vec<u8>,
+}
+
+impl Relay {
+    fn new(fox: &Arc<::foxglove::Context>, given_names: Vec<String>) -> Result<Self> {
+        let channel =
+            |topic: &str, schema_name: &str, schema: serde_json::Value| -> Result<Arc<RawChannel>> {
+                let schema = Schema::new(schema_name, "jsonschema", serde_json::to_vec(&schema)?);
+                fox.channel_builder(topic)
+                    .message_encoding("json")
+                    .schema(schema)
+                    .build_raw()
+                    .with_context(|| format!("cannot create the channel {topic}"))
+            };
+        Ok(Self {
+            joint_states: channel("/joint_states", "sensor_msgs/msg/JointState", joint_state_schema())?,
+            joint_commands: channel("/joint_commands", "sensor_msgs/msg/JointState", joint_state_schema())?,
+            base_wrench: channel("/base_wrench", "geometry_msgs/msg/WrenchStamped", wrench_schema())?,
+            external_wrench: channel("/external_wrench", "geometry_msgs/msg/WrenchStamped", wrench_schema())?,
+            cycle: channel("/kraken/cycle", "kraken_msgs/msg/Cycle", cycle_schema())?,
+            given_names,
+            names: Vec::new(),
+            buf: Vec::with_capacity(4096),
+        })
+    }
+
+    /// Log the five messages of `s` to the channels someone subscribes to.
+    fn send(&mut self, s: &TelemetrySample) {
+        let n = s.joints();
+        if self.names.len() != n {
+            // A restarted controller may run another arm: `--joints` only fits its own.
+            self.names = if self.given_names.len() == n {
+                self.given_names.clone()
+            } else {
+                (1..=n).map(|i| format!("joint{i}")).collect()
+            };
+        }
+        let t = s.time_ns;
+        let joint_states = JointState {
+            header: Header::new(t, ""),
+            name: &self.names,
+            position: &s.q[..n],
+            velocity: &s.qd[..n],
+            effort: &s.torque_cmd[..n],
+        };
+        log(&self.joint_states, &mut self.buf, t, &joint_states);
+        let joint_commands = JointState {
+            header: Header::new(t, ""),
+            name: &self.names,
+            position: &s.q_cmd[..n],
+            velocity: &[],
+            effort: &s.torque_cmd[..n],
+        };
+        log(&self.joint_commands, &mut self.buf, t, &joint_commands);
+        log(&self.base_wrench, &mut self.buf, t, &WrenchStamped::new(t, SENSOR_FRAME, &s.wrench_raw));
+        log(&self.external_wrench, &mut self.buf, t, &WrenchStamped::new(t, BASE_FRAME, &s.wrench_ext));
+        log(&self.cycle, &mut self.buf, t, &Cycle::new(s));
+    }
+}
+
+/// Encode and log `msg` if the channel has a subscriber.
+fn log(channel: &RawChannel, buf: &mut Vec<u8>, t_ns: u64, msg: &impl Serialize) {
+    if !channel.has_sinks() {
+        return;
+    }
+    buf.clear();
+    // The messages hold plain numbers and strings: serialising cannot fail (a non-finite
+    // number becomes null).
+    if serde_json::to_writer(&mut *buf, msg).is_ok() {
+        channel.log_with_meta(buf, PartialMetadata { log_time: Some(t_ns) });
+    }
+}
+
+fn header_schema() -> serde_json::Value {
+    json!({
+        "type": "object",
+        "properties": {
+            "stamp": {
+                "type": "object",
+                "description": "controller monotonic time since start",
+                "properties": {
+                    "sec": { "type": "integer" },
+                    "nanosec": { "type": "integer" }
+                }
+            },
+            "frame_id": { "type": "string" }
+        }
+    })
+}
+
+fn numbers(description: &str) -> serde_json::Value {
+    json!({ "type": "array", "items": { "type": ["number", "null"] }, "description": description })
+}
+
+fn joint_state_schema() -> serde_json::Value {
+    json!({
+        "title": "sensor_msgs/msg/JointState",
+        "type": "object",
+        "properties": {
+            "header": header_schema(),
+            "name": { "type": "array", "items": { "type": "string" } },
+            "position": numbers("rad"),
+            "velocity": numbers("rad/s"),
+            "effort": numbers("commanded torque, N·m"),
+        }
+    })
+}
+
+fn wrench_schema() -> serde_json::Value {
+    let vector = |unit: &str| {
+        json!({
+            "type": "object",
+            "description": unit,
+            "properties": {
+                "x": { "type": ["number", "null"] },
+                "y": { "type": ["number", "null"] },
+                "z": { "type": ["number", "null"] }
+            }
+        })
+    };
+    json!({
+        "title": "geometry_msgs/msg/WrenchStamped",
+        "type": "object",
+        "properties": {
+            "header": header_schema(),
+            "wrench": {
+                "type": "object",
+                "properties": { "force": vector("N"), "torque": vector("N·m") }
+            }
+        }
+    })
+}
+
+fn cycle_schema() -> serde_json::Value {
+    let int = |description: &str| json!({ "type": "integer", "description": description });
+    json!({
+        "title": "kraken_msgs/msg/Cycle",
+        "type": "object",
+        "properties": {
+            "header": header_schema(),
+            "cycle": int("cycle number from 0"),
+            "phase": int("0 init, 1 tare, 2 ready, 3 running, 4 fault"),
+            "phase_name": { "type": "string" },
+            "mode": int("0 position, 1 joint admittance, 2 Cartesian admittance, 3 impedance, 255 not running"),
+            "mode_name": { "type": "string" },
+            "faults": int("latched faults, bit n = kraken_control::Fault n"),
+            "fault_names": { "type": "array", "items": { "type": "string" } },
+            "sensor_counter": int("force sensor sample counter"),
+            "wake_late_ns": int("ns"),
+            "compute_ns": int("ns"),
+            "period_ns": int("ns"),
+            "overruns": int("overruns so far"),
+            "unexplained": { "type": ["number", "null"], "description": "0..1" },
+            "tool_force": numbers("base frame, N"),
+            "volts": numbers("drive commands, V"),
+            "acceleration": numbers("rad/s²"),
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimation_follows_the_sample_clock() {
+        // 500 Hz samples down to 100 Hz: every fifth.
+        let mut d = Decimator::new(100.0);
+        let taken: Vec<u64> = (0..20).map(|i| i * 2_000_000).filter(|&t| d.take(t)).collect();
+        assert_eq!(taken, [0, 10_000_000, 20_000_000, 30_000_000]);
+        // A gap longer than a period: the next sample goes, and a new grid starts there.
+        assert!(d.take(57_000_000));
+        assert!(!d.take(66_000_000));
+        assert!(d.take(67_000_000));
+        // A restarted controller (time back to zero) is relayed at once.
+        assert!(d.take(1_000_000));
+        assert!(!d.take(3_000_000));
+        // Rate 0: everything, the same time twice too.
+        let mut all = Decimator::new(0.0);
+        assert!(all.take(5) && all.take(5) && all.take(0));
+    }
+
+    #[test]
+    fn decimation_never_exceeds_the_rate() {
+        // 500 Hz down to 300 Hz: no two relayed samples closer than the input period, and
+        // about 300 of them per second (the grid catches up after each skip).
+        let mut d = Decimator::new(300.0);
+        let n = (0..500u64).filter(|&i| d.take(i * 2_000_000)).count();
+        assert!((240..=300).contains(&n), "{n}");
+    }
+
+    #[test]
+    fn messages_have_the_log_layout_and_non_finite_values_are_null() {
+        let mut s = TelemetrySample {
+            time_ns: 3_500_000_001,
+            dof: 2,
+            phase: 4,
+            faults: 1 << 4,
+            ..Default::default()
+        };
+        s.wrench_raw = [1.0, f64::NAN, 3.0, 4.0, f64::INFINITY, 6.0];
+        s.volts[..2].copy_from_slice(&[0.5, -0.5]);
+        let v = serde_json::to_value(WrenchStamped::new(s.time_ns, "jr3", &s.wrench_raw)).unwrap();
+        assert_eq!(
+            v,
+            json!({
+                "header": { "stamp": { "sec": 3, "nanosec": 500_000_001 }, "frame_id": "jr3" },
+                "wrench": { "force": { "x": 1.0, "y": null, "z": 3.0 }, "torque": { "x": 4.0, "y": null, "z": 6.0 } }
+            })
+        );
+        let c = serde_json::to_value(Cycle::new(&s)).unwrap();
+        assert_eq!(c["phase_name"], "fault");
+        assert_eq!(c["mode_name"], "none");
+        assert_eq!(c["fault_names"], json!(["not finite"]));
+        assert_eq!(c["volts"], json!([0.5, -0.5]));
+        assert_eq!(c["header"]["frame_id"], BASE_FRAME);
+        // Every field the messages carry is in the schema, and the other way round.
+        let keys = |v: &serde_json::Value| {
+            let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+            k.sort();
+            k
+        };
+        assert_eq!(keys(&c), keys(&cycle_schema()["properties"]));
+        assert_eq!(keys(&v), keys(&wrench_schema()["properties"]));
+    }
+
+    #[test]
+    fn urls_and_rates() {
+        assert_eq!(url("127.0.0.1", 8765), "ws://127.0.0.1:8765");
+        assert_eq!(url("::1", 9), "ws://[::1]:9");
+        assert_eq!(parse_rate("0"), Ok(0.0));
+        assert_eq!(parse_rate("250"), Ok(250.0));
+        assert!(parse_rate("-1").is_err());
+        assert!(parse_rate("0.01").is_err());
+        assert!(parse_rate("nan").is_err());
+    }
+}
