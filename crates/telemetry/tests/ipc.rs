@@ -174,10 +174,28 @@ fn publish_allocations(test: &str, n: u64) -> usize {
     publish_allocs
 }
 
-/// The goal of the issue. NOTE: iceoryx2 0.10 allocates one 104-byte block per loaned
-/// sample (`MutexProtected::new` in `ChunkMutSharedState::new`, called by
-/// `Publisher::loan_uninit`, which every send path goes through), freed when the sample
-/// is sent: this fails with 20 000 allocations in 20 000 calls.
+/// The goal of the issue. NOTE: iceoryx2 0.10 allocates one block per loaned sample, freed
+/// when the sample is sent: this fails with 20 000 allocations in 20 000 calls.
+///
+/// Where (iceoryx2 0.10.0, traced with a backtrace from a counting allocator):
+/// `Publisher::loan_uninit` (publisher.rs:757) -> `SampleMutUninit::new`
+/// (sample_mut_uninit.rs:327) -> `ChunkMutSharedState::new` (port/details/
+/// chunk_mut_shared_state.rs:102) -> `Service::ArcThreadSafetyPolicy::new`, which boxes the
+/// sample's `ChunkMutInnerSharedState` (a clone of the publisher's shared-state handle, the
+/// chunk offset, its address and length; its `Drop` returns the loan): for our
+/// `ipc_threadsafe::Service` that is `MutexProtected::new` (iceoryx2-cal
+/// arc_sync_policy/mutex_protected.rs:84), `Arc::new(MutexHandle)`, 104 bytes.
+///
+/// What was tried, none of which avoids it: `send_copy` (it calls `loan_uninit`), `loan`,
+/// `loan_slice(_uninit)` and `loan_flatbuffer` (all through `SampleMutUninit::new*`);
+/// `ipc::Service` and `local::Service`, whose `SingleThreaded` policy is `Rc::new` (48 bytes,
+/// still one per sample; and our endpoints must be `Send`). No publisher or service builder
+/// option can help: `SampleMutUninit::new` calls `ChunkMutSharedState::new`
+/// unconditionally after the chunk is loaned (read in the source, not tried option by
+/// option). The only ways out are outside the
+/// public API: a custom `Service` implementing the `#[doc(hidden)]`
+/// `service::internal::ServiceInternal` with a pooled `ArcSyncPolicy` (unsafe code against
+/// unstable internals), or a patched iceoryx2.
 #[test]
 #[ignore = "iceoryx2 0.10 allocates one block per loaned sample; run with --ignored to see the count"]
 fn publish_allocates_nothing_after_the_first_call() {

@@ -89,7 +89,8 @@ impl TelemetryPublisher {
     ///
     /// NOTE: iceoryx2 0.10 allocates one 104-byte block per loaned sample (the sample's
     /// shared state, `MutexProtected::new` in `ChunkMutSharedState::new`) and frees it on
-    /// send; there is no loan path without it. Nothing else allocates while the set of
+    /// send; there is no loan or send path without it, in any service type (the comment
+    /// beside the ignored strict test in `tests/ipc.rs` has the details). Nothing else allocates while the set of
     /// subscribers stays the same; connecting a new subscriber maps its queue here.
     ///
     /// # Errors
