@@ -271,7 +271,9 @@ pub fn identify_samples(
     let mut spacing: Vec<f64> = r.t.windows(2).map(|w| w[1] - w[0]).collect();
     spacing.sort_by(f64::total_cmp);
     let h = spacing[spacing.len() / 2];
-    if !(h > 0.0 && h.is_finite()) || r.t.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater)) {
+    if !(h > 0.0 && h.is_finite())
+        || r.t.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+    {
         return Err(IdentifyError::Setting("times must be finite and strictly increasing".into()));
     }
     let mut sink = Sink { p: &mut pipeline, error: None, row: Vec::new() };

@@ -22,6 +22,7 @@ pub mod rows;
 pub mod signal;
 pub mod source;
 pub mod structure;
+pub mod validate;
 
 pub use estimate::{Fit, FitOptions, Recording, identify_logs, identify_samples};
 pub use result::IdentificationResult;

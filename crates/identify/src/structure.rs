@@ -308,3 +308,56 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod rank_theory {
+    use super::*;
+    use crate::rows::row_model;
+    use kraken_dynamics::{BaseMotion, models};
+
+    /// The lab arm's base sensor sees 13 of its 20 standard parameters (18 of 26 with the
+    /// offsets). Link 1 turns about the fixed vertical axis through the sensor origin
+    /// (`y_1` in its DH frame): only its angular momentum about that axis, `Ixy_1, Iyy_1,
+    /// Iyz_1`, and the horizontal moment of its mass, `mcx_1` (and `mcz_1`, along joint 2's
+    /// axis, shared with link 2), reach the sensor: `mcy_1, Ixx_1, Ixz_1, Izz_1` are not
+    /// seen (4). Three regroupings pair link 1 with link 2 (`m_1 + m_2`, `mcz_1 + mcz_2`,
+    /// `Iyy_1 + Ixx_2`) and link 2's joint being revolute folds three of its parameters into
+    /// others (`Izz_2, Ixz_2, mcx_2` take `m_2` and `mcz_2` terms; `Iyy_2 - Ixx_2`):
+    /// 20 - 4 - 3 = 13. The Fz offset enters only with the total weight (`m_1 + m_2 -
+    /// offset_Fz / g`): 26 - 4 - 4 = 18.
+    #[test]
+    fn lab_arm_base_parameter_count() {
+        let chain = models::builtin("lab_2dof").unwrap();
+        let model = row_model(&chain, BaseMotion::EARTH);
+        let limits: Vec<(f64, f64)> =
+            chain.joints().iter().map(|j| (j.limits.lower, j.limits.upper)).collect();
+        let wrench = Channels { wrench: true, torques: false };
+        for (offset, rank) in [(false, 13), (true, 18)] {
+            let layout = Layout { dof: 2, motor: false, offset };
+            let s = BaseStructure::analyse(&*model, layout, wrench, &limits, 5).unwrap();
+            assert_eq!(s.rank(), rank, "offset {offset}");
+            let names = layout.names();
+            let mut unseen: Vec<&str> = s.unidentifiable().iter().map(|&c| names[c].as_str()).collect();
+            unseen.sort_unstable();
+            assert_eq!(unseen, ["Ixx_1", "Ixz_1", "Izz_1", "mcy_1"]);
+            if offset {
+                let fz = layout.offset_start() + 2;
+                let with: Vec<&str> = s.confounded_with(fz).iter().map(|&c| names[c].as_str()).collect();
+                assert!(with.contains(&"m_1") && with.contains(&"m_2"), "{with:?}");
+            }
+        }
+        // The joint torques alone see fewer (no base reaction): joint 1's torque cannot see
+        // link 1's mass at all.
+        let torques = Channels { wrench: false, torques: true };
+        let s = BaseStructure::analyse(
+            &*model,
+            Layout { dof: 2, motor: false, offset: false },
+            torques,
+            &limits,
+            5,
+        )
+        .unwrap();
+        assert!(s.rank() < 13, "{}", s.rank());
+        assert_eq!(s.base_of(0), None, "m_1 is not in any base parameter of the torques");
+    }
+}

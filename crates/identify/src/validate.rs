@@ -1,0 +1,232 @@
+//! Prediction of other logs with an identification result: per channel RMS error and its
+//! ratio to the channel's spread (thesis Fig. 4.2-4.7), and the series to plot.
+//!
+//! The measured signals go through the same zero-phase filter as in the fit, so the
+//! comparison is between the model and the signal it was fitted to, not the sensor noise.
+
+use std::path::PathBuf;
+
+use kraken_dynamics::HostChain;
+use serde::{Deserialize, Serialize};
+
+use crate::IdentifyError;
+use crate::layout::Channels;
+use crate::result::{IdentificationResult, Predictor};
+use crate::signal::{BlockFilter, Filtered, ZeroPhaseLowPass};
+use crate::source::{SampleSink, SourceStats, Topics, read_samples};
+
+/// Settings of a validation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ValidateOptions {
+    /// Topics to read.
+    pub topics: Topics,
+    /// Points kept per channel for plotting (0: 4000).
+    pub plot_points: usize,
+}
+
+/// Prediction quality of one channel.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ChannelError {
+    /// `Fx` .. `Mz`, `tau_1` ...
+    pub name: String,
+    /// RMS of measured (filtered) minus predicted.
+    pub rms: f64,
+    /// Standard deviation of the measured signal.
+    pub spread: f64,
+    /// `rms / spread`.
+    pub ratio: f64,
+    /// Largest absolute error.
+    pub max: f64,
+}
+
+/// A validation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValidationReport {
+    /// Per channel.
+    pub channels: Vec<ChannelError>,
+    /// Samples compared.
+    pub samples: u64,
+    /// Per log.
+    pub logs: Vec<SourceStats>,
+    /// Decimated series for plots: times (s).
+    pub t: Vec<f64>,
+    /// Per channel, measured (filtered) values at `t`.
+    pub measured: Vec<Vec<f64>>,
+    /// Per channel, predicted values at `t`.
+    pub predicted: Vec<Vec<f64>>,
+}
+
+struct Sink<'a> {
+    predictor: &'a mut Predictor,
+    channels: Channels,
+    cutoff_hz: f64,
+    dof: usize,
+    filter: Option<BlockFilter>,
+    error: Option<IdentifyError>,
+    row: Vec<f64>,
+    pred: Vec<f64>,
+    n: u64,
+    sq: Vec<f64>,
+    max: Vec<f64>,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+    stride: usize,
+    keep: usize,
+    t: Vec<f64>,
+    measured: Vec<Vec<f64>>,
+    predicted: Vec<Vec<f64>>,
+    t_offset: f64,
+    t_last: f64,
+}
+
+impl Sink<'_> {
+    fn consume(&mut self, s: Filtered<'_>) {
+        let count = self.channels.count(self.dof);
+        self.predictor.predict(self.channels, s.q, s.qd, s.qdd, &mut self.pred);
+        self.n += 1;
+        let n = self.n as f64;
+        for c in 0..count {
+            let y = s.other[c];
+            let e = y - self.pred[c];
+            self.sq[c] += e * e;
+            self.max[c] = self.max[c].max(e.abs());
+            let d = y - self.mean[c];
+            self.mean[c] += d / n;
+            self.m2[c] += d * (y - self.mean[c]);
+        }
+        if (self.n as usize - 1).is_multiple_of(self.stride) {
+            self.t.push(self.t_offset + s.t);
+            for c in 0..count {
+                self.measured[c].push(s.other[c]);
+                self.predicted[c].push(self.pred[c]);
+            }
+            if self.t.len() >= 2 * self.keep {
+                // Halve the kept points: every other one, and keep every second from now on.
+                let halve = |v: &mut Vec<f64>| *v = v.iter().step_by(2).copied().collect();
+                halve(&mut self.t);
+                self.measured.iter_mut().for_each(halve);
+                self.predicted.iter_mut().for_each(halve);
+                self.stride *= 2;
+            }
+        }
+        self.t_last = self.t_last.max(s.t);
+    }
+}
+
+impl SampleSink for Sink<'_> {
+    fn begin_segment(&mut self, rate_hz: f64) {
+        match ZeroPhaseLowPass::new(self.cutoff_hz, rate_hz) {
+            Ok(f) => {
+                let n = self.dof;
+                self.filter = Some(BlockFilter::new(f, n, self.channels.count(n)));
+            }
+            Err(e) => {
+                self.error.get_or_insert(IdentifyError::Setting(e));
+            }
+        }
+    }
+
+    fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], effort: &[f64]) {
+        let Some(mut filter) = self.filter.take() else { return };
+        self.row.clear();
+        self.row.extend_from_slice(q);
+        self.row.extend_from_slice(wrench);
+        if self.channels.torques {
+            self.row.extend_from_slice(effort);
+        }
+        let row = std::mem::take(&mut self.row);
+        filter.push(t, &row, &mut |s| self.consume(s));
+        self.row = row;
+        self.filter = Some(filter);
+    }
+
+    fn end_segment(&mut self) {
+        if let Some(mut filter) = self.filter.take() {
+            filter.finish(&mut |s| self.consume(s));
+        }
+    }
+}
+
+/// Predict the logs' base wrench (and joint torques, when the result fitted them and the
+/// logs have efforts) and compare.
+///
+/// # Errors
+/// The logs unusable ([`IdentifyError`]), the result not for this `chain`, or no sample
+/// long enough to filter.
+pub fn validate_logs(
+    result: &IdentificationResult,
+    chain: &HostChain,
+    logs: &[PathBuf],
+    options: &ValidateOptions,
+) -> Result<ValidationReport, IdentifyError> {
+    let mut predictor = result.predictor(chain, std::path::Path::new(&result.model))?;
+    let dof = chain.dof();
+    let joint_names: Vec<String> = chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect();
+    let torques = result.channels.torques
+        && match logs.first() {
+            Some(p) => crate::source::probe_efforts(p, &options.topics)?,
+            None => false,
+        };
+    let channels = Channels { wrench: true, torques };
+    let count = channels.count(dof);
+    let keep = if options.plot_points == 0 { 4000 } else { options.plot_points };
+    let mut sink = Sink {
+        predictor: &mut predictor,
+        channels,
+        cutoff_hz: result.filter.cutoff_hz,
+        dof,
+        filter: None,
+        error: None,
+        row: Vec::new(),
+        pred: vec![0.0; count],
+        n: 0,
+        sq: vec![0.0; count],
+        max: vec![0.0; count],
+        mean: vec![0.0; count],
+        m2: vec![0.0; count],
+        stride: 1,
+        keep,
+        t: Vec::new(),
+        measured: vec![Vec::new(); count],
+        predicted: vec![Vec::new(); count],
+        t_offset: 0.0,
+        t_last: 0.0,
+    };
+    let mut stats = Vec::new();
+    for path in logs {
+        let s = read_samples(path, &options.topics, &joint_names, Some(torques), &mut sink)?;
+        if let Some(e) = sink.error.take() {
+            return Err(e);
+        }
+        stats.push(s);
+        // Logs follow one another on the plot's time axis.
+        sink.t_offset += sink.t_last + 1.0;
+        sink.t_last = 0.0;
+    }
+    if sink.n == 0 {
+        return Err(IdentifyError::TooShort { samples: 0, unknowns: 0, needed: 1 });
+    }
+    let names = channels.names(dof);
+    let n = sink.n as f64;
+    let channels = (0..count)
+        .map(|c| {
+            let rms = (sink.sq[c] / n).sqrt();
+            let spread = (sink.m2[c] / n).sqrt();
+            ChannelError {
+                name: names[c].clone(),
+                rms,
+                spread,
+                ratio: rms / spread.max(1e-300),
+                max: sink.max[c],
+            }
+        })
+        .collect();
+    Ok(ValidationReport {
+        channels,
+        samples: sink.n,
+        logs: stats,
+        t: sink.t,
+        measured: sink.measured,
+        predicted: sink.predicted,
+    })
+}

@@ -1,0 +1,85 @@
+//! Identification end to end on logs of the simulated arm (noise, quantisation, a sensor
+//! offset, friction, the F/T at twice the encoder rate): the identified model predicts the
+//! base wrench of a *different* trajectory within 1 % of each channel's spread.
+
+mod common;
+
+use std::path::Path;
+
+use kraken_dynamics::{Chain, HostChain, models};
+use kraken_identify::source::Topics;
+use kraken_identify::{FitOptions, IdentificationResult, identify_logs, validate};
+
+fn check<const N: usize>(
+    chain: Chain<N>,
+    q0: [f64; N],
+    f_hz: f64,
+    seconds: f64,
+    amplitude: f64,
+    dir: &Path,
+) -> IdentificationResult {
+    // 70 % of each joint's speed limit.
+    let speed: [f64; N] = core::array::from_fn(|j| 0.7 * chain.joints()[j].limits.velocity);
+    let train = dir.join("train.mcap");
+    let test = dir.join("test.mcap");
+    common::simulate_log(
+        chain.clone(),
+        common::fourier(11, f_hz, 5, amplitude, speed, q0),
+        seconds,
+        3,
+        &train,
+    );
+    common::simulate_log(
+        chain.clone(),
+        common::fourier(23, 1.3 * f_hz, 4, amplitude, speed, q0),
+        0.6 * seconds,
+        4,
+        &test,
+    );
+    let host: HostChain = chain.resized().unwrap();
+    let result = identify_logs(&host, "sim", &[train], &FitOptions::default(), &mut |_| {}).unwrap();
+    println!(
+        "{N} joints: {} base parameters, cond {:.1} (scaled {:.1}), cutoff {:.2} Hz, {} samples",
+        result.base_parameters.len(),
+        result.fit.condition_number,
+        result.fit.condition_number_scaled,
+        result.filter.cutoff_hz,
+        result.fit.samples
+    );
+    for c in &result.fit.channels {
+        println!("  fit {:>6}: rms {:.4} spread {:.4} ratio {:.5}", c.name, c.rms, c.spread, c.ratio);
+    }
+    let measured = validate::validate_logs(&result, &host, std::slice::from_ref(&test), &Default::default()).unwrap();
+    for c in &measured.channels {
+        println!("  vs measured {:>6}: rms {:.4} spread {:.4} ratio {:.5}", c.name, c.rms, c.spread, c.ratio);
+    }
+    let options = validate::ValidateOptions {
+        topics: Topics { base_wrench: common::TRUE_WRENCH_TOPIC.into(), ..Topics::default() },
+        ..Default::default()
+    };
+    let report = validate::validate_logs(&result, &host, &[test], &options).unwrap();
+    for c in &report.channels {
+        println!("  vs true {:>6}: rms {:.4} spread {:.4} ratio {:.5}", c.name, c.rms, c.spread, c.ratio);
+    }
+    for c in report.channels.iter().take(6) {
+        assert!(c.ratio < 0.01, "{N} joints, {}: prediction error {:.4} of the spread", c.name, c.ratio);
+    }
+    result
+}
+
+#[test]
+fn lab_arm_predicts_a_different_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = check(models::lab_2dof(), [0.0, 0.8], 0.3, 40.0, 1.0, dir.path());
+    // Sensor offset estimated where a base sensor can: every axis but Fz, which shares its
+    // base parameter with the masses.
+    let offset = r.offset.as_ref().unwrap();
+    assert!(offset.confounded_with[2].iter().any(|n| n == "m_1"), "{:?}", offset.confounded_with[2]);
+    assert!(offset.confounded_with[0].is_empty());
+}
+
+#[test]
+fn seven_joint_arm_predicts_a_different_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    check(models::kraken_7dof(), [0.0, 0.6, 0.0, 1.0, 0.0, 0.5, 0.0], 0.25, 60.0, 0.8, dir.path());
+}
