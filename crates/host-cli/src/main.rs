@@ -6,6 +6,7 @@
 mod clear;
 mod common;
 mod foxglove;
+mod identify;
 mod monitor;
 mod record;
 mod set;
@@ -51,6 +52,10 @@ enum Command {
     Tare,
     /// Clear latched faults.
     Clear,
+    /// Identify the arm's dynamic model from logged runs (writes RESULT.json).
+    Identify(identify::IdentifyArgs),
+    /// Predict other logs with an identification result and report the errors.
+    Validate(identify::ValidateArgs),
 }
 
 fn main() -> ExitCode {
@@ -65,6 +70,8 @@ fn main() -> ExitCode {
         Command::Stop => stop::run(&ctx),
         Command::Tare => tare::run(&ctx),
         Command::Clear => clear::run(&ctx),
+        Command::Identify(args) => identify::identify(&args),
+        Command::Validate(args) => identify::validate(&args),
     };
     result.unwrap_or_else(|e| {
         eprintln!("host-cli: {e:#}");

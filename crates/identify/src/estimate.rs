@@ -404,7 +404,7 @@ fn finish(
     let Pipeline { structure, layout, channels, cutoff_hz, acc, emitted, unused_edges, rates, .. } = pipeline;
     let p = structure.rank();
     let count = acc.channels();
-    let needed = (10 * p).div_ceil(count).max(100);
+    let needed = (10 * p).div_ceil(count).max(1000);
     if (emitted as usize) < needed {
         return Err(IdentifyError::TooShort { samples: emitted as usize, unknowns: p, needed });
     }

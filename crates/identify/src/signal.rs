@@ -94,9 +94,8 @@ impl ZeroPhaseLowPass {
         }
     }
 
-    /// Samples of data a window needs beyond the samples it emits: 10 time constants of the
-    /// slowest pole (damping `sin(pi/8)`), where its response has decayed below `e^-10`
-    /// per pass... doubled for safety.
+    /// Samples of data a window needs beyond the samples it emits: 20 time constants of the
+    /// slowest pole (damping `sin(pi/8)`), where its response has decayed below `e^-20`.
     pub fn margin(&self) -> usize {
         let zeta = (PI / (2 * FILTER_ORDER) as f64).sin();
         let tau_s = 1.0 / (zeta * 2.0 * PI * self.cutoff_hz);
@@ -111,8 +110,10 @@ impl ZeroPhaseLowPass {
     }
 }
 
-/// The cut-off to use for a signal: five times the frequency below which 99.9 % of the power
-/// of its rate lies (from the Hann-windowed spectrum of `x` weighted by `f²`, every 1/T up to
+/// The cut-off to use for a signal: eight times the frequency `f_sig` below which 99 % of
+/// the power of its rate lies. The wrench holds products of the motion's harmonics, up to
+/// about `2 f_sig`, which then sits at `fc / 4` where the zero-phase gain is 0.99998 (the
+/// fit needs the filter flat over the wrench's band, not just the motion's). The spectrum is (from the Hann-windowed spectrum of `x` weighted by `f²`, every 1/T up to
 /// 0.2 `rate`), kept within `[1 Hz, 0.2 rate]`.
 pub fn choose_cutoff(channels: &[Vec<f64>], rate_hz: f64) -> f64 {
     let mut f_sig: f64 = 0.0;
@@ -148,13 +149,13 @@ pub fn choose_cutoff(channels: &[Vec<f64>], rate_hz: f64) -> f64 {
         let mut acc = 0.0;
         for (k, p) in power.iter().enumerate() {
             acc += p;
-            if acc >= 0.999 * total {
+            if acc >= 0.99 * total {
                 f_sig = f_sig.max((k + 1) as f64 * df);
                 break;
             }
         }
     }
-    (5.0 * f_sig).clamp(1.0, 0.2 * rate_hz)
+    (8.0 * f_sig).clamp(1.0, 0.2 * rate_hz)
 }
 
 /// One output sample of a [`BlockFilter`].
@@ -354,8 +355,8 @@ mod tests {
             })
             .collect();
         let fc = choose_cutoff(&[x], fs);
-        // Highest content 2.5 Hz: five times it.
-        assert!((12.0..=13.5).contains(&fc), "{fc}");
+        // Highest content 2.5 Hz: eight times it.
+        assert!((19.5..=21.5).contains(&fc), "{fc}");
         assert!(ZeroPhaseLowPass::new(300.0, fs).is_err());
     }
 }

@@ -49,7 +49,8 @@ fn check<const N: usize>(
     for c in &result.fit.channels {
         println!("  fit {:>6}: rms {:.4} spread {:.4} ratio {:.5}", c.name, c.rms, c.spread, c.ratio);
     }
-    let measured = validate::validate_logs(&result, &host, std::slice::from_ref(&test), &Default::default()).unwrap();
+    let measured =
+        validate::validate_logs(&result, &host, std::slice::from_ref(&test), &Default::default()).unwrap();
     for c in &measured.channels {
         println!("  vs measured {:>6}: rms {:.4} spread {:.4} ratio {:.5}", c.name, c.rms, c.spread, c.ratio);
     }

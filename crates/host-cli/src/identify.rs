@@ -1,0 +1,201 @@
+//! `host-cli identify` and `host-cli validate`: the dynamic model from logged excitation
+//! runs, and its prediction of other logs (the work is in `kraken-identify`).
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::Args as ClapArgs;
+use kraken_dynamics::urdf::UrdfOptions;
+use kraken_dynamics::{HostChain, models};
+use kraken_identify::source::Topics;
+use kraken_identify::validate::{ValidateOptions, validate_logs};
+use kraken_identify::{FitOptions, IdentificationResult, identify_logs};
+
+/// `host-cli identify`.
+#[derive(Debug, ClapArgs)]
+pub(crate) struct IdentifyArgs {
+    /// The arm: a built-in model name (`lab_2dof`, `kraken_7dof`) or a URDF file.
+    #[arg(long)]
+    model: String,
+    /// URDF link that is the tool (URDF models only).
+    #[arg(long)]
+    tip_link: Option<String>,
+    /// Where to write the result (JSON).
+    #[arg(long)]
+    out: PathBuf,
+    /// Joint states topic (`sensor_msgs/msg/JointState`).
+    #[arg(long, default_value = kraken_telemetry::log::TOPIC_JOINT_STATES)]
+    joint_states: String,
+    /// Base force/torque topic (`geometry_msgs/msg/WrenchStamped`, raw sensor frame).
+    #[arg(long, default_value = kraken_telemetry::log::TOPIC_BASE_WRENCH)]
+    base_wrench: String,
+    /// Low-pass cut-off (Hz) for positions and wrench; default: chosen from the data.
+    #[arg(long)]
+    cutoff: Option<f64>,
+    /// Fit the base wrench only, even when the logs have joint efforts.
+    #[arg(long, conflicts_with = "torques")]
+    no_torques: bool,
+    /// Require joint efforts and fit the combined model (wrench + torques + friction).
+    #[arg(long)]
+    torques: bool,
+    /// Do not estimate the sensor offset (the sensor was tared perfectly).
+    #[arg(long)]
+    no_offset: bool,
+    /// Largest accepted condition number of the (column-scaled) base regressor.
+    #[arg(long, default_value = "1e5")]
+    max_condition: f64,
+    /// The logs (MCAP, ros2 profile, CDR); several are fitted together.
+    #[arg(required = true)]
+    logs: Vec<PathBuf>,
+}
+
+/// `host-cli validate`.
+#[derive(Debug, ClapArgs)]
+pub(crate) struct ValidateArgs {
+    /// The arm the result was identified for (as for `identify`).
+    #[arg(long)]
+    model: String,
+    /// URDF link that is the tool (URDF models only).
+    #[arg(long)]
+    tip_link: Option<String>,
+    /// A result of `host-cli identify`.
+    #[arg(long)]
+    result: PathBuf,
+    /// Joint states topic.
+    #[arg(long, default_value = kraken_telemetry::log::TOPIC_JOINT_STATES)]
+    joint_states: String,
+    /// Base force/torque topic.
+    #[arg(long, default_value = kraken_telemetry::log::TOPIC_BASE_WRENCH)]
+    base_wrench: String,
+    /// Write the per-channel figures as JSON too.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Logs to predict.
+    #[arg(required = true)]
+    logs: Vec<PathBuf>,
+}
+
+/// A built-in model name or a URDF file.
+///
+/// # Errors
+/// Neither a built-in name nor a readable, valid URDF.
+pub(crate) fn load_model(spec: &str, tip_link: Option<&str>) -> Result<HostChain> {
+    if let Ok(chain) = models::builtin(spec) {
+        if tip_link.is_some() {
+            bail!("--tip-link only applies to a URDF model");
+        }
+        return Ok(chain);
+    }
+    let path = Path::new(spec);
+    if !path.exists() {
+        bail!("model `{spec}` is neither a built-in model {:?} nor a file", models::BUILTIN_MODELS);
+    }
+    HostChain::from_urdf_file(path, UrdfOptions { tip_link })
+        .with_context(|| format!("cannot load URDF {spec}"))
+}
+
+fn spinner(what: &str) -> indicatif::ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {msg} {pos} samples ({per_sec}, {elapsed})")
+            .expect("a valid template"),
+    );
+    bar.set_message(what.to_owned());
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
+}
+
+pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
+    let chain = load_model(&args.model, args.tip_link.as_deref())?;
+    let options = FitOptions {
+        topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
+        cutoff_hz: args.cutoff,
+        use_efforts: if args.no_torques {
+            Some(false)
+        } else if args.torques {
+            Some(true)
+        } else {
+            None
+        },
+        offset: !args.no_offset,
+        max_condition: args.max_condition,
+        ..FitOptions::default()
+    };
+    let bar = spinner("identifying");
+    let result = identify_logs(&chain, &args.model, &args.logs, &options, &mut |n| bar.set_position(n));
+    bar.finish_and_clear();
+    let result = result.context("identification failed; no result written")?;
+    result.save(&args.out)?;
+    print_result(&result);
+    println!("wrote {}", args.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_result(r: &IdentificationResult) {
+    println!(
+        "{} joints, {} base parameters from {} samples ({} logs); filter cut-off {:.2} Hz",
+        r.dof,
+        r.base_parameters.len(),
+        r.fit.samples,
+        r.fit.logs.len(),
+        r.filter.cutoff_hz
+    );
+    println!(
+        "condition number {:.1} (columns scaled: {:.1}), rank {}",
+        r.fit.condition_number, r.fit.condition_number_scaled, r.fit.rank
+    );
+    println!("{:<8} {:>14} {:>12} {:>8}  definition", "name", "value", "std", "rel %");
+    for b in &r.base_parameters {
+        println!(
+            "{:<8} {:>14.6} {:>12.3e} {:>8.3}  {}",
+            b.name, b.value, b.std, b.relative_std_percent, b.definition
+        );
+    }
+    if let Some(o) = &r.offset {
+        for (k, axis) in kraken_identify::layout::WRENCH_CHANNEL_NAMES.iter().enumerate() {
+            let with = &o.confounded_with[k];
+            if with.is_empty() {
+                println!("offset {axis}: {:.4}", o.values[k]);
+            } else {
+                println!(
+                    "offset {axis}: not separable from {} (value with their a-priori values: {:.4})",
+                    with.join(", "),
+                    o.values[k]
+                );
+            }
+        }
+    }
+    println!("{:<8} {:>12} {:>12} {:>10}", "channel", "residual", "spread", "ratio");
+    for c in &r.fit.channels {
+        println!("{:<8} {:>12.5} {:>12.5} {:>10.5}", c.name, c.rms, c.spread, c.ratio);
+    }
+}
+
+pub(crate) fn validate(args: &ValidateArgs) -> Result<ExitCode> {
+    let chain = load_model(&args.model, args.tip_link.as_deref())?;
+    let result = IdentificationResult::load(&args.result)?;
+    result.check_model(&chain, &args.result)?;
+    let options = ValidateOptions {
+        topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
+        ..ValidateOptions::default()
+    };
+    let bar = spinner("predicting");
+    let report = validate_logs(&result, &chain, &args.logs, &options);
+    bar.finish_and_clear();
+    let report = report.context("validation failed")?;
+    println!("{} samples from {} logs", report.samples, report.logs.len());
+    println!("{:<8} {:>12} {:>12} {:>10} {:>12}", "channel", "rms error", "spread", "ratio", "max error");
+    for c in &report.channels {
+        println!("{:<8} {:>12.5} {:>12.5} {:>10.5} {:>12.5}", c.name, c.rms, c.spread, c.ratio, c.max);
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&report.channels)?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
