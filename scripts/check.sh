@@ -42,6 +42,9 @@ step "python tests (pytest, warnings are errors)"
 venv=target/pyenv
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r python/requirements-test.txt
+# The extension module: maturin (from PyPI, build isolation) builds python/ alone in release
+# into this workspace's target/, so a warm target makes it quick.
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check ./python
 "$venv/bin/python" -m pytest python/tests -q -W error
 
 step "all checks passed"

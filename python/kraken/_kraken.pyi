@@ -1,0 +1,255 @@
+"""Type stubs of the extension module ``kraken._kraken`` (re-exported by ``kraken``)."""
+
+from collections.abc import Sequence
+from os import PathLike
+from typing import Any, Literal, TypeAlias
+
+import numpy as np
+import numpy.typing as npt
+
+ArrayF64: TypeAlias = npt.NDArray[np.float64]
+ArrayLike: TypeAlias = npt.ArrayLike
+Mode: TypeAlias = Literal["position", "joint_admittance", "cartesian_admittance", "impedance"]
+Phase: TypeAlias = Literal["init", "tare", "ready", "running", "fault"]
+
+class KrakenError(ValueError):
+    """Bad input to kraken: a wrong shape, a NaN, a bad URDF, a corrupt log, a bad setting."""
+
+class CommandRefused(KrakenError):
+    """The controller refused a command (not allowed in its phase, or out of range); nothing changed."""
+
+class Robot:
+    """A serial arm: joints, links and tool, from a URDF file or a built-in model.
+
+    Every dynamics method takes joint vectors of shape ``(n,)`` for one state, or ``(N, n)``
+    for ``N`` states (all inputs the same shape), and returns one result or the ``N``
+    results stacked along a new first axis. Inputs must be finite. Raises
+    :class:`KrakenError` for a wrong shape or a NaN / infinite value.
+    """
+
+    @staticmethod
+    def from_urdf(path: str | PathLike[str], *, tip_link: str | None = None) -> Robot:
+        """A robot from a URDF file (revolute, continuous, prismatic, fixed joints; fixed
+        links are merged). :class:`KrakenError` for a bad URDF, ``FileNotFoundError`` if missing."""
+    @staticmethod
+    def from_urdf_string(xml: str, *, tip_link: str | None = None) -> Robot:
+        """A robot from URDF text."""
+    @staticmethod
+    def builtin(name: str) -> Robot:
+        """A built-in model: ``"lab_2dof"`` (the thesis' lab arm) or ``"kraken_7dof"``."""
+    @staticmethod
+    def builtin_names() -> list[str]:
+        """Names of the built-in models."""
+    def with_gravity(self, gravity: ArrayLike) -> Robot:
+        """The same robot under another gravity (base frame, m/s², shape (3,))."""
+    @property
+    def gravity_vector(self) -> ArrayF64:
+        """Gravity the dynamics assume (base frame, m/s²); default ``(0, 0, -9.80665)``."""
+    @property
+    def dof(self) -> int:
+        """Number of joints ``n``."""
+    @property
+    def joint_names(self) -> list[str]:
+        """Joint names, base first."""
+    @property
+    def link_names(self) -> list[str]:
+        """Link names, base first (link i is moved by joint i)."""
+    @property
+    def total_mass(self) -> float:
+        """Total mass of the links (kg)."""
+    def position_limits(self) -> tuple[ArrayF64, ArrayF64]:
+        """Lower and upper joint limits, each shape (n,)."""
+    def parameters(self) -> ArrayF64:
+        """Standard parameters, shape (10 n,): per link ``[m, m cx, m cy, m cz, Ixx, Ixy,
+        Ixz, Iyy, Iyz, Izz]``, link frame, inertia about the link origin."""
+    def to_urdf(self, robot_name: str = "kraken") -> str:
+        """The model as URDF (same joints, dynamics and tool; URDF link frames at the joints)."""
+    def rnea(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
+        """Joint torques (N·m) of the recursive Newton-Euler algorithm: (n,) or (N, n)."""
+    def base_wrench(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
+        """The wrench the base exerts on the arm, base frame, about its origin,
+        ``[Fx, Fy, Fz, Mx, My, Mz]``: (6,) or (N, 6). At rest ``+m g`` upward."""
+    def regressor(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
+        """Joint-torque regressor, ``rnea == regressor @ parameters()``: (n, 10n) or (N, n, 10n)."""
+    def base_regressor(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
+        """Base-wrench regressor, ``base_wrench == base_regressor @ parameters()``:
+        (6, 10n) or (N, 6, 10n)."""
+    def mass_matrix(self, q: ArrayLike) -> ArrayF64:
+        """Joint-space mass matrix: (n, n) or (N, n, n)."""
+    def gravity(self, q: ArrayLike) -> ArrayF64:
+        """Gravity torques ``g(q)`` (N·m): (n,) or (N, n)."""
+    def forward_kinematics(self, q: ArrayLike) -> ArrayF64:
+        """Pose of the tool in the base frame, 4x4 homogeneous: (4, 4) or (N, 4, 4)."""
+    def jacobian(self, q: ArrayLike) -> ArrayF64:
+        """Geometric Jacobian of the tool origin, rows ``[vx, vy, vz, wx, wy, wz]`` in the
+        base frame: (6, n) or (N, 6, n)."""
+
+def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
+    """Read a Kraken MCAP log (as written by kraken-ctl or ``host-cli record``).
+
+    Returns a dict (``N`` messages per topic, ``n`` joints)::
+
+        {
+          "joint_names": list[str], "model": str, "base_frame": str, "sensor_frame": str,
+          "truncated": bool,          # the file was cut short: only its intact chunks are here
+          "truncation": str | None,   # why reading stopped, when truncated
+          "/joint_states":   {"t": (N,) s, "stamp_ns": (N,) uint64, "position": (N, n) rad,
+                              "velocity": (N, n) rad/s, "effort": (N, n) N·m (commanded)},
+          "/joint_commands": {"t", "stamp_ns", "position": (N, n), "effort": (N, n)},
+          "/base_wrench":    {"t", "stamp_ns", "wrench": (N, 6), "frame_id": str},  # raw sensor reading
+          "/external_wrench": {"t", "stamp_ns", "wrench": (N, 6), "frame_id": str}, # estimate, base frame
+          "/kraken/cycle":   {"t", "stamp_ns", "cycle": (N,) uint64, "phase": (N,) uint8,
+                              "mode": (N,) uint8, "faults": (N,) uint32, "sensor_counter",
+                              "wake_late_ns", "compute_ns", "period_ns", "overruns": (N,) uint32,
+                              "unexplained": (N,), "tool_force": (N, 3), "volts": (N, n),
+                              "acceleration": (N, n)},
+        }
+
+    Wrenches are ``[Fx, Fy, Fz, Mx, My, Mz]``. A file that is not a Kraken MCAP log, or
+    whose intact chunks do not decode, raises :class:`KrakenError`; a missing file
+    ``FileNotFoundError``. A truncated file (a crash, a copy in progress) returns what is
+    intact with ``"truncated": True`` (no warning is issued).
+    """
+
+class Controller:
+    """The Kraken control cycle (``kraken-control``), stepped from Python.
+
+    For sim-in-the-loop with any simulator: call :meth:`step` once per period ``dt`` with
+    the simulator's time, joint angles and the wrench its base sensor measures; apply the
+    returned torques. The cycle goes ``init -> tare -> ready`` by itself (the tare needs
+    the arm at rest for ``tare_cycles`` cycles), then :meth:`start` a mode.
+
+    Inside, the angles become encoder counts (``counts_per_rev`` per joint revolution,
+    quantised like real encoders), the wrench a fresh sensor sample, and the volts the
+    cycle writes to its drives come back as torques through the SC-610 / FHA-8C drive model
+    (limits included). A NaN or infinite angle or wrench is not an exception: it is handed
+    to the cycle as a failing device would, and the supervisor latches a fault.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        dt: float = 0.002,
+        kp: float | Sequence[float] | None = None,
+        kd: float | Sequence[float] | None = None,
+        gravity_compensation: bool = True,
+        mass: float = 0.5,
+        stiffness: float = 3.0,
+        damping_ratio: float = 1.0,
+        collision_force: float = 40.0,
+        tare_cycles: int = 100,
+        counts_per_rev: float = 800000.0,
+    ) -> None:
+        """Period ``dt`` (s); PD gains ``kp`` (N·m/rad, default 1500) and ``kd`` (N·m·s/rad,
+        default 10), scalar or per joint; admittance ``mass`` (kg), ``stiffness`` (N/m),
+        ``damping_ratio``; the collision reflex threshold (N); the robot's gravity."""
+    def step(self, time: float, q: ArrayLike, measured_wrench: ArrayLike) -> ArrayF64:
+        """One cycle. ``time`` (s) must increase; a call later than ``dt`` after its slot
+        counts as a late cycle. ``q`` (rad, (n,)); ``measured_wrench`` (6,): the wrench the
+        arm exerts on the base sensor (JR3 convention: minus the base wrench), sensor = base
+        frame. Returns the joint torque commands (N·m, (n,)), zero while the drives are off."""
+    def tare(self) -> None:
+        """Re-tare (from ready or running). :class:`CommandRefused` otherwise."""
+    def start(self, mode: Mode = "cartesian_admittance") -> None:
+        """Start a mode from ready, holding the present position."""
+    def stop(self) -> None:
+        """Back to ready, holding the present position."""
+    def move_to(self, q: ArrayLike, duration: float) -> None:
+        """While running: a minimum-jerk move to ``q`` (rad) over ``duration`` s."""
+    def set_admittance(self, mass: float, stiffness: float, damping_ratio: float) -> None:
+        """New admittance parameters, approached at a bounded rate."""
+    def clear_faults(self) -> None:
+        """Clear latched faults (from fault: back to ready holding position)."""
+    @property
+    def dof(self) -> int:
+        """Number of joints."""
+    @property
+    def phase(self) -> Phase:
+        """Where the cycle is."""
+    @property
+    def mode(self) -> Mode | None:
+        """The running mode, or None."""
+    @property
+    def faults(self) -> list[str]:
+        """Names of the latched faults, e.g. ``["collision"]``."""
+    @property
+    def first_fault(self) -> tuple[str, int | None, float] | None:
+        """The first latched fault: (name, joint or axis index, controller time s)."""
+    @property
+    def time(self) -> float:
+        """Controller time (s)."""
+    @property
+    def volts(self) -> ArrayF64:
+        """Drive commands in force (V), (n,)."""
+    @property
+    def drives_enabled(self) -> bool:
+        """True while the cycle keeps the drives on."""
+    @property
+    def sample(self) -> dict[str, Any] | None:
+        """The last cycle: ``time``, ``q``, ``qd``, ``qdd``, ``q_cmd``, ``torque_cmd``,
+        ``volts``, ``wrench_raw``, ``wrench_ext`` (estimated external wrench, base frame),
+        ``tool_force``, ``unexplained``, ``sensor_counter``, ``phase``, ``faults``."""
+
+class SimArm:
+    """The project's simulated arm (``kraken-hal`` sim): rigid-body plant, motors and
+    drives, friction, and the JR3 model (bias, noise, filter cascade), integrated at
+    8 kHz. Standard gravity along -z of the base."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        q0: ArrayLike | None = None,
+        seed: int = 1,
+        friction: bool = True,
+        noise: bool = True,
+        filter: int = 1,
+    ) -> None:
+        """At rest at ``q0`` (rad), drives off; ``filter`` is the JR3 stage read (0 to 6)."""
+    def step(self, dt: float, *, volts: ArrayLike | None = None, torque: ArrayLike | None = None) -> None:
+        """Advance ``dt`` s with the drives commanded in ``volts`` or ``torque`` (N·m, via
+        the drive model); neither switches the drives off."""
+    def read_wrench(self) -> ArrayF64:
+        """The JR3 reading, (6,): the load on the sensor (minus the base wrench), sensor frame."""
+    def read_positions(self) -> ArrayF64:
+        """Encoder angles (rad), (n,): the true angles quantised to counts."""
+    def push(
+        self,
+        force: ArrayLike,
+        *,
+        link: int | None = None,
+        point: ArrayLike | None = None,
+        duration: float = ...,
+        ramp: float = 0.0,
+    ) -> None:
+        """Push ``link`` (default the last) at ``point`` (link frame, m) with ``force``
+        (base frame, N) from now for ``duration`` s (default forever). At most 4 at once."""
+    def clear_pushes(self) -> None:
+        """Remove every push."""
+    def set_state(self, q: ArrayLike, qd: ArrayLike) -> None:
+        """Set the joint state (rad, rad/s)."""
+    @property
+    def dof(self) -> int:
+        """Number of joints."""
+    @property
+    def time(self) -> float:
+        """Simulated time (s)."""
+    @property
+    def q(self) -> ArrayF64:
+        """True joint positions (rad)."""
+    @property
+    def qd(self) -> ArrayF64:
+        """True joint rates (rad/s)."""
+    @property
+    def qdd(self) -> ArrayF64:
+        """True joint accelerations at the last internal step (rad/s²)."""
+    @property
+    def motor_torque(self) -> ArrayF64:
+        """Motor torques the drives deliver (N·m)."""
+    @property
+    def base_wrench(self) -> ArrayF64:
+        """True wrench the base exerts on the arm (base frame, about its origin), (6,)."""
+    @property
+    def tool_pose(self) -> ArrayF64:
+        """Tool pose in the base frame (4x4) at the true joint positions."""

@@ -1,0 +1,810 @@
+//! `kraken.Controller` (the 500 Hz cycle stepped from Python) and `kraken.SimArm` (the
+//! project's simulated arm, steppable).
+//!
+//! `Controller<N>::step` reads a force/torque sensor, encoders and drives through the HAL
+//! traits. For sim-in-the-loop with another simulator (MuJoCo, PyBullet) the binding
+//! implements those traits over the numbers Python gives: the joint angles become encoder
+//! counts (quantised with the configured scale, as real encoders are), the measured wrench
+//! a sensor sample with a fresh counter, and the drives capture the volts the cycle writes,
+//! which come back as joint torques through the drive model. The joint count is dispatched
+//! to `Controller<N>` / `SimArm<N>` with `N` in 1..=8, as kraken-ctl does.
+
+use crate::arrays::{mat2, vec1, vector};
+use crate::dynamics::Robot;
+use crate::errors::{CommandRefused, err};
+use kraken_control::admittance::AxisParams;
+use kraken_control::{Command, Controller as Ctrl, ControllerConfig, CycleSample, Mode, Phase};
+use kraken_dynamics::{Chain, HostChain, JointVector, Vec3};
+use kraken_hal::sim::world::ScriptedForce;
+use kraken_hal::sim::{SimArm as Sim, SimConfig};
+use kraken_hal::{
+    DriveModel, EncoderScale, Encoders, ErrorKind, ErrorType, FilterStage, ForceTorqueSensor, JointMask,
+    MotorDrives, SensorStatus, WrenchSample,
+};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::cell::RefCell;
+use std::sync::Mutex;
+
+/// Largest joint count of the controller and the simulator here.
+const MAX_CONTROL_DOF: usize = 8;
+
+fn resized<const N: usize>(chain: &HostChain) -> PyResult<Chain<N>> {
+    chain.resized::<N>().map_err(|e| err(format!("model: {e}")))
+}
+
+/// One instance per joint count: `$ty<1>` ... `$ty<8>` (boxed: they differ in size).
+macro_rules! any_dof {
+    ($any:ident, $ty:ident) => {
+        enum $any {
+            D1(Box<$ty<1>>),
+            D2(Box<$ty<2>>),
+            D3(Box<$ty<3>>),
+            D4(Box<$ty<4>>),
+            D5(Box<$ty<5>>),
+            D6(Box<$ty<6>>),
+            D7(Box<$ty<7>>),
+            D8(Box<$ty<8>>),
+        }
+    };
+}
+
+/// Evaluate `$body` with `$v` bound to the instance, whatever its joint count.
+macro_rules! with_dof {
+    ($any:ident, $e:expr, $v:ident => $body:expr) => {
+        match $e {
+            $any::D1($v) => $body,
+            $any::D2($v) => $body,
+            $any::D3($v) => $body,
+            $any::D4($v) => $body,
+            $any::D5($v) => $body,
+            $any::D6($v) => $body,
+            $any::D7($v) => $body,
+            $any::D8($v) => $body,
+        }
+    };
+}
+
+/// Build `$any::D<n>($make::<n>(...))` for the chain's joint count.
+macro_rules! make_dof {
+    ($any:ident, $dof:expr, $make:ident ( $($arg:expr),* )) => {
+        match $dof {
+            1 => $any::D1(Box::new($make::<1>($($arg),*)?)),
+            2 => $any::D2(Box::new($make::<2>($($arg),*)?)),
+            3 => $any::D3(Box::new($make::<3>($($arg),*)?)),
+            4 => $any::D4(Box::new($make::<4>($($arg),*)?)),
+            5 => $any::D5(Box::new($make::<5>($($arg),*)?)),
+            6 => $any::D6(Box::new($make::<6>($($arg),*)?)),
+            7 => $any::D7(Box::new($make::<7>($($arg),*)?)),
+            8 => $any::D8(Box::new($make::<8>($($arg),*)?)),
+            d => {
+                return Err(err(format!(
+                    "the controller and the simulator run arms of 1 to {MAX_CONTROL_DOF} joints; this one has {d}"
+                )))
+            }
+        }
+    };
+}
+
+// ---- HAL adapters over Python's numbers ---------------------------------------------
+
+/// The measured wrench Python gave, as a sensor sample with a counter that advances
+/// once per step (so the cycle never sees it stale).
+struct GivenSensor {
+    wrench: [f64; 6],
+    counter: u16,
+}
+
+impl ErrorType for GivenSensor {
+    type Error = ErrorKind;
+}
+
+impl ForceTorqueSensor for GivenSensor {
+    fn read_wrench(&mut self) -> Result<WrenchSample, ErrorKind> {
+        Ok(WrenchSample {
+            wrench_sensor: self.wrench,
+            counter: self.counter,
+            status: SensorStatus::default(),
+        })
+    }
+    fn tare(&mut self) -> Result<(), ErrorKind> {
+        // The cycle tares in software (its bias estimate); there is no hardware offset here.
+        Ok(())
+    }
+    fn set_filter(&mut self, _stage: FilterStage) -> Result<(), ErrorKind> {
+        // The caller's simulator delivers the wrench already filtered as it likes.
+        Ok(())
+    }
+    fn filter(&self) -> FilterStage {
+        FilterStage::F0
+    }
+}
+
+/// The joint angles Python gave, turned into encoder counts.
+struct GivenEncoders<const N: usize> {
+    q: [f64; N],
+    scales: [EncoderScale; N],
+}
+
+impl<const N: usize> ErrorType for GivenEncoders<N> {
+    type Error = ErrorKind;
+}
+
+impl<const N: usize> Encoders<N> for GivenEncoders<N> {
+    fn read_counts(&mut self) -> Result<[i64; N], ErrorKind> {
+        // NOTE: a NaN angle has no count; a real encoder channel would fail, so does this.
+        if self.q.iter().any(|v| !v.is_finite()) {
+            return Err(ErrorKind::OutOfRange);
+        }
+        Ok(core::array::from_fn(|i| self.scales[i].counts(self.q[i])))
+    }
+    fn scales(&self) -> &[EncoderScale; N] {
+        &self.scales
+    }
+}
+
+/// Drives that remember what the cycle commanded.
+struct CapturedDrives<const N: usize> {
+    models: [DriveModel; N],
+    enabled: bool,
+    volts: [f64; N],
+}
+
+impl<const N: usize> ErrorType for CapturedDrives<N> {
+    type Error = ErrorKind;
+}
+
+impl<const N: usize> MotorDrives<N> for CapturedDrives<N> {
+    fn enable(&mut self) -> Result<(), ErrorKind> {
+        self.volts = [0.0; N];
+        self.enabled = true;
+        Ok(())
+    }
+    fn disable(&mut self) -> Result<(), ErrorKind> {
+        self.safe_stop();
+        Ok(())
+    }
+    fn safe_stop(&mut self) {
+        self.volts = [0.0; N];
+        self.enabled = false;
+    }
+    fn is_enabled(&self) -> bool {
+        self.enabled
+    }
+    fn command_volts(&mut self, volts: &[f64; N]) -> Result<JointMask, ErrorKind> {
+        if !self.enabled {
+            return Err(ErrorKind::NotReady);
+        }
+        if volts.iter().any(|v| !v.is_finite()) {
+            self.volts = [0.0; N];
+            return Err(ErrorKind::OutOfRange);
+        }
+        let mut clamped = JointMask::NONE;
+        for i in 0..N {
+            let lim = self.models[i].volt_limit;
+            if volts[i].abs() > lim {
+                clamped = clamped.with(i);
+            }
+            self.volts[i] = volts[i].clamp(-lim, lim);
+        }
+        Ok(clamped)
+    }
+}
+
+impl<const N: usize> CapturedDrives<N> {
+    /// Joint torques the drives produce for the volts in force (N·m), 0 when disabled.
+    fn torque(&self) -> [f64; N] {
+        core::array::from_fn(
+            |i| if self.enabled { self.models[i].torque_for_volts(self.volts[i]) } else { 0.0 },
+        )
+    }
+}
+
+// ---- Controller ---------------------------------------------------------------------
+
+struct CtrlState<const N: usize> {
+    ctrl: Ctrl<N>,
+    sensor: GivenSensor,
+    encoders: GivenEncoders<N>,
+    drives: CapturedDrives<N>,
+    dt_s: f64,
+    /// Caller's time of the first step and of the last.
+    t0: Option<f64>,
+    last_t: f64,
+    steps: u64,
+    last: Option<CycleSample<N>>,
+}
+
+/// Settings of a [`Controller`], as Python gives them.
+struct Settings {
+    dt_s: f64,
+    kp: Vec<f64>,
+    kd: Vec<f64>,
+    gravity_compensation: bool,
+    axis: AxisParams,
+    collision_force_n: f64,
+    tare_cycles: u32,
+    counts_per_rev: f64,
+}
+
+fn new_ctrl<const N: usize>(robot: &Robot, s: &Settings) -> PyResult<CtrlState<N>> {
+    let chain = resized::<N>(&robot.chain)?;
+    let mut cfg = ControllerConfig::<N>::lab();
+    cfg.dt_s = s.dt_s;
+    cfg.kp = core::array::from_fn(|i| s.kp[i]);
+    cfg.kd = core::array::from_fn(|i| s.kd[i]);
+    cfg.gravity_compensation = s.gravity_compensation;
+    cfg.cartesian = s.axis;
+    cfg.joint = s.axis;
+    cfg.collision_force_n = s.collision_force_n;
+    cfg.tare_cycles = s.tare_cycles;
+    cfg.base = robot.base;
+    let drives = cfg.drives;
+    let ctrl = Ctrl::new(chain, cfg).map_err(|e| err(format!("admittance parameters: {e}")))?;
+    let scale = EncoderScale { counts_per_rev: s.counts_per_rev, sign: 1.0, offset_rad: 0.0 };
+    Ok(CtrlState {
+        ctrl,
+        sensor: GivenSensor { wrench: [0.0; 6], counter: 0 },
+        encoders: GivenEncoders { q: [0.0; N], scales: [scale; N] },
+        drives: CapturedDrives { models: drives, enabled: false, volts: [0.0; N] },
+        dt_s: s.dt_s,
+        t0: None,
+        last_t: f64::NEG_INFINITY,
+        steps: 0,
+        last: None,
+    })
+}
+
+impl<const N: usize> CtrlState<N> {
+    fn step(&mut self, time_s: f64, q: &[f64], wrench: &[f64]) -> PyResult<[f64; N]> {
+        if !time_s.is_finite() {
+            return Err(err(format!("time is {time_s}: it must be finite")));
+        }
+        if time_s <= self.last_t {
+            return Err(err(format!(
+                "time {time_s} s does not advance past the last step's {} s",
+                self.last_t
+            )));
+        }
+        // The cycle expects one call per period: a call later than its slot is a late wake-up
+        // (which the supervisor counts towards an overrun fault).
+        let t0 = *self.t0.get_or_insert(time_s);
+        let late_s = time_s - (t0 + self.steps as f64 * self.dt_s);
+        let late_us = (late_s.max(0.0) * 1e6).round().min(f64::from(u32::MAX / 2)) as u32;
+        self.encoders.q = core::array::from_fn(|i| q[i]);
+        self.sensor.wrench = core::array::from_fn(|i| wrench[i]);
+        self.sensor.counter = self.sensor.counter.wrapping_add(1);
+        let sample = self.ctrl.step(&mut self.sensor, &mut self.encoders, &mut self.drives, late_us);
+        self.last = Some(sample);
+        self.last_t = time_s;
+        self.steps += 1;
+        Ok(self.drives.torque())
+    }
+
+    fn command(&mut self, what: &str, cmd: Command<N>) -> PyResult<()> {
+        self.ctrl.command(cmd).map_err(|e| CommandRefused::new_err(format!("{what} refused: {e}")))
+    }
+
+    fn sample<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(s) = &self.last else { return Ok(None) };
+        let d = PyDict::new(py);
+        d.set_item("time", s.time_s)?;
+        d.set_item("q", vec1(py, &s.q))?;
+        d.set_item("qd", vec1(py, &s.qd))?;
+        d.set_item("qdd", vec1(py, &s.qdd))?;
+        d.set_item("q_cmd", vec1(py, &s.q_cmd))?;
+        d.set_item("torque_cmd", vec1(py, &s.torque_cmd))?;
+        d.set_item("volts", vec1(py, &s.volts))?;
+        d.set_item("wrench_raw", vec1(py, &s.wrench_raw))?;
+        d.set_item("wrench_ext", vec1(py, &s.wrench_ext))?;
+        d.set_item("tool_force", vec1(py, &s.tool_force))?;
+        d.set_item("unexplained", s.unexplained)?;
+        d.set_item("sensor_counter", s.sensor_counter)?;
+        d.set_item("phase", phase_name(s.phase))?;
+        d.set_item("faults", s.faults.iter().map(|f| f.name()).collect::<Vec<_>>())?;
+        Ok(Some(d))
+    }
+}
+
+any_dof!(AnyCtrl, CtrlState);
+
+fn phase_name(p: Phase) -> &'static str {
+    match p {
+        Phase::Init => "init",
+        Phase::Tare => "tare",
+        Phase::Ready => "ready",
+        Phase::Running(_) => "running",
+        Phase::Fault => "fault",
+    }
+}
+
+const MODES: [(&str, Mode); 4] = [
+    ("position", Mode::Position),
+    ("joint_admittance", Mode::JointAdmittance),
+    ("cartesian_admittance", Mode::CartesianAdmittance),
+    ("impedance", Mode::Impedance),
+];
+
+fn mode_name(m: Mode) -> &'static str {
+    MODES.iter().find(|(_, x)| *x == m).map_or("?", |(n, _)| n)
+}
+
+fn per_joint(name: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f64>> {
+    if let Ok(v) = obj.extract::<f64>() {
+        if !v.is_finite() {
+            return Err(err(format!("{name} is {v}: it must be finite")));
+        }
+        return Ok(vec![v; n]);
+    }
+    vector(name, obj, n)
+}
+
+/// The Kraken control cycle, stepped from Python (sim-in-the-loop).
+#[pyclass(module = "kraken", name = "Controller")]
+pub struct Controller {
+    inner: AnyCtrl,
+    dof: usize,
+}
+
+#[pymethods]
+impl Controller {
+    /// A controller for `robot` (see the stubs for every setting).
+    #[new]
+    #[pyo3(signature = (
+        robot, *, dt = 0.002, kp = None, kd = None, gravity_compensation = true, mass = 0.5,
+        stiffness = 3.0, damping_ratio = 1.0, collision_force = 40.0, tare_cycles = 100,
+        counts_per_rev = 800_000.0
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        robot: &Robot,
+        dt: f64,
+        kp: Option<&Bound<'_, PyAny>>,
+        kd: Option<&Bound<'_, PyAny>>,
+        gravity_compensation: bool,
+        mass: f64,
+        stiffness: f64,
+        damping_ratio: f64,
+        collision_force: f64,
+        tare_cycles: u32,
+        counts_per_rev: f64,
+    ) -> PyResult<Self> {
+        let n = robot.chain.dof();
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(err(format!("dt is {dt}: it must be a positive number of seconds")));
+        }
+        if !(counts_per_rev.is_finite() && counts_per_rev > 0.0) {
+            return Err(err(format!("counts_per_rev is {counts_per_rev}: it must be positive")));
+        }
+        if !(collision_force.is_finite() && collision_force > 0.0) {
+            return Err(err(format!("collision_force is {collision_force}: it must be positive")));
+        }
+        let kp = match kp {
+            Some(k) => per_joint("kp", k, n)?,
+            None => vec![1500.0; n],
+        };
+        let kd = match kd {
+            Some(k) => per_joint("kd", k, n)?,
+            None => vec![10.0; n],
+        };
+        let s = Settings {
+            dt_s: dt,
+            kp,
+            kd,
+            gravity_compensation,
+            axis: AxisParams { mass, stiffness, damping_ratio },
+            collision_force_n: collision_force,
+            tare_cycles: tare_cycles.max(1),
+            counts_per_rev,
+        };
+        let inner = make_dof!(AnyCtrl, n, new_ctrl(robot, &s));
+        Ok(Self { inner, dof: n })
+    }
+
+    /// One cycle: `time` (s, the caller's clock), joint angles `q` (rad, shape (n,)) and the
+    /// measured wrench (shape (6,)) -> joint torque commands (N·m, shape (n,)).
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        time: f64,
+        q: &Bound<'py, PyAny>,
+        measured_wrench: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+        let q = shaped("q", q, self.dof)?;
+        let w = shaped("measured_wrench", measured_wrench, 6)?;
+        let tau: Vec<f64> = with_dof!(AnyCtrl, &mut self.inner, c => c.step(time, &q, &w)?.to_vec());
+        Ok(vec1(py, &tau))
+    }
+
+    /// Re-tare (from ready or running).
+    fn tare(&mut self) -> PyResult<()> {
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("tare", Command::Tare))
+    }
+
+    /// Start a mode from ready, holding the present position.
+    #[pyo3(signature = (mode = "cartesian_admittance"))]
+    fn start(&mut self, mode: &str) -> PyResult<()> {
+        let Some(&(_, m)) = MODES.iter().find(|(n, _)| *n == mode) else {
+            let known: Vec<&str> = MODES.iter().map(|(n, _)| *n).collect();
+            return Err(err(format!("unknown mode {mode:?} (known: {})", known.join(", "))));
+        };
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("start", Command::Start { mode: m, trajectory: None }))
+    }
+
+    /// Back to ready, holding the present position.
+    fn stop(&mut self) -> PyResult<()> {
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("stop", Command::Stop))
+    }
+
+    /// While running: move to `q` (rad) along a minimum-jerk path of `duration` s.
+    fn move_to(&mut self, q: &Bound<'_, PyAny>, duration: f64) -> PyResult<()> {
+        let q = vector("q", q, self.dof)?;
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("move_to", Command::MoveTo {
+            q: core::array::from_fn(|i| q[i]),
+            duration_s: duration,
+        }))
+    }
+
+    /// New admittance parameters (Cartesian and joint), approached at a bounded rate.
+    fn set_admittance(&mut self, mass: f64, stiffness: f64, damping_ratio: f64) -> PyResult<()> {
+        let p = AxisParams { mass, stiffness, damping_ratio };
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_admittance", Command::SetAdmittance(p)))
+    }
+
+    /// Clear latched faults (back to ready, holding position).
+    fn clear_faults(&mut self) -> PyResult<()> {
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("clear_faults", Command::ClearFaults))
+    }
+
+    /// Number of joints.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// "init", "tare", "ready", "running" or "fault".
+    #[getter]
+    fn phase(&self) -> &'static str {
+        with_dof!(AnyCtrl, &self.inner, c => phase_name(c.ctrl.phase()))
+    }
+
+    /// The running mode, or None when not running.
+    #[getter]
+    fn mode(&self) -> Option<&'static str> {
+        with_dof!(AnyCtrl, &self.inner, c => match c.ctrl.phase() {
+            Phase::Running(m) => Some(mode_name(m)),
+            _ => None,
+        })
+    }
+
+    /// Names of the latched faults (empty when none).
+    #[getter]
+    fn faults(&self) -> Vec<&'static str> {
+        with_dof!(AnyCtrl, &self.inner, c => c.ctrl.supervisor().latched().iter().map(|f| f.name()).collect())
+    }
+
+    /// The first latched fault as (name, joint or axis index or None, controller time s), or None.
+    #[getter]
+    fn first_fault(&self) -> Option<(&'static str, Option<u8>, f64)> {
+        with_dof!(AnyCtrl, &self.inner, c => c.ctrl.supervisor().first().map(|r| (r.fault.name(), r.index, r.time_s)))
+    }
+
+    /// Controller time (s): `dt` times the steps taken.
+    #[getter]
+    fn time(&self) -> f64 {
+        with_dof!(AnyCtrl, &self.inner, c => c.last.map_or(0.0, |s| s.time_s))
+    }
+
+    /// Drive commands in force (V), shape (n,).
+    #[getter]
+    fn volts<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        with_dof!(AnyCtrl, &self.inner, c => vec1(py, &if c.drives.enabled { c.drives.volts } else { [0.0; _] }))
+    }
+
+    /// True while the cycle keeps the drives enabled.
+    #[getter]
+    fn drives_enabled(&self) -> bool {
+        with_dof!(AnyCtrl, &self.inner, c => c.drives.enabled)
+    }
+
+    /// Everything the last cycle saw and did (a dict), or None before the first step.
+    #[getter]
+    fn sample<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        with_dof!(AnyCtrl, &self.inner, c => c.sample(py))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Controller(dof={}, phase={:?})", self.dof, self.phase())
+    }
+}
+
+fn shaped(name: &str, obj: &Bound<'_, PyAny>, len: usize) -> PyResult<Vec<f64>> {
+    // Finiteness is the supervisor's business here: a NaN reading is a device fault.
+    let x = crate::arrays::input(name, obj)?;
+    if x.shape != [len] {
+        return Err(err(format!(
+            "{name}: expected shape ({len},), got {}",
+            crate::arrays::shape_str(&x.shape)
+        )));
+    }
+    Ok(x.data)
+}
+
+// ---- Simulated arm ------------------------------------------------------------------
+
+/// The simulator in the `RefCell` its device handles share (in a `Mutex` so the Python
+/// object is `Sync`; Python's own borrow rules already serialise the calls).
+struct SimState<const N: usize> {
+    cell: Mutex<RefCell<Sim<N>>>,
+    torque_per_volt: [f64; N],
+}
+
+fn new_sim<const N: usize>(
+    robot: &Robot,
+    q0: &[f64],
+    seed: u64,
+    friction: bool,
+    noise: bool,
+    filter: u8,
+) -> PyResult<SimState<N>> {
+    let chain = resized::<N>(&robot.chain)?;
+    let mut cfg = SimConfig::new(chain);
+    cfg.initial_q = core::array::from_fn(|i| q0[i]);
+    cfg.seed = seed;
+    cfg.friction = friction;
+    cfg.world.base = None;
+    if !noise {
+        cfg.sensor.noise_std = [0.0; 6];
+    }
+    let stage = FilterStage::from_index(filter)
+        .ok_or_else(|| err(format!("filter {filter}: JR3 stages are 0 to 6")))?;
+    let torque_per_volt = core::array::from_fn(|i| cfg.motors[i].drive.torque_per_volt());
+    let cell = RefCell::new(Sim::new(cfg));
+    {
+        let (mut s, _, _) = Sim::handles(&cell);
+        s.set_filter(stage).map_err(|e| err(format!("sensor filter: {e}")))?;
+    }
+    Ok(SimState { cell: Mutex::new(cell), torque_per_volt })
+}
+
+impl<const N: usize> SimState<N> {
+    fn cell(&mut self) -> &RefCell<Sim<N>> {
+        self.cell.get_mut().unwrap_or_else(|p| p.into_inner())
+    }
+    fn with<T>(&self, f: impl FnOnce(&Sim<N>) -> T) -> T {
+        let g = self.cell.lock().unwrap_or_else(|p| p.into_inner());
+        f(&g.borrow())
+    }
+
+    fn step(&mut self, dt: f64, volts: Option<Vec<f64>>) -> PyResult<()> {
+        let cell = self.cell();
+        {
+            let (_, _, mut d) = Sim::handles(cell);
+            match volts {
+                Some(v) => {
+                    if !d.is_enabled() {
+                        d.enable().map_err(|e| err(format!("drives: {e}")))?;
+                    }
+                    let v: [f64; N] = core::array::from_fn(|i| v[i]);
+                    d.command_volts(&v).map_err(|e| err(format!("drives: {e}")))?;
+                }
+                None => d.safe_stop(),
+            }
+        }
+        cell.borrow_mut().advance(dt);
+        Ok(())
+    }
+
+    fn read_wrench(&mut self) -> PyResult<[f64; 6]> {
+        let (mut s, _, _) = Sim::handles(self.cell());
+        s.read_wrench().map(|w| w.wrench_sensor).map_err(|e| err(format!("simulated sensor: {e}")))
+    }
+
+    fn read_positions(&mut self) -> PyResult<[f64; N]> {
+        let (_, mut e, _) = Sim::handles(self.cell());
+        e.read_positions_rad().map_err(|e| err(format!("simulated encoders: {e}")))
+    }
+
+    fn push(&mut self, link: usize, point: Vec3, force: Vec3, duration_s: f64, ramp_s: f64) -> PyResult<()> {
+        let mut arm = self.cell().borrow_mut();
+        let now = arm.time_s();
+        let slot = arm.world_mut().forces.iter_mut().find(|f| f.is_none());
+        let Some(slot) = slot else {
+            return Err(err("the simulated world holds 4 pushes at most: clear_pushes() first"));
+        };
+        *slot = Some(ScriptedForce {
+            link,
+            point_link: point,
+            force_base: force,
+            start_s: now,
+            hold_s: duration_s,
+            ramp_s,
+        });
+        Ok(())
+    }
+}
+
+any_dof!(AnySim, SimState);
+
+/// The project's simulated arm (kraken-hal `sim`): the rigid-body plant with motors,
+/// friction and the JR3 model, stepped at 8 kHz inside each `step`.
+#[pyclass(module = "kraken", name = "SimArm")]
+pub struct SimArm {
+    inner: AnySim,
+    dof: usize,
+}
+
+fn jv<const N: usize>(v: &JointVector<N>) -> Vec<f64> {
+    v.as_slice().to_vec()
+}
+
+#[pymethods]
+impl SimArm {
+    /// A simulated `robot` at rest at `q0` (rad; default zeros), drives off.
+    #[new]
+    #[pyo3(signature = (robot, *, q0 = None, seed = 1, friction = true, noise = true, filter = 1))]
+    fn new(
+        robot: &Robot,
+        q0: Option<&Bound<'_, PyAny>>,
+        seed: u64,
+        friction: bool,
+        noise: bool,
+        filter: u8,
+    ) -> PyResult<Self> {
+        let n = robot.chain.dof();
+        let q0 = match q0 {
+            Some(q) => vector("q0", q, n)?,
+            None => vec![0.0; n],
+        };
+        if robot.base.gravity != kraken_dynamics::BaseMotion::EARTH.gravity {
+            return Err(err("SimArm simulates standard gravity along -z of the base only"));
+        }
+        let inner = make_dof!(AnySim, n, new_sim(robot, &q0, seed, friction, noise, filter));
+        Ok(Self { inner, dof: n })
+    }
+
+    /// Advance by `dt` s (whole 8 kHz steps). Give `volts` (drive commands, V) or `torque`
+    /// (N·m, converted with the drive model) for the drives over the step; neither switches
+    /// the drives off.
+    #[pyo3(signature = (dt, *, volts = None, torque = None))]
+    fn step(
+        &mut self,
+        dt: f64,
+        volts: Option<&Bound<'_, PyAny>>,
+        torque: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        if !(dt.is_finite() && dt >= 0.0) {
+            return Err(err(format!("dt is {dt}: it must be a non-negative number of seconds")));
+        }
+        let n = self.dof;
+        let cmd = match (volts, torque) {
+            (Some(_), Some(_)) => return Err(err("give volts or torque, not both")),
+            (Some(v), None) => Some(vector("volts", v, n)?),
+            (None, Some(t)) => {
+                let t = vector("torque", t, n)?;
+                let tpv: Vec<f64> = with_dof!(AnySim, &self.inner, s => s.torque_per_volt.to_vec());
+                Some(t.iter().zip(&tpv).map(|(t, k)| t / k).collect())
+            }
+            (None, None) => None,
+        };
+        with_dof!(AnySim, &mut self.inner, s => s.step(dt, cmd))
+    }
+
+    /// The JR3 reading (shape (6,)): the wrench the arm exerts on the sensor (minus the
+    /// base wrench), sensor frame, with the sensor's bias and noise, after the filter stage.
+    fn read_wrench<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+        let w = with_dof!(AnySim, &mut self.inner, s => s.read_wrench()?);
+        Ok(vec1(py, &w))
+    }
+
+    /// Encoder angles (rad, shape (n,)): the true angles quantised to counts.
+    fn read_positions<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+        let q: Vec<f64> = with_dof!(AnySim, &mut self.inner, s => s.read_positions()?.to_vec());
+        Ok(vec1(py, &q))
+    }
+
+    /// Push link `link` (default the last) at `point` (link frame, m) with `force` (base
+    /// frame, N) from now for `duration` s, with linear ramps of `ramp` s.
+    #[pyo3(signature = (force, *, link = None, point = None, duration = f64::INFINITY, ramp = 0.0))]
+    fn push(
+        &mut self,
+        force: &Bound<'_, PyAny>,
+        link: Option<usize>,
+        point: Option<&Bound<'_, PyAny>>,
+        duration: f64,
+        ramp: f64,
+    ) -> PyResult<()> {
+        let f = vector("force", force, 3)?;
+        let p = match point {
+            Some(p) => vector("point", p, 3)?,
+            None => vec![0.0; 3],
+        };
+        let link = link.unwrap_or(self.dof - 1);
+        if link >= self.dof {
+            return Err(err(format!("link {link} does not exist in a {}-joint arm", self.dof)));
+        }
+        if duration.is_nan() || duration < 0.0 || !(ramp.is_finite() && ramp >= 0.0) {
+            return Err(err("duration and ramp must be non-negative"));
+        }
+        with_dof!(AnySim, &mut self.inner, s => s.push(link, Vec3::new(p[0], p[1], p[2]), Vec3::new(f[0], f[1], f[2]), duration, ramp))
+    }
+
+    /// Remove every push.
+    fn clear_pushes(&mut self) {
+        with_dof!(AnySim, &mut self.inner, s => s.cell().borrow_mut().world_mut().forces = [None; _])
+    }
+
+    /// Set the joint state (rad, rad/s).
+    fn set_state(&mut self, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<()> {
+        let q = vector("q", q, self.dof)?;
+        let qd = vector("qd", qd, self.dof)?;
+        with_dof!(AnySim, &mut self.inner, s => {
+            let qv = JointVector::from_fn(|i, _| q[i]);
+            let qdv = JointVector::from_fn(|i, _| qd[i]);
+            s.cell().borrow_mut().set_state(&qv, &qdv);
+        });
+        Ok(())
+    }
+
+    /// Number of joints.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// Simulated time (s).
+    #[getter]
+    fn time(&self) -> f64 {
+        with_dof!(AnySim, &self.inner, s => s.with(|a| a.time_s()))
+    }
+
+    /// True joint positions (rad), shape (n,).
+    #[getter]
+    fn q<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        vec1(py, &with_dof!(AnySim, &self.inner, s => s.with(|a| jv(a.q()))))
+    }
+
+    /// True joint rates (rad/s), shape (n,).
+    #[getter]
+    fn qd<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        vec1(py, &with_dof!(AnySim, &self.inner, s => s.with(|a| jv(a.qd()))))
+    }
+
+    /// True joint accelerations at the last internal step (rad/s²), shape (n,).
+    #[getter]
+    fn qdd<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        vec1(py, &with_dof!(AnySim, &self.inner, s => s.with(|a| jv(a.qdd()))))
+    }
+
+    /// Motor torques the drives deliver (N·m), shape (n,).
+    #[getter]
+    fn motor_torque<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        vec1(py, &with_dof!(AnySim, &self.inner, s => s.with(|a| jv(a.motor_torque()))))
+    }
+
+    /// True wrench the base exerts on the arm at the last internal step (base frame), shape (6,).
+    #[getter]
+    fn base_wrench<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        vec1(py, &with_dof!(AnySim, &self.inner, s => s.with(|a| a.true_base_wrench().as_slice().to_vec())))
+    }
+
+    /// Pose of the tool in the base frame (4x4) at the true joint positions.
+    #[getter]
+    fn tool_pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let m: Vec<f64> = with_dof!(AnySim, &self.inner, s => s.with(|a| {
+            let h = a.config().chain.tool_pose(a.q()).to_homogeneous();
+            (0..16).map(|k| h[(k / 4, k % 4)]).collect()
+        }));
+        mat2(py, 4, 4, m)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("SimArm(dof={}, time={})", self.dof, self.time())
+    }
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Controller>()?;
+    m.add_class::<SimArm>()?;
+    Ok(())
+}

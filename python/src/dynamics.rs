@@ -1,0 +1,354 @@
+//! `kraken.Robot`: the rigid-body model and its algorithms, one state or many.
+//!
+//! Every method takes joint vectors of shape `(n,)` for one state or `(N, n)` for `N`
+//! states and returns the result of one state, or the `N` results stacked along a first
+//! axis. Inputs are checked (shape, finiteness) and copied while holding the GIL; the
+//! computation runs with the GIL released, split over the machine's cores for large batches.
+
+use crate::arrays::{Input, check_finite, input, output, shape_str, vec1, vector};
+use crate::errors::err;
+use kraken_dynamics::urdf::{UrdfError, UrdfOptions};
+use kraken_dynamics::{
+    BaseMotion, GRAVITY_EARTH, HostChain, JointVector, MAX_DOF, PARAMS_PER_LINK, Vec3, models,
+};
+use numpy::PyArrayDyn;
+use pyo3::prelude::*;
+use std::path::PathBuf;
+
+type V = JointVector<MAX_DOF>;
+/// Columns of the host chain's regressors.
+const P: usize = PARAMS_PER_LINK * MAX_DOF;
+/// Batches smaller than this run on the calling thread.
+const PARALLEL_MIN_STATES: usize = 2048;
+
+/// A serial arm: joints, links and tool, from a URDF file or a built-in model.
+///
+/// Frames and units follow docs/ARCHITECTURE.md: base frame = the F/T sensor frame,
+/// wrenches `[Fx, Fy, Fz, Mx, My, Mz]` (N, N·m) about the frame origin, Jacobian rows
+/// `[v; w]` in the base frame, SI units.
+#[pyclass(module = "kraken", frozen, name = "Robot")]
+#[derive(Clone)]
+pub struct Robot {
+    pub(crate) chain: HostChain,
+    pub(crate) base: BaseMotion,
+}
+
+fn urdf_error(path: &str, e: UrdfError) -> PyErr {
+    match e {
+        UrdfError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            pyo3::exceptions::PyFileNotFoundError::new_err(format!("URDF file {path} not found"))
+        }
+        UrdfError::Io { source, .. } => pyo3::exceptions::PyOSError::new_err(format!("{path}: {source}")),
+        e => err(format!("bad URDF {path}: {e}")),
+    }
+}
+
+/// How one method reads its inputs and what one state's result is.
+struct Kernel<'a> {
+    robot: &'a Robot,
+    /// Output shape of one state.
+    out_shape: Vec<usize>,
+}
+
+impl Kernel<'_> {
+    /// Check `args` (all `(n,)` or all `(N, n)`), then evaluate `f` for every state with the
+    /// GIL released. `f(chain, base, inputs, out)` writes one state's row-major result.
+    fn run<'py, const K: usize>(
+        &self,
+        py: Python<'py>,
+        args: [(&str, &Bound<'py, PyAny>); K],
+        f: impl Fn(&HostChain, &BaseMotion, [&V; K], &mut [f64]) + Sync,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let n = self.robot.chain.dof();
+        let mut inputs: Vec<Input> = Vec::with_capacity(K);
+        for (name, obj) in args {
+            let x = input(name, obj)?;
+            let ok = matches!(x.shape.as_slice(), [d] if *d == n)
+                || matches!(x.shape.as_slice(), [_, d] if *d == n);
+            if !ok {
+                return Err(err(format!(
+                    "{name}: expected shape ({n},) or (N, {n}) for this {n}-joint robot, got {}",
+                    shape_str(&x.shape)
+                )));
+            }
+            if let Some(first) = inputs.first()
+                && first.shape != x.shape
+            {
+                return Err(err(format!(
+                    "{name} has shape {} but {} has shape {}: all inputs must have the same shape",
+                    shape_str(&x.shape),
+                    args[0].0,
+                    shape_str(&first.shape)
+                )));
+            }
+            check_finite(name, &x)?;
+            inputs.push(x);
+        }
+        let stacked = inputs[0].shape.len() == 2;
+        let count = if stacked { inputs[0].shape[0] } else { 1 };
+        let out_len: usize = self.out_shape.iter().product();
+        let chain = &self.robot.chain;
+        let base = &self.robot.base;
+        let data: Vec<&[f64]> = inputs.iter().map(|x| x.data.as_slice()).collect();
+        let out = py.detach(|| {
+            let mut out = vec![0.0; count * out_len];
+            let eval = |first: usize, chunk: &mut [f64]| {
+                for (k, o) in chunk.chunks_exact_mut(out_len.max(1)).enumerate() {
+                    let s = first + k;
+                    let vs: [V; K] = core::array::from_fn(|a| {
+                        let mut v = V::zeros();
+                        v.as_mut_slice()[..n].copy_from_slice(&data[a][s * n..(s + 1) * n]);
+                        v
+                    });
+                    f(chain, base, core::array::from_fn(|a| &vs[a]), o);
+                }
+            };
+            let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+            if count < PARALLEL_MIN_STATES || threads < 2 || out_len == 0 {
+                eval(0, &mut out);
+            } else {
+                let per = count.div_ceil(threads);
+                std::thread::scope(|scope| {
+                    for (i, chunk) in out.chunks_mut(per * out_len).enumerate() {
+                        let eval = &eval;
+                        scope.spawn(move || eval(i * per, chunk));
+                    }
+                });
+            }
+            out
+        });
+        let mut shape = Vec::with_capacity(self.out_shape.len() + 1);
+        if stacked {
+            shape.push(count);
+        }
+        shape.extend_from_slice(&self.out_shape);
+        output(py, shape, out)
+    }
+}
+
+/// Write the top-left `rows x cols` block of `m` row-major into `out`.
+fn write_block<const R: usize, const C: usize>(
+    m: &nalgebra::SMatrix<f64, R, C>,
+    rows: usize,
+    cols: usize,
+    out: &mut [f64],
+) {
+    for r in 0..rows {
+        for c in 0..cols {
+            out[r * cols + c] = m[(r, c)];
+        }
+    }
+}
+
+#[pymethods]
+impl Robot {
+    /// A robot from a URDF file; `tip_link` names the tool link (default: the last moving link).
+    #[staticmethod]
+    #[pyo3(signature = (path, *, tip_link = None))]
+    fn from_urdf(path: PathBuf, tip_link: Option<String>) -> PyResult<Self> {
+        let shown = path.display().to_string();
+        let chain = HostChain::from_urdf_file(&path, UrdfOptions { tip_link: tip_link.as_deref() })
+            .map_err(|e| urdf_error(&shown, e))?;
+        Self::checked(chain)
+    }
+
+    /// A robot from URDF text.
+    #[staticmethod]
+    #[pyo3(signature = (xml, *, tip_link = None))]
+    fn from_urdf_string(xml: &str, tip_link: Option<String>) -> PyResult<Self> {
+        let chain = HostChain::from_urdf_str(xml, UrdfOptions { tip_link: tip_link.as_deref() })
+            .map_err(|e| urdf_error("<string>", e))?;
+        Self::checked(chain)
+    }
+
+    /// A built-in model: "lab_2dof" (the thesis' lab arm) or "kraken_7dof".
+    #[staticmethod]
+    fn builtin(name: &str) -> PyResult<Self> {
+        let chain = models::builtin(name).map_err(|e| err(format!("{name:?}: {e}")))?;
+        Self::checked(chain)
+    }
+
+    /// Names of the built-in models.
+    #[staticmethod]
+    fn builtin_names() -> Vec<&'static str> {
+        models::BUILTIN_MODELS.to_vec()
+    }
+
+    /// The same robot under another gravity (base frame, m/s²; default (0, 0, -9.80665)).
+    fn with_gravity(&self, gravity: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let g = vector("gravity", gravity, 3)?;
+        Ok(Self { chain: self.chain.clone(), base: BaseMotion::fixed(Vec3::new(g[0], g[1], g[2])) })
+    }
+
+    /// Gravity the dynamics assume (base frame, m/s²), shape (3,).
+    #[getter]
+    fn gravity_vector<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        vec1(py, self.base.gravity.as_slice())
+    }
+
+    /// Number of joints.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.chain.dof()
+    }
+
+    /// Joint names, base first.
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.chain.joints().iter().map(|j| j.name.to_string()).collect()
+    }
+
+    /// Link names, base first (link i is moved by joint i).
+    #[getter]
+    fn link_names(&self) -> Vec<String> {
+        self.chain.links().iter().map(|l| l.name.to_string()).collect()
+    }
+
+    /// Total mass of the links (kg).
+    #[getter]
+    fn total_mass(&self) -> f64 {
+        self.chain.total_mass()
+    }
+
+    /// Lower and upper joint limits, each shape (n,).
+    fn position_limits<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, numpy::PyArray1<f64>>, Bound<'py, numpy::PyArray1<f64>>) {
+        let (lo, hi) = self.chain.position_limits();
+        let n = self.chain.dof();
+        (vec1(py, &lo.as_slice()[..n]), vec1(py, &hi.as_slice()[..n]))
+    }
+
+    /// The standard parameters, shape (10 n,): per link `[m, m cx, m cy, m cz, Ixx, Ixy,
+    /// Ixz, Iyy, Iyz, Izz]`, link frame, inertia about the link origin.
+    fn parameters<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        let mut phi = vec![0.0; PARAMS_PER_LINK * self.chain.dof()];
+        self.chain.write_parameters(&mut phi);
+        numpy::PyArray1::from_vec(py, phi)
+    }
+
+    /// The model as URDF text (for Pinocchio, MuJoCo, viewers): same joints, dynamics and
+    /// tool pose; URDF link frames sit at the joints.
+    #[pyo3(signature = (robot_name = "kraken"))]
+    fn to_urdf(&self, robot_name: &str) -> String {
+        self.chain.to_urdf(robot_name)
+    }
+
+    /// Joint torques of the RNEA (N·m), shape (n,) or (N, n).
+    fn rnea<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        qdd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let n = self.chain.dof();
+        self.kernel(vec![n]).run(py, [("q", q), ("qd", qd), ("qdd", qdd)], |c, b, [q, qd, qdd], o| {
+            o.copy_from_slice(&c.rnea(q, qd, qdd, b).as_slice()[..n]);
+        })
+    }
+
+    /// The wrench the base exerts on the arm, base frame about its origin,
+    /// `[Fx, Fy, Fz, Mx, My, Mz]`: shape (6,) or (N, 6). At rest `+m g` upward.
+    fn base_wrench<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        qdd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        self.kernel(vec![6]).run(py, [("q", q), ("qd", qd), ("qdd", qdd)], |c, b, [q, qd, qdd], o| {
+            o.copy_from_slice(c.base_wrench(q, qd, qdd, b).as_slice());
+        })
+    }
+
+    /// Joint-torque regressor `Y` with `rnea == Y @ parameters()`: shape (n, 10 n) or (N, n, 10 n).
+    fn regressor<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        qdd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let n = self.chain.dof();
+        let p = PARAMS_PER_LINK * n;
+        self.kernel(vec![n, p]).run(py, [("q", q), ("qd", qd), ("qdd", qdd)], |c, b, [q, qd, qdd], o| {
+            write_block(&c.joint_regressor::<P>(q, qd, qdd, b), n, p, o);
+        })
+    }
+
+    /// Base-wrench regressor `Y_b` with `base_wrench == Y_b @ parameters()`: shape
+    /// (6, 10 n) or (N, 6, 10 n).
+    fn base_regressor<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        qdd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let p = PARAMS_PER_LINK * self.chain.dof();
+        self.kernel(vec![6, p]).run(py, [("q", q), ("qd", qd), ("qdd", qdd)], |c, b, [q, qd, qdd], o| {
+            write_block(&c.base_regressor::<P>(q, qd, qdd, b), 6, p, o);
+        })
+    }
+
+    /// Joint-space mass matrix `M(q)` (CRBA): shape (n, n) or (N, n, n).
+    fn mass_matrix<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let n = self.chain.dof();
+        self.kernel(vec![n, n]).run(py, [("q", q)], |c, _, [q], o| write_block(&c.mass_matrix(q), n, n, o))
+    }
+
+    /// Gravity torques `g(q)` (N·m) under the robot's gravity: shape (n,) or (N, n).
+    fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let n = self.chain.dof();
+        self.kernel(vec![n]).run(py, [("q", q)], |c, b, [q], o| {
+            o.copy_from_slice(&c.gravity_torques(q, &b.gravity).as_slice()[..n]);
+        })
+    }
+
+    /// Pose of the tool frame in the base frame, a 4x4 homogeneous transform: shape (4, 4)
+    /// or (N, 4, 4).
+    fn forward_kinematics<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        self.kernel(vec![4, 4]).run(py, [("q", q)], |c, _, [q], o| {
+            write_block(&c.tool_pose(q).to_homogeneous(), 4, 4, o);
+        })
+    }
+
+    /// Geometric Jacobian of the tool origin, rows `[v; w]` in the base frame: shape
+    /// (6, n) or (N, 6, n).
+    fn jacobian<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let n = self.chain.dof();
+        self.kernel(vec![6, n]).run(py, [("q", q)], |c, _, [q], o| write_block(&c.tool_jacobian(q), 6, n, o))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Robot(dof={}, joints={:?})", self.chain.dof(), self.joint_names())
+    }
+}
+
+impl Robot {
+    fn checked(chain: HostChain) -> PyResult<Self> {
+        if chain.dof() == 0 {
+            return Err(err("the model has no moving joints"));
+        }
+        Ok(Self { chain, base: BaseMotion::fixed(Vec3::new(0.0, 0.0, -GRAVITY_EARTH)) })
+    }
+
+    fn kernel(&self, out_shape: Vec<usize>) -> Kernel<'_> {
+        Kernel { robot: self, out_shape }
+    }
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Robot>()?;
+    Ok(())
+}

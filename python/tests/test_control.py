@@ -1,0 +1,196 @@
+"""kraken.Controller closed around kraken.SimArm from Python, as a user of another
+simulator would close it: encoder angles and the sensor reading in, torques out. The arm
+holds still, yields to a push by F / K in Cartesian admittance, and trips the collision
+reflex on a hard one; commands, faults and input checks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import kraken
+
+DT = 0.002
+# The lab arm with link 2 horizontal: the tool at (0.3, 0, 0.25), free along y and z.
+HORIZONTAL = [0.0, math.pi / 2]
+
+
+class Loop:
+    def __init__(self, robot: kraken.Robot, q0, **ctrl) -> None:
+        self.sim = kraken.SimArm(robot, q0=q0, seed=5)
+        self.ctrl = kraken.Controller(robot, dt=DT, **ctrl)
+
+    def run(self, seconds: float, each=None) -> None:
+        for _ in range(round(seconds / DT)):
+            tau = self.ctrl.step(self.sim.time, self.sim.read_positions(), self.sim.read_wrench())
+            self.sim.step(DT, torque=tau)
+            if each is not None:
+                each()
+
+    def tool(self) -> np.ndarray:
+        return self.sim.tool_pose[:3, 3].copy()
+
+
+@pytest.fixture
+def lab() -> kraken.Robot:
+    return kraken.Robot.builtin("lab_2dof")
+
+
+def test_tare_then_hold_still(lab: kraken.Robot) -> None:
+    loop = Loop(lab, HORIZONTAL)
+    assert loop.ctrl.phase == "init" and loop.ctrl.sample is None
+    with pytest.raises(kraken.CommandRefused, match="start refused: not allowed in phase Init"):
+        loop.ctrl.start("cartesian_admittance")
+    loop.run(0.5)
+    assert loop.ctrl.phase == "ready", loop.ctrl.first_fault
+
+    def wander(seconds: float) -> float:
+        start, worst = loop.tool(), [0.0]
+        loop.run(seconds, lambda: worst.__setitem__(0, max(worst[0], np.abs(loop.tool() - start).max())))
+        return worst[0]
+
+    # The PD loop holds the pose stiffly.
+    loop.ctrl.start("position")
+    assert loop.ctrl.phase == "running" and loop.ctrl.mode == "position"
+    assert wander(1.0) < 1e-4
+    assert np.abs(loop.sim.qd).max() < 1e-3
+    s = loop.ctrl.sample
+    assert s is not None and s["phase"] == "running" and s["faults"] == []
+    # Holding against gravity: joint 2 carries link 2 horizontally (about 0.9 N·m).
+    assert abs(lab.gravity(HORIZONTAL)[1]) > 0.5
+    assert s["torque_cmd"][1] == pytest.approx(lab.gravity(HORIZONTAL)[1], rel=0.05)
+    # With nothing pushing, the estimated tool force is the sensor noise and tare residue.
+    assert np.abs(s["tool_force"]).max() < 0.05
+    loop.ctrl.stop()
+    assert loop.ctrl.phase == "ready" and loop.ctrl.mode is None
+    # A 3 N/m admittance drifts with that residue (0.01 N is 3 mm) but stays put.
+    loop.ctrl.start("cartesian_admittance")
+    assert wander(1.0) < 0.01
+    assert loop.ctrl.faults == []
+    assert loop.ctrl.time == pytest.approx(2.5, abs=1e-9)
+
+
+def test_yields_to_a_push_by_force_over_stiffness(lab: kraken.Robot) -> None:
+    stiffness, force = 3.0, 0.12  # 4 cm at steady state
+    loop = Loop(lab, HORIZONTAL, mass=0.5, stiffness=stiffness, damping_ratio=1.0)
+    loop.run(0.5)
+    loop.ctrl.start("cartesian_admittance")
+    loop.run(0.5)
+    before = loop.tool()
+    loop.sim.push([0.0, force, 0.0])
+    loop.run(6.0)
+    moved = loop.tool() - before
+    assert loop.ctrl.faults == [], loop.ctrl.first_fault
+    assert moved[1] == pytest.approx(force / stiffness, rel=0.15), moved
+    assert abs(moved[0]) < 0.01 and abs(moved[2]) < 0.01
+    # The controller felt the push through the base sensor alone.
+    assert loop.ctrl.sample["tool_force"][1] == pytest.approx(force, rel=0.3)
+    # A stiffer spring: the same push moves the tool less.
+    loop.ctrl.set_admittance(0.5, 6.0, 1.0)
+    loop.run(6.0)
+    assert (loop.tool() - before)[1] == pytest.approx(force / 6.0, rel=0.2)
+
+
+def test_hard_push_trips_the_collision_reflex_and_clears(lab: kraken.Robot) -> None:
+    loop = Loop(lab, HORIZONTAL)
+    loop.run(0.5)
+    loop.ctrl.start("cartesian_admittance")
+    loop.sim.push([0.0, 0.0, -60.0], duration=0.3)
+    loop.run(0.5)
+    assert loop.ctrl.phase == "fault"
+    assert "collision" in loop.ctrl.faults
+    name, _, when = loop.ctrl.first_fault
+    assert name == "collision" and 0.5 < when < 0.8  # the push came at 0.5 s
+    loop.run(0.5)  # the push is over; the safe state holds
+    loop.ctrl.clear_faults()
+    assert loop.ctrl.phase == "ready" and loop.ctrl.faults == []
+    with pytest.raises(kraken.CommandRefused):
+        loop.ctrl.clear_faults()
+
+
+def test_non_finite_readings_are_device_faults(lab: kraken.Robot) -> None:
+    # A static arm at rest: one encoder reading and one sensor reading, given every cycle.
+    sim = kraken.SimArm(lab, q0=HORIZONTAL)
+    q, w = sim.read_positions(), sim.read_wrench()
+    ctrl = kraken.Controller(lab)
+    for k in range(300):
+        ctrl.step(k * DT, q, w)
+    assert ctrl.phase == "ready" and ctrl.drives_enabled
+    tau = ctrl.step(300 * DT, [math.nan, q[1]], w)
+    assert ctrl.phase == "fault" and "encoder fault" in ctrl.faults
+    assert np.array_equal(tau, [0.0, 0.0]) and not ctrl.drives_enabled
+    ctrl2 = kraken.Controller(lab)
+    for k in range(300):
+        ctrl2.step(k * DT, q, w)
+    ctrl2.step(300 * DT, q, [math.nan] * 6)
+    assert ctrl2.phase == "fault" and "sensor fault" in ctrl2.faults
+    # A sensor fault holds the position (drives stay on).
+    assert ctrl2.drives_enabled
+
+
+def test_late_steps_are_overruns(lab: kraken.Robot) -> None:
+    sim = kraken.SimArm(lab, q0=HORIZONTAL)
+    q, w = sim.read_positions(), sim.read_wrench()
+    ctrl = kraken.Controller(lab)
+    for k in range(20):
+        ctrl.step(k * DT, q, w)
+    assert ctrl.faults == []
+    # Called at a third of the rate the controller was configured for.
+    for k in range(1, 21):
+        ctrl.step(19 * DT + k * 3 * DT, q, w)
+    assert "overrun" in ctrl.faults
+
+
+def test_input_checks(lab: kraken.Robot) -> None:
+    ctrl = kraken.Controller(lab)
+    with pytest.raises(kraken.KrakenError, match=r"q: expected shape \(2,\)"):
+        ctrl.step(0.0, [0.0, 0.0, 0.0], np.zeros(6))
+    with pytest.raises(kraken.KrakenError, match=r"measured_wrench: expected shape \(6,\)"):
+        ctrl.step(0.0, [0.0, 0.0], np.zeros(3))
+    ctrl.step(0.0, [0.0, 0.0], np.zeros(6))
+    with pytest.raises(kraken.KrakenError, match="does not advance"):
+        ctrl.step(0.0, [0.0, 0.0], np.zeros(6))
+    with pytest.raises(kraken.KrakenError, match="unknown mode"):
+        ctrl.start("dance")
+    with pytest.raises(kraken.KrakenError, match="admittance parameters"):
+        kraken.Controller(lab, mass=-1.0)
+    with pytest.raises(kraken.KrakenError, match=r"kp: expected shape \(2,\)"):
+        kraken.Controller(lab, kp=[1.0, 2.0, 3.0])
+    with pytest.raises(kraken.KrakenError, match="dt"):
+        kraken.Controller(lab, dt=0.0)
+    sim = kraken.SimArm(lab)
+    with pytest.raises(kraken.KrakenError, match="not both"):
+        sim.step(DT, volts=[0.0, 0.0], torque=[0.0, 0.0])
+    with pytest.raises(kraken.KrakenError, match="link 5 does not exist"):
+        sim.push([1.0, 0.0, 0.0], link=5)
+    with pytest.raises(kraken.KrakenError, match="standard gravity"):
+        kraken.SimArm(lab.with_gravity([0.0, 0.0, -1.0]))
+
+
+def test_passive_sim_arm_falls_under_gravity(lab: kraken.Robot) -> None:
+    sim = kraken.SimArm(lab, q0=HORIZONTAL, noise=False)
+    z0 = sim.tool_pose[2, 3]
+    sim.step(0.2)  # drives off: link 2 falls
+    assert sim.tool_pose[2, 3] < z0 - 0.005
+    assert sim.time == pytest.approx(0.2)
+    # The sensor reads minus the base wrench, plus its bias.
+    w = sim.read_wrench()
+    assert w.shape == (6,) and np.abs(w + sim.base_wrench).max() < 5.0
+    sim.set_state(HORIZONTAL, [0.0, 0.0])
+    assert np.allclose(sim.q, HORIZONTAL)
+
+
+@pytest.mark.parametrize("name", ["kraken_7dof", "lab_2dof"])
+def test_every_joint_count_dispatches(name: str) -> None:
+    robot = kraken.Robot.builtin(name)
+    q0 = [0.6 if i % 2 else 0.0 for i in range(robot.dof)] if robot.dof > 2 else HORIZONTAL
+    loop = Loop(robot, q0, kp=1500.0, kd=10.0)
+    assert loop.ctrl.dof == loop.sim.dof == robot.dof
+    loop.run(0.5)
+    assert loop.ctrl.phase == "ready", loop.ctrl.first_fault
+    loop.ctrl.start("position")
+    loop.run(0.3)
+    assert loop.ctrl.faults == [], loop.ctrl.first_fault
+    assert np.abs(loop.sim.q - q0).max() < 0.01

@@ -1,0 +1,52 @@
+"""The type stubs describe the module exactly: every public name of ``kraken._kraken`` is
+in ``_kraken.pyi`` and vice versa, class by class, and ``kraken`` re-exports them all."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+from pathlib import Path
+
+import kraken
+import kraken._kraken as ext
+
+STUB = Path(kraken.__file__).with_name("_kraken.pyi")
+
+
+def stub_names() -> tuple[set[str], dict[str, set[str]]]:
+    tree = ast.parse(STUB.read_text())
+    top: set[str] = set()
+    members: dict[str, set[str]] = {}
+    for node in tree.body:
+        if isinstance(node, ast.ClassDef):
+            top.add(node.name)
+            members[node.name] = {
+                n.name for n in node.body if isinstance(n, ast.FunctionDef) and not n.name.startswith("_")
+            }
+        elif isinstance(node, ast.FunctionDef):
+            top.add(node.name)
+    return top, members
+
+
+def test_stub_and_module_have_the_same_names() -> None:
+    top, members = stub_names()
+    public = {n for n in dir(ext) if not n.startswith("_")}
+    assert top == public
+    assert set(kraken.__all__) == public
+    for cls, names in members.items():
+        runtime = getattr(ext, cls)
+        base = ValueError if issubclass(runtime, BaseException) else object
+        own = {n for n in dir(runtime) if not n.startswith("_") and not hasattr(base, n)}
+        assert names == own, cls
+
+
+def test_py_typed_and_docstrings() -> None:
+    assert STUB.with_name("py.typed").exists()
+    assert kraken.__doc__
+    for name in kraken.__all__:
+        obj = getattr(kraken, name)
+        assert inspect.getdoc(obj), name
+        if inspect.isclass(obj):
+            for member, value in vars(obj).items():
+                if not member.startswith("_"):
+                    assert inspect.getdoc(value), f"{name}.{member}"
