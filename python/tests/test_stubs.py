@@ -50,3 +50,40 @@ def test_py_typed_and_docstrings() -> None:
             for member, value in vars(obj).items():
                 if not member.startswith("_"):
                     assert inspect.getdoc(value), f"{name}.{member}"
+
+
+def stub_params(fn: ast.FunctionDef) -> list[tuple[str, str]]:
+    a = fn.args
+    pos = [(x.arg, "positional") for x in a.posonlyargs + a.args if x.arg != "self"]
+    return pos + [(x.arg, "keyword") for x in a.kwonlyargs]
+
+
+def runtime_params(obj) -> list[tuple[str, str]]:
+    out = []
+    for p in inspect.signature(obj).parameters.values():
+        if p.name == "self":
+            continue
+        kind = "keyword" if p.kind is inspect.Parameter.KEYWORD_ONLY else "positional"
+        out.append((p.name, kind))
+    return out
+
+
+def test_stub_signatures_match_the_module() -> None:
+    """Parameter names and kinds (positional or keyword-only) of every function, method and
+    constructor in the stubs are those of the compiled module."""
+    checked = 0
+    for node in ast.parse(STUB.read_text()).body:
+        if isinstance(node, ast.FunctionDef):
+            assert stub_params(node) == runtime_params(getattr(ext, node.name)), node.name
+            checked += 1
+        elif isinstance(node, ast.ClassDef):
+            runtime = getattr(ext, node.name)
+            for fn in node.body:
+                if not isinstance(fn, ast.FunctionDef):
+                    continue
+                if any(isinstance(d, ast.Name) and d.id == "property" for d in fn.decorator_list):
+                    continue
+                target = runtime if fn.name == "__init__" else getattr(runtime, fn.name)
+                assert stub_params(fn) == runtime_params(target), f"{node.name}.{fn.name}"
+                checked += 1
+    assert checked > 30
