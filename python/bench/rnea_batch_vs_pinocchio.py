@@ -5,9 +5,11 @@
 The same random states of the built-in kraken_7dof (exported with ``Robot.to_urdf`` and
 read by Pinocchio's URDF parser): one call of ``Robot.rnea`` on the (N, 7) stack (Rust,
 GIL released, the batch split over the machine's cores) against ``pin.rnea`` called once
-per state from Python (a C++ call, plus Python's per-call overhead). Prints the best of
-``--repeat`` runs of each, per state, their ratio, and the largest difference of the
-results. Run it on an otherwise idle machine.
+per state from Python (a C++ call, plus Python's per-call overhead). The batch is timed on
+every core the process may use, then pinned to one core (``sched_setaffinity``; the Rust
+side splits a batch over the cores it is allowed). Prints the best of ``--repeat`` runs of
+each, per state, the ratios, and the largest difference of the results. Run it on an
+otherwise idle machine.
 """
 
 from __future__ import annotations
@@ -62,14 +64,21 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
         return min(times), result
 
+    cores = sorted(os.sched_getaffinity(0))
     t_ours, r_ours = best(ours)
+    os.sched_setaffinity(0, {cores[0]})
+    t_one, r_one = best(ours)
     t_pin, r_pin = best(theirs)
+    os.sched_setaffinity(0, set(cores))
+    assert np.array_equal(r_one, r_ours)
     diff = np.abs(r_ours - r_pin).max()
-    print(f"kraken_7dof rnea, {args.states} states, best of {args.repeat}, {os.cpu_count()} cores")
-    print(f"kraken Robot.rnea (one stacked call): {t_ours * 1e9 / args.states:9.1f} ns/state ({t_ours:.3f} s)")
-    print(f"Python loop over pin.rnea:           {t_pin * 1e9 / args.states:9.1f} ns/state ({t_pin:.3f} s)")
-    print(f"ratio pinocchio loop / kraken batch: {t_pin / t_ours:9.1f}")
-    print(f"largest difference: {diff:.2e} N·m")
+    per = 1e9 / args.states
+    print(f"kraken_7dof rnea, {args.states} states, best of {args.repeat}, {len(cores)} cores allowed")
+    print(f"kraken Robot.rnea, one stacked call, {len(cores)} cores: {t_ours * per:8.1f} ns/state ({t_ours:.4f} s)")
+    print(f"kraken Robot.rnea, one stacked call, 1 core:  {t_one * per:8.1f} ns/state ({t_one:.4f} s)")
+    print(f"Python loop over pin.rnea (1 core):         {t_pin * per:8.1f} ns/state ({t_pin:.4f} s)")
+    print(f"ratio pinocchio loop / kraken batch: {t_pin / t_ours:.1f} ({len(cores)} cores), {t_pin / t_one:.1f} (1 core)")
+    print(f"largest difference kraken - pinocchio: {diff:.2e} N·m")
 
 
 if __name__ == "__main__":
