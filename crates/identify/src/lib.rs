@@ -12,7 +12,7 @@
 //!  RESULT.json <--result-- base parameter definitions and values, offset, friction
 //! ```
 //!
-//! [`excite`] designs the Fourier excitation that makes the base regressor well conditioned.
+//! Excitation design (`host-cli excite`) is to come (issue 6).
 
 pub mod accumulate;
 pub mod estimate;
@@ -98,7 +98,7 @@ pub enum IdentifyError {
     /// The data do not excite every base parameter.
     #[error(
         "the logs do not excite the model enough: numerical rank {rank} of {expected} base parameters \
-         (condition number {condition:.3e}); poorly excited: {poorly_excited}. Run a richer excitation (`host-cli excite`)"
+         (condition number {condition:.3e}); poorly excited: {poorly_excited}. Log a richer excitation: every joint moving, faster, for longer"
     )]
     NotExciting {
         /// Numerical rank of the data's regressor.
