@@ -13,9 +13,7 @@ use kraken_dynamics::{Chain, HostChain, Vec3, models};
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm, SimConfig};
 use kraken_hal::{Encoders, ForceTorqueSensor, MotorDrives};
-use kraken_telemetry::ipc::{
-    CommandKind, CommandReply, CommandServer, OperatorCommand, TelemetryPublisher, mode_of, parse_mode,
-};
+use kraken_telemetry::ipc::{CommandKind, CommandReply, OperatorCommand, Relay, mode_of, parse_mode};
 use kraken_telemetry::log::{LogMeta, LogWriter};
 use kraken_telemetry::{CycleTiming, TelemetrySample};
 use std::cell::RefCell;
@@ -253,8 +251,9 @@ fn hardware<const N: usize>(
     run_loop::<N, _, _, _>(cfg, opts, what, ctrl, scenario, &mut jr3, &mut enc, &mut drives, None)
 }
 
-/// The loop itself. Nothing in the per-cycle path allocates: telemetry is published into
-/// shared memory, the log sample goes through a lock-free ring to the writer thread.
+/// The loop itself. Nothing in the per-cycle path allocates or waits: telemetry and
+/// commands go through lock-free rings to the relay thread (which owns the iceoryx2
+/// endpoints), the log sample through a lock-free ring to the writer thread.
 #[allow(clippy::too_many_arguments)]
 fn run_loop<const N: usize, S, E, D>(
     cfg: &Config,
@@ -286,8 +285,9 @@ where
     let (writer, mut log) = LogWriter::create(&log_path, meta, 16_384)
         .with_context(|| format!("log.path {}", log_path.display()))?;
     let instance = cfg.telemetry.instance.as_str();
-    let mut publisher = TelemetryPublisher::create(instance).context("telemetry publisher")?;
-    let mut server = CommandServer::create(instance).context("operator command service")?;
+    // iceoryx2 allocates per sample and per command: its endpoints live on a relay thread,
+    // the loop only touches lock-free rings.
+    let (relay, mut link) = Relay::spawn(instance).context("telemetry and operator command services")?;
 
     let duration = opts.duration_s.or(scenario.length_s().map(|l| l + 1.0)).unwrap_or(f64::INFINITY);
     let mut summary = Summary { what, ..Summary::default() };
@@ -301,7 +301,6 @@ where
     let mut timer = Periodic::new(Duration::from_secs_f64(dt));
     let t_start = rt::now_ns();
     let (mut sq, mut n_track) = (0.0, 0u64);
-    let mut published = 0u64;
     let mut hold_q = [0.0; N];
     let mut phase = Phase::Init;
     let mut ended = false;
@@ -346,10 +345,7 @@ where
                 Action::End => ended = true,
             }
         }
-        let polled = server.poll(|cmd| answer(&mut ctrl, cmd));
-        if let Ok(n) = polled {
-            summary.commands += n as u64;
-        }
+        summary.commands += link.poll_commands(|cmd| answer(&mut ctrl, cmd)) as u64;
 
         let sample = ctrl.step(sensor, encoders, drives, late_us);
         let compute_ns = rt::now_ns().saturating_sub(wake.now_ns);
@@ -381,9 +377,7 @@ where
             overruns: timer.overruns(),
         };
         let t = TelemetrySample::from_cycle(&sample, summary.cycles - 1, rt::now_ns() - t_start, timing);
-        if publisher.publish(&t).is_ok() {
-            published += 1;
-        }
+        link.publish(&t);
         log.push(&t);
     }
     drives.safe_stop();
@@ -392,7 +386,8 @@ where
     let sup = ctrl.supervisor();
     summary.faults = sup.latched().iter().map(Fault::name).collect();
     summary.first_fault = sup.first().map(|r| format!("{} at {:.3} s", r.fault, r.time_s));
-    summary.telemetry = (published, publisher.lost());
+    let relayed = relay.finish();
+    summary.telemetry = (relayed.published, relayed.lost + link.dropped());
     let dropped = log.dropped();
     let stats = writer.finish().with_context(|| format!("finishing the log {}", log_path.display()))?;
     summary.log = format!(

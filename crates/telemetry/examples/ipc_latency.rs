@@ -2,13 +2,15 @@
 //! publisher stamps each sample just before `publish`, a subscriber in another thread
 //! busy-polls and subtracts the stamp on receipt. Prints min / median / p99 / p99.9 / max.
 //!
-//! `cargo run --release -p kraken-telemetry --example ipc_latency -- [SAMPLES] [RATE_HZ] [sleep|spin]`
-//! (defaults 20 000 samples at 2 000 Hz, sleep). `sleep` waits for each period like the
+//! `cargo run --release -p kraken-telemetry --example ipc_latency -- [SAMPLES] [RATE_HZ] [sleep|spin] [direct|relay]`
+//! (defaults 20 000 samples at 2 000 Hz, sleep, relay). `relay` is what kraken-ctl does:
+//! the loop hands the sample to the relay thread (`LoopLink::publish`, the cost shown)
+//! which publishes it; `direct` publishes from the loop thread itself. `sleep` waits for each period like the
 //! control loop (the CPU may idle, and a cold cache and wake-up show in the figures);
 //! `spin` busy-waits, as a loop on an isolated core that never idles.
 
 use kraken_telemetry::TelemetrySample;
-use kraken_telemetry::ipc::{TelemetryPublisher, TelemetrySubscriber};
+use kraken_telemetry::ipc::{LoopLink, Relay, TelemetryPublisher, TelemetrySubscriber};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
@@ -23,6 +25,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None | Some("sleep") => false,
         Some("spin") => true,
         Some(other) => return Err(format!("wait mode {other:?}: sleep or spin").into()),
+    };
+    let relay = match args.next().as_deref() {
+        None | Some("relay") => true,
+        Some("direct") => false,
+        Some(other) => return Err(format!("publish path {other:?}: direct or relay").into()),
     };
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     let name = format!("latency-{}", std::process::id());
@@ -58,7 +65,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     ready.recv()?;
 
-    let mut publisher = TelemetryPublisher::create(&name)?;
+    enum Path {
+        Direct(TelemetryPublisher),
+        Relay(Relay, LoopLink),
+    }
+    let mut path = if relay {
+        let (relay, link) = Relay::spawn(&name)?;
+        Path::Relay(relay, link)
+    } else {
+        Path::Direct(TelemetryPublisher::create(&name)?)
+    };
     let mut sample = TelemetrySample { dof: 7, phase: 3, mode: 2, ..Default::default() };
     let mut cost = Vec::with_capacity(samples as usize);
     let mut next = Instant::now();
@@ -76,7 +92,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         sample.cycle = cycle;
         sample.time_ns = stamp();
-        publisher.publish(&sample)?;
+        match &mut path {
+            Path::Direct(p) => p.publish(&sample)?,
+            Path::Relay(_, link) => {
+                if !link.publish(&sample) {
+                    return Err("the relay ring is full".into());
+                }
+            }
+        }
         let spent = stamp() - sample.time_ns;
         if cycle >= WARM_UP {
             cost.push(spent);
@@ -86,13 +109,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     done.store(true, Ordering::Release);
     let (latency, lost) = subscriber.join().map_err(|_| "subscriber panicked")??;
 
+    let publisher_lost = match path {
+        Path::Direct(p) => p.lost(),
+        Path::Relay(relay, link) => {
+            let stats = relay.finish();
+            stats.lost + link.dropped()
+        }
+    };
     let wait = if spin { "spinning" } else { "sleeping" };
-    println!("{samples} samples at {rate_hz} Hz, {wait} between them, {WARM_UP} warm-up samples not counted");
+    let via = if relay { "through the relay thread" } else { "from the loop thread" };
+    println!(
+        "{samples} samples at {rate_hz} Hz {via}, {wait} between them, {WARM_UP} warm-up samples not counted"
+    );
     report("publish cost", cost);
     println!(
-        "received {} of {samples}, subscriber lost {lost}, publisher lost {}",
-        latency.len(),
-        publisher.lost()
+        "received {} of {samples}, subscriber lost {lost}, publisher lost {publisher_lost}",
+        latency.len()
     );
     report("end-to-end latency", latency);
     Ok(())

@@ -1,10 +1,13 @@
 //! Telemetry and operator commands over iceoryx2 shared memory.
 //!
 //! ```text
-//! kraken-ctl (500 Hz loop)                         host-cli, recorder, tests
+//! kraken-ctl relay thread                          host-cli, recorder, tests
 //!   TelemetryPublisher::publish ---- "kraken/{instance}/telemetry" ----> TelemetrySubscriber
 //!   CommandServer::poll        <---- "kraken/{instance}/command"   ----- CommandClient::send
 //! ```
+//!
+//! The 500 Hz loop itself talks to the relay thread only, through lock-free rings
+//! ([`Relay`], [`LoopLink`]), because iceoryx2 allocates (next note).
 //!
 //! The telemetry service overflows safely: a subscriber that does not keep up loses its
 //! oldest samples and the publisher never waits for it. Every process shares one iceoryx2
@@ -12,7 +15,8 @@
 //!
 //! NOTE: iceoryx2 0.10 allocates one small block per published sample and two per
 //! answered command (per-sample shared state inside its loan path); receiving allocates
-//! nothing. See [`TelemetryPublisher::publish`].
+//! nothing. See [`TelemetryPublisher::publish`]. This is why a real-time loop uses a
+//! [`Relay`] instead of the publisher and server directly.
 //!
 //! NOTE: a slow subscriber's overwritten samples are released inside iceoryx2 0.10 without
 //! any signal to the publisher, so [`TelemetryPublisher::lost`] counts only what the
@@ -21,6 +25,7 @@
 
 mod command;
 mod names;
+mod relay;
 mod service;
 mod telemetry;
 
@@ -29,6 +34,7 @@ pub use names::{
     MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_NAMES, MODE_POSITION, fault_names,
     mode_name, mode_of, parse_mode, phase_name,
 };
+pub use relay::{LoopLink, REPLY_TIMEOUT, Relay, RelayStats, SAMPLE_RING};
 pub use service::{CommandClient, CommandServer};
 pub use telemetry::{TelemetryPublisher, TelemetrySubscriber};
 
