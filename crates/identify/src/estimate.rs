@@ -49,9 +49,6 @@ impl Default for FitOptions {
     }
 }
 
-/// A fit in memory (the result plus what built it).
-pub type Fit = IdentificationResult;
-
 /// Seconds of data the automatic cut-off looks at.
 const CUTOFF_WINDOW_S: f64 = 30.0;
 
@@ -180,9 +177,7 @@ impl SampleSink for Sink<'_, '_> {
             return;
         }
         if let Some(mut filter) = self.p.filter.take() {
-            let before = self.p.emitted;
             filter.finish(&mut |s| self.p.consume(s));
-            let _ = before;
             self.p.unused_edges += 2 * filter.margin() as u64;
         }
     }

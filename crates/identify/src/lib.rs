@@ -24,7 +24,7 @@ pub mod source;
 pub mod structure;
 pub mod validate;
 
-pub use estimate::{Fit, FitOptions, Recording, identify_logs, identify_samples};
+pub use estimate::{FitOptions, Recording, identify_logs, identify_samples};
 pub use result::IdentificationResult;
 
 pub use layout::{Channels, Layout};
@@ -78,7 +78,7 @@ pub enum IdentifyError {
         topic: String,
         /// Message index on the topic.
         index: usize,
-        /// Its stamp (s from the log's first joint state).
+        /// Its stamp (s from the log's first message).
         time_s: f64,
         /// What is wrong.
         reason: String,

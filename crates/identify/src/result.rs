@@ -1,7 +1,7 @@
 //! `RESULT.json`: what an identification found, in a form kraken-ctl loads as its model
 //! parameters and Python loads to predict (schema: `docs/identification.md`).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use kraken_dynamics::{BaseMotion, Friction, HostChain, PARAMS_PER_LINK};
 use serde::{Deserialize, Serialize};
@@ -246,9 +246,4 @@ impl Predictor {
             *o = self.rows[c * cols..(c + 1) * cols].iter().zip(&self.theta).map(|(a, b)| a * b).sum();
         }
     }
-}
-
-/// The result file's path with a reason, for error messages.
-pub fn describe(path: &Path) -> PathBuf {
-    path.to_owned()
 }

@@ -53,7 +53,7 @@ pub struct SourceStats {
 pub trait SampleSink {
     /// A new segment begins with samples at `rate_hz`.
     fn begin_segment(&mut self, rate_hz: f64);
-    /// One uniform sample: `q` (model joint order), `wrench` (6, sensor frame, load on the
+    /// One uniform sample at `t` (s from the log's first message): `q` (model joint order), `wrench` (6, sensor frame, load on the
     /// sensor), `effort` (model order; empty when not used).
     fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], effort: &[f64]);
     /// The current segment ends.

@@ -359,7 +359,7 @@ fn foreign_files_give_clear_errors() {
     w.finish().unwrap();
     drop(w);
     let err = read_log(&other).unwrap_err();
-    assert!(matches!(err, LogError::MissingTopic { topic: "/joint_states", .. }), "{err:?}");
+    assert!(matches!(&err, LogError::MissingTopic { topic, .. } if topic == "/joint_states"), "{err:?}");
 
     // A /joint_states that is not a JointState.
     let wrong = dir.path().join("wrong.mcap");

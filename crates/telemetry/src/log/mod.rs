@@ -136,7 +136,7 @@ pub enum LogError {
         /// The file.
         path: PathBuf,
         /// The missing topic.
-        topic: &'static str,
+        topic: String,
     },
     /// A topic of the log has another schema or encoding than the Kraken log's.
     #[error("{path}: topic `{topic}` is `{found}`, expected `{expected}`")]
@@ -144,7 +144,7 @@ pub enum LogError {
         /// The file.
         path: PathBuf,
         /// The topic.
-        topic: &'static str,
+        topic: String,
         /// Schema name and encodings found.
         found: String,
         /// Schema name and encodings expected.
@@ -156,7 +156,7 @@ pub enum LogError {
         /// The file.
         path: PathBuf,
         /// The topic.
-        topic: &'static str,
+        topic: String,
         /// Index of the message on its topic, from 0.
         index: usize,
         /// What was wrong.

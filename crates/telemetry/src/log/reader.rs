@@ -142,7 +142,7 @@ pub fn read_log(path: &Path) -> Result<LogContents, LogError> {
         let Some(topic) = topic else { continue };
         let bad = |index: usize, e: CdrError| LogError::BadMessage {
             path: path.to_owned(),
-            topic: TOPICS[topic].0,
+            topic: TOPICS[topic].0.to_owned(),
             index,
             reason: e.to_string(),
         };
@@ -167,7 +167,7 @@ pub fn read_log(path: &Path) -> Result<LogContents, LogError> {
         let channels = channels_before(&data);
         for (i, (topic, _)) in TOPICS.iter().enumerate() {
             if !seen.contains(&i) && !channels.iter().any(|c| c == topic) {
-                return Err(LogError::MissingTopic { path: path.to_owned(), topic });
+                return Err(LogError::MissingTopic { path: path.to_owned(), topic: (*topic).to_owned() });
             }
         }
     }
@@ -209,7 +209,7 @@ fn check_schema(path: &Path, topic: usize, channel: &mcap::Channel<'_>) -> Resul
     }
     Err(LogError::WrongSchema {
         path: path.to_owned(),
-        topic: name,
+        topic: name.to_owned(),
         found,
         expected: format!("{ty} ({SCHEMA_ENCODING}), {MESSAGE_ENCODING}"),
     })

@@ -85,7 +85,7 @@ impl LogStream {
                 return Err(LogError::NotMcap { path: path.to_owned() });
             }
         }
-        let (summary_channels, metadata) = read_summary(path, &file);
+        let (summary_channels, metadata) = read_summary(&file);
         if let Some(channels) = &summary_channels {
             for topic in topics {
                 match channels.iter().find(|(t, ..)| t == topic) {
@@ -180,7 +180,7 @@ impl Iterator for LogStream {
             self.counts[topic] += 1;
             let bad = |reason: String| LogError::BadMessage {
                 path: self.path.clone(),
-                topic: leak_topic(&self.topics[topic]),
+                topic: self.topics[topic].clone(),
                 index,
                 reason,
             };
@@ -202,14 +202,8 @@ impl Iterator for LogStream {
     }
 }
 
-/// `LogError` names topics with `&'static str` (the log's own topics); a stream's topics
-/// are the caller's. Errors are rare and end the stream, so the few bytes are leaked once.
-fn leak_topic(topic: &str) -> &'static str {
-    Box::leak(topic.to_owned().into_boxed_str())
-}
-
 fn missing(path: &Path, topic: &str) -> LogError {
-    LogError::MissingTopic { path: path.to_owned(), topic: leak_topic(topic) }
+    LogError::MissingTopic { path: path.to_owned(), topic: topic.to_owned() }
 }
 
 fn check_type(
@@ -225,7 +219,7 @@ fn check_type(
     }
     Err(LogError::WrongSchema {
         path: path.to_owned(),
-        topic: leak_topic(topic),
+        topic: topic.to_owned(),
         found: format!("{schema} ({encoding}), {message_encoding}"),
         expected: format!(
             "{JOINT_STATE_TYPE} or {WRENCH_STAMPED_TYPE} ({SCHEMA_ENCODING}), {MESSAGE_ENCODING}"
@@ -237,8 +231,7 @@ fn check_type(
 /// metadata from the summary section, read through a memory map (only the summary's pages
 /// are touched). `None` when the file has no usable summary (cut short).
 type SummaryChannels = Vec<(String, String, String, String)>;
-fn read_summary(path: &Path, file: &File) -> (Option<SummaryChannels>, Option<BTreeMap<String, String>>) {
-    let _ = path;
+fn read_summary(file: &File) -> (Option<SummaryChannels>, Option<BTreeMap<String, String>>) {
     let Some(map) = map_read_only(file) else { return (None, None) };
     let Ok(Some(summary)) = mcap::Summary::read(&map) else { return (None, None) };
     let channels = summary
@@ -305,14 +298,7 @@ impl TopicWriter {
             .compression(Some(mcap::Compression::Zstd))
             .create(BufWriter::new(file))
             .map_err(mc)?;
-        let metadata = BTreeMap::from([
-            ("format_version".to_string(), "1".to_string()),
-            ("model".to_string(), meta.model.clone()),
-            ("base_frame".to_string(), meta.base_frame.clone()),
-            ("sensor_frame".to_string(), meta.sensor_frame.clone()),
-            ("joint_names".to_string(), meta.joint_names.join(",")),
-            ("time_base".to_string(), "ns".to_string()),
-        ]);
+        let metadata = super::writer::metadata_record(meta, "ns, the caller's clock");
         mcap.write_metadata(&Metadata { name: METADATA_NAME.into(), metadata }).map_err(mc)?;
         Ok(Self {
             path: path.to_owned(),

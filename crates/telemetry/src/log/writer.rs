@@ -181,6 +181,20 @@ impl Drop for LogWriter {
     }
 }
 
+/// The `kraken` metadata record's entries for `meta`, with the stamps' `time_base`.
+pub(super) fn metadata_record(meta: &LogMeta, time_base: &str) -> BTreeMap<String, String> {
+    let start_unix_ns = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+    BTreeMap::from([
+        ("format_version".to_string(), "1".to_string()),
+        ("model".to_string(), meta.model.clone()),
+        ("base_frame".to_string(), meta.base_frame.clone()),
+        ("sensor_frame".to_string(), meta.sensor_frame.clone()),
+        ("joint_names".to_string(), meta.joint_names.join(",")),
+        ("time_base".to_string(), time_base.to_string()),
+        ("created_unix_ns".to_string(), start_unix_ns.to_string()),
+    ])
+}
+
 /// The writer thread's state: the MCAP writer and the reusable encode buffer.
 struct Sink {
     mcap: mcap::Writer<BufWriter<File>>,
@@ -223,16 +237,7 @@ impl Sink {
             let schema = mcap.add_schema(ty, SCHEMA_ENCODING, text.as_bytes()).map_err(mc)?;
             *channel = mcap.add_channel(schema, topic, MESSAGE_ENCODING, &qos).map_err(mc)?;
         }
-        let start_unix_ns = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let metadata = BTreeMap::from([
-            ("format_version".to_string(), "1".to_string()),
-            ("model".to_string(), meta.model.clone()),
-            ("base_frame".to_string(), meta.base_frame.clone()),
-            ("sensor_frame".to_string(), meta.sensor_frame.clone()),
-            ("joint_names".to_string(), meta.joint_names.join(",")),
-            ("time_base".to_string(), "controller monotonic clock since start, ns".to_string()),
-            ("created_unix_ns".to_string(), start_unix_ns.to_string()),
-        ]);
+        let metadata = metadata_record(&meta, "controller monotonic clock since start, ns");
         mcap.write_metadata(&Metadata { name: METADATA_NAME.into(), metadata }).map_err(mc)?;
         // Schemas, channels and metadata on disk before the first sample.
         mcap.flush().map_err(mc)?;
