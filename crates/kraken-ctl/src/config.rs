@@ -6,6 +6,7 @@
 //! ```toml
 //! [model]
 //! name = "lab_2dof"            # or "kraken_7dof"; or urdf = "arm.urdf" (+ tip_link)
+//! parameters = "result.json"    # optional: `host-cli identify`'s result for the controller
 //!
 //! [controller]
 //! mode = "cartesian-admittance" # position | joint-admittance | cartesian-admittance | impedance
@@ -76,11 +77,14 @@ pub(crate) struct ModelConfig {
     pub urdf: Option<PathBuf>,
     /// The URDF link that is the tool.
     pub tip_link: Option<String>,
+    /// Identified parameters for the controller's model (`host-cli identify`'s result);
+    /// absent: the model's own. The simulated arm always stays the model itself.
+    pub parameters: Option<PathBuf>,
 }
 
 impl Default for ModelConfig {
     fn default() -> Self {
-        Self { name: Some("lab_2dof".into()), urdf: None, tip_link: None }
+        Self { name: Some("lab_2dof".into()), urdf: None, tip_link: None, parameters: None }
     }
 }
 

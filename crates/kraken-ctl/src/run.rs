@@ -13,6 +13,7 @@ use kraken_dynamics::{Chain, HostChain, Vec3, models};
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm, SimConfig};
 use kraken_hal::{Encoders, ForceTorqueSensor, MotorDrives};
+use kraken_identify::IdentificationResult;
 use kraken_telemetry::ipc::{CommandKind, CommandReply, OperatorCommand, Relay, mode_of, parse_mode};
 use kraken_telemetry::log::{LogMeta, LogWriter};
 use kraken_telemetry::{CycleTiming, TelemetrySample};
@@ -131,15 +132,34 @@ pub(crate) fn load_model(cfg: &Config) -> Result<(String, HostChain)> {
 /// Anything that stops it before or while it runs; the drives are stopped first.
 pub(crate) fn run(cfg: &Config, opts: &RunOptions) -> Result<Summary> {
     let (name, chain) = load_model(cfg)?;
+    let (model, identified) = controller_model(cfg, &chain)?;
     macro_rules! dispatch {
         ($($n:literal),*) => {
             match chain.dof() {
-                $($n => run_n::<$n>(cfg, opts, &name, chain.resized::<$n>()?),)*
+                $($n => run_n::<$n>(cfg, opts, &name, identified.as_deref(), chain.resized::<$n>()?, model.resized::<$n>()?),)*
                 d => bail!("model {name}: {d} joints; this build runs arms of 1 to 8 joints"),
             }
         };
     }
     dispatch!(1, 2, 3, 4, 5, 6, 7, 8)
+}
+
+/// The controller's model: `chain` with the identified parameters of `model.parameters`
+/// when given (and a note of where they came from), else `chain` itself.
+///
+/// # Errors
+/// An unreadable result or one identified for another arm, naming the key.
+fn controller_model(cfg: &Config, chain: &HostChain) -> Result<(HostChain, Option<String>)> {
+    let Some(path) = &cfg.model.parameters else { return Ok((chain.clone(), None)) };
+    let key = || format!("model.parameters {}", path.display());
+    let result = IdentificationResult::load(path).with_context(key)?;
+    let model = result.apply_to(chain, path).with_context(key)?;
+    let note = format!(
+        "identified parameters from {} ({} base parameters)",
+        path.display(),
+        result.base_parameters.len()
+    );
+    Ok((model, Some(note)))
 }
 
 fn controller_config<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<ControllerConfig<N>> {
@@ -162,8 +182,20 @@ fn controller_config<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<C
     Ok(cc)
 }
 
-fn run_n<const N: usize>(cfg: &Config, opts: &RunOptions, name: &str, chain: Chain<N>) -> Result<Summary> {
-    let ctrl_cfg = controller_config(cfg, &chain)?;
+fn run_n<const N: usize>(
+    cfg: &Config,
+    opts: &RunOptions,
+    name: &str,
+    identified: Option<&str>,
+    chain: Chain<N>,
+    model: Chain<N>,
+) -> Result<Summary> {
+    let ctrl_cfg = controller_config(cfg, &model)?;
+    // What the run says it is: the model, and where its parameters came from.
+    let label = &match identified {
+        Some(note) => format!("{name} with {note}"),
+        None => name.to_owned(),
+    };
     // The configuration was validated against the same names.
     let mode = parse_mode(&cfg.controller.mode).and_then(mode_of).unwrap_or(Mode::CartesianAdmittance);
     let push = Vec3::from(cfg.scenario.push_n);
@@ -171,8 +203,8 @@ fn run_n<const N: usize>(cfg: &Config, opts: &RunOptions, name: &str, chain: Cha
         "hold" => Scenario::hold(mode),
         _ => Scenario::default_run(mode, push),
     };
-    let ctrl = Controller::new(chain.clone(), ctrl_cfg)
-        .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
+    let ctrl =
+        Controller::new(model, ctrl_cfg).map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
     match cfg.hal.backend.as_str() {
         "sim" => {
             let mut sim_cfg = SimConfig::new(chain);
@@ -185,14 +217,14 @@ fn run_n<const N: usize>(cfg: &Config, opts: &RunOptions, name: &str, chain: Cha
             let sim = RefCell::new(SimArm::new(sim_cfg));
             let (mut s, mut e, mut d) = SimArm::handles(&sim);
             let what =
-                format!("{name} on the simulated arm, {} at {} Hz", cfg.controller.mode, cfg.rt.rate_hz);
+                format!("{label} on the simulated arm, {} at {} Hz", cfg.controller.mode, cfg.rt.rate_hz);
             run_loop(cfg, opts, what, ctrl, scenario, &mut s, &mut e, &mut d, Some(&sim))
         }
         _ => {
             if opts.as_fast_as_possible {
                 bail!("--as-fast-as-possible is for the simulator only");
             }
-            hardware::<N>(cfg, opts, name, ctrl, scenario)
+            hardware::<N>(cfg, opts, label, ctrl, scenario)
         }
     }
 }

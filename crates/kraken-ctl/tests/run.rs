@@ -124,3 +124,93 @@ fn live_telemetry_commands_and_a_clean_stop() {
     assert!(!log.truncated, "SIGTERM finishes the log");
     assert!(!log.joint_states.is_empty());
 }
+
+/// A result identified from motion of `model` (its own dynamics as the plant, a sensor
+/// offset), saved as `host-cli identify` saves it.
+fn identified(model: &str, path: &Path) {
+    use kraken_dynamics::{BaseMotion, JointVector, models};
+    let chain = models::builtin(model).unwrap();
+    let n = chain.dof();
+    let mut rec = kraken_identify::Recording::default();
+    for k in 0..20_000 {
+        let t = k as f64 * 0.002;
+        let (mut q, mut qd, mut qdd) =
+            (JointVector::<12>::zeros(), JointVector::<12>::zeros(), JointVector::<12>::zeros());
+        for j in 0..n {
+            let (w, p) = (2.0 * std::f64::consts::PI * (0.2 + 0.07 * j as f64), j as f64);
+            q[j] = 0.7 * (w * t + p).sin() + if j == 1 { 0.8 } else { 0.0 };
+            qd[j] = 0.7 * w * (w * t + p).cos();
+            qdd[j] = -0.7 * w * w * (w * t + p).sin();
+        }
+        let w = chain.base_wrench(&q, &qd, &qdd, &BaseMotion::EARTH);
+        rec.t.push(t);
+        rec.q.push(q.as_slice()[..n].to_vec());
+        rec.wrench.push(core::array::from_fn(|c| 0.5 - w[c]));
+    }
+    let options = kraken_identify::FitOptions { use_efforts: Some(false), ..Default::default() };
+    let result = kraken_identify::identify_samples(&chain, model, &rec, &options).unwrap();
+    result.save(path).unwrap();
+}
+
+#[test]
+fn identified_parameters_run_the_controller() {
+    // The same run twice, with the model's own parameters and with identified ones: the
+    // controller must feel the same external force all along (the bell move's inertial
+    // and gravity reactions subtracted alike), not just at the push.
+    let (nominal, ident) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let result = ident.path().join("result.json");
+    identified("lab_2dof", &result);
+    let runs = [
+        (nominal.path(), String::new()),
+        (ident.path(), format!("[model]\nname = \"lab_2dof\"\nparameters = \"{}\"\n", result.display())),
+    ];
+    let mut logs = Vec::new();
+    for (dir, extra) in &runs {
+        let cfg = config(dir, &instance("identified"), extra);
+        let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains("faults: none"), "{stdout}");
+        assert_eq!(stdout.contains("with identified parameters from"), !extra.is_empty(), "{stdout}");
+        logs.push(read_log(&dir.join("run.mcap")).unwrap());
+    }
+    let (a, b) = (&logs[0].external_wrench, &logs[1].external_wrench);
+    assert_eq!(a.len(), b.len());
+    // Sample by sample the runs differ by the encoders' quantisation (a torque a hair
+    // different moves a count a cycle earlier); a model error persists for the length of
+    // the move: compare 0.2 s means.
+    const WINDOW: usize = 100;
+    let (mut worst, mut peak) = (0.0_f64, 0.0_f64);
+    for (x, y) in a.chunks(WINDOW).zip(b.chunks(WINDOW)) {
+        for k in 0..3 {
+            let mean = |w: &[kraken_telemetry::log::WrenchMsg]| {
+                w.iter().map(|m| m.force[k]).sum::<f64>() / w.len() as f64
+            };
+            worst = worst.max((mean(x) - mean(y)).abs());
+            peak = peak.max(mean(x).abs());
+        }
+    }
+    assert!(peak > 0.1, "the push shows ({peak} N)");
+    assert!(
+        worst < 0.0025,
+        "estimated external force differs by up to {worst} N with the identified parameters"
+    );
+}
+
+#[test]
+fn parameters_for_another_arm_or_no_file_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let seven = dir.path().join("seven.json");
+    identified("kraken_7dof", &seven);
+    for (file, expect) in
+        [(seven.clone(), "identified for joints"), (dir.path().join("none.json"), "result file")]
+    {
+        let extra = format!("[model]\nname = \"lab_2dof\"\nparameters = \"{}\"\n", file.display());
+        let cfg = config(dir.path(), &instance("wrong-result"), &extra);
+        let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(stderr.contains("model.parameters") && stderr.contains(expect), "{stderr}");
+        assert!(!dir.path().join("run.mcap").exists(), "nothing ran");
+    }
+}
