@@ -20,6 +20,10 @@ use crate::rows::RowModel;
 /// base parameter) are round-off, not structure.
 const COEFFICIENT_TOLERANCE: f64 = 1e-9;
 
+/// How much larger than the other (unit-norm) columns the offset columns are made for the
+/// pivoting.
+const OFFSET_PIVOT_WEIGHT: f64 = 10.0;
+
 /// The base parameters of a model for a choice of channels.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BaseStructure {
@@ -108,7 +112,16 @@ impl BaseStructure {
         let cols = y.ncols();
         // Scale every column to unit norm so the pivoting and the rank test do not depend on
         // the units of the parameters; columns that are zero at every state are left out.
-        let norms: Vec<f64> = (0..cols).map(|c| y.col(c).norm_l2()).collect();
+        let mut norms: Vec<f64> = (0..cols).map(|c| y.col(c).norm_l2()).collect();
+        // Offsets first: where the data cannot tell an offset from a mass, the offset leads
+        // the base parameter, so a full vector rebuilt from the estimates keeps the mass's
+        // a-priori value (and the joint torques the controller computes from it) and the
+        // offset takes the difference. Pivoting takes the largest column first.
+        if layout.offset {
+            for n in &mut norms[layout.offset_start()..] {
+                *n /= OFFSET_PIVOT_WEIGHT;
+            }
+        }
         let largest = norms.iter().copied().fold(0.0, f64::max);
         let seen: Vec<usize> = (0..cols).filter(|&c| norms[c] > 1e-12 * largest.max(1e-300)).collect();
         if seen.is_empty() {
@@ -324,7 +337,7 @@ mod rank_theory {
     /// `Iyy_1 + Ixx_2`) and link 2's joint being revolute folds three of its parameters into
     /// others (`Izz_2, Ixz_2, mcx_2` take `m_2` and `mcz_2` terms; `Iyy_2 - Ixx_2`):
     /// 20 - 4 - 3 = 13. The Fz offset enters only with the total weight (`m_1 + m_2 -
-    /// offset_Fz / g`): 26 - 4 - 4 = 18.
+    /// offset_Fz / g`, written `offset_Fz - g m_1 - g m_2`): 26 - 4 - 4 = 18.
     #[test]
     fn lab_arm_base_parameter_count() {
         let chain = models::builtin("lab_2dof").unwrap();
