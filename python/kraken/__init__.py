@@ -3,6 +3,8 @@
 - :class:`Robot`: the rigid-body model (URDF or built-in) and its algorithms (RNEA, base
   wrench, regressors, mass matrix, gravity, forward kinematics, Jacobian), for one state or
   a stack of states, computed in Rust with the GIL released.
+- :class:`Identification` and :func:`identify`: identified models (``host-cli identify``'s
+  results, or fits from arrays) and their predictions of the sensor and joint torques.
 - :func:`read_mcap`: a Kraken MCAP log as numpy arrays per topic.
 - :class:`Controller`: the 500 Hz control cycle stepped from Python (sim-in-the-loop).
 - :class:`SimArm`: the project's simulated arm, steppable.
@@ -17,17 +19,21 @@ Jacobian rows ``[v; w]`` in the base frame, SI units throughout.
 from ._kraken import (
     CommandRefused,
     Controller,
+    Identification,
     KrakenError,
     Robot,
     SimArm,
+    identify,
     read_mcap,
 )
 
 __all__ = [
     "CommandRefused",
     "Controller",
+    "Identification",
     "KrakenError",
     "Robot",
     "SimArm",
+    "identify",
     "read_mcap",
 ]

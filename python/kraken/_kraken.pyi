@@ -84,6 +84,70 @@ class Robot:
         """Geometric Jacobian of the tool origin, rows ``[vx, vy, vz, wx, wy, wz]`` in the
         base frame: (6, n) or (N, 6, n)."""
 
+class Identification:
+    """An identification result (``host-cli identify``'s RESULT.json, or :func:`identify`):
+    base parameters with their definitions and standard deviations, the sensor offset, fit
+    statistics, and the identified model's predictions (through the RNEA of the equivalent
+    full parameter vector)."""
+
+    @staticmethod
+    def load(path: str | PathLike[str], robot: Robot | None = None) -> Identification:
+        """Load a result file. The arm is the built-in model or URDF named in the file unless
+        ``robot`` is given. :class:`KrakenError` for a bad file or another arm's result,
+        ``FileNotFoundError`` if missing."""
+    def predict_base_wrench(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
+        """The sensor reading predicted (load on the sensor, sensor frame, with the
+        identified offset), shape (6,) or (N, 6)."""
+    def predict_joint_torques(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
+        """Joint torques predicted (rigid body, plus friction and rotor inertia when fitted),
+        shape (n,) or (N, n)."""
+    @property
+    def base_parameters(self) -> dict[str, Any]:
+        """``{"name": list[str], "definition": list[str], "value": (p,), "std": (p,),
+        "relative_std_percent": (p,)}``."""
+    @property
+    def parameters(self) -> ArrayF64:
+        """The equivalent full parameter vector (names in :attr:`parameter_names`)."""
+    @property
+    def parameter_names(self) -> list[str]:
+        """``m_1`` .. ``Izz_n``, then ``fv_j, fc_j, Ia_j`` if fitted, then ``offset_Fx`` .. ``offset_Mz``."""
+    @property
+    def offset(self) -> ArrayF64:
+        """The sensor offset, shape (6,) (zeros if not estimated)."""
+    @property
+    def condition_number(self) -> float:
+        """Condition number of the weighted base regressor."""
+    @property
+    def condition_number_scaled(self) -> float:
+        """The same with unit-norm columns (unit free; what ``max_condition`` bounds)."""
+    @property
+    def cutoff_hz(self) -> float:
+        """The low-pass cut-off the fit used (Hz)."""
+    @property
+    def robot(self) -> Robot:
+        """The arm with the identified parameters."""
+    def save(self, path: str | PathLike[str]) -> None:
+        """Write the result as ``host-cli identify`` does (JSON)."""
+    def to_json(self) -> str:
+        """The result as JSON text."""
+
+def identify(
+    robot: Robot,
+    t: ArrayLike,
+    q: ArrayLike,
+    wrench: ArrayLike,
+    effort: ArrayLike | None = None,
+    *,
+    cutoff_hz: float | None = None,
+    offset: bool = True,
+    max_condition: float = 1e5,
+    model: str = "python",
+) -> Identification:
+    """Identify ``robot`` from arrays: times ``t`` (N,), positions ``q`` (N, n), sensor
+    readings ``wrench`` (N, 6; load on the sensor, sensor frame), optionally joint torques
+    ``effort`` (N, n). :class:`KrakenError` if the data are too short, not exciting enough,
+    or malformed."""
+
 def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
     """Read a Kraken MCAP log (as written by kraken-ctl or ``host-cli record``).
 

@@ -44,7 +44,7 @@ fn urdf_error(path: &str, e: UrdfError) -> PyErr {
 }
 
 /// How one method reads its inputs and what one state's result is.
-struct Kernel<'a> {
+pub(crate) struct Kernel<'a> {
     robot: &'a Robot,
     /// Output shape of one state.
     out_shape: Vec<usize>,
@@ -53,7 +53,7 @@ struct Kernel<'a> {
 impl Kernel<'_> {
     /// Check `args` (all `(n,)` or all `(N, n)`), then evaluate `f` for every state with the
     /// GIL released. `f(chain, base, inputs, out)` writes one state's row-major result.
-    fn run<'py, const K: usize>(
+    pub(crate) fn run<'py, const K: usize>(
         &self,
         py: Python<'py>,
         args: [(&str, &Bound<'py, PyAny>); K],
@@ -336,14 +336,14 @@ impl Robot {
 }
 
 impl Robot {
-    fn checked(chain: HostChain) -> PyResult<Self> {
+    pub(crate) fn checked(chain: HostChain) -> PyResult<Self> {
         if chain.dof() == 0 {
             return Err(err("the model has no moving joints"));
         }
         Ok(Self { chain, base: BaseMotion::fixed(Vec3::new(0.0, 0.0, -GRAVITY_EARTH)) })
     }
 
-    fn kernel(&self, out_shape: Vec<usize>) -> Kernel<'_> {
+    pub(crate) fn kernel(&self, out_shape: Vec<usize>) -> Kernel<'_> {
         Kernel { robot: self, out_shape }
     }
 }

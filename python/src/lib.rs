@@ -8,6 +8,8 @@
 //! - [`log`]: `kraken.read_mcap` (the MCAP log as numpy arrays per topic).
 //! - [`control`]: `kraken.Controller` (the 500 Hz cycle stepped from Python) and
 //!   `kraken.SimArm` (the project's simulated arm, steppable).
+//! - [`identify`]: `kraken.Identification` (a `host-cli identify` result: base
+//!   parameters, offset, predictions) and `kraken.identify` (the same fit from arrays).
 //! - [`errors`]: `kraken.KrakenError` (a `ValueError`) and `kraken.CommandRefused`.
 
 use pyo3::prelude::*;
@@ -16,6 +18,7 @@ pub mod arrays;
 pub mod control;
 pub mod dynamics;
 pub mod errors;
+pub mod identify;
 pub mod log;
 
 /// The extension module `kraken._kraken`, re-exported by `kraken/__init__.py`.
@@ -25,5 +28,6 @@ fn _kraken(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dynamics::register(m)?;
     log::register(m)?;
     control::register(m)?;
+    identify::register(m)?;
     Ok(())
 }
