@@ -72,6 +72,9 @@ pub(crate) struct ValidateArgs {
     /// Write the per-channel figures as JSON too.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Draw measured and predicted per channel into this PNG.
+    #[arg(long)]
+    plot: Option<PathBuf>,
     /// Logs to predict.
     #[arg(required = true)]
     logs: Vec<PathBuf>,
@@ -196,6 +199,10 @@ pub(crate) fn validate(args: &ValidateArgs) -> Result<ExitCode> {
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report.channels)?;
         std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let Some(path) = &args.plot {
+        crate::plot::plot(&report, path)?;
+        println!("plotted {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
 }

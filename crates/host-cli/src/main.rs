@@ -8,6 +8,7 @@ mod common;
 mod foxglove;
 mod identify;
 mod monitor;
+mod plot;
 mod record;
 mod set;
 mod start;

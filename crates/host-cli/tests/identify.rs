@@ -128,9 +128,28 @@ fn identify_then_validate_on_another_trajectory() {
         let v = offset[c].as_f64().unwrap();
         assert!((v - OFFSET[c]).abs() < 0.01 * (1.0 + OFFSET[c].abs()), "offset {c}: {v} vs {}", OFFSET[c]);
     }
-    let (ok, out, err) =
-        run(&["validate", "--model", "lab_2dof", "--result", s(&result), "--json", s(&json), s(&test)]);
+    let png = dir.path().join("v.png");
+    let (ok, out, err) = run(&[
+        "validate",
+        "--model",
+        "lab_2dof",
+        "--result",
+        s(&result),
+        "--json",
+        s(&json),
+        "--plot",
+        s(&png),
+        s(&test),
+    ]);
     assert!(ok, "{out}\n{err}");
+    // A PNG of 1600 x 900 (six channels, two per row).
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let (w, h) = (
+        u32::from_be_bytes(bytes[16..20].try_into().unwrap()),
+        u32::from_be_bytes(bytes[20..24].try_into().unwrap()),
+    );
+    assert_eq!((w, h), (1600, 900));
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     for c in v.as_array().unwrap() {
         let ratio = c["ratio"].as_f64().unwrap();
