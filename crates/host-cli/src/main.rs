@@ -1,10 +1,12 @@
 //! `host-cli`: the operator's command line for a running kraken-ctl. It watches the live
 //! telemetry (`monitor`), records it (`record`), relays it to Foxglove (`foxglove`) and sends operator commands (`set`, `start`, `stop`, `tare`,
-//! `clear`), each answered `accepted` or `refused: <reason>`. This file only wires the
+//! `clear`), each answered `accepted` or `refused: <reason>`; off line it designs excitations
+//! (`excite`), identifies the model from logs (`identify`) and checks it (`validate`). This file only wires the
 //! command line to one module per subcommand.
 
 mod clear;
 mod common;
+mod excite;
 mod foxglove;
 mod identify;
 mod monitor;
@@ -55,6 +57,8 @@ enum Command {
     Clear,
     /// Identify the arm's dynamic model from logged runs (writes RESULT.json).
     Identify(identify::IdentifyArgs),
+    /// Design a Fourier excitation for a model (writes the trajectory file kraken-ctl runs).
+    Excite(excite::ExciteArgs),
     /// Predict other logs with an identification result and report the errors.
     Validate(identify::ValidateArgs),
 }
@@ -73,6 +77,7 @@ fn main() -> ExitCode {
         Command::Clear => clear::run(&ctx),
         Command::Identify(args) => identify::identify(&args),
         Command::Validate(args) => identify::validate(&args),
+        Command::Excite(args) => excite::excite(&args),
     };
     result.unwrap_or_else(|e| {
         eprintln!("host-cli: {e:#}");

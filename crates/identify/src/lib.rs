@@ -12,10 +12,18 @@
 //!  RESULT.json <--result-- base parameter definitions and values, offset, friction
 //! ```
 //!
-//! Excitation design (`host-cli excite`) is to come (issue 6).
+//! Before the logs, the excitation (`excite`, `host-cli excite`): Fourier coefficients
+//! (eq. 2.27-2.29) that minimise the condition number of the same base regressor over one
+//! period, within the arm's position, speed, acceleration and torque limits, starting and
+//! ending at rest; written as the trajectory file `kraken-ctl` runs.
+//!
+//! ```text
+//!  model + limits --excite--> (1+1)-ES on cond(base regressor) --> excite.toml --> kraken-ctl --> MCAP log
+//! ```
 
 pub mod accumulate;
 pub mod estimate;
+pub mod excite;
 pub mod layout;
 pub mod result;
 pub mod rows;

@@ -18,8 +18,10 @@
 //! collision_force_n = 40.0
 //!
 //! [scenario]
-//! kind = "default"              # default | hold
+//! kind = "default"              # default | hold | excitation
 //! push_n = [0.0, 0.15, 0.0]     # the virtual push at the tool (sim), base frame
+//! trajectory = "excite.toml"    # excitation only: a `host-cli excite` file (path from the
+//!                               # working directory, like log.path)
 //!
 //! [hal]
 //! backend = "sim"               # sim | jr3-q8
@@ -156,15 +158,18 @@ impl Default for ControllerSection {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct ScenarioConfig {
-    /// default (tare, bell move, push, release, hold) | hold (tare, then the mode until stopped).
+    /// default (tare, bell move, push, release, hold) | hold (tare, then the mode until
+    /// stopped) | excitation (tare, move to the start, run `trajectory` in position mode).
     pub kind: String,
     /// The virtual push at the tool in the simulator (base frame, N).
     pub push_n: [f64; 3],
+    /// The excitation trajectory file (`kind = "excitation"`).
+    pub trajectory: Option<PathBuf>,
 }
 
 impl Default for ScenarioConfig {
     fn default() -> Self {
-        Self { kind: "default".into(), push_n: [0.0, 0.15, 0.0] }
+        Self { kind: "default".into(), push_n: [0.0, 0.15, 0.0], trajectory: None }
     }
 }
 
@@ -334,7 +339,22 @@ impl Config {
             }
         }
         let s = &self.scenario;
-        check(["default", "hold"].contains(&s.kind.as_str()), "scenario.kind", &s.kind, "default or hold")?;
+        check(
+            ["default", "hold", "excitation"].contains(&s.kind.as_str()),
+            "scenario.kind",
+            &s.kind,
+            "default, hold or excitation",
+        )?;
+        match (s.kind.as_str(), &s.trajectory) {
+            ("excitation", None) => {
+                bail!("scenario.trajectory: kind = \"excitation\" needs a trajectory file (host-cli excite)")
+            }
+            ("excitation", Some(_)) => {}
+            (kind, Some(_)) => {
+                bail!("scenario.trajectory: only used with kind = \"excitation\", not {kind:?}")
+            }
+            _ => {}
+        }
         check(
             s.push_n.iter().all(|v| v.is_finite() && v.abs() <= 100.0),
             "scenario.push_n",
@@ -401,5 +421,11 @@ mod tests {
         assert!(e.contains("hal.q8_pci"), "{e}");
         let e = format!("{:#}", Config::parse("[controller]\nkp = [1.0, nan]").unwrap_err());
         assert!(e.contains("controller.kp"), "{e}");
+        let e = format!("{:#}", Config::parse("[scenario]\nkind = \"excitation\"").unwrap_err());
+        assert!(e.contains("scenario.trajectory"), "{e}");
+        let e = format!("{:#}", Config::parse("[scenario]\ntrajectory = \"e.toml\"").unwrap_err());
+        assert!(e.contains("scenario.trajectory"), "{e}");
+        let ok = Config::parse("[scenario]\nkind = \"excitation\"\ntrajectory = \"e.toml\"").unwrap();
+        assert_eq!(ok.scenario.trajectory.as_deref(), Some(Path::new("e.toml")));
     }
 }

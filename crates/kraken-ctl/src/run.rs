@@ -14,6 +14,7 @@ use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm, SimConfig};
 use kraken_hal::{Encoders, ForceTorqueSensor, MotorDrives};
 use kraken_identify::IdentificationResult;
+use kraken_telemetry::excitation::ExcitationFile;
 use kraken_telemetry::ipc::{CommandKind, CommandReply, OperatorCommand, Relay, mode_of, parse_mode};
 use kraken_telemetry::log::{LogMeta, LogWriter};
 use kraken_telemetry::{CycleTiming, TelemetrySample};
@@ -201,6 +202,7 @@ fn run_n<const N: usize>(
     let push = Vec3::from(cfg.scenario.push_n);
     let scenario = match cfg.scenario.kind.as_str() {
         "hold" => Scenario::hold(mode),
+        "excitation" => excitation_scenario(cfg, &chain)?,
         _ => Scenario::default_run(mode, push),
     };
     let ctrl =
@@ -216,8 +218,7 @@ fn run_n<const N: usize>(
             sim_cfg.initial_q = start_pose::<N>(name);
             let sim = RefCell::new(SimArm::new(sim_cfg));
             let (mut s, mut e, mut d) = SimArm::handles(&sim);
-            let what =
-                format!("{label} on the simulated arm, {} at {} Hz", cfg.controller.mode, cfg.rt.rate_hz);
+            let what = format!("{label} on the simulated arm, {} at {} Hz", mode_label(cfg), cfg.rt.rate_hz);
             run_loop(cfg, opts, what, ctrl, scenario, &mut s, &mut e, &mut d, Some(&sim))
         }
         _ => {
@@ -226,6 +227,50 @@ fn run_n<const N: usize>(
             }
             hardware::<N>(cfg, opts, label, ctrl, scenario)
         }
+    }
+}
+
+/// The excitation run of `scenario.trajectory`, checked against the model before anything
+/// is opened or moves: readable, this format, the model's joints by name and count.
+fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scenario<N>> {
+    let path = cfg.scenario.trajectory.as_deref().context("scenario.trajectory: not given")?;
+    let file =
+        ExcitationFile::load(path).with_context(|| format!("scenario.trajectory {}", path.display()))?;
+    let names: Vec<&str> = chain.joints().iter().map(|j| j.name.as_str()).collect();
+    if file.joint_names != names {
+        bail!(
+            "scenario.trajectory {}: designed for joints {:?} (model {}), the arm has {names:?}",
+            path.display(),
+            file.joint_names,
+            file.model
+        );
+    }
+    let fourier = file.fourier::<N>().with_context(|| format!("scenario.trajectory {}", path.display()))?;
+    let limits: Vec<_> = chain.joints().iter().map(|j| j.limits).collect();
+    let start = fourier.at(0.0).q;
+    for (j, l) in limits.iter().enumerate() {
+        if !(start[j] >= l.lower && start[j] <= l.upper) {
+            bail!(
+                "scenario.trajectory {}: starts at q{} = {} rad, outside the joint's limits [{}, {}]",
+                path.display(),
+                j + 1,
+                start[j],
+                l.lower,
+                l.upper
+            );
+        }
+    }
+    let lower = core::array::from_fn(|j| limits[j].lower);
+    let upper = core::array::from_fn(|j| limits[j].upper);
+    Ok(Scenario::excitation(fourier, file.duration_s, lower, upper))
+}
+
+/// The mode a run uses, for the summary: an excitation runs in position mode whatever
+/// `controller.mode` says.
+fn mode_label(cfg: &Config) -> String {
+    match (cfg.scenario.kind.as_str(), &cfg.scenario.trajectory) {
+        ("excitation", Some(path)) => format!("position (excitation {})", path.display()),
+        _ => cfg.controller.mode.clone(),
     }
 }
 
@@ -279,7 +324,7 @@ fn hardware<const N: usize>(
     let channels: [Q8Channel; N] = core::array::from_fn(Q8Channel::same);
     let mut enc = Q8Encoders::new(&card, channels).map_err(|e| anyhow::anyhow!("Q8 encoders: {e}"))?;
     let mut drives = Q8Drives::new(&card, channels).map_err(|e| anyhow::anyhow!("Q8 drives: {e}"))?;
-    let what = format!("{name} on JR3 + Q8 hardware, {} at {} Hz", cfg.controller.mode, cfg.rt.rate_hz);
+    let what = format!("{name} on JR3 + Q8 hardware, {} at {} Hz", mode_label(cfg), cfg.rt.rate_hz);
     run_loop::<N, _, _, _>(cfg, opts, what, ctrl, scenario, &mut jr3, &mut enc, &mut drives, None)
 }
 
@@ -408,7 +453,14 @@ where
             period_ns: wake.period_ns.min(u64::from(u32::MAX)) as u32,
             overruns: timer.overruns(),
         };
-        let t = TelemetrySample::from_cycle(&sample, summary.cycles - 1, rt::now_ns() - t_start, timing);
+        // As fast as possible the simulated time is the arm's clock: stamping the log with
+        // the wall clock would compress its motion (and an identification from it) in time.
+        let time_ns = if opts.as_fast_as_possible {
+            (sample.time_s * 1e9).round() as u64
+        } else {
+            rt::now_ns() - t_start
+        };
+        let t = TelemetrySample::from_cycle(&sample, summary.cycles - 1, time_ns, timing);
         link.publish(&t);
         log.push(&t);
     }

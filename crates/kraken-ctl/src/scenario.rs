@@ -1,7 +1,7 @@
 //! What a run does, as a timeline of controller commands (and, on the simulator, pushes)
 //! counted from the moment the controller is tared and ready.
 
-use kraken_control::trajectory::{Bell, Trajectory};
+use kraken_control::trajectory::{Bell, Fourier, Trajectory};
 use kraken_control::{Command, Mode, Phase};
 use kraken_dynamics::Vec3;
 
@@ -27,6 +27,22 @@ pub(crate) struct Scenario<const N: usize> {
     steps: Vec<(f64, Action<N>)>,
     next: usize,
     ready_at: Option<f64>,
+    /// An excitation run, laid out when the arm is ready (the move to its start depends on
+    /// where the arm was tared).
+    excitation: Option<(Fourier<N>, f64)>,
+    /// Upper bound of the run's length (s from ready), for timelines laid out late.
+    bound_s: Option<f64>,
+}
+
+/// Rest at the start of the excitation before it begins (s).
+const SETTLE_S: f64 = 1.0;
+/// Time the tare may take, in the length bound of an excitation run (s).
+const TARE_ALLOWANCE_S: f64 = 10.0;
+
+/// Duration of the minimum-jerk move over `distance` rad: 2.5 s per rad, at least 2 s
+/// (peak speed at most 0.75 rad/s, peak acceleration about 1.2 rad/s²).
+fn move_time(distance: f64) -> f64 {
+    (2.5 * distance).max(2.0)
 }
 
 impl<const N: usize> Scenario<N> {
@@ -55,6 +71,8 @@ impl<const N: usize> Scenario<N> {
             ],
             next: 0,
             ready_at: None,
+            excitation: None,
+            bound_s: None,
         }
     }
 
@@ -64,12 +82,55 @@ impl<const N: usize> Scenario<N> {
             steps: vec![(0.0, Action::Command(Command::Start { mode, trajectory: None }))],
             next: 0,
             ready_at: None,
+            excitation: None,
+            bound_s: None,
         }
     }
 
-    /// Seconds from ready to the end, if the timeline ends.
+    /// An excitation run: tare; position mode holding, a minimum-jerk move to the
+    /// trajectory's start `q(0)`; rest; `trajectory` in position mode for `duration_s`; stop
+    /// (at rest where it started); end. `lower` and `upper` (the joint limits) bound the
+    /// move, for the run's length.
+    pub(crate) fn excitation(
+        trajectory: Fourier<N>,
+        duration_s: f64,
+        lower: [f64; N],
+        upper: [f64; N],
+    ) -> Self {
+        let widest = (0..N).map(|j| upper[j] - lower[j]).fold(0.0, f64::max);
+        Self {
+            steps: Vec::new(),
+            next: 0,
+            ready_at: None,
+            excitation: Some((trajectory, duration_s)),
+            bound_s: Some(TARE_ALLOWANCE_S + move_time(widest) + SETTLE_S + duration_s + 2.0),
+        }
+    }
+
+    fn lay_out_excitation(trajectory: Fourier<N>, duration_s: f64, from: &[f64; N]) -> Vec<(f64, Action<N>)> {
+        let start = trajectory.at(0.0).q;
+        let distance = (0..N).map(|j| (start[j] - from[j]).abs()).fold(0.0, f64::max);
+        let t_move = move_time(distance);
+        let t_run = t_move + SETTLE_S;
+        vec![
+            (0.0, Action::Command(Command::Start { mode: Mode::Position, trajectory: None })),
+            (0.0, Action::Command(Command::MoveTo { q: start, duration_s: t_move })),
+            (t_run - 0.1, Action::Command(Command::Stop)),
+            (
+                t_run,
+                Action::Command(Command::Start {
+                    mode: Mode::Position,
+                    trajectory: Some(Trajectory::Fourier(trajectory)),
+                }),
+            ),
+            (t_run + duration_s, Action::Command(Command::Stop)),
+            (t_run + duration_s + 1.0, Action::End),
+        ]
+    }
+
+    /// Seconds from the start of the run to its end (at most), if the timeline ends.
     pub(crate) fn length_s(&self) -> Option<f64> {
-        self.steps.iter().find(|(_, a)| matches!(a, Action::End)).map(|(t, _)| *t)
+        self.bound_s.or_else(|| self.steps.iter().find(|(_, a)| matches!(a, Action::End)).map(|(t, _)| *t))
     }
 
     /// The next action due at controller time `t`, if any (call until `None`; no
@@ -78,6 +139,9 @@ impl<const N: usize> Scenario<N> {
     pub(crate) fn next_due(&mut self, phase: Phase, t: f64, hold_q: &[f64; N]) -> Option<Action<N>> {
         if self.ready_at.is_none() && phase == Phase::Ready {
             self.ready_at = Some(t);
+            if let Some((trajectory, duration_s)) = self.excitation {
+                self.steps = Self::lay_out_excitation(trajectory, duration_s, hold_q);
+            }
         }
         let t0 = self.ready_at?;
         let (at, action) = self.steps.get(self.next)?;
@@ -90,5 +154,47 @@ impl<const N: usize> Scenario<N> {
         }
         self.next += 1;
         Some(action)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use kraken_control::trajectory::MAX_HARMONICS;
+
+    /// The excitation timeline, laid out from where the arm is when ready: hold, move to
+    /// the trajectory's start, stop, the trajectory for its duration, stop, end.
+    #[test]
+    fn excitation_moves_to_the_start_then_runs_the_trajectory() {
+        let mut a = [[0.0; MAX_HARMONICS]; 1];
+        a[0][0] = 0.4; // q(0) = q0 + 0.4
+        let f = Fourier { omega_f: 1.0, harmonics: 1, a, b: [[0.0; MAX_HARMONICS]; 1], q0: [0.1] };
+        let mut s = Scenario::excitation(f, 20.0, [-2.0], [2.0]);
+        assert!(s.length_s().unwrap() >= 20.0 + 10.0);
+        assert_eq!(s.next_due(Phase::Tare, 0.5, &[-1.5]), None);
+        let here = [-1.5];
+        let got: Vec<_> = core::iter::from_fn(|| s.next_due(Phase::Ready, 1.0, &here)).collect();
+        assert_eq!(got.len(), 2);
+        assert!(matches!(got[0], Action::Command(Command::Start { mode: Mode::Position, trajectory: None })));
+        // 2 rad to go: 5 s.
+        assert_eq!(got[1], Action::Command(Command::MoveTo { q: [0.5], duration_s: 5.0 }));
+        assert_eq!(s.next_due(Phase::Running(Mode::Position), 5.8, &here), None);
+        assert_eq!(
+            s.next_due(Phase::Running(Mode::Position), 6.95, &here),
+            Some(Action::Command(Command::Stop))
+        );
+        assert_eq!(
+            s.next_due(Phase::Ready, 7.0, &here),
+            Some(Action::Command(Command::Start {
+                mode: Mode::Position,
+                trajectory: Some(Trajectory::Fourier(f))
+            }))
+        );
+        assert_eq!(s.next_due(Phase::Running(Mode::Position), 26.9, &here), None);
+        assert_eq!(
+            s.next_due(Phase::Running(Mode::Position), 27.0, &here),
+            Some(Action::Command(Command::Stop))
+        );
+        assert_eq!(s.next_due(Phase::Ready, 28.0, &here), Some(Action::End));
     }
 }

@@ -214,3 +214,53 @@ fn parameters_for_another_arm_or_no_file_are_refused() {
         assert!(!dir.path().join("run.mcap").exists(), "nothing ran");
     }
 }
+
+/// An excitation file that is missing, or made for another arm, is refused naming
+/// `scenario.trajectory`, before a log is opened or the arm moves.
+#[test]
+fn an_excitation_that_does_not_fit_the_arm_is_refused_before_anything_moves() {
+    use kraken_telemetry::excitation::{ExcitationFile, FORMAT, FileLimits};
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.toml");
+    let extra = format!("[scenario]\nkind = \"excitation\"\ntrajectory = \"{}\"\n", missing.display());
+    let cfg = config(dir.path(), &instance("exc-missing"), &extra);
+    let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("scenario.trajectory") && err.contains("missing.toml"), "{err}");
+    assert!(!dir.path().join("run.mcap").exists());
+
+    // A valid file for three joints named otherwise.
+    let n = 3;
+    let file = ExcitationFile {
+        format: FORMAT.into(),
+        model: "other".into(),
+        joint_names: vec!["a".into(), "b".into(), "c".into()],
+        fundamental_hz: 0.1,
+        harmonics: 2,
+        periods: 1,
+        duration_s: 10.0,
+        q0: vec![0.0; n],
+        a: vec![vec![0.0; 2]; n],
+        b: vec![vec![0.0; 2]; n],
+        start_q: vec![0.0; n],
+        limits: FileLimits {
+            lower: vec![-1.0; n],
+            upper: vec![1.0; n],
+            velocity: vec![1.0; n],
+            acceleration: vec![1.0; n],
+            effort: vec![1.0; n],
+        },
+        condition: Default::default(),
+        design: Default::default(),
+    };
+    let other = dir.path().join("other.toml");
+    file.save(&other).unwrap();
+    let extra = format!("[scenario]\nkind = \"excitation\"\ntrajectory = \"{}\"\n", other.display());
+    let cfg = config(dir.path(), &instance("exc-other"), &extra);
+    let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("scenario.trajectory") && err.contains("joint1"), "{err}");
+    assert!(!dir.path().join("run.mcap").exists());
+}

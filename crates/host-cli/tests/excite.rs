@@ -1,0 +1,161 @@
+//! The identification workflow end to end, as a user runs it: `host-cli excite` designs a
+//! trajectory for the lab arm, `kraken-ctl` runs it on the simulated arm (as fast as
+//! possible) and logs it, `host-cli identify` fits the model to that log and `host-cli
+//! validate` predicts it. Plus the refusals of `excite`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use kraken_telemetry::excitation::ExcitationFile;
+use kraken_telemetry::log::read_log;
+
+fn host_cli() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_host-cli"))
+}
+
+/// The kraken-ctl binary of this workspace, built now if needed (it is another package's
+/// binary, so cargo does not build it for this package's tests).
+fn kraken_ctl() -> PathBuf {
+    let path = Path::new(env!("CARGO_BIN_EXE_host-cli")).with_file_name("kraken-ctl");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let status = Command::new(cargo)
+        .args(["build", "-p", "kraken-ctl", "--bin", "kraken-ctl"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("cargo runs");
+    assert!(status.success() && path.exists(), "cannot build kraken-ctl at {}", path.display());
+    path
+}
+
+fn run(cmd: &mut Command) -> (bool, String, String) {
+    let out = cmd.output().unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The scaled condition number on the line of `excite`'s output that starts with `prefix`.
+fn condition(out: &str, prefix: &str) -> f64 {
+    let line =
+        out.lines().find(|l| l.starts_with(prefix)).unwrap_or_else(|| panic!("no `{prefix}` in {out}"));
+    let after = line.split("): ").nth(1).expect("the number after the colon");
+    after.split(' ').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn excite_run_on_the_simulated_arm_then_identify() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n);
+    let (traj, log, result) = (d("excite.toml"), d("run.mcap"), d("result.json"));
+    let (ok, out, err) = run(host_cli().args(["excite", "--model", "lab_2dof", "--duration", "30"]).args([
+        "--iterations",
+        "300",
+        "--out",
+        traj.to_str().unwrap(),
+    ]));
+    assert!(ok, "{out}\n{err}");
+    println!("{out}");
+    let (before, after) =
+        (condition(&out, "condition number before"), condition(&out, "condition number after"));
+    assert!(after < before, "{before} -> {after}");
+    assert!(out.contains(&format!("wrote {}", traj.display())), "{out}");
+    let file = ExcitationFile::load(&traj).unwrap();
+    assert_eq!(file.joint_names, ["joint1", "joint2"]);
+    assert_eq!((file.periods, file.duration_s), (3, 30.0));
+    assert!((file.condition.scaled - after).abs() < 0.05 * after);
+
+    let cfg = d("kraken.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[telemetry]\ninstance = \"test-{}-excite\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
+             [scenario]\nkind = \"excitation\"\ntrajectory = \"{}\"\n",
+            std::process::id(),
+            log.display(),
+            traj.display()
+        ),
+    )
+    .unwrap();
+    let (ok, out, err) =
+        run(Command::new(kraken_ctl()).arg("--config").arg(&cfg).arg("--as-fast-as-possible"));
+    assert!(ok, "{out}\n{err}");
+    println!("{out}");
+    assert!(out.contains("faults: none"), "{out}");
+    assert!(out.contains("position (excitation"), "{out}");
+
+    // The arm followed the design: within its limits (plus the tracking error), and it
+    // reached both ends of each joint's swing.
+    let recorded = read_log(&log).unwrap();
+    assert!(!recorded.truncated);
+    let t_end = recorded.joint_states.last().unwrap().stamp_ns as f64 * 1e-9;
+    assert!(t_end > 30.0 && t_end < 60.0, "the log ends at {t_end} s (simulated time)");
+    for j in 0..2 {
+        let q: Vec<f64> = recorded.joint_states.iter().map(|m| m.position[j]).collect();
+        let (lo, hi) = q.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        assert!(
+            lo > file.limits.lower[j] - 0.01 && hi < file.limits.upper[j] + 0.01,
+            "joint {j}: {lo}..{hi}"
+        );
+        let f = file.fourier::<2>().unwrap();
+        let designed = (0..30_000).map(|k| f.at(k as f64 * 1e-3).q[j]);
+        let (dlo, dhi) = designed.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        assert!(
+            (lo - dlo).abs() < 0.01 && (hi - dhi).abs() < 0.01,
+            "joint {j}: ran {lo}..{hi}, designed {dlo}..{dhi}"
+        );
+    }
+
+    let (ok, out, err) = run(host_cli()
+        .args(["identify", "--model", "lab_2dof", "--no-torques", "--out"])
+        .arg(&result)
+        .arg(&log));
+    assert!(ok, "{out}\n{err}");
+    println!("{out}");
+    assert!(out.contains("18 base parameters"), "{out}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&result).unwrap()).unwrap();
+    let scaled = r["fit"]["condition_number_scaled"].as_f64().unwrap();
+    println!("designed (one period, unweighted) {after:.2}, identify's (whole log, weighted) {scaled:.2}");
+    assert!(scaled < 100.0, "{scaled}");
+
+    let json = d("validate.json");
+    let (ok, out, err) = run(host_cli()
+        .args(["validate", "--model", "lab_2dof", "--result"])
+        .arg(&result)
+        .arg("--json")
+        .arg(&json)
+        .arg(&log));
+    assert!(ok, "{out}\n{err}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for c in v.as_array().unwrap() {
+        let ratio = c["ratio"].as_f64().unwrap();
+        assert!(ratio < 0.05, "{}: {ratio}", c["name"]);
+    }
+}
+
+#[test]
+fn bad_excite_settings_are_refused_naming_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("e.toml");
+    for (flag, value) in [
+        ("--harmonics", "0"),
+        ("--harmonics", "9"),
+        ("--fundamental", "0"),
+        ("--fundamental", "-0.5"),
+        ("--fundamental", "NaN"),
+        ("--duration", "0"),
+        ("--max-acceleration", "nan"),
+        ("--iterations", "0"),
+    ] {
+        let (ok, stdout, err) = run(host_cli()
+            .args(["excite", "--model", "lab_2dof", "--out"])
+            .arg(&out)
+            .arg(format!("{flag}={value}")));
+        assert!(!ok, "{flag} {value}: {stdout}");
+        assert!(err.contains(flag), "{flag} {value}: {err}");
+        assert!(!out.exists());
+    }
+    let (ok, _, err) = run(host_cli().args(["excite", "--model", "octopus", "--out"]).arg(&out));
+    assert!(!ok && err.contains("neither a built-in"), "{err}");
+}
