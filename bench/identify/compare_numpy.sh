@@ -43,7 +43,7 @@ for s in "${durations[@]}"; do
   [ -f "$log" ] || target/release/examples/synthetic_log "$model" "$s" "$log" >/dev/null
   measure "ours-$s" target/release/host-cli identify --model "$model" --no-torques --cutoff "$cutoff" \
     --out "$out/result-$s.json" "$log"
-  measure "numpy-$s" "$venv/bin/python" bench/identify/baseline_numpy.py --model "$model" --cutoff "$cutoff" \
+  measure "numpy-$s" "$venv/bin/python" bench/identify/baseline_numpy.py --model "$model" --cutoff "$cutoff" --reader mcap \
     --json "$out/numpy-$s.json" "$log"
   read -r ours_s ours_kb <"$out/ours-$s.time"
   read -r _ numpy_kb <"$out/numpy-$s.time"
