@@ -11,12 +11,8 @@ use kraken_identify::excite::{self, ExcitationSpec, JointBounds, MIN_HARMONICS};
 /// `host-cli excite`.
 #[derive(Debug, ClapArgs)]
 pub(crate) struct ExciteArgs {
-    /// The arm: a built-in model name (`lab_2dof`, `kraken_7dof`) or a URDF file.
-    #[arg(long)]
-    model: String,
-    /// URDF link that is the tool (URDF models only).
-    #[arg(long)]
-    tip_link: Option<String>,
+    #[command(flatten)]
+    model: crate::identify::ModelArgs,
     /// Where to write the trajectory (TOML, `kraken-excitation/1`).
     #[arg(long)]
     out: PathBuf,
@@ -80,7 +76,7 @@ pub(crate) fn excite(args: &ExciteArgs) -> Result<ExitCode> {
     if !(8..=100_000).contains(&args.samples) {
         bail!("--samples {}: must be in 8..=100000", args.samples);
     }
-    let chain = crate::identify::load_model(&args.model, args.tip_link.as_deref())?;
+    let chain = args.model.load()?;
     let mut spec = ExcitationSpec::new(
         &chain,
         args.harmonics,
@@ -94,7 +90,7 @@ pub(crate) fn excite(args: &ExciteArgs) -> Result<ExitCode> {
     spec.iterations = args.iterations;
     spec.samples = args.samples;
     let design = excite::design(&chain, &spec).context("excitation design failed; nothing written")?;
-    let file = design.to_file(&spec, &args.model, &chain);
+    let file = design.to_file(&spec, &args.model.name, &chain);
     file.save(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
     let channels = if args.torques { "base wrench + joint torques" } else { "base wrench" };
     println!(

@@ -16,12 +16,8 @@ use kraken_identify::{FitOptions, IdentificationResult, identify_logs};
 /// `host-cli identify`.
 #[derive(Debug, ClapArgs)]
 pub(crate) struct IdentifyArgs {
-    /// The arm: a built-in model name (`lab_2dof`, `kraken_7dof`) or a URDF file.
-    #[arg(long)]
-    model: String,
-    /// URDF link that is the tool (URDF models only).
-    #[arg(long)]
-    tip_link: Option<String>,
+    #[command(flatten)]
+    model: ModelArgs,
     /// Where to write the result (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -54,12 +50,9 @@ pub(crate) struct IdentifyArgs {
 /// `host-cli validate`.
 #[derive(Debug, ClapArgs)]
 pub(crate) struct ValidateArgs {
-    /// The arm the result was identified for (as for `identify`).
-    #[arg(long)]
-    model: String,
-    /// URDF link that is the tool (URDF models only).
-    #[arg(long)]
-    tip_link: Option<String>,
+    // The arm the result was identified for (as for `identify`).
+    #[command(flatten)]
+    model: ModelArgs,
     /// A result of `host-cli identify`.
     #[arg(long)]
     result: PathBuf,
@@ -80,23 +73,37 @@ pub(crate) struct ValidateArgs {
     logs: Vec<PathBuf>,
 }
 
-/// A built-in model name or a URDF file.
-///
-/// # Errors
-/// Neither a built-in name nor a readable, valid URDF.
-pub(crate) fn load_model(spec: &str, tip_link: Option<&str>) -> Result<HostChain> {
-    if let Ok(chain) = models::builtin(spec) {
-        if tip_link.is_some() {
-            bail!("--tip-link only applies to a URDF model");
+/// `--model` and `--tip-link`: the arm, for every subcommand that needs its model.
+#[derive(Debug, ClapArgs)]
+pub(crate) struct ModelArgs {
+    /// The arm: a built-in model name (`lab_2dof`, `kraken_7dof`) or a URDF file.
+    #[arg(long = "model", value_name = "MODEL")]
+    pub(crate) name: String,
+    /// URDF link that is the tool (URDF models only).
+    #[arg(long)]
+    tip_link: Option<String>,
+}
+
+impl ModelArgs {
+    /// The built-in model or the URDF file.
+    ///
+    /// # Errors
+    /// Neither a built-in name nor a readable, valid URDF.
+    pub(crate) fn load(&self) -> Result<HostChain> {
+        let (spec, tip_link) = (self.name.as_str(), self.tip_link.as_deref());
+        if let Ok(chain) = models::builtin(spec) {
+            if tip_link.is_some() {
+                bail!("--tip-link only applies to a URDF model");
+            }
+            return Ok(chain);
         }
-        return Ok(chain);
+        let path = Path::new(spec);
+        if !path.exists() {
+            bail!("model `{spec}` is neither a built-in model {:?} nor a file", models::BUILTIN_MODELS);
+        }
+        HostChain::from_urdf_file(path, UrdfOptions { tip_link })
+            .with_context(|| format!("cannot load URDF {spec}"))
     }
-    let path = Path::new(spec);
-    if !path.exists() {
-        bail!("model `{spec}` is neither a built-in model {:?} nor a file", models::BUILTIN_MODELS);
-    }
-    HostChain::from_urdf_file(path, UrdfOptions { tip_link })
-        .with_context(|| format!("cannot load URDF {spec}"))
 }
 
 fn spinner(what: &str) -> indicatif::ProgressBar {
@@ -114,7 +121,7 @@ fn spinner(what: &str) -> indicatif::ProgressBar {
 }
 
 pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
-    let chain = load_model(&args.model, args.tip_link.as_deref())?;
+    let chain = args.model.load()?;
     let options = FitOptions {
         topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
         cutoff_hz: args.cutoff,
@@ -130,7 +137,7 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
         ..FitOptions::default()
     };
     let bar = spinner("identifying");
-    let result = identify_logs(&chain, &args.model, &args.logs, &options, &mut |n| bar.set_position(n));
+    let result = identify_logs(&chain, &args.model.name, &args.logs, &options, &mut |n| bar.set_position(n));
     bar.finish_and_clear();
     let result = result.context("identification failed; no result written")?;
     result.save(&args.out)?;
@@ -180,7 +187,7 @@ fn print_result(r: &IdentificationResult) {
 }
 
 pub(crate) fn validate(args: &ValidateArgs) -> Result<ExitCode> {
-    let chain = load_model(&args.model, args.tip_link.as_deref())?;
+    let chain = args.model.load()?;
     let result = IdentificationResult::load(&args.result)?;
     result.check_model(&chain, &args.result)?;
     let options = ValidateOptions {

@@ -221,14 +221,17 @@ fn parameters_for_another_arm_or_no_file_are_refused() {
 fn an_excitation_that_does_not_fit_the_arm_is_refused_before_anything_moves() {
     use kraken_telemetry::excitation::{ExcitationFile, FORMAT, FileLimits};
     let dir = tempfile::tempdir().unwrap();
-    let missing = dir.path().join("missing.toml");
-    let extra = format!("[scenario]\nkind = \"excitation\"\ntrajectory = \"{}\"\n", missing.display());
-    let cfg = config(dir.path(), &instance("exc-missing"), &extra);
-    let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    // Run with `trajectory`: it must fail before the log is opened; its error.
+    let refused = |trajectory: &Path, name: &str| {
+        let extra = format!("[scenario]\nkind = \"excitation\"\ntrajectory = \"{}\"\n", trajectory.display());
+        let cfg = config(dir.path(), &instance(name), &extra);
+        let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+        assert!(!out.status.success());
+        assert!(!dir.path().join("run.mcap").exists());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = refused(&dir.path().join("missing.toml"), "exc-missing");
     assert!(err.contains("scenario.trajectory") && err.contains("missing.toml"), "{err}");
-    assert!(!dir.path().join("run.mcap").exists());
 
     // A valid file for three joints named otherwise.
     let n = 3;
@@ -256,11 +259,6 @@ fn an_excitation_that_does_not_fit_the_arm_is_refused_before_anything_moves() {
     };
     let other = dir.path().join("other.toml");
     file.save(&other).unwrap();
-    let extra = format!("[scenario]\nkind = \"excitation\"\ntrajectory = \"{}\"\n", other.display());
-    let cfg = config(dir.path(), &instance("exc-other"), &extra);
-    let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused(&other, "exc-other");
     assert!(err.contains("scenario.trajectory") && err.contains("joint1"), "{err}");
-    assert!(!dir.path().join("run.mcap").exists());
 }
