@@ -231,7 +231,10 @@ fn run_n<const N: usize>(
 }
 
 /// The excitation run of `scenario.trajectory`, checked against the model before anything
-/// is opened or moves: readable, this format, the model's joints by name and count.
+/// is opened or moves: readable, this format, the model's joints by name and count, and the
+/// whole trajectory (one period at 1 ms, it repeats) within the joints' position and speed
+/// limits: a file designed for other limits, or edited by hand, is refused, not run into
+/// the safety supervisor.
 fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scenario<N>> {
     let path = cfg.scenario.trajectory.as_deref().context("scenario.trajectory: not given")?;
     let file =
@@ -247,17 +250,31 @@ fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result
     }
     let fourier = file.fourier::<N>().with_context(|| format!("scenario.trajectory {}", path.display()))?;
     let limits: Vec<_> = chain.joints().iter().map(|j| j.limits).collect();
-    let start = fourier.at(0.0).q;
-    for (j, l) in limits.iter().enumerate() {
-        if !(start[j] >= l.lower && start[j] <= l.upper) {
-            bail!(
-                "scenario.trajectory {}: starts at q{} = {} rad, outside the joint's limits [{}, {}]",
-                path.display(),
-                j + 1,
-                start[j],
-                l.lower,
-                l.upper
-            );
+    let period = (2.0 * core::f64::consts::PI / fourier.omega_f).min(file.duration_s);
+    let steps = (period * 1000.0).ceil() as usize;
+    for k in 0..=steps {
+        let t = k as f64 * 1e-3;
+        let s = fourier.at(t);
+        for (j, l) in limits.iter().enumerate() {
+            if !(s.q[j] >= l.lower && s.q[j] <= l.upper) {
+                bail!(
+                    "scenario.trajectory {}: q{} = {:.4} rad at t = {t:.3} s, outside the joint's limits [{}, {}]",
+                    path.display(),
+                    j + 1,
+                    s.q[j],
+                    l.lower,
+                    l.upper
+                );
+            }
+            if s.qd[j].abs() > l.velocity {
+                bail!(
+                    "scenario.trajectory {}: qd{} = {:.4} rad/s at t = {t:.3} s, above the joint's speed limit {}",
+                    path.display(),
+                    j + 1,
+                    s.qd[j],
+                    l.velocity
+                );
+            }
         }
     }
     let lower = core::array::from_fn(|j| limits[j].lower);

@@ -215,8 +215,9 @@ fn parameters_for_another_arm_or_no_file_are_refused() {
     }
 }
 
-/// An excitation file that is missing, or made for another arm, is refused naming
-/// `scenario.trajectory`, before a log is opened or the arm moves.
+/// An excitation file that is missing, made for another arm, or leaving the arm's limits
+/// anywhere along the way is refused naming `scenario.trajectory`, before a log is opened
+/// or the arm moves.
 #[test]
 fn an_excitation_that_does_not_fit_the_arm_is_refused_before_anything_moves() {
     use kraken_telemetry::excitation::{ExcitationFile, FORMAT, FileLimits};
@@ -261,4 +262,36 @@ fn an_excitation_that_does_not_fit_the_arm_is_refused_before_anything_moves() {
     file.save(&other).unwrap();
     let err = refused(&other, "exc-other");
     assert!(err.contains("scenario.trajectory") && err.contains("joint1"), "{err}");
+
+    // The lab arm's joints, starting inside the limits, but swinging joint 2 past its
+    // +-2 rad, or joint 1 faster than its 2 pi rad/s: refused for the whole trajectory.
+    let lab = |fundamental_hz: f64, b: Vec<Vec<f64>>| ExcitationFile {
+        joint_names: vec!["joint1".into(), "joint2".into()],
+        model: "lab_2dof".into(),
+        fundamental_hz,
+        duration_s: 1.0 / fundamental_hz,
+        q0: vec![0.0; 2],
+        a: vec![vec![0.0; 2]; 2],
+        b,
+        start_q: vec![0.0; 2],
+        limits: FileLimits {
+            lower: vec![-1.0; 2],
+            upper: vec![1.0; 2],
+            velocity: vec![1.0; 2],
+            acceleration: vec![1.0; 2],
+            effort: vec![1.0; 2],
+        },
+        ..file.clone()
+    };
+    let wide = dir.path().join("wide.toml");
+    lab(0.1, vec![vec![0.0; 2], vec![2.5, -1.25]]).save(&wide).unwrap();
+    let err = refused(&wide, "exc-wide");
+    assert!(err.contains("scenario.trajectory") && err.contains("q2 = ") && err.contains("outside"), "{err}");
+    let fast = dir.path().join("fast.toml");
+    lab(2.0, vec![vec![0.6, -0.3], vec![0.0; 2]]).save(&fast).unwrap();
+    let err = refused(&fast, "exc-fast");
+    assert!(
+        err.contains("scenario.trajectory") && err.contains("qd1 = ") && err.contains("speed limit"),
+        "{err}"
+    );
 }
