@@ -5,8 +5,10 @@
 
 What it does, on the base wrench alone (as `host-cli identify --no-torques`):
 
-1. read /joint_states positions and /base_wrench (`kraken.read_mcap`, or `--reader mcap` for
-   the pure-Python `mcap` + `mcap_ros2` decoder); timed, but not part of the compared figure;
+1. read /joint_states positions and /base_wrench with the pure-Python `mcap` + `mcap_ros2`
+   decoder (any ros2-profile log, such as `synthetic_log`'s), or with `--reader kraken`
+   (`kraken.read_mcap`, faster, but only for kraken-ctl logs, which carry all its topics);
+   timed, but not part of the compared figure;
 2. filter: zero-phase Butterworth (`scipy.signal.butter` order 4 + `filtfilt`) of positions
    and wrench at `--cutoff`, rates and accelerations by the 5-point central differences
    `host-cli` uses; the same number of edge samples is dropped at each end;
@@ -203,7 +205,7 @@ def main() -> int:
     ap.add_argument("log")
     ap.add_argument("--model", default="kraken_7dof")
     ap.add_argument("--cutoff", type=float, required=True, help="low-pass cut-off (Hz), as host-cli --cutoff")
-    ap.add_argument("--reader", choices=["kraken", "mcap"], default="kraken")
+    ap.add_argument("--reader", choices=["mcap", "kraken"], default="mcap")
     ap.add_argument("--json", help="write the figures here")
     args = ap.parse_args()
 

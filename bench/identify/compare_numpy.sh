@@ -7,7 +7,7 @@
 # Both fit the base wrench alone (`--no-torques`) with the same fixed cut-off, so both do
 # the same work: filter, differentiate, regressor, pivoted QR, solve. Our figure is the
 # whole command (reading the MCAP file included); the baseline's "compared" figure leaves
-# its reading out (it is timed apart), which favours the baseline. Needs ~16 GB of RAM for
+# its reading out (it is timed apart), which favours the baseline. Needs ~20 GB of RAM for
 # the 1 h baseline (its regressor alone is 6.6 GB). Run it on an idle machine.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -43,7 +43,7 @@ for s in "${durations[@]}"; do
   [ -f "$log" ] || target/release/examples/synthetic_log "$model" "$s" "$log" >/dev/null
   measure "ours-$s" target/release/host-cli identify --model "$model" --no-torques --cutoff "$cutoff" \
     --out "$out/result-$s.json" "$log"
-  measure "numpy-$s" "$venv/bin/python" bench/identify/baseline_numpy.py --model "$model" --cutoff "$cutoff" --reader mcap \
+  measure "numpy-$s" "$venv/bin/python" bench/identify/baseline_numpy.py --model "$model" --cutoff "$cutoff" \
     --json "$out/numpy-$s.json" "$log"
   read -r ours_s ours_kb <"$out/ours-$s.time"
   read -r _ numpy_kb <"$out/numpy-$s.time"

@@ -1,12 +1,19 @@
-//! What the subcommands share: the instance and timeout, sending one command, mode names.
+//! What the subcommands share: the instance and timeout, sending one command, mode names,
+//! the arm's model (`--model`, `--tip-link`).
 
 use anyhow::Context as _;
 use kraken_telemetry::ipc::{
     CommandClient, MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION,
     OperatorCommand,
 };
+use std::path::Path;
 use std::process::ExitCode;
 use std::time::Duration;
+
+use anyhow::{Result, bail};
+use clap::Args as ClapArgs;
+use kraken_dynamics::urdf::UrdfOptions;
+use kraken_dynamics::{HostChain, models};
 
 /// Frame of the external wrench and the tool force in what host-cli writes and relays.
 pub(crate) const BASE_FRAME: &str = "base";
@@ -90,5 +97,38 @@ mod tests {
         assert!(parse_seconds("0").is_err());
         assert!(parse_seconds("nan").is_err());
         assert!(parse_seconds("x").is_err());
+    }
+}
+
+/// `--model` and `--tip-link`: the arm, for every subcommand that needs its model.
+#[derive(Debug, ClapArgs)]
+pub(crate) struct ModelArgs {
+    /// The arm: a built-in model name (`lab_2dof`, `kraken_7dof`) or a URDF file.
+    #[arg(long = "model", value_name = "MODEL")]
+    pub(crate) name: String,
+    /// URDF link that is the tool (URDF models only).
+    #[arg(long)]
+    tip_link: Option<String>,
+}
+
+impl ModelArgs {
+    /// The built-in model or the URDF file.
+    ///
+    /// # Errors
+    /// Neither a built-in name nor a readable, valid URDF.
+    pub(crate) fn load(&self) -> Result<HostChain> {
+        let (spec, tip_link) = (self.name.as_str(), self.tip_link.as_deref());
+        if let Ok(chain) = models::builtin(spec) {
+            if tip_link.is_some() {
+                bail!("--tip-link only applies to a URDF model");
+            }
+            return Ok(chain);
+        }
+        let path = Path::new(spec);
+        if !path.exists() {
+            bail!("model `{spec}` is neither a built-in model {:?} nor a file", models::BUILTIN_MODELS);
+        }
+        HostChain::from_urdf_file(path, UrdfOptions { tip_link })
+            .with_context(|| format!("cannot load URDF {spec}"))
     }
 }

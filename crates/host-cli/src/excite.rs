@@ -12,7 +12,7 @@ use kraken_identify::excite::{self, ExcitationSpec, JointBounds, MIN_HARMONICS};
 #[derive(Debug, ClapArgs)]
 pub(crate) struct ExciteArgs {
     #[command(flatten)]
-    model: crate::identify::ModelArgs,
+    model: crate::common::ModelArgs,
     /// Where to write the trajectory (TOML, `kraken-excitation/1`).
     #[arg(long)]
     out: PathBuf,

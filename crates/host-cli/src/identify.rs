@@ -2,16 +2,16 @@
 //! runs, and its prediction of other logs (the work is in `kraken-identify`).
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args as ClapArgs;
-use kraken_dynamics::urdf::UrdfOptions;
-use kraken_dynamics::{HostChain, models};
 use kraken_identify::source::Topics;
 use kraken_identify::validate::{ValidateOptions, validate_logs};
 use kraken_identify::{FitOptions, IdentificationResult, identify_logs};
+
+use crate::common::ModelArgs;
 
 /// `host-cli identify`.
 #[derive(Debug, ClapArgs)]
@@ -71,39 +71,6 @@ pub(crate) struct ValidateArgs {
     /// Logs to predict.
     #[arg(required = true)]
     logs: Vec<PathBuf>,
-}
-
-/// `--model` and `--tip-link`: the arm, for every subcommand that needs its model.
-#[derive(Debug, ClapArgs)]
-pub(crate) struct ModelArgs {
-    /// The arm: a built-in model name (`lab_2dof`, `kraken_7dof`) or a URDF file.
-    #[arg(long = "model", value_name = "MODEL")]
-    pub(crate) name: String,
-    /// URDF link that is the tool (URDF models only).
-    #[arg(long)]
-    tip_link: Option<String>,
-}
-
-impl ModelArgs {
-    /// The built-in model or the URDF file.
-    ///
-    /// # Errors
-    /// Neither a built-in name nor a readable, valid URDF.
-    pub(crate) fn load(&self) -> Result<HostChain> {
-        let (spec, tip_link) = (self.name.as_str(), self.tip_link.as_deref());
-        if let Ok(chain) = models::builtin(spec) {
-            if tip_link.is_some() {
-                bail!("--tip-link only applies to a URDF model");
-            }
-            return Ok(chain);
-        }
-        let path = Path::new(spec);
-        if !path.exists() {
-            bail!("model `{spec}` is neither a built-in model {:?} nor a file", models::BUILTIN_MODELS);
-        }
-        HostChain::from_urdf_file(path, UrdfOptions { tip_link })
-            .with_context(|| format!("cannot load URDF {spec}"))
-    }
 }
 
 fn spinner(what: &str) -> indicatif::ProgressBar {

@@ -14,12 +14,17 @@ fn host_cli() -> Command {
 }
 
 /// The kraken-ctl binary of this workspace, built now if needed (it is another package's
-/// binary, so cargo does not build it for this package's tests).
+/// binary, so cargo does not build it for this package's tests), with the profile this
+/// test was built with (the directory it runs from: `debug` is the dev profile).
 fn kraken_ctl() -> PathBuf {
     let path = Path::new(env!("CARGO_BIN_EXE_host-cli")).with_file_name("kraken-ctl");
+    let profile = match path.parent().and_then(Path::file_name).and_then(|d| d.to_str()) {
+        Some("debug") | None => "dev".to_owned(),
+        Some(other) => other.to_owned(),
+    };
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let status = Command::new(cargo)
-        .args(["build", "-p", "kraken-ctl", "--bin", "kraken-ctl"])
+        .args(["build", "--locked", "--profile", &profile, "-p", "kraken-ctl", "--bin", "kraken-ctl"])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .status()
         .expect("cargo runs");
