@@ -23,6 +23,7 @@ from ._kraken import (
     KrakenError,
     Robot,
     SimArm,
+    __version__,
     identify,
     read_mcap,
 )

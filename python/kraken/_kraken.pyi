@@ -12,6 +12,9 @@ ArrayLike: TypeAlias = npt.ArrayLike
 Mode: TypeAlias = Literal["position", "joint_admittance", "cartesian_admittance", "impedance"]
 Phase: TypeAlias = Literal["init", "tare", "ready", "running", "fault"]
 
+__version__: str
+"""The workspace version (the same as ``host-cli --version`` and ``kraken-ctl --version``)."""
+
 class KrakenError(ValueError):
     """Bad input to kraken: a wrong shape, a NaN, a bad URDF, a corrupt log, a bad setting."""
 

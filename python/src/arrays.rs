@@ -7,7 +7,8 @@ use numpy::{
 };
 use pyo3::prelude::*;
 
-/// An input converted to `f64`, copied into a C-ordered buffer.
+/// An input converted to `f64`, copied into a C-ordered (row-major) buffer, whatever the
+/// memory order, strides or byte order of the array it came from.
 pub struct Input {
     /// Its shape.
     pub shape: Vec<usize>,
@@ -20,9 +21,12 @@ pub fn input(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Input> {
     let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> =
         obj.extract().map_err(|e| err(format!("{name}: expected an array of numbers ({e})")))?;
     let shape = arr.shape().to_vec();
+    // NOTE: `as_slice` also succeeds for a Fortran-ordered array (it is contiguous), and
+    // its memory order is not row order: only a C-contiguous array is copied as memory.
+    // Everything else goes through the logical (row-major) iterator.
     let data = match arr.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => arr.as_array().iter().copied().collect(),
+        Ok(s) if arr.is_c_contiguous() => s.to_vec(),
+        _ => arr.as_array().iter().copied().collect(),
     };
     Ok(Input { shape, data })
 }

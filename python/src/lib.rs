@@ -24,6 +24,9 @@ pub mod log;
 /// The extension module `kraken._kraken`, re-exported by `kraken/__init__.py`.
 #[pymodule]
 fn _kraken(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The workspace version (python/Cargo.toml takes it from the root), which is also the
+    // wheel's (pyproject.toml: dynamic version from Cargo) and the binaries' `--version`.
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     errors::register(m)?;
     dynamics::register(m)?;
     log::register(m)?;

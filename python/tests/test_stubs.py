@@ -87,3 +87,13 @@ def test_stub_signatures_match_the_module() -> None:
                 assert stub_params(fn) == runtime_params(target), f"{node.name}.{fn.name}"
                 checked += 1
     assert checked > 30
+
+
+def test_version_is_the_workspace_version() -> None:
+    import importlib.metadata
+    import tomllib
+
+    root = Path(__file__).resolve().parents[2] / "Cargo.toml"
+    workspace = tomllib.loads(root.read_text())["workspace"]["package"]["version"]
+    assert kraken.__version__ == workspace
+    assert importlib.metadata.version("kraken") == workspace

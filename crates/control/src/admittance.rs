@@ -65,6 +65,8 @@ pub enum ParamError {
     Stiffness(f64),
     /// Damping ratio outside its range.
     DampingRatio(f64),
+    /// Impedance damping (N·s/m) outside its range.
+    Damping(f64),
 }
 
 impl core::fmt::Display for ParamError {
@@ -74,6 +76,7 @@ impl core::fmt::Display for ParamError {
             Self::Mass(v) => write!(f, "mass {v} is outside the allowed range"),
             Self::Stiffness(v) => write!(f, "stiffness {v} is outside the allowed range"),
             Self::DampingRatio(v) => write!(f, "damping ratio {v} is outside the allowed range"),
+            Self::Damping(v) => write!(f, "damping {v} N·s/m is outside the allowed range"),
         }
     }
 }
@@ -119,6 +122,13 @@ impl<const A: usize> Admittance<A> {
     /// The parameters in force (moving towards the target).
     pub fn params(&self) -> &[AxisParams; A] {
         &self.params
+    }
+
+    /// The parameters asked for last (what the axes move towards). A change of one
+    /// parameter composes on this, not on [`Admittance::params`]: those are still on their
+    /// way and would undo the previous change.
+    pub fn target(&self) -> &[AxisParams; A] {
+        &self.target
     }
 
     /// Offset and rate of each axis.
@@ -179,18 +189,22 @@ fn validate(p: &AxisParams, l: &AdmittanceLimits) -> Result<(), ParamError> {
 /// Move `from` towards `to`, mass and stiffness by at most a factor `exp(rate)` (stiffness
 /// also by `rate` absolute near zero), the damping ratio by at most `rate` per call.
 fn approach(from: &AxisParams, to: &AxisParams, rate: f64) -> AxisParams {
-    let geometric = |a: f64, b: f64, floor: f64| {
-        let (a1, b1) = (a.max(floor), b.max(floor));
-        let step = libm::exp(rate);
-        let next = if b1 > a1 { (a1 * step).min(b1) } else { (a1 / step).max(b1) };
-        if b <= floor && next <= floor * step { b } else { next }
-    };
+    let geometric = |a: f64, b: f64, floor: f64| geometric_step(a, b, floor, rate);
     let toward = |a: f64, b: f64| a + (b - a).clamp(-rate, rate);
     AxisParams {
         mass: geometric(from.mass, to.mass, 1e-6),
         stiffness: geometric(from.stiffness, to.stiffness, 0.01),
         damping_ratio: toward(from.damping_ratio, to.damping_ratio),
     }
+}
+
+/// One step of `a` towards `b` by at most a factor `exp(rate)`; below `floor` the value
+/// moves as if it were `floor` and lands on `b` (so a zero stiffness is reached and left).
+pub(crate) fn geometric_step(a: f64, b: f64, floor: f64, rate: f64) -> f64 {
+    let (a1, b1) = (a.max(floor), b.max(floor));
+    let step = libm::exp(rate);
+    let next = if b1 > a1 { (a1 * step).min(b1) } else { (a1 / step).max(b1) };
+    if b <= floor && next <= floor * step { b } else { next }
 }
 
 #[cfg(test)]

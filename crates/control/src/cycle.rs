@@ -16,6 +16,8 @@
 use crate::admittance::{Admittance, AdmittanceLimits, AxisParams, ParamError};
 use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
+use crate::impedance::LiveImpedance;
+pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
 use crate::safety::{Fault, FaultSet, SafeState, Supervisor};
 use crate::trajectory::{Setpoint, Trajectory};
 use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, Vec3, Wrench};
@@ -64,17 +66,6 @@ impl Phase {
     }
 }
 
-/// Impedance parameters of the tool position.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ImpedanceParams {
-    /// Stiffness per axis (N/m).
-    pub stiffness: [f64; 3],
-    /// Damping per axis (N·s/m).
-    pub damping: [f64; 3],
-    /// Joint damping that keeps the joints the task does not constrain still (N·m·s/rad).
-    pub joint_damping: f64,
-}
-
 /// Everything the cycle is configured with.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerConfig<const N: usize> {
@@ -106,8 +97,10 @@ pub struct ControllerConfig<const N: usize> {
     pub joint: AxisParams,
     /// Allowed admittance parameters and their rate of change.
     pub admittance_limits: AdmittanceLimits,
-    /// Impedance.
+    /// Impedance gains at the start.
     pub impedance: ImpedanceParams,
+    /// Allowed impedance gains and their rate of change.
+    pub impedance_limits: ImpedanceLimits,
     /// External tool force that trips the collision reflex (N).
     pub collision_force_n: f64,
     /// Largest encoder step in one period (rad) before it is a jump.
@@ -142,6 +135,7 @@ impl<const N: usize> ControllerConfig<N> {
             joint: axis,
             admittance_limits: AdmittanceLimits::DEFAULT,
             impedance: ImpedanceParams { stiffness: [300.0; 3], damping: [30.0; 3], joint_damping: 1.0 },
+            impedance_limits: ImpedanceLimits::DEFAULT,
             collision_force_n: 40.0,
             max_encoder_step_rad: 0.05,
             max_late_cycles: 5,
@@ -176,6 +170,14 @@ pub enum Command<const N: usize> {
     },
     /// New Cartesian and joint admittance parameters (reached smoothly).
     SetAdmittance(AxisParams),
+    /// New impedance stiffness (N/m) and damping (N·s/m) on every axis, reached smoothly
+    /// (at [`ImpedanceLimits::rate_per_s`]) while impedance runs.
+    SetImpedance {
+        /// Stiffness (N/m).
+        stiffness: f64,
+        /// Damping (N·s/m).
+        damping: f64,
+    },
     /// Clear latched faults (back to ready holding position; the drives must be re-enabled
     /// for a drives-off fault, which the cycle does).
     ClearFaults,
@@ -246,6 +248,7 @@ pub struct Controller<const N: usize> {
     external: ExternalWrenchEstimator,
     cartesian: Admittance<3>,
     joint: Admittance<N>,
+    impedance: LiveImpedance,
     supervisor: Supervisor,
     phase: Phase,
     time_s: f64,
@@ -276,7 +279,7 @@ impl<const N: usize> Controller<N> {
     /// A controller for `chain`.
     ///
     /// # Errors
-    /// [`ParamError`] when the configured admittance is outside its limits.
+    /// [`ParamError`] when the configured admittance or impedance is outside its limits.
     pub fn new(chain: Chain<N>, cfg: ControllerConfig<N>) -> Result<Self, ParamError> {
         Ok(Self {
             estimator: JointEstimator::new(cfg.dt_s, cfg.estimator_bandwidth_hz),
@@ -286,6 +289,7 @@ impl<const N: usize> Controller<N> {
             external: ExternalWrenchEstimator::new(cfg.sensor_in_base),
             cartesian: Admittance::new(cfg.cartesian, cfg.admittance_limits)?,
             joint: Admittance::new(cfg.joint, cfg.admittance_limits)?,
+            impedance: LiveImpedance::new(cfg.impedance, cfg.impedance_limits)?,
             supervisor: Supervisor::default(),
             phase: Phase::Init,
             time_s: 0.0,
@@ -321,9 +325,26 @@ impl<const N: usize> Controller<N> {
         &self.chain
     }
 
-    /// The admittance parameters in force (Cartesian).
+    /// The admittance parameters in force (Cartesian), on their way to
+    /// [`Controller::cartesian_target`].
     pub fn cartesian_params(&self) -> AxisParams {
         self.cartesian.params()[0]
+    }
+
+    /// The admittance parameters asked for last: a change of one parameter composes on
+    /// these (the ones in force may still be ramping, and would undo the last change).
+    pub fn cartesian_target(&self) -> AxisParams {
+        self.cartesian.target()[0]
+    }
+
+    /// The impedance gains in force (moving towards [`Controller::impedance_target`]).
+    pub fn impedance_params(&self) -> ImpedanceParams {
+        *self.impedance.params()
+    }
+
+    /// The impedance gains asked for last.
+    pub fn impedance_target(&self) -> ImpedanceParams {
+        *self.impedance.target()
     }
 
     /// Apply a command.
@@ -372,6 +393,9 @@ impl<const N: usize> Controller<N> {
                 self.cartesian.set_target(p).map_err(CommandError::Invalid)?;
                 self.joint.set_target(p).map_err(CommandError::Invalid)?;
                 Ok(())
+            }
+            (Command::SetImpedance { stiffness, damping }, _) => {
+                self.impedance.set_target(stiffness, damping).map_err(CommandError::Invalid)
             }
             (Command::ClearFaults, Phase::Fault) => {
                 self.supervisor.clear();
@@ -709,7 +733,7 @@ impl<const N: usize> Controller<N> {
                 let jv = self.chain.tool_jacobian(q).fixed_rows::<3>(0).clone_owned();
                 let x = self.chain.tool_pose(q).translation.vector;
                 let xd = jv * qd;
-                let p = &self.cfg.impedance;
+                let p = *self.impedance.step(dt);
                 let f =
                     Vec3::from_fn(|i, _| p.stiffness[i] * (x_d[i] - x[i]) + p.damping[i] * (xd_d[i] - xd[i]));
                 let mut tau = jv.transpose() * f - qd * p.joint_damping;

@@ -7,6 +7,7 @@ pub mod admittance;
 pub mod cycle;
 pub mod estimate;
 pub mod external;
+pub mod impedance;
 pub mod safety;
 pub mod trajectory;
 

@@ -271,6 +271,44 @@ fn impedance_gives_the_commanded_stiffness() {
     }
 }
 
+/// Regression: the impedance gains came from the configuration only. A live change of the
+/// impedance stiffness moves the equilibrium deflection to F / K_new on a frictionless plant,
+/// smoothly (rate-limited gains: no jump of the tool in any cycle), and a bad one is refused.
+#[test]
+fn impedance_stiffness_changes_live_and_smoothly() {
+    let f = 6.0;
+    let mut sim = lab_sim();
+    sim.friction = false;
+    sim.world.forces[0] = push(Vec3::new(0.0, f, 0.0), 1.0, 60.0);
+    let mut rig = Rig::new(sim, ControllerConfig::lab());
+    rig.ready();
+    let y0 = rig.tool().y;
+    rig.ctrl.command(Command::Start { mode: Mode::Impedance, trajectory: None }).unwrap();
+    rig.run(4.0, |_, _| {});
+    let before = rig.tool().y - y0;
+    assert!((before / (f / 300.0) - 1.0).abs() < 0.05, "deflection {before} at K = 300");
+    // Half the stiffness, the damping at the same ratio.
+    rig.ctrl.command(Command::SetImpedance { stiffness: 150.0, damping: 30.0 / 2f64.sqrt() }).unwrap();
+    assert!(rig.ctrl.command(Command::SetImpedance { stiffness: -5.0, damping: 10.0 }).is_err());
+    assert!(rig.ctrl.command(Command::SetImpedance { stiffness: 100.0, damping: f64::NAN }).is_err());
+    let mut prev = rig.tool().y;
+    let mut worst_step = 0.0_f64;
+    rig.run(4.0, |_, arm| {
+        let y = arm.config().chain.tool_pose(arm.q()).translation.vector.y;
+        worst_step = worst_step.max((y - prev).abs());
+        prev = y;
+    });
+    assert!(rig.ctrl.supervisor().latched().is_empty(), "{:?}", rig.ctrl.supervisor().first());
+    assert_eq!(rig.ctrl.impedance_params().stiffness, [150.0; 3]);
+    let after = rig.tool().y - y0;
+    println!(
+        "impedance K 300 -> 150, F = {f} N: deflection {before:.5} -> {after:.5} m, largest step {worst_step:.2e} m"
+    );
+    assert!((after / (f / 150.0) - 1.0).abs() < 0.05, "deflection {after} at K = 150");
+    // 0.02 m more, reached over many cycles (the gain halves in ~0.17 s = 87 cycles).
+    assert!(worst_step < 5e-4, "largest step in one cycle {worst_step} m");
+}
+
 /// A live stiffness change takes effect smoothly: no position jump beyond the motion the
 /// new equilibrium asks for, spread over many cycles.
 #[test]

@@ -43,7 +43,7 @@ pub(crate) fn parse_seconds(s: &str) -> Result<Duration, String> {
 pub(crate) fn send(ctx: &Context, cmd: &OperatorCommand) -> anyhow::Result<ExitCode> {
     let mut client = CommandClient::create(&ctx.instance).context("cannot reach kraken-ctl")?;
     let reply = client.send(cmd, ctx.timeout)?;
-    println!("{reply}");
+    outln!("{reply}")?;
     Ok(if reply.is_accepted() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
 
@@ -131,4 +131,25 @@ impl ModelArgs {
         HostChain::from_urdf_file(path, UrdfOptions { tip_link })
             .with_context(|| format!("cannot load URDF {spec}"))
     }
+}
+
+/// Did this error come from writing into a pipe whose reader has gone (`| head`)?
+pub(crate) fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// End the way a Unix tool ends when its reader closes the pipe: killed by `SIGPIPE`, which
+/// the shell reports as status 141, with nothing on stderr. (Rust ignores `SIGPIPE` so that
+/// writes fail instead; this restores the default action and raises it.)
+#[allow(unsafe_code)]
+pub(crate) fn exit_as_if_by_sigpipe() -> ! {
+    use nix::sys::signal::{SigHandler, Signal, raise, signal};
+    // SAFETY: restoring the default action of SIGPIPE installs no handler code, and nothing
+    // else in this process changes SIGPIPE's disposition concurrently.
+    let _ = unsafe { signal(Signal::SIGPIPE, SigHandler::SigDfl) };
+    let _ = raise(Signal::SIGPIPE);
+    // Not reached: the default action of SIGPIPE ends the process.
+    std::process::exit(128 + Signal::SIGPIPE as i32)
 }

@@ -93,7 +93,7 @@ pub(crate) fn excite(args: &ExciteArgs) -> Result<ExitCode> {
     let file = design.to_file(&spec, &args.model.name, &chain);
     file.save(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
     let channels = if args.torques { "base wrench + joint torques" } else { "base wrench" };
-    println!(
+    outln!(
         "{} joints, {} harmonics of {} Hz, {} periods ({:.1} s); regressor: {channels}, {} base parameters",
         chain.dof(),
         spec.harmonics,
@@ -101,19 +101,23 @@ pub(crate) fn excite(args: &ExciteArgs) -> Result<ExitCode> {
         spec.periods,
         spec.duration_s(),
         design.base_parameters,
-    );
-    println!(
+    )?;
+    outln!(
         "condition number before (random start): {:.1} (columns scaled), {:.4e} raw",
-        design.start_condition.scaled, design.start_condition.raw
-    );
-    println!(
+        design.start_condition.scaled,
+        design.start_condition.raw
+    )?;
+    outln!(
         "condition number after ({} iterations, {} accepted): {:.1} (columns scaled), {:.4e} raw",
-        design.iterations, design.accepted, design.condition.scaled, design.condition.raw
-    );
-    println!(
+        design.iterations,
+        design.accepted,
+        design.condition.scaled,
+        design.condition.raw
+    )?;
+    outln!(
         "starts at rest at q = [{}] rad",
         file.start_q.iter().map(|q| format!("{q:.4}")).collect::<Vec<_>>().join(", ")
-    );
-    println!("wrote {}", args.out.display());
+    )?;
+    outln!("wrote {}", args.out.display())?;
     Ok(ExitCode::SUCCESS)
 }

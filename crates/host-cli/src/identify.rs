@@ -108,49 +108,56 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
     bar.finish_and_clear();
     let result = result.context("identification failed; no result written")?;
     result.save(&args.out)?;
-    print_result(&result);
-    println!("wrote {}", args.out.display());
+    print_result(&result)?;
+    outln!("wrote {}", args.out.display())?;
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_result(r: &IdentificationResult) {
-    println!(
+fn print_result(r: &IdentificationResult) -> Result<()> {
+    outln!(
         "{} joints, {} base parameters from {} samples ({} logs); filter cut-off {:.2} Hz",
         r.dof,
         r.base_parameters.len(),
         r.fit.samples,
         r.fit.logs.len(),
         r.filter.cutoff_hz
-    );
-    println!(
+    )?;
+    outln!(
         "condition number {:.1} (columns scaled: {:.1}), rank {}",
-        r.fit.condition_number, r.fit.condition_number_scaled, r.fit.rank
-    );
-    println!("{:<8} {:>14} {:>12} {:>8}  definition", "name", "value", "std", "rel %");
+        r.fit.condition_number,
+        r.fit.condition_number_scaled,
+        r.fit.rank
+    )?;
+    outln!("{:<8} {:>14} {:>12} {:>8}  definition", "name", "value", "std", "rel %")?;
     for b in &r.base_parameters {
-        println!(
+        outln!(
             "{:<8} {:>14.6} {:>12.3e} {:>8.3}  {}",
-            b.name, b.value, b.std, b.relative_std_percent, b.definition
-        );
+            b.name,
+            b.value,
+            b.std,
+            b.relative_std_percent,
+            b.definition
+        )?;
     }
     if let Some(o) = &r.offset {
         for (k, axis) in kraken_identify::layout::WRENCH_CHANNEL_NAMES.iter().enumerate() {
             let with = &o.confounded_with[k];
             if with.is_empty() {
-                println!("offset {axis}: {:.4}", o.values[k]);
+                outln!("offset {axis}: {:.4}", o.values[k])?;
             } else {
-                println!(
+                outln!(
                     "offset {axis}: not separable from {} (value with their a-priori values: {:.4})",
                     with.join(", "),
                     o.values[k]
-                );
+                )?;
             }
         }
     }
-    println!("{:<8} {:>12} {:>12} {:>10}", "channel", "residual", "spread", "ratio");
+    outln!("{:<8} {:>12} {:>12} {:>10}", "channel", "residual", "spread", "ratio")?;
     for c in &r.fit.channels {
-        println!("{:<8} {:>12.5} {:>12.5} {:>10.5}", c.name, c.rms, c.spread, c.ratio);
+        outln!("{:<8} {:>12.5} {:>12.5} {:>10.5}", c.name, c.rms, c.spread, c.ratio)?;
     }
+    Ok(())
 }
 
 pub(crate) fn validate(args: &ValidateArgs) -> Result<ExitCode> {
@@ -165,10 +172,10 @@ pub(crate) fn validate(args: &ValidateArgs) -> Result<ExitCode> {
     let report = validate_logs(&result, &chain, &args.logs, &options);
     bar.finish_and_clear();
     let report = report.context("validation failed")?;
-    println!("{} samples from {} logs", report.samples, report.logs.len());
-    println!("{:<8} {:>12} {:>12} {:>10} {:>12}", "channel", "rms error", "spread", "ratio", "max error");
+    outln!("{} samples from {} logs", report.samples, report.logs.len())?;
+    outln!("{:<8} {:>12} {:>12} {:>10} {:>12}", "channel", "rms error", "spread", "ratio", "max error")?;
     for c in &report.channels {
-        println!("{:<8} {:>12.5} {:>12.5} {:>10.5} {:>12.5}", c.name, c.rms, c.spread, c.ratio, c.max);
+        outln!("{:<8} {:>12.5} {:>12.5} {:>10.5} {:>12.5}", c.name, c.rms, c.spread, c.ratio, c.max)?;
     }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report.channels)?;
@@ -176,7 +183,7 @@ pub(crate) fn validate(args: &ValidateArgs) -> Result<ExitCode> {
     }
     if let Some(path) = &args.plot {
         crate::plot::plot(&report, path)?;
-        println!("plotted {}", path.display());
+        outln!("plotted {}", path.display())?;
     }
     Ok(ExitCode::SUCCESS)
 }

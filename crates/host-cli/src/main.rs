@@ -4,6 +4,15 @@
 //! (`excite`), identifies the model from logs (`identify`) and checks it (`validate`). This file only wires the
 //! command line to one module per subcommand.
 
+/// `println!` that hands a write error back (`?`) instead of panicking: `host-cli ... | head`
+/// closes the pipe early, and [`main`] then ends quietly as a Unix tool does.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*)
+    }};
+}
+
 mod clear;
 mod common;
 mod excite;
@@ -80,6 +89,9 @@ fn main() -> ExitCode {
         Command::Excite(args) => excite::excite(&args),
     };
     result.unwrap_or_else(|e| {
+        if common::is_broken_pipe(&e) {
+            common::exit_as_if_by_sigpipe();
+        }
         eprintln!("host-cli: {e:#}");
         ExitCode::FAILURE
     })

@@ -79,12 +79,12 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     }
     let dropped = producer.dropped();
     let stats = writer.finish().with_context(|| format!("finishing {}", args.out.display()))?;
-    println!(
+    outln!(
         "recorded {} samples to {} ({} lost on the way, {} dropped by the writer)",
         stats.samples,
         args.out.display(),
         gaps,
         dropped
-    );
+    )?;
     Ok(ExitCode::SUCCESS)
 }

@@ -311,3 +311,37 @@ fn record_writes_the_live_telemetry_to_mcap() {
     assert_eq!(out.status.code(), Some(1));
     assert!(text(&out).1.contains("no telemetry"), "{}", text(&out).1);
 }
+
+/// Regression: `host-cli ... | head` closed the pipe and host-cli panicked on the next
+/// `println!`. It must end as a Unix tool does: killed by SIGPIPE (status 141 in a shell),
+/// nothing on stderr.
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("e.toml");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_host-cli"))
+        .args(["excite", "--model", "lab_2dof", "--duration", "10", "--iterations", "20", "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The reader goes away before host-cli has written anything (the design takes a while).
+    drop(child.stdout.take());
+    let result = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.signal(), Some(13), "status {:?}, stderr: {stderr}", result.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(stderr.trim().is_empty(), "{stderr}");
+    // The work itself was done before the first line was printed.
+    assert!(out.exists());
+}
+
+/// `host-cli --version` prints the workspace version (the crate takes it from the root).
+#[test]
+fn version_is_the_workspace_version() {
+    let out = host_cli(&["--version"]);
+    assert!(out.status.success());
+    assert_eq!(text(&out).0.trim(), format!("host-cli {}", env!("CARGO_PKG_VERSION")));
+}

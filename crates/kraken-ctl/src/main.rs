@@ -13,6 +13,7 @@ mod scenario;
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -68,6 +69,21 @@ fn real_main() -> Result<()> {
         stop,
     };
     let summary = run::run(&cfg, &opts)?;
-    println!("{summary}");
-    Ok(())
+    // `kraken-ctl | head`: the run is over and its log finished when the summary is written,
+    // so a reader that has gone ends the process as it would end a Unix tool (SIGPIPE, shell
+    // status 141), without a panic.
+    match writeln!(std::io::stdout().lock(), "{summary}") {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => die_of_sigpipe(),
+        r => r.context("writing the summary"),
+    }
+}
+
+/// Restore `SIGPIPE`'s default action (Rust ignores it) and raise it.
+#[allow(unsafe_code)]
+fn die_of_sigpipe() -> ! {
+    use nix::sys::signal::{SigHandler, Signal, raise, signal};
+    // SAFETY: the default action installs no handler code; no other thread changes SIGPIPE.
+    let _ = unsafe { signal(Signal::SIGPIPE, SigHandler::SigDfl) };
+    let _ = raise(Signal::SIGPIPE);
+    std::process::exit(128 + Signal::SIGPIPE as i32)
 }

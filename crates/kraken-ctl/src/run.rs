@@ -504,9 +504,16 @@ where
 
 /// The verdict on an operator command: validated by the controller itself (ranges, finite
 /// numbers, allowed in the phase), answered with the reason when refused.
+///
+/// A parameter change composes on the targets last asked for, not on the values in force
+/// (those may still be ramping towards the previous change). While impedance runs,
+/// `set stiffness` sets the impedance stiffness, its damping following as `sqrt(K)` (the
+/// damping ratio the configured gains have stays); the admittance's mass and damping ratio
+/// mean nothing there and are refused with the reason.
 fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> CommandReply {
     let v = cmd.values;
-    let params = ctrl.cartesian_params();
+    let params = ctrl.cartesian_target();
+    let impedance = ctrl.phase() == Phase::Running(Mode::Impedance);
     let result = match cmd.kind() {
         Some(CommandKind::Start) => match mode_of(cmd.mode) {
             Some(mode) => ctrl.command(Command::Start { mode, trajectory: None }),
@@ -524,6 +531,19 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
         Some(CommandKind::Stop) => ctrl.command(Command::Stop),
         Some(CommandKind::Tare) => ctrl.command(Command::Tare),
         Some(CommandKind::ClearFaults) => ctrl.command(Command::ClearFaults),
+        Some(CommandKind::SetStiffness) if impedance => {
+            let now = ctrl.impedance_target();
+            let (k0, d0) = (now.stiffness[0], now.damping[0]);
+            let damping =
+                if k0 > 0.0 && v[0].is_finite() && v[0] >= 0.0 { d0 * (v[0] / k0).sqrt() } else { d0 };
+            ctrl.command(Command::SetImpedance { stiffness: v[0], damping })
+        }
+        Some(CommandKind::SetMass | CommandKind::SetDampingRatio) if impedance => {
+            // (At most REASON_CAPACITY bytes.)
+            return CommandReply::refused_fmt(format_args!(
+                "impedance has no virtual mass or damping ratio: its damping follows the stiffness"
+            ));
+        }
         Some(CommandKind::SetStiffness) => {
             ctrl.command(Command::SetAdmittance(AxisParams { stiffness: v[0], ..params }))
         }
@@ -549,5 +569,82 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
     match result {
         Ok(()) => CommandReply::accepted(),
         Err(e) => CommandReply::refused_fmt(format_args!("{e}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use kraken_hal::sim::{SimArm, SimConfig};
+
+    /// A lab controller closed around the simulated arm, tared and ready.
+    fn ready() -> (RefCell<SimArm<2>>, Controller<2>) {
+        let chain = models::lab_2dof();
+        let mut sc = SimConfig::new(chain.clone());
+        sc.initial_q = [0.0, core::f64::consts::FRAC_PI_2];
+        let sim = RefCell::new(SimArm::new(sc));
+        let mut ctrl = Controller::new(chain, ControllerConfig::lab()).unwrap();
+        cycles(&sim, &mut ctrl, 250);
+        assert_eq!(ctrl.phase(), Phase::Ready);
+        (sim, ctrl)
+    }
+
+    fn cycles(sim: &RefCell<SimArm<2>>, ctrl: &mut Controller<2>, n: usize) {
+        let (mut s, mut e, mut d) = SimArm::handles(sim);
+        for _ in 0..n {
+            ctrl.step(&mut s, &mut e, &mut d, 0);
+            sim.borrow_mut().advance(0.002);
+        }
+    }
+
+    fn accepted(ctrl: &mut Controller<2>, cmd: &OperatorCommand) {
+        let reply = answer(ctrl, cmd);
+        assert!(reply.is_accepted(), "{reply}");
+    }
+
+    /// Regression: each set command started from the parameters still ramping towards the
+    /// last target, so `set mass` right after `set stiffness` reset the stiffness to a value
+    /// in between.
+    #[test]
+    fn quick_set_commands_compose_on_the_targets() {
+        let (sim, mut ctrl) = ready();
+        accepted(&mut ctrl, &OperatorCommand::start(2));
+        cycles(&sim, &mut ctrl, 10);
+        accepted(&mut ctrl, &OperatorCommand::set_stiffness(1.0));
+        cycles(&sim, &mut ctrl, 1);
+        accepted(&mut ctrl, &OperatorCommand::set_mass(0.1));
+        let t = ctrl.cartesian_target();
+        assert_eq!((t.stiffness, t.mass, t.damping_ratio), (1.0, 0.1, 1.0));
+        // And the parameters in force get there.
+        cycles(&sim, &mut ctrl, 1000);
+        assert_eq!(ctrl.cartesian_params(), t);
+    }
+
+    /// Regression: `set stiffness` was accepted in impedance mode and changed nothing there.
+    #[test]
+    fn set_stiffness_in_impedance_sets_the_impedance() {
+        let (sim, mut ctrl) = ready();
+        accepted(&mut ctrl, &OperatorCommand::start(3));
+        cycles(&sim, &mut ctrl, 10);
+        let before = ctrl.cartesian_target();
+        accepted(&mut ctrl, &OperatorCommand::set_stiffness(75.0));
+        let t = ctrl.impedance_target();
+        // 300 -> 75 N/m: the damping keeps its ratio, 30 sqrt(75 / 300) = 15 N·s/m.
+        assert_eq!(t.stiffness, [75.0; 3]);
+        assert!((t.damping[0] - 15.0).abs() < 1e-12, "{:?}", t.damping);
+        assert_eq!(ctrl.cartesian_target(), before, "the admittance is not touched");
+        cycles(&sim, &mut ctrl, 500);
+        assert_eq!(ctrl.impedance_params().stiffness, [75.0; 3]);
+        // Out of range: refused with the reason, nothing changed.
+        let reply = answer(&mut ctrl, &OperatorCommand::set_stiffness(1e6));
+        assert!(!reply.is_accepted() && reply.to_string().contains("stiffness"), "{reply}");
+        let reply = answer(&mut ctrl, &OperatorCommand::set_mass(0.1));
+        assert!(!reply.is_accepted() && reply.to_string().contains("impedance"), "{reply}");
+        assert_eq!(ctrl.impedance_target(), t);
+        // Outside impedance, set stiffness is the admittance's again.
+        accepted(&mut ctrl, &OperatorCommand::set_mode(2));
+        accepted(&mut ctrl, &OperatorCommand::set_stiffness(2.0));
+        assert_eq!(ctrl.cartesian_target().stiffness, 2.0);
+        assert_eq!(ctrl.impedance_target(), t);
     }
 }

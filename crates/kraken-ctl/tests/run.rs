@@ -295,3 +295,38 @@ fn an_excitation_that_does_not_fit_the_arm_is_refused_before_anything_moves() {
         "{err}"
     );
 }
+
+/// Regression: `kraken-ctl | head` panicked writing the summary into a closed pipe. The run
+/// and its log are complete; the process then ends as a Unix tool does (SIGPIPE).
+#[test]
+fn the_summary_into_a_closed_pipe_ends_quietly_with_the_log_finished() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), &instance("pipe"), "");
+    let mut child = kraken_ctl()
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--as-fast-as-possible", "--duration", "2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.signal(), Some(13), "status {:?}, stderr: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    let log = read_log(&dir.path().join("run.mcap")).unwrap();
+    assert!(!log.truncated, "the log is finished before the summary is written");
+}
+
+/// `kraken-ctl --version` prints the workspace version.
+#[test]
+fn version_is_the_workspace_version() {
+    let out = kraken_ctl().arg("--version").output().unwrap();
+    assert!(out.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout).trim(),
+        format!("kraken-ctl {}", env!("CARGO_PKG_VERSION"))
+    );
+}

@@ -1,0 +1,152 @@
+//! Cartesian impedance gains that the operator changes live, as the admittance's:
+//! validated, then approached at a bounded rate so the force the arm exerts does not jump.
+//!
+//! The law itself (`tau = g(q) + Jvᵀ (K e + D e') - D_joint qd`) lives in the cycle; this
+//! holds the `K` and `D` in force and the ones asked for.
+
+use crate::admittance::{ParamError, geometric_step};
+
+/// Impedance parameters of the tool position.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImpedanceParams {
+    /// Stiffness per axis (N/m).
+    pub stiffness: [f64; 3],
+    /// Damping per axis (N·s/m).
+    pub damping: [f64; 3],
+    /// Joint damping that keeps the joints the task does not constrain still (N·m·s/rad).
+    pub joint_damping: f64,
+}
+
+/// Allowed impedance gains and their rate of change.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImpedanceLimits {
+    /// Smallest and largest stiffness (N/m).
+    pub stiffness: (f64, f64),
+    /// Smallest and largest damping (N·s/m).
+    pub damping: (f64, f64),
+    /// Largest relative change per second of stiffness and damping (4.0: 4x in 1 s).
+    pub rate_per_s: f64,
+}
+
+impl ImpedanceLimits {
+    /// K in 0..5000 N/m, D in 0..500 N·s/m (kraken-ctl's configuration ranges), at most 4x
+    /// per second (as the admittance).
+    pub const DEFAULT: ImpedanceLimits =
+        ImpedanceLimits { stiffness: (0.0, 5000.0), damping: (0.0, 500.0), rate_per_s: 4.0 };
+}
+
+/// The impedance gains in force, moving towards the last ones asked for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LiveImpedance {
+    params: ImpedanceParams,
+    target: ImpedanceParams,
+    limits: ImpedanceLimits,
+}
+
+impl LiveImpedance {
+    /// Gains `params`, already in force.
+    ///
+    /// # Errors
+    /// [`ParamError`] for a gain outside `limits` or not finite.
+    pub fn new(params: ImpedanceParams, limits: ImpedanceLimits) -> Result<Self, ParamError> {
+        validate(&params, &limits)?;
+        Ok(Self { params, target: params, limits })
+    }
+
+    /// Ask for stiffness `stiffness` and damping `damping` on every axis (the joint damping
+    /// stays); they are reached at the limits' rate.
+    ///
+    /// # Errors
+    /// [`ParamError::Stiffness`] / [`ParamError::Damping`] outside the limits,
+    /// [`ParamError::NotFinite`]; nothing changes then.
+    pub fn set_target(&mut self, stiffness: f64, damping: f64) -> Result<(), ParamError> {
+        let t = ImpedanceParams { stiffness: [stiffness; 3], damping: [damping; 3], ..self.target };
+        validate(&t, &self.limits)?;
+        self.target = t;
+        Ok(())
+    }
+
+    /// The gains in force.
+    pub fn params(&self) -> &ImpedanceParams {
+        &self.params
+    }
+
+    /// The gains asked for last (a change of one gain composes on these).
+    pub fn target(&self) -> &ImpedanceParams {
+        &self.target
+    }
+
+    /// Advance the gains by one period `dt` towards the target; returns those in force.
+    pub fn step(&mut self, dt: f64) -> &ImpedanceParams {
+        let rate = self.limits.rate_per_s * dt;
+        for i in 0..3 {
+            self.params.stiffness[i] =
+                geometric_step(self.params.stiffness[i], self.target.stiffness[i], 0.01, rate);
+            self.params.damping[i] =
+                geometric_step(self.params.damping[i], self.target.damping[i], 0.01, rate);
+        }
+        &self.params
+    }
+}
+
+fn validate(p: &ImpedanceParams, l: &ImpedanceLimits) -> Result<(), ParamError> {
+    let all = p.stiffness.iter().chain(&p.damping).chain(core::iter::once(&p.joint_damping));
+    if !all.clone().all(|v| v.is_finite()) {
+        return Err(ParamError::NotFinite);
+    }
+    if let Some(&k) = p.stiffness.iter().find(|&&k| k < l.stiffness.0 || k > l.stiffness.1) {
+        return Err(ParamError::Stiffness(k));
+    }
+    if let Some(&d) = p.damping.iter().find(|&&d| d < l.damping.0 || d > l.damping.1) {
+        return Err(ParamError::Damping(d));
+    }
+    if p.joint_damping < 0.0 {
+        return Err(ParamError::Damping(p.joint_damping));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lab() -> ImpedanceParams {
+        ImpedanceParams { stiffness: [300.0; 3], damping: [30.0; 3], joint_damping: 1.0 }
+    }
+
+    #[test]
+    fn a_new_target_is_reached_at_the_bounded_rate() {
+        let mut z = LiveImpedance::new(lab(), ImpedanceLimits::DEFAULT).unwrap();
+        z.set_target(75.0, 15.0).unwrap();
+        let dt = 0.002;
+        let mut prev = *z.params();
+        let mut steps = 0;
+        while z.params().stiffness[0] != 75.0 {
+            let p = *z.step(dt);
+            // Never more than a factor exp(4 dt) per cycle.
+            assert!(prev.stiffness[0] / p.stiffness[0] <= libm::exp(4.0 * dt) * (1.0 + 1e-12));
+            prev = p;
+            steps += 1;
+            assert!(steps < 10_000);
+        }
+        // 300 -> 75 is a factor 4 = exp(ln 4): ln(4) / 4 s = 0.35 s at 4x per second.
+        let expected = (4.0_f64.ln() / (4.0 * dt)).ceil() as i32;
+        assert!((steps - expected).abs() <= 1, "{steps} cycles, expected {expected}");
+        assert_eq!(z.params().damping, [15.0; 3]);
+        assert_eq!(z.params().joint_damping, 1.0);
+    }
+
+    #[test]
+    fn out_of_range_and_not_finite_gains_change_nothing() {
+        let mut z = LiveImpedance::new(lab(), ImpedanceLimits::DEFAULT).unwrap();
+        assert_eq!(z.set_target(-1.0, 10.0), Err(ParamError::Stiffness(-1.0)));
+        assert_eq!(z.set_target(6000.0, 10.0), Err(ParamError::Stiffness(6000.0)));
+        assert_eq!(z.set_target(100.0, 501.0), Err(ParamError::Damping(501.0)));
+        assert_eq!(z.set_target(f64::NAN, 10.0), Err(ParamError::NotFinite));
+        assert_eq!(*z.target(), lab());
+        assert!(
+            LiveImpedance::new(ImpedanceParams { joint_damping: -1.0, ..lab() }, ImpedanceLimits::DEFAULT)
+                .is_err()
+        );
+    }
+}
