@@ -33,7 +33,10 @@ class Robot:
     @staticmethod
     def from_urdf(path: str | PathLike[str], *, tip_link: str | None = None) -> Robot:
         """A robot from a URDF file (revolute, continuous, prismatic, fixed joints; fixed
-        links are merged). :class:`KrakenError` for a bad URDF, ``FileNotFoundError`` if missing."""
+        links are merged). The tool (forward kinematics, Jacobian) is ``tip_link``, by
+        default the chain's leaf link (a flange, ``tool0``: fixed links included) when it is
+        unique, else the last moving link. :class:`KrakenError` for a bad URDF,
+        ``FileNotFoundError`` if missing."""
     @staticmethod
     def from_urdf_string(xml: str, *, tip_link: str | None = None) -> Robot:
         """A robot from URDF text."""

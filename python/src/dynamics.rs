@@ -142,7 +142,7 @@ fn write_block<const R: usize, const C: usize>(
 
 #[pymethods]
 impl Robot {
-    /// A robot from a URDF file; `tip_link` names the tool link (default: the last moving link).
+    /// A robot from a URDF file; `tip_link` names the tool link (default: the chain's leaf link (a flange, `tool0`: fixed links included) when it is unique, else the last moving link).
     #[staticmethod]
     #[pyo3(signature = (path, *, tip_link = None))]
     fn from_urdf(path: PathBuf, tip_link: Option<String>) -> PyResult<Self> {

@@ -230,3 +230,28 @@ def test_gravity_setting_changes_the_dynamics() -> None:
     q = np.array([0.3, 1.2])
     assert np.allclose(moon.gravity(q), lab.gravity(q) * 1.62 / G, atol=1e-12)
     assert np.allclose(moon.gravity_vector, [0.0, 0.0, -1.62])
+
+
+def test_a_urdf_tool_defaults_to_the_chain_leaf() -> None:
+    """Regression: without ``tip_link`` the tool was the last moving joint's origin, not the
+    ``tool0`` a URDF's chain ends in (where Pinocchio frames and MoveIt put it)."""
+    lab = kraken.Robot.builtin("lab_2dof")
+    xml = lab.to_urdf()
+    # The export ends in a fixed tool link: the default picks it, like naming it does.
+    named = kraken.Robot.from_urdf_string(xml, tip_link=lab.link_names[-1])
+    leaf = xml.replace("</robot>", "")
+    tool = [line for line in xml.splitlines() if "<child link=" in line][-1].split('"')[1]
+    default = kraken.Robot.from_urdf_string(xml)
+    q = np.array([0.4, 1.1])
+    np.testing.assert_allclose(default.forward_kinematics(q), lab.forward_kinematics(q), atol=1e-12)
+    np.testing.assert_allclose(default.jacobian(q), lab.jacobian(q), atol=1e-12)
+    # Naming the last moving link puts the tool at its origin instead: another pose.
+    assert not np.allclose(named.forward_kinematics(q), default.forward_kinematics(q))
+    # A flange after the tool link: the new leaf, 5 cm further along the tool's z.
+    flange = leaf + (
+        f'<link name="flange"/><joint name="flange_mount" type="fixed"><parent link="{tool}"/>'
+        '<child link="flange"/><origin xyz="0 0 0.05"/></joint></robot>'
+    )
+    arm = kraken.Robot.from_urdf_string(flange)
+    want = lab.forward_kinematics(q) @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.05], [0, 0, 0, 1.0]])
+    np.testing.assert_allclose(arm.forward_kinematics(q), want, atol=1e-12)

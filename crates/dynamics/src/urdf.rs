@@ -31,8 +31,10 @@ use std::{format, vec};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct UrdfOptions<'a> {
     /// Link whose frame becomes the tool frame; it must be the last moving link or be
-    /// fixed to it. Default: the last moving link. Naming it also says which branch is
-    /// the arm when other moving branches are present: those are then still an error.
+    /// fixed to it. Default: the chain's leaf link (fixed links included: a flange, a
+    /// `tool0`) when it is unique, else the last moving link. Naming it also says which
+    /// branch is the arm when other moving branches are present: those are then still an
+    /// error.
     pub tip_link: Option<&'a str>,
 }
 
@@ -589,7 +591,8 @@ fn build<const N: usize>(xml: &str, options: UrdfOptions<'_>) -> Result<Chain<N>
             }
             (pose, t.to_string())
         }
-        None => (Pose::identity(), joints[last].child.clone()),
+        None => default_tip(&link_order, &body_of, &children, last)
+            .unwrap_or_else(|| (Pose::identity(), joints[last].child.clone())),
     };
 
     // Merge every link into its body.
@@ -627,6 +630,26 @@ fn build<const N: usize>(xml: &str, options: UrdfOptions<'_>) -> Result<Chain<N>
     chain.set_tool(tool);
     chain.set_frame_names(to_name(&root)?, to_name(&tool_name)?);
     Ok(chain)
+}
+
+/// The tool when none is named: the leaf of the chain (a link fixed to the last moving
+/// link, or that link itself, with nothing attached after it), when there is exactly one.
+/// That is where a URDF ending in a flange or `tool0` puts its end-effector, and where
+/// Pinocchio frames, KDL chains and MoveIt take the Jacobian. `None` when the last body
+/// has several leaves (two fingertips, a camera beside the tool): then its joint frame.
+fn default_tip(
+    link_order: &[String],
+    body_of: &HashMap<String, (Option<usize>, Pose)>,
+    children: &HashMap<&str, Vec<usize>>,
+    last: usize,
+) -> Option<(Pose, String)> {
+    let mut leaves = link_order
+        .iter()
+        .filter(|l| body_of[*l].0 == Some(last) && children.get(l.as_str()).is_none_or(Vec::is_empty));
+    match (leaves.next(), leaves.next()) {
+        (Some(l), None) => Some((body_of[l].1, l.clone())),
+        _ => None,
+    }
 }
 
 /// Does the moving joint `k` lead (through its subtree) to the body of the tip?

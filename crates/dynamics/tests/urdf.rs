@@ -98,6 +98,56 @@ fn skewed_tool_by_hand(q: &[f64; 3]) -> Pose {
         * pose([0.0, 0.0, 0.1], [0.0, 0.0, 0.5])
 }
 
+/// Regression: without a tip named, the tool sat at the last moving joint's origin; a URDF
+/// whose chain ends in fixed links (a flange, `tool0`) has its end-effector at the leaf,
+/// where Pinocchio frames, KDL chains and MoveIt put it.
+#[test]
+fn the_default_tool_is_the_unique_leaf_of_the_chain() {
+    let named = HostChain::from_urdf_str(SKEWED, UrdfOptions { tip_link: Some("tool0") }).unwrap();
+    let default = HostChain::from_urdf_str(SKEWED, UrdfOptions::default()).unwrap();
+    assert_eq!(default.frame_names().1.as_str(), "tool0");
+    let mut qv = JointVector::<12>::zeros();
+    qv.fixed_rows_mut::<3>(0).copy_from_slice(&[0.3, -1.1, 0.12]);
+    assert_relative_eq!(
+        default.tool_pose(&qv).to_homogeneous(),
+        skewed_tool_by_hand(&[0.3, -1.1, 0.12]).to_homogeneous(),
+        epsilon = 1e-12
+    );
+    assert_relative_eq!(default.tool_jacobian(&qv), named.tool_jacobian(&qv), epsilon = 1e-12);
+
+    // Two fixed links in a row (flange, then tool0): the leaf, through both.
+    let flange = SKEWED
+        .replace(r#"<link name="tool0"/>"#, r#"<link name="flange"/><link name="tool0"/>"#)
+        .replace(
+            r#"<parent link="slide"/><child link="tool0"/>"#,
+            r#"<parent link="slide"/><child link="flange"/>"#,
+        )
+        .replace(
+            "</robot>",
+            r#"<joint name="flange_tool" type="fixed"><parent link="flange"/><child link="tool0"/>
+                 <origin xyz="0.02 0 0.03" rpy="0.1 0 0"/></joint></robot>"#,
+        );
+    let chain = HostChain::from_urdf_str(&flange, UrdfOptions::default()).unwrap();
+    assert_eq!(chain.frame_names().1.as_str(), "tool0");
+    let expected = skewed_tool_by_hand(&[0.3, -1.1, 0.12]) * pose([0.02, 0.0, 0.03], [0.1, 0.0, 0.0]);
+    assert_relative_eq!(chain.tool_pose(&qv).to_homogeneous(), expected.to_homogeneous(), epsilon = 1e-12);
+
+    // Two leaves after the last moving link (a tool and a camera beside it): no unique
+    // end-effector, so the last moving link's frame, as before; naming one chooses it.
+    let two = SKEWED.replace(
+        "</robot>",
+        r#"<link name="wrist_cam"/><joint name="cam" type="fixed"><parent link="slide"/>
+             <child link="wrist_cam"/><origin xyz="0 0.05 0"/></joint></robot>"#,
+    );
+    let chain = HostChain::from_urdf_str(&two, UrdfOptions::default()).unwrap();
+    assert_eq!(chain.frame_names().1.as_str(), "slide");
+    let last_joint =
+        skewed_tool_by_hand(&[0.3, -1.1, 0.12]) * pose([0.0, 0.0, 0.1], [0.0, 0.0, 0.5]).inverse();
+    assert_relative_eq!(chain.tool_pose(&qv).to_homogeneous(), last_joint.to_homogeneous(), epsilon = 1e-12);
+    let chain = HostChain::from_urdf_str(&two, UrdfOptions { tip_link: Some("wrist_cam") }).unwrap();
+    assert_eq!(chain.frame_names().1.as_str(), "wrist_cam");
+}
+
 #[test]
 fn skewed_chain_imports_with_its_geometry_limits_and_friction() {
     let chain = HostChain::from_urdf_str(SKEWED, UrdfOptions { tip_link: Some("tool0") }).unwrap();
@@ -162,7 +212,8 @@ fn fixed_joints_merge_mass_com_and_inertia() {
       <joint name="weld" type="fixed"><parent link="l2"/><child link="l2b"/>
         <origin xyz="0.2 0 0" rpy="0 0 1.5707963267948966"/></joint>"#);
     let a = Chain::<2>::from_urdf_str(&whole, UrdfOptions::default()).unwrap();
-    let b = Chain::<2>::from_urdf_str(&split, UrdfOptions::default()).unwrap();
+    // The weld's child is the split arm's leaf, so its default tool; name l2 to compare.
+    let b = Chain::<2>::from_urdf_str(&split, UrdfOptions { tip_link: Some("l2") }).unwrap();
     assert_relative_eq!(a.links()[1].inertia.com, b.links()[1].inertia.com, epsilon = 1e-12);
     assert_relative_eq!(a.links()[1].inertia.inertia_com, b.links()[1].inertia.inertia_com, epsilon = 1e-12);
     common::assert_same_dynamics(&a, &b, 5, 1e-12);

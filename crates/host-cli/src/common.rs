@@ -106,7 +106,7 @@ pub(crate) struct ModelArgs {
     /// The arm: a built-in model name (`lab_2dof`, `kraken_7dof`) or a URDF file.
     #[arg(long = "model", value_name = "MODEL")]
     pub(crate) name: String,
-    /// URDF link that is the tool (URDF models only).
+    /// URDF link that is the tool (URDF models only); default: the chain's leaf link (a flange, `tool0`: fixed links included) when it is unique, else the last moving link.
     #[arg(long)]
     tip_link: Option<String>,
 }

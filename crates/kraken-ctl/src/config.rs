@@ -77,7 +77,7 @@ pub(crate) struct ModelConfig {
     pub name: Option<String>,
     /// A URDF file instead.
     pub urdf: Option<PathBuf>,
-    /// The URDF link that is the tool.
+    /// The URDF link that is the tool; default: the chain's leaf link (a flange, `tool0`: fixed links included) when it is unique, else the last moving link.
     pub tip_link: Option<String>,
     /// Identified parameters for the controller's model (`host-cli identify`'s result);
     /// absent: the model's own. The simulated arm always stays the model itself.

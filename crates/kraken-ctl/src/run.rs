@@ -203,7 +203,7 @@ fn run_n<const N: usize>(
     let scenario = match cfg.scenario.kind.as_str() {
         "hold" => Scenario::hold(mode),
         "excitation" => excitation_scenario(cfg, &chain)?,
-        _ => Scenario::default_run(mode, push),
+        _ => Scenario::default_run(mode, push, chain.joints()[0].limits.velocity),
     };
     let ctrl =
         Controller::new(model, ctrl_cfg).map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;

@@ -45,29 +45,58 @@ fn move_time(distance: f64) -> f64 {
     (2.5 * distance).max(2.0)
 }
 
+/// The thesis' bell move on joint 1 (eq. 4.2, [`Bell::thesis`]) where joint 1 can make it:
+/// its peak speed, `pi/2 * 8 / 3 = 4.2 rad/s`, within 80 % of `joint1_speed`. That holds for
+/// the lab arm (6.3 rad/s, the FHA-8C's 60 rpm). A slower joint (the 7-joint arm's shoulder)
+/// gets the same width and centre with the steepness `b` lowered until it does: the peak
+/// speed of `1 / (1 + u^(2b))` is close to `b / 2` per unit of `u`.
+fn thesis_bell<const N: usize>(joint1_speed: f64) -> Bell<N> {
+    let mut bell = Bell::thesis([0.0; N]);
+    while bell.b > 1 && peak_speed(&bell) > 0.8 * joint1_speed {
+        bell.b -= 1;
+    }
+    bell
+}
+
+/// Largest `|q'|` of joint 1 along the bell (sampled every millisecond).
+fn peak_speed<const N: usize>(bell: &Bell<N>) -> f64 {
+    let end = 2.0 * bell.c_s;
+    (0..=(end * 1000.0) as usize)
+        .map(|k| (bell.amplitude[0] * bell.profile(k as f64 * 1e-3).1).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The first time after the centre when the bell is within 10 urad of rest, to the 0.1 s.
+fn bell_at_rest_s<const N: usize>(bell: &Bell<N>) -> f64 {
+    let mut t = bell.c_s;
+    while t < 10.0 * bell.c_s && bell.amplitude[0] * bell.profile(t).0 > 1e-5 {
+        t += 0.1;
+    }
+    t
+}
+
 impl<const N: usize> Scenario<N> {
-    /// The default run: the thesis' bell move on joint 1 (out by pi/4 and back), then the
-    /// configured force mode, a push at the tool, its release, and a hold.
-    pub(crate) fn default_run(mode: Mode, push: Vec3) -> Self {
-        let bell = |q: [f64; N]| {
-            let mut amplitude = [0.0; N];
-            amplitude[0] = core::f64::consts::FRAC_PI_4;
-            Trajectory::Bell(Bell { base: q, amplitude, a_s: 1.5, b: 4, c_s: 3.5 })
-        };
+    /// The default run: the thesis' bell move on joint 1 (eq. 4.2: `a = 3 s`, `b = 16`,
+    /// `c = 15 s`, out by pi/2 and back), then the configured force mode, a push at the
+    /// tool, its release, and a hold. `joint1_speed` is joint 1's velocity limit (rad/s).
+    pub(crate) fn default_run(mode: Mode, push: Vec3, joint1_speed: f64) -> Self {
+        let bell = thesis_bell::<N>(joint1_speed);
+        // The bell is back at rest (within 10 urad) this long after its start.
+        let rest = bell_at_rest_s(&bell);
         Self {
             steps: vec![
                 (
                     0.0,
                     Action::Command(Command::Start {
                         mode: Mode::Position,
-                        trajectory: Some(bell([0.0; N])),
+                        trajectory: Some(Trajectory::Bell(bell)),
                     }),
                 ),
-                (7.0, Action::Command(Command::Stop)),
-                (7.2, Action::Command(Command::Start { mode, trajectory: None })),
-                (8.5, Action::Push { force: push, hold_s: 4.0 }),
-                (17.0, Action::Command(Command::Stop)),
-                (17.5, Action::End),
+                (rest, Action::Command(Command::Stop)),
+                (rest + 0.2, Action::Command(Command::Start { mode, trajectory: None })),
+                (rest + 1.5, Action::Push { force: push, hold_s: 4.0 }),
+                (rest + 10.0, Action::Command(Command::Stop)),
+                (rest + 10.5, Action::End),
             ],
             next: 0,
             ready_at: None,
@@ -164,6 +193,36 @@ mod tests {
 
     /// The excitation timeline, laid out from where the arm is when ready: hold, move to
     /// the trajectory's start, stop, the trajectory for its duration, stop, end.
+    /// Regression: the default run's "thesis' bell move" used other coefficients. The lab
+    /// arm gets eq. 4.2's exactly (a = 3, b = 16, c = 15, pi/2 on joint 1); a slower joint
+    /// keeps a and c and is within 80 % of its speed limit.
+    #[test]
+    fn the_default_run_makes_the_thesis_bell_move() {
+        let lab =
+            Scenario::<2>::default_run(Mode::CartesianAdmittance, Vec3::zeros(), 2.0 * core::f64::consts::PI);
+        let Action::Command(Command::Start { trajectory: Some(Trajectory::Bell(b)), mode: Mode::Position }) =
+            lab.steps[0].1
+        else {
+            panic!("{:?}", lab.steps[0]);
+        };
+        assert_eq!((b.a_s, b.b, b.c_s, b.amplitude), (3.0, 16, 15.0, [core::f64::consts::FRAC_PI_2, 0.0]));
+        // At the top for |t - c| < a, back at rest before the stop.
+        assert!((b.at(15.0).q[0] - core::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        let stop = lab.steps[1].0;
+        assert_eq!(lab.steps[1].1, Action::Command(Command::Stop));
+        assert!(
+            stop > 18.0 && b.at(stop).q[0].abs() < 1e-5 && b.at(stop).qd[0].abs() < 1e-4,
+            "stop at {stop}"
+        );
+        // Peak speed as the closed form at u = 1: amplitude * 2b / (4a) = 4.19 rad/s.
+        let peak = peak_speed(&b);
+        assert!((peak / (core::f64::consts::FRAC_PI_2 * 32.0 / 12.0) - 1.0).abs() < 0.02, "{peak}");
+
+        let slow = thesis_bell::<7>(1.0);
+        assert_eq!((slow.a_s, slow.c_s), (3.0, 15.0));
+        assert!(slow.b < 16 && peak_speed(&slow) <= 0.8);
+    }
+
     #[test]
     fn excitation_moves_to_the_start_then_runs_the_trajectory() {
         let mut a = [[0.0; MAX_HARMONICS]; 1];
