@@ -45,13 +45,35 @@ impl Default for JointLimits {
     }
 }
 
-/// Joint friction: `tau_f = viscous qd + coulomb sign(qd)` (thesis eq. 2.24-2.25).
+/// Joint friction: `tau_f = viscous qd + coulomb sign(qd)` (thesis eq. 2.24-2.25), the sign
+/// smoothed to `tanh(qd / velocity_band)` when a band is given.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Friction {
     /// Viscous coefficient (N·m·s/rad or N·s/m).
     pub viscous: f64,
     /// Coulomb level (N·m or N).
     pub coulomb: f64,
+    /// Velocity band of the Coulomb term (rad/s or m/s): `0` is the ideal sign (with
+    /// `sign(0) = 0`); a band `v` gives `tanh(qd / v)`, 76 % of the level at `qd = v`. An
+    /// identified model uses the band it was fitted with, so that the noise of a rate
+    /// estimated at rest does not flip the term between `+fc` and `-fc`.
+    pub velocity_band: f64,
+}
+
+impl Friction {
+    /// `sign(qd)`, or its smooth version in the band: the factor of `coulomb`.
+    #[inline]
+    pub fn coulomb_sign(&self, qd: f64) -> f64 {
+        if self.velocity_band > 0.0 {
+            libm::tanh(qd / self.velocity_band)
+        } else if qd > 0.0 {
+            1.0
+        } else if qd < 0.0 {
+            -1.0
+        } else {
+            0.0
+        }
+    }
 }
 
 /// One joint: `T_parent_link(q) = parent_to_joint · motion(axis, q + offset) · joint_to_link`.
@@ -334,7 +356,7 @@ const EMPTY_JOINT: Joint = Joint {
     ),
     offset: 0.0,
     limits: JointLimits::NONE,
-    friction: Friction { viscous: 0.0, coulomb: 0.0 },
+    friction: Friction { viscous: 0.0, coulomb: 0.0, velocity_band: 0.0 },
 };
 
 const EMPTY_LINK: Link = Link { name: Name::EMPTY, inertia: RigidInertia::ZERO };

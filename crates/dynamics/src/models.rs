@@ -69,7 +69,7 @@ pub fn lab_2dof() -> Chain<2> {
             JointLimits { lower, upper, velocity: FHA8C_MAX_SPEED_RAD_S, effort: FHA8C_MAX_TORQUE_NM };
         // Assumed: a harmonic drive's no-load running torque is of the order of 1 N·m at
         // the output and rises with speed; the thesis did not measure it.
-        let friction = Friction { viscous: 0.5, coulomb: 0.8 };
+        let friction = Friction { viscous: 0.5, coulomb: 0.8, velocity_band: 0.0 };
         chain.set_limits(i, limits).expect("joint exists");
         chain.set_friction(i, friction).expect("joint exists");
     }
@@ -147,7 +147,7 @@ pub fn kraken_7dof() -> Chain<7> {
     for (i, (lim, vel, eff)) in limits.into_iter().enumerate() {
         let limits = JointLimits { lower: -lim, upper: lim, velocity: vel, effort: eff };
         // Assumed harmonic-drive friction, proportional to the joint's torque class.
-        let friction = Friction { viscous: eff * 0.02, coulomb: eff * 0.02 };
+        let friction = Friction { viscous: eff * 0.02, coulomb: eff * 0.02, velocity_band: 0.0 };
         chain.set_limits(i, limits).expect("joint exists");
         chain.set_friction(i, friction).expect("joint exists");
     }

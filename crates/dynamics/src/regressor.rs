@@ -110,7 +110,8 @@ impl<const N: usize> Chain<N> {
     /// Combined regressor (thesis eq. 2.23 with friction, eq. 2.25), `R = 6 + N` rows by
     /// `Q = 12 N` columns: rows `[W_b (6); tau (N)]`, columns per link
     /// `[phi_i (10), fv_i, fc_i]` so that the motor torques are
-    /// `tau_rnea + fv qd + fc sign(qd)` and the base wrench does not see friction
+    /// `tau_rnea + fv qd + fc sign(qd)` (the sign as [`Friction::coulomb_sign`](crate::Friction::coulomb_sign) of each
+    /// joint, smoothed in its velocity band) and the base wrench does not see friction
     /// (internal to the arm). Pair it with [`Chain::parameters_with_friction`].
     pub fn combined_regressor<const R: usize, const Q: usize>(
         &self,
@@ -138,7 +139,7 @@ impl<const N: usize> Chain<N> {
             }
             let col = PARAMS_PER_LINK_WITH_FRICTION * j;
             y[(6 + j, col + PARAMS_PER_LINK)] = qd[j];
-            y[(6 + j, col + PARAMS_PER_LINK + 1)] = signum0(qd[j]);
+            y[(6 + j, col + PARAMS_PER_LINK + 1)] = self.joints()[j].friction.coulomb_sign(qd[j]);
         }
         y
     }
@@ -156,11 +157,12 @@ impl<const N: usize> Chain<N> {
         out
     }
 
-    /// Friction torques `fv qd + fc sign(qd)` (eq. 2.24), `sign(0) = 0`.
+    /// Friction torques `fv qd + fc sign(qd)` (eq. 2.24), `sign(0) = 0`, the sign smoothed
+    /// in each joint's velocity band ([`Friction::coulomb_sign`](crate::Friction::coulomb_sign)).
     pub fn friction_torques(&self, qd: &JointVector<N>) -> JointVector<N> {
         let mut out = JointVector::<N>::zeros();
         for (i, j) in self.joints().iter().enumerate() {
-            out[i] = j.friction.viscous * qd[i] + j.friction.coulomb * signum0(qd[i]);
+            out[i] = j.friction.viscous * qd[i] + j.friction.coulomb * j.friction.coulomb_sign(qd[i]);
         }
         out
     }
@@ -171,16 +173,4 @@ impl<const N: usize> Chain<N> {
 #[inline]
 fn joint_row(s: &crate::spatial::Motion) -> SMatrix<f64, 1, 6> {
     SMatrix::<f64, 1, 6>::new(s.lin.x, s.lin.y, s.lin.z, s.ang.x, s.ang.y, s.ang.z)
-}
-
-/// `sign(x)` with `sign(0) = 0`, so a joint at rest has no Coulomb term.
-#[inline]
-fn signum0(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
 }

@@ -429,7 +429,9 @@ fn urdf_export_round_trips() {
         for (a, b) in chain.joints().iter().zip(back.joints()) {
             assert_eq!(a.name, b.name);
             assert_eq!(a.kind, b.kind);
-            assert_eq!(a.friction, b.friction);
+            // URDF's <dynamics> has no velocity band for the Coulomb term: it comes back 0.
+            assert_eq!((a.friction.viscous, a.friction.coulomb), (b.friction.viscous, b.friction.coulomb));
+            assert_eq!(b.friction.velocity_band, 0.0);
             assert_eq!(a.limits, b.limits);
         }
         common::assert_same_dynamics(chain, &back, seed, 1e-10);

@@ -42,6 +42,10 @@ pub(crate) struct IdentifyArgs {
     /// Largest accepted condition number of the (column-scaled) base regressor.
     #[arg(long, default_value = "1e5")]
     max_condition: f64,
+    /// Velocity band of the Coulomb friction term (rad/s): `fc tanh(qd / band)` in the
+    /// joint-torque rows and the predictions; 0 is the ideal sign, which chatters at rest.
+    #[arg(long, default_value_t = kraken_identify::estimate::DEFAULT_COULOMB_BAND_RAD_S)]
+    coulomb_band: f64,
     /// The logs (MCAP, ros2 profile, CDR); several are fitted together.
     #[arg(required = true)]
     logs: Vec<PathBuf>,
@@ -101,6 +105,7 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
         },
         offset: !args.no_offset,
         max_condition: args.max_condition,
+        coulomb_band_rad_s: args.coulomb_band,
         ..FitOptions::default()
     };
     let bar = spinner("identifying");

@@ -164,3 +164,63 @@ fn bad_excite_settings_are_refused_naming_the_flag() {
     let (ok, _, err) = run(host_cli().args(["excite", "--model", "octopus", "--out"]).arg(&out));
     assert!(!ok && err.contains("neither a built-in"), "{err}");
 }
+
+/// The README's identification steps, as written (a 60 s design identified with the joint
+/// efforts, validated on a second design): every channel, torques included, within 2 % of
+/// its spread. Regression: the ideal sign of the Coulomb term chattered at rest and the
+/// torque channels were 10-13 % off; the ideal sign (`--coulomb-band 0`) still is.
+#[test]
+fn readme_steps_predict_every_channel_within_two_percent() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n);
+    let ctl = kraken_ctl();
+    for (name, extra) in [("excite", vec![]), ("check", vec!["--seed", "2", "--duration", "30"])] {
+        let traj = d(&format!("{name}.toml"));
+        let (ok, out, err) =
+            run(host_cli().args(["excite", "--model", "lab_2dof"]).args(&extra).arg("--out").arg(&traj));
+        assert!(ok, "{out}\n{err}");
+        let cfg = d(&format!("{name}-run.toml"));
+        std::fs::write(
+            &cfg,
+            format!(
+                "[telemetry]\ninstance = \"test-{}-readme-{name}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
+                 [scenario]\nkind = \"excitation\"\ntrajectory = \"{}\"\n",
+                std::process::id(),
+                d(&format!("{name}.mcap")).display(),
+                traj.display()
+            ),
+        )
+        .unwrap();
+        let (ok, out, err) = run(Command::new(&ctl).arg("--config").arg(&cfg).arg("--as-fast-as-possible"));
+        assert!(ok && out.contains("faults: none"), "{out}\n{err}");
+    }
+    let ratios = |band: &str| {
+        let (result, json) = (d(&format!("result-{band}.json")), d(&format!("validate-{band}.json")));
+        let (ok, out, err) = run(host_cli()
+            .args(["identify", "--model", "lab_2dof", "--coulomb-band", band, "--out"])
+            .arg(&result)
+            .arg(d("excite.mcap")));
+        assert!(ok, "{out}\n{err}");
+        let (ok, out, err) = run(host_cli()
+            .args(["validate", "--model", "lab_2dof", "--result"])
+            .arg(&result)
+            .arg("--json")
+            .arg(&json)
+            .arg(d("check.mcap")));
+        assert!(ok, "{out}\n{err}");
+        println!("--coulomb-band {band}:\n{out}");
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|c| (c["name"].as_str().unwrap().to_owned(), c["ratio"].as_f64().unwrap()))
+            .collect::<Vec<_>>()
+    };
+    let default = ratios(&kraken_identify::estimate::DEFAULT_COULOMB_BAND_RAD_S.to_string());
+    assert_eq!(default.len(), 8, "six wrench and two torque channels: {default:?}");
+    for (name, ratio) in &default {
+        assert!(*ratio < 0.02, "{name}: {:.2} % of its spread", 100.0 * ratio);
+    }
+    let ideal = ratios("0");
+    assert!(ideal.iter().filter(|(n, _)| n.starts_with("tau")).all(|(_, r)| *r > 0.05), "{ideal:?}");
+}

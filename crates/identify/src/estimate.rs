@@ -34,6 +34,11 @@ pub struct FitOptions {
     pub max_condition: f64,
     /// Gravity in the base (sensor) frame.
     pub gravity: [f64; 3],
+    /// Velocity band of the Coulomb friction term in the joint-torque rows (rad/s): the
+    /// sign becomes `tanh(qd / band)` ([`kraken_dynamics::Friction::coulomb_sign`]); 0 is
+    /// the ideal sign. A rate estimated at rest is noise around zero, and the ideal sign
+    /// turns it into `+-fc` of chatter. Stored in the result, whose predictions use it.
+    pub coulomb_band_rad_s: f64,
 }
 
 impl Default for FitOptions {
@@ -45,9 +50,14 @@ impl Default for FitOptions {
             offset: true,
             max_condition: 1e5,
             gravity: [0.0, 0.0, -kraken_dynamics::GRAVITY_EARTH],
+            coulomb_band_rad_s: DEFAULT_COULOMB_BAND_RAD_S,
         }
     }
 }
+
+/// The default [`FitOptions::coulomb_band_rad_s`] (see docs/identification.md for how it
+/// was chosen).
+pub const DEFAULT_COULOMB_BAND_RAD_S: f64 = 0.01;
 
 /// Seconds of data the automatic cut-off looks at.
 const CUTOFF_WINDOW_S: f64 = 30.0;
@@ -60,6 +70,12 @@ struct Pipeline<'a> {
     cutoff_hz: Option<f64>,
     acc: Accumulator,
     filter: Option<BlockFilter>,
+    /// With joint-torque rows: the rows and measurements through the filter once more
+    /// (parallel filtering). The Coulomb column is a sign of the filtered rate, sharp at a
+    /// reversal, while the measured torque was filtered after the arm's friction switched;
+    /// filtering the rows too puts both in the same band (see docs/identification.md).
+    post: Option<BlockFilter>,
+    pair: Vec<f64>,
     /// Samples of the first segment kept until the cut-off is chosen.
     held: Vec<(f64, Vec<f64>)>,
     rate_hz: f64,
@@ -82,6 +98,10 @@ impl Pipeline<'_> {
         let cutoff = self.cutoff_hz.expect("chosen before the filter starts");
         let f = ZeroPhaseLowPass::new(cutoff, self.rate_hz).map_err(IdentifyError::Setting)?;
         let n = self.model.dof();
+        if self.channels.torques {
+            let count = self.channels.count(n);
+            self.post = Some(BlockFilter::new(f.clone(), 0, count * self.structure.rank() + count));
+        }
         self.filter = Some(BlockFilter::new(f, n, self.width() - n));
         Ok(())
     }
@@ -94,8 +114,28 @@ impl Pipeline<'_> {
         for c in 0..count {
             self.structure.select(&self.full[c * cols..(c + 1) * cols], &mut self.base[c * p..(c + 1) * p]);
         }
-        self.measured[..count].copy_from_slice(&s.other[..count]);
-        self.acc.push(&self.base, &self.measured);
+        let Some(mut post) = self.post.take() else {
+            self.measured[..count].copy_from_slice(&s.other[..count]);
+            let (base, measured) = (std::mem::take(&mut self.base), std::mem::take(&mut self.measured));
+            self.accumulate(&base, &measured);
+            (self.base, self.measured) = (base, measured);
+            return;
+        };
+        let mut pair = std::mem::take(&mut self.pair);
+        pair.clear();
+        pair.extend_from_slice(&self.base[..count * p]);
+        pair.extend_from_slice(&s.other[..count]);
+        post.push(s.t, &pair, &mut |f| {
+            let (rows, measured) = f.other.split_at(count * p);
+            self.accumulate(rows, measured);
+        });
+        self.pair = pair;
+        self.post = Some(post);
+    }
+
+    /// One sample's base rows and measurements into the least squares.
+    fn accumulate(&mut self, rows: &[f64], measured: &[f64]) {
+        self.acc.push(rows, measured);
         self.emitted += 1;
         if self.emitted.is_multiple_of(4096) {
             (self.progress)(self.emitted);
@@ -179,6 +219,15 @@ impl SampleSink for Sink<'_, '_> {
         if let Some(mut filter) = self.p.filter.take() {
             filter.finish(&mut |s| self.p.consume(s));
             self.p.unused_edges += 2 * filter.margin() as u64;
+        }
+        if let Some(mut post) = self.p.post.take() {
+            let count = self.p.channels.count(self.p.model.dof());
+            let p = self.p.structure.rank();
+            post.finish(&mut |f| {
+                let (rows, measured) = f.other.split_at(count * p);
+                self.p.accumulate(rows, measured);
+            });
+            self.p.unused_edges += 2 * post.margin() as u64;
         }
     }
 }
@@ -352,8 +401,14 @@ impl<'a> Pipeline<'a> {
         {
             return Err(IdentifyError::Setting(format!("cut-off {fc} Hz must be positive")));
         }
+        let band = options.coulomb_band_rad_s;
+        if !(band.is_finite() && band >= 0.0) {
+            return Err(IdentifyError::Setting(format!(
+                "Coulomb velocity band {band} rad/s must be 0 or positive"
+            )));
+        }
         let base = BaseMotion::fixed(kraken_dynamics::Vec3::new(g[0], g[1], g[2]));
-        let model = row_model(chain, base);
+        let model = row_model(&crate::result::with_coulomb_band(chain, band), base);
         let n = chain.dof();
         let layout = Layout { dof: n, motor: channels.torques, offset: options.offset };
         let limits: Vec<(f64, f64)> =
@@ -368,6 +423,8 @@ impl<'a> Pipeline<'a> {
             cutoff_hz: options.cutoff_hz,
             acc: Accumulator::new(count, p),
             filter: None,
+            post: None,
+            pair: Vec::new(),
             held: Vec::new(),
             rate_hz: 0.0,
             rates: Vec::new(),
@@ -512,6 +569,7 @@ fn finish(
         layout,
         channels,
         gravity: options.gravity,
+        coulomb_band_rad_s: options.coulomb_band_rad_s,
         parameter_names: names.clone(),
         prior,
         parameters: theta,

@@ -109,6 +109,10 @@ pub struct IdentificationResult {
     pub channels: Channels,
     /// Gravity in the sensor frame (m/s²).
     pub gravity: [f64; 3],
+    /// Velocity band of the Coulomb term the torque rows were fitted with (rad/s,
+    /// `tanh(qd / band)`; 0, also for files written before it existed: the ideal sign).
+    #[serde(default)]
+    pub coulomb_band_rad_s: f64,
     /// Name of every unknown (`m_1`, ..., `fv_1`, ..., `offset_Fx`, ...).
     pub parameter_names: Vec<String>,
     /// The model's a-priori values of every unknown.
@@ -202,7 +206,11 @@ impl IdentificationResult {
         if self.layout.motor {
             for j in 0..self.dof {
                 let c = self.layout.motor_start() + MOTOR_PARAMS_PER_JOINT * j;
-                let f = Friction { viscous: self.parameters[c], coulomb: self.parameters[c + 1] };
+                let f = Friction {
+                    viscous: self.parameters[c],
+                    coulomb: self.parameters[c + 1],
+                    velocity_band: self.coulomb_band_rad_s,
+                };
                 out.set_friction(j, f).map_err(|e| bad(e.to_string()))?;
             }
         }
@@ -216,9 +224,22 @@ impl IdentificationResult {
     pub fn predictor(&self, chain: &HostChain, path: &Path) -> Result<Predictor, IdentifyError> {
         self.check_model(chain, path)?;
         let g = self.gravity;
-        let model = row_model(chain, BaseMotion::fixed(kraken_dynamics::Vec3::new(g[0], g[1], g[2])));
+        let chain = with_coulomb_band(chain, self.coulomb_band_rad_s);
+        let model = row_model(&chain, BaseMotion::fixed(kraken_dynamics::Vec3::new(g[0], g[1], g[2])));
         Ok(Predictor { model, layout: self.layout, theta: self.parameters.clone(), rows: Vec::new() })
     }
+}
+
+/// `chain` with every joint's Coulomb term smoothed in `band` (rad/s): the torque rows'
+/// sign in a fit and in its predictions.
+pub(crate) fn with_coulomb_band(chain: &HostChain, band: f64) -> HostChain {
+    let mut out = chain.clone();
+    for j in 0..out.dof() {
+        let f = Friction { velocity_band: band, ..out.joints()[j].friction };
+        // The joint exists: j < dof.
+        let _ = out.set_friction(j, f);
+    }
+    out
 }
 
 /// Predicts the sensor reading (with the offset) and the joint torques at given states.

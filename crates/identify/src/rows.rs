@@ -5,7 +5,8 @@
 //! (= the base frame of the model): `w = -Y_b(q, qd, qdd) phi + offset` (thesis eq. 2.17;
 //! the base pushes on the arm with `Y_b phi`, the arm on the sensor with its opposite).
 //! Torque rows model the motor torques: `tau = Y phi + fv qd + fc sign(qd) + Ia qdd`
-//! (eq. 2.22-2.25 with the rotor inertia).
+//! (eq. 2.22-2.25 with the rotor inertia), the sign that of each joint's friction model
+//! ([`kraken_dynamics::Friction::coulomb_sign`]: smoothed in the fit's velocity band).
 
 use kraken_dynamics::{
     BaseMotion, Chain, HostChain, JointVector, PARAMS_PER_LINK, PARAMS_PER_LINK_WITH_FRICTION,
@@ -33,16 +34,6 @@ struct Sized<const N: usize> {
 
 fn vector<const N: usize>(v: &[f64]) -> JointVector<N> {
     JointVector::<N>::from_fn(|i, _| v[i])
-}
-
-fn signum0(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
 }
 
 macro_rules! sized_rows {
@@ -84,7 +75,7 @@ macro_rules! sized_rows {
                         if layout.motor {
                             let m = layout.motor_start() + MOTOR_PARAMS_PER_JOINT * j;
                             o[m] = qd[j];
-                            o[m + 1] = signum0(qd[j]);
+                            o[m + 1] = self.chain.joints()[j].friction.coulomb_sign(qd[j]);
                             o[m + 2] = qdd[j];
                         }
                         row += 1;

@@ -3,6 +3,11 @@
 //!
 //! The measured signals go through the same zero-phase filter as in the fit, so the
 //! comparison is between the model and the signal it was fitted to, not the sensor noise.
+//! The predictions, evaluated at the filtered states, then pass through that filter too,
+//! with the measurements (parallel filtering): a nonlinear column such as the Coulomb
+//! term's sign switches sharply at a reversal of the filtered rate, and filtering the
+//! measured torque after the arm's friction did its switching is not the same as switching
+//! on a filtered rate. Both sides of the comparison are then in the band the fit used.
 
 use std::path::PathBuf;
 
@@ -62,6 +67,9 @@ struct Sink<'a> {
     cutoff_hz: f64,
     dof: usize,
     filter: Option<BlockFilter>,
+    /// The second pass: measured (filtered) and predicted channels through the same filter.
+    post: Option<BlockFilter>,
+    pair: Vec<f64>,
     error: Option<IdentifyError>,
     row: Vec<f64>,
     pred: Vec<f64>,
@@ -80,14 +88,38 @@ struct Sink<'a> {
 }
 
 impl Sink<'_> {
+    /// A filtered sample: predict, and hand measured and predicted to the second pass.
     fn consume(&mut self, s: Filtered<'_>) {
         let count = self.channels.count(self.dof);
         self.predictor.predict(self.channels, s.q, s.qd, s.qdd, &mut self.pred);
+        let Some(mut post) = self.post.take() else { return };
+        let mut pair = std::mem::take(&mut self.pair);
+        pair.clear();
+        pair.extend_from_slice(&s.other[..count]);
+        pair.extend_from_slice(&self.pred[..count]);
+        post.push(s.t, &pair, &mut |p| self.compare(p.t, p.other));
+        self.pair = pair;
+        self.post = Some(post);
+    }
+
+    fn finish_segment(&mut self) {
+        if let Some(mut filter) = self.filter.take() {
+            filter.finish(&mut |s| self.consume(s));
+        }
+        if let Some(mut post) = self.post.take() {
+            post.finish(&mut |p| self.compare(p.t, p.other));
+        }
+    }
+
+    /// `both`: the measured channels, then the predicted ones, both filtered.
+    fn compare(&mut self, t: f64, both: &[f64]) {
+        let count = self.channels.count(self.dof);
+        let (measured, predicted) = both.split_at(count);
         self.n += 1;
         let n = self.n as f64;
         for c in 0..count {
-            let y = s.other[c];
-            let e = y - self.pred[c];
+            let y = measured[c];
+            let e = y - predicted[c];
             self.sq[c] += e * e;
             self.max[c] = self.max[c].max(e.abs());
             let d = y - self.mean[c];
@@ -95,10 +127,10 @@ impl Sink<'_> {
             self.m2[c] += d * (y - self.mean[c]);
         }
         if (self.n as usize - 1).is_multiple_of(self.stride) {
-            self.t.push(self.t_offset + s.t);
+            self.t.push(self.t_offset + t);
             for c in 0..count {
-                self.measured[c].push(s.other[c]);
-                self.predicted[c].push(self.pred[c]);
+                self.measured[c].push(measured[c]);
+                self.predicted[c].push(predicted[c]);
             }
             if self.t.len() >= 2 * self.keep {
                 // Halve the kept points: every other one, and keep every second from now on.
@@ -109,7 +141,7 @@ impl Sink<'_> {
                 self.stride *= 2;
             }
         }
-        self.t_last = self.t_last.max(s.t);
+        self.t_last = self.t_last.max(t);
     }
 }
 
@@ -117,8 +149,9 @@ impl SampleSink for Sink<'_> {
     fn begin_segment(&mut self, rate_hz: f64) {
         match ZeroPhaseLowPass::new(self.cutoff_hz, rate_hz) {
             Ok(f) => {
-                let n = self.dof;
-                self.filter = Some(BlockFilter::new(f, n, self.channels.count(n)));
+                let (n, count) = (self.dof, self.channels.count(self.dof));
+                self.post = Some(BlockFilter::new(f.clone(), 0, 2 * count));
+                self.filter = Some(BlockFilter::new(f, n, count));
             }
             Err(e) => {
                 self.error.get_or_insert(IdentifyError::Setting(e));
@@ -141,9 +174,7 @@ impl SampleSink for Sink<'_> {
     }
 
     fn end_segment(&mut self) {
-        if let Some(mut filter) = self.filter.take() {
-            filter.finish(&mut |s| self.consume(s));
-        }
+        self.finish_segment();
     }
 }
 
@@ -178,6 +209,8 @@ pub fn validate_logs(
         cutoff_hz: result.filter.cutoff_hz,
         dof,
         filter: None,
+        post: None,
+        pair: Vec::new(),
         error: None,
         row: Vec::new(),
         pred: vec![0.0; count],

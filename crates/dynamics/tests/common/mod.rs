@@ -94,7 +94,12 @@ pub fn random_chain<const N: usize>(rng: &mut Rng, dof: usize) -> Chain<N> {
         }
         .with_joint_to_link(rng.pose(0.2))
         .with_offset(rng.uniform(-1.0, 1.0))
-        .with_friction(Friction { viscous: rng.uniform(0.0, 2.0), coulomb: rng.uniform(0.0, 2.0) });
+        .with_friction(Friction {
+            viscous: rng.uniform(0.0, 2.0),
+            coulomb: rng.uniform(0.0, 2.0),
+            // Half the chains with a smoothed Coulomb term.
+            velocity_band: if rng.uniform(0.0, 1.0) < 0.5 { 0.0 } else { rng.uniform(0.01, 0.1) },
+        });
         let link = Link { name: Name::new(&format!("l{i}")).unwrap(), inertia: rng.body() };
         c.push(joint, link).unwrap();
     }
