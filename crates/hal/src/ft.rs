@@ -137,6 +137,16 @@ impl FilterStage {
         self as usize
     }
 
+    /// The stage's name, `"F0"` to `"F6"`.
+    pub fn name(self) -> &'static str {
+        ["F0", "F1", "F2", "F3", "F4", "F5", "F6"][self.index()]
+    }
+
+    /// The stage named `"F0"` to `"F6"` (also lower case), as configuration files spell it.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name().eq_ignore_ascii_case(name))
+    }
+
     /// Nominal cut-off frequency (Hz): 8000 for F0, then 500 / 4^(k-1).
     pub fn cutoff_hz(self) -> f64 {
         match self {

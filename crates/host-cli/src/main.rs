@@ -1,9 +1,11 @@
 //! `host-cli`: the operator's command line for a running kraken-ctl. It watches the live
 //! telemetry (`monitor`), records it (`record`), relays it to Foxglove (`foxglove`) and sends operator commands (`set`, `start`, `stop`, `tare`,
 //! `clear`), each answered `accepted` or `refused: <reason>`; off line it designs excitations
-//! (`excite`), identifies the model from logs (`identify`) and checks it (`validate`). This file only wires the
+//! (`excite`), identifies the model from logs (`identify`), checks it (`validate`) and
+//! calibrates the force/torque sensor's mounting from static poses (`calibrate`). This file only wires the
 //! command line to one module per subcommand.
 
+mod calibrate;
 mod clear;
 mod common;
 mod excite;
@@ -61,6 +63,8 @@ enum Command {
     Excite(excite::ExciteArgs),
     /// Predict other logs with an identification result and report the errors.
     Validate(identify::ValidateArgs),
+    /// Estimate the force/torque sensor's mounting rotation and bias from static poses in a log.
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 fn main() -> ExitCode {
@@ -78,6 +82,7 @@ fn main() -> ExitCode {
         Command::Identify(args) => identify::identify(&args),
         Command::Validate(args) => identify::validate(&args),
         Command::Excite(args) => excite::excite(&args),
+        Command::Calibrate(args) => calibrate::calibrate(&args),
     };
     result.unwrap_or_else(|e| {
         eprintln!("host-cli: {e:#}");

@@ -20,8 +20,13 @@
 //! ```text
 //!  model + limits --excite--> (1+1)-ES on cond(base regressor) --> excite.toml --> kraken-ctl --> MCAP log
 //! ```
+//!
+//! Beside them, the sensor's calibration (`calibrate`, `host-cli calibrate`): its mounting
+//! rotation and bias from a few static poses, by orthogonal Procrustes on the model's
+//! gravity reaction.
 
 pub mod accumulate;
+pub mod calibrate;
 pub mod estimate;
 pub mod excite;
 pub mod layout;

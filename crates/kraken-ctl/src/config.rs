@@ -18,10 +18,32 @@
 //! collision_force_n = 40.0
 //!
 //! [scenario]
-//! kind = "default"              # default | hold | excitation
+//! kind = "default"              # default | hold | excitation | poses
 //! push_n = [0.0, 0.15, 0.0]     # the virtual push at the tool (sim), base frame
 //! trajectory = "excite.toml"    # excitation only: a `host-cli excite` file (path from the
 //!                               # working directory, like log.path)
+//! poses = [[0.0, 1.57], [1.2, 1.0]] # poses only: joint angles (rad) to move to and hold
+//!                               # still, in order (for `host-cli calibrate`)
+//! hold_s = 4.0                  # poses only: seconds at rest in each pose
+//!
+//! [sensor]                      # the JR3 at the base
+//! filter = "F2"                 # JR3 filter stage F0..F6 read by the controller: F0 raw
+//!                               # 8 kHz, then low passes at 500, 125, 31.25, 7.81, 1.95,
+//!                               # 0.49 Hz, delay about 1 / cut-off (docs/sensor.md: why F2)
+//! mounting_xyz = [0.0, 0.0, 0.0] # sensor frame origin in the base frame (m)
+//! mounting_rpy = [0.0, 0.0, 0.0] # sensor frame orientation in the base frame (rad), URDF
+//!                               # rpy: R = Rz(yaw) Ry(pitch) Rx(roll), sensor to base;
+//!                               # `host-cli calibrate` estimates it from static poses
+//!
+//! [encoders]                    # counts to joint angles; each one value or one per joint
+//! counts_per_rev = 800000.0     # counts per joint revolution (FHA-8C-100: 2000 x 4 x 100)
+//! sign = 1.0                    # +1 or -1: the angle grows (+1) or falls (-1) with counts
+//! offset_rad = 0.0              # angle at zero counts: q = sign * 2 pi counts / cpr + offset
+//! # or, instead of offset_rad, a homing reference: the counts read with the arm at a known
+//! # home pose (a reference mark, a jig) and that pose's angles:
+//! # zero_counts = [0, 0]        # q = sign * 2 pi (counts - zero_counts) / cpr + home_rad
+//! # home_rad = [0.0, 1.5708]
+//! # With neither, angles are relative to where the (incremental) encoders were powered on.
 //!
 //! [hal]
 //! backend = "sim"               # sim | jr3-q8
@@ -32,6 +54,12 @@
 //! seed = 1
 //! noise = true
 //! friction = true
+//! # The simulated hardware as it really is, for [sensor] and [encoders] to be calibrated
+//! # against (defaults: a sensor at the base origin, aligned; absolute encoders, sign +1):
+//! sensor_xyz = [0.0, 0.0, 0.0]  # the simulated JR3's true mounting, as mounting_xyz/rpy
+//! sensor_rpy = [0.0, 0.0, 0.0]
+//! encoder_sign = 1.0            # the simulated encoders' true sign (one or one per joint)
+//! encoder_offset_rad = 0.0      # the true angle at zero counts (one or one per joint)
 //!
 //! [log]
 //! path = "kraken.mcap"
@@ -43,6 +71,9 @@
 //! ```
 
 use anyhow::{Context, Result, bail};
+use kraken_dynamics::Pose;
+use kraken_hal::{EncoderScale, FilterStage};
+use nalgebra::{Rotation3, Translation3};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -56,6 +87,10 @@ pub(crate) struct Config {
     pub controller: ControllerSection,
     /// What the run does.
     pub scenario: ScenarioConfig,
+    /// The force/torque sensor: filter stage and mounting.
+    pub sensor: SensorSection,
+    /// Encoder calibration.
+    pub encoders: EncoderSection,
     /// Hardware or simulation.
     pub hal: HalConfig,
     /// The simulated arm.
@@ -165,11 +200,125 @@ pub(crate) struct ScenarioConfig {
     pub push_n: [f64; 3],
     /// The excitation trajectory file (`kind = "excitation"`).
     pub trajectory: Option<PathBuf>,
+    /// The poses to hold in turn (`kind = "poses"`), joint angles (rad).
+    pub poses: Option<Vec<Vec<f64>>>,
+    /// Time at rest in each pose (s, `kind = "poses"`).
+    pub hold_s: f64,
 }
 
 impl Default for ScenarioConfig {
     fn default() -> Self {
-        Self { kind: "default".into(), push_n: [0.0, 0.15, 0.0], trajectory: None }
+        Self { kind: "default".into(), push_n: [0.0, 0.15, 0.0], trajectory: None, poses: None, hold_s: 4.0 }
+    }
+}
+
+/// `[sensor]`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct SensorSection {
+    /// JR3 filter stage, `"F0"` to `"F6"`.
+    pub filter: String,
+    /// Sensor frame origin in the base frame (m).
+    pub mounting_xyz: [f64; 3],
+    /// Sensor frame orientation in the base frame, URDF roll-pitch-yaw (rad).
+    pub mounting_rpy: [f64; 3],
+}
+
+impl Default for SensorSection {
+    fn default() -> Self {
+        Self { filter: "F2".into(), mounting_xyz: [0.0; 3], mounting_rpy: [0.0; 3] }
+    }
+}
+
+impl SensorSection {
+    /// The filter stage (validated by [`Config::validate`]).
+    pub(crate) fn filter_stage(&self) -> Result<FilterStage> {
+        FilterStage::from_name(&self.filter)
+            .with_context(|| format!("sensor.filter = {:?}: must be one of F0..F6", self.filter))
+    }
+
+    /// The sensor's pose in the base frame.
+    pub(crate) fn sensor_in_base(&self) -> Pose {
+        pose_of(self.mounting_xyz, self.mounting_rpy)
+    }
+}
+
+/// A pose from a translation (m) and URDF roll-pitch-yaw angles (rad):
+/// `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+pub(crate) fn pose_of(xyz: [f64; 3], rpy: [f64; 3]) -> Pose {
+    Pose::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
+        Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+    )
+}
+
+/// Whole counts for every joint, or one per joint.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub(crate) enum PerJointCounts {
+    /// The same for all.
+    All(i64),
+    /// One per joint.
+    Each(Vec<i64>),
+}
+
+/// `[encoders]`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct EncoderSection {
+    /// Counts per joint revolution.
+    pub counts_per_rev: PerJoint,
+    /// +1 or -1 per joint.
+    pub sign: PerJoint,
+    /// Joint angle at zero counts (rad); exclusive with `home_rad`.
+    pub offset_rad: Option<PerJoint>,
+    /// Counts read at the home pose (with `home_rad`).
+    pub zero_counts: Option<PerJointCounts>,
+    /// Joint angles of the home pose (rad, with `zero_counts`).
+    pub home_rad: Option<PerJoint>,
+}
+
+impl Default for EncoderSection {
+    fn default() -> Self {
+        Self {
+            counts_per_rev: PerJoint::All(EncoderScale::FHA8C_100.counts_per_rev),
+            sign: PerJoint::All(1.0),
+            offset_rad: None,
+            zero_counts: None,
+            home_rad: None,
+        }
+    }
+}
+
+impl EncoderSection {
+    /// The scale of each of `n` joints: `q = sign * 2 pi (counts - zero) / cpr + home`, that
+    /// is an offset (angle at zero counts) of `home - sign * 2 pi zero / cpr`.
+    ///
+    /// # Errors
+    /// A list of the wrong length, naming the key.
+    pub(crate) fn scales(&self, n: usize) -> Result<Vec<EncoderScale>> {
+        let cpr = self.counts_per_rev.resolve(n, "encoders.counts_per_rev")?;
+        let sign = self.sign.resolve(n, "encoders.sign")?;
+        let offset = match (&self.offset_rad, &self.zero_counts, &self.home_rad) {
+            (Some(o), None, None) => o.resolve(n, "encoders.offset_rad")?,
+            (None, Some(zero), Some(home)) => {
+                let zero = match zero {
+                    PerJointCounts::All(z) => vec![*z; n],
+                    PerJointCounts::Each(z) if z.len() == n => z.clone(),
+                    PerJointCounts::Each(z) => {
+                        bail!("encoders.zero_counts: {} values for a {n}-joint arm", z.len())
+                    }
+                };
+                let home = home.resolve(n, "encoders.home_rad")?;
+                (0..n).map(|j| home[j] - sign[j] * core::f64::consts::TAU * zero[j] as f64 / cpr[j]).collect()
+            }
+            (None, None, None) => vec![0.0; n],
+            // Config::validate refuses the other combinations.
+            _ => bail!("encoders: give offset_rad, or zero_counts with home_rad"),
+        };
+        Ok((0..n)
+            .map(|j| EncoderScale { counts_per_rev: cpr[j], sign: sign[j], offset_rad: offset[j] })
+            .collect())
     }
 }
 
@@ -205,11 +354,27 @@ pub(crate) struct SimSection {
     pub noise: bool,
     /// Joint friction on.
     pub friction: bool,
+    /// The simulated sensor's true origin in the base frame (m).
+    pub sensor_xyz: [f64; 3],
+    /// The simulated sensor's true orientation, URDF roll-pitch-yaw (rad).
+    pub sensor_rpy: [f64; 3],
+    /// The simulated encoders' true sign.
+    pub encoder_sign: PerJoint,
+    /// The simulated encoders' true angle at zero counts (rad).
+    pub encoder_offset_rad: PerJoint,
 }
 
 impl Default for SimSection {
     fn default() -> Self {
-        Self { seed: 1, noise: true, friction: true }
+        Self {
+            seed: 1,
+            noise: true,
+            friction: true,
+            sensor_xyz: [0.0; 3],
+            sensor_rpy: [0.0; 3],
+            encoder_sign: PerJoint::All(1.0),
+            encoder_offset_rad: PerJoint::All(0.0),
+        }
     }
 }
 
@@ -340,10 +505,10 @@ impl Config {
         }
         let s = &self.scenario;
         check(
-            ["default", "hold", "excitation"].contains(&s.kind.as_str()),
+            ["default", "hold", "excitation", "poses"].contains(&s.kind.as_str()),
             "scenario.kind",
             &s.kind,
-            "default, hold or excitation",
+            "default, hold, excitation or poses",
         )?;
         match (s.kind.as_str(), &s.trajectory) {
             ("excitation", None) => {
@@ -361,6 +526,29 @@ impl Config {
             format!("{:?}", s.push_n),
             "finite, within 100 N",
         )?;
+        match (s.kind.as_str(), &s.poses) {
+            ("poses", None) => bail!("scenario.poses: kind = \"poses\" needs a list of joint angle lists"),
+            ("poses", Some(p)) => {
+                check(!p.is_empty(), "scenario.poses", "[]", "at least one pose")?;
+                for pose in p {
+                    check(
+                        !pose.is_empty() && pose.iter().all(|v| v.is_finite()),
+                        "scenario.poses",
+                        format!("{pose:?}"),
+                        "lists of finite joint angles (rad)",
+                    )?;
+                }
+                check(
+                    s.hold_s.is_finite() && (0.5..=600.0).contains(&s.hold_s),
+                    "scenario.hold_s",
+                    s.hold_s,
+                    "in 0.5..=600 s",
+                )?;
+            }
+            (kind, Some(_)) => bail!("scenario.poses: only used with kind = \"poses\", not {kind:?}"),
+            _ => {}
+        }
+        self.validate_sensor_and_encoders()?;
         check(
             ["sim", "jr3-q8"].contains(&self.hal.backend.as_str()),
             "hal.backend",
@@ -389,6 +577,64 @@ impl Config {
             (None, Some(_)) => {}
         }
         check(!self.telemetry.instance.is_empty(), "telemetry.instance", "\"\"", "a non-empty name")?;
+        Ok(())
+    }
+
+    /// `[sensor]`, `[encoders]` and the simulated hardware's own mounting and encoders.
+    fn validate_sensor_and_encoders(&self) -> Result<()> {
+        fn check(ok: bool, key: &str, v: impl std::fmt::Debug, range: &str) -> Result<()> {
+            if ok { Ok(()) } else { bail!("{key} = {v:?}: must be {range}") }
+        }
+        fn values(g: &PerJoint) -> Vec<f64> {
+            match g {
+                PerJoint::All(v) => vec![*v],
+                PerJoint::Each(v) => v.clone(),
+            }
+        }
+        let sn = &self.sensor;
+        self.sensor.filter_stage()?;
+        let xyz_ok = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= 5.0);
+        let rpy_ok = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= core::f64::consts::TAU);
+        check(xyz_ok(&sn.mounting_xyz), "sensor.mounting_xyz", sn.mounting_xyz, "finite, within 5 m")?;
+        check(rpy_ok(&sn.mounting_rpy), "sensor.mounting_rpy", sn.mounting_rpy, "finite, within 2 pi rad")?;
+        let sim = &self.sim;
+        check(xyz_ok(&sim.sensor_xyz), "sim.sensor_xyz", sim.sensor_xyz, "finite, within 5 m")?;
+        check(rpy_ok(&sim.sensor_rpy), "sim.sensor_rpy", sim.sensor_rpy, "finite, within 2 pi rad")?;
+        let e = &self.encoders;
+        for v in values(&e.counts_per_rev) {
+            check(v.is_finite() && v >= 1.0, "encoders.counts_per_rev", v, "a count of at least 1")?;
+        }
+        for (key, g) in [("encoders.sign", &e.sign), ("sim.encoder_sign", &sim.encoder_sign)] {
+            for v in values(g) {
+                check(v == 1.0 || v == -1.0, key, v, "1 or -1")?;
+            }
+        }
+        let angle_ok = |v: f64| v.is_finite() && v.abs() <= 100.0;
+        for (key, g) in [
+            ("encoders.offset_rad", e.offset_rad.as_ref()),
+            ("encoders.home_rad", e.home_rad.as_ref()),
+            ("sim.encoder_offset_rad", Some(&sim.encoder_offset_rad)),
+        ] {
+            for v in g.map(values).unwrap_or_default() {
+                check(angle_ok(v), key, v, "a finite angle within 100 rad")?;
+            }
+        }
+        match (&e.offset_rad, &e.zero_counts, &e.home_rad) {
+            (Some(_), Some(_), _) | (Some(_), _, Some(_)) => bail!(
+                "encoders.offset_rad: give either offset_rad (the angle at zero counts) or the homing \
+                 reference zero_counts + home_rad, not both"
+            ),
+            (None, Some(_), None) => {
+                bail!("encoders.home_rad: zero_counts needs the home pose's angles (home_rad)")
+            }
+            (None, None, Some(_)) => {
+                bail!("encoders.zero_counts: home_rad needs the counts read at the home pose (zero_counts)")
+            }
+            _ => {}
+        }
+        if let Some(PerJointCounts::Each(z)) = &e.zero_counts {
+            check(!z.is_empty(), "encoders.zero_counts", z, "one count per joint")?;
+        }
         Ok(())
     }
 }
@@ -427,5 +673,96 @@ mod tests {
         assert!(e.contains("scenario.trajectory"), "{e}");
         let ok = Config::parse("[scenario]\nkind = \"excitation\"\ntrajectory = \"e.toml\"").unwrap();
         assert_eq!(ok.scenario.trajectory.as_deref(), Some(Path::new("e.toml")));
+    }
+
+    fn err(text: &str) -> String {
+        format!("{:#}", Config::parse(text).unwrap_err())
+    }
+
+    #[test]
+    fn sensor_filter_is_chosen_and_a_bad_stage_is_named() {
+        assert_eq!(Config::parse("").unwrap().sensor.filter_stage().unwrap(), FilterStage::F2);
+        let c = Config::parse("[sensor]\nfilter = \"F4\"").unwrap();
+        assert_eq!(c.sensor.filter_stage().unwrap(), FilterStage::F4);
+        for bad in ["\"F7\"", "\"2\"", "\"\"", "3"] {
+            let e = err(&format!("[sensor]\nfilter = {bad}"));
+            assert!(e.contains("sensor.filter") || e.contains("filter"), "{bad}: {e}");
+        }
+        assert!(err("[sensor]\nfilter = \"F9\"").contains("sensor.filter"));
+        assert!(err("[sensor]\nfiltre = \"F3\"").contains("filtre"));
+    }
+
+    /// URDF rpy: `R = Rz(yaw) Ry(pitch) Rx(roll)`, checked against the product of the three
+    /// elementary rotations written out.
+    #[test]
+    fn mounting_rpy_is_the_urdf_convention() {
+        let c =
+            Config::parse("[sensor]\nmounting_xyz = [0.01, -0.02, 0.03]\nmounting_rpy = [0.3, -0.5, 1.2]")
+                .unwrap();
+        let (r, p, y) = (0.3_f64, -0.5_f64, 1.2_f64);
+        let rx = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, r.cos(), -r.sin(), 0.0, r.sin(), r.cos());
+        let ry = nalgebra::Matrix3::new(p.cos(), 0.0, p.sin(), 0.0, 1.0, 0.0, -p.sin(), 0.0, p.cos());
+        let rz = nalgebra::Matrix3::new(y.cos(), -y.sin(), 0.0, y.sin(), y.cos(), 0.0, 0.0, 0.0, 1.0);
+        let pose = c.sensor.sensor_in_base();
+        assert!((pose.rotation.matrix() - rz * ry * rx).norm() < 1e-12);
+        assert_eq!(pose.translation.vector, kraken_dynamics::Vec3::new(0.01, -0.02, 0.03));
+        assert!(err("[sensor]\nmounting_rpy = [0.0, nan, 0.0]").contains("sensor.mounting_rpy"));
+        assert!(err("[sensor]\nmounting_xyz = [0.0, 0.0, 9.0]").contains("sensor.mounting_xyz"));
+        assert!(err("[sensor]\nmounting_xyz = [0.0, 0.0]").contains("mounting_xyz"));
+        assert!(err("[sim]\nsensor_rpy = [0.0, 0.0, inf]").contains("sim.sensor_rpy"));
+    }
+
+    /// The homing reference: at the home pose the counts read `zero_counts` and the angles
+    /// are `home_rad`; a quarter turn of counts later a -1 joint is a quarter turn lower.
+    #[test]
+    fn encoder_homing_gives_the_home_angles_at_the_home_counts() {
+        let c = Config::parse(
+            "[encoders]\nsign = [1, -1]\nzero_counts = [1000, -2000]\nhome_rad = [0.0, 1.5]\ncounts_per_rev = 800000",
+        )
+        .unwrap();
+        let s = c.encoders.scales(2).unwrap();
+        assert!((s[0].angle_rad(1000) - 0.0).abs() < 1e-12);
+        assert!((s[1].angle_rad(-2000) - 1.5).abs() < 1e-12);
+        assert!((s[1].angle_rad(-2000 + 200_000) - (1.5 - core::f64::consts::FRAC_PI_2)).abs() < 1e-12);
+        assert!((s[0].angle_rad(1000 + 400_000) - core::f64::consts::PI).abs() < 1e-12);
+        // offset_rad is the angle at zero counts.
+        let c = Config::parse("[encoders]\noffset_rad = [0.25, -1.0]").unwrap();
+        let s = c.encoders.scales(2).unwrap();
+        assert_eq!((s[0].angle_rad(0), s[1].angle_rad(0)), (0.25, -1.0));
+        // The default: angles from the power-on (zero) counts, FHA-8C-100 resolution.
+        let s = Config::parse("").unwrap().encoders.scales(2).unwrap();
+        assert_eq!(s[1], EncoderScale::FHA8C_100);
+    }
+
+    #[test]
+    fn bad_encoder_keys_are_named() {
+        assert!(err("[encoders]\nsign = [1, 0.5]").contains("encoders.sign"));
+        assert!(err("[encoders]\ncounts_per_rev = 0").contains("encoders.counts_per_rev"));
+        assert!(err("[encoders]\noffset_rad = [0.0, nan]").contains("encoders.offset_rad"));
+        assert!(err("[encoders]\nzero_counts = [1, 2]").contains("encoders.home_rad"));
+        assert!(err("[encoders]\nhome_rad = [1, 2]").contains("encoders.zero_counts"));
+        let both = err("[encoders]\noffset_rad = 0.1\nzero_counts = 0\nhome_rad = 0.0");
+        assert!(both.contains("encoders.offset_rad"), "{both}");
+        assert!(err("[encoders]\nzero_counts = [0.5, 1]\nhome_rad = 0.0").contains("zero_counts"));
+        assert!(err("[sim]\nencoder_sign = 2").contains("sim.encoder_sign"));
+        let c = Config::parse("[encoders]\nsign = [1, -1, 1]").unwrap();
+        let e = format!("{:#}", c.encoders.scales(2).unwrap_err());
+        assert!(e.contains("encoders.sign: 3 values for a 2-joint arm"), "{e}");
+        let c = Config::parse("[encoders]\nzero_counts = [1, 2, 3]\nhome_rad = 0.0").unwrap();
+        assert!(format!("{:#}", c.encoders.scales(2).unwrap_err()).contains("encoders.zero_counts"));
+    }
+
+    #[test]
+    fn poses_scenario_is_checked() {
+        let c = Config::parse("[scenario]\nkind = \"poses\"\nposes = [[0.0, 1.5], [1.0, 1.0]]\nhold_s = 3.0")
+            .unwrap();
+        assert_eq!(c.scenario.poses.as_ref().map(Vec::len), Some(2));
+        assert!(err("[scenario]\nkind = \"poses\"").contains("scenario.poses"));
+        assert!(err("[scenario]\nkind = \"poses\"\nposes = []").contains("scenario.poses"));
+        assert!(err("[scenario]\nkind = \"poses\"\nposes = [[0.0, nan]]").contains("scenario.poses"));
+        assert!(err("[scenario]\nposes = [[0.0, 1.0]]").contains("scenario.poses"));
+        assert!(
+            err("[scenario]\nkind = \"poses\"\nposes = [[0.0]]\nhold_s = 0.1").contains("scenario.hold_s")
+        );
     }
 }

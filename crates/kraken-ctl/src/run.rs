@@ -1,7 +1,7 @@
 //! Wiring: the model, the devices (simulated arm or JR3 + Q8), the controller, telemetry,
 //! operator commands and the log, around the periodic loop.
 
-use crate::config::Config;
+use crate::config::{Config, PerJoint, pose_of};
 use crate::rt::{self, Histogram, Periodic, RtStatus};
 use crate::scenario::{Action, Scenario};
 use anyhow::{Context, Result, bail};
@@ -12,7 +12,7 @@ use kraken_dynamics::urdf::UrdfOptions;
 use kraken_dynamics::{Chain, HostChain, Vec3, models};
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm, SimConfig};
-use kraken_hal::{Encoders, ForceTorqueSensor, MotorDrives};
+use kraken_hal::{EncoderScale, Encoders, FilterStage, ForceTorqueSensor, MotorDrives};
 use kraken_identify::IdentificationResult;
 use kraken_telemetry::excitation::ExcitationFile;
 use kraken_telemetry::ipc::{CommandKind, CommandReply, OperatorCommand, Relay, mode_of, parse_mode};
@@ -180,7 +180,36 @@ fn controller_config<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<C
         joint_damping: cc.impedance.joint_damping,
     };
     cc.collision_force_n = c.collision_force_n;
+    cc.sensor_in_base = cfg.sensor.sensor_in_base();
     Ok(cc)
+}
+
+/// The encoders' scales of `[encoders]`: what kraken-ctl believes counts mean.
+///
+/// # Errors
+/// A list of the wrong length, naming the key.
+fn encoder_scales<const N: usize>(cfg: &Config, dof: usize) -> Result<[EncoderScale; N]> {
+    let scales = cfg.encoders.scales(dof)?;
+    Ok(core::array::from_fn(|j| scales.get(j).copied().unwrap_or(EncoderScale::FHA8C_100)))
+}
+
+/// The simulated encoders as they really are (`[sim] encoder_sign`, `encoder_offset_rad`).
+///
+/// # Errors
+/// A list of the wrong length, naming the key.
+fn sim_encoder_truth<const N: usize>(cfg: &Config, dof: usize) -> Result<[EncoderScale; N]> {
+    let sign = cfg.sim.encoder_sign.resolve(dof, "sim.encoder_sign")?;
+    let offset = cfg.sim.encoder_offset_rad.resolve(dof, "sim.encoder_offset_rad")?;
+    Ok(core::array::from_fn(|j| EncoderScale {
+        sign: sign.get(j).copied().unwrap_or(1.0),
+        offset_rad: offset.get(j).copied().unwrap_or(0.0),
+        ..EncoderScale::FHA8C_100
+    }))
+}
+
+/// The JR3 driver's configuration: the filter stage of `sensor.filter`.
+fn jr3_config(stage: FilterStage) -> kraken_hal::jr3::Jr3Config {
+    kraken_hal::jr3::Jr3Config { filter: stage, ..kraken_hal::jr3::Jr3Config::default() }
 }
 
 fn run_n<const N: usize>(
@@ -192,6 +221,8 @@ fn run_n<const N: usize>(
     model: Chain<N>,
 ) -> Result<Summary> {
     let ctrl_cfg = controller_config(cfg, &model)?;
+    let scales = encoder_scales::<N>(cfg, model.dof())?;
+    let stage = cfg.sensor.filter_stage()?;
     // What the run says it is: the model, and where its parameters came from.
     let label = &match identified {
         Some(note) => format!("{name} with {note}"),
@@ -203,12 +234,14 @@ fn run_n<const N: usize>(
     let scenario = match cfg.scenario.kind.as_str() {
         "hold" => Scenario::hold(mode),
         "excitation" => excitation_scenario(cfg, &chain)?,
+        "poses" => poses_scenario(cfg, &chain)?,
         _ => Scenario::default_run(mode, push),
     };
     let ctrl =
         Controller::new(model, ctrl_cfg).map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
     match cfg.hal.backend.as_str() {
         "sim" => {
+            let truth = sim_encoder_truth::<N>(cfg, chain.dof())?;
             let mut sim_cfg = SimConfig::new(chain);
             sim_cfg.seed = cfg.sim.seed;
             sim_cfg.friction = cfg.sim.friction;
@@ -216,16 +249,27 @@ fn run_n<const N: usize>(
                 sim_cfg.sensor.noise_std = [0.0; 6];
             }
             sim_cfg.initial_q = start_pose::<N>(name);
+            sim_cfg.sensor.sensor_in_base = pose_of(cfg.sim.sensor_xyz, cfg.sim.sensor_rpy);
+            sim_cfg.encoders = truth;
             let sim = RefCell::new(SimArm::new(sim_cfg));
-            let (mut s, mut e, mut d) = SimArm::handles(&sim);
-            let what = format!("{label} on the simulated arm, {} at {} Hz", mode_label(cfg), cfg.rt.rate_hz);
+            let (mut s, e, mut d) = SimArm::handles(&sim);
+            // The simulated hardware counts as it really is; kraken-ctl reads the counts
+            // with its own calibration, as on the real arm.
+            let mut e = e.with_scales(scales);
+            s.set_filter(stage).map_err(|e| anyhow::anyhow!("sensor.filter {}: {e}", stage.name()))?;
+            let what = format!(
+                "{label} on the simulated arm, {} at {} Hz, JR3 {}",
+                mode_label(cfg),
+                cfg.rt.rate_hz,
+                stage.name()
+            );
             run_loop(cfg, opts, what, ctrl, scenario, &mut s, &mut e, &mut d, Some(&sim))
         }
         _ => {
             if opts.as_fast_as_possible {
                 bail!("--as-fast-as-possible is for the simulator only");
             }
-            hardware::<N>(cfg, opts, label, ctrl, scenario)
+            hardware::<N>(cfg, opts, label, ctrl, scenario, scales, stage)
         }
     }
 }
@@ -282,11 +326,38 @@ fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result
     Ok(Scenario::excitation(fourier, file.duration_s, lower, upper))
 }
 
+/// The static-poses run of `scenario.poses`, checked against the model before anything
+/// is opened or moves: one angle per joint, every pose within the joints' limits.
+fn poses_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scenario<N>> {
+    let poses = cfg.scenario.poses.as_deref().context("scenario.poses: not given")?;
+    let limits: Vec<_> = chain.joints().iter().map(|j| j.limits).collect();
+    let mut out = Vec::with_capacity(poses.len());
+    for (i, pose) in poses.iter().enumerate() {
+        let q = PerJoint::Each(pose.clone()).resolve(chain.dof(), &format!("scenario.poses[{i}]"))?;
+        for (j, l) in limits.iter().enumerate() {
+            if !(q[j] >= l.lower && q[j] <= l.upper) {
+                bail!(
+                    "scenario.poses[{i}]: q{} = {} rad is outside the joint's limits [{}, {}]",
+                    j + 1,
+                    q[j],
+                    l.lower,
+                    l.upper
+                );
+            }
+        }
+        out.push(core::array::from_fn(|j| q[j]));
+    }
+    let lower = core::array::from_fn(|j| limits[j].lower);
+    let upper = core::array::from_fn(|j| limits[j].upper);
+    Ok(Scenario::poses(out, cfg.scenario.hold_s, lower, upper))
+}
+
 /// The mode a run uses, for the summary: an excitation runs in position mode whatever
 /// `controller.mode` says.
 fn mode_label(cfg: &Config) -> String {
     match (cfg.scenario.kind.as_str(), &cfg.scenario.trajectory) {
         ("excitation", Some(path)) => format!("position (excitation {})", path.display()),
+        ("poses", _) => format!("position (static poses, {} s each)", cfg.scenario.hold_s),
         _ => cfg.controller.mode.clone(),
     }
 }
@@ -308,17 +379,22 @@ fn hardware<const N: usize>(
     name: &str,
     ctrl: Controller<N>,
     scenario: Scenario<N>,
+    scales: [EncoderScale; N],
+    stage: FilterStage,
 ) -> Result<Summary> {
+    use kraken_hal::jr3::Jr3;
     use kraken_hal::jr3::idm::Firmware;
-    use kraken_hal::jr3::{Jr3, Jr3Config};
     use kraken_hal::pci::{PciBar, pause_us};
     use kraken_hal::q8::{Q8, Q8Channel, Q8Config, Q8Drives, Q8Encoders};
     let h = &cfg.hal;
     let mut jr3 = match &h.jr3_pci {
-        Some(addr) => Jr3::<PciBar>::open(addr, h.jr3_channel, Jr3Config::default())
+        Some(addr) => Jr3::<PciBar>::open(addr, h.jr3_channel, jr3_config(stage))
             .with_context(|| format!("hal.jr3_pci {addr}"))?,
         None => Jr3::<PciBar>::open_first().context("hal.jr3_pci: looking for a JR3 card")?,
     };
+    // `open_first` takes the driver's default stage: select the configured one (the JR3
+    // computes every stage all the time, so this is no register access).
+    jr3.set_filter(stage).map_err(|e| anyhow::anyhow!("sensor.filter {}: {e}", stage.name()))?;
     match &h.jr3_firmware {
         Some(path) => {
             let bytes =
@@ -339,9 +415,16 @@ fn hardware<const N: usize>(
     let card =
         RefCell::new(Q8::new(bar, Q8Config::DEFAULT).map_err(|e| anyhow::anyhow!("Q8 at {q8_addr}: {e}"))?);
     let channels: [Q8Channel; N] = core::array::from_fn(Q8Channel::same);
-    let mut enc = Q8Encoders::new(&card, channels).map_err(|e| anyhow::anyhow!("Q8 encoders: {e}"))?;
+    let mut enc = Q8Encoders::new(&card, channels)
+        .map_err(|e| anyhow::anyhow!("Q8 encoders: {e}"))?
+        .with_scales(scales);
     let mut drives = Q8Drives::new(&card, channels).map_err(|e| anyhow::anyhow!("Q8 drives: {e}"))?;
-    let what = format!("{name} on JR3 + Q8 hardware, {} at {} Hz", mode_label(cfg), cfg.rt.rate_hz);
+    let what = format!(
+        "{name} on JR3 + Q8 hardware, {} at {} Hz, JR3 {}",
+        mode_label(cfg),
+        cfg.rt.rate_hz,
+        stage.name()
+    );
     run_loop::<N, _, _, _>(cfg, opts, what, ctrl, scenario, &mut jr3, &mut enc, &mut drives, None)
 }
 

@@ -32,6 +32,8 @@ pub(crate) struct Scenario<const N: usize> {
     excitation: Option<(Fourier<N>, f64)>,
     /// Upper bound of the run's length (s from ready), for timelines laid out late.
     bound_s: Option<f64>,
+    /// A static-poses run: the poses and the rest in each, laid out when the arm is ready.
+    poses: Option<(Vec<[f64; N]>, f64)>,
 }
 
 /// Rest at the start of the excitation before it begins (s).
@@ -73,6 +75,7 @@ impl<const N: usize> Scenario<N> {
             ready_at: None,
             excitation: None,
             bound_s: None,
+            poses: None,
         }
     }
 
@@ -84,6 +87,7 @@ impl<const N: usize> Scenario<N> {
             ready_at: None,
             excitation: None,
             bound_s: None,
+            poses: None,
         }
     }
 
@@ -104,7 +108,40 @@ impl<const N: usize> Scenario<N> {
             ready_at: None,
             excitation: Some((trajectory, duration_s)),
             bound_s: Some(TARE_ALLOWANCE_S + move_time(widest) + SETTLE_S + duration_s + 2.0),
+            poses: None,
         }
+    }
+
+    /// A static-poses run (for `host-cli calibrate`): tare; position mode; for each pose a
+    /// minimum-jerk move to it, then `hold_s` at rest there; stop; end. `lower` and `upper`
+    /// (the joint limits) bound the moves, for the run's length.
+    pub(crate) fn poses(poses: Vec<[f64; N]>, hold_s: f64, lower: [f64; N], upper: [f64; N]) -> Self {
+        let widest = (0..N).map(|j| upper[j] - lower[j]).fold(0.0, f64::max);
+        let bound = TARE_ALLOWANCE_S + poses.len() as f64 * (move_time(widest) + hold_s) + 2.0;
+        Self {
+            steps: Vec::new(),
+            next: 0,
+            ready_at: None,
+            excitation: None,
+            bound_s: Some(bound),
+            poses: Some((poses, hold_s)),
+        }
+    }
+
+    fn lay_out_poses(poses: &[[f64; N]], hold_s: f64, from: &[f64; N]) -> Vec<(f64, Action<N>)> {
+        let mut steps =
+            vec![(0.0, Action::Command(Command::Start { mode: Mode::Position, trajectory: None }))];
+        let (mut t, mut here) = (0.0, *from);
+        for q in poses {
+            let distance = (0..N).map(|j| (q[j] - here[j]).abs()).fold(0.0, f64::max);
+            let t_move = move_time(distance);
+            steps.push((t, Action::Command(Command::MoveTo { q: *q, duration_s: t_move })));
+            t += t_move + hold_s;
+            here = *q;
+        }
+        steps.push((t, Action::Command(Command::Stop)));
+        steps.push((t + 0.5, Action::End));
+        steps
     }
 
     fn lay_out_excitation(trajectory: Fourier<N>, duration_s: f64, from: &[f64; N]) -> Vec<(f64, Action<N>)> {
@@ -142,6 +179,9 @@ impl<const N: usize> Scenario<N> {
             if let Some((trajectory, duration_s)) = self.excitation {
                 self.steps = Self::lay_out_excitation(trajectory, duration_s, hold_q);
             }
+            if let Some((poses, hold_s)) = &self.poses {
+                self.steps = Self::lay_out_poses(poses, *hold_s, hold_q);
+            }
         }
         let t0 = self.ready_at?;
         let (at, action) = self.steps.get(self.next)?;
@@ -161,6 +201,29 @@ impl<const N: usize> Scenario<N> {
 mod tests {
     use super::*;
     use kraken_control::trajectory::MAX_HARMONICS;
+
+    /// The poses timeline from where the arm is when ready: start holding, a move to each
+    /// pose timed by its distance, the rest there, then stop and end.
+    #[test]
+    fn poses_move_to_each_pose_and_rest_there() {
+        let mut s = Scenario::poses(vec![[1.0], [0.0]], 3.0, [-2.0], [2.0]);
+        assert!(s.length_s().unwrap() >= 2.0 * (10.0 + 3.0));
+        assert_eq!(s.next_due(Phase::Tare, 0.5, &[0.0]), None);
+        let got: Vec<_> = core::iter::from_fn(|| s.next_due(Phase::Ready, 1.0, &[0.0])).collect();
+        assert_eq!(got.len(), 2);
+        // 1 rad: 2.5 s, then 3 s at rest.
+        assert_eq!(got[1], Action::Command(Command::MoveTo { q: [1.0], duration_s: 2.5 }));
+        assert_eq!(s.next_due(Phase::Running(Mode::Position), 6.4, &[1.0]), None);
+        assert_eq!(
+            s.next_due(Phase::Running(Mode::Position), 6.5, &[1.0]),
+            Some(Action::Command(Command::MoveTo { q: [0.0], duration_s: 2.5 }))
+        );
+        assert_eq!(
+            s.next_due(Phase::Running(Mode::Position), 12.0, &[0.0]),
+            Some(Action::Command(Command::Stop))
+        );
+        assert_eq!(s.next_due(Phase::Ready, 12.5, &[0.0]), Some(Action::End));
+    }
 
     /// The excitation timeline, laid out from where the arm is when ready: hold, move to
     /// the trajectory's start, stop, the trajectory for its duration, stop, end.

@@ -660,6 +660,17 @@ pub struct SimDrives<'a, const N: usize> {
     arm: &'a RefCell<SimArm<N>>,
 }
 
+impl<'a, const N: usize> SimEncoders<'a, N> {
+    /// The same encoders read with other scales: what the software believes about sign,
+    /// zero and resolution (the runtime's calibration), while the simulated hardware keeps
+    /// counting with [`SimConfig::encoders`]. A calibration that differs from the hardware
+    /// then shows as wrong joint angles, as it would on the real arm.
+    #[must_use]
+    pub fn with_scales(self, scales: [EncoderScale; N]) -> Self {
+        Self { scales, ..self }
+    }
+}
+
 impl<const N: usize> ErrorType for SimSensor<'_, N> {
     type Error = SimError;
 }

@@ -1,0 +1,153 @@
+//! The sensor calibration as a user runs it: `kraken-ctl` holds the simulated lab arm, whose
+//! JR3 is mounted turned and offset, still in a few poses (`[scenario] kind = "poses"`) and
+//! logs it; `host-cli calibrate` finds the mounting rotation and the bias from that log; the
+//! `[sensor]` keys it writes make the next run measure a push right. Plus its refusals.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use nalgebra::Rotation3;
+
+fn host_cli() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_host-cli"))
+}
+
+/// The kraken-ctl binary of this workspace, built now if needed with this test's profile
+/// (as in `excite.rs`).
+fn kraken_ctl() -> PathBuf {
+    let path = Path::new(env!("CARGO_BIN_EXE_host-cli")).with_file_name("kraken-ctl");
+    let profile = match path.parent().and_then(Path::file_name).and_then(|d| d.to_str()) {
+        Some("debug") | None => "dev".to_owned(),
+        Some(other) => other.to_owned(),
+    };
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let status = Command::new(cargo)
+        .args(["build", "--locked", "--profile", &profile, "-p", "kraken-ctl", "--bin", "kraken-ctl"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("cargo runs");
+    assert!(status.success() && path.exists(), "cannot build kraken-ctl at {}", path.display());
+    path
+}
+
+fn run(cmd: &mut Command) -> (bool, String, String) {
+    let out = cmd.output().unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// kraken-ctl on the simulated arm with `extra` config, logging to `dir/name.mcap`.
+fn kraken_run(dir: &Path, name: &str, extra: &str, args: &[&str]) -> (PathBuf, String) {
+    let log = dir.join(format!("{name}.mcap"));
+    let cfg = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &cfg,
+        format!(
+            "[telemetry]\ninstance = \"test-{}-cal-{name}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n{extra}",
+            std::process::id(),
+            log.display()
+        ),
+    )
+    .unwrap();
+    let (ok, out, err) =
+        run(Command::new(kraken_ctl()).arg("--config").arg(&cfg).arg("--as-fast-as-possible").args(args));
+    assert!(ok, "{out}\n{err}");
+    (log, out)
+}
+
+/// The simulated sensor's true mounting.
+const XYZ: [f64; 3] = [0.01, -0.02, -0.05];
+const RPY: [f64; 3] = [0.15, -0.1, 2.0];
+/// `SensorModel::LAB`'s bias (sensor frame), which the simulator adds to every reading.
+const BIAS: [f64; 6] = [1.5, -0.8, 3.0, 0.12, -0.05, 0.02];
+
+fn sim_section() -> String {
+    format!("[sim]\nsensor_xyz = {XYZ:?}\nsensor_rpy = {RPY:?}\n")
+}
+
+#[test]
+fn calibrate_recovers_a_mis_mounted_sensor_from_a_static_poses_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n);
+    let poses = "[scenario]\nkind = \"poses\"\nposes = [[0.0, 1.57], [0.8, 1.2], [-0.8, 1.0], [0.0, 0.5]]\n\
+                 hold_s = 3.0\n";
+    let (log, out) = kraken_run(dir.path(), "poses", &format!("{}{poses}", sim_section()), &[]);
+    assert!(out.contains("faults: none"), "{out}");
+
+    let (toml, json) = (d("sensor.toml"), d("cal.json"));
+    let xyz = format!("{},{},{}", XYZ[0], XYZ[1], XYZ[2]);
+    let (ok, out, err) = run(host_cli()
+        .args(["calibrate", "--model", "lab_2dof", "--mounting-xyz", &xyz])
+        .args(["--out", toml.to_str().unwrap(), "--json", json.to_str().unwrap(), log.to_str().unwrap()]));
+    assert!(ok, "{out}\n{err}");
+    println!("{out}{err}");
+    assert!(out.contains("[sensor]") && out.contains("mounting_rpy = ["), "{out}");
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let cal = &doc["calibration"];
+    assert_eq!(cal["poses"], 4, "{cal}");
+    let num = |v: &serde_json::Value, i: usize| v[i].as_f64().unwrap();
+    let rpy = &cal["mounting_rpy"];
+    let got = Rotation3::from_euler_angles(num(rpy, 0), num(rpy, 1), num(rpy, 2));
+    let truth = Rotation3::from_euler_angles(RPY[0], RPY[1], RPY[2]);
+    let angle = got.angle_to(&truth);
+    // Tolerances: 1 mrad of rotation, 20 mN and 2 mN·m of bias (the simulator's noise is
+    // 0.05 N and 0.004 N·m per 8 kHz sample; the poses average seconds of it).
+    assert!(angle < 1e-3, "rotation off by {angle} rad: {rpy}");
+    let bias = &cal["bias"];
+    for k in 0..6 {
+        let tol = if k < 3 { 0.02 } else { 0.002 };
+        assert!((num(bias, k) - BIAS[k]).abs() < tol, "bias {bias} against {BIAS:?}");
+    }
+
+    // The keys as written make the default scenario measure its 0.15 N push.
+    let (_, out) = kraken_run(
+        dir.path(),
+        "after",
+        &format!("{}{}", sim_section(), std::fs::read_to_string(&toml).unwrap()),
+        &[],
+    );
+    assert!(out.contains("faults: none"), "{out}");
+    let peak: f64 = out
+        .lines()
+        .find_map(|l| l.strip_prefix("peak estimated external force: "))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .expect("summary has the peak force");
+    assert!((peak - 0.15).abs() < 0.03, "peak {peak} N for a 0.15 N push\n{out}");
+}
+
+#[test]
+fn calibrate_refuses_logs_without_enough_static_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    // 1.5 s of holding one pose: not 1 s settling + 1 s at rest.
+    let (log, _) = kraken_run(
+        dir.path(),
+        "hold",
+        "[controller]\nmode = \"position\"\n[scenario]\nkind = \"hold\"\n",
+        &["--duration", "1.5"],
+    );
+    let log = log.to_str().unwrap();
+    let (ok, _, err) = run(host_cli().args(["calibrate", "--model", "lab_2dof", log]));
+    assert!(!ok);
+    assert!(err.contains("not at rest long enough"), "{err}");
+    // Shorter windows accepted: one pose, too few for a rotation.
+    let (ok, _, err) = run(host_cli().args([
+        "calibrate",
+        "--model",
+        "lab_2dof",
+        "--settle",
+        "0.2",
+        "--min-rest",
+        "0.5",
+        log,
+    ]));
+    assert!(!ok);
+    assert!(err.contains("1 static pose(s), at least 3"), "{err}");
+    let (ok, _, err) = run(host_cli().args(["calibrate", "--model", "lab_2dof", "--settle", "nan", log]));
+    assert!(!ok && err.contains("rest options"), "{err}");
+    let (ok, _, err) = run(host_cli().args(["calibrate", "--model", "lab_2dof", "/nonexistent.mcap"]));
+    assert!(!ok && err.contains("nonexistent"), "{err}");
+}

@@ -1,0 +1,441 @@
+//! The force/torque sensor's mounting rotation and bias from static poses of the arm.
+//!
+//! At rest the base exerts `W_b(q) = [f_b; m_b]` on the arm (base frame, about its origin;
+//! the model's gravity reaction, `Chain::base_wrench(q, 0, 0)`), and the sensor, mounted at
+//! `(R, p)` in the base frame (sensor axes to base axes, origin), reads the load on itself
+//! in its own frame plus a bias `b = [b_f; b_m]`:
+//!
+//! ```text
+//! r_f = Rᵀ (-f_b)            + b_f
+//! r_m = Rᵀ (-m_b + p x f_b)  + b_m        (the moment taken about the sensor origin p)
+//! ```
+//!
+//! With `Q = Rᵀ` and `L = [-f_b; -m_b + p x f_b]` (the model's load at `p`, base axes) every
+//! pose gives two 3-vector pairs `r = Q L + b`: an orthogonal Procrustes problem with a
+//! translation. Centred on their means the bias drops out, `Q` is the rotation that best maps
+//! the centred model loads onto the centred readings (Kabsch: `H = Σ ΔL Δrᵀ = U S Vᵀ`,
+//! `Q = V diag(1, 1, det(V Uᵀ)) Uᵀ`, least squares over forces in N and moments in N·m), and
+//! then `b = mean(r) - Q mean(L)`.
+//!
+//! What static poses can tell, and what not:
+//! - On a fixed base the resting base force is the arm's weight whatever the pose, so the
+//!   forces carry no information on `R` (they only fix `b_f`); the moments `m_b = c(q) x m g`
+//!   turn with the centre of mass `c(q)` in the horizontal plane. Poses whose centres of
+//!   mass differ in two horizontal directions (e.g. different joint-1 angles of the lab arm)
+//!   give `R` in full; poses that differ along one direction only leave a rotation about it
+//!   unknown and are refused ([`CalibrationError::RankDeficient`]).
+//! - `p` is not observable at rest: `p x f_b` is the same in every pose, so an error in `p`
+//!   moves only `b_m` (by `Rᵀ (δp x f_b)`), never `R`. `p` comes from the drawing
+//!   (`sensor.mounting_xyz`) and the bias found is that for the `p` given.
+
+use std::path::Path;
+
+use kraken_dynamics::{BaseMotion, HostChain, JointVector, MAX_DOF, Pose, Vec3, Wrench, wrench_to_frame};
+use nalgebra::{Matrix3, Rotation3, Translation3};
+use serde::{Deserialize, Serialize};
+
+use crate::IdentifyError;
+use crate::source::{SampleSink, Topics, read_samples};
+
+/// Why a calibration was refused. Nothing is written when one is returned.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CalibrationError {
+    /// The log could not be read (unreadable, truncated, NaN in a message, joint names).
+    #[error(transparent)]
+    Log(#[from] IdentifyError),
+    /// The log has no (long enough) stretch with the arm at rest.
+    #[error(
+        "the arm is not at rest long enough anywhere in the log: the longest stretch below {max_speed_rad_s} rad/s \
+         is {longest_s:.2} s, {needed_s:.2} s are needed (settling {settle_s} s + {min_rest_s} s averaged). \
+         Log a static-poses run (kraken-ctl [scenario] kind = \"poses\")"
+    )]
+    NotAtRest {
+        /// Longest stretch at rest found (s).
+        longest_s: f64,
+        /// Needed (s).
+        needed_s: f64,
+        /// Speed threshold (rad/s).
+        max_speed_rad_s: f64,
+        /// Settling time dropped at the start of each stretch (s).
+        settle_s: f64,
+        /// Time averaged (s).
+        min_rest_s: f64,
+    },
+    /// Too few poses for a rotation.
+    #[error(
+        "{found} static pose(s), at least {needed} are needed: hold the arm still in poses that \
+         differ in joint 1 (kraken-ctl [scenario] kind = \"poses\")"
+    )]
+    TooFewPoses {
+        /// Poses found.
+        found: usize,
+        /// Poses needed.
+        needed: usize,
+    },
+    /// The poses do not load the sensor in enough directions to fix the rotation.
+    #[error(
+        "the poses are too similar to fix the sensor's rotation: the model loads they give span \
+         {rank} direction(s) (spread {spread:.4?}, N or N·m rms; the second must be at least {min_spread} \
+         and {min_ratio} of the first). Add poses that move the arm's centre of mass in another \
+         horizontal direction (another joint-1 angle)"
+    )]
+    RankDeficient {
+        /// Directions well spanned (0 to 3).
+        rank: usize,
+        /// The three singular values of the centred model loads, rms per pose.
+        spread: [f64; 3],
+        /// Smallest second singular value accepted.
+        min_spread: f64,
+        /// Smallest ratio of the second to the first accepted.
+        min_ratio: f64,
+    },
+    /// A pose has a NaN or infinite joint angle or reading, or the wrong number of angles.
+    #[error("pose {index}: {reason}")]
+    BadPose {
+        /// Pose index.
+        index: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A setting is out of range.
+    #[error("invalid setting: {0}")]
+    Setting(String),
+}
+
+/// One pose at rest: the mean joint angles and the mean reading over its window.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StaticPose {
+    /// Joint angles (rad), model order.
+    pub q: Vec<f64>,
+    /// The mean sensor reading (load on the sensor, sensor frame), `[F (N); M (N·m)]`.
+    pub wrench_sensor: [f64; 6],
+    /// Standard deviation of the reading over the window, per axis.
+    pub wrench_std: [f64; 6],
+    /// Window start and end (s from the log's first message).
+    pub window_s: [f64; 2],
+    /// Samples averaged.
+    pub samples: usize,
+}
+
+/// How rest is recognised in a log.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RestOptions {
+    /// Every joint slower than this (rad/s, from the angles over +-50 ms) is at rest.
+    pub max_speed_rad_s: f64,
+    /// Dropped at the start of each stretch at rest (s): the arm's and the sensor filter's
+    /// settling (make it longer than the JR3 stage's delay: F4 0.13 s, F5 0.5 s, F6 2 s).
+    pub settle_s: f64,
+    /// Time at rest averaged, at least, for a pose (s).
+    pub min_rest_s: f64,
+}
+
+impl Default for RestOptions {
+    fn default() -> Self {
+        Self { max_speed_rad_s: 0.005, settle_s: 1.0, min_rest_s: 1.0 }
+    }
+}
+
+/// The estimate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SensorCalibration {
+    /// Sensor axes to base axes, row-major.
+    pub rotation: [[f64; 3]; 3],
+    /// The same rotation as URDF roll-pitch-yaw (rad): `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+    pub mounting_rpy: [f64; 3],
+    /// The sensor origin in the base frame assumed (m): not observable at rest.
+    pub mounting_xyz: [f64; 3],
+    /// The bias, sensor frame, `[F (N); M (N·m)]`, for that origin.
+    pub bias: [f64; 6],
+    /// Rms residual over the poses, forces (N) and moments (N·m).
+    pub residual_rms: [f64; 2],
+    /// Singular values of the centred model loads, rms per pose (N or N·m): how well the
+    /// poses fix the rotation (the second must not be small).
+    pub spread: [f64; 3],
+    /// Poses used.
+    pub poses: usize,
+}
+
+/// Smallest second singular value of the centred loads accepted (N·m rms per pose).
+pub const MIN_SPREAD: f64 = 0.05;
+/// Smallest ratio of the second singular value to the first accepted.
+pub const MIN_RATIO: f64 = 0.05;
+
+/// Estimate the mounting rotation and the bias from `poses` at rest (see the
+/// [module docs](self)), with the sensor origin at `mounting_xyz` (base frame, m).
+///
+/// # Errors
+/// Fewer than three poses, a pose with the wrong number of joints or not finite, or poses
+/// too similar to fix the rotation.
+#[allow(non_snake_case)]
+pub fn calibrate_sensor(
+    chain: &HostChain,
+    poses: &[StaticPose],
+    mounting_xyz: [f64; 3],
+    base: &BaseMotion,
+) -> Result<SensorCalibration, CalibrationError> {
+    if !mounting_xyz.iter().all(|v| v.is_finite()) {
+        return Err(CalibrationError::Setting(format!("mounting xyz {mounting_xyz:?} is not finite")));
+    }
+    if poses.len() < 3 {
+        return Err(CalibrationError::TooFewPoses { found: poses.len(), needed: 3 });
+    }
+    let n = chain.dof();
+    let at_p = Pose::from_parts(
+        Translation3::new(mounting_xyz[0], mounting_xyz[1], mounting_xyz[2]),
+        Rotation3::identity(),
+    );
+    let zero = JointVector::<MAX_DOF>::zeros();
+    // Model loads L (base axes, about p) and readings r, as (force, moment) 3-vector pairs.
+    let mut loads: Vec<[Vec3; 2]> = Vec::with_capacity(poses.len());
+    let mut reads: Vec<[Vec3; 2]> = Vec::with_capacity(poses.len());
+    for (index, pose) in poses.iter().enumerate() {
+        if pose.q.len() != n {
+            return Err(CalibrationError::BadPose {
+                index,
+                reason: format!("{} joint angles for a {n}-joint model", pose.q.len()),
+            });
+        }
+        if !pose.q.iter().chain(&pose.wrench_sensor).all(|v| v.is_finite()) {
+            return Err(CalibrationError::BadPose { index, reason: "a NaN or infinite value".into() });
+        }
+        let mut q = zero;
+        for (j, v) in pose.q.iter().enumerate() {
+            q[j] = *v;
+        }
+        let w_b = chain.base_wrench(&q, &zero, &zero, base);
+        let load = wrench_to_frame(&(-w_b), &at_p);
+        loads.push(pair(&load));
+        reads.push(pair(&Wrench::from_column_slice(&pose.wrench_sensor)));
+    }
+    let mean = |v: &[[Vec3; 2]]| -> [Vec3; 2] {
+        let k = v.len() as f64;
+        [v.iter().map(|p| p[0]).sum::<Vec3>() / k, v.iter().map(|p| p[1]).sum::<Vec3>() / k]
+    };
+    let (L0, r0) = (mean(&loads), mean(&reads));
+    // How well the poses span directions: the centred model loads' scatter.
+    let mut S = Matrix3::zeros();
+    let mut H = Matrix3::zeros();
+    for (l, r) in loads.iter().zip(&reads) {
+        for a in 0..2 {
+            let dl = l[a] - L0[a];
+            S += dl * dl.transpose();
+            H += dl * (r[a] - r0[a]).transpose();
+        }
+    }
+    let k = poses.len() as f64;
+    let mut eig: Vec<f64> = S.symmetric_eigenvalues().iter().map(|v| (v.max(0.0) / k).sqrt()).collect();
+    eig.sort_by(|a, b| b.total_cmp(a));
+    let spread = [eig[0], eig[1], eig[2]];
+    let ok = |s: f64| s >= MIN_SPREAD && s >= MIN_RATIO * spread[0];
+    if !ok(spread[1]) {
+        let rank = spread.iter().filter(|s| ok(**s)).count();
+        return Err(CalibrationError::RankDeficient {
+            rank,
+            spread,
+            min_spread: MIN_SPREAD,
+            min_ratio: MIN_RATIO,
+        });
+    }
+    let svd = H.svd(true, true);
+    let (Some(U), Some(Vt)) = (svd.u, svd.v_t) else {
+        return Err(CalibrationError::Setting("the SVD did not converge".into()));
+    };
+    let V = Vt.transpose();
+    let d = (V * U.transpose()).determinant().signum();
+    let Q = V * Matrix3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * U.transpose();
+    let R = Rotation3::from_matrix_unchecked(Q.transpose());
+    let (b_f, b_m) = (r0[0] - Q * L0[0], r0[1] - Q * L0[1]);
+    let (mut ef, mut em) = (0.0, 0.0);
+    for (l, r) in loads.iter().zip(&reads) {
+        ef += (r[0] - Q * l[0] - b_f).norm_squared();
+        em += (r[1] - Q * l[1] - b_m).norm_squared();
+    }
+    let (roll, pitch, yaw) = R.euler_angles();
+    let m = R.matrix();
+    Ok(SensorCalibration {
+        rotation: core::array::from_fn(|i| core::array::from_fn(|j| m[(i, j)])),
+        mounting_rpy: [roll, pitch, yaw],
+        mounting_xyz,
+        bias: [b_f.x, b_f.y, b_f.z, b_m.x, b_m.y, b_m.z],
+        residual_rms: [(ef / k).sqrt(), (em / k).sqrt()],
+        spread,
+        poses: poses.len(),
+    })
+}
+
+fn pair(w: &Wrench) -> [Vec3; 2] {
+    [Vec3::new(w[0], w[1], w[2]), Vec3::new(w[3], w[4], w[5])]
+}
+
+/// Every uniform sample of a log, by segment.
+#[derive(Default)]
+struct Collect {
+    segments: Vec<(f64, Vec<(f64, Vec<f64>, [f64; 6])>)>,
+}
+
+impl SampleSink for Collect {
+    fn begin_segment(&mut self, rate_hz: f64) {
+        self.segments.push((rate_hz, Vec::new()));
+    }
+    fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], _effort: &[f64]) {
+        if let Some((_, s)) = self.segments.last_mut() {
+            s.push((t, q.to_vec(), *wrench));
+        }
+    }
+    fn end_segment(&mut self) {}
+}
+
+/// The poses at rest in a log of `kraken-ctl` (`/joint_states` and `/base_wrench`, aligned
+/// as for identification): every stretch where each joint is slower than
+/// [`RestOptions::max_speed_rad_s`], less its first [`RestOptions::settle_s`], averaged when
+/// at least [`RestOptions::min_rest_s`] remain.
+///
+/// # Errors
+/// The log unreadable or damaged, joint names that do not match (a NaN in a message is
+/// refused with its index), no stretch at rest long enough ([`CalibrationError::NotAtRest`]).
+pub fn static_poses_from_log(
+    path: &Path,
+    joint_names: &[String],
+    opts: &RestOptions,
+) -> Result<Vec<StaticPose>, CalibrationError> {
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !(positive(opts.max_speed_rad_s) && opts.settle_s.is_finite() && opts.settle_s >= 0.0)
+        || !positive(opts.min_rest_s)
+    {
+        return Err(CalibrationError::Setting(format!("rest options {opts:?}: must be positive")));
+    }
+    let mut sink = Collect::default();
+    read_samples(path, &Topics::default(), joint_names, Some(false), &mut sink)?;
+    let mut poses = Vec::new();
+    let mut longest = 0.0_f64;
+    for (rate, s) in &sink.segments {
+        // Speed from the angles over +-50 ms: encoder counts and the position loop's
+        // hunting stay well below the threshold, a move does not.
+        let h = ((0.05 * rate).round() as usize).max(1);
+        let dt = 2.0 * h as f64 / rate;
+        let n = s.len();
+        let still: Vec<bool> = (0..n)
+            .map(|i| {
+                let (a, b) = (i.saturating_sub(h), (i + h).min(n - 1));
+                if b - a < 2 * h {
+                    return false;
+                }
+                s[a].1.iter().zip(&s[b].1).all(|(x, y)| ((y - x) / dt).abs() < opts.max_speed_rad_s)
+            })
+            .collect();
+        let mut i = 0;
+        while i < n {
+            if !still[i] {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i < n && still[i] {
+                i += 1;
+            }
+            let (t0, t1) = (s[start].0, s[i - 1].0);
+            longest = longest.max(t1 - t0);
+            let first = (start..i).find(|&k| s[k].0 >= t0 + opts.settle_s);
+            let Some(first) = first else { continue };
+            if t1 - s[first].0 < opts.min_rest_s {
+                continue;
+            }
+            poses.push(average(&s[first..i]));
+        }
+    }
+    if poses.is_empty() {
+        return Err(CalibrationError::NotAtRest {
+            longest_s: longest,
+            needed_s: opts.settle_s + opts.min_rest_s,
+            max_speed_rad_s: opts.max_speed_rad_s,
+            settle_s: opts.settle_s,
+            min_rest_s: opts.min_rest_s,
+        });
+    }
+    Ok(poses)
+}
+
+fn average(window: &[(f64, Vec<f64>, [f64; 6])]) -> StaticPose {
+    let k = window.len() as f64;
+    let dof = window[0].1.len();
+    let q = (0..dof).map(|j| window.iter().map(|s| s.1[j]).sum::<f64>() / k).collect();
+    let mean: [f64; 6] = core::array::from_fn(|c| window.iter().map(|s| s.2[c]).sum::<f64>() / k);
+    let std =
+        core::array::from_fn(|c| (window.iter().map(|s| (s.2[c] - mean[c]).powi(2)).sum::<f64>() / k).sqrt());
+    StaticPose {
+        q,
+        wrench_sensor: mean,
+        wrench_std: std,
+        window_s: [window[0].0, window[window.len() - 1].0],
+        samples: window.len(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use kraken_dynamics::models;
+
+    /// Readings made the other way round: the sensor frame's pose applied to the load
+    /// directly by `wrench_to_frame` (not the pairwise Kabsch form), plus a bias.
+    fn reading(chain: &HostChain, q: &[f64], mount: &Pose, bias: &[f64; 6]) -> [f64; 6] {
+        let mut qv = JointVector::<MAX_DOF>::zeros();
+        for (j, v) in q.iter().enumerate() {
+            qv[j] = *v;
+        }
+        let z = JointVector::<MAX_DOF>::zeros();
+        let w = wrench_to_frame(&(-chain.base_wrench(&qv, &z, &z, &BaseMotion::EARTH)), mount);
+        core::array::from_fn(|c| w[c] + bias[c])
+    }
+
+    fn pose(q: &[f64], w: [f64; 6]) -> StaticPose {
+        StaticPose { q: q.to_vec(), wrench_sensor: w, wrench_std: [0.0; 6], window_s: [0.0; 2], samples: 1 }
+    }
+
+    const BIAS: [f64; 6] = [1.5, -0.8, 3.0, 0.12, -0.05, 0.02];
+
+    #[test]
+    fn a_rotated_offset_sensor_is_recovered_from_four_poses() {
+        let chain = models::builtin("lab_2dof").unwrap();
+        let rot = Rotation3::from_euler_angles(0.3, -0.2, 2.1);
+        let xyz = [0.02, -0.01, -0.04];
+        let mount = Pose::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), rot);
+        let qs = [[0.0, 1.57], [1.2, 1.0], [-1.0, -0.8], [2.5, 0.4]];
+        let poses: Vec<_> = qs.iter().map(|q| pose(q, reading(&chain, q, &mount, &BIAS))).collect();
+        let c = calibrate_sensor(&chain, &poses, xyz, &BaseMotion::EARTH).unwrap();
+        let got = Rotation3::from_euler_angles(c.mounting_rpy[0], c.mounting_rpy[1], c.mounting_rpy[2]);
+        assert!(got.angle_to(&rot) < 1e-9, "{:?}", c.mounting_rpy);
+        for k in 0..6 {
+            assert!((c.bias[k] - BIAS[k]).abs() < 1e-9, "{:?}", c.bias);
+        }
+        assert!(c.residual_rms[0] < 1e-9 && c.residual_rms[1] < 1e-9);
+        // A wrong origin moves the moment bias only, never the rotation.
+        let c2 = calibrate_sensor(&chain, &poses, [0.0; 3], &BaseMotion::EARTH).unwrap();
+        let got2 = Rotation3::from_euler_angles(c2.mounting_rpy[0], c2.mounting_rpy[1], c2.mounting_rpy[2]);
+        assert!(got2.angle_to(&rot) < 1e-9);
+        assert!((0..3).all(|k| (c2.bias[k] - BIAS[k]).abs() < 1e-9));
+        assert!((3..6).any(|k| (c2.bias[k] - BIAS[k]).abs() > 1e-3));
+    }
+
+    #[test]
+    fn poses_in_one_vertical_plane_are_refused_as_rank_deficient() {
+        let chain = models::builtin("lab_2dof").unwrap();
+        // Joint 1 fixed: the centre of mass moves in one plane through the z axis, so the
+        // moments change along one horizontal direction only.
+        let qs = [[0.3, 1.57], [0.3, 1.0], [0.3, -0.8], [0.3, 0.2]];
+        let poses: Vec<_> =
+            qs.iter().map(|q| pose(q, reading(&chain, q, &Pose::identity(), &BIAS))).collect();
+        let e = calibrate_sensor(&chain, &poses, [0.0; 3], &BaseMotion::EARTH).unwrap_err();
+        assert!(matches!(e, CalibrationError::RankDeficient { rank: 1, .. }), "{e}");
+        assert!(e.to_string().contains("too similar"), "{e}");
+        // Two poses: too few, whatever they are.
+        let e = calibrate_sensor(&chain, &poses[..2], [0.0; 3], &BaseMotion::EARTH).unwrap_err();
+        assert!(matches!(e, CalibrationError::TooFewPoses { found: 2, .. }), "{e}");
+        // A NaN reading is named by its pose.
+        let mut bad = poses.clone();
+        bad[2].wrench_sensor[4] = f64::NAN;
+        let e = calibrate_sensor(&chain, &bad, [0.0; 3], &BaseMotion::EARTH).unwrap_err();
+        assert!(e.to_string().starts_with("pose 2:"), "{e}");
+    }
+}
