@@ -28,8 +28,7 @@ fn main() {
         for i in 0..n {
             c.push(&[1.0; 6]);
             let y = c.output(stage)[0];
-            // Group delay at DC = integral of (1 - step response); the sample's own step
-            // lands at the end of its interval, hence the count from 1.
+            // Group delay at DC = integral of (1 - step response).
             area += (1.0 - y) * dt;
             let t = (i + 1) as f64 * dt;
             if t50.is_none() && y >= 0.5 {
@@ -39,10 +38,10 @@ fn main() {
                 t999 = Some(t);
             }
         }
-        let area = area - dt; // F0 follows at once: its one-sample reporting is no delay
-        // Gain at 250 Hz: the steady amplitude of a sine over its last 20 periods.
+        // Gain at 250 Hz: the amplitude of a sine over its last 20 periods, after ten times
+        // the stage's delay.
         let mut c = Jr3Cascade::new([0.0; 6]);
-        let periods = (0.5 * 250.0 / fc).clamp(40.0, 2000.0);
+        let periods = (10.0 * 250.0 / fc).max(40.0);
         let m = (JR3_RATE_HZ * periods / 250.0) as usize;
         let mut peak = 0.0_f64;
         for i in 0..m {
@@ -62,7 +61,7 @@ fn main() {
         for i in 0..warm + reads * 16 {
             let x: [f64; 6] = core::array::from_fn(|k| noise[k] * rng.normal());
             c.push(&x);
-            if i >= warm && (i - warm) % 16 == 0 {
+            if i >= warm && (i - warm).is_multiple_of(16) {
                 let y = c.output(stage);
                 s += y[0];
                 s2 += y[0] * y[0];

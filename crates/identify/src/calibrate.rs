@@ -268,10 +268,13 @@ fn pair(w: &Wrench) -> [Vec3; 2] {
     [Vec3::new(w[0], w[1], w[2]), Vec3::new(w[3], w[4], w[5])]
 }
 
-/// Every uniform sample of a log, by segment.
+/// One uniform sample: time (s), joint angles, reading.
+type Sample = (f64, Vec<f64>, [f64; 6]);
+
+/// Every uniform sample of a log, by segment (with its rate).
 #[derive(Default)]
 struct Collect {
-    segments: Vec<(f64, Vec<(f64, Vec<f64>, [f64; 6])>)>,
+    segments: Vec<(f64, Vec<Sample>)>,
 }
 
 impl SampleSink for Collect {
@@ -300,9 +303,8 @@ pub fn static_poses_from_log(
     opts: &RestOptions,
 ) -> Result<Vec<StaticPose>, CalibrationError> {
     let positive = |v: f64| v.is_finite() && v > 0.0;
-    if !(positive(opts.max_speed_rad_s) && opts.settle_s.is_finite() && opts.settle_s >= 0.0)
-        || !positive(opts.min_rest_s)
-    {
+    let settle_ok = opts.settle_s.is_finite() && opts.settle_s >= 0.0;
+    if !(positive(opts.max_speed_rad_s) && settle_ok && positive(opts.min_rest_s)) {
         return Err(CalibrationError::Setting(format!("rest options {opts:?}: must be positive")));
     }
     let mut sink = Collect::default();
@@ -356,7 +358,7 @@ pub fn static_poses_from_log(
     Ok(poses)
 }
 
-fn average(window: &[(f64, Vec<f64>, [f64; 6])]) -> StaticPose {
+fn average(window: &[Sample]) -> StaticPose {
     let k = window.len() as f64;
     let dof = window[0].1.len();
     let q = (0..dof).map(|j| window.iter().map(|s| s.1[j]).sum::<f64>() / k).collect();
