@@ -4,6 +4,7 @@ wrench at rest, the base wrench against finite differences of the momentum)."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -240,7 +241,7 @@ def test_a_urdf_tool_defaults_to_the_chain_leaf() -> None:
     # The export ends in a fixed tool link: the default picks it, like naming it does.
     named = kraken.Robot.from_urdf_string(xml, tip_link=lab.link_names[-1])
     leaf = xml.replace("</robot>", "")
-    tool = [line for line in xml.splitlines() if "<child link=" in line][-1].split('"')[1]
+    tool = re.findall(r'<child link="([^"]+)"', xml)[-1]
     default = kraken.Robot.from_urdf_string(xml)
     q = np.array([0.4, 1.1])
     np.testing.assert_allclose(default.forward_kinematics(q), lab.forward_kinematics(q), atol=1e-12)

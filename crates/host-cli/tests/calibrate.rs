@@ -6,38 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+use common::{host_cli, kraken_ctl, run};
+
 use nalgebra::Rotation3;
-
-fn host_cli() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_host-cli"))
-}
-
-/// The kraken-ctl binary of this workspace, built now if needed with this test's profile
-/// (as in `excite.rs`).
-fn kraken_ctl() -> PathBuf {
-    let path = Path::new(env!("CARGO_BIN_EXE_host-cli")).with_file_name("kraken-ctl");
-    let profile = match path.parent().and_then(Path::file_name).and_then(|d| d.to_str()) {
-        Some("debug") | None => "dev".to_owned(),
-        Some(other) => other.to_owned(),
-    };
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let status = Command::new(cargo)
-        .args(["build", "--locked", "--profile", &profile, "-p", "kraken-ctl", "--bin", "kraken-ctl"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .expect("cargo runs");
-    assert!(status.success() && path.exists(), "cannot build kraken-ctl at {}", path.display());
-    path
-}
-
-fn run(cmd: &mut Command) -> (bool, String, String) {
-    let out = cmd.output().unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 /// kraken-ctl on the simulated arm with `extra` config, logging to `dir/name.mcap`.
 fn kraken_run(dir: &Path, name: &str, extra: &str, args: &[&str]) -> (PathBuf, String) {
