@@ -148,11 +148,14 @@ def identify(
     offset: bool = True,
     max_condition: float = 1e5,
     model: str = "python",
+    coulomb_band: float = 0.01,
 ) -> Identification:
     """Identify ``robot`` from arrays: times ``t`` (N,), positions ``q`` (N, n), sensor
     readings ``wrench`` (N, 6; load on the sensor, sensor frame), optionally joint torques
-    ``effort`` (N, n). :class:`KrakenError` if the data are too short, not exciting enough,
-    or malformed."""
+    ``effort`` (N, n). ``coulomb_band`` (rad/s): the velocity band of the Coulomb friction
+    term of the torque rows, ``fc tanh(qd / band)`` (0: the ideal sign), as ``host-cli
+    identify --coulomb-band``. :class:`KrakenError` if the data are too short, not exciting
+    enough, or malformed."""
 
 def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
     """Read a Kraken MCAP log (as written by kraken-ctl or ``host-cli record``).
@@ -229,6 +232,9 @@ class Controller:
         """While running: a minimum-jerk move to ``q`` (rad) over ``duration`` s."""
     def set_admittance(self, mass: float, stiffness: float, damping_ratio: float) -> None:
         """New admittance parameters, approached at a bounded rate."""
+    def set_impedance(self, stiffness: float, damping: float) -> None:
+        """New impedance stiffness (N/m) and damping (N·s/m), approached at a bounded rate.
+        :class:`CommandRefused` outside 0..5000 N/m, 0..500 N·s/m or not finite."""
     def clear_faults(self) -> None:
         """Clear latched faults (from fault: back to ready holding position)."""
     @property

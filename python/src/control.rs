@@ -451,6 +451,12 @@ impl Controller {
         with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_admittance", Command::SetAdmittance(p)))
     }
 
+    /// New impedance stiffness (N/m) and damping (N·s/m) on every axis, approached at a
+    /// bounded rate (the gains of the impedance mode, live).
+    fn set_impedance(&mut self, stiffness: f64, damping: f64) -> PyResult<()> {
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_impedance", Command::SetImpedance { stiffness, damping }))
+    }
+
     /// Clear latched faults (back to ready, holding position).
     fn clear_faults(&mut self) -> PyResult<()> {
         with_dof!(AnyCtrl, &mut self.inner, c => c.command("clear_faults", Command::ClearFaults))

@@ -220,7 +220,7 @@ impl Identification {
 /// `wrench` (N, 6; load on the sensor, sensor frame) and optionally joint torques `effort`
 /// (N, n). The same pipeline as `host-cli identify` from the resampling on.
 #[pyfunction]
-#[pyo3(signature = (robot, t, q, wrench, effort = None, *, cutoff_hz = None, offset = true, max_condition = 1e5, model = "python"))]
+#[pyo3(signature = (robot, t, q, wrench, effort = None, *, cutoff_hz = None, offset = true, max_condition = 1e5, model = "python", coulomb_band = kraken_identify::estimate::DEFAULT_COULOMB_BAND_RAD_S))]
 #[allow(clippy::too_many_arguments)]
 fn identify(
     py: Python<'_>,
@@ -233,6 +233,7 @@ fn identify(
     offset: bool,
     max_condition: f64,
     model: &str,
+    coulomb_band: f64,
 ) -> PyResult<Identification> {
     let n = robot.chain.dof();
     let t = stacked("t", t, 1, None)?;
@@ -254,6 +255,7 @@ fn identify(
         offset,
         max_condition,
         gravity: [g.x, g.y, g.z],
+        coulomb_band_rad_s: coulomb_band,
         ..FitOptions::default()
     };
     let chain = robot.chain.clone();

@@ -93,6 +93,29 @@ def test_yields_to_a_push_by_force_over_stiffness(lab: kraken.Robot) -> None:
     assert (loop.tool() - before)[1] == pytest.approx(force / 6.0, rel=0.2)
 
 
+def test_impedance_stiffness_changes_live(lab: kraken.Robot) -> None:
+    """Impedance K = 300 N/m on a frictionless arm: a 3 N push deflects the tool by F / K;
+    halving K live (the damping kept at its ratio) doubles it."""
+    loop = Loop(lab, HORIZONTAL)
+    loop.sim = kraken.SimArm(lab, q0=HORIZONTAL, seed=5, friction=False)
+    loop.run(0.5)
+    loop.ctrl.start("impedance")
+    loop.run(0.5)
+    before = loop.tool()
+    force = 3.0
+    loop.sim.push([0.0, force, 0.0])
+    loop.run(3.0)
+    d300 = (loop.tool() - before)[1]
+    loop.ctrl.set_impedance(150.0, 30.0 / math.sqrt(2.0))
+    loop.run(3.0)
+    d150 = (loop.tool() - before)[1]
+    assert loop.ctrl.faults == [], loop.ctrl.first_fault
+    assert d300 == pytest.approx(force / 300.0, rel=0.05)
+    assert d150 == pytest.approx(force / 150.0, rel=0.05)
+    with pytest.raises(kraken.CommandRefused, match="stiffness"):
+        loop.ctrl.set_impedance(-1.0, 10.0)
+
+
 def test_hard_push_trips_the_collision_reflex_and_clears(lab: kraken.Robot) -> None:
     loop = Loop(lab, HORIZONTAL)
     loop.run(0.5)
