@@ -8,7 +8,7 @@ use std::process::Command;
 mod common;
 use common::{host_cli, kraken_ctl, run};
 
-use kraken_telemetry::excitation::ExcitationFile;
+use kraken_formats::excitation::ExcitationFile;
 use kraken_telemetry::log::read_log;
 
 /// The scaled condition number on the line of `excite`'s output that starts with `prefix`.

@@ -34,7 +34,7 @@
 use faer::Mat;
 pub use kraken_control::trajectory::MAX_HARMONICS;
 use kraken_dynamics::{BaseMotion, HostChain, JointVector};
-use kraken_telemetry::excitation::{ExcitationFile, FORMAT, FileCondition, FileDesign, FileLimits};
+use kraken_formats::excitation::{ExcitationFile, FORMAT, FileCondition, FileDesign, FileLimits};
 
 use crate::IdentifyError;
 use crate::layout::{Channels, Layout};

@@ -29,7 +29,6 @@ pub mod accumulate;
 pub mod calibrate;
 pub mod estimate;
 pub mod excite;
-pub mod layout;
 pub mod result;
 pub mod rows;
 pub mod signal;
@@ -40,12 +39,26 @@ pub mod validate;
 pub use estimate::{FitOptions, Recording, identify_logs, identify_samples};
 pub use result::IdentificationResult;
 
+/// The unknowns' layout: `kraken-formats`' (RESULT.json stores it).
+pub use kraken_formats::layout;
 pub use layout::{Channels, Layout};
 
 pub use rows::{RowModel, row_model};
 pub use structure::BaseStructure;
 
 use std::path::PathBuf;
+
+impl From<kraken_formats::identification::ResultFileError> for IdentifyError {
+    fn from(e: kraken_formats::identification::ResultFileError) -> Self {
+        use kraken_formats::identification::ResultFileError as E;
+        match e {
+            E::Bad { path, reason } => Self::BadResult { path, reason },
+            E::Io { path, source } => Self::Io { path, source },
+            // A future variant keeps its text.
+            other => Self::BadResult { path: PathBuf::new(), reason: other.to_string() },
+        }
+    }
+}
 
 /// Why an identification (or its input) failed. Nothing is written when one is returned.
 #[derive(Debug, thiserror::Error)]

@@ -1,246 +1,15 @@
-//! `RESULT.json`: what an identification found, in a form kraken-ctl loads as its model
-//! parameters and Python loads to predict (schema: `docs/identification.md`).
+//! The prediction side of `RESULT.json` (whose format lives in `kraken-formats`):
+//! [`Predictor`], the fitted channels at given states through the fit's own rows.
 
 use std::path::Path;
 
-use kraken_dynamics::{BaseMotion, Friction, HostChain, PARAMS_PER_LINK};
-use serde::{Deserialize, Serialize};
+use kraken_dynamics::{BaseMotion, HostChain};
+
+pub use kraken_formats::identification::*;
 
 use crate::IdentifyError;
-use crate::layout::{Channels, Layout, MOTOR_PARAMS_PER_JOINT};
+use crate::layout::{Channels, Layout};
 use crate::rows::{RowModel, row_model};
-use crate::source::SourceStats;
-
-/// The `format` of the files this version writes.
-pub const FORMAT: &str = "kraken-identification/1";
-
-/// One base parameter.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct BaseParameter {
-    /// `beta_1`, ...
-    pub name: String,
-    /// Its combination of the unknowns, e.g. `Izz_1 + 0.09 m_2`.
-    pub definition: String,
-    /// The same as (unknown, coefficient) pairs, the leading one first with coefficient 1.
-    pub terms: Vec<(String, f64)>,
-    /// Estimate (SI units of the leading unknown).
-    pub value: f64,
-    /// Standard deviation of the estimate (from the residuals; samples assumed independent,
-    /// so an optimistic figure for filtered, oversampled data).
-    pub std: f64,
-    /// `100 std / |value|`.
-    pub relative_std_percent: f64,
-}
-
-/// The sensor offset.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct OffsetReport {
-    /// Offsets `[Fx, Fy, Fz, Mx, My, Mz]` (N, N·m, sensor frame) in the equivalent full
-    /// parameter vector: where an offset is confounded, this value holds with the a-priori
-    /// values of the parameters it is confounded with.
-    pub values: [f64; 6],
-    /// Per offset, the unknowns the data cannot tell it from (e.g. `offset_Fz` and `m_1`).
-    pub confounded_with: Vec<Vec<String>>,
-}
-
-/// How the signals were filtered.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FilterSettings {
-    /// Filter kind.
-    pub kind: String,
-    /// Butterworth order (per pass).
-    pub order: usize,
-    /// Cut-off (Hz) of one pass.
-    pub cutoff_hz: f64,
-    /// How rates and accelerations were obtained.
-    pub differentiation: String,
-    /// Uniform rate of each segment (Hz).
-    pub rates_hz: Vec<f64>,
-}
-
-/// Fit of one channel.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ChannelFit {
-    /// `Fx` .. `Mz`, `tau_1` ...
-    pub name: String,
-    /// Residual RMS (N, N·m).
-    pub rms: f64,
-    /// Standard deviation of the measurement.
-    pub spread: f64,
-    /// `rms / spread`.
-    pub ratio: f64,
-    /// Weight of the channel in the fit (1 / its residual RMS).
-    pub weight: f64,
-}
-
-/// Statistics of the fit.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FitStatistics {
-    /// Samples used.
-    pub samples: u64,
-    /// Samples at segment ends not used (the filter's margins).
-    pub edge_samples_unused: u64,
-    /// Numerical rank of the weighted base regressor.
-    pub rank: usize,
-    /// Condition number of the weighted base regressor.
-    pub condition_number: f64,
-    /// The same with unit-norm columns (unit free).
-    pub condition_number_scaled: f64,
-    /// Per channel.
-    pub channels: Vec<ChannelFit>,
-    /// Per log.
-    pub logs: Vec<SourceStats>,
-}
-
-/// An identification result (`RESULT.json`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct IdentificationResult {
-    /// [`FORMAT`].
-    pub format: String,
-    /// The model: a built-in name or a URDF path.
-    pub model: String,
-    /// Joints.
-    pub dof: usize,
-    /// Joint names in model order.
-    pub joint_names: Vec<String>,
-    /// The unknowns.
-    pub layout: Layout,
-    /// The channels fitted.
-    pub channels: Channels,
-    /// Gravity in the sensor frame (m/s²).
-    pub gravity: [f64; 3],
-    /// Velocity band of the Coulomb term the torque rows were fitted with (rad/s,
-    /// `tanh(qd / band)`; 0, also for files written before it existed: the ideal sign).
-    #[serde(default)]
-    pub coulomb_band_rad_s: f64,
-    /// Name of every unknown (`m_1`, ..., `fv_1`, ..., `offset_Fx`, ...).
-    pub parameter_names: Vec<String>,
-    /// The model's a-priori values of every unknown.
-    pub prior: Vec<f64>,
-    /// An equivalent full parameter vector: the a-priori values where the data cannot see
-    /// a parameter separately, the rest set so that its base parameters are the estimates.
-    /// It predicts every channel exactly as the base parameters do.
-    pub parameters: Vec<f64>,
-    /// The base parameters.
-    pub base_parameters: Vec<BaseParameter>,
-    /// The sensor offset, when estimated.
-    pub offset: Option<OffsetReport>,
-    /// Unknowns no channel sees at all.
-    pub unidentifiable: Vec<String>,
-    /// Filtering.
-    pub filter: FilterSettings,
-    /// Fit statistics.
-    pub fit: FitStatistics,
-}
-
-impl IdentificationResult {
-    /// Write as pretty JSON.
-    ///
-    /// # Errors
-    /// [`IdentifyError::Io`].
-    pub fn save(&self, path: &Path) -> Result<(), IdentifyError> {
-        let text = serde_json::to_string_pretty(self).expect("the result serialises");
-        // Written whole to a temporary file and renamed: a failed run leaves no result file.
-        let tmp = path.with_extension("json.partial");
-        std::fs::write(&tmp, text).map_err(|source| IdentifyError::Io { path: tmp.clone(), source })?;
-        std::fs::rename(&tmp, path).map_err(|source| IdentifyError::Io { path: path.to_owned(), source })
-    }
-
-    /// Read and check a result file.
-    ///
-    /// # Errors
-    /// [`IdentifyError::BadResult`] if unreadable, not this format, or inconsistent.
-    pub fn load(path: &Path) -> Result<Self, IdentifyError> {
-        let bad = |reason: String| IdentifyError::BadResult { path: path.to_owned(), reason };
-        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
-        let r: Self = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
-        if r.format != FORMAT {
-            return Err(bad(format!("format `{}`, expected `{FORMAT}`", r.format)));
-        }
-        let n = r.layout.len();
-        if r.layout.dof != r.dof
-            || r.joint_names.len() != r.dof
-            || r.parameters.len() != n
-            || r.prior.len() != n
-        {
-            return Err(bad(format!(
-                "{} joints, {} joint names, {} parameters and {} prior values for {n} unknowns",
-                r.dof,
-                r.joint_names.len(),
-                r.parameters.len(),
-                r.prior.len()
-            )));
-        }
-        if !r.parameters.iter().chain(&r.gravity).all(|v| v.is_finite()) {
-            return Err(bad("a parameter is not finite".into()));
-        }
-        Ok(r)
-    }
-
-    /// Check that `chain` is the arm this result is for (joint count and names).
-    ///
-    /// # Errors
-    /// [`IdentifyError::BadResult`] naming the mismatch.
-    pub fn check_model(&self, chain: &HostChain, path: &Path) -> Result<(), IdentifyError> {
-        let names: Vec<String> = chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect();
-        if names != self.joint_names {
-            return Err(IdentifyError::BadResult {
-                path: path.to_owned(),
-                reason: format!("identified for joints {:?}, the model has {names:?}", self.joint_names),
-            });
-        }
-        Ok(())
-    }
-
-    /// `chain` with the identified parameters: link inertias from the equivalent full
-    /// vector, friction when identified. It predicts the base wrench (less the offset) and
-    /// the joint torques (less the rotor inertia) of the fit.
-    ///
-    /// # Errors
-    /// [`IdentifyError::BadResult`] if the chain is not the one identified.
-    pub fn apply_to(&self, chain: &HostChain, path: &Path) -> Result<HostChain, IdentifyError> {
-        self.check_model(chain, path)?;
-        let bad = |reason: String| IdentifyError::BadResult { path: path.to_owned(), reason };
-        let mut out = chain.clone();
-        out.set_parameters(&self.parameters[..PARAMS_PER_LINK * self.dof]).map_err(|e| bad(e.to_string()))?;
-        if self.layout.motor {
-            for j in 0..self.dof {
-                let c = self.layout.motor_start() + MOTOR_PARAMS_PER_JOINT * j;
-                let f = Friction {
-                    viscous: self.parameters[c],
-                    coulomb: self.parameters[c + 1],
-                    velocity_band: self.coulomb_band_rad_s,
-                };
-                out.set_friction(j, f).map_err(|e| bad(e.to_string()))?;
-            }
-        }
-        Ok(out)
-    }
-
-    /// A predictor of the fitted channels for `chain` (which must be the identified arm).
-    ///
-    /// # Errors
-    /// As [`IdentificationResult::check_model`].
-    pub fn predictor(&self, chain: &HostChain, path: &Path) -> Result<Predictor, IdentifyError> {
-        self.check_model(chain, path)?;
-        let g = self.gravity;
-        let chain = with_coulomb_band(chain, self.coulomb_band_rad_s);
-        let model = row_model(&chain, BaseMotion::fixed(kraken_dynamics::Vec3::new(g[0], g[1], g[2])));
-        Ok(Predictor { model, layout: self.layout, theta: self.parameters.clone(), rows: Vec::new() })
-    }
-}
-
-/// `chain` with every joint's Coulomb term smoothed in `band` (rad/s): the torque rows'
-/// sign in a fit and in its predictions.
-pub(crate) fn with_coulomb_band(chain: &HostChain, band: f64) -> HostChain {
-    let mut out = chain.clone();
-    for j in 0..out.dof() {
-        let f = Friction { velocity_band: band, ..out.joints()[j].friction };
-        // The joint exists: j < dof.
-        let _ = out.set_friction(j, f);
-    }
-    out
-}
 
 /// Predicts the sensor reading (with the offset) and the joint torques at given states.
 pub struct Predictor {
@@ -257,6 +26,18 @@ impl std::fmt::Debug for Predictor {
 }
 
 impl Predictor {
+    /// A predictor of the fitted channels for `chain` (which must be the identified arm).
+    ///
+    /// # Errors
+    /// As [`IdentificationResult::check_model`].
+    pub fn new(result: &IdentificationResult, chain: &HostChain, path: &Path) -> Result<Self, IdentifyError> {
+        result.check_model(chain, path)?;
+        let g = result.gravity;
+        let chain = with_coulomb_band(chain, result.coulomb_band_rad_s);
+        let model = row_model(&chain, BaseMotion::fixed(kraken_dynamics::Vec3::new(g[0], g[1], g[2])));
+        Ok(Predictor { model, layout: result.layout, theta: result.parameters.clone(), rows: Vec::new() })
+    }
+
     /// The predicted channels `channels` at one state, into `out` (wrench first).
     pub fn predict(&mut self, channels: Channels, q: &[f64], qd: &[f64], qdd: &[f64], out: &mut [f64]) {
         let cols = self.layout.len();

@@ -4,7 +4,7 @@
 //! states' rate. A gap in either stream ends a segment; the next one starts after it.
 
 use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use kraken_telemetry::log::{LogStream, StreamMessage, TOPIC_BASE_WRENCH, TOPIC_JOINT_STATES};
 use serde::{Deserialize, Serialize};
@@ -26,28 +26,8 @@ impl Default for Topics {
     }
 }
 
-/// Counts of what a log gave.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct SourceStats {
-    /// The log.
-    pub path: PathBuf,
-    /// Joint state messages read.
-    pub joint_states: usize,
-    /// Wrench messages read.
-    pub wrenches: usize,
-    /// Rate of the joint states (Hz, median spacing).
-    pub joint_state_rate_hz: f64,
-    /// Rate of the wrenches (Hz, median spacing).
-    pub wrench_rate_hz: f64,
-    /// Uniform samples produced.
-    pub samples: usize,
-    /// Segments (a gap in a stream starts a new one).
-    pub segments: usize,
-    /// Messages skipped because their stamp did not increase on their topic.
-    pub out_of_order: usize,
-    /// Whether the joint states carried efforts.
-    pub efforts: bool,
-}
+/// Counts of what a log gave (part of RESULT.json, so `kraken-formats`').
+pub use kraken_formats::identification::SourceStats;
 
 /// What the consumer of uniform samples is told.
 pub trait SampleSink {

@@ -192,7 +192,7 @@ pub fn validate_logs(
 ) -> Result<ValidationReport, IdentifyError> {
     // Errors name the result by its model (its file path is the caller's).
     let mut predictor =
-        result.predictor(chain, std::path::Path::new(&format!("(result for {})", result.model)))?;
+        Predictor::new(result, chain, std::path::Path::new(&format!("(result for {})", result.model)))?;
     let dof = chain.dof();
     let joint_names: Vec<String> = chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect();
     let torques = result.channels.torques

@@ -10,11 +10,11 @@ use kraken_control::cycle::ImpedanceParams;
 use kraken_control::{Command, Controller, ControllerConfig, Fault, Mode, Phase};
 use kraken_dynamics::urdf::UrdfOptions;
 use kraken_dynamics::{Chain, HostChain, Vec3, models};
+use kraken_formats::excitation::ExcitationFile;
+use kraken_formats::identification::IdentificationResult;
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm, SimConfig};
 use kraken_hal::{EncoderScale, Encoders, FilterStage, ForceTorqueSensor, MotorDrives};
-use kraken_identify::IdentificationResult;
-use kraken_telemetry::excitation::ExcitationFile;
 use kraken_telemetry::ipc::{CommandKind, CommandReply, OperatorCommand, Relay, mode_of, parse_mode};
 use kraken_telemetry::log::{LogMeta, LogWriter};
 use kraken_telemetry::{CycleTiming, TelemetrySample};
@@ -293,34 +293,9 @@ fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result
         );
     }
     let fourier = file.fourier::<N>().with_context(|| format!("scenario.trajectory {}", path.display()))?;
+    kraken_formats::limits::check_fourier(&fourier, file.duration_s, chain)
+        .with_context(|| format!("scenario.trajectory {}", path.display()))?;
     let limits: Vec<_> = chain.joints().iter().map(|j| j.limits).collect();
-    let period = (2.0 * core::f64::consts::PI / fourier.omega_f).min(file.duration_s);
-    let steps = (period * 1000.0).ceil() as usize;
-    for k in 0..=steps {
-        let t = k as f64 * 1e-3;
-        let s = fourier.at(t);
-        for (j, l) in limits.iter().enumerate() {
-            if !(s.q[j] >= l.lower && s.q[j] <= l.upper) {
-                bail!(
-                    "scenario.trajectory {}: q{} = {:.4} rad at t = {t:.3} s, outside the joint's limits [{}, {}]",
-                    path.display(),
-                    j + 1,
-                    s.q[j],
-                    l.lower,
-                    l.upper
-                );
-            }
-            if s.qd[j].abs() > l.velocity {
-                bail!(
-                    "scenario.trajectory {}: qd{} = {:.4} rad/s at t = {t:.3} s, above the joint's speed limit {}",
-                    path.display(),
-                    j + 1,
-                    s.qd[j],
-                    l.velocity
-                );
-            }
-        }
-    }
     let lower = core::array::from_fn(|j| limits[j].lower);
     let upper = core::array::from_fn(|j| limits[j].upper);
     Ok(Scenario::excitation(fourier, file.duration_s, lower, upper))

@@ -220,7 +220,7 @@ fn parameters_for_another_arm_or_no_file_are_refused() {
 /// or the arm moves.
 #[test]
 fn an_excitation_that_does_not_fit_the_arm_is_refused_before_anything_moves() {
-    use kraken_telemetry::excitation::{ExcitationFile, FORMAT, FileLimits};
+    use kraken_formats::excitation::{ExcitationFile, FORMAT, FileLimits};
     let dir = tempfile::tempdir().unwrap();
     // Run with `trajectory`: it must fail before the log is opened; its error.
     let refused = |trajectory: &Path, name: &str| {

@@ -1,0 +1,275 @@
+//! `RESULT.json` (`kraken-identification/1`): what an identification found, in a form
+//! kraken-ctl loads as its model parameters and Python loads to predict (schema:
+//! `docs/identification.md`). `kraken-identify` writes it; this is its one definition.
+
+use std::path::{Path, PathBuf};
+
+use kraken_dynamics::{Friction, HostChain, PARAMS_PER_LINK};
+use serde::{Deserialize, Serialize};
+
+use crate::layout::{Channels, Layout, MOTOR_PARAMS_PER_JOINT};
+
+/// Why a result file could not be written, read or used.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ResultFileError {
+    /// Unreadable, not this format, inconsistent, or for another arm.
+    #[error("result file {path}: {reason}")]
+    Bad {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Writing failed.
+    #[error("cannot write {path}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Counts of what a log gave.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SourceStats {
+    /// The log.
+    pub path: PathBuf,
+    /// Joint state messages read.
+    pub joint_states: usize,
+    /// Wrench messages read.
+    pub wrenches: usize,
+    /// Rate of the joint states (Hz, median spacing).
+    pub joint_state_rate_hz: f64,
+    /// Rate of the wrenches (Hz, median spacing).
+    pub wrench_rate_hz: f64,
+    /// Uniform samples produced.
+    pub samples: usize,
+    /// Segments (a gap in a stream starts a new one).
+    pub segments: usize,
+    /// Messages skipped because their stamp did not increase on their topic.
+    pub out_of_order: usize,
+    /// Whether the joint states carried efforts.
+    pub efforts: bool,
+}
+
+/// The `format` of the files this version writes.
+pub const FORMAT: &str = "kraken-identification/1";
+
+/// One base parameter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BaseParameter {
+    /// `beta_1`, ...
+    pub name: String,
+    /// Its combination of the unknowns, e.g. `Izz_1 + 0.09 m_2`.
+    pub definition: String,
+    /// The same as (unknown, coefficient) pairs, the leading one first with coefficient 1.
+    pub terms: Vec<(String, f64)>,
+    /// Estimate (SI units of the leading unknown).
+    pub value: f64,
+    /// Standard deviation of the estimate (from the residuals; samples assumed independent,
+    /// so an optimistic figure for filtered, oversampled data).
+    pub std: f64,
+    /// `100 std / |value|`.
+    pub relative_std_percent: f64,
+}
+
+/// The sensor offset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OffsetReport {
+    /// Offsets `[Fx, Fy, Fz, Mx, My, Mz]` (N, N·m, sensor frame) in the equivalent full
+    /// parameter vector: where an offset is confounded, this value holds with the a-priori
+    /// values of the parameters it is confounded with.
+    pub values: [f64; 6],
+    /// Per offset, the unknowns the data cannot tell it from (e.g. `offset_Fz` and `m_1`).
+    pub confounded_with: Vec<Vec<String>>,
+}
+
+/// How the signals were filtered.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FilterSettings {
+    /// Filter kind.
+    pub kind: String,
+    /// Butterworth order (per pass).
+    pub order: usize,
+    /// Cut-off (Hz) of one pass.
+    pub cutoff_hz: f64,
+    /// How rates and accelerations were obtained.
+    pub differentiation: String,
+    /// Uniform rate of each segment (Hz).
+    pub rates_hz: Vec<f64>,
+}
+
+/// Fit of one channel.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ChannelFit {
+    /// `Fx` .. `Mz`, `tau_1` ...
+    pub name: String,
+    /// Residual RMS (N, N·m).
+    pub rms: f64,
+    /// Standard deviation of the measurement.
+    pub spread: f64,
+    /// `rms / spread`.
+    pub ratio: f64,
+    /// Weight of the channel in the fit (1 / its residual RMS).
+    pub weight: f64,
+}
+
+/// Statistics of the fit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitStatistics {
+    /// Samples used.
+    pub samples: u64,
+    /// Samples at segment ends not used (the filter's margins).
+    pub edge_samples_unused: u64,
+    /// Numerical rank of the weighted base regressor.
+    pub rank: usize,
+    /// Condition number of the weighted base regressor.
+    pub condition_number: f64,
+    /// The same with unit-norm columns (unit free).
+    pub condition_number_scaled: f64,
+    /// Per channel.
+    pub channels: Vec<ChannelFit>,
+    /// Per log.
+    pub logs: Vec<SourceStats>,
+}
+
+/// An identification result (`RESULT.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IdentificationResult {
+    /// [`FORMAT`].
+    pub format: String,
+    /// The model: a built-in name or a URDF path.
+    pub model: String,
+    /// Joints.
+    pub dof: usize,
+    /// Joint names in model order.
+    pub joint_names: Vec<String>,
+    /// The unknowns.
+    pub layout: Layout,
+    /// The channels fitted.
+    pub channels: Channels,
+    /// Gravity in the sensor frame (m/s²).
+    pub gravity: [f64; 3],
+    /// Velocity band of the Coulomb term the torque rows were fitted with (rad/s,
+    /// `tanh(qd / band)`; 0, also for files written before it existed: the ideal sign).
+    #[serde(default)]
+    pub coulomb_band_rad_s: f64,
+    /// Name of every unknown (`m_1`, ..., `fv_1`, ..., `offset_Fx`, ...).
+    pub parameter_names: Vec<String>,
+    /// The model's a-priori values of every unknown.
+    pub prior: Vec<f64>,
+    /// An equivalent full parameter vector: the a-priori values where the data cannot see
+    /// a parameter separately, the rest set so that its base parameters are the estimates.
+    /// It predicts every channel exactly as the base parameters do.
+    pub parameters: Vec<f64>,
+    /// The base parameters.
+    pub base_parameters: Vec<BaseParameter>,
+    /// The sensor offset, when estimated.
+    pub offset: Option<OffsetReport>,
+    /// Unknowns no channel sees at all.
+    pub unidentifiable: Vec<String>,
+    /// Filtering.
+    pub filter: FilterSettings,
+    /// Fit statistics.
+    pub fit: FitStatistics,
+}
+
+impl IdentificationResult {
+    /// Write as pretty JSON.
+    ///
+    /// # Errors
+    /// [`ResultFileError::Io`].
+    pub fn save(&self, path: &Path) -> Result<(), ResultFileError> {
+        let text = serde_json::to_string_pretty(self).expect("the result serialises");
+        // Written whole to a temporary file and renamed: a failed run leaves no result file.
+        let tmp = path.with_extension("json.partial");
+        std::fs::write(&tmp, text).map_err(|source| ResultFileError::Io { path: tmp.clone(), source })?;
+        std::fs::rename(&tmp, path).map_err(|source| ResultFileError::Io { path: path.to_owned(), source })
+    }
+
+    /// Read and check a result file.
+    ///
+    /// # Errors
+    /// [`ResultFileError::Bad`] if unreadable, not this format, or inconsistent.
+    pub fn load(path: &Path) -> Result<Self, ResultFileError> {
+        let bad = |reason: String| ResultFileError::Bad { path: path.to_owned(), reason };
+        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+        let r: Self = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        if r.format != FORMAT {
+            return Err(bad(format!("format `{}`, expected `{FORMAT}`", r.format)));
+        }
+        let n = r.layout.len();
+        if r.layout.dof != r.dof
+            || r.joint_names.len() != r.dof
+            || r.parameters.len() != n
+            || r.prior.len() != n
+        {
+            return Err(bad(format!(
+                "{} joints, {} joint names, {} parameters and {} prior values for {n} unknowns",
+                r.dof,
+                r.joint_names.len(),
+                r.parameters.len(),
+                r.prior.len()
+            )));
+        }
+        if !r.parameters.iter().chain(&r.gravity).all(|v| v.is_finite()) {
+            return Err(bad("a parameter is not finite".into()));
+        }
+        Ok(r)
+    }
+
+    /// Check that `chain` is the arm this result is for (joint count and names).
+    ///
+    /// # Errors
+    /// [`ResultFileError::Bad`] naming the mismatch.
+    pub fn check_model(&self, chain: &HostChain, path: &Path) -> Result<(), ResultFileError> {
+        let names: Vec<String> = chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect();
+        if names != self.joint_names {
+            return Err(ResultFileError::Bad {
+                path: path.to_owned(),
+                reason: format!("identified for joints {:?}, the model has {names:?}", self.joint_names),
+            });
+        }
+        Ok(())
+    }
+
+    /// `chain` with the identified parameters: link inertias from the equivalent full
+    /// vector, friction when identified. It predicts the base wrench (less the offset) and
+    /// the joint torques (less the rotor inertia) of the fit.
+    ///
+    /// # Errors
+    /// [`ResultFileError::Bad`] if the chain is not the one identified.
+    pub fn apply_to(&self, chain: &HostChain, path: &Path) -> Result<HostChain, ResultFileError> {
+        self.check_model(chain, path)?;
+        let bad = |reason: String| ResultFileError::Bad { path: path.to_owned(), reason };
+        let mut out = chain.clone();
+        out.set_parameters(&self.parameters[..PARAMS_PER_LINK * self.dof]).map_err(|e| bad(e.to_string()))?;
+        if self.layout.motor {
+            for j in 0..self.dof {
+                let c = self.layout.motor_start() + MOTOR_PARAMS_PER_JOINT * j;
+                let f = Friction {
+                    viscous: self.parameters[c],
+                    coulomb: self.parameters[c + 1],
+                    velocity_band: self.coulomb_band_rad_s,
+                };
+                out.set_friction(j, f).map_err(|e| bad(e.to_string()))?;
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// `chain` with every joint's Coulomb term smoothed in `band` (rad/s): the torque rows'
+/// sign in a fit and in its predictions.
+pub fn with_coulomb_band(chain: &HostChain, band: f64) -> HostChain {
+    let mut out = chain.clone();
+    for j in 0..out.dof() {
+        let f = Friction { velocity_band: band, ..out.joints()[j].friction };
+        // The joint exists: j < dof.
+        let _ = out.set_friction(j, f);
+    }
+    out
+}

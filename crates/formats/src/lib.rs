@@ -1,0 +1,16 @@
+//! The files Kraken's programs exchange, defined once: `kraken-ctl`, `host-cli` and Python
+//! read and write them through these types, so a writer and its reader cannot drift apart.
+//!
+//! - [`excitation`]: the excitation trajectory (`kraken-excitation/1`, TOML) that `host-cli
+//!   excite` designs and `kraken-ctl` runs;
+//! - [`identification`] and [`layout`]: `RESULT.json` (`kraken-identification/1`) that
+//!   `host-cli identify` writes and `kraken-ctl` and Python load as a model;
+//! - [`limits`]: the check of a trajectory against an arm's joint limits.
+//!
+//! Serde and the model only: no logs, no linear algebra, so the target binary links this
+//! and not the identification crate.
+
+pub mod excitation;
+pub mod identification;
+pub mod layout;
+pub mod limits;
