@@ -300,34 +300,13 @@ impl<const N: usize> CtrlState<N> {
         d.set_item("tool_force", vec1(py, &s.tool_force))?;
         d.set_item("unexplained", s.unexplained)?;
         d.set_item("sensor_counter", s.sensor_counter)?;
-        d.set_item("phase", phase_name(s.phase))?;
+        d.set_item("phase", s.phase.name())?;
         d.set_item("faults", s.faults.iter().map(|f| f.name()).collect::<Vec<_>>())?;
         Ok(Some(d))
     }
 }
 
 any_dof!(AnyCtrl, CtrlState);
-
-fn phase_name(p: Phase) -> &'static str {
-    match p {
-        Phase::Init => "init",
-        Phase::Tare => "tare",
-        Phase::Ready => "ready",
-        Phase::Running(_) => "running",
-        Phase::Fault => "fault",
-    }
-}
-
-const MODES: [(&str, Mode); 4] = [
-    ("position", Mode::Position),
-    ("joint_admittance", Mode::JointAdmittance),
-    ("cartesian_admittance", Mode::CartesianAdmittance),
-    ("impedance", Mode::Impedance),
-];
-
-fn mode_name(m: Mode) -> &'static str {
-    MODES.iter().find(|(_, x)| *x == m).map_or("?", |(n, _)| n)
-}
 
 fn per_joint(name: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<f64>> {
     if let Ok(v) = obj.extract::<f64>() {
@@ -424,8 +403,8 @@ impl Controller {
     /// Start a mode from ready, holding the present position.
     #[pyo3(signature = (mode = "cartesian_admittance"))]
     fn start(&mut self, mode: &str) -> PyResult<()> {
-        let Some(&(_, m)) = MODES.iter().find(|(n, _)| *n == mode) else {
-            let known: Vec<&str> = MODES.iter().map(|(n, _)| *n).collect();
+        let Ok(m) = mode.parse::<Mode>() else {
+            let known: Vec<&str> = Mode::ALL.iter().map(|m| m.name()).collect();
             return Err(err(format!("unknown mode {mode:?} (known: {})", known.join(", "))));
         };
         with_dof!(AnyCtrl, &mut self.inner, c => c.command("start", Command::Start { mode: m, trajectory: None }))
@@ -471,14 +450,14 @@ impl Controller {
     /// "init", "tare", "ready", "running" or "fault".
     #[getter]
     fn phase(&self) -> &'static str {
-        with_dof!(AnyCtrl, &self.inner, c => phase_name(c.ctrl.phase()))
+        with_dof!(AnyCtrl, &self.inner, c => c.ctrl.phase().name())
     }
 
     /// The running mode, or None when not running.
     #[getter]
     fn mode(&self) -> Option<&'static str> {
         with_dof!(AnyCtrl, &self.inner, c => match c.ctrl.phase() {
-            Phase::Running(m) => Some(mode_name(m)),
+            Phase::Running(m) => Some(m.name()),
             _ => None,
         })
     }

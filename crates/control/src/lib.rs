@@ -11,5 +11,5 @@ pub mod impedance;
 pub mod safety;
 pub mod trajectory;
 
-pub use cycle::{Command, CommandError, Controller, ControllerConfig, CycleSample, Mode, Phase};
+pub use cycle::{Command, CommandError, Controller, ControllerConfig, CycleSample, Mode, Phase, UnknownMode};
 pub use safety::{Fault, FaultSet, SafeState, Supervisor};

@@ -457,7 +457,12 @@ impl Config {
         }
         let c = &self.controller;
         let modes = ["position", "joint-admittance", "cartesian-admittance", "impedance"];
-        check(modes.contains(&c.mode.as_str()), "controller.mode", &c.mode, &format!("one of {modes:?}"))?;
+        check(
+            c.mode.parse::<kraken_control::Mode>().is_ok(),
+            "controller.mode",
+            &c.mode,
+            &format!("one of {modes:?}"),
+        )?;
         check(
             c.mass.is_finite() && (0.01..=100.0).contains(&c.mass),
             "controller.mass",

@@ -15,7 +15,7 @@ use kraken_formats::identification::IdentificationResult;
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm, SimConfig};
 use kraken_hal::{EncoderScale, Encoders, FilterStage, ForceTorqueSensor, MotorDrives};
-use kraken_telemetry::ipc::{CommandKind, CommandReply, OperatorCommand, Relay, mode_of, parse_mode};
+use kraken_telemetry::ipc::{CommandKind, CommandReply, OperatorCommand, Relay};
 use kraken_telemetry::log::{LogMeta, LogWriter};
 use kraken_telemetry::{CycleTiming, TelemetrySample};
 use std::cell::RefCell;
@@ -229,7 +229,7 @@ fn run_n<const N: usize>(
         None => name.to_owned(),
     };
     // The configuration was validated against the same names.
-    let mode = parse_mode(&cfg.controller.mode).and_then(mode_of).unwrap_or(Mode::CartesianAdmittance);
+    let mode = cfg.controller.mode.parse::<Mode>().unwrap_or(Mode::CartesianAdmittance);
     let push = Vec3::from(cfg.scenario.push_n);
     let scenario = match cfg.scenario.kind.as_str() {
         "hold" => Scenario::hold(mode),
@@ -573,12 +573,12 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
     let params = ctrl.cartesian_target();
     let impedance = ctrl.phase() == Phase::Running(Mode::Impedance);
     let result = match cmd.kind() {
-        Some(CommandKind::Start) => match mode_of(cmd.mode) {
+        Some(CommandKind::Start) => match Mode::from_code(cmd.mode) {
             Some(mode) => ctrl.command(Command::Start { mode, trajectory: None }),
             None => return CommandReply::refused_fmt(format_args!("unknown mode {}", cmd.mode)),
         },
         Some(CommandKind::SetMode) => {
-            let Some(mode) = mode_of(cmd.mode) else {
+            let Some(mode) = Mode::from_code(cmd.mode) else {
                 return CommandReply::refused_fmt(format_args!("unknown mode {}", cmd.mode));
             };
             if matches!(ctrl.phase(), Phase::Running(_)) {

@@ -31,8 +31,8 @@ mod telemetry;
 
 pub use command::{CommandKind, CommandReply, InvalidCommand, OperatorCommand, REASON_CAPACITY};
 pub use names::{
-    MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_NAMES, MODE_POSITION, fault_names,
-    mode_name, mode_of, parse_mode, phase_name,
+    MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION, fault_names, mode_name,
+    mode_of, parse_mode, phase_name,
 };
 pub use relay::{LoopLink, REPLY_TIMEOUT, Relay, RelayStats, SAMPLE_RING};
 pub use service::{CommandClient, CommandServer};

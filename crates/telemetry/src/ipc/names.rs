@@ -11,61 +11,26 @@ pub const MODE_CARTESIAN_ADMITTANCE: u32 = Mode::CartesianAdmittance as u32;
 /// Mode code of Cartesian impedance.
 pub const MODE_IMPEDANCE: u32 = Mode::Impedance as u32;
 
-/// The names [`parse_mode`] accepts, with their codes ("admittance" is Cartesian).
-pub const MODE_NAMES: [(&str, u32); 6] = [
-    ("position", MODE_POSITION),
-    ("joint-admittance", MODE_JOINT_ADMITTANCE),
-    ("admittance", MODE_CARTESIAN_ADMITTANCE),
-    ("cartesian-admittance", MODE_CARTESIAN_ADMITTANCE),
-    ("impedance", MODE_IMPEDANCE),
-    ("cartesian-impedance", MODE_IMPEDANCE),
-];
-
-/// The mode of a code, as `kraken_control::Mode`.
+/// The mode of a code, as `kraken_control::Mode` ([`Mode::from_code`]).
 pub fn mode_of(code: u32) -> Option<Mode> {
-    match code {
-        MODE_POSITION => Some(Mode::Position),
-        MODE_JOINT_ADMITTANCE => Some(Mode::JointAdmittance),
-        MODE_CARTESIAN_ADMITTANCE => Some(Mode::CartesianAdmittance),
-        MODE_IMPEDANCE => Some(Mode::Impedance),
-        _ => None,
-    }
+    Mode::from_code(code)
 }
 
-/// A mode's display name; `None` for an unknown code (255 in a sample: not running).
+/// A mode's display name ([`Mode::label`]); `None` for an unknown code (255 in a sample:
+/// not running).
 pub fn mode_name(code: u32) -> Option<&'static str> {
-    Some(match mode_of(code)? {
-        Mode::Position => "position",
-        Mode::JointAdmittance => "joint admittance",
-        Mode::CartesianAdmittance => "Cartesian admittance",
-        Mode::Impedance => "impedance",
-    })
+    Mode::from_code(code).map(Mode::label)
 }
 
-/// The code of a mode name from [`MODE_NAMES`] (ASCII case-insensitive, `_` for `-`).
+/// The code of a mode name (`Mode`'s `FromStr`: ASCII case-insensitive, `-` or `_`,
+/// `admittance` for Cartesian).
 pub fn parse_mode(name: &str) -> Option<u32> {
-    let name = name.trim();
-    MODE_NAMES.iter().find(|(n, _)| eq_name(n, name)).map(|&(_, code)| code)
+    name.parse::<Mode>().ok().map(|m| m as u32)
 }
 
-fn eq_name(canonical: &str, given: &str) -> bool {
-    canonical.len() == given.len()
-        && canonical.bytes().zip(given.bytes()).all(|(c, g)| {
-            let g = if g == b'_' { b'-' } else { g.to_ascii_lowercase() };
-            c == g
-        })
-}
-
-/// A phase code's name (0 init, 1 tare, 2 ready, 3 running, 4 fault).
+/// A phase code's name ([`kraken_control::Phase::name_of_code`]).
 pub fn phase_name(code: u8) -> &'static str {
-    match code {
-        0 => "init",
-        1 => "tare",
-        2 => "ready",
-        3 => "running",
-        4 => "fault",
-        _ => "unknown",
-    }
+    kraken_control::Phase::name_of_code(code)
 }
 
 /// The names of the faults set in `bits` (bit `Fault as u8`), in bit order; bits without
