@@ -69,6 +69,8 @@ pub enum ParamError {
     Damping(f64),
 }
 
+impl core::error::Error for ParamError {}
+
 impl core::fmt::Display for ParamError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {

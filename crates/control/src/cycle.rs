@@ -287,6 +287,15 @@ pub enum CommandError {
     SetPoint(usize),
 }
 
+impl core::error::Error for CommandError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::Invalid(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
 impl core::fmt::Display for CommandError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
@@ -520,7 +529,12 @@ impl<const N: usize> Controller<N> {
     }
 
     fn trip(&mut self, fault: Fault, index: Option<usize>) {
-        self.supervisor.trip(fault, index.map(|i| i as u8), self.time_s);
+        self.trip_caused(fault, index, None);
+    }
+
+    /// A fault a device's error caused, its [`ErrorKind`] kept in the record.
+    fn trip_caused(&mut self, fault: Fault, index: Option<usize>, cause: Option<ErrorKind>) {
+        self.supervisor.trip_caused(fault, index.map(|i| i as u8), self.time_s, cause);
         if self.phase != Phase::Fault {
             self.hold_here();
             self.phase = Phase::Fault;
@@ -561,8 +575,8 @@ impl<const N: usize> Controller<N> {
                 self.trip(Fault::NotFinite, None);
                 None
             }
-            Err(_) => {
-                self.trip(Fault::EncoderFault, None);
+            Err(e) => {
+                self.trip_caused(Fault::EncoderFault, None, Some(e.kind()));
                 None
             }
         };
@@ -607,11 +621,11 @@ impl<const N: usize> Controller<N> {
                     match s.status.fault() {
                         None => true,
                         Some(ErrorKind::Saturated) => {
-                            self.trip(Fault::SensorSaturated, None);
+                            self.trip_caused(Fault::SensorSaturated, None, Some(ErrorKind::Saturated));
                             false
                         }
-                        Some(_) => {
-                            self.trip(Fault::SensorFault, None);
+                        Some(kind) => {
+                            self.trip_caused(Fault::SensorFault, None, Some(kind));
                             false
                         }
                     }
@@ -619,7 +633,7 @@ impl<const N: usize> Controller<N> {
             }
             Err(e) => {
                 let f = if e.kind() == ErrorKind::Stale { Fault::SensorStale } else { Fault::SensorFault };
-                self.trip(f, None);
+                self.trip_caused(f, None, Some(e.kind()));
                 false
             }
         };
@@ -713,14 +727,17 @@ impl<const N: usize> Controller<N> {
             drives.safe_stop();
             volts = [0.0; N];
         } else {
-            if !drives.is_enabled() && self.drives_wanted && drives.enable().is_err() {
-                self.trip(Fault::DriveFault, None);
+            if !drives.is_enabled()
+                && self.drives_wanted
+                && let Err(e) = drives.enable()
+            {
+                self.trip_caused(Fault::DriveFault, None, Some(e.kind()));
             }
             match drives.command_volts(&volts) {
                 Ok(clamped) if !clamped.is_empty() => self.trip(Fault::VoltageLimit, None),
                 Ok(_) => {}
-                Err(_) => {
-                    self.trip(Fault::DriveFault, None);
+                Err(e) => {
+                    self.trip_caused(Fault::DriveFault, None, Some(e.kind()));
                     drives.safe_stop();
                     volts = [0.0; N];
                 }

@@ -140,6 +140,9 @@ pub struct FaultRecord {
     pub index: Option<u8>,
     /// Controller time (s).
     pub time_s: f64,
+    /// What the device driver said, when a device's error tripped it (stale, saturated,
+    /// disconnected...): the cause is kept, not only the fault it became.
+    pub cause: Option<kraken_hal::ErrorKind>,
 }
 
 /// Latched faults.
@@ -152,8 +155,19 @@ pub struct Supervisor {
 impl Supervisor {
     /// Latch a fault (the first one is remembered with its details).
     pub fn trip(&mut self, fault: Fault, index: Option<u8>, time_s: f64) {
+        self.trip_caused(fault, index, time_s, None);
+    }
+
+    /// Latch a fault that a device's error caused, keeping the driver's [`kraken_hal::ErrorKind`].
+    pub fn trip_caused(
+        &mut self,
+        fault: Fault,
+        index: Option<u8>,
+        time_s: f64,
+        cause: Option<kraken_hal::ErrorKind>,
+    ) {
         if self.first.is_none() {
-            self.first = Some(FaultRecord { fault, index, time_s });
+            self.first = Some(FaultRecord { fault, index, time_s, cause });
         }
         self.latched.0 |= 1 << fault as u8;
     }
@@ -187,6 +201,7 @@ mod tests {
         s.trip(Fault::EncoderJump, Some(1), 2.0);
         assert_eq!(s.latched().safe_state(), Some(SafeState::DrivesOff));
         assert_eq!(s.first().unwrap().fault, Fault::Collision);
+        assert_eq!(s.first().unwrap().cause, None);
         assert_eq!(s.latched().iter().count(), 2);
         s.clear();
         assert!(s.latched().is_empty() && s.first().is_none());

@@ -9,7 +9,7 @@ use kraken_control::{Command, Controller, ControllerConfig, CycleSample, Fault, 
 use kraken_dynamics::{JointVector, Vec3, models};
 use kraken_hal::sim::world::{Obstacle, ScriptedForce};
 use kraken_hal::sim::{Fault as SimFault, FaultEvent, SimArm, SimConfig};
-use kraken_hal::{FilterStage, ForceTorqueSensor, MotorDrives};
+use kraken_hal::{ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives};
 
 const DT: f64 = 0.002;
 /// Link 2 horizontal along x: the tool at (0.3, 0, 0.25), free to move along y (joint 1)
@@ -168,17 +168,19 @@ fn free_motion_leaves_the_external_force_near_zero() {
 /// Each injected fault trips its named fault and takes the arm to that fault's safe state.
 #[test]
 fn every_injected_fault_trips_its_named_fault() {
+    // With the driver's error kind the first fault record keeps, where a device's error
+    // (not the cycle's own check) tripped it.
     let cases = [
-        (SimFault::SensorDropout, Fault::SensorFault),
-        (SimFault::SensorNan, Fault::SensorFault),
-        (SimFault::SensorStuck, Fault::SensorStale),
-        (SimFault::SensorSaturation { axis: 2 }, Fault::SensorSaturated),
-        (SimFault::SensorSpike { magnitude: 50.0 }, Fault::Collision),
-        (SimFault::EncoderGlitch { joint: 0, counts: 40_000 }, Fault::EncoderJump),
-        (SimFault::DriveFault, Fault::DriveFault),
-        (SimFault::LateCycle { late_us: 1500 }, Fault::Overrun),
+        (SimFault::SensorDropout, Fault::SensorFault, Some(ErrorKind::Disconnected)),
+        (SimFault::SensorNan, Fault::SensorFault, None),
+        (SimFault::SensorStuck, Fault::SensorStale, Some(ErrorKind::Stale)),
+        (SimFault::SensorSaturation { axis: 2 }, Fault::SensorSaturated, Some(ErrorKind::Saturated)),
+        (SimFault::SensorSpike { magnitude: 50.0 }, Fault::Collision, None),
+        (SimFault::EncoderGlitch { joint: 0, counts: 40_000 }, Fault::EncoderJump, None),
+        (SimFault::DriveFault, Fault::DriveFault, Some(ErrorKind::DeviceFault)),
+        (SimFault::LateCycle { late_us: 1500 }, Fault::Overrun, None),
     ];
-    for (inject, expect) in cases {
+    for (inject, expect, cause) in cases {
         let mut sim = lab_sim();
         sim.faults[0] = Some(FaultEvent { fault: inject, start_s: 1.0, duration_s: 0.05 });
         let mut rig = Rig::new(sim, ControllerConfig::lab());
@@ -187,6 +189,7 @@ fn every_injected_fault_trips_its_named_fault() {
         rig.run(1.5, |_, _| {});
         let sup = rig.ctrl.supervisor();
         assert!(sup.latched().contains(expect), "{inject:?}: expected {expect}, got {:?}", sup.first());
+        assert_eq!(sup.first().map(|r| (r.fault, r.cause)), Some((expect, cause)), "{inject:?}");
         assert_eq!(rig.ctrl.phase(), Phase::Fault);
         let enabled = |rig: &Rig| SimArm::handles(&rig.sim).2.is_enabled();
         match expect.safe_state() {

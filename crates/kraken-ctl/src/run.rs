@@ -237,8 +237,7 @@ fn run_n<const N: usize>(
         "poses" => poses_scenario(cfg, &chain)?,
         _ => Scenario::default_run(mode, push, chain.joints()[0].limits.velocity),
     };
-    let ctrl =
-        Controller::new(model, ctrl_cfg).map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
+    let ctrl = Controller::new(model, ctrl_cfg).context("controller configuration")?;
     match cfg.hal.backend.as_str() {
         "sim" => {
             let truth = sim_encoder_truth::<N>(cfg, chain.dof())?;
@@ -256,7 +255,7 @@ fn run_n<const N: usize>(
             // The simulated hardware counts as it really is; kraken-ctl reads the counts
             // with its own calibration, as on the real arm.
             let mut e = e.with_scales(scales);
-            s.set_filter(stage).map_err(|e| anyhow::anyhow!("sensor.filter {}: {e}", stage.name()))?;
+            s.set_filter(stage).with_context(|| format!("sensor.filter {}", stage.name()))?;
             let what = format!(
                 "{label} on the simulated arm, {} at {} Hz, JR3 {}",
                 mode_label(cfg),
@@ -369,31 +368,26 @@ fn hardware<const N: usize>(
     };
     // `open_first` takes the driver's default stage: select the configured one (the JR3
     // computes every stage all the time, so this is no register access).
-    jr3.set_filter(stage).map_err(|e| anyhow::anyhow!("sensor.filter {}: {e}", stage.name()))?;
+    jr3.set_filter(stage).with_context(|| format!("sensor.filter {}", stage.name()))?;
     match &h.jr3_firmware {
         Some(path) => {
             let bytes =
                 std::fs::read(path).with_context(|| format!("hal.jr3_firmware {}", path.display()))?;
-            let fw = Firmware::parse(&bytes)
-                .map_err(|e| anyhow::anyhow!("hal.jr3_firmware {}: {e}", path.display()))?;
-            jr3.download_firmware_with(&fw, || pause_us(1))
-                .map_err(|e| anyhow::anyhow!("JR3 firmware download: {e}"))?;
-            jr3.start().map_err(|e| anyhow::anyhow!("JR3 start: {e}"))?;
+            let fw =
+                Firmware::parse(&bytes).with_context(|| format!("hal.jr3_firmware {}", path.display()))?;
+            jr3.download_firmware_with(&fw, || pause_us(1)).context("JR3 firmware download")?;
+            jr3.start().context("JR3 start")?;
         }
         None => {
-            jr3.attach()
-                .map_err(|e| anyhow::anyhow!("JR3 (already running, no hal.jr3_firmware given): {e}"))?;
+            jr3.attach().context("JR3 (already running, no hal.jr3_firmware given)")?;
         }
     }
     let q8_addr = h.q8_pci.as_deref().unwrap_or_default();
     let bar = PciBar::open(q8_addr).with_context(|| format!("hal.q8_pci {q8_addr}"))?;
-    let card =
-        RefCell::new(Q8::new(bar, Q8Config::DEFAULT).map_err(|e| anyhow::anyhow!("Q8 at {q8_addr}: {e}"))?);
+    let card = RefCell::new(Q8::new(bar, Q8Config::DEFAULT).with_context(|| format!("Q8 at {q8_addr}"))?);
     let channels: [Q8Channel; N] = core::array::from_fn(Q8Channel::same);
-    let mut enc = Q8Encoders::new(&card, channels)
-        .map_err(|e| anyhow::anyhow!("Q8 encoders: {e}"))?
-        .with_scales(scales);
-    let mut drives = Q8Drives::new(&card, channels).map_err(|e| anyhow::anyhow!("Q8 drives: {e}"))?;
+    let mut enc = Q8Encoders::new(&card, channels).context("Q8 encoders")?.with_scales(scales);
+    let mut drives = Q8Drives::new(&card, channels).context("Q8 drives")?;
     let what = format!(
         "{name} on JR3 + Q8 hardware, {} at {} Hz, JR3 {}",
         mode_label(cfg),

@@ -230,6 +230,8 @@ impl Error for SimError {
     }
 }
 
+impl core::error::Error for SimError {}
+
 impl fmt::Display for SimError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
