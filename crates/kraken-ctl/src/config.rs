@@ -71,6 +71,7 @@
 //! ```
 
 use anyhow::{Context, Result, bail};
+use kraken_control::Mode;
 use kraken_dynamics::Pose;
 use kraken_hal::{EncoderScale, FilterStage};
 use nalgebra::{Rotation3, Translation3};
@@ -149,12 +150,87 @@ impl PerJoint {
     }
 }
 
+/// A configuration value that is one of a few names: deserialised by name, an unknown
+/// one refused naming its key and the names it may take.
+macro_rules! named_enum {
+    ($(#[$m:meta])* $ty:ident, $key:literal, { $($(#[$vm:meta])* $v:ident => $name:literal),+ $(,)? }) => {
+        $(#[$m])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        pub(crate) enum $ty { $($(#[$vm])* $v),+ }
+
+        impl $ty {
+            /// The name the configuration spells.
+            pub(crate) fn name(self) -> &'static str {
+                match self { $(Self::$v => $name),+ }
+            }
+        }
+
+        impl<'de> Deserialize<'de> for $ty {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+                let s = String::deserialize(d)?;
+                match s.as_str() {
+                    $($name => Ok(Self::$v),)+
+                    _ => Err(serde::de::Error::custom(format!(
+                        concat!($key, " = {:?}: must be one of ", $(concat!("\"", $name, "\" ")),+),
+                        s
+                    ))),
+                }
+            }
+        }
+    };
+}
+
+named_enum!(
+    /// `[scenario] kind`.
+    ScenarioKind, "scenario.kind", {
+    /// Tare, the bell move, the mode, a push, release, hold.
+    Default => "default",
+    /// Tare, then the mode until stopped.
+    Hold => "hold",
+    /// Tare, move to the start, run `trajectory` in position mode.
+    Excitation => "excitation",
+    /// Tare, then hold each of `poses` for `hold_s` (for `host-cli calibrate`).
+    Poses => "poses",
+});
+
+named_enum!(
+    /// `[hal] backend`.
+    Backend, "hal.backend", {
+    /// The simulated arm.
+    Sim => "sim",
+    /// A JR3 PCI card and a Quanser Q8.
+    Jr3Q8 => "jr3-q8",
+});
+
+/// `[controller] mode`: a [`Mode`] by its name (kebab or snake case, as `Mode`'s
+/// `FromStr` takes it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct ModeSetting(pub Mode);
+
+impl ModeSetting {
+    /// The configuration's spelling: kebab case.
+    pub(crate) fn name(self) -> String {
+        self.0.name().replace('_', "-")
+    }
+}
+
+impl<'de> Deserialize<'de> for ModeSetting {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse::<Mode>().map(Self).map_err(|_| {
+            serde::de::Error::custom(format!(
+                "controller.mode = {s:?}: must be one of \"position\", \"joint-admittance\", \"cartesian-admittance\", \"impedance\""
+            ))
+        })
+    }
+}
+
 /// `[controller]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct ControllerSection {
     /// position | joint-admittance | cartesian-admittance | impedance.
-    pub mode: String,
+    pub mode: ModeSetting,
     /// PD proportional gain (N·m/rad).
     pub kp: PerJoint,
     /// PD derivative gain (N·m·s/rad).
@@ -176,7 +252,7 @@ pub(crate) struct ControllerSection {
 impl Default for ControllerSection {
     fn default() -> Self {
         Self {
-            mode: "cartesian-admittance".into(),
+            mode: ModeSetting(Mode::CartesianAdmittance),
             kp: PerJoint::All(1500.0),
             kd: PerJoint::All(10.0),
             mass: 0.5,
@@ -193,9 +269,8 @@ impl Default for ControllerSection {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct ScenarioConfig {
-    /// default (tare, bell move, push, release, hold) | hold (tare, then the mode until
-    /// stopped) | excitation (tare, move to the start, run `trajectory` in position mode).
-    pub kind: String,
+    /// What the run does.
+    pub kind: ScenarioKind,
     /// The virtual push at the tool in the simulator (base frame, N).
     pub push_n: [f64; 3],
     /// The excitation trajectory file (`kind = "excitation"`).
@@ -208,7 +283,13 @@ pub(crate) struct ScenarioConfig {
 
 impl Default for ScenarioConfig {
     fn default() -> Self {
-        Self { kind: "default".into(), push_n: [0.0, 0.15, 0.0], trajectory: None, poses: None, hold_s: 4.0 }
+        Self {
+            kind: ScenarioKind::Default,
+            push_n: [0.0, 0.15, 0.0],
+            trajectory: None,
+            poses: None,
+            hold_s: 4.0,
+        }
     }
 }
 
@@ -327,7 +408,7 @@ impl EncoderSection {
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct HalConfig {
     /// sim | jr3-q8.
-    pub backend: String,
+    pub backend: Backend,
     /// PCI address of the JR3 card (`jr3-q8`), e.g. "0000:03:00.0"; first JR3 found if absent.
     pub jr3_pci: Option<String>,
     /// JR3 channel on the card.
@@ -340,7 +421,7 @@ pub(crate) struct HalConfig {
 
 impl Default for HalConfig {
     fn default() -> Self {
-        Self { backend: "sim".into(), jr3_pci: None, jr3_channel: 0, jr3_firmware: None, q8_pci: None }
+        Self { backend: Backend::Sim, jr3_pci: None, jr3_channel: 0, jr3_firmware: None, q8_pci: None }
     }
 }
 
@@ -456,13 +537,6 @@ impl Config {
             if ok { Ok(()) } else { bail!("{key} = {v}: must be {range}") }
         }
         let c = &self.controller;
-        let modes = ["position", "joint-admittance", "cartesian-admittance", "impedance"];
-        check(
-            c.mode.parse::<kraken_control::Mode>().is_ok(),
-            "controller.mode",
-            &c.mode,
-            &format!("one of {modes:?}"),
-        )?;
         check(
             c.mass.is_finite() && (0.01..=100.0).contains(&c.mass),
             "controller.mass",
@@ -509,21 +583,14 @@ impl Config {
             }
         }
         let s = &self.scenario;
-        check(
-            ["default", "hold", "excitation", "poses"].contains(&s.kind.as_str()),
-            "scenario.kind",
-            &s.kind,
-            "default, hold, excitation or poses",
-        )?;
-        match (s.kind.as_str(), &s.trajectory) {
-            ("excitation", None) => {
+        match (s.kind, &s.trajectory) {
+            (ScenarioKind::Excitation, None) => {
                 bail!("scenario.trajectory: kind = \"excitation\" needs a trajectory file (host-cli excite)")
             }
-            ("excitation", Some(_)) => {}
+            (ScenarioKind::Excitation, Some(_)) | (_, None) => {}
             (kind, Some(_)) => {
-                bail!("scenario.trajectory: only used with kind = \"excitation\", not {kind:?}")
+                bail!("scenario.trajectory: only used with kind = \"excitation\", not {:?}", kind.name())
             }
-            _ => {}
         }
         check(
             s.push_n.iter().all(|v| v.is_finite() && v.abs() <= 100.0),
@@ -531,9 +598,11 @@ impl Config {
             format!("{:?}", s.push_n),
             "finite, within 100 N",
         )?;
-        match (s.kind.as_str(), &s.poses) {
-            ("poses", None) => bail!("scenario.poses: kind = \"poses\" needs a list of joint angle lists"),
-            ("poses", Some(p)) => {
+        match (s.kind, &s.poses) {
+            (ScenarioKind::Poses, None) => {
+                bail!("scenario.poses: kind = \"poses\" needs a list of joint angle lists")
+            }
+            (ScenarioKind::Poses, Some(p)) => {
                 check(!p.is_empty(), "scenario.poses", "[]", "at least one pose")?;
                 for pose in p {
                     check(
@@ -550,17 +619,13 @@ impl Config {
                     "in 0.5..=600 s",
                 )?;
             }
-            (kind, Some(_)) => bail!("scenario.poses: only used with kind = \"poses\", not {kind:?}"),
-            _ => {}
+            (kind, Some(_)) => {
+                bail!("scenario.poses: only used with kind = \"poses\", not {:?}", kind.name())
+            }
+            (_, None) => {}
         }
         self.validate_sensor_and_encoders()?;
-        check(
-            ["sim", "jr3-q8"].contains(&self.hal.backend.as_str()),
-            "hal.backend",
-            &self.hal.backend,
-            "sim or jr3-q8",
-        )?;
-        if self.hal.backend == "jr3-q8" && self.hal.q8_pci.is_none() {
+        if self.hal.backend == Backend::Jr3Q8 && self.hal.q8_pci.is_none() {
             bail!("hal.q8_pci: the PCI address of the Q8 card is needed with backend = \"jr3-q8\"");
         }
         check(
@@ -652,7 +717,7 @@ mod tests {
     fn empty_config_is_the_lab_arm_in_simulation() {
         let c = Config::parse("").unwrap();
         assert_eq!(c.model.name.as_deref(), Some("lab_2dof"));
-        assert_eq!(c.hal.backend, "sim");
+        assert_eq!(c.hal.backend, Backend::Sim);
         assert_eq!(c.rt.rate_hz, 500.0);
     }
 

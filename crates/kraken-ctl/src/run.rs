@@ -1,7 +1,7 @@
 //! Wiring: the model, the devices (simulated arm or JR3 + Q8), the controller, telemetry,
 //! operator commands and the log, around the periodic loop.
 
-use crate::config::{Config, PerJoint, pose_of};
+use crate::config::{Backend, Config, PerJoint, ScenarioKind, pose_of};
 use crate::rt::{self, Histogram, Periodic, RtStatus};
 use crate::scenario::{Action, Scenario};
 use anyhow::{Context, Result, bail};
@@ -228,18 +228,17 @@ fn run_n<const N: usize>(
         Some(note) => format!("{name} with {note}"),
         None => name.to_owned(),
     };
-    // The configuration was validated against the same names.
-    let mode = cfg.controller.mode.parse::<Mode>().unwrap_or(Mode::CartesianAdmittance);
+    let mode = cfg.controller.mode.0;
     let push = Vec3::from(cfg.scenario.push_n);
-    let scenario = match cfg.scenario.kind.as_str() {
-        "hold" => Scenario::hold(mode),
-        "excitation" => excitation_scenario(cfg, &chain)?,
-        "poses" => poses_scenario(cfg, &chain)?,
-        _ => Scenario::default_run(mode, push, chain.joints()[0].limits.velocity),
+    let scenario = match cfg.scenario.kind {
+        ScenarioKind::Hold => Scenario::hold(mode),
+        ScenarioKind::Excitation => excitation_scenario(cfg, &chain)?,
+        ScenarioKind::Poses => poses_scenario(cfg, &chain)?,
+        ScenarioKind::Default => Scenario::default_run(mode, push, chain.joints()[0].limits.velocity),
     };
     let ctrl = Controller::new(model, ctrl_cfg).context("controller configuration")?;
-    match cfg.hal.backend.as_str() {
-        "sim" => {
+    match cfg.hal.backend {
+        Backend::Sim => {
             let truth = sim_encoder_truth::<N>(cfg, chain.dof())?;
             let mut sim_cfg = SimConfig::new(chain);
             sim_cfg.seed = cfg.sim.seed;
@@ -264,9 +263,12 @@ fn run_n<const N: usize>(
             );
             run_loop(cfg, opts, what, ctrl, scenario, &mut s, &mut e, &mut d, Some(&sim))
         }
-        _ => {
+        Backend::Jr3Q8 => {
             if opts.as_fast_as_possible {
-                bail!("--as-fast-as-possible is for the simulator only");
+                bail!(
+                    "--as-fast-as-possible is for the simulator only, not hal.backend = {:?}",
+                    cfg.hal.backend.name()
+                );
             }
             hardware::<N>(cfg, opts, label, ctrl, scenario, scales, stage)
         }
@@ -329,10 +331,10 @@ fn poses_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scen
 /// The mode a run uses, for the summary: an excitation runs in position mode whatever
 /// `controller.mode` says.
 fn mode_label(cfg: &Config) -> String {
-    match (cfg.scenario.kind.as_str(), &cfg.scenario.trajectory) {
-        ("excitation", Some(path)) => format!("position (excitation {})", path.display()),
-        ("poses", _) => format!("position (static poses, {} s each)", cfg.scenario.hold_s),
-        _ => cfg.controller.mode.clone(),
+    match (cfg.scenario.kind, &cfg.scenario.trajectory) {
+        (ScenarioKind::Excitation, Some(path)) => format!("position (excitation {})", path.display()),
+        (ScenarioKind::Poses, _) => format!("position (static poses, {} s each)", cfg.scenario.hold_s),
+        _ => cfg.controller.mode.name(),
     }
 }
 
