@@ -341,6 +341,17 @@ pub struct CycleSample<const N: usize> {
     pub faults: FaultSet,
 }
 
+/// One cycle's force/torque reading.
+#[derive(Clone, Copy, Debug)]
+struct SensorReading {
+    /// The raw reading (load on the sensor, sensor frame); zeros without a sample.
+    wrench: [f64; 6],
+    /// The sensor's sample counter.
+    counter: u16,
+    /// Finite and without a fault flag: the estimate and the tare may use it.
+    usable: bool,
+}
+
 /// The controller of an `N`-joint arm.
 #[derive(Clone, Debug)]
 pub struct Controller<const N: usize> {
@@ -555,11 +566,39 @@ impl<const N: usize> Controller<N> {
         E: Encoders<N>,
         D: MotorDrives<N>,
     {
-        let dt = self.cfg.dt_s;
-        self.time_s += dt;
+        self.time_s += self.cfg.dt_s;
+        self.supervise_timing(late_us);
+        let measured = self.read_joints(encoders);
+        let st = self.estimator.state();
+        let (q, qd) = (JointVector::from(st.q), JointVector::from(st.qd));
+        self.supervise_joint_limits(&q, &qd);
+        let reading = self.read_sensor(sensor);
+        self.advance_phase(measured.is_some(), &reading, &st.q, &qd);
+        let est = self.estimate_external(&reading, &q);
+        let torque = self.control_law(&q, &qd, &est);
+        let volts = self.volts_for(&torque);
+        let volts = self.command_drives(drives, volts);
+        CycleSample {
+            time_s: self.time_s,
+            q: st.q,
+            qd: st.qd,
+            qdd: st.qdd,
+            q_cmd: core::array::from_fn(|i| self.q_cmd[i]),
+            torque_cmd: core::array::from_fn(|i| torque[i]),
+            volts,
+            wrench_raw: reading.wrench,
+            wrench_ext: core::array::from_fn(|k| est.wrench_base[k]),
+            tool_force: [est.tool_force.x, est.tool_force.y, est.tool_force.z],
+            unexplained: est.unexplained,
+            sensor_counter: reading.counter,
+            phase: self.phase,
+            faults: self.supervisor.latched(),
+        }
+    }
 
-        // Timing.
-        if f64::from(late_us) * 1e-6 > dt / 2.0 {
+    /// Lateness above half a period, more than `max_late_cycles` in a row, is an overrun.
+    fn supervise_timing(&mut self, late_us: u32) {
+        if f64::from(late_us) * 1e-6 > self.cfg.dt_s / 2.0 {
             self.late_cycles += 1;
             if self.late_cycles > self.cfg.max_late_cycles {
                 self.trip(Fault::Overrun, None);
@@ -567,8 +606,11 @@ impl<const N: usize> Controller<N> {
         } else {
             self.late_cycles = 0;
         }
+    }
 
-        // Joints.
+    /// The encoders: finite, no jump larger than `max_encoder_step_rad`, into both
+    /// trackers. `None` when there is no usable reading this cycle (the fault is tripped).
+    fn read_joints<E: Encoders<N>>(&mut self, encoders: &mut E) -> Option<[f64; N]> {
         let measured = match encoders.read_positions_rad() {
             Ok(q) if q.iter().all(|v| v.is_finite()) => Some(q),
             Ok(_) => {
@@ -590,105 +632,126 @@ impl<const N: usize> Controller<N> {
             self.estimator.update(&q);
             self.model_estimator.update(&q);
         }
-        let st = self.estimator.state();
-        let (q, qd) = (JointVector::from(st.q), JointVector::from(st.qd));
+        measured
+    }
 
-        // Joint limits (only once running: the arm may start outside and be moved in).
-        if matches!(self.phase, Phase::Running(_)) {
-            for j in 0..self.chain.dof() {
-                let limits = self.chain.joints()[j].limits;
-                if q[j] < limits.lower || q[j] > limits.upper {
-                    self.trip(Fault::PositionLimit, Some(j));
-                }
-                if qd[j].abs() > limits.velocity {
-                    self.trip(Fault::VelocityLimit, Some(j));
-                }
+    /// Position and speed limits (only once running: the arm may start outside and be
+    /// moved in).
+    fn supervise_joint_limits(&mut self, q: &JointVector<N>, qd: &JointVector<N>) {
+        if !matches!(self.phase, Phase::Running(_)) {
+            return;
+        }
+        for j in 0..self.chain.dof() {
+            let limits = self.chain.joints()[j].limits;
+            if q[j] < limits.lower || q[j] > limits.upper {
+                self.trip(Fault::PositionLimit, Some(j));
+            }
+            if qd[j].abs() > limits.velocity {
+                self.trip(Fault::VelocityLimit, Some(j));
             }
         }
+    }
 
-        // Sensor.
-        let mut raw = [0.0; 6];
-        let mut counter = 0;
-        let sensor_ok = match sensor.read_wrench() {
+    /// The force/torque sensor: a finite reading without a fault flag is usable; anything
+    /// else trips its fault (the position loop stays sound: a held fault).
+    fn read_sensor<S: ForceTorqueSensor>(&mut self, sensor: &mut S) -> SensorReading {
+        let mut reading = SensorReading { wrench: [0.0; 6], counter: 0, usable: false };
+        match sensor.read_wrench() {
             Ok(s) => {
-                raw = s.wrench_sensor;
-                counter = s.counter;
-                if !raw.iter().all(|v| v.is_finite()) {
-                    // The position loop is still sound: a sensor fault, held.
+                reading.wrench = s.wrench_sensor;
+                reading.counter = s.counter;
+                if !reading.wrench.iter().all(|v| v.is_finite()) {
                     self.trip(Fault::SensorFault, None);
-                    false
                 } else {
                     match s.status.fault() {
-                        None => true,
+                        None => reading.usable = true,
                         Some(ErrorKind::Saturated) => {
                             self.trip_caused(Fault::SensorSaturated, None, Some(ErrorKind::Saturated));
-                            false
                         }
-                        Some(kind) => {
-                            self.trip_caused(Fault::SensorFault, None, Some(kind));
-                            false
-                        }
+                        Some(kind) => self.trip_caused(Fault::SensorFault, None, Some(kind)),
                     }
                 }
             }
             Err(e) => {
                 let f = if e.kind() == ErrorKind::Stale { Fault::SensorStale } else { Fault::SensorFault };
                 self.trip_caused(f, None, Some(e.kind()));
-                false
             }
-        };
+        }
+        reading
+    }
 
-        // Phase transitions driven by the measurements.
-        if self.phase == Phase::Init && measured.is_some() && sensor_ok {
-            self.estimator.reset(&st.q);
-            self.model_estimator.reset(&st.q);
+    /// The phase changes the measurements drive: init -> tare once both devices read, and
+    /// the tare's average (at rest only, restarted whenever a joint moves: the model's
+    /// gravity reaction is subtracted, so any pose will do) -> ready.
+    fn advance_phase(
+        &mut self,
+        joints_read: bool,
+        reading: &SensorReading,
+        q: &[f64; N],
+        qd: &JointVector<N>,
+    ) {
+        if self.phase == Phase::Init && joints_read && reading.usable {
+            self.estimator.reset(q);
+            self.model_estimator.reset(q);
             self.begin_tare();
         }
-        // The tare needs the arm at rest (the model's gravity reaction is subtracted, so any
-        // pose will do): start the average again whenever a joint moves.
-        let at_rest = qd.iter().all(|v| v.abs() < self.cfg.tare_rest_rad_s);
-        if self.phase == Phase::Tare && !at_rest {
+        if self.phase != Phase::Tare {
+            return;
+        }
+        if !qd.iter().all(|v| v.abs() < self.cfg.tare_rest_rad_s) {
             self.tare_sum = [0.0; 6];
             self.tare_count = 0;
-            self.hold_q = st.q;
+            self.hold_q = *q;
+            return;
         }
-        if self.phase == Phase::Tare && sensor_ok && at_rest {
-            for (s, r) in self.tare_sum.iter_mut().zip(&raw) {
-                *s += r;
-            }
-            self.tare_count += 1;
-            if self.tare_count >= self.cfg.tare_cycles {
-                let n = f64::from(self.tare_count);
-                let mean = self.tare_sum.map(|s| s / n);
-                self.external.tare(&self.chain, &JointVector::from(self.hold_q), &mean, &self.cfg.base);
-                self.phase = Phase::Ready;
-            }
+        if !reading.usable {
+            return;
         }
+        for (s, r) in self.tare_sum.iter_mut().zip(&reading.wrench) {
+            *s += r;
+        }
+        self.tare_count += 1;
+        if self.tare_count >= self.cfg.tare_cycles {
+            let n = f64::from(self.tare_count);
+            let mean = self.tare_sum.map(|s| s / n);
+            self.external.tare(&self.chain, &JointVector::from(self.hold_q), &mean, &self.cfg.base);
+            self.phase = Phase::Ready;
+        }
+    }
 
-        // External wrench.
-        let est = if sensor_ok && matches!(self.phase, Phase::Ready | Phase::Running(_)) {
-            let m = self.model_estimator.state();
-            let (mqd, mqdd) = (JointVector::from(m.qd), JointVector::from(m.qdd));
-            let mut e = self.external.estimate(&self.chain, &q, &mqd, &mqdd, &raw, &self.cfg.base);
-            let f = self.force_filter.update(&[e.tool_force.x, e.tool_force.y, e.tool_force.z]);
-            e.tool_force = Vec3::from(f);
-            e.tau_ext = JointVector::from(self.torque_filter.update(&core::array::from_fn(|j| e.tau_ext[j])));
-            if matches!(self.phase, Phase::Running(_)) && e.tool_force.norm() > self.cfg.collision_force_n {
-                self.trip(Fault::Collision, None);
-            }
-            e
-        } else {
-            ExternalEstimate {
+    /// The external wrench once tared (zero before and without a usable reading), its tool
+    /// force and joint torques low-passed, and the collision reflex while running.
+    fn estimate_external(&mut self, reading: &SensorReading, q: &JointVector<N>) -> ExternalEstimate<N> {
+        if !(reading.usable && matches!(self.phase, Phase::Ready | Phase::Running(_))) {
+            return ExternalEstimate {
                 wrench_base: Wrench::zeros(),
                 tool_force: Vec3::zeros(),
                 tau_ext: JointVector::zeros(),
                 unexplained: 0.0,
-            }
-        };
+            };
+        }
+        let m = self.model_estimator.state();
+        let (mqd, mqdd) = (JointVector::from(m.qd), JointVector::from(m.qdd));
+        let mut e = self.external.estimate(&self.chain, q, &mqd, &mqdd, &reading.wrench, &self.cfg.base);
+        let f = self.force_filter.update(&[e.tool_force.x, e.tool_force.y, e.tool_force.z]);
+        e.tool_force = Vec3::from(f);
+        e.tau_ext = JointVector::from(self.torque_filter.update(&core::array::from_fn(|j| e.tau_ext[j])));
+        if matches!(self.phase, Phase::Running(_)) && e.tool_force.norm() > self.cfg.collision_force_n {
+            self.trip(Fault::Collision, None);
+        }
+        e
+    }
 
-        // Control law.
-        let torque = match self.phase {
-            Phase::Running(mode) => self.run(mode, &q, &qd, &est),
+    /// The joint torques of the phase: the mode's law while running, nothing with the
+    /// drives off or before the first reading, else the PD holding the held position.
+    fn control_law(
+        &mut self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        est: &ExternalEstimate<N>,
+    ) -> JointVector<N> {
+        match self.phase {
+            Phase::Running(mode) => self.run(mode, q, qd, est),
             Phase::Fault if self.supervisor.latched().safe_state() == Some(SafeState::DrivesOff) => {
                 JointVector::zeros()
             }
@@ -696,11 +759,15 @@ impl<const N: usize> Controller<N> {
             _ => {
                 let sp = Setpoint::at_rest(self.hold_q);
                 self.q_cmd = JointVector::from(sp.q);
-                self.pd(&sp, &q, &qd)
+                self.pd(&sp, q, qd)
             }
-        };
+        }
+    }
 
-        // Torque to volts, with the limits.
+    /// Torques to drive volts within the joint's and the drive's torque limits; a limit
+    /// hit for more than `max_saturated_cycles` in a row is a fault, a value that is not
+    /// finite commands 0 V and trips one.
+    fn volts_for(&mut self, torque: &JointVector<N>) -> [f64; N] {
         let mut volts = [0.0; N];
         let mut saturated = false;
         for j in 0..N.min(self.chain.dof()) {
@@ -719,48 +786,35 @@ impl<const N: usize> Controller<N> {
         if self.saturated_cycles > self.cfg.max_saturated_cycles {
             self.trip(Fault::TorqueLimit, None);
         }
+        volts
+    }
 
-        // Drives.
+    /// The drives: off in init and in a drives-off fault, else enabled (when wanted) and
+    /// commanded; returns the volts really sent.
+    fn command_drives<D: MotorDrives<N>>(&mut self, drives: &mut D, volts: [f64; N]) -> [f64; N] {
         let drives_off = self.phase == Phase::Fault
             && self.supervisor.latched().safe_state() == Some(SafeState::DrivesOff);
         if drives_off || self.phase == Phase::Init {
             drives.safe_stop();
-            volts = [0.0; N];
-        } else {
-            if !drives.is_enabled()
-                && self.drives_wanted
-                && let Err(e) = drives.enable()
-            {
-                self.trip_caused(Fault::DriveFault, None, Some(e.kind()));
-            }
-            match drives.command_volts(&volts) {
-                Ok(clamped) if !clamped.is_empty() => self.trip(Fault::VoltageLimit, None),
-                Ok(_) => {}
-                Err(e) => {
-                    self.trip_caused(Fault::DriveFault, None, Some(e.kind()));
-                    drives.safe_stop();
-                    volts = [0.0; N];
-                }
-            }
+            return [0.0; N];
         }
-
-        let mut torque_cmd = [0.0; N];
-        torque_cmd.copy_from_slice(torque.as_slice());
-        CycleSample {
-            time_s: self.time_s,
-            q: st.q,
-            qd: st.qd,
-            qdd: st.qdd,
-            q_cmd: core::array::from_fn(|i| self.q_cmd[i]),
-            torque_cmd,
-            volts,
-            wrench_raw: raw,
-            wrench_ext: core::array::from_fn(|k| est.wrench_base[k]),
-            tool_force: [est.tool_force.x, est.tool_force.y, est.tool_force.z],
-            unexplained: est.unexplained,
-            sensor_counter: counter,
-            phase: self.phase,
-            faults: self.supervisor.latched(),
+        if !drives.is_enabled()
+            && self.drives_wanted
+            && let Err(e) = drives.enable()
+        {
+            self.trip_caused(Fault::DriveFault, None, Some(e.kind()));
+        }
+        match drives.command_volts(&volts) {
+            Ok(clamped) if !clamped.is_empty() => {
+                self.trip(Fault::VoltageLimit, None);
+                volts
+            }
+            Ok(_) => volts,
+            Err(e) => {
+                self.trip_caused(Fault::DriveFault, None, Some(e.kind()));
+                drives.safe_stop();
+                [0.0; N]
+            }
         }
     }
 
