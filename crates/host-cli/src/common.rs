@@ -2,12 +2,15 @@
 //! the arm's model (`--model`, `--tip-link`).
 
 use anyhow::Context as _;
+use kraken_telemetry::TelemetrySample;
 use kraken_telemetry::ipc::{
     CommandClient, MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION,
     OperatorCommand,
 };
+use kraken_telemetry::ipc::{TelemetrySubscriber, telemetry_service_name};
 use std::path::Path;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Result, bail};
@@ -152,4 +155,34 @@ pub(crate) fn exit_as_if_by_sigpipe() -> ! {
     let _ = raise(Signal::SIGPIPE);
     // Not reached: the default action of SIGPIPE ends the process.
     std::process::exit(128 + Signal::SIGPIPE as i32)
+}
+
+/// kraken-ctl's first telemetry sample on `sub`, waited for up to `ctx.timeout` (polling
+/// every millisecond); `None` when `stop` is raised first (Ctrl-C while waiting).
+///
+/// # Errors
+/// No sample within the timeout, naming the service and the instance; a broken subscriber.
+pub(crate) fn first_sample(
+    ctx: &Context,
+    sub: &mut TelemetrySubscriber,
+    stop: Option<&AtomicBool>,
+) -> Result<Option<TelemetrySample>> {
+    let waited = std::time::Instant::now();
+    loop {
+        if let Some(s) = sub.latest()? {
+            return Ok(Some(s));
+        }
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            return Ok(None);
+        }
+        if waited.elapsed() >= ctx.timeout {
+            bail!(
+                "no telemetry on '{}' within {:.1} s: is kraken-ctl running with --instance {}?",
+                telemetry_service_name(&ctx.instance),
+                ctx.timeout.as_secs_f64(),
+                ctx.instance
+            );
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
 }

@@ -50,9 +50,7 @@ use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
 use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer};
 use anyhow::{Context as _, Result, bail};
 use kraken_telemetry::TelemetrySample;
-use kraken_telemetry::ipc::{
-    TelemetrySubscriber, fault_names, mode_name, phase_name, telemetry_service_name,
-};
+use kraken_telemetry::ipc::{TelemetrySubscriber, fault_names, mode_name, phase_name};
 use serde::Serialize;
 use serde_json::json;
 use std::io::{IsTerminal as _, Write as _};
@@ -92,23 +90,8 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handlers")?;
     }
     let mut sub = TelemetrySubscriber::create(&ctx.instance).context("cannot subscribe to kraken-ctl")?;
-    let waited = Instant::now();
-    let first = loop {
-        if let Some(s) = sub.latest()? {
-            break s;
-        }
-        if stop.load(Ordering::Relaxed) {
-            return Ok(ExitCode::SUCCESS);
-        }
-        if waited.elapsed() >= ctx.timeout {
-            bail!(
-                "no telemetry on '{}' within {:.1} s: is kraken-ctl running with --instance {}?",
-                telemetry_service_name(&ctx.instance),
-                ctx.timeout.as_secs_f64(),
-                ctx.instance
-            );
-        }
-        std::thread::sleep(Duration::from_millis(1));
+    let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
+        return Ok(ExitCode::SUCCESS);
     };
     if !args.joints.is_empty() && args.joints.len() != first.joints() {
         bail!("--joints: {} names for a {}-joint arm", args.joints.len(), first.joints());

@@ -1,11 +1,8 @@
 //! `host-cli monitor`: a live table of kraken-ctl's telemetry, redrawn a few times a second.
 
 use crate::common::Context;
-use anyhow::bail;
 use kraken_telemetry::TelemetrySample;
-use kraken_telemetry::ipc::{
-    TelemetrySubscriber, fault_names, mode_name, phase_name, telemetry_service_name,
-};
+use kraken_telemetry::ipc::{TelemetrySubscriber, fault_names, mode_name, phase_name};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::process::ExitCode;
@@ -46,20 +43,8 @@ pub(crate) struct Stats {
 pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let mut sub = TelemetrySubscriber::create(&ctx.instance)?;
-    let start = Instant::now();
-    let mut latest = loop {
-        if let Some(s) = sub.latest()? {
-            break s;
-        }
-        if start.elapsed() >= ctx.timeout {
-            bail!(
-                "no telemetry on '{}' within {:.1} s: is kraken-ctl running with --instance {}?",
-                telemetry_service_name(&ctx.instance),
-                ctx.timeout.as_secs_f64(),
-                ctx.instance
-            );
-        }
-        std::thread::sleep(Duration::from_millis(1));
+    let Some(mut latest) = crate::common::first_sample(ctx, &mut sub, None)? else {
+        return Ok(ExitCode::SUCCESS);
     };
     let mut window = Instant::now();
     let mut last_sample = window;

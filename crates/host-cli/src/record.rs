@@ -33,15 +33,8 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     // A deep queue: the recorder drains it every few milliseconds and must lose nothing.
     let mut sub =
         TelemetrySubscriber::with_buffer(&ctx.instance, 512).context("cannot subscribe to kraken-ctl")?;
-    let waited = Instant::now();
-    let first = loop {
-        if let Some(s) = sub.latest()? {
-            break s;
-        }
-        if waited.elapsed() > ctx.timeout || stop.load(Ordering::Relaxed) {
-            bail!("no telemetry from kraken-ctl instance '{}' within {:?}", ctx.instance, ctx.timeout);
-        }
-        std::thread::sleep(Duration::from_millis(5));
+    let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
+        bail!("interrupted before kraken-ctl '{}' published anything; nothing recorded", ctx.instance);
     };
     let dof = first.joints();
     let joint_names = if args.joints.is_empty() {

@@ -48,18 +48,6 @@ pub use structure::BaseStructure;
 
 use std::path::PathBuf;
 
-impl From<kraken_formats::identification::ResultFileError> for IdentifyError {
-    fn from(e: kraken_formats::identification::ResultFileError) -> Self {
-        use kraken_formats::identification::ResultFileError as E;
-        match e {
-            E::Bad { path, reason } => Self::BadResult { path, reason },
-            E::Io { path, source } => Self::Io { path, source },
-            // A future variant keeps its text.
-            other => Self::BadResult { path: PathBuf::new(), reason: other.to_string() },
-        }
-    }
-}
-
 /// Why an identification (or its input) failed. Nothing is written when one is returned.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -142,21 +130,7 @@ pub enum IdentifyError {
     /// A setting is out of range.
     #[error("invalid setting: {0}")]
     Setting(String),
-    /// A result file is unreadable or does not fit the model.
-    #[error("result file {path}: {reason}")]
-    BadResult {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        reason: String,
-    },
-    /// Writing a file failed.
-    #[error("cannot write {path}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
+    /// A result file unreadable, not for this model, or not written.
+    #[error(transparent)]
+    ResultFile(#[from] kraken_formats::identification::ResultFileError),
 }
