@@ -28,24 +28,21 @@ fn meta() -> LogMeta {
     }
 }
 
-/// xorshift64*: reproducible values with every bit pattern of a real run's doubles.
-struct Rng(u64);
+/// The test kit's generator: reproducible values, doubles in `[-10, 10)`.
+struct Rng(kraken_testkit::Rng);
 
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+        self.0.next_u64()
     }
     fn f64(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64 * 20.0 - 10.0
+        self.0.uniform(-10.0, 10.0)
     }
 }
 
 /// Synthetic samples: time and counters as the loop makes them, values random.
 fn samples(n: usize, seed: u64) -> Vec<TelemetrySample> {
-    let mut rng = Rng(seed);
+    let mut rng = Rng(kraken_testkit::Rng::new(seed));
     (0..n as u64)
         .map(|k| {
             let mut s = TelemetrySample {

@@ -7,26 +7,21 @@ use kraken_dynamics::{
 };
 use nalgebra::{Matrix3, Rotation3, Translation3};
 
-/// SplitMix64: a small seeded generator, so every case is reproducible from its seed.
-pub struct Rng(u64);
+/// The test kit's generator (seeded, reproducible), with random geometry on top.
+pub struct Rng(kraken_testkit::Rng);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Self(seed ^ 0x9E37_79B9_7F4A_7C15)
+        Self(kraken_testkit::Rng::new(seed))
     }
 
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// Uniform in `[lo, hi)`.
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        let u = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        lo + (hi - lo) * u
+        self.0.uniform(lo, hi)
     }
 
     pub fn vec3(&mut self, s: f64) -> Vec3 {
