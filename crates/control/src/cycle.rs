@@ -21,6 +21,7 @@ pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
 use crate::safety::{Fault, FaultSet, SafeState, Supervisor};
 use crate::trajectory::{Setpoint, Trajectory};
 use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, Vec3, Wrench};
+use kraken_hal::lowpass::TwoPole;
 use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, ForceTorqueSensor, MotorDrives};
 use nalgebra::Matrix3;
 
@@ -908,18 +909,17 @@ impl<const N: usize> Controller<N> {
     }
 }
 
-/// Two critically damped poles per channel, exact at the period: `a = exp(-w dt)`.
+/// Two critically damped poles per channel ([`kraken_hal::lowpass::TwoPole`], the model
+/// of a JR3 stage too).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct LowPass<const K: usize> {
-    a: f64,
+    poles: TwoPole,
     s: [[f64; 2]; K],
 }
 
 impl<const K: usize> LowPass<K> {
     fn new(dt: f64, cutoff_hz: f64) -> Self {
-        // Each of the two poles at w_p = w_c / sqrt(sqrt(2) - 1) puts -3 dB at the cut-off.
-        let wp = core::f64::consts::TAU * cutoff_hz / libm::sqrt(core::f64::consts::SQRT_2 - 1.0);
-        Self { a: libm::exp(-wp * dt), s: [[0.0; 2]; K] }
+        Self { poles: TwoPole::new(cutoff_hz, dt), s: [[0.0; 2]; K] }
     }
 
     fn reset(&mut self) {
@@ -927,13 +927,7 @@ impl<const K: usize> LowPass<K> {
     }
 
     fn update(&mut self, x: &[f64; K]) -> [f64; K] {
-        let a = self.a;
-        core::array::from_fn(|k| {
-            let s = &mut self.s[k];
-            s[0] = a * s[0] + (1.0 - a) * x[k];
-            s[1] = a * s[1] + (1.0 - a) * s[0];
-            s[1]
-        })
+        core::array::from_fn(|k| self.poles.update(&mut self.s[k], x[k]))
     }
 }
 

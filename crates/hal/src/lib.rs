@@ -15,6 +15,7 @@ pub mod drive;
 pub mod encoder;
 pub mod error;
 pub mod ft;
+pub mod lowpass;
 pub mod mmio;
 
 pub use drive::{DriveModel, JointMask, MotorDrives};

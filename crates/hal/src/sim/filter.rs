@@ -9,6 +9,7 @@
 //! `0.95 / f_c`, the table's delay.
 
 use crate::ft::FilterStage;
+use crate::lowpass::TwoPole;
 
 /// JR3 sample rate (Hz).
 pub const JR3_RATE_HZ: f64 = 8000.0;
@@ -16,8 +17,8 @@ pub const JR3_RATE_HZ: f64 = 8000.0;
 /// Six axes through six cascaded stages.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Jr3Cascade {
-    /// Pole factor `a = exp(-w_p dt)` of stages F1..F6.
-    a: [f64; 6],
+    /// The two poles of stages F1..F6.
+    stages: [TwoPole; 6],
     /// Two pole states per stage per axis.
     state: [[[f64; 2]; 6]; 6],
     /// Latest F0 input.
@@ -28,13 +29,9 @@ impl Jr3Cascade {
     /// A cascade at rest at `initial` on every stage.
     pub fn new(initial: [f64; 6]) -> Self {
         let dt = 1.0 / JR3_RATE_HZ;
-        let a = core::array::from_fn(|k| {
-            let fc = FilterStage::ALL[k + 1].cutoff_hz();
-            let wp = core::f64::consts::TAU * fc / libm::sqrt(core::f64::consts::SQRT_2 - 1.0);
-            libm::exp(-wp * dt)
-        });
+        let stages = core::array::from_fn(|k| TwoPole::new(FilterStage::ALL[k + 1].cutoff_hz(), dt));
         let state = core::array::from_fn(|_| core::array::from_fn(|axis| [initial[axis]; 2]));
-        Self { a, state, raw: initial }
+        Self { stages, state, raw: initial }
     }
 
     /// Feed one 8 kHz sample.
@@ -42,11 +39,8 @@ impl Jr3Cascade {
         self.raw = *x;
         for axis in 0..6 {
             let mut input = x[axis];
-            for (k, a) in self.a.iter().enumerate() {
-                let s = &mut self.state[k][axis];
-                s[0] = a * s[0] + (1.0 - a) * input;
-                s[1] = a * s[1] + (1.0 - a) * s[0];
-                input = s[1];
+            for (k, stage) in self.stages.iter().enumerate() {
+                input = stage.update(&mut self.state[k][axis], input);
             }
         }
     }
