@@ -131,18 +131,30 @@ impl<const N: usize> Fourier<N> {
     /// The setpoint at time `t`.
     pub fn at(&self, t: f64) -> Setpoint<N> {
         let mut sp = Setpoint::at_rest(self.q0);
-        for p in 1..=self.harmonics.min(MAX_HARMONICS) {
-            let w = self.omega_f * p as f64;
-            let (s, c) = (libm::sin(w * t), libm::cos(w * t));
-            for j in 0..N {
-                let (a, b) = (self.a[j][p - 1], self.b[j][p - 1]);
-                sp.q[j] += a * c + b * s;
-                sp.qd[j] += w * (-a * s + b * c);
-                sp.qdd[j] += -w * w * (a * c + b * s);
-            }
+        let h = self.harmonics.min(MAX_HARMONICS);
+        for j in 0..N {
+            let (q, qd, qdd) = fourier_series(self.omega_f, &self.a[j][..h], &self.b[j][..h], t);
+            sp.q[j] += q;
+            sp.qd[j] = qd;
+            sp.qdd[j] = qdd;
         }
         sp
     }
+}
+
+/// One joint's Fourier series (eq. 2.27-2.29) without its offset, and its first two
+/// derivatives at `t`: `sum_p a_p cos(w p t) + b_p sin(w p t)`, `p = 1..len(a)`, `w = omega_f`.
+/// The one evaluation for the trajectory the controller runs and the excitation design.
+pub fn fourier_series(omega_f: f64, a: &[f64], b: &[f64], t: f64) -> (f64, f64, f64) {
+    let (mut q, mut qd, mut qdd) = (0.0, 0.0, 0.0);
+    for (p, (a, b)) in a.iter().zip(b).enumerate() {
+        let w = omega_f * (p + 1) as f64;
+        let (s, c) = (libm::sin(w * t), libm::cos(w * t));
+        q += a * c + b * s;
+        qd += w * (-a * s + b * c);
+        qdd += -w * w * (a * c + b * s);
+    }
+    (q, qd, qdd)
 }
 
 /// The trajectory a position-controlled mode follows.

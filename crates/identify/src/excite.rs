@@ -240,13 +240,11 @@ impl Excitation {
         let n = self.q0.len();
         let (mut q, mut qd, mut qdd) = (self.q0.clone(), vec![0.0; n], vec![0.0; n]);
         for j in 0..n {
-            for (p, (a, b)) in self.a[j].iter().zip(&self.b[j]).enumerate() {
-                let w = self.omega_f * (p + 1) as f64;
-                let (s, c) = (w * t).sin_cos();
-                q[j] += a * c + b * s;
-                qd[j] += w * (b * c - a * s);
-                qdd[j] -= w * w * (a * c + b * s);
-            }
+            let (dq, v, acc) =
+                kraken_control::trajectory::fourier_series(self.omega_f, &self.a[j], &self.b[j], t);
+            q[j] += dq;
+            qd[j] = v;
+            qdd[j] = acc;
         }
         (q, qd, qdd)
     }
