@@ -89,3 +89,31 @@ def test_bad_input_raises() -> None:
         kraken.identify(robot, t, still, np.tile(w[0], (len(t), 1)))
     with pytest.raises(FileNotFoundError):
         kraken.Identification.load("/nonexistent/result.json")
+
+
+def test_the_coulomb_band_is_kept_checked_and_defaults_to_the_ideal_sign(tmp_path: Path) -> None:
+    """RESULT.json keeps the Coulomb velocity band of the fit; a file written before it
+    existed means the ideal sign (0); a negative or non-finite band is refused."""
+    robot = kraken.Robot.builtin("lab_2dof")
+    t, q, qd, qdd = motion(robot, 30.0)
+    reading = OFFSET - robot.base_wrench(q, qd, qdd)
+    effort = robot.rnea(q, qd, qdd)
+    ident = kraken.identify(robot, t, q, reading, effort, model="lab_2dof", coulomb_band=0.02)
+    path = tmp_path / "result.json"
+    ident.save(path)
+    doc = json.loads(path.read_text())
+    assert doc["coulomb_band_rad_s"] == 0.02
+    # The prediction uses the band: at a slow rate tanh(qd / band) is far from sign(qd).
+    slow = np.array([[0.0, 0.8]]), np.array([[0.005, -0.005]]), np.zeros((1, 2))
+    with_band = kraken.Identification.load(path).predict_joint_torques(*slow)
+    del doc["coulomb_band_rad_s"]
+    path.write_text(json.dumps(doc))
+    ideal = kraken.Identification.load(path).predict_joint_torques(*slow)
+    assert not np.allclose(with_band, ideal)
+    # A negative band is refused by name; JSON has no NaN, so a NaN written by a careless
+    # tool is refused as malformed JSON.
+    for bad, match in ((-0.01, "coulomb_band_rad_s"), (float("nan"), "result file")):
+        doc["coulomb_band_rad_s"] = bad
+        path.write_text(json.dumps(doc))
+        with pytest.raises(kraken.KrakenError, match=match):
+            kraken.Identification.load(path)

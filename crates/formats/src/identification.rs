@@ -218,6 +218,12 @@ impl IdentificationResult {
         if !r.parameters.iter().chain(&r.gravity).all(|v| v.is_finite()) {
             return Err(bad("a parameter is not finite".into()));
         }
+        if !(r.coulomb_band_rad_s.is_finite() && r.coulomb_band_rad_s >= 0.0) {
+            return Err(bad(format!(
+                "coulomb_band_rad_s = {}: the Coulomb velocity band must be 0 or positive",
+                r.coulomb_band_rad_s
+            )));
+        }
         Ok(r)
     }
 

@@ -66,7 +66,8 @@ pub(crate) fn calibrate(args: &CalibrateArgs) -> Result<ExitCode> {
         );
     }
     let toml = sensor_toml(&cal, &args.log.display().to_string());
-    print!("{toml}");
+    // Through `outln!`: a closed pipe (`| head`) ends quietly instead of panicking.
+    outln!("{}", toml.trim_end())?;
     // A residual far above the spread means the model does not explain the readings.
     if cal.residual_rms[1] > 0.1 * cal.spread[1] {
         eprintln!(
