@@ -271,28 +271,125 @@ fn pair(w: &Wrench) -> [Vec3; 2] {
 /// One uniform sample: time (s), joint angles, reading.
 type Sample = (f64, Vec<f64>, [f64; 6]);
 
-/// Every uniform sample of a log, by segment (with its rate).
-#[derive(Default)]
-struct Collect {
-    segments: Vec<(f64, Vec<Sample>)>,
+/// A stretch at rest being averaged (Welford's running mean and variance).
+struct Stretch {
+    /// First and latest time at rest (s).
+    t0: f64,
+    t_last: f64,
+    /// First time averaged (after the settling), samples averaged, means, sums of squares.
+    first: Option<f64>,
+    n: usize,
+    q: Vec<f64>,
+    w: [f64; 6],
+    m2: [f64; 6],
 }
 
-impl SampleSink for Collect {
-    fn begin_segment(&mut self, rate_hz: f64) {
-        self.segments.push((rate_hz, Vec::new()));
-    }
-    fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], _effort: &[f64]) {
-        if let Some((_, s)) = self.segments.last_mut() {
-            s.push((t, q.to_vec(), *wrench));
+/// Finds the poses at rest while the log streams by: memory is a window of `2 h + 1`
+/// samples (+-50 ms) and the running sums of one stretch, whatever the log's length.
+struct RestFinder<'o> {
+    opts: &'o RestOptions,
+    rate: f64,
+    h: usize,
+    window: std::collections::VecDeque<Sample>,
+    stretch: Option<Stretch>,
+    poses: Vec<StaticPose>,
+    longest: f64,
+}
+
+impl RestFinder<'_> {
+    /// The centre of a full window: at rest when every joint is slower than the threshold
+    /// between the window's ends (speed over +-50 ms: encoder counts and the position
+    /// loop's hunting stay well below it, a move does not).
+    fn centre(&mut self) {
+        let (first, last) = (&self.window[0], &self.window[2 * self.h]);
+        let dt = 2.0 * self.h as f64 / self.rate;
+        let still =
+            first.1.iter().zip(&last.1).all(|(x, y)| ((y - x) / dt).abs() < self.opts.max_speed_rad_s);
+        if !still {
+            self.close();
+            return;
+        }
+        let (t, q, w) = &self.window[self.h];
+        let st = self.stretch.get_or_insert_with(|| Stretch {
+            t0: *t,
+            t_last: *t,
+            first: None,
+            n: 0,
+            q: vec![0.0; q.len()],
+            w: [0.0; 6],
+            m2: [0.0; 6],
+        });
+        st.t_last = *t;
+        if *t < st.t0 + self.opts.settle_s {
+            return;
+        }
+        st.first.get_or_insert(*t);
+        st.n += 1;
+        let k = st.n as f64;
+        for (m, v) in st.q.iter_mut().zip(q) {
+            *m += (v - *m) / k;
+        }
+        for c in 0..6 {
+            let d = w[c] - st.w[c];
+            st.w[c] += d / k;
+            st.m2[c] += d * (w[c] - st.w[c]);
         }
     }
-    fn end_segment(&mut self) {}
+
+    /// The stretch at rest ends: a pose if enough of it was averaged.
+    fn close(&mut self) {
+        let Some(st) = self.stretch.take() else { return };
+        self.longest = self.longest.max(st.t_last - st.t0);
+        if let Some(first) = st.first
+            && st.t_last - first >= self.opts.min_rest_s
+        {
+            self.poses.push(StaticPose {
+                q: st.q,
+                wrench_sensor: st.w,
+                wrench_std: core::array::from_fn(|c| (st.m2[c] / st.n as f64).sqrt()),
+                window_s: [first, st.t_last],
+                samples: st.n,
+            });
+        }
+    }
+}
+
+impl SampleSink for RestFinder<'_> {
+    fn begin_segment(&mut self, rate_hz: f64) {
+        self.rate = rate_hz;
+        self.h = ((0.05 * rate_hz).round() as usize).max(1);
+        self.window.clear();
+        self.stretch = None;
+    }
+
+    fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], _effort: &[f64]) {
+        // Reuse the oldest sample's buffer once the window is full: nothing allocated per sample.
+        let mut entry = if self.window.len() > 2 * self.h {
+            self.window.pop_front().unwrap_or_default()
+        } else {
+            (0.0, Vec::with_capacity(q.len()), [0.0; 6])
+        };
+        entry.0 = t;
+        entry.1.clear();
+        entry.1.extend_from_slice(q);
+        entry.2 = *wrench;
+        self.window.push_back(entry);
+        if self.window.len() == 2 * self.h + 1 {
+            self.centre();
+        }
+    }
+
+    fn end_segment(&mut self) {
+        // The last h samples of a segment have no full window: the stretch ends there.
+        self.close();
+        self.window.clear();
+    }
 }
 
 /// The poses at rest in a log of `kraken-ctl` (`/joint_states` and `/base_wrench`, aligned
 /// as for identification): every stretch where each joint is slower than
 /// [`RestOptions::max_speed_rad_s`], less its first [`RestOptions::settle_s`], averaged when
-/// at least [`RestOptions::min_rest_s`] remain.
+/// at least [`RestOptions::min_rest_s`] remain. The log streams through (bounded memory).
 ///
 /// # Errors
 /// The log unreadable or damaged, joint names that do not match (a NaN in a message is
@@ -307,71 +404,26 @@ pub fn static_poses_from_log(
     if !(positive(opts.max_speed_rad_s) && settle_ok && positive(opts.min_rest_s)) {
         return Err(CalibrationError::Setting(format!("rest options {opts:?}: must be positive")));
     }
-    let mut sink = Collect::default();
-    read_samples(path, &Topics::default(), joint_names, Some(false), &mut sink)?;
-    let mut poses = Vec::new();
-    let mut longest = 0.0_f64;
-    for (rate, s) in &sink.segments {
-        // Speed from the angles over +-50 ms: encoder counts and the position loop's
-        // hunting stay well below the threshold, a move does not.
-        let h = ((0.05 * rate).round() as usize).max(1);
-        let dt = 2.0 * h as f64 / rate;
-        let n = s.len();
-        let still: Vec<bool> = (0..n)
-            .map(|i| {
-                let (a, b) = (i.saturating_sub(h), (i + h).min(n - 1));
-                if b - a < 2 * h {
-                    return false;
-                }
-                s[a].1.iter().zip(&s[b].1).all(|(x, y)| ((y - x) / dt).abs() < opts.max_speed_rad_s)
-            })
-            .collect();
-        let mut i = 0;
-        while i < n {
-            if !still[i] {
-                i += 1;
-                continue;
-            }
-            let start = i;
-            while i < n && still[i] {
-                i += 1;
-            }
-            let (t0, t1) = (s[start].0, s[i - 1].0);
-            longest = longest.max(t1 - t0);
-            let first = (start..i).find(|&k| s[k].0 >= t0 + opts.settle_s);
-            let Some(first) = first else { continue };
-            if t1 - s[first].0 < opts.min_rest_s {
-                continue;
-            }
-            poses.push(average(&s[first..i]));
-        }
-    }
-    if poses.is_empty() {
+    let mut finder = RestFinder {
+        opts,
+        rate: 1.0,
+        h: 1,
+        window: std::collections::VecDeque::new(),
+        stretch: None,
+        poses: Vec::new(),
+        longest: 0.0,
+    };
+    read_samples(path, &Topics::default(), joint_names, Some(false), &mut finder)?;
+    if finder.poses.is_empty() {
         return Err(CalibrationError::NotAtRest {
-            longest_s: longest,
+            longest_s: finder.longest,
             needed_s: opts.settle_s + opts.min_rest_s,
             max_speed_rad_s: opts.max_speed_rad_s,
             settle_s: opts.settle_s,
             min_rest_s: opts.min_rest_s,
         });
     }
-    Ok(poses)
-}
-
-fn average(window: &[Sample]) -> StaticPose {
-    let k = window.len() as f64;
-    let dof = window[0].1.len();
-    let q = (0..dof).map(|j| window.iter().map(|s| s.1[j]).sum::<f64>() / k).collect();
-    let mean: [f64; 6] = core::array::from_fn(|c| window.iter().map(|s| s.2[c]).sum::<f64>() / k);
-    let std =
-        core::array::from_fn(|c| (window.iter().map(|s| (s.2[c] - mean[c]).powi(2)).sum::<f64>() / k).sqrt());
-    StaticPose {
-        q,
-        wrench_sensor: mean,
-        wrench_std: std,
-        window_s: [window[0].0, window[window.len() - 1].0],
-        samples: window.len(),
-    }
+    Ok(finder.poses)
 }
 
 #[cfg(test)]
