@@ -5,7 +5,8 @@
   a stack of states, computed in Rust with the GIL released.
 - :class:`Identification` and :func:`identify`: identified models (``host-cli identify``'s
   results, or fits from arrays) and their predictions of the sensor and joint torques.
-- :func:`read_mcap`: a Kraken MCAP log as numpy arrays per topic.
+- :func:`read_mcap`: a Kraken MCAP log as numpy arrays per topic; :data:`SAMPLE_FIELDS`
+  says where each field of the controller's telemetry sample is in it, with its unit.
 - :class:`Controller`: the 500 Hz control cycle stepped from Python (sim-in-the-loop).
 - :class:`SimArm`: the project's simulated arm, steppable.
 - :class:`KrakenError` (a ``ValueError``) for bad input; :class:`CommandRefused` for a
@@ -17,6 +18,7 @@ Jacobian rows ``[v; w]`` in the base frame, SI units throughout.
 """
 
 from ._kraken import (
+    SAMPLE_FIELDS,
     CommandRefused,
     Controller,
     Identification,
@@ -29,6 +31,7 @@ from ._kraken import (
 )
 
 __all__ = [
+    "SAMPLE_FIELDS",
     "CommandRefused",
     "Controller",
     "Identification",

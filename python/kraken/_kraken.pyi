@@ -157,6 +157,12 @@ def identify(
     identify --coulomb-band``. :class:`KrakenError` if the data are too short, not exciting
     enough, or malformed."""
 
+SAMPLE_FIELDS: tuple[dict[str, Any], ...]
+"""Every field of the controller's telemetry sample (``kraken_telemetry::SAMPLE_FIELDS``):
+``{"name": str, "unit": str, "per_joint": bool, "log": [(topic, key), ...]}``, where
+``read_mcap(path)[topic][key]`` holds it (``stamp_ns`` for the time; an empty ``log`` for
+what the log implies, such as the joint count)."""
+
 def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
     """Read a Kraken MCAP log (as written by kraken-ctl or ``host-cli record``).
 

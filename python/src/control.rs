@@ -287,21 +287,38 @@ impl<const N: usize> CtrlState<N> {
 
     fn sample<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         let Some(s) = &self.last else { return Ok(None) };
+        // Exhaustive: a new field of the cycle sample does not compile until Python has it.
+        let CycleSample {
+            time_s,
+            q,
+            qd,
+            qdd,
+            q_cmd,
+            torque_cmd,
+            volts,
+            wrench_raw,
+            wrench_ext,
+            tool_force,
+            unexplained,
+            sensor_counter,
+            phase,
+            faults,
+        } = s;
         let d = PyDict::new(py);
-        d.set_item("time", s.time_s)?;
-        d.set_item("q", vec1(py, &s.q))?;
-        d.set_item("qd", vec1(py, &s.qd))?;
-        d.set_item("qdd", vec1(py, &s.qdd))?;
-        d.set_item("q_cmd", vec1(py, &s.q_cmd))?;
-        d.set_item("torque_cmd", vec1(py, &s.torque_cmd))?;
-        d.set_item("volts", vec1(py, &s.volts))?;
-        d.set_item("wrench_raw", vec1(py, &s.wrench_raw))?;
-        d.set_item("wrench_ext", vec1(py, &s.wrench_ext))?;
-        d.set_item("tool_force", vec1(py, &s.tool_force))?;
-        d.set_item("unexplained", s.unexplained)?;
-        d.set_item("sensor_counter", s.sensor_counter)?;
-        d.set_item("phase", s.phase.name())?;
-        d.set_item("faults", s.faults.iter().map(|f| f.name()).collect::<Vec<_>>())?;
+        d.set_item("time", time_s)?;
+        d.set_item("q", vec1(py, q))?;
+        d.set_item("qd", vec1(py, qd))?;
+        d.set_item("qdd", vec1(py, qdd))?;
+        d.set_item("q_cmd", vec1(py, q_cmd))?;
+        d.set_item("torque_cmd", vec1(py, torque_cmd))?;
+        d.set_item("volts", vec1(py, volts))?;
+        d.set_item("wrench_raw", vec1(py, wrench_raw))?;
+        d.set_item("wrench_ext", vec1(py, wrench_ext))?;
+        d.set_item("tool_force", vec1(py, tool_force))?;
+        d.set_item("unexplained", unexplained)?;
+        d.set_item("sensor_counter", sensor_counter)?;
+        d.set_item("phase", phase.name())?;
+        d.set_item("faults", faults.iter().map(|f| f.name()).collect::<Vec<_>>())?;
         Ok(Some(d))
     }
 }

@@ -2,13 +2,14 @@
 
 use crate::arrays::mat2;
 use crate::errors::err;
+use kraken_telemetry::SAMPLE_FIELDS;
 use kraken_telemetry::log::{
     JointStateMsg, LogError, TOPIC_BASE_WRENCH, TOPIC_CYCLE, TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS,
     TOPIC_JOINT_STATES, WrenchMsg, read_log,
 };
 use numpy::PyArray1;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 use std::path::PathBuf;
 
 /// Rows of equal length `cols` as a `(rows, cols)` array; an error naming the message
@@ -123,7 +124,23 @@ pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyD
     Ok(out)
 }
 
+/// `kraken.SAMPLE_FIELDS`: every field of the telemetry sample with its unit and where
+/// `read_mcap`'s result holds it, `(topic, key)` (the stamp is `stamp_ns`).
+fn sample_fields<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+    let entries = SAMPLE_FIELDS.iter().map(|f| {
+        let d = PyDict::new(py);
+        d.set_item("name", f.name)?;
+        d.set_item("unit", f.unit)?;
+        d.set_item("per_joint", f.per_joint)?;
+        let key = |field: &'static str| if field == "header" { "stamp_ns" } else { field };
+        d.set_item("log", f.log.iter().map(|p| (p.topic, key(p.field))).collect::<Vec<_>>())?;
+        Ok(d)
+    });
+    PyTuple::new(py, entries.collect::<PyResult<Vec<_>>>()?)
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_mcap, m)?)?;
+    m.add("SAMPLE_FIELDS", sample_fields(m.py())?)?;
     Ok(())
 }

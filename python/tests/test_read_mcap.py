@@ -91,3 +91,28 @@ def test_files_that_are_not_kraken_logs(tmp_path: Path) -> None:
         kraken.read_mcap(magic_then_junk)
     with pytest.raises(FileNotFoundError):
         kraken.read_mcap(tmp_path / "missing.mcap")
+
+
+def test_every_sample_field_is_where_sample_fields_says(sample_log: Path) -> None:
+    log = kraken.read_mcap(sample_log)
+    count = len(log["/kraken/cycle"]["cycle"])
+    names = {f["name"] for f in kraken.SAMPLE_FIELDS}
+    assert {"time_ns", "q", "qd", "qdd", "q_cmd", "torque_cmd", "volts", "wrench_raw", "wrench_ext"} <= names
+    for f in kraken.SAMPLE_FIELDS:
+        assert f["unit"] == "" or f["unit"][0].isalpha(), f
+        for topic, key in f["log"]:
+            values = np.asarray(log[topic][key])
+            assert len(values) == count, (f["name"], topic, key)
+            if f["per_joint"]:
+                assert values.shape == (count, DOF), (f["name"], topic, key)
+    # The formulas of the example, read through the table (the loop timing is one field of
+    # the sample and four of the log).
+    e = [expected(k) for k in range(count)]
+    e = [{**x, "cycle": k} for k, x in enumerate(e)]
+    checked = set()
+    for f in kraken.SAMPLE_FIELDS:
+        for topic, key in f["log"]:
+            formula = key if f["name"] == "timing" else f["name"]
+            assert np.array_equal(log[topic][key], [x[formula] for x in e]), (f["name"], topic, key)
+            checked.add(f["name"])
+    assert names - checked == {"dof", "reserved"}

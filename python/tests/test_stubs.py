@@ -25,6 +25,11 @@ def stub_names() -> tuple[set[str], dict[str, set[str]]]:
             }
         elif isinstance(node, ast.FunctionDef):
             top.add(node.name)
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            # A module constant (type aliases and dunders are not runtime names here).
+            alias = isinstance(node.annotation, ast.Name) and node.annotation.id == "TypeAlias"
+            if not alias and not node.target.id.startswith("_"):
+                top.add(node.target.id)
     return top, members
 
 

@@ -49,8 +49,12 @@
 use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
 use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer};
 use anyhow::{Context as _, Result, bail};
-use kraken_telemetry::TelemetrySample;
 use kraken_telemetry::ipc::{TelemetrySubscriber, fault_names, mode_name, phase_name};
+use kraken_telemetry::log::{
+    CYCLE_TYPE, JOINT_STATE_TYPE, TOPIC_BASE_WRENCH, TOPIC_CYCLE, TOPIC_EXTERNAL_WRENCH,
+    TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES, WRENCH_STAMPED_TYPE,
+};
+use kraken_telemetry::{CycleTiming, TelemetrySample};
 use serde::Serialize;
 use serde_json::json;
 use std::io::{IsTerminal as _, Write as _};
@@ -318,26 +322,49 @@ struct Cycle<'a> {
 }
 
 impl<'a> Cycle<'a> {
+    /// The cycle message of `s`. The relay's one exhaustive look at the sample: a new
+    /// field does not compile until it has a place here or on another channel (`send`).
     fn new(s: &'a TelemetrySample) -> Self {
         let n = s.joints();
+        let TelemetrySample {
+            time_ns,
+            cycle,
+            dof: _,      // the length of the joint arrays
+            reserved: _, // padding
+            phase,
+            mode,
+            faults,
+            sensor_counter,
+            q: _,          // joint states
+            qd: _,         // joint states
+            q_cmd: _,      // joint commands
+            torque_cmd: _, // joint states and commands
+            wrench_raw: _, // base wrench
+            wrench_ext: _, // external wrench
+            qdd,
+            volts,
+            tool_force,
+            unexplained,
+            timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns },
+        } = s;
         Self {
-            header: Header::new(s.time_ns, BASE_FRAME),
-            cycle: s.cycle,
-            phase: s.phase,
-            phase_name: phase_name(s.phase),
-            mode: s.mode,
-            mode_name: mode_name(u32::from(s.mode)).unwrap_or("none"),
-            faults: s.faults,
-            fault_names: fault_names(s.faults).collect(),
-            sensor_counter: s.sensor_counter,
-            wake_late_ns: s.timing.wake_late_ns,
-            compute_ns: s.timing.compute_ns,
-            period_ns: s.timing.period_ns,
-            overruns: s.timing.overruns,
-            unexplained: s.unexplained,
-            tool_force: s.tool_force,
-            volts: &s.volts[..n],
-            acceleration: &s.qdd[..n],
+            header: Header::new(*time_ns, BASE_FRAME),
+            cycle: *cycle,
+            phase: *phase,
+            phase_name: phase_name(*phase),
+            mode: *mode,
+            mode_name: mode_name(u32::from(*mode)).unwrap_or("none"),
+            faults: *faults,
+            fault_names: fault_names(*faults).collect(),
+            sensor_counter: *sensor_counter,
+            wake_late_ns: *wake_late_ns,
+            compute_ns: *compute_ns,
+            period_ns: *period_ns,
+            overruns: *overruns,
+            unexplained: *unexplained,
+            tool_force: *tool_force,
+            volts: &volts[..n],
+            acceleration: &qdd[..n],
         }
     }
 }
@@ -367,11 +394,11 @@ impl Relay {
                     .with_context(|| format!("cannot create the channel {topic}"))
             };
         Ok(Self {
-            joint_states: channel("/joint_states", "sensor_msgs/msg/JointState", joint_state_schema())?,
-            joint_commands: channel("/joint_commands", "sensor_msgs/msg/JointState", joint_state_schema())?,
-            base_wrench: channel("/base_wrench", "geometry_msgs/msg/WrenchStamped", wrench_schema())?,
-            external_wrench: channel("/external_wrench", "geometry_msgs/msg/WrenchStamped", wrench_schema())?,
-            cycle: channel("/kraken/cycle", "kraken_msgs/msg/Cycle", cycle_schema())?,
+            joint_states: channel(TOPIC_JOINT_STATES, JOINT_STATE_TYPE, joint_state_schema())?,
+            joint_commands: channel(TOPIC_JOINT_COMMANDS, JOINT_STATE_TYPE, joint_state_schema())?,
+            base_wrench: channel(TOPIC_BASE_WRENCH, WRENCH_STAMPED_TYPE, wrench_schema())?,
+            external_wrench: channel(TOPIC_EXTERNAL_WRENCH, WRENCH_STAMPED_TYPE, wrench_schema())?,
+            cycle: channel(TOPIC_CYCLE, CYCLE_TYPE, cycle_schema())?,
             given_names,
             names: Vec::new(),
             buf: Vec::with_capacity(4096),

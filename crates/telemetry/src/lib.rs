@@ -6,7 +6,7 @@
 
 pub mod sample;
 
-pub use sample::{CycleTiming, TelemetrySample};
+pub use sample::{CycleTiming, LogPlace, SAMPLE_FIELDS, SampleField, TelemetrySample};
 
 pub mod log;
 

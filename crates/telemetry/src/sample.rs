@@ -1,6 +1,7 @@
 //! The fixed-size telemetry sample of one cycle, as it crosses shared memory and goes
 //! into the log: plain `#[repr(C)]` data, no pointers, no allocation.
 
+use crate::log;
 use iceoryx2::prelude::ZeroCopySend;
 use kraken_control::CycleSample;
 use kraken_dynamics::MAX_DOF;
@@ -19,79 +20,113 @@ pub struct CycleTiming {
     pub overruns: u32,
 }
 
-/// One cycle of the controller. Joint arrays hold `dof` entries, the rest zero.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[repr(C)]
-pub struct TelemetrySample {
+/// Where a field of the sample goes in the log: a topic and the top-level field of its
+/// message (`header` for the stamp).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LogPlace {
+    /// The topic (`crate::log::TOPIC_*`).
+    pub topic: &'static str,
+    /// The message field that holds the value.
+    pub field: &'static str,
+}
+
+/// One field of [`TelemetrySample`]: its name, unit and where the log keeps it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SampleField {
+    /// The Rust field name.
+    pub name: &'static str,
+    /// SI unit ("" for counts, codes and ratios).
+    pub unit: &'static str,
+    /// One value per joint (`dof` of `MAX_DOF` used).
+    pub per_joint: bool,
+    /// Where the log keeps it; empty for what the log implies (`dof` is the length of the
+    /// joint arrays, `reserved` is padding).
+    pub log: &'static [LogPlace],
+}
+
+/// The one description of the sample: the struct, its `Default` and [`SAMPLE_FIELDS`]
+/// come from it. Consumers that must handle every field (log writer and reader, the
+/// Foxglove relay, Python) destructure or build the struct without `..`, so a new field
+/// here is one edit plus the compiler's list of what to update; the tests check the table
+/// against the log schemas, the docs and the Python reader.
+macro_rules! telemetry_sample {
+    ($(
+        $(#[doc = $doc:literal])+
+        $name:ident: $ty:ty = $default:expr, unit $unit:literal, $kind:ident,
+            log [$($topic:ident . $field:literal),*];
+    )+) => {
+        /// One cycle of the controller. Joint arrays hold `dof` entries, the rest zero.
+        #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+        #[repr(C)]
+        pub struct TelemetrySample {
+            $($(#[doc = $doc])+ pub $name: $ty,)+
+        }
+
+        impl Default for TelemetrySample {
+            fn default() -> Self {
+                Self { $($name: $default,)+ }
+            }
+        }
+
+        /// Every field of [`TelemetrySample`], in declaration order.
+        pub const SAMPLE_FIELDS: &[SampleField] = &[$(SampleField {
+            name: stringify!($name),
+            unit: $unit,
+            per_joint: telemetry_sample!(@per_joint $kind),
+            log: &[$(LogPlace { topic: log::$topic, field: $field }),*],
+        },)+];
+    };
+    (@per_joint joints) => { true };
+    (@per_joint single) => { false };
+}
+
+telemetry_sample! {
     /// Monotonic time since the controller started (ns).
-    pub time_ns: u64,
+    time_ns: u64 = 0, unit "ns", single, log [TOPIC_JOINT_STATES."header", TOPIC_JOINT_COMMANDS."header",
+        TOPIC_BASE_WRENCH."header", TOPIC_EXTERNAL_WRENCH."header", TOPIC_CYCLE."header"];
     /// Cycle number from 0.
-    pub cycle: u64,
+    cycle: u64 = 0, unit "", single, log [TOPIC_CYCLE."cycle"];
     /// Joints in use.
-    pub dof: u32,
+    dof: u32 = 0, unit "", single, log [];
     /// Phase: 0 init, 1 tare, 2 ready, 3 running, 4 fault.
-    pub phase: u8,
+    phase: u8 = 0, unit "", single, log [TOPIC_CYCLE."phase"];
     /// Mode while running: 0 position, 1 joint admittance, 2 Cartesian admittance, 3
     /// impedance; 255 when not running.
-    pub mode: u8,
+    mode: u8 = 255, unit "", single, log [TOPIC_CYCLE."mode"];
     /// Padding (zero).
-    pub reserved: [u8; 2],
+    reserved: [u8; 2] = [0; 2], unit "", single, log [];
     /// Latched faults, bit `kraken_control::Fault as u8`.
-    pub faults: u32,
+    faults: u32 = 0, unit "", single, log [TOPIC_CYCLE."faults"];
     /// Sensor sample counter.
-    pub sensor_counter: u32,
+    sensor_counter: u32 = 0, unit "", single, log [TOPIC_CYCLE."sensor_counter"];
     /// Measured joint positions (rad).
-    pub q: [f64; MAX_DOF],
+    q: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "rad", joints, log [TOPIC_JOINT_STATES."position"];
     /// Estimated joint rates (rad/s).
-    pub qd: [f64; MAX_DOF],
+    qd: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "rad/s", joints, log [TOPIC_JOINT_STATES."velocity"];
     /// Estimated joint accelerations (rad/s²).
-    pub qdd: [f64; MAX_DOF],
+    qdd: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "rad/s²", joints, log [TOPIC_CYCLE."acceleration"];
     /// Commanded joint positions (rad).
-    pub q_cmd: [f64; MAX_DOF],
+    q_cmd: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "rad", joints, log [TOPIC_JOINT_COMMANDS."position"];
     /// Commanded joint torques (N·m).
-    pub torque_cmd: [f64; MAX_DOF],
+    torque_cmd: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "N·m", joints,
+        log [TOPIC_JOINT_STATES."effort", TOPIC_JOINT_COMMANDS."effort"];
     /// Drive commands (V).
-    pub volts: [f64; MAX_DOF],
+    volts: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "V", joints, log [TOPIC_CYCLE."volts"];
     /// Raw sensor reading, load on the sensor in the sensor frame `[Fx..Mz]` (N, N·m).
-    pub wrench_raw: [f64; 6],
+    wrench_raw: [f64; 6] = [0.0; 6], unit "N, N·m", single, log [TOPIC_BASE_WRENCH."wrench"];
     /// Estimated external wrench on the arm, base frame about its origin (N, N·m).
-    pub wrench_ext: [f64; 6],
+    wrench_ext: [f64; 6] = [0.0; 6], unit "N, N·m", single, log [TOPIC_EXTERNAL_WRENCH."wrench"];
     /// Estimated tool force, base frame (N).
-    pub tool_force: [f64; 3],
+    tool_force: [f64; 3] = [0.0; 3], unit "N", single, log [TOPIC_CYCLE."tool_force"];
     /// Share of the external wrench a tool force cannot explain (0..1).
-    pub unexplained: f64,
+    unexplained: f64 = 0.0, unit "", single, log [TOPIC_CYCLE."unexplained"];
     /// Loop timing.
-    pub timing: CycleTiming,
+    timing: CycleTiming = CycleTiming::default(), unit "ns", single, log [TOPIC_CYCLE."wake_late_ns",
+        TOPIC_CYCLE."compute_ns", TOPIC_CYCLE."period_ns", TOPIC_CYCLE."overruns"];
 }
 
 // The layout is shared across processes: keep it 8-byte aligned in size.
 const _: () = assert!(core::mem::size_of::<TelemetrySample>().is_multiple_of(8));
-
-impl Default for TelemetrySample {
-    fn default() -> Self {
-        Self {
-            time_ns: 0,
-            cycle: 0,
-            dof: 0,
-            phase: 0,
-            mode: 255,
-            reserved: [0; 2],
-            faults: 0,
-            sensor_counter: 0,
-            q: [0.0; MAX_DOF],
-            qd: [0.0; MAX_DOF],
-            qdd: [0.0; MAX_DOF],
-            q_cmd: [0.0; MAX_DOF],
-            torque_cmd: [0.0; MAX_DOF],
-            volts: [0.0; MAX_DOF],
-            wrench_raw: [0.0; 6],
-            wrench_ext: [0.0; 6],
-            tool_force: [0.0; 3],
-            unexplained: 0.0,
-            timing: CycleTiming::default(),
-        }
-    }
-}
 
 impl TelemetrySample {
     /// The sample of a controller cycle.
@@ -104,7 +139,25 @@ impl TelemetrySample {
         fn pad<const N: usize>(a: &[f64; N]) -> [f64; MAX_DOF] {
             core::array::from_fn(|i| if i < N { a[i] } else { 0.0 })
         }
-        let mode = match s.phase {
+        // Exhaustive: a new field of the cycle sample does not compile until it is carried.
+        let CycleSample {
+            time_s: _, // the loop's clock gives `time_ns`
+
+            q,
+            qd,
+            qdd,
+            q_cmd,
+            torque_cmd,
+            volts,
+            wrench_raw,
+            wrench_ext,
+            tool_force,
+            unexplained,
+            sensor_counter,
+            phase,
+            faults,
+        } = *s;
+        let mode = match phase {
             kraken_control::Phase::Running(m) => m as u8,
             _ => 255,
         };
@@ -112,21 +165,21 @@ impl TelemetrySample {
             time_ns,
             cycle,
             dof: N.min(MAX_DOF) as u32,
-            phase: s.phase.code(),
+            phase: phase.code(),
             mode,
             reserved: [0; 2],
-            faults: s.faults.0,
-            sensor_counter: u32::from(s.sensor_counter),
-            q: pad(&s.q),
-            qd: pad(&s.qd),
-            qdd: pad(&s.qdd),
-            q_cmd: pad(&s.q_cmd),
-            torque_cmd: pad(&s.torque_cmd),
-            volts: pad(&s.volts),
-            wrench_raw: s.wrench_raw,
-            wrench_ext: s.wrench_ext,
-            tool_force: s.tool_force,
-            unexplained: s.unexplained,
+            faults: faults.0,
+            sensor_counter: u32::from(sensor_counter),
+            q: pad(&q),
+            qd: pad(&qd),
+            qdd: pad(&qdd),
+            q_cmd: pad(&q_cmd),
+            torque_cmd: pad(&torque_cmd),
+            volts: pad(&volts),
+            wrench_raw,
+            wrench_ext,
+            tool_force,
+            unexplained,
             timing,
         }
     }
@@ -134,5 +187,72 @@ impl TelemetrySample {
     /// The joints in use.
     pub fn joints(&self) -> usize {
         (self.dof as usize).min(MAX_DOF)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::schemas::{TOPICS, schema_text};
+
+    /// The top-level field names of a topic's message (its `.msg` text before the first
+    /// dependency).
+    fn message_fields(topic: &str) -> Vec<String> {
+        let (_, ty) = TOPICS.iter().find(|(t, _)| *t == topic).unwrap_or_else(|| panic!("no topic {topic}"));
+        let text = schema_text(ty).unwrap();
+        let top = text.split("\n=====").next().unwrap();
+        top.lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty() && !l.starts_with('#'))
+            .map(|l| l.split_whitespace().nth(1).unwrap().to_string())
+            .collect()
+    }
+
+    #[test]
+    fn every_log_place_is_a_field_of_its_topic_and_every_message_field_is_placed() {
+        for f in SAMPLE_FIELDS {
+            for p in f.log {
+                assert!(message_fields(p.topic).contains(&p.field.to_string()), "{}: {p:?}", f.name);
+            }
+        }
+        for (topic, _) in TOPICS {
+            for field in message_fields(topic) {
+                // Joint names come from the log's metadata, not from a sample; no rate is
+                // commanded, so the commands' velocity is empty.
+                let placed = field == "name"
+                    || (topic == crate::log::TOPIC_JOINT_COMMANDS && field == "velocity")
+                    || SAMPLE_FIELDS
+                        .iter()
+                        .any(|f| f.log.iter().any(|p| p.topic == topic && p.field == field));
+                assert!(placed, "{topic}.{field} is filled from no field of the sample");
+            }
+        }
+    }
+
+    /// The fields table of `docs/telemetry-format.md`.
+    fn markdown_table() -> String {
+        let mut t = String::from("| field | unit | per joint | in the log |\n|---|---|---|---|\n");
+        for f in SAMPLE_FIELDS {
+            let places = if f.log.is_empty() {
+                "(implied)".to_string()
+            } else if f.log.len() == TOPICS.len() && f.log.iter().all(|p| p.field == "header") {
+                "`header.stamp` of every topic".to_string()
+            } else {
+                let places: Vec<String> =
+                    f.log.iter().map(|p| format!("`{}` `{}`", p.topic, p.field)).collect();
+                places.join(", ")
+            };
+            let unit = if f.unit.is_empty() { "-" } else { f.unit };
+            let joints = if f.per_joint { "yes" } else { "" };
+            t.push_str(&format!("| `{}` | {unit} | {joints} | {places} |\n", f.name));
+        }
+        t
+    }
+
+    #[test]
+    fn the_format_document_has_the_fields_table() {
+        let doc = include_str!("../../../docs/telemetry-format.md");
+        let table = markdown_table();
+        assert!(doc.contains(&table), "docs/telemetry-format.md must hold the fields table:\n{table}");
     }
 }

@@ -160,23 +160,46 @@ impl CycleMsg {
     }
 }
 
+/// The cycle message of `s`. The log's one exhaustive look at the sample: a new field does
+/// not compile until it has a place here or in another topic (`writer::write_sample`).
 pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_id: &str) {
     let n = s.joints();
+    let crate::TelemetrySample {
+        time_ns,
+        cycle,
+        dof: _,      // the length of the joint arrays
+        reserved: _, // padding
+        phase,
+        mode,
+        faults,
+        sensor_counter,
+        q: _,          // joint states
+        qd: _,         // joint states
+        q_cmd: _,      // joint commands
+        torque_cmd: _, // joint states and commands
+        wrench_raw: _, // base wrench
+        wrench_ext: _, // external wrench
+        qdd,
+        volts,
+        tool_force,
+        unexplained,
+        timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns },
+    } = s;
     let mut w = CdrWriter::new(buf);
-    write_header(&mut w, s.time_ns, frame_id);
-    w.u64(s.cycle);
-    w.u8(s.phase);
-    w.u8(s.mode);
-    w.u32(s.faults);
-    w.u32(s.sensor_counter);
-    w.u32(s.timing.wake_late_ns);
-    w.u32(s.timing.compute_ns);
-    w.u32(s.timing.period_ns);
-    w.u32(s.timing.overruns);
-    w.f64(s.unexplained);
-    w.f64_array(&s.tool_force);
-    w.f64_seq(&s.volts[..n]);
-    w.f64_seq(&s.qdd[..n]);
+    write_header(&mut w, *time_ns, frame_id);
+    w.u64(*cycle);
+    w.u8(*phase);
+    w.u8(*mode);
+    w.u32(*faults);
+    w.u32(*sensor_counter);
+    w.u32(*wake_late_ns);
+    w.u32(*compute_ns);
+    w.u32(*period_ns);
+    w.u32(*overruns);
+    w.f64(*unexplained);
+    w.f64_array(tool_force);
+    w.f64_seq(&volts[..n]);
+    w.f64_seq(&qdd[..n]);
 }
 
 pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {

@@ -29,7 +29,7 @@
 mod cdr;
 mod messages;
 mod reader;
-mod schemas;
+pub(crate) mod schemas;
 mod stream;
 mod writer;
 
