@@ -20,7 +20,7 @@ use crate::impedance::LiveImpedance;
 pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
 use crate::safety::{Fault, FaultSet, SafeState, Supervisor};
 use crate::trajectory::{Setpoint, Trajectory};
-use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, Vec3, Wrench};
+use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, ToolKinematics, Vec3, Wrench};
 use kraken_hal::lowpass::TwoPole;
 use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, ForceTorqueSensor, MotorDrives};
 use nalgebra::Matrix3;
@@ -575,8 +575,11 @@ impl<const N: usize> Controller<N> {
         self.supervise_joint_limits(&q, &qd);
         let reading = self.read_sensor(sensor);
         self.advance_phase(measured.is_some(), &reading, &st.q, &qd);
-        let est = self.estimate_external(&reading, &q);
-        let torque = self.control_law(&q, &qd, &est);
+        // The kinematic workspace of the cycle: the tool's pose and Jacobian at the measured
+        // joints, computed once for the estimate and the mode.
+        let tool = self.chain.tool_kinematics(&q);
+        let est = self.estimate_external(&reading, &q, &tool);
+        let torque = self.control_law(&q, &qd, &tool, &est);
         let volts = self.volts_for(&torque);
         let volts = self.command_drives(drives, volts);
         CycleSample {
@@ -722,7 +725,12 @@ impl<const N: usize> Controller<N> {
 
     /// The external wrench once tared (zero before and without a usable reading), its tool
     /// force and joint torques low-passed, and the collision reflex while running.
-    fn estimate_external(&mut self, reading: &SensorReading, q: &JointVector<N>) -> ExternalEstimate<N> {
+    fn estimate_external(
+        &mut self,
+        reading: &SensorReading,
+        q: &JointVector<N>,
+        tool: &ToolKinematics<N>,
+    ) -> ExternalEstimate<N> {
         if !(reading.usable && matches!(self.phase, Phase::Ready | Phase::Running(_))) {
             return ExternalEstimate {
                 wrench_base: Wrench::zeros(),
@@ -733,7 +741,8 @@ impl<const N: usize> Controller<N> {
         }
         let m = self.model_estimator.state();
         let (mqd, mqdd) = (JointVector::from(m.qd), JointVector::from(m.qdd));
-        let mut e = self.external.estimate(&self.chain, q, &mqd, &mqdd, &reading.wrench, &self.cfg.base);
+        let mut e =
+            self.external.estimate(&self.chain, q, &mqd, &mqdd, tool, &reading.wrench, &self.cfg.base);
         let f = self.force_filter.update(&[e.tool_force.x, e.tool_force.y, e.tool_force.z]);
         e.tool_force = Vec3::from(f);
         e.tau_ext = JointVector::from(self.torque_filter.update(&core::array::from_fn(|j| e.tau_ext[j])));
@@ -749,10 +758,11 @@ impl<const N: usize> Controller<N> {
         &mut self,
         q: &JointVector<N>,
         qd: &JointVector<N>,
+        tool: &ToolKinematics<N>,
         est: &ExternalEstimate<N>,
     ) -> JointVector<N> {
         match self.phase {
-            Phase::Running(mode) => self.run(mode, q, qd, est),
+            Phase::Running(mode) => self.run(mode, q, qd, tool, est),
             Phase::Fault if self.supervisor.latched().safe_state() == Some(SafeState::DrivesOff) => {
                 JointVector::zeros()
             }
@@ -837,6 +847,7 @@ impl<const N: usize> Controller<N> {
         mode: Mode,
         q: &JointVector<N>,
         qd: &JointVector<N>,
+        tool: &ToolKinematics<N>,
         est: &ExternalEstimate<N>,
     ) -> JointVector<N> {
         let dt = self.cfg.dt_s;
@@ -866,12 +877,11 @@ impl<const N: usize> Controller<N> {
                 let (x, xd, _) = self.cartesian.step(&f, dt);
                 // Tool target: the trajectory's tool position plus the admittance offset; the
                 // joint command follows it by one damped least-squares step per cycle.
-                let q_traj = JointVector::from(sp.q);
-                let target = self.chain.tool_pose(&q_traj).translation.vector + Vec3::from(x);
-                let jac_traj = self.chain.tool_jacobian(&q_traj);
-                let xd_target = jac_traj.fixed_rows::<3>(0) * JointVector::from(sp.qd) + Vec3::from(xd);
-                let here = self.chain.tool_pose(&self.q_cmd).translation.vector;
-                let jv = self.chain.tool_jacobian(&self.q_cmd).fixed_rows::<3>(0).clone_owned();
+                let traj = self.chain.tool_kinematics(&JointVector::from(sp.q));
+                let target = traj.position() + Vec3::from(x);
+                let xd_target = traj.linear_jacobian() * JointVector::from(sp.qd) + Vec3::from(xd);
+                let commanded = self.chain.tool_kinematics(&self.q_cmd);
+                let (here, jv) = (commanded.position(), commanded.linear_jacobian());
                 let dls = |v: Vec3| {
                     let jjt = jv * jv.transpose() + Matrix3::identity() * 1e-4;
                     jv.transpose() * jjt.cholesky().map_or(Vec3::zeros(), |c| c.solve(&v))
@@ -890,13 +900,13 @@ impl<const N: usize> Controller<N> {
             Mode::Impedance => {
                 // tau = g(q) + Jvᵀ (K (x_d - x) + D (xd_d - xd)) - D_joint qd.
                 let q_traj = JointVector::from(sp.q);
-                let x_d = self.chain.tool_pose(&q_traj).translation.vector;
-                let xd_d = self.chain.tool_jacobian(&q_traj).fixed_rows::<3>(0) * JointVector::from(sp.qd);
+                let traj = self.chain.tool_kinematics(&q_traj);
+                let x_d = traj.position();
+                let xd_d = traj.linear_jacobian() * JointVector::from(sp.qd);
                 self.q_cmd = q_traj;
                 self.qd_cmd = JointVector::from(sp.qd);
                 self.qdd_cmd = JointVector::from(sp.qdd);
-                let jv = self.chain.tool_jacobian(q).fixed_rows::<3>(0).clone_owned();
-                let x = self.chain.tool_pose(q).translation.vector;
+                let (x, jv) = (tool.position(), tool.linear_jacobian());
                 let xd = jv * qd;
                 let p = *self.impedance.step(dt);
                 let f =

@@ -6,7 +6,9 @@
 //! sensor reads the load on itself, `-W_b` in its own frame, plus a bias. So
 //! `W_ext = W_model - (W_meas - bias)`, all in the base frame about its origin.
 
-use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, Vec3, Wrench, point_wrench, wrench_to_frame};
+use kraken_dynamics::{
+    BaseMotion, Chain, JointVector, Pose, ToolKinematics, Vec3, Wrench, point_wrench, wrench_to_frame,
+};
 use nalgebra::{Matrix3, Vector6};
 
 /// The estimate of one cycle.
@@ -63,22 +65,23 @@ impl ExternalWrenchEstimator {
         &self.bias_base
     }
 
-    /// The external wrench at state `(q, qd, qdd)`, and the tool force that explains it.
+    /// The external wrench at state `(q, qd, qdd)`, and the tool force that explains it;
+    /// `tool` is the chain's [`ToolKinematics`] at `q` (the cycle computes it once).
+    #[allow(clippy::too_many_arguments)] // the state, the reading and the cycle's workspace
     pub fn estimate<const N: usize>(
         &self,
         chain: &Chain<N>,
         q: &JointVector<N>,
         qd: &JointVector<N>,
         qdd: &JointVector<N>,
+        tool: &ToolKinematics<N>,
         reading_sensor: &[f64; 6],
         base: &BaseMotion,
     ) -> ExternalEstimate<N> {
         let model = chain.base_wrench(q, qd, qdd, base);
         let w = model - (self.measured_base_wrench(reading_sensor) - self.bias_base);
-        let p = chain.tool_pose(q).translation.vector;
-        let (tool_force, unexplained) = tool_force(&w, &p, self.floor_n);
-        let jac = chain.tool_jacobian(q);
-        let tau_ext = jac.fixed_rows::<3>(0).transpose() * tool_force;
+        let (tool_force, unexplained) = tool_force(&w, &tool.position(), self.floor_n);
+        let tau_ext = tool.linear_jacobian().transpose() * tool_force;
         ExternalEstimate { wrench_base: w, tool_force, tau_ext, unexplained }
     }
 }
@@ -130,7 +133,7 @@ mod tests {
         let push = Vec3::new(0.0, 2.0, -1.0);
         let tip = arm.tool_pose(&q2).translation.vector;
         let w_b = arm.base_wrench(&q2, &z, &z, &BaseMotion::EARTH) - point_wrench(&tip, &push);
-        let e = est.estimate(&arm, &q2, &z, &z, &reading(w_b), &BaseMotion::EARTH);
+        let e = est.estimate(&arm, &q2, &z, &z, &arm.tool_kinematics(&q2), &reading(w_b), &BaseMotion::EARTH);
         // The tare's bias cancels exactly in the new pose, and the model removes the weight.
         assert!((e.tool_force - push).norm() < 1e-9, "{}", e.tool_force);
         assert!(e.unexplained < 1e-9);

@@ -6,6 +6,30 @@ use crate::spatial::Motion;
 use crate::{Jacobian, JointVector, Mat3, Pose, Vec3};
 use nalgebra::{Rotation3, Translation3};
 
+/// The tool's pose and geometric Jacobian at one configuration, from one forward-kinematics
+/// pass: the per-cycle kinematic workspace (Pinocchio's `Data` to the chain's `Model`) that
+/// the controller computes once and hands to the estimator and the modes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToolKinematics<const N: usize> {
+    /// Pose of the tool frame in the base frame.
+    pub pose: Pose,
+    /// Geometric Jacobian of the tool point, rows `[v; w]` in the base frame
+    /// ([`Chain::jacobian`]'s convention).
+    pub jacobian: Jacobian<N>,
+}
+
+impl<const N: usize> ToolKinematics<N> {
+    /// The tool point in the base frame (m).
+    pub fn position(&self) -> Vec3 {
+        self.pose.translation.vector
+    }
+
+    /// The translational rows of the Jacobian: `v = Jv qd`, `tau = Jvᵀ F`.
+    pub fn linear_jacobian(&self) -> nalgebra::SMatrix<f64, 3, N> {
+        self.jacobian.fixed_rows::<3>(0).clone_owned()
+    }
+}
+
 impl<const N: usize> Chain<N> {
     /// Rotation (link to base coordinates) and origin (m, base frame) of every link frame,
     /// `T_0i = T_01(q_1) ... T_(i-1)i(q_i)`; entries past `dof` are the identity.
@@ -94,13 +118,21 @@ impl<const N: usize> Chain<N> {
     /// Jacobian of the tool-frame origin (see [`Chain::point_jacobian`]); zero for a
     /// chain without joints.
     pub fn tool_jacobian(&self, q: &JointVector<N>) -> Jacobian<N> {
+        self.tool_kinematics(q).jacobian
+    }
+
+    /// The tool's pose and Jacobian ([`Self::tool_pose`], [`Self::tool_jacobian`]) from
+    /// one forward-kinematics pass.
+    pub fn tool_kinematics(&self, q: &JointVector<N>) -> ToolKinematics<N> {
         match self.dof() {
-            0 => Jacobian::zeros(),
+            0 => ToolKinematics { pose: *self.tool(), jacobian: Jacobian::zeros() },
             n => {
                 let poses = self.link_pose_parts(q);
                 let (r, p) = &poses[n - 1];
-                let point = p + r * self.tool().translation.vector;
-                self.jacobian_at(&poses, n - 1, &point)
+                let last = Pose::from_parts(Translation3::from(*p), Rotation3::from_matrix_unchecked(*r));
+                let pose = last * self.tool();
+                let jacobian = self.jacobian_at(&poses, n - 1, &pose.translation.vector);
+                ToolKinematics { pose, jacobian }
             }
         }
     }

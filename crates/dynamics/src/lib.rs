@@ -22,6 +22,7 @@ pub use chain::{Chain, Friction, Joint, JointKind, JointLimits, Link, ModelError
 pub use consistency::{ConsistencyReport, LinkConsistency, Violation};
 pub use dh::{DhJoint, DhRow};
 pub use inertia::{PARAMS_PER_LINK, RigidInertia};
+pub use kinematics::ToolKinematics;
 pub use name::{Name, NameTooLong};
 pub use regressor::PARAMS_PER_LINK_WITH_FRICTION;
 pub use rnea::{BaseMotion, DynamicsError, GRAVITY_EARTH, InverseDynamics};

@@ -27,6 +27,7 @@ fn exercise<const N: usize, const P: usize, const R: usize, const Q: usize>(
             sink += chain.tool_pose(q).translation.x;
             sink += chain.link_poses(q)[0].translation.y;
             sink += chain.tool_jacobian(q)[(0, 0)];
+            sink += chain.tool_kinematics(q).position().z;
             sink += chain.point_jacobian(q, 0, &kraken_dynamics::Vec3::x()).map(|j| j[(1, 0)]).unwrap_or(0.0);
             sink += chain.rnea(q, qd, qdd, &base)[0];
             sink += chain.base_wrench(q, qd, qdd, &base)[2];

@@ -119,6 +119,13 @@ proptest! {
         let tool = chain.tool_jacobian(&q);
         let last = chain.point_jacobian(&q, dof - 1, &chain.tool().translation.vector).unwrap();
         prop_assert!((tool - last).norm() < 1e-12);
+        // One pass for both (the controller's per-cycle workspace): the pose of the link
+        // poses times the tool offset, and the same Jacobian.
+        let both = chain.tool_kinematics(&q);
+        let pose = chain.link_poses(&q)[dof - 1] * chain.tool();
+        prop_assert!((both.pose.to_homogeneous() - pose.to_homogeneous()).norm() < 1e-12);
+        prop_assert!((both.jacobian - last).norm() < 1e-12);
+        prop_assert!((both.linear_jacobian() - last.fixed_rows::<3>(0)).norm() < 1e-12);
     }
 
     /// The mass matrix: symmetric positive definite, equal column by column to the RNEA
