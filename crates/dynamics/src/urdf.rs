@@ -401,83 +401,72 @@ fn build<const N: usize>(xml: &str, options: UrdfOptions<'_>) -> Result<Chain<N>
     if robot.tag_name().name() != "robot" {
         return Err(UrdfError::NotUrdf { found: robot.tag_name().name().to_string() });
     }
+    let (links, link_order) = parse_links(&doc, robot)?;
+    let (joints, parent_of) = parse_joints(&doc, robot, &links)?;
+    let root = root_link(&link_order, &parent_of)?;
+    let tree = Tree::walk(&joints, &root, &link_order)?;
+    let path = tree.moving_path(&root, options.tip_link)?;
+    if path.len() > N {
+        return Err(UrdfError::TooManyJoints { dof: path.len(), capacity: N });
+    }
+    let last = *path.last().unwrap_or(&0);
+    let (tool, tool_name) = tree.tool(&link_order, options.tip_link, last)?;
+    let body_inertia = tree.merged_inertias(&links, &link_order);
+    let mut chain = Chain::<N>::new();
+    for &k in &path {
+        let (joint, link) = tree.chain_link(k, &body_inertia)?;
+        chain
+            .push(joint, link)
+            .map_err(|source| UrdfError::Model { joint: joints[k].name.clone(), source })?;
+    }
+    chain.set_tool(tool);
+    chain.set_frame_names(to_name(&root)?, to_name(&tool_name)?);
+    Ok(chain)
+}
 
-    // Links, in file order.
+/// The element children of `node` with tag `tag`, in file order.
+fn elements<'a, 'i>(node: Node<'a, 'i>, tag: &'static str) -> impl Iterator<Item = Node<'a, 'i>> {
+    node.children().filter(move |c| c.is_element() && c.tag_name().name() == tag)
+}
+
+/// The `<link>`s by name, and their names in file order.
+fn parse_links(
+    doc: &Document<'_>,
+    robot: Node<'_, '_>,
+) -> Result<(HashMap<String, ULink>, Vec<String>), UrdfError> {
     let mut links: HashMap<String, ULink> = HashMap::new();
     let mut link_order: Vec<String> = Vec::new();
-    for node in robot.children().filter(|c| c.is_element() && c.tag_name().name() == "link") {
-        let name = required(&doc, node, "name")?.to_string();
-        let inertial = parse_inertial(&doc, node, &name)?;
+    for node in elements(robot, "link") {
+        let name = required(doc, node, "name")?.to_string();
+        let inertial = parse_inertial(doc, node, &name)?;
         if links.insert(name.clone(), ULink { inertial }).is_some() {
-            return Err(UrdfError::Duplicate { what: "link", name, line: line(&doc, node) });
+            return Err(UrdfError::Duplicate { what: "link", name, line: line(doc, node) });
         }
         link_order.push(name);
     }
+    Ok((links, link_order))
+}
 
-    // Joints.
+/// The `<joint>`s in file order, and for each link the index of the joint it is the child
+/// of.
+fn parse_joints(
+    doc: &Document<'_>,
+    robot: Node<'_, '_>,
+    links: &HashMap<String, ULink>,
+) -> Result<(Vec<UJoint>, HashMap<String, usize>), UrdfError> {
     let mut joints: Vec<UJoint> = Vec::new();
     let mut parent_of: HashMap<String, usize> = HashMap::new();
-    for node in robot.children().filter(|c| c.is_element() && c.tag_name().name() == "joint") {
-        let name = required(&doc, node, "name")?.to_string();
-        let ln = line(&doc, node);
+    for node in elements(robot, "joint") {
+        let name = required(doc, node, "name")?.to_string();
         if joints.iter().any(|j| j.name == name) {
-            return Err(UrdfError::Duplicate { what: "joint", name, line: ln });
+            return Err(UrdfError::Duplicate { what: "joint", name, line: line(doc, node) });
         }
-        let type_text = required(&doc, node, "type")?;
-        let kind = match type_text {
-            "revolute" => Kind::Revolute,
-            "continuous" => Kind::Continuous,
-            "prismatic" => Kind::Prismatic,
-            "fixed" => Kind::Fixed,
-            "floating" | "planar" | "spherical" => {
-                return Err(UrdfError::UnsupportedJointType {
-                    joint: name,
-                    kind: type_text.to_string(),
-                    line: ln,
-                });
-            }
-            other => {
-                return Err(UrdfError::UnknownJointType { joint: name, kind: other.to_string(), line: ln });
-            }
-        };
-        let link_of = |tag: &str| -> Result<String, UrdfError> {
-            let c = child(node, tag).ok_or_else(|| UrdfError::Missing {
-                element: label(node),
-                what: format!("a <{tag}>"),
-                line: ln,
-            })?;
-            let l = required(&doc, c, "link")?.to_string();
-            if !links.contains_key(&l) {
-                return Err(UrdfError::UnknownLink { joint: name.clone(), link: l, line: ln });
-            }
-            Ok(l)
-        };
-        let parent = link_of("parent")?;
-        let child_link = link_of("child")?;
-        let axis = match child(node, "axis") {
-            Some(a) => {
-                let v = numbers::<3>(&doc, a, "xyz", required(&doc, a, "xyz")?)?;
-                Vec3::new(v[0], v[1], v[2])
-            }
-            None => Vec3::x(),
-        };
-        if kind != Kind::Fixed && axis.norm() < 1e-9 {
-            return Err(UrdfError::ZeroAxis { joint: name });
-        }
-        let mut limits = JointLimits::NONE;
-        if let Some(l) = child(node, "limit") {
-            if kind != Kind::Continuous {
-                limits.lower = opt_number(&doc, l, "lower", f64::NEG_INFINITY)?;
-                limits.upper = opt_number(&doc, l, "upper", f64::INFINITY)?;
-            }
-            limits.velocity = opt_number(&doc, l, "velocity", f64::INFINITY)?;
-            limits.effort = opt_number(&doc, l, "effort", f64::INFINITY)?;
-        }
-        let mut friction = Friction::default();
-        if let Some(d) = child(node, "dynamics") {
-            friction.viscous = opt_number(&doc, d, "damping", 0.0)?;
-            friction.coulomb = opt_number(&doc, d, "friction", 0.0)?;
-        }
+        let kind = joint_kind(doc, node, &name)?;
+        let parent = joint_link(doc, node, "parent", &name, links)?;
+        let child_link = joint_link(doc, node, "child", &name, links)?;
+        let axis = joint_axis(doc, node, kind, &name)?;
+        let limits = joint_limits(doc, node, kind)?;
+        let friction = joint_friction(doc, node)?;
         if let Some(&first) = parent_of.get(&child_link) {
             return Err(UrdfError::TwoParents {
                 link: child_link,
@@ -491,132 +480,256 @@ fn build<const N: usize>(xml: &str, options: UrdfOptions<'_>) -> Result<Chain<N>
             kind,
             parent,
             child: child_link,
-            origin: origin(&doc, node)?,
+            origin: origin(doc, node)?,
             axis,
             limits,
             friction,
         });
     }
+    Ok((joints, parent_of))
+}
 
-    // The root: the one link that is no joint's child.
+/// A joint's `type`: the four a serial chain of 1-DOF joints holds.
+fn joint_kind(doc: &Document<'_>, node: Node<'_, '_>, joint: &str) -> Result<Kind, UrdfError> {
+    let type_text = required(doc, node, "type")?;
+    match type_text {
+        "revolute" => Ok(Kind::Revolute),
+        "continuous" => Ok(Kind::Continuous),
+        "prismatic" => Ok(Kind::Prismatic),
+        "fixed" => Ok(Kind::Fixed),
+        "floating" | "planar" | "spherical" => Err(UrdfError::UnsupportedJointType {
+            joint: joint.to_string(),
+            kind: type_text.to_string(),
+            line: line(doc, node),
+        }),
+        other => Err(UrdfError::UnknownJointType {
+            joint: joint.to_string(),
+            kind: other.to_string(),
+            line: line(doc, node),
+        }),
+    }
+}
+
+/// The link a joint's `<parent>` or `<child>` (`tag`) names, which must be defined.
+fn joint_link(
+    doc: &Document<'_>,
+    node: Node<'_, '_>,
+    tag: &str,
+    joint: &str,
+    links: &HashMap<String, ULink>,
+) -> Result<String, UrdfError> {
+    let ln = line(doc, node);
+    let c = child(node, tag).ok_or_else(|| UrdfError::Missing {
+        element: label(node),
+        what: format!("a <{tag}>"),
+        line: ln,
+    })?;
+    let l = required(doc, c, "link")?.to_string();
+    if !links.contains_key(&l) {
+        return Err(UrdfError::UnknownLink { joint: joint.to_string(), link: l, line: ln });
+    }
+    Ok(l)
+}
+
+/// A joint's `<axis xyz>` (default x); a moving joint's may not be zero.
+fn joint_axis(doc: &Document<'_>, node: Node<'_, '_>, kind: Kind, joint: &str) -> Result<Vec3, UrdfError> {
+    let axis = match child(node, "axis") {
+        Some(a) => {
+            let v = numbers::<3>(doc, a, "xyz", required(doc, a, "xyz")?)?;
+            Vec3::new(v[0], v[1], v[2])
+        }
+        None => Vec3::x(),
+    };
+    if kind != Kind::Fixed && axis.norm() < 1e-9 {
+        return Err(UrdfError::ZeroAxis { joint: joint.to_string() });
+    }
+    Ok(axis)
+}
+
+/// A joint's `<limit>`: unlimited where absent; a continuous joint has no position limits.
+fn joint_limits(doc: &Document<'_>, node: Node<'_, '_>, kind: Kind) -> Result<JointLimits, UrdfError> {
+    let mut limits = JointLimits::NONE;
+    if let Some(l) = child(node, "limit") {
+        if kind != Kind::Continuous {
+            limits.lower = opt_number(doc, l, "lower", f64::NEG_INFINITY)?;
+            limits.upper = opt_number(doc, l, "upper", f64::INFINITY)?;
+        }
+        limits.velocity = opt_number(doc, l, "velocity", f64::INFINITY)?;
+        limits.effort = opt_number(doc, l, "effort", f64::INFINITY)?;
+    }
+    Ok(limits)
+}
+
+/// A joint's `<dynamics damping friction>`: viscous and Coulomb friction, zero where absent.
+fn joint_friction(doc: &Document<'_>, node: Node<'_, '_>) -> Result<Friction, UrdfError> {
+    let mut friction = Friction::default();
+    if let Some(d) = child(node, "dynamics") {
+        friction.viscous = opt_number(doc, d, "damping", 0.0)?;
+        friction.coulomb = opt_number(doc, d, "friction", 0.0)?;
+    }
+    Ok(friction)
+}
+
+/// The root: the one link that is no joint's child.
+fn root_link(link_order: &[String], parent_of: &HashMap<String, usize>) -> Result<String, UrdfError> {
     let roots: Vec<&String> = link_order.iter().filter(|l| !parent_of.contains_key(*l)).collect();
-    let root = match roots.as_slice() {
-        [] => {
-            return Err(UrdfError::Cycle { link: link_order.first().cloned().unwrap_or_default() });
-        }
-        [r] => (*r).clone(),
-        [a, b, ..] => {
-            return Err(UrdfError::SeveralRoots { first: (*a).clone(), second: (*b).clone() });
-        }
-    };
+    match roots.as_slice() {
+        [] => Err(UrdfError::Cycle { link: link_order.first().cloned().unwrap_or_default() }),
+        [r] => Ok((*r).clone()),
+        [a, b, ..] => Err(UrdfError::SeveralRoots { first: (*a).clone(), second: (*b).clone() }),
+    }
+}
 
-    // Walk the tree from the root: each link's body (None = the base, else the index of
-    // the moving joint that carries it) and its pose in that body's frame.
-    let mut children: HashMap<&str, Vec<usize>> = HashMap::new();
-    for (k, j) in joints.iter().enumerate() {
-        children.entry(j.parent.as_str()).or_default().push(k);
-    }
-    let mut body_of: HashMap<String, (Option<usize>, Pose)> = HashMap::new();
-    body_of.insert(root.clone(), (None, Pose::identity()));
-    let mut stack = vec![root.clone()];
-    // Moving joints hanging off each body (None = base).
-    let mut moving_children: HashMap<Option<usize>, Vec<usize>> = HashMap::new();
-    while let Some(l) = stack.pop() {
-        let (body, pose) = body_of[&l];
-        for &k in children.get(l.as_str()).map(Vec::as_slice).unwrap_or(&[]) {
-            let j = &joints[k];
-            let entry = if j.kind == Kind::Fixed {
-                (body, pose * j.origin)
-            } else {
-                moving_children.entry(body).or_default().push(k);
-                (Some(k), Pose::identity())
-            };
-            body_of.insert(j.child.clone(), entry);
-            stack.push(j.child.clone());
-        }
-    }
-    if let Some(l) = link_order.iter().find(|l| !body_of.contains_key(*l)) {
-        // Every link has one parent and there is one root, so an unreached link sits on a
-        // cycle of joints.
-        return Err(UrdfError::Cycle { link: l.clone() });
-    }
+/// The robot as a tree of bodies: the base and one body per moving joint, each link merged
+/// into the body it is rigidly fixed to.
+struct Tree<'a> {
+    joints: &'a [UJoint],
+    /// Each link's body (None = the base, else the index of the moving joint that carries
+    /// it) and its pose in that body's frame.
+    body_of: HashMap<String, (Option<usize>, Pose)>,
+    /// The joints whose parent each link is.
+    children: HashMap<&'a str, Vec<usize>>,
+    /// Moving joints hanging off each body (None = base).
+    moving_children: HashMap<Option<usize>, Vec<usize>>,
+}
 
-    // The chain: follow moving joints from the base. With a tip named, the path to it
-    // decides the branch; any other moving branch is an error either way.
-    let tip_body = match options.tip_link {
-        Some(t) => Some(
-            body_of
-                .get(t)
-                .ok_or(UrdfError::BadTip { link: t.to_string(), why: "is not a link of this robot" })?
-                .0,
-        ),
-        None => None,
-    };
-    let mut path: Vec<usize> = Vec::new();
-    let mut at: Option<usize> = None;
-    loop {
-        let next = moving_children.get(&at).map(Vec::as_slice).unwrap_or(&[]);
-        match next {
-            [] => break,
-            [k] => {
-                path.push(*k);
-                at = Some(*k);
-            }
-            [a, b, ..] => {
-                // Report the branch that does not lead to the tip, if one was named.
-                let on_path = |k: usize| tip_body.is_some_and(|t| leads_to(&joints, &body_of, k, t));
-                let off = if on_path(*a) { *b } else { *a };
-                return Err(UrdfError::OffChain {
-                    joint: joints[off].name.clone(),
-                    chain_joint: at.map(|k| joints[k].name.clone()).unwrap_or_else(|| root.clone()),
-                });
+impl<'a> Tree<'a> {
+    /// Walk the joints from the root.
+    ///
+    /// # Errors
+    /// [`UrdfError::Cycle`] when a link is not reached.
+    fn walk(joints: &'a [UJoint], root: &str, link_order: &[String]) -> Result<Self, UrdfError> {
+        let mut children: HashMap<&str, Vec<usize>> = HashMap::new();
+        for (k, j) in joints.iter().enumerate() {
+            children.entry(j.parent.as_str()).or_default().push(k);
+        }
+        let mut body_of: HashMap<String, (Option<usize>, Pose)> = HashMap::new();
+        body_of.insert(root.to_string(), (None, Pose::identity()));
+        let mut stack = vec![root.to_string()];
+        let mut moving_children: HashMap<Option<usize>, Vec<usize>> = HashMap::new();
+        while let Some(l) = stack.pop() {
+            let (body, pose) = body_of[&l];
+            for &k in children.get(l.as_str()).map(Vec::as_slice).unwrap_or(&[]) {
+                let j = &joints[k];
+                let entry = if j.kind == Kind::Fixed {
+                    (body, pose * j.origin)
+                } else {
+                    moving_children.entry(body).or_default().push(k);
+                    (Some(k), Pose::identity())
+                };
+                body_of.insert(j.child.clone(), entry);
+                stack.push(j.child.clone());
             }
         }
+        if let Some(l) = link_order.iter().find(|l| !body_of.contains_key(*l)) {
+            // Every link has one parent and there is one root, so an unreached link sits on a
+            // cycle of joints.
+            return Err(UrdfError::Cycle { link: l.clone() });
+        }
+        Ok(Self { joints, body_of, children, moving_children })
     }
-    if path.is_empty() {
-        return Err(UrdfError::NoJoints);
-    }
-    if path.len() > N {
-        return Err(UrdfError::TooManyJoints { dof: path.len(), capacity: N });
-    }
-    let last = *path.last().unwrap_or(&0);
-    let (tool, tool_name) = match options.tip_link {
-        Some(t) => {
-            let (b, pose) = body_of[t];
-            if b != Some(last) {
-                return Err(UrdfError::BadTip {
-                    link: t.to_string(),
-                    why: "is not the last moving link nor fixed to it",
-                });
+
+    /// The chain: the moving joints followed from the base. With a tip named, the path to
+    /// it decides the branch; any other moving branch is an error either way.
+    fn moving_path(&self, root: &str, tip_link: Option<&str>) -> Result<Vec<usize>, UrdfError> {
+        let tip_body = match tip_link {
+            Some(t) => Some(
+                self.body_of
+                    .get(t)
+                    .ok_or(UrdfError::BadTip { link: t.to_string(), why: "is not a link of this robot" })?
+                    .0,
+            ),
+            None => None,
+        };
+        let mut path: Vec<usize> = Vec::new();
+        let mut at: Option<usize> = None;
+        loop {
+            let next = self.moving_children.get(&at).map(Vec::as_slice).unwrap_or(&[]);
+            match next {
+                [] => break,
+                [k] => {
+                    path.push(*k);
+                    at = Some(*k);
+                }
+                [a, b, ..] => {
+                    // Report the branch that does not lead to the tip, if one was named.
+                    let on_path = |k: usize| tip_body.is_some_and(|t| self.leads_to(k, t));
+                    let off = if on_path(*a) { *b } else { *a };
+                    return Err(UrdfError::OffChain {
+                        joint: self.joints[off].name.clone(),
+                        chain_joint: at
+                            .map(|k| self.joints[k].name.clone())
+                            .unwrap_or_else(|| root.to_string()),
+                    });
+                }
             }
-            (pose, t.to_string())
         }
-        None => default_tip(&link_order, &body_of, &children, last)
-            .unwrap_or_else(|| (Pose::identity(), joints[last].child.clone())),
-    };
+        if path.is_empty() {
+            return Err(UrdfError::NoJoints);
+        }
+        Ok(path)
+    }
 
-    // Merge every link into its body.
-    let mut body_inertia: HashMap<usize, (RigidInertia, bool)> = HashMap::new();
-    for l in &link_order {
-        if let (Some(b), pose) = body_of[l]
-            && let Some(i) = links[l].inertial
-        {
-            let e = body_inertia.entry(b).or_insert((RigidInertia::ZERO, false));
-            e.0 = e.0.combined(&i.transformed(&pose));
-            e.1 = true;
+    /// The tool frame in the last moving body `last`, and its link's name: `tip_link`, or
+    /// by default the [unique leaf](Self::default_tip), else that body's own frame.
+    fn tool(
+        &self,
+        link_order: &[String],
+        tip_link: Option<&str>,
+        last: usize,
+    ) -> Result<(Pose, String), UrdfError> {
+        match tip_link {
+            Some(t) => {
+                let (b, pose) = self.body_of[t];
+                if b != Some(last) {
+                    return Err(UrdfError::BadTip {
+                        link: t.to_string(),
+                        why: "is not the last moving link nor fixed to it",
+                    });
+                }
+                Ok((pose, t.to_string()))
+            }
+            None => Ok(self
+                .default_tip(link_order, last)
+                .unwrap_or_else(|| (Pose::identity(), self.joints[last].child.clone()))),
         }
     }
 
-    let mut chain = Chain::<N>::new();
-    for &k in &path {
-        let j = &joints[k];
+    /// Every link's inertial merged into its moving body, by body; `false` where no link of
+    /// the body has an `<inertial>`.
+    fn merged_inertias(
+        &self,
+        links: &HashMap<String, ULink>,
+        link_order: &[String],
+    ) -> HashMap<usize, (RigidInertia, bool)> {
+        let mut body_inertia: HashMap<usize, (RigidInertia, bool)> = HashMap::new();
+        for l in link_order {
+            if let (Some(b), pose) = self.body_of[l]
+                && let Some(i) = links[l].inertial
+            {
+                let e = body_inertia.entry(b).or_insert((RigidInertia::ZERO, false));
+                e.0 = e.0.combined(&i.transformed(&pose));
+                e.1 = true;
+            }
+        }
+        body_inertia
+    }
+
+    /// The chain's joint and link for the moving joint `k`, its body's merged inertia
+    /// checked.
+    fn chain_link(
+        &self,
+        k: usize,
+        body_inertia: &HashMap<usize, (RigidInertia, bool)>,
+    ) -> Result<(Joint, Link), UrdfError> {
+        let j = &self.joints[k];
         let (inertia, has) = body_inertia.get(&k).copied().unwrap_or((RigidInertia::ZERO, false));
         if !has {
             return Err(UrdfError::MissingInertial { link: j.child.clone(), joint: j.name.clone() });
         }
         check_body(&j.child, &inertia, false)?;
         // The joint sits on a link of the previous body, possibly through fixed joints.
-        let parent_to_joint = body_of[&j.parent].1 * j.origin;
+        let parent_to_joint = self.body_of[&j.parent].1 * j.origin;
         let name = to_name(&j.name)?;
         let joint = match j.kind {
             Kind::Prismatic => Joint::prismatic(name, parent_to_joint, j.axis),
@@ -624,49 +737,35 @@ fn build<const N: usize>(xml: &str, options: UrdfOptions<'_>) -> Result<Chain<N>
         }
         .with_limits(j.limits)
         .with_friction(j.friction);
-        let link = Link { name: to_name(&j.child)?, inertia };
-        chain.push(joint, link).map_err(|source| UrdfError::Model { joint: j.name.clone(), source })?;
+        Ok((joint, Link { name: to_name(&j.child)?, inertia }))
     }
-    chain.set_tool(tool);
-    chain.set_frame_names(to_name(&root)?, to_name(&tool_name)?);
-    Ok(chain)
-}
 
-/// The tool when none is named: the leaf of the chain (a link fixed to the last moving
-/// link, or that link itself, with nothing attached after it), when there is exactly one.
-/// That is where a URDF ending in a flange or `tool0` puts its end-effector, and where
-/// Pinocchio frames, KDL chains and MoveIt take the Jacobian. `None` when the last body
-/// has several leaves (two fingertips, a camera beside the tool): then its joint frame.
-fn default_tip(
-    link_order: &[String],
-    body_of: &HashMap<String, (Option<usize>, Pose)>,
-    children: &HashMap<&str, Vec<usize>>,
-    last: usize,
-) -> Option<(Pose, String)> {
-    let mut leaves = link_order
-        .iter()
-        .filter(|l| body_of[*l].0 == Some(last) && children.get(l.as_str()).is_none_or(Vec::is_empty));
-    match (leaves.next(), leaves.next()) {
-        (Some(l), None) => Some((body_of[l].1, l.clone())),
-        _ => None,
-    }
-}
-
-/// Does the moving joint `k` lead (through its subtree) to the body of the tip?
-fn leads_to(
-    joints: &[UJoint],
-    body_of: &HashMap<String, (Option<usize>, Pose)>,
-    k: usize,
-    tip_body: Option<usize>,
-) -> bool {
-    let mut b = tip_body;
-    while let Some(at) = b {
-        if at == k {
-            return true;
+    /// The tool when none is named: the leaf of the chain (a link fixed to the last moving
+    /// link, or that link itself, with nothing attached after it), when there is exactly one.
+    /// That is where a URDF ending in a flange or `tool0` puts its end-effector, and where
+    /// Pinocchio frames, KDL chains and MoveIt take the Jacobian. `None` when the last body
+    /// has several leaves (two fingertips, a camera beside the tool): then its joint frame.
+    fn default_tip(&self, link_order: &[String], last: usize) -> Option<(Pose, String)> {
+        let mut leaves = link_order.iter().filter(|l| {
+            self.body_of[*l].0 == Some(last) && self.children.get(l.as_str()).is_none_or(Vec::is_empty)
+        });
+        match (leaves.next(), leaves.next()) {
+            (Some(l), None) => Some((self.body_of[l].1, l.clone())),
+            _ => None,
         }
-        b = body_of[&joints[at].parent].0;
     }
-    false
+
+    /// Does the moving joint `k` lead (through its subtree) to the body of the tip?
+    fn leads_to(&self, k: usize, tip_body: Option<usize>) -> bool {
+        let mut b = tip_body;
+        while let Some(at) = b {
+            if at == k {
+                return true;
+            }
+            b = self.body_of[&self.joints[at].parent].0;
+        }
+        false
+    }
 }
 
 impl<const N: usize> Chain<N> {
@@ -684,72 +783,15 @@ impl<const N: usize> Chain<N> {
         let base = if base.as_str().is_empty() { "base" } else { base.as_str() };
         let tool = if tool.as_str().is_empty() { "tool" } else { tool.as_str() };
         let mut s = String::new();
-        let origin = |s: &mut String, p: &Pose| {
-            let t = p.translation.vector;
-            let (r, pi, y) = p.rotation.euler_angles();
-            let _ = write!(s, r#"<origin xyz="{:?} {:?} {:?}" rpy="{r:?} {pi:?} {y:?}"/>"#, t.x, t.y, t.z);
-        };
         let _ = writeln!(s, r#"<?xml version="1.0"?>"#);
         let _ = writeln!(s, r#"<robot name="{robot_name}">"#);
         let _ = writeln!(s, r#"  <link name="{base}"/>"#);
+        // The fixed transform after the previous joint, which URDF puts into this joint's origin.
         let mut after_prev = Pose::identity();
         let mut parent = base.to_string();
         for (j, l) in self.joints().iter().zip(self.links()) {
-            let inertia = l.inertia.transformed(&j.joint_to_link);
-            let c = inertia.inertia_com;
-            let _ = write!(s, r#"  <link name="{}"><inertial>"#, l.name);
-            origin(&mut s, &Pose::from_parts(inertia.com.into(), Rotation3::identity()));
-            let _ = writeln!(
-                s,
-                r#"<mass value="{:?}"/><inertia ixx="{:?}" ixy="{:?}" ixz="{:?}" iyy="{:?}" iyz="{:?}" izz="{:?}"/></inertial></link>"#,
-                inertia.mass,
-                c[(0, 0)],
-                c[(0, 1)],
-                c[(0, 2)],
-                c[(1, 1)],
-                c[(1, 2)],
-                c[(2, 2)]
-            );
-            let offset = match j.kind {
-                crate::JointKind::Revolute => {
-                    Pose::from_parts(Translation3::identity(), Rotation3::from_axis_angle(&j.axis, j.offset))
-                }
-                crate::JointKind::Prismatic => {
-                    Pose::from_parts((j.axis.into_inner() * j.offset).into(), Rotation3::identity())
-                }
-            };
-            let kind = match (j.kind, j.limits.lower.is_finite() && j.limits.upper.is_finite()) {
-                (crate::JointKind::Prismatic, _) => "prismatic",
-                (crate::JointKind::Revolute, true) => "revolute",
-                (crate::JointKind::Revolute, false) => "continuous",
-            };
-            let _ = write!(
-                s,
-                r#"  <joint name="{}" type="{kind}"><parent link="{parent}"/><child link="{}"/>"#,
-                j.name, l.name
-            );
-            origin(&mut s, &(after_prev * j.parent_to_joint * offset));
-            let a = j.axis.into_inner();
-            let _ = write!(s, r#"<axis xyz="{:?} {:?} {:?}"/>"#, a.x, a.y, a.z);
-            let lim = j.limits;
-            let mut attrs = String::new();
-            if kind != "continuous" && lim.lower.is_finite() && lim.upper.is_finite() {
-                let _ = write!(attrs, r#" lower="{:?}" upper="{:?}""#, lim.lower, lim.upper);
-            }
-            if lim.effort.is_finite() {
-                let _ = write!(attrs, r#" effort="{:?}""#, lim.effort);
-            }
-            if lim.velocity.is_finite() {
-                let _ = write!(attrs, r#" velocity="{:?}""#, lim.velocity);
-            }
-            if !attrs.is_empty() {
-                let _ = write!(s, "<limit{attrs}/>");
-            }
-            let _ = writeln!(
-                s,
-                r#"<dynamics damping="{:?}" friction="{:?}"/></joint>"#,
-                j.friction.viscous, j.friction.coulomb
-            );
+            write_urdf_link(&mut s, l, &j.joint_to_link);
+            write_urdf_joint(&mut s, j, &parent, l.name.as_str(), &after_prev);
             after_prev = j.joint_to_link;
             parent = l.name.to_string();
         }
@@ -758,8 +800,97 @@ impl<const N: usize> Chain<N> {
             s,
             r#"  <joint name="{tool}_joint" type="fixed"><parent link="{parent}"/><child link="{tool}"/>"#
         );
-        origin(&mut s, &(after_prev * self.tool()));
+        write_urdf_origin(&mut s, &(after_prev * self.tool()));
         let _ = writeln!(s, "</joint>\n</robot>");
         s
+    }
+}
+
+/// `<origin xyz rpy>` of a pose (URDF rpy, full precision).
+fn write_urdf_origin(s: &mut String, p: &Pose) {
+    use std::fmt::Write;
+    let t = p.translation.vector;
+    let (r, pi, y) = p.rotation.euler_angles();
+    let _ = write!(s, r#"<origin xyz="{:?} {:?} {:?}" rpy="{r:?} {pi:?} {y:?}"/>"#, t.x, t.y, t.z);
+}
+
+/// A moving link with its inertial re-expressed in its joint frame (`joint_to_link`: from
+/// the moved joint frame to the link frame).
+fn write_urdf_link(s: &mut String, l: &Link, joint_to_link: &Pose) {
+    use std::fmt::Write;
+    let inertia = l.inertia.transformed(joint_to_link);
+    let c = inertia.inertia_com;
+    let _ = write!(s, r#"  <link name="{}"><inertial>"#, l.name);
+    write_urdf_origin(s, &Pose::from_parts(inertia.com.into(), Rotation3::identity()));
+    let _ = writeln!(
+        s,
+        r#"<mass value="{:?}"/><inertia ixx="{:?}" ixy="{:?}" ixz="{:?}" iyy="{:?}" iyz="{:?}" izz="{:?}"/></inertial></link>"#,
+        inertia.mass,
+        c[(0, 0)],
+        c[(0, 1)],
+        c[(0, 2)],
+        c[(1, 1)],
+        c[(1, 2)],
+        c[(2, 2)]
+    );
+}
+
+/// The moving joint `j` from link `parent` to link `child`: its origin is the fixed part
+/// after the previous joint (`after_prev`), its own origin and its offset folded in.
+fn write_urdf_joint(s: &mut String, j: &Joint, parent: &str, child: &str, after_prev: &Pose) {
+    use std::fmt::Write;
+    let kind = urdf_joint_type(j);
+    let _ = write!(
+        s,
+        r#"  <joint name="{}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>"#,
+        j.name
+    );
+    write_urdf_origin(s, &(after_prev * j.parent_to_joint * offset_motion(j)));
+    let a = j.axis.into_inner();
+    let _ = write!(s, r#"<axis xyz="{:?} {:?} {:?}"/>"#, a.x, a.y, a.z);
+    write_urdf_limits(s, kind, &j.limits);
+    let _ = writeln!(
+        s,
+        r#"<dynamics damping="{:?}" friction="{:?}"/></joint>"#,
+        j.friction.viscous, j.friction.coulomb
+    );
+}
+
+/// The motion of a joint's `offset`: a rotation about its axis or a shift along it.
+fn offset_motion(j: &Joint) -> Pose {
+    match j.kind {
+        crate::JointKind::Revolute => {
+            Pose::from_parts(Translation3::identity(), Rotation3::from_axis_angle(&j.axis, j.offset))
+        }
+        crate::JointKind::Prismatic => {
+            Pose::from_parts((j.axis.into_inner() * j.offset).into(), Rotation3::identity())
+        }
+    }
+}
+
+/// The URDF type of a joint: a revolute joint without both position limits is continuous.
+fn urdf_joint_type(j: &Joint) -> &'static str {
+    match (j.kind, j.limits.lower.is_finite() && j.limits.upper.is_finite()) {
+        (crate::JointKind::Prismatic, _) => "prismatic",
+        (crate::JointKind::Revolute, true) => "revolute",
+        (crate::JointKind::Revolute, false) => "continuous",
+    }
+}
+
+/// `<limit>` with the finite limits of a joint of URDF type `kind`; nothing when none is.
+fn write_urdf_limits(s: &mut String, kind: &str, lim: &JointLimits) {
+    use std::fmt::Write;
+    let mut attrs = String::new();
+    if kind != "continuous" && lim.lower.is_finite() && lim.upper.is_finite() {
+        let _ = write!(attrs, r#" lower="{:?}" upper="{:?}""#, lim.lower, lim.upper);
+    }
+    if lim.effort.is_finite() {
+        let _ = write!(attrs, r#" effort="{:?}""#, lim.effort);
+    }
+    if lim.velocity.is_finite() {
+        let _ = write!(attrs, r#" velocity="{:?}""#, lim.velocity);
+    }
+    if !attrs.is_empty() {
+        let _ = write!(s, "<limit{attrs}/>");
     }
 }
