@@ -7,7 +7,7 @@ use crate::scenario::{Action, Scenario};
 use anyhow::{Context, Result, bail};
 use kraken_control::admittance::AxisParams;
 use kraken_control::cycle::ImpedanceParams;
-use kraken_control::{Command, Controller, ControllerConfig, Fault, Mode, Phase};
+use kraken_control::{Command, Controller, ControllerConfig, CycleSample, Fault, Mode, Phase};
 use kraken_dynamics::urdf::UrdfOptions;
 use kraken_dynamics::{Chain, HostChain, Vec3, models};
 use kraken_formats::excitation::ExcitationFile;
@@ -15,8 +15,8 @@ use kraken_formats::identification::IdentificationResult;
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm, SimConfig};
 use kraken_hal::{EncoderScale, Encoders, FilterStage, ForceTorqueSensor, MotorDrives};
-use kraken_telemetry::ipc::{CommandKind, CommandReply, OperatorCommand, Relay};
-use kraken_telemetry::log::{LogMeta, LogWriter};
+use kraken_telemetry::ipc::{CommandKind, CommandReply, LoopLink, OperatorCommand, Relay};
+use kraken_telemetry::log::{LogMeta, LogProducer, LogWriter};
 use kraken_telemetry::{CycleTiming, TelemetrySample};
 use std::cell::RefCell;
 use std::path::PathBuf;
@@ -420,140 +420,240 @@ where
     D: MotorDrives<N>,
 {
     let dt = 1.0 / cfg.rt.rate_hz;
-    let names: Vec<String> = ctrl.chain().joints().iter().map(|j| j.name.to_string()).collect();
-    let (base_frame, _) = ctrl.chain().frame_names();
-    let log_path = opts.log_path.clone().unwrap_or_else(|| cfg.log.path.clone());
-    let meta = LogMeta {
-        joint_names: names,
-        base_frame: if base_frame.as_str().is_empty() { "base".into() } else { base_frame.to_string() },
-        sensor_frame: "jr3".into(),
-        model: what.clone(),
-    };
-    // Half a minute of samples in the ring: the writer thread has ample slack.
-    let (writer, mut log) = LogWriter::create(&log_path, meta, 16_384)
-        .with_context(|| format!("log.path {}", log_path.display()))?;
-    let instance = cfg.telemetry.instance.as_str();
-    // iceoryx2 allocates per sample and per command: its endpoints live on a relay thread,
-    // the loop only touches lock-free rings.
-    let (relay, mut link) = Relay::spawn(instance).context("telemetry and operator command services")?;
-
+    let mut outlets = Outlets::open(cfg, opts, &what, ctrl.chain())?;
     let duration = opts.duration_s.or(scenario.length_s().map(|l| l + 1.0)).unwrap_or(f64::INFINITY);
-    let mut summary = Summary { what, ..Summary::default() };
-    if cfg.rt.realtime && !opts.as_fast_as_possible {
-        summary.rt = rt::setup_realtime(cfg.rt.priority, cfg.rt.cpu);
-        for w in &summary.rt.warnings {
-            eprintln!("kraken-ctl: warning: {w}");
-        }
-    }
+    let mut state =
+        LoopState::<N>::new(Summary { what, rt: realtime_setup(cfg, opts), ..Summary::default() });
 
     let mut timer = Periodic::new(Duration::from_secs_f64(dt));
     let t_start = rt::now_ns();
-    let (mut sq, mut n_track) = (0.0, 0u64);
-    let mut hold_q = [0.0; N];
-    let mut phase = Phase::Init;
-    let mut ended = false;
-    while !ended && !opts.stop.load(Ordering::Relaxed) && summary.time_s < duration {
-        // As fast as possible there is no deadline: simulated time is the only clock.
-        let wake = if opts.as_fast_as_possible {
-            let now = rt::now_ns();
-            rt::Wake { now_ns: now, late_ns: 0, period_ns: 0, skipped: 0 }
-        } else {
-            timer.wait()
-        };
-        if summary.cycles > 0 && !opts.as_fast_as_possible {
-            summary.jitter.record(wake.late_ns);
+    while !state.ended && !opts.stop.load(Ordering::Relaxed) && state.summary.time_s < duration {
+        let wake = next_wake(&mut timer, opts.as_fast_as_possible);
+        if state.summary.cycles > 0 && !opts.as_fast_as_possible {
+            state.summary.jitter.record(wake.late_ns);
         }
-        let injected = sim.and_then(|s| s.borrow().injected_lateness_us()).unwrap_or(0);
-        let late_us = (wake.late_ns / 1000).min(u64::from(u32::MAX / 2)) as u32 + injected;
+        let late_us = lateness_us(&wake, sim);
 
         // Scenario and operator commands, before the cycle uses them.
-        while let Some(action) = scenario.next_due(phase, summary.time_s, &hold_q) {
-            match action {
-                Action::Command(c) => {
-                    if let Err(e) = ctrl.command(c) {
-                        eprintln!("kraken-ctl: scenario command {c:?} refused: {e}");
-                    }
-                }
-                Action::Push { force, hold_s } => {
-                    if let Some(s) = sim {
-                        let mut arm = s.borrow_mut();
-                        let t = arm.time_s();
-                        let link = arm.config().chain.dof() - 1;
-                        let tool = arm.config().chain.tool().translation.vector;
-                        arm.world_mut().forces[0] = Some(ScriptedForce {
-                            link,
-                            point_link: tool,
-                            force_base: force,
-                            start_s: t,
-                            hold_s,
-                            ramp_s: 0.3,
-                        });
-                    }
-                }
-                Action::End => ended = true,
-            }
-        }
-        summary.commands += link.poll_commands(|cmd| answer(&mut ctrl, cmd)) as u64;
+        state.ended |=
+            run_due_actions(&mut scenario, &mut ctrl, sim, state.phase, state.summary.time_s, &state.hold_q);
+        state.summary.commands += outlets.link.poll_commands(|cmd| answer(&mut ctrl, cmd)) as u64;
 
         let sample = ctrl.step(sensor, encoders, drives, late_us);
         let compute_ns = rt::now_ns().saturating_sub(wake.now_ns);
-        summary.compute.record(compute_ns);
+        state.summary.compute.record(compute_ns);
         if let Some(s) = sim {
             s.borrow_mut().advance(dt);
         }
 
-        phase = sample.phase;
-        hold_q = sample.q;
+        state.record(&sample);
+        let timing = cycle_timing(&wake, compute_ns, timer.overruns());
+        let time_ns = log_time_ns(opts, &sample, t_start);
+        let t = TelemetrySample::from_cycle(&sample, state.summary.cycles - 1, time_ns, timing);
+        outlets.link.publish(&t);
+        outlets.log.push(&t);
+    }
+    drives.safe_stop();
+    let mut summary = state.finish(&ctrl, timer.overruns());
+    outlets.finish(&mut summary)?;
+    Ok(summary)
+}
+
+/// Where the loop's samples go: the MCAP log (its writer thread and the ring to it) and the
+/// relay thread (telemetry out, operator commands in).
+struct Outlets {
+    log_path: PathBuf,
+    writer: LogWriter,
+    log: LogProducer,
+    relay: Relay,
+    link: LoopLink,
+}
+
+impl Outlets {
+    /// Create the log (`--log`, else `log.path`) for the arm `chain` and start the relay.
+    ///
+    /// # Errors
+    /// The log cannot be created or the iceoryx2 services cannot be opened, naming which.
+    fn open<const N: usize>(cfg: &Config, opts: &RunOptions, what: &str, chain: &Chain<N>) -> Result<Self> {
+        let names: Vec<String> = chain.joints().iter().map(|j| j.name.to_string()).collect();
+        let (base_frame, _) = chain.frame_names();
+        let log_path = opts.log_path.clone().unwrap_or_else(|| cfg.log.path.clone());
+        let meta = LogMeta {
+            joint_names: names,
+            base_frame: if base_frame.as_str().is_empty() { "base".into() } else { base_frame.to_string() },
+            sensor_frame: "jr3".into(),
+            model: what.to_owned(),
+        };
+        // Half a minute of samples in the ring: the writer thread has ample slack.
+        let (writer, log) = LogWriter::create(&log_path, meta, 16_384)
+            .with_context(|| format!("log.path {}", log_path.display()))?;
+        let instance = cfg.telemetry.instance.as_str();
+        // iceoryx2 allocates per sample and per command: its endpoints live on a relay thread,
+        // the loop only touches lock-free rings.
+        let (relay, link) = Relay::spawn(instance).context("telemetry and operator command services")?;
+        Ok(Self { log_path, writer, log, relay, link })
+    }
+
+    /// Stop the relay, finish the log, and note what each did in `summary`.
+    ///
+    /// # Errors
+    /// The log could not be finished.
+    fn finish(self, summary: &mut Summary) -> Result<()> {
+        let relayed = self.relay.finish();
+        summary.telemetry = (relayed.published, relayed.lost + self.link.dropped());
+        let dropped = self.log.dropped();
+        let log_path = self.log_path;
+        let stats =
+            self.writer.finish().with_context(|| format!("finishing the log {}", log_path.display()))?;
+        summary.log = format!(
+            "{} ({} samples, {} messages, {} dropped, {:.1} kB)",
+            log_path.display(),
+            stats.samples,
+            stats.messages,
+            dropped.max(stats.dropped),
+            stats.bytes as f64 / 1000.0
+        );
+        Ok(())
+    }
+}
+
+/// SCHED_FIFO and locked memory when `loop.realtime` asks for them and the run waits for
+/// the clock; a refusal is a warning, and the run goes on.
+fn realtime_setup(cfg: &Config, opts: &RunOptions) -> RtStatus {
+    if !cfg.rt.realtime || opts.as_fast_as_possible {
+        return RtStatus::default();
+    }
+    let status = rt::setup_realtime(cfg.rt.priority, cfg.rt.cpu);
+    for w in &status.warnings {
+        eprintln!("kraken-ctl: warning: {w}");
+    }
+    status
+}
+
+/// What the loop carries from one cycle to the next, and the summary it builds.
+struct LoopState<const N: usize> {
+    summary: Summary,
+    /// Sum of squares of |q - q_cmd| over running cycles, and how many terms.
+    tracking_sq: f64,
+    tracking_n: u64,
+    /// The last cycle's phase and joint angles, for the scenario.
+    phase: Phase,
+    hold_q: [f64; N],
+    /// The scenario has ended.
+    ended: bool,
+}
+
+impl<const N: usize> LoopState<N> {
+    fn new(summary: Summary) -> Self {
+        Self { summary, tracking_sq: 0.0, tracking_n: 0, phase: Phase::Init, hold_q: [0.0; N], ended: false }
+    }
+
+    /// Account for one cycle: its phase and angles, time, tracking error and tool force.
+    fn record(&mut self, sample: &CycleSample<N>) {
+        self.phase = sample.phase;
+        self.hold_q = sample.q;
+        let summary = &mut self.summary;
         summary.cycles += 1;
         summary.time_s = sample.time_s;
         if matches!(sample.phase, Phase::Running(_)) {
             for j in 0..N {
                 let e = sample.q[j] - sample.q_cmd[j];
-                sq += e * e;
+                self.tracking_sq += e * e;
                 summary.tracking_max_rad = summary.tracking_max_rad.max(e.abs());
             }
-            n_track += N as u64;
+            self.tracking_n += N as u64;
         }
         let f = Vec3::from(sample.tool_force).norm();
         if f > summary.peak_force_n.0 {
             summary.peak_force_n = (f, sample.time_s);
         }
-        let timing = CycleTiming {
-            wake_late_ns: wake.late_ns.min(u64::from(u32::MAX)) as u32,
-            compute_ns: compute_ns.min(u64::from(u32::MAX)) as u32,
-            period_ns: wake.period_ns.min(u64::from(u32::MAX)) as u32,
-            overruns: timer.overruns(),
-        };
-        // As fast as possible the simulated time is the arm's clock: stamping the log with
-        // the wall clock would compress its motion (and an identification from it) in time.
-        let time_ns = if opts.as_fast_as_possible {
-            (sample.time_s * 1e9).round() as u64
-        } else {
-            rt::now_ns() - t_start
-        };
-        let t = TelemetrySample::from_cycle(&sample, summary.cycles - 1, time_ns, timing);
-        link.publish(&t);
-        log.push(&t);
     }
-    drives.safe_stop();
-    summary.overruns = timer.overruns();
-    summary.tracking_rms_rad = if n_track > 0 { (sq / n_track as f64).sqrt() } else { 0.0 };
-    let sup = ctrl.supervisor();
-    summary.faults = sup.latched().iter().map(Fault::name).collect();
-    summary.first_fault = sup.first().map(|r| format!("{} at {:.3} s", r.fault, r.time_s));
-    let relayed = relay.finish();
-    summary.telemetry = (relayed.published, relayed.lost + link.dropped());
-    let dropped = log.dropped();
-    let stats = writer.finish().with_context(|| format!("finishing the log {}", log_path.display()))?;
-    summary.log = format!(
-        "{} ({} samples, {} messages, {} dropped, {:.1} kB)",
-        log_path.display(),
-        stats.samples,
-        stats.messages,
-        dropped.max(stats.dropped),
-        stats.bytes as f64 / 1000.0
-    );
-    Ok(summary)
+
+    /// The summary at the end: overruns, RMS tracking error, the faults latched.
+    fn finish(self, ctrl: &Controller<N>, overruns: u32) -> Summary {
+        let mut summary = self.summary;
+        summary.overruns = overruns;
+        summary.tracking_rms_rad =
+            if self.tracking_n > 0 { (self.tracking_sq / self.tracking_n as f64).sqrt() } else { 0.0 };
+        let sup = ctrl.supervisor();
+        summary.faults = sup.latched().iter().map(Fault::name).collect();
+        summary.first_fault = sup.first().map(|r| format!("{} at {:.3} s", r.fault, r.time_s));
+        summary
+    }
+}
+
+/// Wait for the next period; as fast as possible there is no deadline: simulated time is
+/// the only clock, and the wake-up is now.
+fn next_wake(timer: &mut Periodic, as_fast_as_possible: bool) -> rt::Wake {
+    if as_fast_as_possible {
+        let now = rt::now_ns();
+        rt::Wake { now_ns: now, late_ns: 0, period_ns: 0, skipped: 0 }
+    } else {
+        timer.wait()
+    }
+}
+
+/// The cycle's lateness for the controller (µs): the wake-up's, plus what the simulator's
+/// fault script injects.
+fn lateness_us<const N: usize>(wake: &rt::Wake, sim: Option<&RefCell<SimArm<N>>>) -> u32 {
+    let injected = sim.and_then(|s| s.borrow().injected_lateness_us()).unwrap_or(0);
+    (wake.late_ns / 1000).min(u64::from(u32::MAX / 2)) as u32 + injected
+}
+
+/// Carry out the scenario's actions due in `phase` at `time_s`; whether one ended the run.
+fn run_due_actions<const N: usize>(
+    scenario: &mut Scenario<N>,
+    ctrl: &mut Controller<N>,
+    sim: Option<&RefCell<SimArm<N>>>,
+    phase: Phase,
+    time_s: f64,
+    hold_q: &[f64; N],
+) -> bool {
+    let mut ended = false;
+    while let Some(action) = scenario.next_due(phase, time_s, hold_q) {
+        match action {
+            Action::Command(c) => {
+                if let Err(e) = ctrl.command(c) {
+                    eprintln!("kraken-ctl: scenario command {c:?} refused: {e}");
+                }
+            }
+            Action::Push { force, hold_s } => {
+                if let Some(s) = sim {
+                    push_tool(s, force, hold_s);
+                }
+            }
+            Action::End => ended = true,
+        }
+    }
+    ended
+}
+
+/// Push the simulated arm's tool with `force` (base frame, N) from now on, for `hold_s` at
+/// full strength.
+fn push_tool<const N: usize>(sim: &RefCell<SimArm<N>>, force: Vec3, hold_s: f64) {
+    let mut arm = sim.borrow_mut();
+    let t = arm.time_s();
+    let link = arm.config().chain.dof() - 1;
+    let tool = arm.config().chain.tool().translation.vector;
+    arm.world_mut().forces[0] =
+        Some(ScriptedForce { link, point_link: tool, force_base: force, start_s: t, hold_s, ramp_s: 0.3 });
+}
+
+/// The cycle's timing for telemetry, each figure saturated to 32 bits.
+fn cycle_timing(wake: &rt::Wake, compute_ns: u64, overruns: u32) -> CycleTiming {
+    CycleTiming {
+        wake_late_ns: wake.late_ns.min(u64::from(u32::MAX)) as u32,
+        compute_ns: compute_ns.min(u64::from(u32::MAX)) as u32,
+        period_ns: wake.period_ns.min(u64::from(u32::MAX)) as u32,
+        overruns,
+    }
+}
+
+/// The sample's time stamp (ns since the start). As fast as possible the simulated time is
+/// the arm's clock: stamping the log with the wall clock would compress its motion (and an
+/// identification from it) in time.
+fn log_time_ns<const N: usize>(opts: &RunOptions, sample: &CycleSample<N>, t_start_ns: u64) -> u64 {
+    if opts.as_fast_as_possible { (sample.time_s * 1e9).round() as u64 } else { rt::now_ns() - t_start_ns }
 }
 
 /// The verdict on an operator command: validated by the controller itself (ranges, finite
