@@ -148,6 +148,14 @@ impl PerJoint {
             Self::Each(v) => bail!("{key}: {} values for a {n}-joint arm", v.len()),
         }
     }
+
+    /// The values given, whatever the joint count.
+    fn values(&self) -> &[f64] {
+        match self {
+            Self::All(v) => std::slice::from_ref(v),
+            Self::Each(v) => v,
+        }
+    }
 }
 
 /// A configuration value that is one of a few names: deserialised by name, an unknown
@@ -533,57 +541,99 @@ impl Config {
     /// # Errors
     /// The first key out of range, named.
     pub(crate) fn validate(&self) -> Result<()> {
-        fn check(ok: bool, key: &str, v: impl std::fmt::Display, range: &str) -> Result<()> {
-            if ok { Ok(()) } else { bail!("{key} = {v}: must be {range}") }
+        self.controller.validate()?;
+        self.scenario.validate()?;
+        self.validate_sensor_and_encoders()?;
+        if self.hal.backend == Backend::Jr3Q8 && self.hal.q8_pci.is_none() {
+            bail!("hal.q8_pci: the PCI address of the Q8 card is needed with backend = \"jr3-q8\"");
         }
-        let c = &self.controller;
-        check(
-            c.mass.is_finite() && (0.01..=100.0).contains(&c.mass),
-            "controller.mass",
-            c.mass,
-            "in 0.01..=100",
+        self.rt.validate()?;
+        self.model.validate()?;
+        check(!self.telemetry.instance.is_empty(), "telemetry.instance", "\"\"", "a non-empty name")?;
+        Ok(())
+    }
+
+    /// `[sensor]`, `[encoders]` and the simulated hardware's own mounting and encoders.
+    fn validate_sensor_and_encoders(&self) -> Result<()> {
+        let sn = &self.sensor;
+        self.sensor.filter_stage()?;
+        let xyz_ok = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= 5.0);
+        let rpy_ok = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= core::f64::consts::TAU);
+        check_debug(xyz_ok(&sn.mounting_xyz), "sensor.mounting_xyz", sn.mounting_xyz, "finite, within 5 m")?;
+        check_debug(
+            rpy_ok(&sn.mounting_rpy),
+            "sensor.mounting_rpy",
+            sn.mounting_rpy,
+            "finite, within 2 pi rad",
         )?;
+        let sim = &self.sim;
+        check_debug(xyz_ok(&sim.sensor_xyz), "sim.sensor_xyz", sim.sensor_xyz, "finite, within 5 m")?;
+        check_debug(rpy_ok(&sim.sensor_rpy), "sim.sensor_rpy", sim.sensor_rpy, "finite, within 2 pi rad")?;
+        let e = &self.encoders;
+        for &v in e.counts_per_rev.values() {
+            check_debug(v.is_finite() && v >= 1.0, "encoders.counts_per_rev", v, "a count of at least 1")?;
+        }
+        for (key, g) in [("encoders.sign", &e.sign), ("sim.encoder_sign", &sim.encoder_sign)] {
+            for &v in g.values() {
+                check_debug(v == 1.0 || v == -1.0, key, v, "1 or -1")?;
+            }
+        }
+        let angle_ok = |v: f64| v.is_finite() && v.abs() <= 100.0;
+        for (key, g) in [
+            ("encoders.offset_rad", e.offset_rad.as_ref()),
+            ("encoders.home_rad", e.home_rad.as_ref()),
+            ("sim.encoder_offset_rad", Some(&sim.encoder_offset_rad)),
+        ] {
+            for &v in g.map(PerJoint::values).unwrap_or_default() {
+                check_debug(angle_ok(v), key, v, "a finite angle within 100 rad")?;
+            }
+        }
+        e.validate_reference()
+    }
+}
+
+/// `Ok` when `ok`, else the error `key = v: must be range`.
+fn check(ok: bool, key: &str, v: impl std::fmt::Display, range: &str) -> Result<()> {
+    if ok { Ok(()) } else { bail!("{key} = {v}: must be {range}") }
+}
+
+/// [`check`] with the value in its `Debug` form (lists, and numbers as TOML would not
+/// spell them: `1e20`).
+fn check_debug(ok: bool, key: &str, v: impl std::fmt::Debug, range: &str) -> Result<()> {
+    check(ok, key, format_args!("{v:?}"), range)
+}
+
+impl ControllerSection {
+    /// Every gain within its range.
+    fn validate(&self) -> Result<()> {
+        for (v, key, lo, hi, range) in [
+            (self.mass, "controller.mass", 0.01, 100.0, "in 0.01..=100"),
+            (self.stiffness, "controller.stiffness", 0.0, 10_000.0, "in 0..=10000"),
+            (self.damping_ratio, "controller.damping_ratio", 0.3, 5.0, "in 0.3..=5"),
+            (self.impedance_stiffness, "controller.impedance_stiffness", 0.0, 5000.0, "in 0..=5000"),
+            (self.impedance_damping, "controller.impedance_damping", 0.0, 500.0, "in 0..=500"),
+        ] {
+            check(v.is_finite() && (lo..=hi).contains(&v), key, v, range)?;
+        }
         check(
-            c.stiffness.is_finite() && (0.0..=10_000.0).contains(&c.stiffness),
-            "controller.stiffness",
-            c.stiffness,
-            "in 0..=10000",
-        )?;
-        check(
-            c.damping_ratio.is_finite() && (0.3..=5.0).contains(&c.damping_ratio),
-            "controller.damping_ratio",
-            c.damping_ratio,
-            "in 0.3..=5",
-        )?;
-        check(
-            c.impedance_stiffness.is_finite() && (0.0..=5000.0).contains(&c.impedance_stiffness),
-            "controller.impedance_stiffness",
-            c.impedance_stiffness,
-            "in 0..=5000",
-        )?;
-        check(
-            c.impedance_damping.is_finite() && (0.0..=500.0).contains(&c.impedance_damping),
-            "controller.impedance_damping",
-            c.impedance_damping,
-            "in 0..=500",
-        )?;
-        check(
-            c.collision_force_n.is_finite() && c.collision_force_n > 0.0,
+            self.collision_force_n.is_finite() && self.collision_force_n > 0.0,
             "controller.collision_force_n",
-            c.collision_force_n,
+            self.collision_force_n,
             "> 0",
         )?;
-        for (key, g) in [("controller.kp", &c.kp), ("controller.kd", &c.kd)] {
-            let values = match g {
-                PerJoint::All(v) => vec![*v],
-                PerJoint::Each(v) => v.clone(),
-            };
-            for v in values {
+        for (key, g) in [("controller.kp", &self.kp), ("controller.kd", &self.kd)] {
+            for &v in g.values() {
                 check(v.is_finite() && (0.0..=100_000.0).contains(&v), key, v, "in 0..=100000")?;
             }
         }
-        let s = &self.scenario;
-        match (s.kind, &s.trajectory) {
+        Ok(())
+    }
+}
+
+impl ScenarioConfig {
+    /// The keys each kind needs, given only with that kind, within their ranges.
+    fn validate(&self) -> Result<()> {
+        match (self.kind, &self.trajectory) {
             (ScenarioKind::Excitation, None) => {
                 bail!("scenario.trajectory: kind = \"excitation\" needs a trajectory file (host-cli excite)")
             }
@@ -593,103 +643,47 @@ impl Config {
             }
         }
         check(
-            s.push_n.iter().all(|v| v.is_finite() && v.abs() <= 100.0),
+            self.push_n.iter().all(|v| v.is_finite() && v.abs() <= 100.0),
             "scenario.push_n",
-            format!("{:?}", s.push_n),
+            format!("{:?}", self.push_n),
             "finite, within 100 N",
         )?;
-        match (s.kind, &s.poses) {
+        match (self.kind, &self.poses) {
             (ScenarioKind::Poses, None) => {
                 bail!("scenario.poses: kind = \"poses\" needs a list of joint angle lists")
             }
-            (ScenarioKind::Poses, Some(p)) => {
-                check(!p.is_empty(), "scenario.poses", "[]", "at least one pose")?;
-                for pose in p {
-                    check(
-                        !pose.is_empty() && pose.iter().all(|v| v.is_finite()),
-                        "scenario.poses",
-                        format!("{pose:?}"),
-                        "lists of finite joint angles (rad)",
-                    )?;
-                }
-                check(
-                    s.hold_s.is_finite() && (0.5..=600.0).contains(&s.hold_s),
-                    "scenario.hold_s",
-                    s.hold_s,
-                    "in 0.5..=600 s",
-                )?;
-            }
+            (ScenarioKind::Poses, Some(p)) => self.validate_poses(p),
             (kind, Some(_)) => {
                 bail!("scenario.poses: only used with kind = \"poses\", not {:?}", kind.name())
             }
-            (_, None) => {}
+            (_, None) => Ok(()),
         }
-        self.validate_sensor_and_encoders()?;
-        if self.hal.backend == Backend::Jr3Q8 && self.hal.q8_pci.is_none() {
-            bail!("hal.q8_pci: the PCI address of the Q8 card is needed with backend = \"jr3-q8\"");
-        }
-        check(
-            self.rt.rate_hz.is_finite() && (10.0..=4000.0).contains(&self.rt.rate_hz),
-            "loop.rate_hz",
-            self.rt.rate_hz,
-            "in 10..=4000",
-        )?;
-        check((1..=99).contains(&self.rt.priority), "loop.priority", self.rt.priority, "in 1..=99")?;
-        match (&self.model.name, &self.model.urdf) {
-            (Some(_), Some(_)) => bail!("model: give either name or urdf, not both"),
-            (None, None) => bail!("model: give name (a built-in model) or urdf (a file)"),
-            (Some(n), None) => check(
-                kraken_dynamics::models::BUILTIN_MODELS.contains(&n.as_str()),
-                "model.name",
-                n,
-                &format!("one of {:?}", kraken_dynamics::models::BUILTIN_MODELS),
-            )?,
-            (None, Some(_)) => {}
-        }
-        check(!self.telemetry.instance.is_empty(), "telemetry.instance", "\"\"", "a non-empty name")?;
-        Ok(())
     }
 
-    /// `[sensor]`, `[encoders]` and the simulated hardware's own mounting and encoders.
-    fn validate_sensor_and_encoders(&self) -> Result<()> {
-        fn check(ok: bool, key: &str, v: impl std::fmt::Debug, range: &str) -> Result<()> {
-            if ok { Ok(()) } else { bail!("{key} = {v:?}: must be {range}") }
+    /// `poses` and `hold_s` of a poses run.
+    fn validate_poses(&self, poses: &[Vec<f64>]) -> Result<()> {
+        check(!poses.is_empty(), "scenario.poses", "[]", "at least one pose")?;
+        for pose in poses {
+            check(
+                !pose.is_empty() && pose.iter().all(|v| v.is_finite()),
+                "scenario.poses",
+                format!("{pose:?}"),
+                "lists of finite joint angles (rad)",
+            )?;
         }
-        fn values(g: &PerJoint) -> Vec<f64> {
-            match g {
-                PerJoint::All(v) => vec![*v],
-                PerJoint::Each(v) => v.clone(),
-            }
-        }
-        let sn = &self.sensor;
-        self.sensor.filter_stage()?;
-        let xyz_ok = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= 5.0);
-        let rpy_ok = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= core::f64::consts::TAU);
-        check(xyz_ok(&sn.mounting_xyz), "sensor.mounting_xyz", sn.mounting_xyz, "finite, within 5 m")?;
-        check(rpy_ok(&sn.mounting_rpy), "sensor.mounting_rpy", sn.mounting_rpy, "finite, within 2 pi rad")?;
-        let sim = &self.sim;
-        check(xyz_ok(&sim.sensor_xyz), "sim.sensor_xyz", sim.sensor_xyz, "finite, within 5 m")?;
-        check(rpy_ok(&sim.sensor_rpy), "sim.sensor_rpy", sim.sensor_rpy, "finite, within 2 pi rad")?;
-        let e = &self.encoders;
-        for v in values(&e.counts_per_rev) {
-            check(v.is_finite() && v >= 1.0, "encoders.counts_per_rev", v, "a count of at least 1")?;
-        }
-        for (key, g) in [("encoders.sign", &e.sign), ("sim.encoder_sign", &sim.encoder_sign)] {
-            for v in values(g) {
-                check(v == 1.0 || v == -1.0, key, v, "1 or -1")?;
-            }
-        }
-        let angle_ok = |v: f64| v.is_finite() && v.abs() <= 100.0;
-        for (key, g) in [
-            ("encoders.offset_rad", e.offset_rad.as_ref()),
-            ("encoders.home_rad", e.home_rad.as_ref()),
-            ("sim.encoder_offset_rad", Some(&sim.encoder_offset_rad)),
-        ] {
-            for v in g.map(values).unwrap_or_default() {
-                check(angle_ok(v), key, v, "a finite angle within 100 rad")?;
-            }
-        }
-        match (&e.offset_rad, &e.zero_counts, &e.home_rad) {
+        check(
+            self.hold_s.is_finite() && (0.5..=600.0).contains(&self.hold_s),
+            "scenario.hold_s",
+            self.hold_s,
+            "in 0.5..=600 s",
+        )
+    }
+}
+
+impl EncoderSection {
+    /// The angle reference: `offset_rad`, or `zero_counts` with `home_rad`, or neither.
+    fn validate_reference(&self) -> Result<()> {
+        match (&self.offset_rad, &self.zero_counts, &self.home_rad) {
             (Some(_), Some(_), _) | (Some(_), _, Some(_)) => bail!(
                 "encoders.offset_rad: give either offset_rad (the angle at zero counts) or the homing \
                  reference zero_counts + home_rad, not both"
@@ -702,10 +696,40 @@ impl Config {
             }
             _ => {}
         }
-        if let Some(PerJointCounts::Each(z)) = &e.zero_counts {
-            check(!z.is_empty(), "encoders.zero_counts", z, "one count per joint")?;
+        if let Some(PerJointCounts::Each(z)) = &self.zero_counts {
+            check_debug(!z.is_empty(), "encoders.zero_counts", z, "one count per joint")?;
         }
         Ok(())
+    }
+}
+
+impl LoopConfig {
+    /// Rate and priority within range.
+    fn validate(&self) -> Result<()> {
+        check(
+            self.rate_hz.is_finite() && (10.0..=4000.0).contains(&self.rate_hz),
+            "loop.rate_hz",
+            self.rate_hz,
+            "in 10..=4000",
+        )?;
+        check((1..=99).contains(&self.priority), "loop.priority", self.priority, "in 1..=99")
+    }
+}
+
+impl ModelConfig {
+    /// A built-in model's name or a URDF file, not both.
+    fn validate(&self) -> Result<()> {
+        match (&self.name, &self.urdf) {
+            (Some(_), Some(_)) => bail!("model: give either name or urdf, not both"),
+            (None, None) => bail!("model: give name (a built-in model) or urdf (a file)"),
+            (Some(n), None) => check(
+                kraken_dynamics::models::BUILTIN_MODELS.contains(&n.as_str()),
+                "model.name",
+                n,
+                &format!("one of {:?}", kraken_dynamics::models::BUILTIN_MODELS),
+            ),
+            (None, Some(_)) => Ok(()),
+        }
     }
 }
 
