@@ -233,6 +233,20 @@ impl<'de> Deserialize<'de> for ModeSetting {
     }
 }
 
+/// `[sensor] filter`: a JR3 [`FilterStage`] by its name, `"F0"` to `"F6"` (lower case too,
+/// as [`FilterStage::from_name`] takes it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct FilterSetting(pub FilterStage);
+
+impl<'de> Deserialize<'de> for FilterSetting {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        FilterStage::from_name(&s)
+            .map(Self)
+            .ok_or_else(|| serde::de::Error::custom(format!("sensor.filter = {s:?}: must be one of F0..F6")))
+    }
+}
+
 /// `[controller]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -306,7 +320,7 @@ impl Default for ScenarioConfig {
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct SensorSection {
     /// JR3 filter stage, `"F0"` to `"F6"`.
-    pub filter: String,
+    pub filter: FilterSetting,
     /// Sensor frame origin in the base frame (m).
     pub mounting_xyz: [f64; 3],
     /// Sensor frame orientation in the base frame, URDF roll-pitch-yaw (rad).
@@ -315,15 +329,14 @@ pub(crate) struct SensorSection {
 
 impl Default for SensorSection {
     fn default() -> Self {
-        Self { filter: "F2".into(), mounting_xyz: [0.0; 3], mounting_rpy: [0.0; 3] }
+        Self { filter: FilterSetting(FilterStage::F2), mounting_xyz: [0.0; 3], mounting_rpy: [0.0; 3] }
     }
 }
 
 impl SensorSection {
-    /// The filter stage (validated by [`Config::validate`]).
-    pub(crate) fn filter_stage(&self) -> Result<FilterStage> {
-        FilterStage::from_name(&self.filter)
-            .with_context(|| format!("sensor.filter = {:?}: must be one of F0..F6", self.filter))
+    /// The filter stage.
+    pub(crate) fn filter_stage(&self) -> FilterStage {
+        self.filter.0
     }
 
     /// The sensor's pose in the base frame.
@@ -556,7 +569,6 @@ impl Config {
     /// `[sensor]`, `[encoders]` and the simulated hardware's own mounting and encoders.
     fn validate_sensor_and_encoders(&self) -> Result<()> {
         let sn = &self.sensor;
-        self.sensor.filter_stage()?;
         let xyz_ok = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= 5.0);
         let rpy_ok = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= core::f64::consts::TAU);
         check_debug(xyz_ok(&sn.mounting_xyz), "sensor.mounting_xyz", sn.mounting_xyz, "finite, within 5 m")?;
@@ -775,15 +787,31 @@ mod tests {
 
     #[test]
     fn sensor_filter_is_chosen_and_a_bad_stage_is_named() {
-        assert_eq!(Config::parse("").unwrap().sensor.filter_stage().unwrap(), FilterStage::F2);
+        assert_eq!(Config::parse("").unwrap().sensor.filter_stage(), FilterStage::F2);
         let c = Config::parse("[sensor]\nfilter = \"F4\"").unwrap();
-        assert_eq!(c.sensor.filter_stage().unwrap(), FilterStage::F4);
+        assert_eq!(c.sensor.filter_stage(), FilterStage::F4);
         for bad in ["\"F7\"", "\"2\"", "\"\"", "3"] {
             let e = err(&format!("[sensor]\nfilter = {bad}"));
             assert!(e.contains("sensor.filter") || e.contains("filter"), "{bad}: {e}");
         }
         assert!(err("[sensor]\nfilter = \"F9\"").contains("sensor.filter"));
         assert!(err("[sensor]\nfiltre = \"F3\"").contains("filtre"));
+    }
+
+    /// Every stage by its name, lower case too; anything else refused naming the key, the
+    /// value and the stages it may be.
+    #[test]
+    fn sensor_filter_is_a_stage_name_and_a_bad_one_names_the_key_and_the_stages() {
+        for stage in FilterStage::ALL {
+            for name in [stage.name().to_owned(), stage.name().to_lowercase()] {
+                let c = Config::parse(&format!("[sensor]\nfilter = {name:?}")).unwrap();
+                assert_eq!(c.sensor.filter_stage(), stage, "{name}");
+            }
+        }
+        for bad in ["F7", "F", "f-2", " F2", "F2 "] {
+            let e = err(&format!("[sensor]\nfilter = {bad:?}"));
+            assert!(e.contains(&format!("sensor.filter = {bad:?}: must be one of F0..F6")), "{bad}: {e}");
+        }
     }
 
     /// URDF rpy: `R = Rz(yaw) Ry(pitch) Rx(roll)`, checked against the product of the three

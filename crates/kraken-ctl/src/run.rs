@@ -222,7 +222,7 @@ fn run_n<const N: usize>(
 ) -> Result<Summary> {
     let ctrl_cfg = controller_config(cfg, &model)?;
     let scales = encoder_scales::<N>(cfg, model.dof())?;
-    let stage = cfg.sensor.filter_stage()?;
+    let stage = cfg.sensor.filter_stage();
     // What the run says it is: the model, and where its parameters came from.
     let label = &match identified {
         Some(note) => format!("{name} with {note}"),
