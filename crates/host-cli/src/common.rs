@@ -10,6 +10,7 @@ use kraken_telemetry::ipc::{
 use kraken_telemetry::ipc::{TelemetrySubscriber, telemetry_service_name};
 use std::path::Path;
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -155,6 +156,18 @@ pub(crate) fn exit_as_if_by_sigpipe() -> ! {
     let _ = raise(Signal::SIGPIPE);
     // Not reached: the default action of SIGPIPE ends the process.
     std::process::exit(128 + Signal::SIGPIPE as i32)
+}
+
+/// A flag that Ctrl-C (SIGINT) or SIGTERM raises, for a subcommand that runs until stopped.
+///
+/// # Errors
+/// The handlers cannot be installed.
+pub(crate) fn stop_on_signals() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handlers")?;
+    }
+    Ok(stop)
 }
 
 /// kraken-ctl's first telemetry sample on `sub`, waited for up to `ctx.timeout` (polling

@@ -47,16 +47,16 @@
 //! instance. Ctrl-C or SIGTERM stops the server and exits 0.
 
 use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
-use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer};
+use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 use anyhow::{Context as _, Result, bail};
 use kraken_telemetry::TelemetrySample;
 use kraken_telemetry::ipc::{TelemetrySubscriber, fault_names, mode_name, phase_name};
 use serde::Serialize;
 use serde_json::json;
-use std::io::{IsTerminal as _, Write as _};
+use std::io::{IsTerminal as _, Write};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// `foxglove` options.
@@ -85,10 +85,7 @@ fn parse_rate(s: &str) -> Result<f64, String> {
 
 /// Serve until Ctrl-C / SIGTERM.
 pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handlers")?;
-    }
+    let stop = crate::common::stop_on_signals()?;
     let mut sub = TelemetrySubscriber::create(&ctx.instance).context("cannot subscribe to kraken-ctl")?;
     let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
         return Ok(ExitCode::SUCCESS);
@@ -96,26 +93,10 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     if !args.joints.is_empty() && args.joints.len() != first.joints() {
         bail!("--joints: {} names for a {}-joint arm", args.joints.len(), first.joints());
     }
-
-    // The server's own runtime: one worker is plenty for a few viewers, and this thread
-    // stays free for the relay.
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .thread_name("foxglove")
-        .enable_all()
-        .build()
-        .context("cannot start the server's runtime")?;
+    let runtime = server_runtime()?;
     let fox = ::foxglove::Context::new();
-    let mut relay = Relay::new(&fox, args.joints.clone())?;
-    let server = runtime
-        .block_on(
-            WebSocketServer::new()
-                .name(format!("kraken-ctl '{}' (host-cli foxglove)", ctx.instance))
-                .bind(args.host.as_str(), args.port)
-                .context(&fox)
-                .start(),
-        )
-        .with_context(|| format!("cannot serve on {}", url(&args.host, args.port)))?;
+    let relay = Relay::new(&fox, args.joints.clone())?;
+    let server = start_server(&runtime, ctx, args, &fox)?;
     let mut out = std::io::stdout().lock();
     writeln!(
         out,
@@ -126,58 +107,149 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     )?;
     out.flush()?;
 
-    let mut decimate = Decimator::new(args.rate);
-    let mut relayed = 0u64;
-    if decimate.take(first.time_ns) {
-        relay.send(&first);
-        relayed += 1;
-    }
-    let quiet_after = ctx.timeout.max(Duration::from_millis(200));
-    let mut last_sample = Instant::now();
-    let mut publishing = true;
-    let terminal = out.is_terminal();
-    // On a terminal the status line is redrawn in place: end it before other output.
-    let nl = if terminal { "\n" } else { "" };
-    let status_every = if terminal { Duration::from_millis(500) } else { Duration::from_secs(10) };
-    let mut next_status = Instant::now() + status_every;
+    let mut forward = Forwarder { decimate: Decimator::new(args.rate), relay, relayed: 0 };
+    forward.offer(&first);
+    let mut liveness = Liveness::new(ctx.timeout);
+    let mut status_line = StatusLine::new(out.is_terminal());
     while !stop.load(Ordering::Relaxed) {
-        let n = sub.receive_all(|s| {
-            if decimate.take(s.time_ns) {
-                relay.send(s);
-                relayed += 1;
-            }
-        })?;
+        let n = sub.receive_all(|s| forward.offer(s))?;
         let now = Instant::now();
-        if n > 0 {
-            last_sample = now;
-            if !publishing {
-                publishing = true;
-                eprintln!("{nl}host-cli: kraken-ctl '{}' is publishing again; relaying", ctx.instance);
-            }
-        } else if publishing && now.duration_since(last_sample) > quiet_after {
-            publishing = false;
-            eprintln!(
-                "{nl}host-cli: kraken-ctl '{}' stopped publishing; the server stays up and waits for it",
-                ctx.instance
-            );
-        }
-        if now >= next_status {
-            next_status = now + status_every;
-            let line = status(relayed, sub.lost(), server.client_count());
-            if terminal {
-                write!(out, "\r{line}   ")?;
-            } else {
-                writeln!(out, "{line}")?;
-            }
-            out.flush()?;
+        liveness.note(n, now, &ctx.instance, status_line.nl);
+        if status_line.due(now) {
+            status_line.print(&mut out, &status(forward.relayed, sub.lost(), server.client_count()))?;
         }
         std::thread::sleep(Duration::from_millis(2));
     }
     let clients = server.client_count();
     server.stop().wait_blocking();
     runtime.shutdown_timeout(Duration::from_secs(1));
-    writeln!(out, "{nl}{}; server stopped", status(relayed, sub.lost(), clients))?;
+    writeln!(out, "{}{}; server stopped", status_line.nl, status(forward.relayed, sub.lost(), clients))?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// The server's own runtime: one worker is plenty for a few viewers, and the relay's
+/// thread stays free.
+///
+/// # Errors
+/// The runtime cannot start.
+fn server_runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("foxglove")
+        .enable_all()
+        .build()
+        .context("cannot start the server's runtime")
+}
+
+/// The WebSocket server on `--host`/`--port` for the channels of `fox`, on `runtime`.
+///
+/// # Errors
+/// The address cannot be served, naming the URL.
+fn start_server(
+    runtime: &tokio::runtime::Runtime,
+    ctx: &Context,
+    args: &Args,
+    fox: &Arc<::foxglove::Context>,
+) -> Result<WebSocketServerHandle> {
+    runtime
+        .block_on(
+            WebSocketServer::new()
+                .name(format!("kraken-ctl '{}' (host-cli foxglove)", ctx.instance))
+                .bind(args.host.as_str(), args.port)
+                .context(fox)
+                .start(),
+        )
+        .with_context(|| format!("cannot serve on {}", url(&args.host, args.port)))
+}
+
+/// The samples the [`Decimator`] takes, relayed and counted.
+struct Forwarder {
+    decimate: Decimator,
+    relay: Relay,
+    relayed: u64,
+}
+
+impl Forwarder {
+    /// Relay `s` if its time is due.
+    fn offer(&mut self, s: &TelemetrySample) {
+        if self.decimate.take(s.time_ns) {
+            self.relay.send(s);
+            self.relayed += 1;
+        }
+    }
+}
+
+/// Whether kraken-ctl is publishing: it has stopped after a quiet spell of the timeout (at
+/// least 0.2 s), and is back with its next sample; each change said once on stderr.
+struct Liveness {
+    quiet_after: Duration,
+    last_sample: Instant,
+    publishing: bool,
+}
+
+impl Liveness {
+    fn new(timeout: Duration) -> Self {
+        Self {
+            quiet_after: timeout.max(Duration::from_millis(200)),
+            last_sample: Instant::now(),
+            publishing: true,
+        }
+    }
+
+    /// `n` samples arrived at `now` from `instance`; `nl` ends a status line drawn in place.
+    fn note(&mut self, n: usize, now: Instant, instance: &str, nl: &str) {
+        if n > 0 {
+            self.last_sample = now;
+            if !self.publishing {
+                self.publishing = true;
+                eprintln!("{nl}host-cli: kraken-ctl '{instance}' is publishing again; relaying");
+            }
+        } else if self.publishing && now.duration_since(self.last_sample) > self.quiet_after {
+            self.publishing = false;
+            eprintln!(
+                "{nl}host-cli: kraken-ctl '{instance}' stopped publishing; the server stays up and waits for it"
+            );
+        }
+    }
+}
+
+/// The periodic status on stdout: on a terminal one line redrawn in place every 0.5 s,
+/// else a line every 10 s.
+struct StatusLine {
+    terminal: bool,
+    /// Ends the line drawn in place before other output (empty off a terminal).
+    nl: &'static str,
+    every: Duration,
+    next: Instant,
+}
+
+impl StatusLine {
+    fn new(terminal: bool) -> Self {
+        let every = if terminal { Duration::from_millis(500) } else { Duration::from_secs(10) };
+        Self { terminal, nl: if terminal { "\n" } else { "" }, every, next: Instant::now() + every }
+    }
+
+    /// Whether a status is due at `now` (then the next one is due a period later).
+    fn due(&mut self, now: Instant) -> bool {
+        if now < self.next {
+            return false;
+        }
+        self.next = now + self.every;
+        true
+    }
+
+    /// Write `line` and flush.
+    ///
+    /// # Errors
+    /// Stdout cannot be written (a closed pipe).
+    fn print(&self, out: &mut impl Write, line: &str) -> std::io::Result<()> {
+        if self.terminal {
+            write!(out, "\r{line}   ")?;
+        } else {
+            writeln!(out, "{line}")?;
+        }
+        out.flush()
+    }
 }
 
 fn status(relayed: u64, lost: u64, clients: usize) -> String {

@@ -7,8 +7,7 @@ use kraken_telemetry::ipc::TelemetrySubscriber;
 use kraken_telemetry::log::{LogMeta, LogWriter};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// `record` options.
@@ -26,10 +25,7 @@ pub(crate) struct Args {
 
 /// Record until the duration ends, Ctrl-C, or the publisher goes away.
 pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handlers")?;
-    }
+    let stop = crate::common::stop_on_signals()?;
     // A deep queue: the recorder drains it every few milliseconds and must lose nothing.
     let mut sub =
         TelemetrySubscriber::with_buffer(&ctx.instance, 512).context("cannot subscribe to kraken-ctl")?;
