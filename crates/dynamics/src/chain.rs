@@ -451,6 +451,16 @@ impl<const N: usize> Chain<N> {
         (self.base_name, self.tool_name)
     }
 
+    /// The base frame's name for logs and URDF: its own, else [`crate::frames::BASE`].
+    pub fn base_frame(&self) -> &str {
+        if self.base_name.as_str().is_empty() { crate::frames::BASE } else { self.base_name.as_str() }
+    }
+
+    /// The tool frame's name for logs and URDF: its own, else [`crate::frames::TOOL`].
+    pub fn tool_frame(&self) -> &str {
+        if self.tool_name.as_str().is_empty() { crate::frames::TOOL } else { self.tool_name.as_str() }
+    }
+
     /// Name the base and tool frames.
     pub fn set_frame_names(&mut self, base: Name, tool: Name) {
         self.base_name = base;

@@ -131,7 +131,7 @@ impl<const N: usize> Chain<N> {
         for (i, (row, inertia)) in rows.iter().zip(links).enumerate() {
             chain.push(joint(row, i), Link { name: indexed("link", i), inertia: *inertia })?;
         }
-        chain.set_frame_names(Name::new("base")?, Name::new("tool")?);
+        chain.set_frame_names(Name::new(crate::frames::BASE)?, Name::new(crate::frames::TOOL)?);
         Ok(chain)
     }
 }

@@ -10,6 +10,16 @@ mod consistency;
 mod dh;
 mod inertia;
 mod kinematics;
+
+/// The frame names every program uses: the logs, the live view and the URDF export.
+pub mod frames {
+    /// The arm's base frame when the model names none (a DH table, an unnamed URDF root).
+    pub const BASE: &str = "base";
+    /// The tool frame when the model names none.
+    pub const TOOL: &str = "tool";
+    /// The force/torque sensor's frame (the JR3 at the base).
+    pub const SENSOR: &str = "jr3";
+}
 pub mod models;
 mod name;
 mod regressor;

@@ -779,9 +779,7 @@ impl<const N: usize> Chain<N> {
     /// frames of the parameters differ. The tool frame becomes a fixed link.
     pub fn to_urdf(&self, robot_name: &str) -> String {
         use std::fmt::Write;
-        let (base, tool) = self.frame_names();
-        let base = if base.as_str().is_empty() { "base" } else { base.as_str() };
-        let tool = if tool.as_str().is_empty() { "tool" } else { tool.as_str() };
+        let (base, tool) = (self.base_frame(), self.tool_frame());
         let mut s = String::new();
         let _ = writeln!(s, r#"<?xml version="1.0"?>"#);
         let _ = writeln!(s, r#"<robot name="{robot_name}">"#);

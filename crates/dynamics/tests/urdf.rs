@@ -157,6 +157,10 @@ fn skewed_chain_imports_with_its_geometry_limits_and_friction() {
     assert_eq!(chain.joints()[2].kind, JointKind::Prismatic);
     assert_eq!(chain.frame_names().0.as_str(), "base");
     assert_eq!(chain.frame_names().1.as_str(), "tool0");
+    assert_eq!((chain.base_frame(), chain.tool_frame()), ("base", "tool0"));
+    // A chain that names no frames is logged and exported with the project's names.
+    let unnamed = kraken_dynamics::Chain::<2>::new();
+    assert_eq!((unnamed.base_frame(), unnamed.tool_frame()), ("base", "tool"));
     let j0 = &chain.joints()[0];
     assert_eq!(
         (j0.limits.lower, j0.limits.upper, j0.limits.effort, j0.limits.velocity),

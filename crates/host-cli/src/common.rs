@@ -20,9 +20,9 @@ use kraken_dynamics::urdf::UrdfOptions;
 use kraken_dynamics::{HostChain, models};
 
 /// Frame of the external wrench and the tool force in what host-cli writes and relays.
-pub(crate) const BASE_FRAME: &str = "base";
+pub(crate) const BASE_FRAME: &str = kraken_dynamics::frames::BASE;
 /// Frame of the raw force/torque reading.
-pub(crate) const SENSOR_FRAME: &str = "jr3";
+pub(crate) const SENSOR_FRAME: &str = kraken_dynamics::frames::SENSOR;
 
 /// The global options.
 #[derive(Clone, Debug)]

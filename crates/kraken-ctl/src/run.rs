@@ -476,12 +476,11 @@ impl Outlets {
     /// The log cannot be created or the iceoryx2 services cannot be opened, naming which.
     fn open<const N: usize>(cfg: &Config, opts: &RunOptions, what: &str, chain: &Chain<N>) -> Result<Self> {
         let names: Vec<String> = chain.joints().iter().map(|j| j.name.to_string()).collect();
-        let (base_frame, _) = chain.frame_names();
         let log_path = opts.log_path.clone().unwrap_or_else(|| cfg.log.path.clone());
         let meta = LogMeta {
             joint_names: names,
-            base_frame: if base_frame.as_str().is_empty() { "base".into() } else { base_frame.to_string() },
-            sensor_frame: "jr3".into(),
+            base_frame: chain.base_frame().into(),
+            sensor_frame: kraken_dynamics::frames::SENSOR.into(),
             model: what.to_owned(),
         };
         // Half a minute of samples in the ring: the writer thread has ample slack.
