@@ -26,26 +26,28 @@ use pyo3::types::PyDict;
 use std::cell::RefCell;
 use std::sync::Mutex;
 
-/// Largest joint count of the controller and the simulator here.
-const MAX_CONTROL_DOF: usize = 8;
+use kraken_control::MAX_CONTROL_DOF;
 
 fn resized<const N: usize>(chain: &HostChain) -> PyResult<Chain<N>> {
     chain.resized::<N>().map_err(|e| err(format!("model: {e}")))
 }
 
-/// One instance per joint count: `$ty<1>` ... `$ty<8>` (boxed: they differ in size).
+/// One instance per joint count: `$ty<1>` ... `$ty<8>` (boxed: they differ in size), and
+/// `From<$ty<N>>` for each, which `make_dof!` needs for every count of
+/// `kraken_control::dispatch_control_dof!` (a count without a variant does not compile).
 macro_rules! any_dof {
     ($any:ident, $ty:ident) => {
+        any_dof!(@variants $any, $ty, D1 1, D2 2, D3 3, D4 4, D5 5, D6 6, D7 7, D8 8);
+    };
+    (@variants $any:ident, $ty:ident, $($v:ident $n:literal),*) => {
         enum $any {
-            D1(Box<$ty<1>>),
-            D2(Box<$ty<2>>),
-            D3(Box<$ty<3>>),
-            D4(Box<$ty<4>>),
-            D5(Box<$ty<5>>),
-            D6(Box<$ty<6>>),
-            D7(Box<$ty<7>>),
-            D8(Box<$ty<8>>),
+            $($v(Box<$ty<$n>>),)*
         }
+        $(impl From<$ty<$n>> for $any {
+            fn from(x: $ty<$n>) -> Self {
+                Self::$v(Box::new(x))
+            }
+        })*
     };
 }
 
@@ -65,24 +67,15 @@ macro_rules! with_dof {
     };
 }
 
-/// Build `$any::D<n>($make::<n>(...))` for the chain's joint count.
+/// Build the `$any` of `$make::<n>(...)` for the chain's joint count `n`.
 macro_rules! make_dof {
     ($any:ident, $dof:expr, $make:ident ( $($arg:expr),* )) => {
-        match $dof {
-            1 => $any::D1(Box::new($make::<1>($($arg),*)?)),
-            2 => $any::D2(Box::new($make::<2>($($arg),*)?)),
-            3 => $any::D3(Box::new($make::<3>($($arg),*)?)),
-            4 => $any::D4(Box::new($make::<4>($($arg),*)?)),
-            5 => $any::D5(Box::new($make::<5>($($arg),*)?)),
-            6 => $any::D6(Box::new($make::<6>($($arg),*)?)),
-            7 => $any::D7(Box::new($make::<7>($($arg),*)?)),
-            8 => $any::D8(Box::new($make::<8>($($arg),*)?)),
-            d => {
-                return Err(err(format!(
-                    "the controller and the simulator run arms of 1 to {MAX_CONTROL_DOF} joints; this one has {d}"
-                )))
-            }
-        }
+        kraken_control::dispatch_control_dof!($dof,
+            N => $any::from($make::<N>($($arg),*)?),
+            d => return Err(err(format!(
+                "the controller and the simulator run arms of 1 to {MAX_CONTROL_DOF} joints; this one has {d}"
+            )))
+        )
     };
 }
 

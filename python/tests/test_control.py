@@ -217,3 +217,32 @@ def test_every_joint_count_dispatches(name: str) -> None:
     loop.run(0.3)
     assert loop.ctrl.faults == [], loop.ctrl.first_fault
     assert np.abs(loop.sim.q - q0).max() < 0.01
+
+
+def chain_urdf(n: int) -> str:
+    """A vertical chain of `n` revolute joints about y, 0.1 m links of 1 kg."""
+    links = "".join(
+        f'<link name="l{i}"><inertial><origin xyz="0 0 0.05"/><mass value="1"/>'
+        f'<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        for i in range(1, n + 1)
+    )
+    joints = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i - 1}"/><child link="l{i}"/>'
+        f'<origin xyz="0 0 {0.1 if i > 1 else 0.0}"/><axis xyz="0 1 0"/>'
+        f'<limit lower="-3" upper="3" effort="100" velocity="3"/></joint>'
+        for i in range(1, n + 1)
+    )
+    return f'<robot name="c{n}"><link name="l0"/>{links}{joints}</robot>'
+
+
+def test_the_controller_is_built_for_1_to_8_joints_and_refuses_9() -> None:
+    for n in range(1, 9):
+        robot = kraken.Robot.from_urdf_string(chain_urdf(n))
+        ctrl, sim = kraken.Controller(robot, dt=DT), kraken.SimArm(robot, q0=np.zeros(n))
+        assert ctrl.dof == sim.dof == n
+        assert ctrl.step(0.0, sim.read_positions(), sim.read_wrench()).shape == (n,)
+    nine = kraken.Robot.from_urdf_string(chain_urdf(9))
+    assert nine.dof == 9
+    for make in (lambda: kraken.Controller(nine, dt=DT), lambda: kraken.SimArm(nine, q0=np.zeros(9))):
+        with pytest.raises(kraken.KrakenError, match="run arms of 1 to 8 joints; this one has 9"):
+            make()

@@ -13,3 +13,23 @@ pub mod trajectory;
 
 pub use cycle::{Command, CommandError, Controller, ControllerConfig, CycleSample, Mode, Phase, UnknownMode};
 pub use safety::{Fault, FaultSet, SafeState, Supervisor};
+
+/// Largest joint count the host programs build the controller for (kraken-ctl, Python):
+/// each count is a separate `Controller<N>` in the binary.
+pub const MAX_CONTROL_DOF: usize = 8;
+
+/// [`kraken_dynamics::dispatch_dof!`] over the controller's joint counts, 1 to
+/// [`MAX_CONTROL_DOF`]: `$body` with the constant `$n` equal to `$dof`, else `$fallback`
+/// with `$other` bound to the count.
+#[macro_export]
+macro_rules! dispatch_control_dof {
+    ($dof:expr, $n:ident => $body:expr, $other:ident => $fallback:expr) => {
+        $crate::__dynamics::dispatch_dof!(@counts [1, 2, 3, 4, 5, 6, 7, 8] $dof, $n => $body, $other => $fallback)
+    };
+}
+
+#[doc(hidden)]
+pub use kraken_dynamics as __dynamics;
+
+// `dispatch_control_dof!` lists the counts up to `MAX_CONTROL_DOF`.
+const _: () = assert!(MAX_CONTROL_DOF == 8);

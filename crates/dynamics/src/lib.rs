@@ -47,6 +47,38 @@ pub const MAX_DOF: usize = 12;
 /// The chain type of host tools: capacity [`MAX_DOF`], joint count chosen at run time.
 pub type HostChain = Chain<MAX_DOF>;
 
+/// Evaluates `$body` with the constant `$n` equal to the run-time joint count `$dof`, for
+/// every count from 1 to [`MAX_DOF`]; `$fallback`, with `$other` bound to the count, for
+/// any other. The one table from a joint count known at run time to code generic over
+/// `const N` (`run::<N>()`, `Sized::<N>`): callers write no list of their own.
+///
+/// ```
+/// use kraken_dynamics::{Chain, dispatch_dof, models};
+/// fn capacity<const N: usize>(_: Chain<N>) -> usize { N }
+/// let arm = models::kraken_7dof();
+/// let n = dispatch_dof!(arm.dof(), N => capacity(arm.resized::<N>().unwrap()), d => d + 100);
+/// assert_eq!(n, 7);
+/// assert_eq!(dispatch_dof!(0usize, N => N, d => d + 100), 100);
+/// ```
+#[macro_export]
+macro_rules! dispatch_dof {
+    ($dof:expr, $n:ident => $body:expr, $other:ident => $fallback:expr) => {
+        $crate::dispatch_dof!(@counts [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12] $dof, $n => $body, $other => $fallback)
+    };
+    (@counts [$($k:literal),*] $dof:expr, $n:ident => $body:expr, $other:ident => $fallback:expr) => {
+        match $dof {
+            $($k => {
+                const $n: usize = $k;
+                $body
+            })*
+            $other => $fallback,
+        }
+    };
+}
+
+// `dispatch_dof!` lists the counts up to `MAX_DOF`.
+const _: () = assert!(MAX_DOF == 12);
+
 /// Joint-space vector (rad or m per joint, or their rates, or N·m / N): entries past
 /// [`Chain::dof`] are zero.
 pub type JointVector<const N: usize> = nalgebra::SVector<f64, N>;

@@ -110,15 +110,10 @@ sized_rows! {
 /// # Panics
 /// Never for a [`HostChain`] (its dof is at most 12); a zero-joint chain has no rows.
 pub fn row_model(chain: &HostChain, base: BaseMotion) -> Box<dyn RowModel> {
-    macro_rules! pick {
-        ($($n:literal),*) => {
-            match chain.dof() {
-                $($n => Box::new(Sized::<$n> { chain: chain.resized::<$n>().expect("dof fits"), base }),)*
-                _ => Box::new(Sized::<1> { chain: Chain::<1>::new(), base }),
-            }
-        };
-    }
-    pick!(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
+    kraken_dynamics::dispatch_dof!(chain.dof(),
+        N => Box::new(Sized::<N> { chain: chain.resized::<N>().expect("dof fits"), base }),
+        _d => Box::new(Sized::<1> { chain: Chain::<1>::new(), base })
+    )
 }
 
 #[cfg(test)]

@@ -134,15 +134,10 @@ pub(crate) fn load_model(cfg: &Config) -> Result<(String, HostChain)> {
 pub(crate) fn run(cfg: &Config, opts: &RunOptions) -> Result<Summary> {
     let (name, chain) = load_model(cfg)?;
     let (model, identified) = controller_model(cfg, &chain)?;
-    macro_rules! dispatch {
-        ($($n:literal),*) => {
-            match chain.dof() {
-                $($n => run_n::<$n>(cfg, opts, &name, identified.as_deref(), chain.resized::<$n>()?, model.resized::<$n>()?),)*
-                d => bail!("model {name}: {d} joints; this build runs arms of 1 to 8 joints"),
-            }
-        };
-    }
-    dispatch!(1, 2, 3, 4, 5, 6, 7, 8)
+    kraken_control::dispatch_control_dof!(chain.dof(),
+        N => run_n::<N>(cfg, opts, &name, identified.as_deref(), chain.resized::<N>()?, model.resized::<N>()?),
+        d => bail!("model {name}: {d} joints; this build runs arms of 1 to {} joints", kraken_control::MAX_CONTROL_DOF)
+    )
 }
 
 /// The controller's model: `chain` with the identified parameters of `model.parameters`
