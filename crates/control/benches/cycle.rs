@@ -1,6 +1,6 @@
 //! One full control cycle (encoders, estimation, base-sensor external wrench, Cartesian
-//! admittance, PD, safety, drive commands) at 2 and 7 joints, against fixture devices that
-//! answer at once, so only the cycle's own work is timed.
+//! admittance or impedance, PD, safety, drive commands) at 2 and 7 joints, against fixture
+//! devices that answer at once, so only the cycle's own work is timed.
 //!
 //! Run: `cargo bench -p kraken-control --bench cycle`.
 
@@ -86,21 +86,25 @@ fn bench_cycle<const N: usize>(c: &mut Criterion, label: &str, chain: Chain<N>, 
     let counts: [i64; N] = core::array::from_fn(|i| scales[i].counts(q[i]));
     let z = JointVector::<N>::zeros();
     let w = chain.base_wrench(&JointVector::from(q), &z, &z, &BaseMotion::EARTH);
-    let mut sensor = Sensor { reading: core::array::from_fn(|k| -w[k]), counter: 0 };
-    let mut enc = Enc { counts, scales, k: 0 };
-    let mut drives = Drives(false);
-    let mut cfg = ControllerConfig::<N>::lab();
-    cfg.collision_force_n = 1e9;
-    let mut ctrl = Controller::new(chain, cfg).expect("lab config is valid");
-    for _ in 0..300 {
-        ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+    for (mode, name) in
+        [(Mode::CartesianAdmittance, "cycle_cartesian_admittance"), (Mode::Impedance, "cycle_impedance")]
+    {
+        let mut sensor = Sensor { reading: core::array::from_fn(|k| -w[k]), counter: 0 };
+        let mut enc = Enc { counts, scales, k: 0 };
+        let mut drives = Drives(false);
+        let mut cfg = ControllerConfig::<N>::lab();
+        cfg.collision_force_n = 1e9;
+        let mut ctrl = Controller::new(chain.clone(), cfg).expect("lab config is valid");
+        for _ in 0..300 {
+            ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        }
+        assert_eq!(ctrl.phase(), Phase::Ready);
+        ctrl.command(Command::Start { mode, trajectory: None }).unwrap();
+        c.bench_with_input(BenchmarkId::new(name, label), &(), |b, ()| {
+            b.iter(|| black_box(ctrl.step(&mut sensor, &mut enc, &mut drives, 0)))
+        });
+        assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
     }
-    assert_eq!(ctrl.phase(), Phase::Ready);
-    ctrl.command(Command::Start { mode: Mode::CartesianAdmittance, trajectory: None }).unwrap();
-    c.bench_with_input(BenchmarkId::new("cycle_cartesian_admittance", label), &(), |b, ()| {
-        b.iter(|| black_box(ctrl.step(&mut sensor, &mut enc, &mut drives, 0)))
-    });
-    assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
 }
 
 fn benches(c: &mut Criterion) {

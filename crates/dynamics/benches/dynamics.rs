@@ -49,6 +49,17 @@ fn bench_chain<const N: usize, const P: usize>(c: &mut Criterion, label: &str, c
     group.bench_function(BenchmarkId::new("tool_jacobian", label), |b| {
         b.iter(|| chain.tool_jacobian(black_box(&st[pick()][0])))
     });
+    // The controller's per-cycle workspace: one pass for both, against the two calls it
+    // replaces (the ratio is the saving).
+    group.bench_function(BenchmarkId::new("tool_pose_then_jacobian", label), |b| {
+        b.iter(|| {
+            let q = black_box(&st[pick()][0]);
+            (chain.tool_pose(q), chain.tool_jacobian(q))
+        })
+    });
+    group.bench_function(BenchmarkId::new("tool_kinematics", label), |b| {
+        b.iter(|| chain.tool_kinematics(black_box(&st[pick()][0])))
+    });
     group.bench_function(BenchmarkId::new("rnea", label), |b| {
         b.iter(|| {
             let s = &st[pick()];
