@@ -1,0 +1,120 @@
+//! What the simulated arm is made of: motors with their drives, the JR3, and the whole
+//! configuration.
+
+use super::faults::{FaultEvent, MAX_FAULTS};
+use super::world::World;
+use crate::drive::DriveModel;
+use crate::encoder::EncoderScale;
+use kraken_dynamics::{Chain, Pose};
+
+/// A motor with its drive (thesis Table 3.2 for the defaults).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotorModel {
+    /// Volts to torque.
+    pub drive: DriveModel,
+    /// Rotor inertia reflected to the output through the gear (kg·m²): 0.029 for the FHA-8C-100.
+    pub rotor_inertia: f64,
+    /// Output speed at which the drive runs out of voltage (rad/s): 60 rpm for the FHA-8C-100.
+    pub max_speed_rad_s: f64,
+    /// Current-loop time constant (s), `L / R` = 0.22 mH / 0.54 Ohm for the FHA-8C.
+    pub time_constant_s: f64,
+}
+
+impl MotorModel {
+    /// FHA-8C-100 with an SC-610 drive.
+    pub const FHA8C_100: MotorModel = MotorModel {
+        drive: DriveModel::SC610_FHA8C,
+        rotor_inertia: 0.029,
+        max_speed_rad_s: core::f64::consts::TAU,
+        time_constant_s: 0.22e-3 / 0.54,
+    };
+
+    /// Torque the motor can give towards `tau` at speed `qd`: full torque up to 80 % of the
+    /// top speed, then falling linearly to zero at the top speed when driving with the motion
+    /// (the back-EMF eats the drive's voltage); braking is not limited. **Modelled**.
+    pub fn available(&self, tau: f64, qd: f64) -> f64 {
+        if tau * qd <= 0.0 {
+            return tau;
+        }
+        let knee = 0.8 * self.max_speed_rad_s;
+        let scale = ((self.max_speed_rad_s - qd.abs()) / (self.max_speed_rad_s - knee)).clamp(0.0, 1.0);
+        tau * scale
+    }
+}
+
+/// The JR3 as the simulator sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorModel {
+    /// Pose of the sensor frame in the base frame (the thesis: identical).
+    pub sensor_in_base: Pose,
+    /// Constant offset added to every axis (N, N·m): no JR3 is ever perfectly tared.
+    pub bias: [f64; 6],
+    /// Standard deviation of white noise per axis at 8 kHz (N, N·m).
+    pub noise_std: [f64; 6],
+    /// Full scale per axis (N, N·m): readings clip there and report saturation.
+    pub full_scale: [f64; 6],
+}
+
+impl SensorModel {
+    /// A JR3 of 400 N / 800 N (z) and 60 N·m full scale at the base of the lab arm (the
+    /// joint-1 motor's 44.8 N·m reaction must fit), with a few newtons of bias and noise of a
+    /// few hundredths. **Assumed** values.
+    pub const LAB: SensorModel = SensorModel {
+        sensor_in_base: Pose::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.0),
+            nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+                1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0,
+            )),
+        ),
+        bias: [1.5, -0.8, 3.0, 0.12, -0.05, 0.02],
+        noise_std: [0.05, 0.05, 0.08, 0.004, 0.004, 0.003],
+        full_scale: [400.0, 400.0, 800.0, 60.0, 60.0, 60.0],
+    };
+}
+
+/// Everything the simulated arm is made of.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimConfig<const N: usize> {
+    /// The rigid-body plant.
+    pub chain: Chain<N>,
+    /// Motors and drives.
+    pub motors: [MotorModel; N],
+    /// Joint friction from the chain's [`kraken_dynamics::Friction`] (off: frictionless).
+    pub friction: bool,
+    /// Velocity (rad/s) below which Coulomb friction is smoothed (`tanh(qd / v)`).
+    pub coulomb_smoothing_rad_s: f64,
+    /// Encoder scales.
+    pub encoders: [EncoderScale; N],
+    /// The JR3.
+    pub sensor: SensorModel,
+    /// Reads without a new sample before the sensor reports stale.
+    pub stale_reads: u32,
+    /// The world.
+    pub world: World<N>,
+    /// Scripted faults.
+    pub faults: [Option<FaultEvent>; MAX_FAULTS],
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// Joint positions at time 0 (rad); the arm starts at rest.
+    pub initial_q: [f64; N],
+}
+
+impl<const N: usize> SimConfig<N> {
+    /// A chain with FHA-8C-100 motors, SC-610 drives, its own friction, 800 000
+    /// counts/rev encoders and the lab JR3, at rest at `q = 0`, in air.
+    pub fn new(chain: Chain<N>) -> Self {
+        Self {
+            chain,
+            motors: [MotorModel::FHA8C_100; N],
+            friction: true,
+            coulomb_smoothing_rad_s: 0.01,
+            encoders: [EncoderScale::FHA8C_100; N],
+            sensor: SensorModel::LAB,
+            stale_reads: 4,
+            world: World::EMPTY,
+            faults: [None; MAX_FAULTS],
+            seed: 1,
+            initial_q: [0.0; N],
+        }
+    }
+}

@@ -1,0 +1,442 @@
+//! The plant: the arm's state and its integration, the drives' current loops, the world's
+//! forces and the JR3's sampling, one 8 kHz step at a time.
+
+use super::error::SimError;
+use super::faults::{self, Fault};
+use super::filter::{JR3_RATE_HZ, Jr3Cascade};
+use super::models::SimConfig;
+use super::rng::Rng;
+use super::world::World;
+use crate::drive::JointMask;
+use crate::ft::{AxisMask, FilterStage, SensorStatus, WrenchSample};
+use kraken_dynamics::{
+    BaseMotion, Chain, JointVector, Link, RigidInertia, Vec3, Wrench, point_wrench, wrench_to_frame,
+};
+use nalgebra::SMatrix;
+
+/// The simulated arm (see the [module docs](super)).
+#[derive(Clone, Debug)]
+pub struct SimArm<const N: usize> {
+    cfg: SimConfig<N>,
+    /// The plant's inertia: the chain, plus added mass under water.
+    wet: Chain<N>,
+    t_s: f64,
+    q: JointVector<N>,
+    qd: JointVector<N>,
+    qdd: JointVector<N>,
+    torque: JointVector<N>,
+    volts: [f64; N],
+    enabled: bool,
+    ext: [Wrench; N],
+    true_base_wrench: Wrench,
+    cascade: Jr3Cascade,
+    raw_saturated: AxisMask,
+    counter: u16,
+    rng: Rng,
+    offsets: [f64; 6],
+    filter: FilterStage,
+    last_read_counter: Option<u16>,
+    same_counter_reads: u32,
+}
+
+impl<const N: usize> SimArm<N> {
+    /// A simulator at rest at `cfg.initial_q`, drives disabled, sensor on F2.
+    pub fn new(cfg: SimConfig<N>) -> Self {
+        let mut wet = cfg.chain.clone();
+        if let Some(water) = &cfg.world.water {
+            for (i, h) in water.links.iter().enumerate().take(cfg.chain.dof()) {
+                let added = RigidInertia::new(h.added_mass_kg, h.centre_link, nalgebra::Matrix3::zeros());
+                let Link { inertia, .. } = cfg.chain.links()[i];
+                // Finite inputs combine to finite values; the chain already holds them.
+                let _ = wet.set_link_inertia(i, inertia.combined(&added));
+            }
+        }
+        let mut q = JointVector::<N>::zeros();
+        for (i, v) in cfg.initial_q.iter().enumerate() {
+            q[i] = *v;
+        }
+        let mut arm = Self {
+            wet,
+            t_s: 0.0,
+            q,
+            qd: JointVector::zeros(),
+            qdd: JointVector::zeros(),
+            torque: JointVector::zeros(),
+            volts: [0.0; N],
+            enabled: false,
+            ext: [Wrench::zeros(); N],
+            true_base_wrench: Wrench::zeros(),
+            cascade: Jr3Cascade::new([0.0; 6]),
+            raw_saturated: AxisMask::NONE,
+            counter: 0,
+            rng: Rng::new(cfg.seed),
+            offsets: [0.0; 6],
+            filter: FilterStage::F2,
+            last_read_counter: None,
+            same_counter_reads: 0,
+            cfg,
+        };
+        // Start the sensor settled at the resting reading (no filter start-up transient).
+        arm.update_world();
+        arm.qdd = arm.accelerations(&arm.q.clone(), &arm.qd.clone());
+        let reading = arm.ideal_reading();
+        arm.cascade = Jr3Cascade::new(reading);
+        arm
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig<N> {
+        &self.cfg
+    }
+
+    /// The world, to script it while running (a push that starts now, an obstacle moved).
+    pub fn world_mut(&mut self) -> &mut World<N> {
+        &mut self.cfg.world
+    }
+
+    /// Simulated time (s).
+    pub fn time_s(&self) -> f64 {
+        self.t_s
+    }
+
+    /// True joint positions (rad).
+    pub fn q(&self) -> &JointVector<N> {
+        &self.q
+    }
+
+    /// True joint rates (rad/s).
+    pub fn qd(&self) -> &JointVector<N> {
+        &self.qd
+    }
+
+    /// True joint accelerations at the last step (rad/s²).
+    pub fn qdd(&self) -> &JointVector<N> {
+        &self.qdd
+    }
+
+    /// Motor torques the drives' current loops deliver at the joints (N·m), before the
+    /// back-EMF limit at the present speed.
+    pub fn motor_torque(&self) -> &JointVector<N> {
+        &self.torque
+    }
+
+    /// Drive commands in force (V): what the drives were last told, 0 when disabled.
+    pub fn commanded_volts(&self) -> [f64; N] {
+        if self.enabled { self.volts } else { [0.0; N] }
+    }
+
+    /// True wrench the base exerts on the arm at the last step (base frame, about its origin).
+    pub fn true_base_wrench(&self) -> &Wrench {
+        &self.true_base_wrench
+    }
+
+    /// External wrenches on each link at the last step (link frame, about its origin).
+    pub fn external_wrenches(&self) -> &[Wrench; N] {
+        &self.ext
+    }
+
+    /// Set the joint state directly (tests, initial conditions).
+    pub fn set_state(&mut self, q: &JointVector<N>, qd: &JointVector<N>) {
+        self.q = *q;
+        self.qd = *qd;
+    }
+
+    /// Kinetic plus potential energy of links and rotors (J), for a fixed base.
+    pub fn mechanical_energy(&self) -> f64 {
+        let g = self.cfg.world.base_motion(self.t_s).gravity;
+        let rotors: f64 = self
+            .cfg
+            .motors
+            .iter()
+            .enumerate()
+            .map(|(i, m)| 0.5 * m.rotor_inertia * self.qd[i] * self.qd[i])
+            .sum();
+        self.wet.kinetic_energy(&self.q, &self.qd, &BaseMotion::ZERO)
+            + rotors
+            + self.cfg.chain.potential_energy(&self.q, &g)
+    }
+
+    /// The lateness a [`Fault::LateCycle`] asks the runtime to add to this cycle, if one is
+    /// active: the simulator has no clock of its own to be late with.
+    pub fn injected_lateness_us(&self) -> Option<u32> {
+        self.active_faults().find_map(|f| match f {
+            Fault::LateCycle { late_us } => Some(late_us),
+            _ => None,
+        })
+    }
+
+    fn active_faults(&self) -> impl Iterator<Item = Fault> + '_ {
+        faults::active_at(&self.cfg.faults, self.t_s)
+    }
+
+    fn fault_active(&self, pred: impl Fn(&Fault) -> bool) -> bool {
+        self.active_faults().any(|f| pred(&f))
+    }
+
+    /// Advance the simulation by `dt_s` (rounded to whole 8 kHz steps).
+    pub fn advance(&mut self, dt_s: f64) {
+        let steps = libm::round(dt_s * JR3_RATE_HZ).max(0.0) as u64;
+        for _ in 0..steps {
+            self.step();
+        }
+    }
+
+    fn step(&mut self) {
+        let dt = 1.0 / JR3_RATE_HZ;
+        self.update_world();
+        self.update_motor_torque(dt);
+        let (q0, qd0) = (self.q, self.qd);
+        // Classic RK4 on (q, qd); external and motor torques held over the step.
+        let k1v = qd0;
+        let k1a = self.accelerations(&q0, &qd0);
+        let k2v = qd0 + k1a * (dt / 2.0);
+        let k2a = self.accelerations(&(q0 + k1v * (dt / 2.0)), &k2v);
+        let k3v = qd0 + k2a * (dt / 2.0);
+        let k3a = self.accelerations(&(q0 + k2v * (dt / 2.0)), &k3v);
+        let k4v = qd0 + k3a * dt;
+        let k4a = self.accelerations(&(q0 + k3v * dt), &k4v);
+        self.qdd = k1a;
+        // The sensor samples the state at the start of the step with its acceleration.
+        self.sample_sensor();
+        self.q = q0 + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (dt / 6.0);
+        self.qd = qd0 + (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (dt / 6.0);
+        self.t_s += dt;
+    }
+
+    fn friction(&self, qd: &JointVector<N>) -> JointVector<N> {
+        let mut f = JointVector::<N>::zeros();
+        if !self.cfg.friction {
+            return f;
+        }
+        let eps = self.cfg.coulomb_smoothing_rad_s.max(1e-9);
+        for (i, j) in self.cfg.chain.joints().iter().enumerate() {
+            f[i] = j.friction.viscous * qd[i] + j.friction.coulomb * libm::tanh(qd[i] / eps);
+        }
+        f
+    }
+
+    /// Forward dynamics with rotor inertias: `(M + diag(I_r)) qdd = tau - f - b(q, qd, ext)`.
+    fn accelerations(&self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
+        let base = self.cfg.world.base_motion(self.t_s);
+        let zero = JointVector::<N>::zeros();
+        let bias = self.wet.inverse_dynamics(q, qd, &zero, &base, Some(&self.ext)).torque;
+        let mut m: SMatrix<f64, N, N> = self.wet.mass_matrix(q);
+        for i in 0..N {
+            m[(i, i)] += if i < self.wet.dof() { self.cfg.motors[i].rotor_inertia } else { 1.0 };
+        }
+        // The current loop delivers `torque`; the back-EMF limits it at the present speed.
+        let applied = JointVector::<N>::from_fn(|i, _| {
+            if i < self.wet.dof() { self.cfg.motors[i].available(self.torque[i], qd[i]) } else { 0.0 }
+        });
+        let rhs = applied - self.friction(qd) - bias;
+        match nalgebra::Cholesky::new(m) {
+            Some(c) => c.solve(&rhs),
+            // A plant with massless links and rotors is a configuration error; hold still
+            // rather than integrate NaN.
+            None => zero,
+        }
+    }
+
+    fn update_motor_torque(&mut self, dt: f64) {
+        let drive_ok = self.enabled && !self.fault_active(|f| matches!(f, Fault::DriveFault));
+        for i in 0..self.wet.dof() {
+            let m = &self.cfg.motors[i];
+            let target = if drive_ok { m.drive.torque_for_volts(self.volts[i]) } else { 0.0 };
+            let alpha = 1.0 - libm::exp(-dt / m.time_constant_s.max(1e-9));
+            self.torque[i] += (target - self.torque[i]) * alpha;
+        }
+    }
+
+    /// External wrenches on each link from the world at the present state (link frames).
+    fn update_world(&mut self) {
+        let t = self.t_s;
+        let chain = &self.cfg.chain;
+        let world = &self.cfg.world;
+        let base = world.base_motion(t);
+        let poses = chain.link_poses(&self.q);
+        let mut ext = [Wrench::zeros(); N];
+        let mut push = |link: usize, point: &Vec3, force_base: &Vec3| {
+            if link < chain.dof() {
+                let f_link = poses[link].rotation.inverse() * force_base;
+                ext[link] += point_wrench(point, &f_link);
+            }
+        };
+        let velocity = |link: usize, point: &Vec3| -> Vec3 {
+            chain
+                .point_jacobian(&self.q, link, point)
+                .map_or(Vec3::zeros(), |j| (j * self.qd).fixed_rows::<3>(0).into())
+        };
+        let position = |link: usize, point: &Vec3| -> Vec3 {
+            poses.get(link).map_or(Vec3::zeros(), |p| (p * nalgebra::Point3::from(*point)).coords)
+        };
+        for f in world.forces.iter().flatten() {
+            let s = f.profile(t);
+            if s != 0.0 {
+                push(f.link, &f.point_link, &(f.force_base * s));
+            }
+        }
+        for o in world.obstacles.iter().flatten() {
+            let p = position(o.link, &o.point_link);
+            let v = velocity(o.link, &o.point_link);
+            push(o.link, &o.point_link, &o.force(&p, &v));
+        }
+        if let Some(c) = &world.cable {
+            push(c.link, &c.point_link, &c.force(&position(c.link, &c.point_link)));
+        }
+        if let Some(w) = &world.water {
+            for (i, h) in w.links.iter().enumerate().take(chain.dof()) {
+                // Buoyancy, and cancel the weight of the added mass (gravity is folded into
+                // the base acceleration for every kilogram of the wet chain).
+                let lift = -base.gravity * (w.density * h.volume_m3 + h.added_mass_kg);
+                let v = velocity(i, &h.centre_link);
+                let drag = -v * (0.5 * w.density * h.drag_area_m2 * v.norm());
+                push(i, &h.centre_link, &(lift + drag));
+            }
+        }
+        self.ext = ext;
+    }
+
+    /// The noise-free reading: the load on the sensor (minus the base wrench), in the sensor
+    /// frame, plus bias.
+    fn ideal_reading(&mut self) -> [f64; 6] {
+        let base = self.cfg.world.base_motion(self.t_s);
+        let id = self.wet.inverse_dynamics(&self.q, &self.qd, &self.qdd, &base, Some(&self.ext));
+        self.true_base_wrench = id.base_wrench;
+        let load = wrench_to_frame(&(-id.base_wrench), &self.cfg.sensor.sensor_in_base);
+        core::array::from_fn(|k| load[k] + self.cfg.sensor.bias[k])
+    }
+
+    fn sample_sensor(&mut self) {
+        if self.fault_active(|f| matches!(f, Fault::SensorStuck)) {
+            return;
+        }
+        let mut x = self.ideal_reading();
+        let s = self.cfg.sensor;
+        for (k, v) in x.iter_mut().enumerate() {
+            *v += s.noise_std[k] * self.rng.normal();
+        }
+        if let Some(m) = self.active_faults().find_map(|f| match f {
+            Fault::SensorSpike { magnitude } => Some(magnitude),
+            _ => None,
+        }) {
+            x.iter_mut().for_each(|v| *v += m);
+        }
+        for f in self.active_faults() {
+            if let Fault::SensorSaturation { axis } = f
+                && axis < 6
+            {
+                x[axis] = 2.0 * s.full_scale[axis];
+            }
+        }
+        let mut sat = AxisMask::NONE;
+        for (k, v) in x.iter_mut().enumerate() {
+            if v.abs() >= s.full_scale[k] {
+                sat = sat.with(k);
+                *v = v.clamp(-s.full_scale[k], s.full_scale[k]);
+            }
+        }
+        self.raw_saturated = sat;
+        self.cascade.push(&x);
+        self.counter = self.counter.wrapping_add(1);
+    }
+
+    pub(super) fn read_sensor(&mut self) -> Result<WrenchSample, SimError> {
+        if self.fault_active(|f| matches!(f, Fault::SensorDropout)) {
+            return Err(SimError::Dropout);
+        }
+        if self.last_read_counter == Some(self.counter) {
+            self.same_counter_reads += 1;
+            if self.same_counter_reads > self.cfg.stale_reads {
+                return Err(SimError::Stale);
+            }
+        } else {
+            self.same_counter_reads = 0;
+        }
+        self.last_read_counter = Some(self.counter);
+        let out = self.cascade.output(self.filter);
+        let mut wrench = core::array::from_fn(|k| out[k] - self.offsets[k]);
+        if self.fault_active(|f| matches!(f, Fault::SensorNan)) {
+            wrench = [f64::NAN; 6];
+        }
+        Ok(WrenchSample {
+            wrench_sensor: wrench,
+            counter: self.counter,
+            status: SensorStatus { saturated: self.raw_saturated, ..SensorStatus::default() },
+        })
+    }
+
+    pub(super) fn encoder_counts(&self) -> [i64; N] {
+        let mut c: [i64; N] = core::array::from_fn(|i| self.cfg.encoders[i].counts(self.q[i]));
+        for f in self.active_faults() {
+            if let Fault::EncoderGlitch { joint, counts } = f
+                && joint < N
+            {
+                c[joint] += counts;
+            }
+        }
+        c
+    }
+
+    pub(super) fn command(&mut self, volts: &[f64; N]) -> Result<JointMask, SimError> {
+        if self.fault_active(|f| matches!(f, Fault::DriveFault)) {
+            self.volts = [0.0; N];
+            return Err(SimError::DriveFault);
+        }
+        if !self.enabled {
+            return Err(SimError::NotEnabled);
+        }
+        if volts.iter().any(|v| !v.is_finite()) {
+            self.volts = [0.0; N];
+            return Err(SimError::NotFinite);
+        }
+        let mut clamped = JointMask::NONE;
+        for i in 0..N {
+            let lim = self.cfg.motors[i].drive.volt_limit;
+            if volts[i].abs() > lim {
+                clamped = clamped.with(i);
+            }
+            self.volts[i] = volts[i].clamp(-lim, lim);
+        }
+        Ok(clamped)
+    }
+
+    /// The filter stage the sensor reports.
+    pub(super) fn sensor_filter(&self) -> FilterStage {
+        self.filter
+    }
+
+    /// Report `stage` from now on.
+    pub(super) fn set_sensor_filter(&mut self, stage: FilterStage) {
+        self.filter = stage;
+    }
+
+    /// Zero the sensor at its present output.
+    pub(super) fn tare_sensor(&mut self) -> Result<(), SimError> {
+        if self.fault_active(|f| matches!(f, Fault::SensorDropout)) {
+            return Err(SimError::Dropout);
+        }
+        self.offsets = self.cascade.output(self.filter);
+        Ok(())
+    }
+
+    /// Enable the drives at 0 V, unless they are faulted.
+    pub(super) fn enable_drives(&mut self) -> Result<(), SimError> {
+        if self.fault_active(|f| matches!(f, Fault::DriveFault)) {
+            return Err(SimError::DriveFault);
+        }
+        self.volts = [0.0; N];
+        self.enabled = true;
+        Ok(())
+    }
+
+    /// 0 V on every drive, drives disabled.
+    pub(super) fn disable_drives(&mut self) {
+        self.volts = [0.0; N];
+        self.enabled = false;
+    }
+
+    /// True while the drives are enabled.
+    pub(super) fn drives_enabled(&self) -> bool {
+        self.enabled
+    }
+}
