@@ -1,5 +1,5 @@
-//! An in-memory JR3 channel: a model of the DSP behind one `0x80000`-byte block, for tests,
-//! the conformance suite and the simulated arm. `no_std`, no allocation (fixed arrays:
+//! An in-memory JR3 channel: a model of the DSP behind one `0x80000`-byte block, for tests
+//! and the conformance suite (feature `fakes`). `no_std`, no allocation (fixed arrays:
 //! about 66 KiB, mostly the program memory record; keep it in a `static` or a `Box` where
 //! stacks are small).
 //!

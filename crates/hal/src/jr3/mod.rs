@@ -18,6 +18,7 @@
 
 mod driver;
 mod error;
+#[cfg(any(feature = "fakes", doc))]
 pub mod fake;
 pub mod idm;
 pub mod regs;

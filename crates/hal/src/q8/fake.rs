@@ -1,4 +1,5 @@
-//! [`FakeQ8`]: an in-memory model of the Q8 register file, for tests (no_std, no alloc).
+//! [`FakeQ8`]: an in-memory model of the Q8 register file, for tests (feature `fakes`;
+//! no_std, no alloc).
 //!
 //! Modelled: the LS7266 control and data bytes of all eight encoders (RLD resets and
 //! transfers, CMR/IOR/IDR, the byte pointer, three-byte preload and output latch, 24-bit

@@ -1,6 +1,6 @@
 //! Quanser Q8 data-acquisition card at register level (PCI 0x11E3:0x0010, subsystem
 //! 0x5155:0x0200, BAR0 MMIO), generic over [`Mmio`](crate::Mmio): a mapped BAR on Linux,
-//! [`fake::FakeQ8`] in tests.
+//! [`fake::FakeQ8`] in tests (feature `fakes`).
 //!
 //! - [`Q8`]: the card. LS7266 encoders in x4 quadrature, read with the latch sequence and
 //!   unwrapped from 24 bit into continuous `i64` counts, with glitch and stuck-encoder checks;
@@ -29,6 +29,7 @@
 
 mod card;
 mod error;
+#[cfg(any(feature = "fakes", doc))]
 pub mod fake;
 mod handles;
 pub mod regs;
