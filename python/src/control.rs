@@ -19,7 +19,7 @@ use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm as Sim, SimConfig};
 use kraken_hal::{
     DriveModel, EncoderScale, Encoders, ErrorKind, ErrorType, FilterStage, ForceTorqueSensor, JointMask,
-    MotorDrives, SensorStatus, WrenchSample,
+    MotorDrives, SensorStatus, WrenchSample, clamp_volts,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -175,19 +175,17 @@ impl<const N: usize> MotorDrives<N> for CapturedDrives<N> {
         if !self.enabled {
             return Err(ErrorKind::NotReady);
         }
-        if volts.iter().any(|v| !v.is_finite()) {
-            self.volts = [0.0; N];
-            return Err(ErrorKind::OutOfRange);
-        }
-        let mut clamped = JointMask::NONE;
-        for i in 0..N {
-            let lim = self.models[i].volt_limit;
-            if volts[i].abs() > lim {
-                clamped = clamped.with(i);
+        let limits = core::array::from_fn(|i| self.models[i].volt_limit);
+        match clamp_volts(volts, &limits) {
+            Ok((volts, clamped)) => {
+                self.volts = volts;
+                Ok(clamped)
             }
-            self.volts[i] = volts[i].clamp(-lim, lim);
+            Err(_) => {
+                self.volts = [0.0; N];
+                Err(ErrorKind::OutOfRange)
+            }
         }
-        Ok(clamped)
     }
 }
 

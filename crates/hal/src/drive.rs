@@ -69,6 +69,38 @@ impl DriveModel {
     }
 }
 
+/// A volt command with a value that is not a finite number, refused by [`clamp_volts`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct NonFiniteVolts {
+    /// The first joint whose value is not finite.
+    pub joint: usize,
+}
+
+/// The check every drive makes before it outputs a command (V): refuse it if any value is not
+/// finite, else clamp joint `i` to `[-limits_v[i], limits_v[i]]` (a [`DriveModel::volt_limit`]
+/// or the card's range) and report the joints that were clamped.
+///
+/// # Errors
+/// [`NonFiniteVolts`] naming the first joint that is NaN or infinite; nothing is clamped then,
+/// and the caller's outputs should go to 0 V ([`MotorDrives::command_volts`]).
+pub fn clamp_volts<const N: usize>(
+    volts: &[f64; N],
+    limits_v: &[f64; N],
+) -> Result<([f64; N], JointMask), NonFiniteVolts> {
+    if let Some(joint) = volts.iter().position(|v| !v.is_finite()) {
+        return Err(NonFiniteVolts { joint });
+    }
+    let mut clamped = JointMask::NONE;
+    let out = core::array::from_fn(|i| {
+        let lim = limits_v[i];
+        if volts[i].abs() > lim {
+            clamped = clamped.with(i);
+        }
+        volts[i].clamp(-lim, lim)
+    });
+    Ok((out, clamped))
+}
+
 /// `N` motor drives commanded together.
 ///
 /// Disabled drives output 0 V. A command is written to all channels at once (the Q8's
@@ -116,5 +148,44 @@ impl<const N: usize, T: MotorDrives<N> + ?Sized> MotorDrives<N> for &mut T {
     }
     fn command_volts(&mut self, volts: &[f64; N]) -> Result<JointMask, Self::Error> {
         (**self).command_volts(volts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clamp_volts_refuses_non_finite_values_naming_the_first_joint() {
+        let limits = [10.0; 4];
+        assert_eq!(clamp_volts(&[0.0, f64::NAN, 1.0, f64::NAN], &limits), Err(NonFiniteVolts { joint: 1 }));
+        assert_eq!(clamp_volts(&[f64::INFINITY, 0.0, 0.0, 0.0], &limits), Err(NonFiniteVolts { joint: 0 }));
+        assert_eq!(
+            clamp_volts(&[0.0, 0.0, 0.0, f64::NEG_INFINITY], &limits),
+            Err(NonFiniteVolts { joint: 3 })
+        );
+    }
+
+    #[test]
+    fn clamp_volts_clamps_at_each_joints_limit_and_marks_only_those_beyond() {
+        // Joint 0 within, 1 exactly at +limit (not clamped), 2 beyond -limit, 3 beyond its own
+        // smaller limit, 4 within a limit another joint would exceed.
+        let limits = [10.0, 10.0, 10.0, 2.5, 12.0];
+        let (out, mask) = clamp_volts(&[3.0, 10.0, -10.5, 4.0, 11.0], &limits).unwrap();
+        assert_eq!(out, [3.0, 10.0, -10.0, 2.5, 11.0]);
+        assert_eq!(mask, JointMask(0b0_1100));
+        assert!(
+            !mask.contains(0)
+                && !mask.contains(1)
+                && mask.contains(2)
+                && mask.contains(3)
+                && !mask.contains(4)
+        );
+    }
+
+    #[test]
+    fn clamp_volts_passes_a_command_within_range_unchanged() {
+        let (out, mask) = clamp_volts(&[-10.0, 0.0, 9.999], &[10.0; 3]).unwrap();
+        assert_eq!((out, mask), ([-10.0, 0.0, 9.999], JointMask::NONE));
     }
 }

@@ -3,7 +3,7 @@
 
 use super::error::Q8Error;
 use super::regs;
-use crate::drive::JointMask;
+use crate::drive::{JointMask, NonFiniteVolts, clamp_volts};
 use crate::encoder::EncoderScale;
 use crate::mmio::Mmio;
 
@@ -489,18 +489,16 @@ impl<M: Mmio> Q8<M> {
             return Err(self.on_watchdog_expired());
         }
         self.refresh_watchdog();
-        if let Some(joint) = volts.iter().position(|v| !v.is_finite()) {
-            self.write_codes(&[regs::DAC_ZERO; regs::CHANNELS]);
-            return Err(Q8Error::NotFinite { joint });
-        }
-        let limit = self.config.volt_limit;
-        let mut clamped = JointMask::NONE;
-        let mut codes = self.codes;
-        for (joint, (ch, &v)) in channels.iter().zip(volts).enumerate() {
-            if !(-limit..=limit).contains(&v) {
-                clamped = clamped.with(joint);
+        let (volts, clamped) = match clamp_volts(volts, &[self.config.volt_limit; N]) {
+            Ok(ok) => ok,
+            Err(NonFiniteVolts { joint }) => {
+                self.write_codes(&[regs::DAC_ZERO; regs::CHANNELS]);
+                return Err(Q8Error::NotFinite { joint });
             }
-            codes[ch.dac] = volts_to_code(v.clamp(-limit, limit));
+        };
+        let mut codes = self.codes;
+        for (ch, &v) in channels.iter().zip(&volts) {
+            codes[ch.dac] = volts_to_code(v);
         }
         self.write_codes(&codes);
         // The watchdog may have fired between the check and the update.

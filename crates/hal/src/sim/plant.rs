@@ -7,7 +7,7 @@ use super::filter::{JR3_RATE_HZ, Jr3Cascade};
 use super::models::SimConfig;
 use super::rng::Rng;
 use super::world::World;
-use crate::drive::JointMask;
+use crate::drive::{JointMask, clamp_volts};
 use crate::ft::{AxisMask, FilterStage, SensorStatus, WrenchSample};
 use kraken_dynamics::{
     BaseMotion, Chain, JointVector, Link, RigidInertia, Vec3, Wrench, point_wrench, wrench_to_frame,
@@ -385,19 +385,17 @@ impl<const N: usize> SimArm<N> {
         if !self.enabled {
             return Err(SimError::NotEnabled);
         }
-        if volts.iter().any(|v| !v.is_finite()) {
-            self.volts = [0.0; N];
-            return Err(SimError::NotFinite);
-        }
-        let mut clamped = JointMask::NONE;
-        for i in 0..N {
-            let lim = self.cfg.motors[i].drive.volt_limit;
-            if volts[i].abs() > lim {
-                clamped = clamped.with(i);
+        let limits = core::array::from_fn(|i| self.cfg.motors[i].drive.volt_limit);
+        match clamp_volts(volts, &limits) {
+            Ok((volts, clamped)) => {
+                self.volts = volts;
+                Ok(clamped)
             }
-            self.volts[i] = volts[i].clamp(-lim, lim);
+            Err(_) => {
+                self.volts = [0.0; N];
+                Err(SimError::NotFinite)
+            }
         }
-        Ok(clamped)
     }
 
     /// The filter stage the sensor reports.
