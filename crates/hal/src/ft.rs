@@ -100,6 +100,44 @@ pub struct WrenchSample {
     pub status: SensorStatus,
 }
 
+/// Counts consecutive reads that found a sensor's sample counter unchanged: the one stale
+/// check of the JR3 driver and the simulated sensor.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StaleWatch {
+    last: Option<u16>,
+    unchanged: u32,
+}
+
+/// The sample counter stopped: more reads found it unchanged than [`StaleWatch::note`] allows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StaleCounter {
+    /// Consecutive reads that found the counter unchanged (the first read of a value is not
+    /// one of them).
+    pub reads: u32,
+}
+
+impl StaleWatch {
+    /// A watch that has seen no counter yet.
+    pub const fn new() -> Self {
+        Self { last: None, unchanged: 0 }
+    }
+
+    /// Note a read that found `counter`: up to `stale_reads` consecutive reads may find it
+    /// unchanged, one more is stale (and so is every further one until it moves).
+    ///
+    /// # Errors
+    /// [`StaleCounter`] with the number of consecutive unchanged reads.
+    pub fn note(&mut self, counter: u16, stale_reads: u32) -> Result<(), StaleCounter> {
+        if self.last == Some(counter) {
+            self.unchanged = self.unchanged.saturating_add(1);
+        } else {
+            self.last = Some(counter);
+            self.unchanged = 0;
+        }
+        if self.unchanged > stale_reads { Err(StaleCounter { reads: self.unchanged }) } else { Ok(()) }
+    }
+}
+
 /// The JR3 filter cascade: F0 is unfiltered (8 kHz), each next stage a low pass at a
 /// quarter of the previous cut-off, with a delay of about one over its cut-off
 /// (thesis Table 3.1).
@@ -206,5 +244,40 @@ impl<T: ForceTorqueSensor + ?Sized> ForceTorqueSensor for &mut T {
     }
     fn filter(&self) -> FilterStage {
         (**self).filter()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stale_watch_allows_stale_reads_repeats_then_reports_each_further_one() {
+        let mut w = StaleWatch::new();
+        // The first read of a value and two repeats pass; the third and fourth repeat do not.
+        let got: [Result<(), StaleCounter>; 5] = core::array::from_fn(|_| w.note(7, 2));
+        assert_eq!(
+            got,
+            [Ok(()), Ok(()), Ok(()), Err(StaleCounter { reads: 3 }), Err(StaleCounter { reads: 4 })]
+        );
+        // A new value starts the count again, whatever the old one was.
+        assert_eq!(w.note(8, 2), Ok(()));
+        assert_eq!(
+            (w.note(8, 2), w.note(8, 2), w.note(8, 2)),
+            (Ok(()), Ok(()), Err(StaleCounter { reads: 3 }))
+        );
+    }
+
+    #[test]
+    fn stale_watch_with_no_repeats_allowed_and_across_the_counter_wrap() {
+        let mut w = StaleWatch::default();
+        assert_eq!(w.note(u16::MAX, 0), Ok(()));
+        assert_eq!(w.note(u16::MAX, 0), Err(StaleCounter { reads: 1 }));
+        // Wrapping to 0 is a new sample.
+        assert_eq!(w.note(0, 0), Ok(()));
+        assert_eq!(w.note(1, 0), Ok(()));
+        // A fresh watch takes any first value, 0 included.
+        w = StaleWatch::new();
+        assert_eq!(w.note(1, 0), Ok(()));
     }
 }

@@ -21,7 +21,10 @@ pub mod mmio;
 pub use drive::{DriveModel, JointMask, MotorDrives, NonFiniteVolts, clamp_volts};
 pub use encoder::{EncoderScale, Encoders};
 pub use error::{Error, ErrorKind, ErrorType};
-pub use ft::{AxisMask, FilterStage, ForceTorqueSensor, SensorStatus, StatusFlags, WrenchSample};
+pub use ft::{
+    AxisMask, FilterStage, ForceTorqueSensor, SensorStatus, StaleCounter, StaleWatch, StatusFlags,
+    WrenchSample,
+};
 pub use mmio::Mmio;
 pub mod jr3;
 pub mod q8;

@@ -4,7 +4,9 @@ use super::error::Jr3Error;
 use super::idm::Firmware;
 use super::regs::{self, word_offset};
 use crate::error::ErrorType;
-use crate::ft::{AxisMask, FilterStage, ForceTorqueSensor, SensorStatus, StatusFlags, WrenchSample};
+use crate::ft::{
+    AxisMask, FilterStage, ForceTorqueSensor, SensorStatus, StaleWatch, StatusFlags, WrenchSample,
+};
 use crate::mmio::Mmio;
 
 /// Error-word bits of the six axes (saturation; the same bits in the warnings word mean
@@ -129,8 +131,8 @@ pub struct Jr3<M> {
     factors: Option<[f64; 2]>,
     /// SI per data count, per axis; `None` until attached.
     si_per_count: Option<[f64; 6]>,
-    last_count1: Option<u16>,
-    unchanged: u16,
+    /// Reads that found count1 unchanged.
+    stale: StaleWatch,
 }
 
 impl<M: Mmio> Jr3<M> {
@@ -142,8 +144,7 @@ impl<M: Mmio> Jr3<M> {
             filter: config.filter,
             factors: None,
             si_per_count: None,
-            last_count1: None,
-            unchanged: 0,
+            stale: StaleWatch::new(),
         }
     }
 
@@ -234,8 +235,7 @@ impl<M: Mmio> Jr3<M> {
     fn forget_sensor(&mut self) {
         self.factors = None;
         self.si_per_count = None;
-        self.last_count1 = None;
-        self.unchanged = 0;
+        self.stale = StaleWatch::new();
     }
 
     /// Reset the DSP (write 0 to the reset register, as comedi does before a download).
@@ -567,17 +567,11 @@ impl<M: Mmio> Jr3<M> {
 
     /// Count consecutive reads that saw count1 unchanged.
     fn note_count1(&mut self, count1: u16, errors: u16) -> Result<(), Jr3Error> {
-        if self.last_count1 == Some(count1) {
-            self.unchanged = self.unchanged.saturating_add(1);
-        } else {
-            self.last_count1 = Some(count1);
-            self.unchanged = 0;
-        }
-        if self.unchanged > self.config.stale_reads {
-            Err(Jr3Error::Stale { counter: count1, reads: self.unchanged, errors })
-        } else {
-            Ok(())
-        }
+        self.stale.note(count1, u32::from(self.config.stale_reads)).map_err(|s| Jr3Error::Stale {
+            counter: count1,
+            reads: u16::try_from(s.reads).unwrap_or(u16::MAX),
+            errors,
+        })
     }
 
     fn counter_word(stage: FilterStage) -> u16 {

@@ -8,7 +8,7 @@ use super::models::SimConfig;
 use super::rng::Rng;
 use super::world::World;
 use crate::drive::{JointMask, clamp_volts};
-use crate::ft::{AxisMask, FilterStage, SensorStatus, WrenchSample};
+use crate::ft::{AxisMask, FilterStage, SensorStatus, StaleWatch, WrenchSample};
 use kraken_dynamics::{
     BaseMotion, Chain, JointVector, Link, RigidInertia, Vec3, Wrench, point_wrench, wrench_to_frame,
 };
@@ -35,8 +35,8 @@ pub struct SimArm<const N: usize> {
     rng: Rng,
     offsets: [f64; 6],
     filter: FilterStage,
-    last_read_counter: Option<u16>,
-    same_counter_reads: u32,
+    /// Reads that found the sample counter unchanged.
+    stale: StaleWatch,
 }
 
 impl<const N: usize> SimArm<N> {
@@ -72,8 +72,7 @@ impl<const N: usize> SimArm<N> {
             rng: Rng::new(cfg.seed),
             offsets: [0.0; 6],
             filter: FilterStage::F2,
-            last_read_counter: None,
-            same_counter_reads: 0,
+            stale: StaleWatch::new(),
             cfg,
         };
         // Start the sensor settled at the resting reading (no filter start-up transient).
@@ -344,15 +343,7 @@ impl<const N: usize> SimArm<N> {
         if self.fault_active(|f| matches!(f, Fault::SensorDropout)) {
             return Err(SimError::Dropout);
         }
-        if self.last_read_counter == Some(self.counter) {
-            self.same_counter_reads += 1;
-            if self.same_counter_reads > self.cfg.stale_reads {
-                return Err(SimError::Stale);
-            }
-        } else {
-            self.same_counter_reads = 0;
-        }
-        self.last_read_counter = Some(self.counter);
+        self.stale.note(self.counter, self.cfg.stale_reads).map_err(|_| SimError::Stale)?;
         let out = self.cascade.output(self.filter);
         let mut wrench = core::array::from_fn(|k| out[k] - self.offsets[k]);
         if self.fault_active(|f| matches!(f, Fault::SensorNan)) {
