@@ -30,22 +30,6 @@ const OFFSET: [f64; 6] = [1.5, -0.8, 3.0, 0.12, -0.05, 0.02];
 const NOISE_FORCE: f64 = 3e-3;
 const NOISE_MOMENT: f64 = 3e-4;
 
-/// xorshift64* with Box-Muller normals.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u, v) = (self.uniform(), self.uniform());
-        (-2.0 * u.ln()).sqrt() * (2.0 * PI * v).cos()
-    }
-}
-
 /// One joint's multi-sine: centre, amplitude scale and phases.
 struct Sines {
     centre: f64,
@@ -97,7 +81,7 @@ fn main() {
     let n = chain.dof();
     let names: Vec<String> = chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect();
 
-    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut rng = kraken_testkit::Rng::new(seed);
     // Sum over harmonics of 1/k and of w_k / k = 2 pi f0: bounds of |q - centre| / a and |qd| / a.
     let sum_inv: f64 = (1..=HARMONICS).map(|k| 1.0 / k as f64).sum();
     let speed_per_a = 2.0 * PI * FUNDAMENTAL_HZ * HARMONICS as f64;
@@ -112,7 +96,7 @@ fn main() {
                 if j.limits.velocity.is_finite() { 0.8 * j.limits.velocity / speed_per_a } else { by_range };
             let mut phase = [0.0; HARMONICS];
             for p in &mut phase {
-                *p = 2.0 * PI * rng.uniform();
+                *p = 2.0 * PI * rng.uniform(0.0, 1.0);
             }
             Sines { centre: 0.5 * (lo + hi), a: by_range.min(by_speed), phase }
         })

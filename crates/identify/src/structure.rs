@@ -40,7 +40,9 @@ pub struct BaseStructure {
     pub k: Vec<Vec<f64>>,
 }
 
-/// Uniform random numbers from a seed (xorshift64*; reproducible, no dependency).
+/// Uniform random numbers from a seed (xorshift64*; reproducible, no dependency). Not the
+/// test kit's SplitMix64: the excitation design draws from it, so `host-cli excite --seed S`
+/// designs the same trajectory in every version.
 pub(crate) struct Rng(u64);
 
 impl Rng {
