@@ -6,7 +6,9 @@
 use std::collections::VecDeque;
 use std::path::Path;
 
-use kraken_telemetry::log::{LogStream, StreamMessage, TOPIC_BASE_WRENCH, TOPIC_JOINT_STATES};
+use kraken_telemetry::log::{
+    JointStateMsg, LogStream, StreamMessage, TOPIC_BASE_WRENCH, TOPIC_JOINT_STATES, WrenchMsg,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::IdentifyError;
@@ -46,18 +48,14 @@ struct Stamped<T> {
     v: T,
 }
 
-/// Linear interpolation between the two entries of `buf` that bracket `t`.
-fn interpolate<const K: usize>(buf: &VecDeque<Stamped<[f64; K]>>, t: f64, out: &mut [f64]) {
-    let i = buf.iter().rposition(|s| s.t <= t).unwrap_or(0);
-    let (a, b) = (&buf[i], &buf[(i + 1).min(buf.len() - 1)]);
-    let s = if b.t > a.t { (t - a.t) / (b.t - a.t) } else { 0.0 };
-    for (k, o) in out.iter_mut().enumerate() {
-        *o = a.v[k] + s * (b.v[k] - a.v[k]);
-    }
-}
-
 /// Joint vectors up to 2 x 12 entries (positions, efforts) stored inline.
 const JV: usize = 24;
+
+/// Messages of each stream whose spacing sets the rates and the gap thresholds.
+const WARMUP: usize = 64;
+
+/// A gap is a spacing of more than this many periods.
+const GAP_PERIODS: f64 = 3.5;
 
 fn median_spacing(times: &[f64]) -> f64 {
     let mut d: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
@@ -66,6 +64,337 @@ fn median_spacing(times: &[f64]) -> f64 {
     }
     d.sort_by(f64::total_cmp);
     d[d.len() / 2]
+}
+
+/// One stream's stamped values, oldest first, and its first stamps (for its rate).
+#[derive(Debug)]
+struct Series<const K: usize> {
+    buf: VecDeque<Stamped<[f64; K]>>,
+    first_times: Vec<f64>,
+}
+
+impl<const K: usize> Series<K> {
+    fn new() -> Self {
+        Self { buf: VecDeque::new(), first_times: Vec::new() }
+    }
+
+    /// Append a value; `false` (and nothing kept) when its stamp does not come after the last.
+    fn push(&mut self, t: f64, v: [f64; K]) -> bool {
+        if self.buf.back().is_some_and(|s| s.t >= t) {
+            return false;
+        }
+        self.buf.push_back(Stamped { t, v });
+        if self.first_times.len() < WARMUP {
+            self.first_times.push(t);
+        }
+        true
+    }
+
+    fn first_t(&self) -> Option<f64> {
+        self.buf.front().map(|s| s.t)
+    }
+
+    fn last_t(&self) -> Option<f64> {
+        self.buf.back().map(|s| s.t)
+    }
+
+    /// Whether the two entries that bracket `t` are more than `limit` apart.
+    fn gap_around(&self, t: f64, limit: f64) -> bool {
+        let mut prev: Option<f64> = None;
+        for x in self.buf.iter().map(|s| s.t) {
+            if let Some(p) = prev
+                && p <= t
+                && x >= t
+            {
+                return x - p > limit;
+            }
+            prev = Some(x);
+        }
+        false
+    }
+
+    /// Drop entries from the front while more than `keep` are left and the second is not
+    /// after `t` (the first then still brackets `t` from below).
+    fn drop_before(&mut self, t: f64, keep: usize) {
+        while self.buf.len() > keep && self.buf[1].t <= t {
+            self.buf.pop_front();
+        }
+    }
+
+    /// Linear interpolation between the two entries that bracket `t`, into `out` (at most
+    /// `K` entries).
+    fn interpolate(&self, t: f64, out: &mut [f64]) {
+        let buf = &self.buf;
+        let i = buf.iter().rposition(|s| s.t <= t).unwrap_or(0);
+        let (a, b) = (&buf[i], &buf[(i + 1).min(buf.len() - 1)]);
+        let s = if b.t > a.t { (t - a.t) / (b.t - a.t) } else { 0.0 };
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = a.v[k] + s * (b.v[k] - a.v[k]);
+        }
+    }
+}
+
+/// Aligns the two streams onto one uniform grid at the joint states' rate.
+///
+/// It takes checked, stamped joint vectors and wrenches in file order and hands every grid
+/// time that both streams bracket to a [`SampleSink`], keeping only the entries that
+/// bracket the next grid time. A gap in either stream ends the open segment.
+#[derive(Debug)]
+struct Aligner {
+    /// Joints in the model.
+    dof: usize,
+    /// Entries of each joint vector: `dof` positions, then `dof` efforts when used.
+    width: usize,
+    joints: Series<JV>,
+    wrenches: Series<6>,
+    /// (joint-state period, wrench period), once the first messages have set them.
+    periods: Option<(f64, f64)>,
+    /// Next grid time of the open segment.
+    next_t: Option<f64>,
+    in_segment: bool,
+    segments: usize,
+    samples: usize,
+}
+
+impl Aligner {
+    fn new(dof: usize) -> Self {
+        Self {
+            dof,
+            width: dof,
+            joints: Series::new(),
+            wrenches: Series::new(),
+            periods: None,
+            next_t: None,
+            in_segment: false,
+            segments: 0,
+            samples: 0,
+        }
+    }
+
+    /// A joint state: `v` the positions in model order, then the efforts when they are used
+    /// (the same length at every call). `false` when it is out of order (and dropped).
+    fn push_joint_state(&mut self, t: f64, v: &[f64]) -> bool {
+        self.width = v.len();
+        let mut inline = [0.0; JV];
+        inline[..v.len()].copy_from_slice(v);
+        self.joints.push(t, inline)
+    }
+
+    /// A wrench; `false` when it is out of order (and dropped).
+    fn push_wrench(&mut self, t: f64, v: [f64; 6]) -> bool {
+        self.wrenches.push(t, v)
+    }
+
+    /// The periods, once enough of both streams has arrived to tell them.
+    fn periods(&mut self) -> Option<(f64, f64)> {
+        if self.periods.is_none() {
+            let (js, ws) = (&self.joints.first_times, &self.wrenches.first_times);
+            if js.len() < WARMUP || ws.len() < WARMUP.min(16) {
+                return None;
+            }
+            let (pj, pw) = (median_spacing(js), median_spacing(ws));
+            if pj <= 0.0 || pw <= 0.0 {
+                return None;
+            }
+            self.periods = Some((pj, pw));
+        }
+        self.periods
+    }
+
+    /// Hand `sink` every grid time both streams now bracket.
+    fn emit(&mut self, sink: &mut dyn SampleSink) {
+        let Some((pj, pw)) = self.periods() else { return };
+        while let Some(t) = self.next_bracketed_time() {
+            let gap = self.joints.gap_around(t, GAP_PERIODS * pj)
+                || self.wrenches.gap_around(t, GAP_PERIODS * pw.max(pj));
+            if gap {
+                self.end_segment(sink);
+                if !self.restart_after(t) {
+                    break;
+                }
+                continue;
+            }
+            self.sample(t, pj, sink);
+        }
+    }
+
+    /// The next grid time, when both streams reach it.
+    fn next_bracketed_time(&self) -> Option<f64> {
+        let (j_last, w_last) = (self.joints.last_t()?, self.wrenches.last_t()?);
+        let t = match self.next_t {
+            Some(t) => t,
+            None => {
+                // A segment starts at the first joint state both streams cover.
+                let start = self.joints.first_t()?.max(self.wrenches.first_t()?);
+                self.joints.buf.iter().find(|s| s.t >= start)?.t
+            }
+        };
+        (t <= j_last && t <= w_last).then_some(t)
+    }
+
+    /// Drop everything before the gap at `t` and restart after it; `false` when a stream has
+    /// nothing left.
+    fn restart_after(&mut self, t: f64) -> bool {
+        self.joints.drop_before(t, 1);
+        self.wrenches.drop_before(t, 1);
+        self.joints.buf.pop_front();
+        self.wrenches.buf.pop_front();
+        self.next_t = None;
+        !self.joints.buf.is_empty() && !self.wrenches.buf.is_empty()
+    }
+
+    /// The sample at grid time `t` (opening a segment if none is open), then step the grid.
+    fn sample(&mut self, t: f64, pj: f64, sink: &mut dyn SampleSink) {
+        if !self.in_segment {
+            sink.begin_segment(1.0 / pj);
+            self.segments += 1;
+            self.in_segment = true;
+        }
+        let (mut jv, mut w) = ([0.0; JV], [0.0; 6]);
+        self.joints.interpolate(t, &mut jv[..self.width]);
+        self.wrenches.interpolate(t, &mut w);
+        sink.sample(t, &jv[..self.dof], &w, &jv[self.dof..self.width]);
+        self.samples += 1;
+        // Keep only what brackets the next grid time.
+        let next = t + pj;
+        self.next_t = Some(next);
+        self.joints.drop_before(next, 2);
+        self.wrenches.drop_before(next, 2);
+    }
+
+    fn end_segment(&mut self, sink: &mut dyn SampleSink) {
+        if self.in_segment {
+            sink.end_segment();
+            self.in_segment = false;
+        }
+    }
+
+    /// The rates, segments and samples into `stats`.
+    fn report(&self, stats: &mut SourceStats) {
+        if let Some((pj, pw)) = self.periods {
+            stats.joint_state_rate_hz = 1.0 / pj;
+            stats.wrench_rate_hz = 1.0 / pw;
+        }
+        stats.segments = self.segments;
+        stats.samples = self.samples;
+    }
+}
+
+/// Checks a log's messages and turns them into stamped vectors in the model's joint order.
+struct Decoder<'a> {
+    path: &'a Path,
+    topics: &'a Topics,
+    joint_names: &'a [String],
+    use_efforts: Option<bool>,
+    /// The first message's stamp: times count from it.
+    t0_ns: Option<u64>,
+    /// Per model joint, its index in the log's joint states (set by the first one).
+    map: Option<Vec<usize>>,
+    efforts: bool,
+}
+
+impl<'a> Decoder<'a> {
+    fn new(path: &'a Path, topics: &'a Topics, joint_names: &'a [String], use_efforts: Option<bool>) -> Self {
+        Self { path, topics, joint_names, use_efforts, t0_ns: None, map: None, efforts: false }
+    }
+
+    /// Seconds from the log's first message.
+    fn time(&mut self, stamp_ns: u64) -> f64 {
+        let t0 = *self.t0_ns.get_or_insert(stamp_ns);
+        (stamp_ns as f64 - t0 as f64) * 1e-9
+    }
+
+    fn bad(&self, topic: &str, index: usize, t: f64, reason: String) -> IdentifyError {
+        IdentifyError::BadSample {
+            path: self.path.to_owned(),
+            topic: topic.to_owned(),
+            index,
+            time_s: t,
+            reason,
+        }
+    }
+
+    /// Joint state `index` at `t`: positions in model order, then efforts when used
+    /// ([`Self::width`] entries of the returned vector).
+    fn joint_state(&mut self, msg: &JointStateMsg, index: usize, t: f64) -> Result<[f64; JV], IdentifyError> {
+        if self.map.is_none() {
+            self.map = Some(self.first_joint_state(msg, index, t)?);
+        }
+        let m = self.map.as_ref().expect("just set");
+        let (n, efforts, topic) = (self.joint_names.len(), self.efforts, &self.topics.joint_states);
+        if msg.position.len() != msg.names.len() || (efforts && msg.effort.len() != msg.names.len()) {
+            let reason = format!(
+                "{} names, {} positions, {} efforts",
+                msg.names.len(),
+                msg.position.len(),
+                msg.effort.len()
+            );
+            return Err(self.bad(topic, index, t, reason));
+        }
+        let mut v = [0.0; JV];
+        for (j, &i) in m.iter().enumerate() {
+            v[j] = msg.position[i];
+            if efforts {
+                v[n + j] = msg.effort[i];
+            }
+        }
+        if let Some(k) = v[..self.width()].iter().position(|x| !x.is_finite()) {
+            let what = if k < n { "position" } else { "effort" };
+            return Err(self.bad(
+                topic,
+                index,
+                t,
+                format!("{what} of {} is {}", self.joint_names[k % n], v[k]),
+            ));
+        }
+        Ok(v)
+    }
+
+    /// The first joint state settles the joint order and whether efforts are used.
+    fn first_joint_state(
+        &mut self,
+        msg: &JointStateMsg,
+        index: usize,
+        t: f64,
+    ) -> Result<Vec<usize>, IdentifyError> {
+        let mut m = Vec::with_capacity(self.joint_names.len());
+        for name in self.joint_names {
+            match msg.names.iter().position(|x| x == name) {
+                Some(i) => m.push(i),
+                None => {
+                    return Err(IdentifyError::JointNames {
+                        path: self.path.to_owned(),
+                        missing: name.clone(),
+                        found: msg.names.clone(),
+                    });
+                }
+            }
+        }
+        self.efforts = match self.use_efforts {
+            Some(true) if msg.effort.len() != msg.names.len() => {
+                let reason = "joint torques were asked for but the joint states carry no efforts";
+                return Err(self.bad(&self.topics.joint_states, index, t, reason.into()));
+            }
+            Some(u) => u,
+            None => msg.effort.len() == msg.names.len() && !msg.effort.is_empty(),
+        };
+        Ok(m)
+    }
+
+    /// Entries of each joint vector: the positions, and the efforts when used.
+    fn width(&self) -> usize {
+        if self.efforts { 2 * self.joint_names.len() } else { self.joint_names.len() }
+    }
+
+    /// Wrench `index` at `t`, checked finite.
+    fn wrench(&self, msg: &WrenchMsg, index: usize, t: f64) -> Result<[f64; 6], IdentifyError> {
+        let v = msg.as_array();
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            let axis = crate::layout::WRENCH_CHANNEL_NAMES[k];
+            return Err(self.bad(&self.topics.base_wrench, index, t, format!("{axis} is {}", v[k])));
+        }
+        Ok(v)
+    }
 }
 
 /// Read one log and feed its uniform samples to `sink`.
@@ -85,237 +414,51 @@ pub fn read_samples(
     sink: &mut dyn SampleSink,
 ) -> Result<SourceStats, IdentifyError> {
     let mut stream = LogStream::open(path, &[&topics.joint_states, &topics.base_wrench])?;
-    let n = joint_names.len();
     let mut stats = SourceStats { path: path.to_owned(), ..SourceStats::default() };
-    let mut map: Option<Vec<usize>> = None;
-    let mut efforts = false;
-    let mut t0_ns: Option<u64> = None;
-    let time = |t0: u64, ns: u64| (ns as f64 - t0 as f64) * 1e-9;
-
-    // The first joint states and wrenches set the rates and the gap thresholds.
-    const WARMUP: usize = 64;
-    let mut js: VecDeque<Stamped<[f64; JV]>> = VecDeque::new();
-    let mut ws: VecDeque<Stamped<[f64; 6]>> = VecDeque::new();
-    let mut js_times: Vec<f64> = Vec::new();
-    let mut ws_times: Vec<f64> = Vec::new();
-    let mut rate: Option<(f64, f64)> = None; // (joint-state period, wrench period)
-    let mut next_t: Option<f64> = None; // next grid time of the open segment
-    let mut in_segment = false;
-    let (mut q, mut e) = (vec![0.0; n], vec![0.0; n]);
-    let mut w = [0.0; 6];
-
-    let bad = |topic: &str, index: usize, t: f64, reason: String| IdentifyError::BadSample {
-        path: path.to_owned(),
-        topic: topic.to_owned(),
-        index,
-        time_s: t,
-        reason,
-    };
-
-    loop {
-        let Some(message) = stream.next().transpose()? else { break };
-        match message {
+    let mut decoder = Decoder::new(path, topics, joint_names, use_efforts);
+    let mut aligner = Aligner::new(joint_names.len());
+    while let Some(message) = stream.next().transpose()? {
+        let in_order = match message {
             StreamMessage::JointState { msg, .. } => {
                 let index = stats.joint_states;
                 stats.joint_states += 1;
-                let t0 = *t0_ns.get_or_insert(msg.stamp_ns);
-                let t = time(t0, msg.stamp_ns);
-                let m = match &map {
-                    Some(m) => m,
-                    None => {
-                        let mut m = Vec::with_capacity(n);
-                        for name in joint_names {
-                            match msg.names.iter().position(|x| x == name) {
-                                Some(i) => m.push(i),
-                                None => {
-                                    return Err(IdentifyError::JointNames {
-                                        path: path.to_owned(),
-                                        missing: name.clone(),
-                                        found: msg.names.clone(),
-                                    });
-                                }
-                            }
-                        }
-                        efforts = match use_efforts {
-                            Some(true) if msg.effort.len() != msg.names.len() => {
-                                return Err(bad(
-                                    &topics.joint_states,
-                                    index,
-                                    t,
-                                    "joint torques were asked for but the joint states carry no efforts"
-                                        .into(),
-                                ));
-                            }
-                            Some(u) => u,
-                            None => msg.effort.len() == msg.names.len() && !msg.effort.is_empty(),
-                        };
-                        stats.efforts = efforts;
-                        map = Some(m);
-                        map.as_ref().expect("just set")
-                    }
-                };
-                if msg.position.len() != msg.names.len() || (efforts && msg.effort.len() != msg.names.len()) {
-                    return Err(bad(
-                        &topics.joint_states,
-                        index,
-                        t,
-                        format!(
-                            "{} names, {} positions, {} efforts",
-                            msg.names.len(),
-                            msg.position.len(),
-                            msg.effort.len()
-                        ),
-                    ));
-                }
-                let mut v = [0.0; JV];
-                for (j, &i) in m.iter().enumerate() {
-                    v[j] = msg.position[i];
-                    if efforts {
-                        v[n + j] = msg.effort[i];
-                    }
-                }
-                if let Some(k) = v[..if efforts { 2 * n } else { n }].iter().position(|x| !x.is_finite()) {
-                    let what = if k < n { "position" } else { "effort" };
-                    return Err(bad(
-                        &topics.joint_states,
-                        index,
-                        t,
-                        format!("{what} of {} is {}", joint_names[k % n], v[k]),
-                    ));
-                }
-                if js.back().is_some_and(|s| s.t >= t) {
-                    stats.out_of_order += 1;
-                    continue;
-                }
-                js.push_back(Stamped { t, v });
-                if js_times.len() < WARMUP {
-                    js_times.push(t);
-                }
+                let t = decoder.time(msg.stamp_ns);
+                let v = decoder.joint_state(&msg, index, t)?;
+                aligner.push_joint_state(t, &v[..decoder.width()])
             }
             StreamMessage::Wrench { msg, .. } => {
                 let index = stats.wrenches;
                 stats.wrenches += 1;
-                let t0 = *t0_ns.get_or_insert(msg.stamp_ns);
-                let t = time(t0, msg.stamp_ns);
-                let v = msg.as_array();
-                if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                    let axis = crate::layout::WRENCH_CHANNEL_NAMES[k];
-                    return Err(bad(&topics.base_wrench, index, t, format!("{axis} is {}", v[k])));
-                }
-                if ws.back().is_some_and(|s| s.t >= t) {
-                    stats.out_of_order += 1;
-                    continue;
-                }
-                ws.push_back(Stamped { t, v });
-                if ws_times.len() < WARMUP {
-                    ws_times.push(t);
-                }
+                let t = decoder.time(msg.stamp_ns);
+                aligner.push_wrench(t, decoder.wrench(&msg, index, t)?)
             }
+        };
+        if in_order {
+            aligner.emit(sink);
+        } else {
+            stats.out_of_order += 1;
         }
+    }
+    aligner.end_segment(sink);
+    aligner.report(&mut stats);
+    stats.efforts = decoder.efforts;
+    check_complete(&stream, &stats, topics)?;
+    Ok(stats)
+}
 
-        if rate.is_none() {
-            if js_times.len() < WARMUP || ws_times.len() < WARMUP.min(16) {
-                continue;
-            }
-            let (pj, pw) = (median_spacing(&js_times), median_spacing(&ws_times));
-            if pj <= 0.0 || pw <= 0.0 {
-                continue;
-            }
-            rate = Some((pj, pw));
-            stats.joint_state_rate_hz = 1.0 / pj;
-            stats.wrench_rate_hz = 1.0 / pw;
-        }
-        let (pj, pw) = rate.expect("set above");
-        // Emit every grid time both streams now bracket.
-        while let (Some(jl), Some(wl)) = (js.back(), ws.back()) {
-            let start = js.front().expect("non-empty").t.max(ws.front().expect("non-empty").t);
-            let t = match next_t {
-                Some(t) => t,
-                None => {
-                    // A segment starts at the first joint state both streams cover.
-                    match js.iter().find(|s| s.t >= start) {
-                        Some(s) => s.t,
-                        None => break,
-                    }
-                }
-            };
-            if t > jl.t || t > wl.t {
-                break;
-            }
-            // Gap check on the brackets of t.
-            let gap = |times: &mut dyn Iterator<Item = f64>, limit: f64| {
-                let mut prev: Option<f64> = None;
-                for x in times {
-                    if let Some(p) = prev
-                        && p <= t
-                        && x >= t
-                    {
-                        return x - p > limit;
-                    }
-                    prev = Some(x);
-                }
-                false
-            };
-            let gap_j = gap(&mut js.iter().map(|s| s.t), 3.5 * pj);
-            let gap_w = gap(&mut ws.iter().map(|s| s.t), 3.5 * pw.max(pj));
-            if gap_j || gap_w {
-                if in_segment {
-                    sink.end_segment();
-                    in_segment = false;
-                }
-                // Drop everything before the gap and restart after it.
-                while js.len() > 1 && js[1].t <= t {
-                    js.pop_front();
-                }
-                while ws.len() > 1 && ws[1].t <= t {
-                    ws.pop_front();
-                }
-                js.pop_front();
-                ws.pop_front();
-                next_t = None;
-                if js.is_empty() || ws.is_empty() {
-                    break;
-                }
-                continue;
-            }
-            if !in_segment {
-                sink.begin_segment(1.0 / pj);
-                stats.segments += 1;
-                in_segment = true;
-            }
-            let mut jv = [0.0; JV];
-            interpolate(&js, t, &mut jv[..if efforts { 2 * n } else { n }]);
-            q.copy_from_slice(&jv[..n]);
-            if efforts {
-                e.copy_from_slice(&jv[n..2 * n]);
-            }
-            interpolate(&ws, t, &mut w);
-            sink.sample(t, &q, &w, if efforts { &e } else { &[] });
-            stats.samples += 1;
-            next_t = Some(t + pj);
-            // Keep only what brackets the next grid time.
-            let tn = t + pj;
-            while js.len() > 2 && js[1].t <= tn {
-                js.pop_front();
-            }
-            while ws.len() > 2 && ws[1].t <= tn {
-                ws.pop_front();
-            }
-        }
-    }
-    if in_segment {
-        sink.end_segment();
-    }
+/// A log read to its end: not cut short, and messages on both topics.
+fn check_complete(stream: &LogStream, stats: &SourceStats, topics: &Topics) -> Result<(), IdentifyError> {
+    let path = &stats.path;
     if let Some(reason) = stream.truncation() {
-        return Err(IdentifyError::Truncated { path: path.to_owned(), reason: reason.to_owned() });
+        return Err(IdentifyError::Truncated { path: path.clone(), reason: reason.to_owned() });
     }
     if stats.joint_states == 0 {
-        return Err(IdentifyError::EmptyTopic { path: path.to_owned(), topic: topics.joint_states.clone() });
+        return Err(IdentifyError::EmptyTopic { path: path.clone(), topic: topics.joint_states.clone() });
     }
     if stats.wrenches == 0 {
-        return Err(IdentifyError::EmptyTopic { path: path.to_owned(), topic: topics.base_wrench.clone() });
+        return Err(IdentifyError::EmptyTopic { path: path.clone(), topic: topics.base_wrench.clone() });
     }
-    Ok(stats)
+    Ok(())
 }
 
 /// Whether the first joint state of a log carries efforts.
