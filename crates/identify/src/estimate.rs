@@ -7,14 +7,14 @@ use faer::Mat;
 use kraken_dynamics::{BaseMotion, HostChain};
 
 use crate::IdentifyError;
-use crate::accumulate::{Accumulator, Reduced};
+use crate::accumulate::{Accumulator, Reduced, Solution};
 use crate::layout::{Channels, Layout};
 use crate::result::{
     BaseParameter, ChannelFit, FilterSettings, FitStatistics, IdentificationResult, OffsetReport,
 };
 use crate::rows::{RowModel, row_model};
 use crate::signal::{BlockFilter, Filtered, ZeroPhaseLowPass, choose_cutoff};
-use crate::source::{SampleSink, SourceStats, Topics, read_samples};
+use crate::source::{SampleSink, SourceStats, Topics, median_spacing, read_samples, sample_row};
 use crate::structure::BaseStructure;
 
 /// Settings of a fit.
@@ -125,12 +125,16 @@ impl Pipeline<'_> {
         pair.clear();
         pair.extend_from_slice(&self.base[..count * p]);
         pair.extend_from_slice(&s.other[..count]);
-        post.push(s.t, &pair, &mut |f| {
-            let (rows, measured) = f.other.split_at(count * p);
-            self.accumulate(rows, measured);
-        });
+        post.push(s.t, &pair, &mut |f| self.accumulate_filtered(f.other));
         self.pair = pair;
         self.post = Some(post);
+    }
+
+    /// `both` from the second pass: one sample's base rows, then its measurements.
+    fn accumulate_filtered(&mut self, both: &[f64]) {
+        let count = self.channels.count(self.model.dof());
+        let (rows, measured) = both.split_at(count * self.structure.rank());
+        self.accumulate(rows, measured);
     }
 
     /// One sample's base rows and measurements into the least squares.
@@ -170,6 +174,17 @@ struct Sink<'a, 'b> {
     row: Vec<f64>,
 }
 
+impl<'a, 'b> Sink<'a, 'b> {
+    fn new(p: &'a mut Pipeline<'b>) -> Self {
+        Self { p, error: None, row: Vec::new() }
+    }
+
+    /// The first error the pipeline met, if any.
+    fn result(self) -> Result<(), IdentifyError> {
+        self.error.map_or(Ok(()), Err)
+    }
+}
+
 impl SampleSink for Sink<'_, '_> {
     fn begin_segment(&mut self, rate_hz: f64) {
         self.p.rate_hz = rate_hz;
@@ -185,12 +200,7 @@ impl SampleSink for Sink<'_, '_> {
         if self.error.is_some() {
             return;
         }
-        self.row.clear();
-        self.row.extend_from_slice(q);
-        self.row.extend_from_slice(wrench);
-        if self.p.channels.torques {
-            self.row.extend_from_slice(effort);
-        }
+        sample_row(&mut self.row, q, wrench, if self.p.channels.torques { effort } else { &[] });
         if self.p.filter.is_none() {
             self.p.held.push((t, self.row.clone()));
             if self.p.held.len() as f64 >= CUTOFF_WINDOW_S * self.p.rate_hz
@@ -221,12 +231,7 @@ impl SampleSink for Sink<'_, '_> {
             self.p.unused_edges += 2 * filter.margin() as u64;
         }
         if let Some(mut post) = self.p.post.take() {
-            let count = self.p.channels.count(self.p.model.dof());
-            let p = self.p.structure.rank();
-            post.finish(&mut |f| {
-                let (rows, measured) = f.other.split_at(count * p);
-                self.p.accumulate(rows, measured);
-            });
+            post.finish(&mut |f| self.p.accumulate_filtered(f.other));
             self.p.unused_edges += 2 * post.margin() as u64;
         }
     }
@@ -249,7 +254,7 @@ pub fn identify_logs(
     if logs.is_empty() {
         return Err(IdentifyError::Setting("no log given".into()));
     }
-    let joint_names: Vec<String> = chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect();
+    let joint_names = crate::joint_names(chain);
     // Whether torques are used is settled by the first log, then required of the others.
     let use_efforts = match options.use_efforts {
         Some(u) => u,
@@ -259,11 +264,9 @@ pub fn identify_logs(
     let mut pipeline = Pipeline::new(chain, channels, options, progress)?;
     let mut stats = Vec::new();
     for path in logs {
-        let mut sink = Sink { p: &mut pipeline, error: None, row: Vec::new() };
+        let mut sink = Sink::new(&mut pipeline);
         let s = read_samples(path, &options.topics, &joint_names, Some(use_efforts), &mut sink)?;
-        if let Some(e) = sink.error {
-            return Err(e);
-        }
+        sink.result()?;
         stats.push(s);
     }
     finish(chain, model_name, pipeline, options, stats)
@@ -294,80 +297,21 @@ pub fn identify_samples(
     recording: &Recording,
     options: &FitOptions,
 ) -> Result<IdentificationResult, IdentifyError> {
-    let n = chain.dof();
-    let r = recording;
-    let len = r.t.len();
-    let torques = options.use_efforts.unwrap_or(!r.effort.is_empty());
-    if r.q.len() != len || r.wrench.len() != len || (torques && r.effort.len() != len) {
-        return Err(IdentifyError::Setting(format!(
-            "{len} times but {} positions, {} wrenches, {} efforts",
-            r.q.len(),
-            r.wrench.len(),
-            r.effort.len()
-        )));
-    }
-    if len < 3 {
-        return Err(IdentifyError::TooShort { samples: len, unknowns: 0, needed: 3 });
-    }
+    let torques = options.use_efforts.unwrap_or(!recording.effort.is_empty());
+    recording.check_shapes(torques)?;
     let channels = Channels { wrench: true, torques };
     let mut progress = |_| {};
     let mut pipeline = Pipeline::new(chain, channels, options, &mut progress)?;
-    let mut spacing: Vec<f64> = r.t.windows(2).map(|w| w[1] - w[0]).collect();
-    spacing.sort_by(f64::total_cmp);
-    let h = spacing[spacing.len() / 2];
-    if !(h > 0.0 && h.is_finite())
-        || r.t.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
-    {
-        return Err(IdentifyError::Setting("times must be finite and strictly increasing".into()));
-    }
-    let mut sink = Sink { p: &mut pipeline, error: None, row: Vec::new() };
+    let h = recording.step()?;
+    recording.check_values(chain.dof(), torques)?;
+    let mut sink = Sink::new(&mut pipeline);
     sink.begin_segment(1.0 / h);
-    let mut i = 0;
-    let mut t = r.t[0];
-    let mut q = vec![0.0; n];
-    let mut e = vec![0.0; n];
-    let mut w = [0.0; 6];
-    for k in 0..len {
-        let bad = |what: &str| IdentifyError::BadSample {
-            path: PathBuf::from("<arrays>"),
-            topic: what.into(),
-            index: k,
-            time_s: r.t[k],
-            reason: "wrong length or not finite".into(),
-        };
-        if r.q[k].len() != n || !r.q[k].iter().all(|v| v.is_finite()) {
-            return Err(bad("q"));
-        }
-        if !r.wrench[k].iter().all(|v| v.is_finite()) {
-            return Err(bad("wrench"));
-        }
-        if torques && (r.effort[k].len() != n || !r.effort[k].iter().all(|v| v.is_finite())) {
-            return Err(bad("effort"));
-        }
-    }
-    while t <= r.t[len - 1] {
-        while i + 2 < len && r.t[i + 1] <= t {
-            i += 1;
-        }
-        let s = ((t - r.t[i]) / (r.t[i + 1] - r.t[i])).clamp(0.0, 1.0);
-        for j in 0..n {
-            q[j] = r.q[i][j] + s * (r.q[i + 1][j] - r.q[i][j]);
-            if torques {
-                e[j] = r.effort[i][j] + s * (r.effort[i + 1][j] - r.effort[i][j]);
-            }
-        }
-        for c in 0..6 {
-            w[c] = r.wrench[i][c] + s * (r.wrench[i + 1][c] - r.wrench[i][c]);
-        }
-        sink.sample(t, &q, &w, if torques { &e } else { &[] });
-        t += h;
-    }
+    recording.resample(h, chain.dof(), torques, &mut sink);
     sink.end_segment();
-    if let Some(e) = sink.error {
-        return Err(e);
-    }
+    sink.result()?;
+    let len = recording.t.len();
     let stats = SourceStats {
-        path: PathBuf::from("<arrays>"),
+        path: PathBuf::from(ARRAYS),
         joint_states: len,
         wrenches: len,
         joint_state_rate_hz: 1.0 / h,
@@ -378,6 +322,89 @@ pub fn identify_samples(
         efforts: torques,
     };
     finish(chain, model_name, pipeline, options, vec![stats])
+}
+
+/// What errors and stats name a [`Recording`] by.
+const ARRAYS: &str = "<arrays>";
+
+impl Recording {
+    /// As many positions, wrenches (and efforts, with `torques`) as times, and at least 3.
+    fn check_shapes(&self, torques: bool) -> Result<(), IdentifyError> {
+        let len = self.t.len();
+        if self.q.len() != len || self.wrench.len() != len || (torques && self.effort.len() != len) {
+            return Err(IdentifyError::Setting(format!(
+                "{len} times but {} positions, {} wrenches, {} efforts",
+                self.q.len(),
+                self.wrench.len(),
+                self.effort.len()
+            )));
+        }
+        if len < 3 {
+            return Err(IdentifyError::TooShort { samples: len, unknowns: 0, needed: 3 });
+        }
+        Ok(())
+    }
+
+    /// The uniform step: the median spacing of the times, which must be finite and strictly
+    /// increasing.
+    fn step(&self) -> Result<f64, IdentifyError> {
+        let h = median_spacing(&self.t);
+        if !(h > 0.0 && h.is_finite())
+            || self.t.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+        {
+            return Err(IdentifyError::Setting("times must be finite and strictly increasing".into()));
+        }
+        Ok(h)
+    }
+
+    /// Every sample of `dof` finite entries (efforts only with `torques`).
+    fn check_values(&self, dof: usize, torques: bool) -> Result<(), IdentifyError> {
+        let good = |v: &[f64]| v.len() == dof && v.iter().all(|x| x.is_finite());
+        for k in 0..self.t.len() {
+            let what = if !good(&self.q[k]) {
+                "q"
+            } else if !self.wrench[k].iter().all(|v| v.is_finite()) {
+                "wrench"
+            } else if torques && !good(&self.effort[k]) {
+                "effort"
+            } else {
+                continue;
+            };
+            return Err(IdentifyError::BadSample {
+                path: PathBuf::from(ARRAYS),
+                topic: what.into(),
+                index: k,
+                time_s: self.t[k],
+                reason: "wrong length or not finite".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The samples interpolated linearly onto the grid `t[0] + k h`, to `sink`.
+    fn resample(&self, h: f64, dof: usize, torques: bool, sink: &mut dyn SampleSink) {
+        let (t, len) = (&self.t, self.t.len());
+        let (mut q, mut e, mut w) = (vec![0.0; dof], vec![0.0; dof], [0.0; 6]);
+        let mut i = 0;
+        let mut tk = t[0];
+        while tk <= t[len - 1] {
+            while i + 2 < len && t[i + 1] <= tk {
+                i += 1;
+            }
+            let s = ((tk - t[i]) / (t[i + 1] - t[i])).clamp(0.0, 1.0);
+            for j in 0..dof {
+                q[j] = self.q[i][j] + s * (self.q[i + 1][j] - self.q[i][j]);
+                if torques {
+                    e[j] = self.effort[i][j] + s * (self.effort[i + 1][j] - self.effort[i][j]);
+                }
+            }
+            for c in 0..6 {
+                w[c] = self.wrench[i][c] + s * (self.wrench[i + 1][c] - self.wrench[i][c]);
+            }
+            sink.sample(tk, &q, &w, if torques { &e } else { &[] });
+            tk += h;
+        }
+    }
 }
 
 impl<'a> Pipeline<'a> {
@@ -446,6 +473,8 @@ fn singular_values(m: &Mat<f64>) -> Vec<f64> {
     s
 }
 
+/// The result of the accumulated rows: the weighted fit, checked for excitation, with the
+/// parameters' standard deviations and the per-channel statistics.
 fn finish(
     chain: &HostChain,
     model_name: &str,
@@ -456,126 +485,31 @@ fn finish(
     let Pipeline { structure, layout, channels, cutoff_hz, acc, emitted, unused_edges, rates, .. } = pipeline;
     let p = structure.rank();
     let count = acc.channels();
-    let needed = (10 * p).div_ceil(count).max(1000);
-    if (emitted as usize) < needed {
-        return Err(IdentifyError::TooShort { samples: emitted as usize, unknowns: p, needed });
-    }
+    check_enough_samples(emitted, p, count)?;
     let reduced: Reduced = acc.finish();
-    let rows = reduced.rows as f64;
-    // Weights: first by each channel's spread (unit free), then twice by the noise each
-    // channel shows around the fit.
-    let mut weights: Vec<f64> = reduced.std.iter().map(|s| 1.0 / s.max(1e-12)).collect();
-    let mut solution = reduced.solve(&weights);
-    for _ in 0..2 {
-        weights = (0..count)
-            .map(|c| {
-                let rms = (reduced.channel_residual(c, &solution.beta) / rows).sqrt();
-                1.0 / rms.max(1e-9 * reduced.std[c].max(1e-12))
-            })
-            .collect();
-        solution = reduced.solve(&weights);
-    }
+    let (weights, solution) = weighted_solution(&reduced, count);
+    let excitation = Excitation::of(&solution.r, reduced.rows as f64, count);
+    excitation.check(&solution.beta, options.max_condition, &structure)?;
+    let std = standard_deviations(&solution, reduced.rows as f64, count);
 
-    // Excitation: singular values of the weighted base regressor (= of its factor R), raw
-    // and with unit-norm columns.
-    let r = &solution.r;
-    let s_raw = singular_values(r);
-    let norms: Vec<f64> = (0..p).map(|j| r.col(j).norm_l2()).collect();
-    let scaled = Mat::<f64>::from_fn(p, p, |i, j| r[(i, j)] / norms[j].max(1e-300));
-    let s_scaled = singular_values(&scaled);
-    let cond = |s: &[f64]| s.first().copied().unwrap_or(0.0) / s.last().copied().unwrap_or(0.0).max(1e-300);
-    let (condition, condition_scaled) = (cond(&s_raw), cond(&s_scaled));
-    let tol = (rows * count as f64).max(p as f64) * f64::EPSILON * s_scaled.first().copied().unwrap_or(0.0);
-    let rank = s_scaled.iter().filter(|s| **s > tol).count();
     let names = layout.names();
-    if rank < p || condition_scaled > options.max_condition || !solution.beta.iter().all(|b| b.is_finite()) {
-        // The base parameters that the weakest direction is made of.
-        let svd = scaled.thin_svd().ok();
-        let poorly = svd
-            .map(|svd| {
-                let v = svd.V();
-                let (mut k, mut smallest) = (0, f64::INFINITY);
-                for i in 0..p {
-                    if svd.S()[i] < smallest {
-                        smallest = svd.S()[i];
-                        k = i;
-                    }
-                }
-                let mut parts: Vec<(usize, f64)> = (0..p).map(|i| (i, v[(i, k)].abs())).collect();
-                parts.sort_by(|a, b| b.1.total_cmp(&a.1));
-                parts.iter().take(3).map(|(i, _)| structure.definition(*i)).collect::<Vec<_>>().join("; ")
-            })
-            .unwrap_or_default();
-        return Err(IdentifyError::NotExciting {
-            rank,
-            expected: p,
-            condition: condition_scaled,
-            poorly_excited: poorly,
-        });
-    }
-
-    // Covariance: s² (R^T R)^-1 with s² the weighted residual per degree of freedom.
-    let dof_resid = (rows * count as f64 - p as f64).max(1.0);
-    let s2 = solution.residual * solution.residual / dof_resid;
-    let mut rinv = Mat::<f64>::identity(p, p);
-    faer::linalg::triangular_solve::solve_upper_triangular_in_place(
-        r.as_ref(),
-        rinv.as_mut(),
-        faer::Par::Seq,
-    );
-    let std: Vec<f64> =
-        (0..p).map(|i| (s2 * (0..p).map(|j| rinv[(i, j)].powi(2)).sum::<f64>()).sqrt()).collect();
-
     let prior = layout.prior(chain);
     let theta = structure.full_from_base(&solution.beta, &prior);
-    let base_parameters = (0..p)
-        .map(|i| BaseParameter {
-            name: format!("beta_{}", i + 1),
-            definition: structure.definition(i),
-            terms: structure.terms(i).into_iter().map(|(c, k)| (names[c].clone(), k)).collect(),
-            value: solution.beta[i],
-            std: std[i],
-            relative_std_percent: 100.0 * std[i] / solution.beta[i].abs().max(1e-300),
-        })
-        .collect();
-    let channel_names = channels.names(chain.dof());
-    let channel_fits = (0..count)
-        .map(|c| {
-            let rms = (reduced.channel_residual(c, &solution.beta) / rows).sqrt();
-            ChannelFit {
-                name: channel_names[c].clone(),
-                rms,
-                spread: reduced.std[c],
-                ratio: rms / reduced.std[c].max(1e-300),
-                weight: weights[c],
-            }
-        })
-        .collect();
-    let offset = options.offset.then(|| {
-        let start = layout.offset_start();
-        OffsetReport {
-            values: std::array::from_fn(|k| theta[start + k]),
-            confounded_with: (0..6)
-                .map(|k| structure.confounded_with(start + k).into_iter().map(|c| names[c].clone()).collect())
-                .collect(),
-        }
-    });
-    let joint_names: Vec<String> = chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect();
     Ok(IdentificationResult {
         format: crate::result::FORMAT.into(),
         model: model_name.to_owned(),
         dof: chain.dof(),
-        joint_names,
+        joint_names: crate::joint_names(chain),
         layout,
         channels,
         gravity: options.gravity,
         coulomb_band_rad_s: options.coulomb_band_rad_s,
         parameter_names: names.clone(),
+        base_parameters: base_parameters(&structure, &names, &solution.beta, &std),
+        offset: options.offset.then(|| offset_report(&structure, layout, &theta, &names)),
+        unidentifiable: structure.unidentifiable().into_iter().map(|c| names[c].clone()).collect(),
         prior,
         parameters: theta,
-        base_parameters,
-        offset,
-        unidentifiable: structure.unidentifiable().into_iter().map(|c| names[c].clone()).collect(),
         filter: FilterSettings {
             kind: "butterworth, forward-backward (zero phase)".into(),
             order: crate::signal::FILTER_ORDER,
@@ -586,11 +520,171 @@ fn finish(
         fit: FitStatistics {
             samples: emitted,
             edge_samples_unused: unused_edges,
-            rank,
-            condition_number: condition,
-            condition_number_scaled: condition_scaled,
-            channels: channel_fits,
+            rank: excitation.rank,
+            condition_number: excitation.condition,
+            condition_number_scaled: excitation.condition_scaled,
+            channels: channel_fits(&reduced, &solution.beta, &weights, &channels.names(chain.dof())),
             logs,
         },
     })
+}
+
+/// Enough samples for `p` unknowns over `count` channels: ten rows per unknown, and at
+/// least 1000 samples.
+fn check_enough_samples(emitted: u64, p: usize, count: usize) -> Result<(), IdentifyError> {
+    let needed = (10 * p).div_ceil(count).max(1000);
+    if (emitted as usize) < needed {
+        return Err(IdentifyError::TooShort { samples: emitted as usize, unknowns: p, needed });
+    }
+    Ok(())
+}
+
+/// RMS of channel `c`'s residual at `beta`.
+fn channel_rms(reduced: &Reduced, c: usize, beta: &[f64]) -> f64 {
+    (reduced.channel_residual(c, beta) / reduced.rows as f64).sqrt()
+}
+
+/// The weighted least squares and its weights per channel: first by each channel's spread
+/// (unit free), then twice by the noise each channel shows around the fit.
+fn weighted_solution(reduced: &Reduced, count: usize) -> (Vec<f64>, Solution) {
+    let mut weights: Vec<f64> = reduced.std.iter().map(|s| 1.0 / s.max(1e-12)).collect();
+    let mut solution = reduced.solve(&weights);
+    for _ in 0..2 {
+        weights = (0..count)
+            .map(|c| 1.0 / channel_rms(reduced, c, &solution.beta).max(1e-9 * reduced.std[c].max(1e-12)))
+            .collect();
+        solution = reduced.solve(&weights);
+    }
+    (weights, solution)
+}
+
+/// How well the data excite the base parameters: from the singular values of the weighted
+/// base regressor (= of its factor R), raw and with unit-norm columns.
+struct Excitation {
+    /// R with unit-norm columns.
+    scaled: Mat<f64>,
+    /// Numerical rank of `scaled`.
+    rank: usize,
+    /// Condition number of R.
+    condition: f64,
+    /// Condition number of `scaled`.
+    condition_scaled: f64,
+}
+
+impl Excitation {
+    /// `r`: the weighted `p x p` factor of `rows` samples of `count` channels each.
+    fn of(r: &Mat<f64>, rows: f64, count: usize) -> Self {
+        let p = r.ncols();
+        let s_raw = singular_values(r);
+        let norms: Vec<f64> = (0..p).map(|j| r.col(j).norm_l2()).collect();
+        let scaled = Mat::<f64>::from_fn(p, p, |i, j| r[(i, j)] / norms[j].max(1e-300));
+        let s_scaled = singular_values(&scaled);
+        let cond =
+            |s: &[f64]| s.first().copied().unwrap_or(0.0) / s.last().copied().unwrap_or(0.0).max(1e-300);
+        let tol =
+            (rows * count as f64).max(p as f64) * f64::EPSILON * s_scaled.first().copied().unwrap_or(0.0);
+        let rank = s_scaled.iter().filter(|s| **s > tol).count();
+        Self { rank, condition: cond(&s_raw), condition_scaled: cond(&s_scaled), scaled }
+    }
+
+    /// The fit `beta` is usable: full rank, conditioned within `max_condition`, finite.
+    ///
+    /// # Errors
+    /// [`IdentifyError::NotExciting`] naming the base parameters worst determined.
+    fn check(
+        &self,
+        beta: &[f64],
+        max_condition: f64,
+        structure: &BaseStructure,
+    ) -> Result<(), IdentifyError> {
+        let p = structure.rank();
+        if self.rank < p || self.condition_scaled > max_condition || !beta.iter().all(|b| b.is_finite()) {
+            return Err(IdentifyError::NotExciting {
+                rank: self.rank,
+                expected: p,
+                condition: self.condition_scaled,
+                poorly_excited: self.poorly_excited(structure),
+            });
+        }
+        Ok(())
+    }
+
+    /// The base parameters that the weakest direction is made of (its three largest parts).
+    fn poorly_excited(&self, structure: &BaseStructure) -> String {
+        let Ok(svd) = self.scaled.thin_svd() else { return String::new() };
+        let (p, v) = (self.scaled.ncols(), svd.V());
+        let (mut k, mut smallest) = (0, f64::INFINITY);
+        for i in 0..p {
+            if svd.S()[i] < smallest {
+                smallest = svd.S()[i];
+                k = i;
+            }
+        }
+        let mut parts: Vec<(usize, f64)> = (0..p).map(|i| (i, v[(i, k)].abs())).collect();
+        parts.sort_by(|a, b| b.1.total_cmp(&a.1));
+        parts.iter().take(3).map(|(i, _)| structure.definition(*i)).collect::<Vec<_>>().join("; ")
+    }
+}
+
+/// Standard deviations of the base parameters from the covariance s² (R^T R)^-1, with s²
+/// the weighted residual per degree of freedom (`rows` samples of `count` channels).
+fn standard_deviations(solution: &Solution, rows: f64, count: usize) -> Vec<f64> {
+    let (r, p) = (&solution.r, solution.r.ncols());
+    let dof_resid = (rows * count as f64 - p as f64).max(1.0);
+    let s2 = solution.residual * solution.residual / dof_resid;
+    let mut rinv = Mat::<f64>::identity(p, p);
+    faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+        r.as_ref(),
+        rinv.as_mut(),
+        faer::Par::Seq,
+    );
+    (0..p).map(|i| (s2 * (0..p).map(|j| rinv[(i, j)].powi(2)).sum::<f64>()).sqrt()).collect()
+}
+
+/// The base parameters' definitions, values and standard deviations (`names`: the
+/// unknowns').
+fn base_parameters(
+    structure: &BaseStructure,
+    names: &[String],
+    beta: &[f64],
+    std: &[f64],
+) -> Vec<BaseParameter> {
+    (0..structure.rank())
+        .map(|i| BaseParameter {
+            name: format!("beta_{}", i + 1),
+            definition: structure.definition(i),
+            terms: structure.terms(i).into_iter().map(|(c, k)| (names[c].clone(), k)).collect(),
+            value: beta[i],
+            std: std[i],
+            relative_std_percent: 100.0 * std[i] / beta[i].abs().max(1e-300),
+        })
+        .collect()
+}
+
+/// Each channel's residual against its spread and the weight it had.
+fn channel_fits(reduced: &Reduced, beta: &[f64], weights: &[f64], names: &[String]) -> Vec<ChannelFit> {
+    (0..weights.len())
+        .map(|c| {
+            let rms = channel_rms(reduced, c, beta);
+            ChannelFit {
+                name: names[c].clone(),
+                rms,
+                spread: reduced.std[c],
+                ratio: rms / reduced.std[c].max(1e-300),
+                weight: weights[c],
+            }
+        })
+        .collect()
+}
+
+/// The sensor offset's six values (of the full parameters `theta`) and what each is
+/// confounded with.
+fn offset_report(structure: &BaseStructure, layout: Layout, theta: &[f64], names: &[String]) -> OffsetReport {
+    let start = layout.offset_start();
+    OffsetReport {
+        values: std::array::from_fn(|k| theta[start + k]),
+        confounded_with: (0..6)
+            .map(|k| structure.confounded_with(start + k).into_iter().map(|c| names[c].clone()).collect())
+            .collect(),
+    }
 }

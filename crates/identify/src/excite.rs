@@ -656,7 +656,7 @@ impl Design {
         ExcitationFile {
             format: FORMAT.into(),
             model: model_name.to_owned(),
-            joint_names: chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect(),
+            joint_names: crate::joint_names(chain),
             fundamental_hz: spec.fundamental_hz,
             harmonics: spec.harmonics,
             periods: spec.periods,

@@ -48,6 +48,11 @@ pub use structure::BaseStructure;
 
 use std::path::PathBuf;
 
+/// The chain's joint names, in its order.
+pub(crate) fn joint_names(chain: &kraken_dynamics::HostChain) -> Vec<String> {
+    chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect()
+}
+
 /// Why an identification (or its input) failed. Nothing is written when one is returned.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

@@ -42,6 +42,15 @@ pub trait SampleSink {
     fn end_segment(&mut self);
 }
 
+/// One sample as the filters take it: `q`, then the wrench, then `effort` (empty when not
+/// used), into `row`.
+pub(crate) fn sample_row(row: &mut Vec<f64>, q: &[f64], wrench: &[f64; 6], effort: &[f64]) {
+    row.clear();
+    row.extend_from_slice(q);
+    row.extend_from_slice(wrench);
+    row.extend_from_slice(effort);
+}
+
 #[derive(Clone, Debug)]
 struct Stamped<T> {
     t: f64,
@@ -57,7 +66,8 @@ const WARMUP: usize = 64;
 /// A gap is a spacing of more than this many periods.
 const GAP_PERIODS: f64 = 3.5;
 
-fn median_spacing(times: &[f64]) -> f64 {
+/// The median of the positive spacings of `times` (0 when there is none).
+pub(crate) fn median_spacing(times: &[f64]) -> f64 {
     let mut d: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
     if d.is_empty() {
         return 0.0;
