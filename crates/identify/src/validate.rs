@@ -18,7 +18,7 @@ use crate::IdentifyError;
 use crate::layout::Channels;
 use crate::result::{IdentificationResult, Predictor};
 use crate::signal::{BlockFilter, Filtered, ZeroPhaseLowPass};
-use crate::source::{SampleSink, SourceStats, Topics, read_samples};
+use crate::source::{SampleSink, SourceStats, Topics, read_samples, sample_row};
 
 /// Settings of a validation.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -61,6 +61,114 @@ pub struct ValidationReport {
     pub predicted: Vec<Vec<f64>>,
 }
 
+/// Running error statistics per channel: squared and largest error, and the measured
+/// signal's mean and spread (Welford).
+struct ErrorStats {
+    n: u64,
+    sq: Vec<f64>,
+    max: Vec<f64>,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+}
+
+impl ErrorStats {
+    fn new(count: usize) -> Self {
+        Self {
+            n: 0,
+            sq: vec![0.0; count],
+            max: vec![0.0; count],
+            mean: vec![0.0; count],
+            m2: vec![0.0; count],
+        }
+    }
+
+    fn push(&mut self, measured: &[f64], predicted: &[f64]) {
+        self.n += 1;
+        let n = self.n as f64;
+        for c in 0..self.sq.len() {
+            let y = measured[c];
+            let e = y - predicted[c];
+            self.sq[c] += e * e;
+            self.max[c] = self.max[c].max(e.abs());
+            let d = y - self.mean[c];
+            self.mean[c] += d / n;
+            self.m2[c] += d * (y - self.mean[c]);
+        }
+    }
+
+    /// The channels' errors, `names` theirs.
+    fn channels(&self, names: &[String]) -> Vec<ChannelError> {
+        let n = self.n as f64;
+        (0..self.sq.len())
+            .map(|c| {
+                let rms = (self.sq[c] / n).sqrt();
+                let spread = (self.m2[c] / n).sqrt();
+                ChannelError {
+                    name: names[c].clone(),
+                    rms,
+                    spread,
+                    ratio: rms / spread.max(1e-300),
+                    max: self.max[c],
+                }
+            })
+            .collect()
+    }
+}
+
+/// The decimated series for the plots: every `stride`-th comparison, at most `2 keep`
+/// points per channel.
+struct PlotSeries {
+    stride: usize,
+    keep: usize,
+    t: Vec<f64>,
+    measured: Vec<Vec<f64>>,
+    predicted: Vec<Vec<f64>>,
+    /// Where the current log starts on the plot's time axis.
+    t_offset: f64,
+    /// The current log's last time.
+    t_last: f64,
+}
+
+impl PlotSeries {
+    fn new(count: usize, keep: usize) -> Self {
+        Self {
+            stride: 1,
+            keep,
+            t: Vec::new(),
+            measured: vec![Vec::new(); count],
+            predicted: vec![Vec::new(); count],
+            t_offset: 0.0,
+            t_last: 0.0,
+        }
+    }
+
+    /// Comparison `index` (from 0, over all logs) at `t` of the current log.
+    fn push(&mut self, index: u64, t: f64, measured: &[f64], predicted: &[f64]) {
+        if (index as usize).is_multiple_of(self.stride) {
+            self.t.push(self.t_offset + t);
+            for c in 0..self.measured.len() {
+                self.measured[c].push(measured[c]);
+                self.predicted[c].push(predicted[c]);
+            }
+            if self.t.len() >= 2 * self.keep {
+                // Halve the kept points: every other one, and keep every second from now on.
+                let halve = |v: &mut Vec<f64>| *v = v.iter().step_by(2).copied().collect();
+                halve(&mut self.t);
+                self.measured.iter_mut().for_each(halve);
+                self.predicted.iter_mut().for_each(halve);
+                self.stride *= 2;
+            }
+        }
+        self.t_last = self.t_last.max(t);
+    }
+
+    /// The next log: logs follow one another on the plot's time axis.
+    fn next_log(&mut self) {
+        self.t_offset += self.t_last + 1.0;
+        self.t_last = 0.0;
+    }
+}
+
 struct Sink<'a> {
     predictor: &'a mut Predictor,
     channels: Channels,
@@ -73,21 +181,35 @@ struct Sink<'a> {
     error: Option<IdentifyError>,
     row: Vec<f64>,
     pred: Vec<f64>,
-    n: u64,
-    sq: Vec<f64>,
-    max: Vec<f64>,
-    mean: Vec<f64>,
-    m2: Vec<f64>,
-    stride: usize,
-    keep: usize,
-    t: Vec<f64>,
-    measured: Vec<Vec<f64>>,
-    predicted: Vec<Vec<f64>>,
-    t_offset: f64,
-    t_last: f64,
+    errors: ErrorStats,
+    plot: PlotSeries,
 }
 
-impl Sink<'_> {
+impl<'a> Sink<'a> {
+    fn new(
+        predictor: &'a mut Predictor,
+        channels: Channels,
+        cutoff_hz: f64,
+        dof: usize,
+        keep: usize,
+    ) -> Self {
+        let count = channels.count(dof);
+        Self {
+            predictor,
+            channels,
+            cutoff_hz,
+            dof,
+            filter: None,
+            post: None,
+            pair: Vec::new(),
+            error: None,
+            row: Vec::new(),
+            pred: vec![0.0; count],
+            errors: ErrorStats::new(count),
+            plot: PlotSeries::new(count, keep),
+        }
+    }
+
     /// A filtered sample: predict, and hand measured and predicted to the second pass.
     fn consume(&mut self, s: Filtered<'_>) {
         let count = self.channels.count(self.dof);
@@ -113,35 +235,9 @@ impl Sink<'_> {
 
     /// `both`: the measured channels, then the predicted ones, both filtered.
     fn compare(&mut self, t: f64, both: &[f64]) {
-        let count = self.channels.count(self.dof);
-        let (measured, predicted) = both.split_at(count);
-        self.n += 1;
-        let n = self.n as f64;
-        for c in 0..count {
-            let y = measured[c];
-            let e = y - predicted[c];
-            self.sq[c] += e * e;
-            self.max[c] = self.max[c].max(e.abs());
-            let d = y - self.mean[c];
-            self.mean[c] += d / n;
-            self.m2[c] += d * (y - self.mean[c]);
-        }
-        if (self.n as usize - 1).is_multiple_of(self.stride) {
-            self.t.push(self.t_offset + t);
-            for c in 0..count {
-                self.measured[c].push(measured[c]);
-                self.predicted[c].push(predicted[c]);
-            }
-            if self.t.len() >= 2 * self.keep {
-                // Halve the kept points: every other one, and keep every second from now on.
-                let halve = |v: &mut Vec<f64>| *v = v.iter().step_by(2).copied().collect();
-                halve(&mut self.t);
-                self.measured.iter_mut().for_each(halve);
-                self.predicted.iter_mut().for_each(halve);
-                self.stride *= 2;
-            }
-        }
-        self.t_last = self.t_last.max(t);
+        let (measured, predicted) = both.split_at(self.channels.count(self.dof));
+        self.errors.push(measured, predicted);
+        self.plot.push(self.errors.n - 1, t, measured, predicted);
     }
 }
 
@@ -161,12 +257,7 @@ impl SampleSink for Sink<'_> {
 
     fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], effort: &[f64]) {
         let Some(mut filter) = self.filter.take() else { return };
-        self.row.clear();
-        self.row.extend_from_slice(q);
-        self.row.extend_from_slice(wrench);
-        if self.channels.torques {
-            self.row.extend_from_slice(effort);
-        }
+        sample_row(&mut self.row, q, wrench, if self.channels.torques { effort } else { &[] });
         let row = std::mem::take(&mut self.row);
         filter.push(t, &row, &mut |s| self.consume(s));
         self.row = row;
@@ -194,39 +285,15 @@ pub fn validate_logs(
     let mut predictor =
         Predictor::new(result, chain, std::path::Path::new(&format!("(result for {})", result.model)))?;
     let dof = chain.dof();
-    let joint_names: Vec<String> = chain.joints().iter().map(|j| j.name.as_str().to_owned()).collect();
+    let joint_names = crate::joint_names(chain);
     let torques = result.channels.torques
         && match logs.first() {
             Some(p) => crate::source::probe_efforts(p, &options.topics)?,
             None => false,
         };
     let channels = Channels { wrench: true, torques };
-    let count = channels.count(dof);
     let keep = if options.plot_points == 0 { 4000 } else { options.plot_points };
-    let mut sink = Sink {
-        predictor: &mut predictor,
-        channels,
-        cutoff_hz: result.filter.cutoff_hz,
-        dof,
-        filter: None,
-        post: None,
-        pair: Vec::new(),
-        error: None,
-        row: Vec::new(),
-        pred: vec![0.0; count],
-        n: 0,
-        sq: vec![0.0; count],
-        max: vec![0.0; count],
-        mean: vec![0.0; count],
-        m2: vec![0.0; count],
-        stride: 1,
-        keep,
-        t: Vec::new(),
-        measured: vec![Vec::new(); count],
-        predicted: vec![Vec::new(); count],
-        t_offset: 0.0,
-        t_last: 0.0,
-    };
+    let mut sink = Sink::new(&mut predictor, channels, result.filter.cutoff_hz, dof, keep);
     let mut stats = Vec::new();
     for path in logs {
         let s = read_samples(path, &options.topics, &joint_names, Some(torques), &mut sink)?;
@@ -234,34 +301,18 @@ pub fn validate_logs(
             return Err(e);
         }
         stats.push(s);
-        // Logs follow one another on the plot's time axis.
-        sink.t_offset += sink.t_last + 1.0;
-        sink.t_last = 0.0;
+        sink.plot.next_log();
     }
-    if sink.n == 0 {
+    if sink.errors.n == 0 {
         return Err(IdentifyError::TooShort { samples: 0, unknowns: 0, needed: 1 });
     }
-    let names = channels.names(dof);
-    let n = sink.n as f64;
-    let channels = (0..count)
-        .map(|c| {
-            let rms = (sink.sq[c] / n).sqrt();
-            let spread = (sink.m2[c] / n).sqrt();
-            ChannelError {
-                name: names[c].clone(),
-                rms,
-                spread,
-                ratio: rms / spread.max(1e-300),
-                max: sink.max[c],
-            }
-        })
-        .collect();
+    let Sink { errors, plot, .. } = sink;
     Ok(ValidationReport {
-        channels,
-        samples: sink.n,
+        channels: errors.channels(&channels.names(dof)),
+        samples: errors.n,
         logs: stats,
-        t: sink.t,
-        measured: sink.measured,
-        predicted: sink.predicted,
+        t: plot.t,
+        measured: plot.measured,
+        predicted: plot.predicted,
     })
 }
