@@ -113,84 +113,129 @@ pub fn read_log(path: &Path) -> Result<LogContents, LogError> {
     }
     let mut out = LogContents::default();
     let metadata = find_metadata(&data);
+    let (topics, stop) = read_messages(path, &data, &mut out)?;
+    check_topics(path, &data, &topics)?;
+    out.truncation = truncation(stop, &data);
+    out.truncated = out.truncation.is_some();
+    out.set_metadata(metadata.as_ref());
+    Ok(out)
+}
 
-    let stream = mcap::MessageStream::new_with_options(&data, Options::ValidateChunkCrcs.into())
+/// The topic index of each channel id, checked once per channel.
+#[derive(Default)]
+struct ChannelTopics(BTreeMap<u16, Option<usize>>);
+
+impl ChannelTopics {
+    /// The index in [`TOPICS`] of `channel`'s topic, `None` for a topic not ours.
+    ///
+    /// # Errors
+    /// [`LogError::WrongSchema`] the first time a channel of ours has the wrong schema.
+    fn topic(&mut self, path: &Path, channel: &mcap::Channel<'_>) -> Result<Option<usize>, LogError> {
+        if let Some(&t) = self.0.get(&channel.id) {
+            return Ok(t);
+        }
+        let t = TOPICS.iter().position(|(topic, _)| *topic == channel.topic);
+        if let Some(i) = t {
+            check_schema(path, i, channel)?;
+        }
+        self.0.insert(channel.id, t);
+        Ok(t)
+    }
+
+    /// Indices of our topics that have a channel.
+    fn seen(&self) -> Vec<usize> {
+        self.0.values().flatten().copied().collect()
+    }
+}
+
+/// Decode every intact message of our topics into `out`; the channels met, and the error
+/// that stopped the stream early, if one did.
+fn read_messages(
+    path: &Path,
+    data: &[u8],
+    out: &mut LogContents,
+) -> Result<(ChannelTopics, Option<McapError>), LogError> {
+    let stream = mcap::MessageStream::new_with_options(data, Options::ValidateChunkCrcs.into())
         .map_err(|source| LogError::Mcap { path: path.to_owned(), source })?;
-    // Topic index of each channel id, checked once per channel.
-    let mut topic_of: BTreeMap<u16, Option<usize>> = BTreeMap::new();
-    let mut stop: Option<McapError> = None;
+    let mut topics = ChannelTopics::default();
     for message in stream {
         let message = match message {
             Ok(m) => m,
-            Err(e) => {
-                stop = Some(e);
-                break;
-            }
+            Err(e) => return Ok((topics, Some(e))),
         };
-        let channel = &message.channel;
-        let topic = match topic_of.get(&channel.id) {
-            Some(&t) => t,
-            None => {
-                let t = TOPICS.iter().position(|(topic, _)| *topic == channel.topic);
-                if let Some(i) = t {
-                    check_schema(path, i, channel)?;
-                }
-                topic_of.insert(channel.id, t);
-                t
-            }
-        };
-        let Some(topic) = topic else { continue };
-        let bad = |index: usize, e: CdrError| LogError::BadMessage {
-            path: path.to_owned(),
-            topic: TOPICS[topic].0.to_owned(),
-            index,
-            reason: e.to_string(),
-        };
-        let data = &message.data;
-        match topic {
-            0 => out.joint_states.push(decode_joint_state(data).map_err(|e| bad(out.joint_states.len(), e))?),
-            1 => out
-                .joint_commands
-                .push(decode_joint_state(data).map_err(|e| bad(out.joint_commands.len(), e))?),
-            2 => out.base_wrench.push(decode_wrench(data).map_err(|e| bad(out.base_wrench.len(), e))?),
-            3 => {
-                out.external_wrench.push(decode_wrench(data).map_err(|e| bad(out.external_wrench.len(), e))?)
-            }
-            _ => out.cycles.push(decode_cycle(data).map_err(|e| bad(out.cycles.len(), e))?),
+        if let Some(topic) = topics.topic(path, &message.channel)? {
+            out.decode(path, topic, &message.data)?;
         }
     }
+    Ok((topics, None))
+}
 
-    // Every channel is written (and flushed) before the first sample, so even a log cut
-    // right after its creation has them all.
-    let seen: Vec<usize> = topic_of.values().flatten().copied().collect();
+/// Every topic has a channel.
+///
+/// Every channel is written (and flushed) before the first sample, so even a log cut
+/// right after its creation has them all.
+fn check_topics(path: &Path, data: &[u8], topics: &ChannelTopics) -> Result<(), LogError> {
+    let seen = topics.seen();
     if seen.len() < TOPICS.len() {
-        let channels = channels_before(&data);
+        let channels = channels_before(data);
         for (i, (topic, _)) in TOPICS.iter().enumerate() {
             if !seen.contains(&i) && !channels.iter().any(|c| c == topic) {
                 return Err(LogError::MissingTopic { path: path.to_owned(), topic: (*topic).to_owned() });
             }
         }
     }
+    Ok(())
+}
 
-    let finished = stop.is_none() && mcap::read::footer(&data).is_ok() && data.ends_with(mcap::MAGIC);
-    out.truncated = !finished;
-    out.truncation = match (stop, finished) {
+/// Why the file is not whole (`stop`: the error that ended the messages), or `None`.
+fn truncation(stop: Option<McapError>, data: &[u8]) -> Option<String> {
+    let finished = stop.is_none() && mcap::read::footer(data).is_ok() && data.ends_with(mcap::MAGIC);
+    match (stop, finished) {
         (Some(e), _) => Some(e.to_string()),
         (None, false) => Some("the file ends without the MCAP footer".into()),
         (None, true) => None,
-    };
+    }
+}
 
-    let get = |key: &str| metadata.as_ref().and_then(|m| m.get(key)).cloned().unwrap_or_default();
-    out.model = get("model");
-    out.base_frame = get("base_frame");
-    out.sensor_frame = get("sensor_frame");
-    let names = get("joint_names");
-    out.joint_names = if metadata.as_ref().is_some_and(|m| m.contains_key("joint_names")) {
-        if names.is_empty() { Vec::new() } else { names.split(',').map(str::to_owned).collect() }
-    } else {
-        out.joint_states.first().map(|m| m.names.clone()).unwrap_or_default()
-    };
-    Ok(out)
+impl LogContents {
+    /// Message `data` of topic `topic` (index into [`TOPICS`]) appended to its list.
+    fn decode(&mut self, path: &Path, topic: usize, data: &[u8]) -> Result<(), LogError> {
+        let bad = |index: usize, e: CdrError| LogError::BadMessage {
+            path: path.to_owned(),
+            topic: TOPICS[topic].0.to_owned(),
+            index,
+            reason: e.to_string(),
+        };
+        match topic {
+            0 => {
+                self.joint_states.push(decode_joint_state(data).map_err(|e| bad(self.joint_states.len(), e))?)
+            }
+            1 => self
+                .joint_commands
+                .push(decode_joint_state(data).map_err(|e| bad(self.joint_commands.len(), e))?),
+            2 => self.base_wrench.push(decode_wrench(data).map_err(|e| bad(self.base_wrench.len(), e))?),
+            3 => self
+                .external_wrench
+                .push(decode_wrench(data).map_err(|e| bad(self.external_wrench.len(), e))?),
+            _ => self.cycles.push(decode_cycle(data).map_err(|e| bad(self.cycles.len(), e))?),
+        }
+        Ok(())
+    }
+
+    /// Model, frames and joint names from the `kraken` metadata record; the joint names from
+    /// the first joint state when the record has none.
+    fn set_metadata(&mut self, metadata: Option<&BTreeMap<String, String>>) {
+        let get = |key: &str| metadata.and_then(|m| m.get(key)).cloned().unwrap_or_default();
+        self.model = get("model");
+        self.base_frame = get("base_frame");
+        self.sensor_frame = get("sensor_frame");
+        let names = get("joint_names");
+        self.joint_names = if metadata.is_some_and(|m| m.contains_key("joint_names")) {
+            if names.is_empty() { Vec::new() } else { names.split(',').map(str::to_owned).collect() }
+        } else {
+            self.joint_states.first().map(|m| m.names.clone()).unwrap_or_default()
+        };
+    }
 }
 
 fn check_schema(path: &Path, topic: usize, channel: &mcap::Channel<'_>) -> Result<(), LogError> {
