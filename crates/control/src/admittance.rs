@@ -67,6 +67,8 @@ pub enum ParamError {
     DampingRatio(f64),
     /// Impedance damping (N·s/m) outside its range.
     Damping(f64),
+    /// A stop setting ([`crate::stop::StopConfig`]) that is not finite and positive.
+    Stop(&'static str),
 }
 
 impl core::error::Error for ParamError {}
@@ -75,6 +77,7 @@ impl core::fmt::Display for ParamError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::NotFinite => write!(f, "admittance parameters must be finite numbers"),
+            Self::Stop(name) => write!(f, "stop setting {name} must be finite and positive"),
             Self::Mass(v) => write!(f, "mass {v} is outside the allowed range"),
             Self::Stiffness(v) => write!(f, "stiffness {v} is outside the allowed range"),
             Self::DampingRatio(v) => write!(f, "damping ratio {v} is outside the allowed range"),

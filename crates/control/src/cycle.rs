@@ -18,7 +18,8 @@ use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
 use crate::impedance::LiveImpedance;
 pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
-use crate::safety::{Fault, FaultSet, SafeState, Supervisor};
+use crate::safety::{ClearRefused, Fault, FaultSet, StopCategory, Supervisor};
+use crate::stop::{Stop, StopConfig, StopOutput};
 use crate::trajectory::{Setpoint, Trajectory};
 use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, ToolKinematics, Vec3, Wrench};
 use kraken_hal::lowpass::TwoPole;
@@ -201,6 +202,19 @@ pub struct ControllerConfig<const N: usize> {
     pub max_encoder_step_rad: f64,
     /// Cycles later than half a period, in a row, before it is an overrun fault.
     pub max_late_cycles: u32,
+    /// One wake-up later than this many periods is an overrun fault at once (a stall the
+    /// periodic timer skips over counts as one late cycle).
+    pub max_stall_periods: u32,
+    /// Largest distance of a joint from its command while the position loop runs (rad)
+    /// before it is a following-error fault.
+    pub max_following_error_rad: f64,
+    /// The sensor's full scale per axis `[Fx..Mz]` (N, N·m): a finite reading beyond it
+    /// is implausible.
+    pub sensor_full_scale: [f64; 6],
+    /// Largest change of a sensor axis between two samples (N, N·m) a real load makes.
+    pub max_wrench_step: [f64; 6],
+    /// How stops are carried out and escalate.
+    pub stop: StopConfig,
     /// Cycles a torque or voltage limit may be hit in a row before it is a fault.
     pub max_saturated_cycles: u32,
     /// Cycles averaged for the tare.
@@ -233,6 +247,11 @@ impl<const N: usize> ControllerConfig<N> {
             collision_force_n: 40.0,
             max_encoder_step_rad: 0.05,
             max_late_cycles: 5,
+            max_stall_periods: 3,
+            max_following_error_rad: 0.2,
+            sensor_full_scale: [400.0, 400.0, 800.0, 60.0, 60.0, 60.0],
+            max_wrench_step: [200.0, 200.0, 400.0, 30.0, 30.0, 30.0],
+            stop: StopConfig::DEFAULT,
             max_saturated_cycles: 250,
             tare_cycles: 100,
             tare_rest_rad_s: 0.02,
@@ -272,8 +291,9 @@ pub enum Command<const N: usize> {
         /// Damping (N·s/m).
         damping: f64,
     },
-    /// Clear latched faults (back to ready holding position; the drives must be re-enabled
-    /// for a drives-off fault, which the cycle does).
+    /// Clear latched faults once their causes are gone: back to ready holding the
+    /// position, or to tare when the tare never completed (the drives are re-enabled after
+    /// a stop 0, which the cycle does).
     ClearFaults,
 }
 
@@ -286,12 +306,15 @@ pub enum CommandError {
     Invalid(ParamError),
     /// A set-point outside the joint limits or not finite (the joint).
     SetPoint(usize),
+    /// A clear refused: a fault's cause is still present.
+    Clear(ClearRefused),
 }
 
 impl core::error::Error for CommandError {
     fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
         match self {
             Self::Invalid(e) => Some(e),
+            Self::Clear(e) => Some(e),
             _ => None,
         }
     }
@@ -305,6 +328,7 @@ impl core::fmt::Display for CommandError {
             Self::SetPoint(j) => {
                 write!(f, "set-point of joint {} is outside its limits or not finite", j + 1)
             }
+            Self::Clear(e) => write!(f, "cannot clear: {e}"),
         }
     }
 }
@@ -387,6 +411,12 @@ pub struct Controller<const N: usize> {
     late_cycles: u32,
     saturated_cycles: u32,
     drives_wanted: bool,
+    /// The stop carried out while in [`Phase::Fault`].
+    stop: Option<Stop<N>>,
+    /// A tare has completed since the start (a clear goes back to tare otherwise).
+    tared: bool,
+    /// The previous usable sensor reading, for the plausibility of the next.
+    last_wrench: Option<[f64; 6]>,
 }
 
 impl<const N: usize> Controller<N> {
@@ -395,6 +425,7 @@ impl<const N: usize> Controller<N> {
     /// # Errors
     /// [`ParamError`] when the configured admittance or impedance is outside its limits.
     pub fn new(chain: Chain<N>, cfg: ControllerConfig<N>) -> Result<Self, ParamError> {
+        cfg.stop.check().map_err(ParamError::Stop)?;
         Ok(Self {
             estimator: JointEstimator::new(cfg.dt_s, cfg.estimator_bandwidth_hz),
             model_estimator: JointEstimator::new(cfg.dt_s, cfg.model_bandwidth_hz),
@@ -419,6 +450,9 @@ impl<const N: usize> Controller<N> {
             late_cycles: 0,
             saturated_cycles: 0,
             drives_wanted: true,
+            stop: None,
+            tared: false,
+            last_wrench: None,
             chain,
             cfg,
         })
@@ -512,10 +546,19 @@ impl<const N: usize> Controller<N> {
                 self.impedance.set_target(stiffness, damping).map_err(CommandError::Invalid)
             }
             (Command::ClearFaults, Phase::Fault) => {
-                self.supervisor.clear();
-                self.hold_here();
+                self.supervisor.clear().map_err(CommandError::Clear)?;
+                self.stop = None;
                 self.drives_wanted = true;
-                self.phase = Phase::Ready;
+                self.late_cycles = 0;
+                self.saturated_cycles = 0;
+                if self.tared {
+                    self.hold_here();
+                    self.phase = Phase::Ready;
+                } else if self.last_q.is_some() {
+                    self.begin_tare();
+                } else {
+                    self.phase = Phase::Init;
+                }
                 Ok(())
             }
             (_, phase) => Err(CommandError::NotAllowed(phase)),
@@ -544,13 +587,29 @@ impl<const N: usize> Controller<N> {
         self.trip_caused(fault, index, None);
     }
 
-    /// A fault a device's error caused, its [`ErrorKind`] kept in the record.
+    /// A fault a device's error caused, its [`ErrorKind`] kept in the record. The first
+    /// fault begins its stop; a later one escalates it if its category is stricter.
     fn trip_caused(&mut self, fault: Fault, index: Option<usize>, cause: Option<ErrorKind>) {
         self.supervisor.trip_caused(fault, index.map(|i| i as u8), self.time_s, cause);
-        if self.phase != Phase::Fault {
-            self.hold_here();
-            self.phase = Phase::Fault;
+        let category = fault.stop_category();
+        let st = self.estimator.state();
+        match &mut self.stop {
+            Some(stop) if self.phase == Phase::Fault => {
+                stop.escalate(category, self.time_s, &st.q, &st.qd, &self.cfg.stop);
+            }
+            _ => {
+                // Before the first reading (init) there is no motion to control: power off.
+                let category = if self.last_q.is_none() { StopCategory::Stop0 } else { category };
+                self.hold_here();
+                self.stop = Some(Stop::new(category, self.time_s, &st.q, &st.qd, &self.cfg.stop));
+                self.phase = Phase::Fault;
+            }
         }
+    }
+
+    /// The stop carried out, while in the fault phase.
+    pub fn stop_category(&self) -> Option<StopCategory> {
+        self.stop.as_ref().filter(|_| self.phase == Phase::Fault).map(Stop::category)
     }
 
     /// One cycle: read, estimate, supervise, control, command. `late_us` is how late the
@@ -568,11 +627,13 @@ impl<const N: usize> Controller<N> {
         D: MotorDrives<N>,
     {
         self.time_s += self.cfg.dt_s;
+        self.supervisor.begin_cycle();
         self.supervise_timing(late_us);
         let measured = self.read_joints(encoders);
         let st = self.estimator.state();
         let (q, qd) = (JointVector::from(st.q), JointVector::from(st.qd));
         self.supervise_joint_limits(&q, &qd);
+        self.supervise_following(&q);
         let reading = self.read_sensor(sensor);
         self.advance_phase(measured.is_some(), &reading, &st.q, &qd);
         // The kinematic workspace of the cycle: the tool's pose and Jacobian at the measured
@@ -601,8 +662,13 @@ impl<const N: usize> Controller<N> {
     }
 
     /// Lateness above half a period, more than `max_late_cycles` in a row, is an overrun.
+    /// and so is one stall longer than `max_stall_periods`.
     fn supervise_timing(&mut self, late_us: u32) {
-        if f64::from(late_us) * 1e-6 > self.cfg.dt_s / 2.0 {
+        let late_s = f64::from(late_us) * 1e-6;
+        if late_s > f64::from(self.cfg.max_stall_periods) * self.cfg.dt_s {
+            self.trip(Fault::Overrun, None);
+        }
+        if late_s > self.cfg.dt_s / 2.0 {
             self.late_cycles += 1;
             if self.late_cycles > self.cfg.max_late_cycles {
                 self.trip(Fault::Overrun, None);
@@ -639,10 +705,9 @@ impl<const N: usize> Controller<N> {
         measured
     }
 
-    /// Position and speed limits (only once running: the arm may start outside and be
-    /// moved in).
+    /// Position and speed limits, in every phase once the joints have been read.
     fn supervise_joint_limits(&mut self, q: &JointVector<N>, qd: &JointVector<N>) {
-        if !matches!(self.phase, Phase::Running(_)) {
+        if self.phase == Phase::Init {
             return;
         }
         for j in 0..self.chain.dof() {
@@ -656,8 +721,36 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// The force/torque sensor: a finite reading without a fault flag is usable; anything
-    /// else trips its fault (the position loop stays sound: a held fault).
+    /// The following error while the position loop runs (not in impedance, which has no
+    /// position loop, nor with the power off): the arm must be near last cycle's command.
+    fn supervise_following(&mut self, q: &JointVector<N>) {
+        let position_loop = match self.phase {
+            Phase::Init => false,
+            Phase::Running(mode) => mode != Mode::Impedance,
+            Phase::Fault => self.stop_category().is_some_and(|c| c != StopCategory::Stop0),
+            Phase::Tare | Phase::Ready => true,
+        };
+        if !position_loop {
+            return;
+        }
+        if let Some(j) =
+            (0..self.chain.dof()).find(|&j| (q[j] - self.q_cmd[j]).abs() > self.cfg.max_following_error_rad)
+        {
+            self.trip(Fault::FollowingError, Some(j));
+        }
+    }
+
+    /// A finite reading beyond full scale, or a step between samples no load makes.
+    fn implausible_axis(&self, w: &[f64; 6]) -> Option<usize> {
+        let beyond = (0..6).find(|&k| w[k].abs() > self.cfg.sensor_full_scale[k]);
+        let jump = self
+            .last_wrench
+            .and_then(|last| (0..6).find(|&k| (w[k] - last[k]).abs() > self.cfg.max_wrench_step[k]));
+        beyond.or(jump)
+    }
+
+    /// The force/torque sensor: a finite, plausible reading without a fault flag is
+    /// usable; anything else trips its fault (the position loop stays sound: a held fault).
     fn read_sensor<S: ForceTorqueSensor>(&mut self, sensor: &mut S) -> SensorReading {
         let mut reading = SensorReading { wrench: [0.0; 6], counter: 0, usable: false };
         match sensor.read_wrench() {
@@ -668,7 +761,13 @@ impl<const N: usize> Controller<N> {
                     self.trip(Fault::SensorFault, None);
                 } else {
                     match s.status.fault() {
-                        None => reading.usable = true,
+                        None => match self.implausible_axis(&reading.wrench) {
+                            None => {
+                                reading.usable = true;
+                                self.last_wrench = Some(reading.wrench);
+                            }
+                            Some(k) => self.trip(Fault::SensorImplausible, Some(k)),
+                        },
                         Some(ErrorKind::Saturated) => {
                             self.trip_caused(Fault::SensorSaturated, None, Some(ErrorKind::Saturated));
                         }
@@ -719,6 +818,7 @@ impl<const N: usize> Controller<N> {
             let n = f64::from(self.tare_count);
             let mean = self.tare_sum.map(|s| s / n);
             self.external.tare(&self.chain, &JointVector::from(self.hold_q), &mean, &self.cfg.base);
+            self.tared = true;
             self.phase = Phase::Ready;
         }
     }
@@ -763,15 +863,34 @@ impl<const N: usize> Controller<N> {
     ) -> JointVector<N> {
         match self.phase {
             Phase::Running(mode) => self.run(mode, q, qd, tool, est),
-            Phase::Fault if self.supervisor.latched().safe_state() == Some(SafeState::DrivesOff) => {
-                JointVector::zeros()
-            }
+            Phase::Fault => self.carry_out_stop(q, qd),
             Phase::Init => JointVector::zeros(),
             _ => {
                 let sp = Setpoint::at_rest(self.hold_q);
                 self.q_cmd = JointVector::from(sp.q);
                 self.pd(&sp, q, qd)
             }
+        }
+    }
+
+    /// The stop's set-point through the PD loop (stop 2, stop 1), nothing at stop 0.
+    fn carry_out_stop(&mut self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
+        let present = !self.supervisor.present().is_empty();
+        let (t, dt) = (self.time_s, self.cfg.dt_s);
+        let (qa, qda): ([f64; N], [f64; N]) =
+            (core::array::from_fn(|j| q[j]), core::array::from_fn(|j| qd[j]));
+        let out = match &mut self.stop {
+            Some(stop) => stop.update(t, dt, &qa, &qda, present, &self.cfg.stop),
+            None => StopOutput::PowerOff,
+        };
+        match out {
+            StopOutput::Track(sp) => {
+                self.q_cmd = JointVector::from(sp.q);
+                self.qd_cmd = JointVector::from(sp.qd);
+                self.qdd_cmd = JointVector::from(sp.qdd);
+                self.pd(&sp, q, qd)
+            }
+            StopOutput::PowerOff => JointVector::zeros(),
         }
     }
 
@@ -803,8 +922,7 @@ impl<const N: usize> Controller<N> {
     /// The drives: off in init and in a drives-off fault, else enabled (when wanted) and
     /// commanded; returns the volts really sent.
     fn command_drives<D: MotorDrives<N>>(&mut self, drives: &mut D, volts: [f64; N]) -> [f64; N] {
-        let drives_off = self.phase == Phase::Fault
-            && self.supervisor.latched().safe_state() == Some(SafeState::DrivesOff);
+        let drives_off = self.stop_category() == Some(StopCategory::Stop0);
         if drives_off || self.phase == Phase::Init {
             drives.safe_stop();
             return [0.0; N];

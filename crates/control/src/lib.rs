@@ -9,10 +9,12 @@ pub mod estimate;
 pub mod external;
 pub mod impedance;
 pub mod safety;
+pub mod stop;
 pub mod trajectory;
 
 pub use cycle::{Command, CommandError, Controller, ControllerConfig, CycleSample, Mode, Phase, UnknownMode};
-pub use safety::{Fault, FaultSet, SafeState, Supervisor};
+pub use safety::{ClearRefused, Fault, FaultSet, StopCategory, Supervisor};
+pub use stop::StopConfig;
 
 /// Largest joint count the host programs build the controller for (kraken-ctl, Python):
 /// each count is a separate `Controller<N>` in the binary.

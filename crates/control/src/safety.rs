@@ -1,4 +1,5 @@
-//! The safety supervisor: named faults, each with its safe state, latched until cleared.
+//! The safety supervisor: named faults, each with its stop category (IEC 60204-1 9.2.2,
+//! ISO 10218-1 5.4), latched until cleared, and whether each cause is still present.
 
 use core::fmt;
 
@@ -31,13 +32,19 @@ pub enum Fault {
     DriveFault = 10,
     /// The external force exceeded the collision threshold (the reflex).
     Collision = 11,
-    /// Cycles finished too late, too often.
+    /// Cycles finished too late, too often, or one stall of several periods.
     Overrun = 12,
+    /// A joint is further from its command than the following-error bound (the arm does
+    /// not go where the position loop sends it: blocked, a weak drive, a wrong encoder).
+    FollowingError = 13,
+    /// A finite force/torque reading no arm can produce: beyond the sensor's full scale, or
+    /// a jump between two samples larger than the configured step.
+    SensorImplausible = 14,
 }
 
 impl Fault {
     /// Every fault, in bit order.
-    pub const ALL: [Fault; 13] = [
+    pub const ALL: [Fault; 15] = [
         Self::PositionLimit,
         Self::VelocityLimit,
         Self::TorqueLimit,
@@ -51,19 +58,59 @@ impl Fault {
         Self::DriveFault,
         Self::Collision,
         Self::Overrun,
+        Self::FollowingError,
+        Self::SensorImplausible,
     ];
 
-    /// What the arm does on this fault.
-    pub fn safe_state(self) -> SafeState {
+    /// The stop this fault calls for.
+    pub fn stop_category(self) -> StopCategory {
         match self {
-            // Without a trustworthy position or drive, holding is impossible: drives off.
-            Self::NotFinite
-            | Self::EncoderJump
-            | Self::EncoderFault
-            | Self::DriveFault
-            | Self::VelocityLimit => SafeState::DrivesOff,
-            // Force sensing is lost or the arm hit something: stop where it is and hold.
-            _ => SafeState::Hold,
+            // Without a trustworthy position, a finite command or a drive that obeys, no
+            // controlled motion is possible: remove power now.
+            Self::NotFinite | Self::EncoderJump | Self::EncoderFault | Self::DriveFault => {
+                StopCategory::Stop0
+            }
+            // The arm does not follow its position loop, which a controlled stop relies on.
+            Self::FollowingError => StopCategory::Stop0,
+            // Position and drives are sound but the motion must end: decelerate under
+            // control (a stop 0 at speed lets a heavy link coast until the brakes bite),
+            // then remove power. Too fast, past a limit, pushing at the drive's limit, or a
+            // loop that runs late (the stop-1 timeout ends it if the loop cannot).
+            Self::PositionLimit
+            | Self::VelocityLimit
+            | Self::TorqueLimit
+            | Self::VoltageLimit
+            | Self::Overrun => StopCategory::Stop1,
+            // Force sensing is lost or the arm hit something; the position loop is sound:
+            // hold where it is with power on, force control off.
+            Self::SensorStale
+            | Self::SensorSaturated
+            | Self::SensorFault
+            | Self::SensorImplausible
+            | Self::Collision => StopCategory::Stop2,
+        }
+    }
+
+    /// How the supervisor knows the cause is gone (a clear is refused until it is): the
+    /// check that trips the fault runs in every phase, and the fault is present while it
+    /// failed in the last cycle.
+    pub fn cleared_when(self) -> &'static str {
+        match self {
+            Self::PositionLimit => "every joint is inside its position limits",
+            Self::VelocityLimit => "every joint is below its speed limit",
+            Self::TorqueLimit => "no torque command is at its limit",
+            Self::VoltageLimit => "no drive command is clamped",
+            Self::NotFinite => "the joint positions and commands are finite",
+            Self::SensorStale => "the sensor's counter advances",
+            Self::SensorSaturated => "no sensor axis is at full scale",
+            Self::SensorFault => "the sensor gives finite readings without a fault flag",
+            Self::SensorImplausible => "the reading is within full scale and steps plausibly",
+            Self::EncoderJump => "the encoders step plausibly",
+            Self::EncoderFault => "the encoders read",
+            Self::DriveFault => "the drives accept commands",
+            Self::Collision => "an event: the external force is below the threshold once held",
+            Self::Overrun => "the last cycle was on time",
+            Self::FollowingError => "every joint is within the following-error bound of its command",
         }
     }
 
@@ -83,6 +130,8 @@ impl Fault {
             Self::DriveFault => "drive fault",
             Self::Collision => "collision",
             Self::Overrun => "overrun",
+            Self::FollowingError => "following error",
+            Self::SensorImplausible => "sensor implausible",
         }
     }
 }
@@ -93,13 +142,47 @@ impl fmt::Display for Fault {
     }
 }
 
-/// Where a fault takes the arm.
+/// A stop category of IEC 60204-1 (9.2.2), ordered from the mildest: the strictest of the
+/// latched faults is the one carried out.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum SafeState {
-    /// Hold the present position with the PD loop, no force control.
-    Hold,
-    /// 0 V on every drive, drives disabled.
-    DrivesOff,
+pub enum StopCategory {
+    /// Stop 2: a controlled stop with power left on: the PD loop holds the position where
+    /// the fault tripped (gravity compensated), force control off.
+    Stop2,
+    /// Stop 1: a controlled, rate-limited deceleration to rest along the path (gravity
+    /// compensated), then stop 0.
+    Stop1,
+    /// Stop 0: power removed at once: 0 V, drives disabled, brakes applied.
+    Stop0,
+}
+
+impl StopCategory {
+    /// Every category, mildest first.
+    pub const ALL: [StopCategory; 3] = [Self::Stop2, Self::Stop1, Self::Stop0];
+
+    /// The standard's name: "stop 0", "stop 1", "stop 2".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Stop0 => "stop 0",
+            Self::Stop1 => "stop 1",
+            Self::Stop2 => "stop 2",
+        }
+    }
+
+    /// The category's number (0, 1 or 2).
+    pub fn number(self) -> u8 {
+        match self {
+            Self::Stop0 => 0,
+            Self::Stop1 => 1,
+            Self::Stop2 => 2,
+        }
+    }
+}
+
+impl fmt::Display for StopCategory {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// A set of faults, bit `f as u8` for fault `f`.
@@ -125,9 +208,19 @@ impl FaultSet {
         Fault::ALL.into_iter().filter(move |f| self.contains(*f))
     }
 
-    /// The strictest safe state of the set, if any fault.
-    pub fn safe_state(self) -> Option<SafeState> {
-        self.iter().map(Fault::safe_state).max()
+    /// The strictest stop category of the set, if any fault.
+    pub fn stop_category(self) -> Option<StopCategory> {
+        self.iter().map(Fault::stop_category).max()
+    }
+
+    /// The faults of both sets.
+    pub fn intersection(self, other: FaultSet) -> FaultSet {
+        FaultSet(self.0 & other.0)
+    }
+
+    /// The set with `f` added.
+    pub fn with(self, f: Fault) -> FaultSet {
+        FaultSet(self.0 | 1 << f as u8)
     }
 }
 
@@ -145,11 +238,15 @@ pub struct FaultRecord {
     pub cause: Option<kraken_hal::ErrorKind>,
 }
 
-/// Latched faults.
+/// Latched faults, and the faults whose check failed in the present cycle.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Supervisor {
     latched: FaultSet,
     first: Option<FaultRecord>,
+    /// Tripped in the cycle now running.
+    present: FaultSet,
+    /// Tripped in the last complete cycle: the causes still present.
+    last_cycle: FaultSet,
 }
 
 impl Supervisor {
@@ -169,7 +266,20 @@ impl Supervisor {
         if self.first.is_none() {
             self.first = Some(FaultRecord { fault, index, time_s, cause });
         }
-        self.latched.0 |= 1 << fault as u8;
+        self.latched = self.latched.with(fault);
+        self.present = self.present.with(fault);
+    }
+
+    /// A new cycle begins: what tripped in the one before is the set of causes present.
+    pub fn begin_cycle(&mut self) {
+        self.last_cycle = self.present;
+        self.present = FaultSet::EMPTY;
+    }
+
+    /// The latched faults whose check failed in the last complete cycle: their cause is
+    /// still there.
+    pub fn present(&self) -> FaultSet {
+        self.latched.intersection(self.last_cycle.union(self.present))
     }
 
     /// The latched faults.
@@ -182,10 +292,39 @@ impl Supervisor {
         self.first
     }
 
-    /// Clear every latched fault (the caller checks that their causes are gone).
-    pub fn clear(&mut self) {
+    /// Clear every latched fault, unless a cause is still present.
+    ///
+    /// # Errors
+    /// [`ClearRefused`] naming the first fault whose cause is present; nothing changes.
+    pub fn clear(&mut self) -> Result<(), ClearRefused> {
+        if let Some(fault) = self.present().iter().next() {
+            return Err(ClearRefused { fault });
+        }
         self.latched = FaultSet::EMPTY;
         self.first = None;
+        Ok(())
+    }
+}
+
+/// A clear refused: the cause of `fault` is still present.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ClearRefused {
+    /// The fault whose cause is present.
+    pub fault: Fault,
+}
+
+impl fmt::Display for ClearRefused {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} is still present (cleared when {})", self.fault, self.fault.cleared_when())
+    }
+}
+
+impl core::error::Error for ClearRefused {}
+
+impl FaultSet {
+    /// The faults of either set.
+    pub fn union(self, other: FaultSet) -> FaultSet {
+        FaultSet(self.0 | other.0)
     }
 }
 
@@ -197,13 +336,25 @@ mod tests {
     fn faults_latch_and_the_strictest_safe_state_wins() {
         let mut s = Supervisor::default();
         s.trip(Fault::Collision, None, 1.0);
-        assert_eq!(s.latched().safe_state(), Some(SafeState::Hold));
+        assert_eq!(s.latched().stop_category(), Some(StopCategory::Stop2));
+        s.trip(Fault::Overrun, None, 1.5);
+        assert_eq!(s.latched().stop_category(), Some(StopCategory::Stop1));
         s.trip(Fault::EncoderJump, Some(1), 2.0);
-        assert_eq!(s.latched().safe_state(), Some(SafeState::DrivesOff));
+        assert_eq!(s.latched().stop_category(), Some(StopCategory::Stop0));
         assert_eq!(s.first().unwrap().fault, Fault::Collision);
         assert_eq!(s.first().unwrap().cause, None);
-        assert_eq!(s.latched().iter().count(), 2);
-        s.clear();
+        assert_eq!(s.latched().iter().count(), 3);
+        // Tripped in this cycle: present, so a clear is refused, naming it.
+        assert_eq!(s.clear(), Err(ClearRefused { fault: Fault::EncoderJump }));
+        s.begin_cycle();
+        assert_eq!(s.present().iter().count(), 3, "the last cycle's trips stay present");
+        s.trip(Fault::EncoderJump, Some(1), 2.002);
+        s.begin_cycle();
+        assert_eq!(s.present(), FaultSet::EMPTY.with(Fault::EncoderJump));
+        assert_eq!(s.clear(), Err(ClearRefused { fault: Fault::EncoderJump }));
+        // A cycle without the trip: the cause is gone, the clear goes through.
+        s.begin_cycle();
+        assert_eq!(s.clear(), Ok(()));
         assert!(s.latched().is_empty() && s.first().is_none());
     }
 }

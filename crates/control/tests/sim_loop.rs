@@ -5,7 +5,7 @@
 use core::cell::RefCell;
 use kraken_control::admittance::AxisParams;
 use kraken_control::trajectory::{Bell, Trajectory};
-use kraken_control::{Command, Controller, ControllerConfig, CycleSample, Fault, Mode, Phase, SafeState};
+use kraken_control::{Command, Controller, ControllerConfig, CycleSample, Fault, Mode, Phase, StopCategory};
 use kraken_dynamics::{JointVector, Vec3, models};
 use kraken_hal::sim::world::{Obstacle, ScriptedForce};
 use kraken_hal::sim::{Fault as SimFault, FaultEvent, SimArm, SimConfig};
@@ -170,19 +170,23 @@ fn free_motion_leaves_the_external_force_near_zero() {
 fn every_injected_fault_trips_its_named_fault() {
     // With the driver's error kind the first fault record keeps, where a device's error
     // (not the cycle's own check) tripped it.
+    // Each for 50 ms from t = 1 s unless said.
     let cases = [
-        (SimFault::SensorDropout, Fault::SensorFault, Some(ErrorKind::Disconnected)),
-        (SimFault::SensorNan, Fault::SensorFault, None),
-        (SimFault::SensorStuck, Fault::SensorStale, Some(ErrorKind::Stale)),
-        (SimFault::SensorSaturation { axis: 2 }, Fault::SensorSaturated, Some(ErrorKind::Saturated)),
-        (SimFault::SensorSpike { magnitude: 50.0 }, Fault::Collision, None),
-        (SimFault::EncoderGlitch { joint: 0, counts: 40_000 }, Fault::EncoderJump, None),
-        (SimFault::DriveFault, Fault::DriveFault, Some(ErrorKind::DeviceFault)),
-        (SimFault::LateCycle { late_us: 1500 }, Fault::Overrun, None),
+        (SimFault::SensorDropout, 0.05, Fault::SensorFault, Some(ErrorKind::Disconnected)),
+        (SimFault::SensorNan, 0.05, Fault::SensorFault, None),
+        (SimFault::SensorStuck, 0.05, Fault::SensorStale, Some(ErrorKind::Stale)),
+        (SimFault::SensorSaturation { axis: 2 }, 0.05, Fault::SensorSaturated, Some(ErrorKind::Saturated)),
+        // 50 N and 50 N·m on every axis from one sample to the next: no load does that.
+        (SimFault::SensorSpike { magnitude: 50.0 }, 0.05, Fault::SensorImplausible, None),
+        // 25 N and N·m held: plausible, and a tool force above the reflex's threshold.
+        (SimFault::SensorSpike { magnitude: 25.0 }, 0.3, Fault::Collision, None),
+        (SimFault::EncoderGlitch { joint: 0, counts: 40_000 }, 0.05, Fault::EncoderJump, None),
+        (SimFault::DriveFault, 0.05, Fault::DriveFault, Some(ErrorKind::DeviceFault)),
+        (SimFault::LateCycle { late_us: 1500 }, 0.05, Fault::Overrun, None),
     ];
-    for (inject, expect, cause) in cases {
+    for (inject, duration_s, expect, cause) in cases {
         let mut sim = lab_sim();
-        sim.faults[0] = Some(FaultEvent { fault: inject, start_s: 1.0, duration_s: 0.05 });
+        sim.faults[0] = Some(FaultEvent { fault: inject, start_s: 1.0, duration_s });
         let mut rig = Rig::new(sim, ControllerConfig::lab());
         rig.ready();
         rig.ctrl.command(Command::Start { mode: Mode::CartesianAdmittance, trajectory: None }).unwrap();
@@ -192,10 +196,15 @@ fn every_injected_fault_trips_its_named_fault() {
         assert_eq!(sup.first().map(|r| (r.fault, r.cause)), Some((expect, cause)), "{inject:?}");
         assert_eq!(rig.ctrl.phase(), Phase::Fault);
         let enabled = |rig: &Rig| SimArm::handles(&rig.sim).2.is_enabled();
-        match expect.safe_state() {
-            SafeState::DrivesOff => assert!(!enabled(&rig), "{inject:?}: drives must be off"),
-            SafeState::Hold => {
-                // Holding: the arm stays put after the fault.
+        match expect.stop_category() {
+            // Stop 0 at once; stop 1 from rest ends in stop 0 within its rest cycles.
+            StopCategory::Stop0 | StopCategory::Stop1 => {
+                assert_eq!(rig.ctrl.stop_category(), Some(StopCategory::Stop0), "{inject:?}");
+                assert!(!enabled(&rig), "{inject:?}: drives must be off");
+            }
+            StopCategory::Stop2 => {
+                // Holding: the arm stays put after the fault, power on.
+                assert_eq!(rig.ctrl.stop_category(), Some(StopCategory::Stop2), "{inject:?}");
                 let before = *rig.sim.borrow().q();
                 rig.run(1.0, |_, _| {});
                 let after = *rig.sim.borrow().q();
