@@ -801,10 +801,11 @@ impl<const N: usize> Controller<N> {
         if self.phase != Phase::Tare {
             return;
         }
+        // The average restarts whenever a joint moves; the PD keeps holding where the tare
+        // began (a set-point that followed the arm would let a falling arm fall).
         if !qd.iter().all(|v| v.abs() < self.cfg.tare_rest_rad_s) {
             self.tare_sum = [0.0; 6];
             self.tare_count = 0;
-            self.hold_q = *q;
             return;
         }
         if !reading.usable {
@@ -817,14 +818,15 @@ impl<const N: usize> Controller<N> {
         if self.tare_count >= self.cfg.tare_cycles {
             let n = f64::from(self.tare_count);
             let mean = self.tare_sum.map(|s| s / n);
-            self.external.tare(&self.chain, &JointVector::from(self.hold_q), &mean, &self.cfg.base);
+            // The model's reaction at the pose the arm rests in.
+            self.external.tare(&self.chain, &JointVector::from(*q), &mean, &self.cfg.base);
             self.tared = true;
             self.phase = Phase::Ready;
         }
     }
 
     /// The external wrench once tared (zero before and without a usable reading), its tool
-    /// force and joint torques low-passed, and the collision reflex while running.
+    /// force and joint torques low-passed, and the collision reflex (ready and running).
     fn estimate_external(
         &mut self,
         reading: &SensorReading,
@@ -846,7 +848,8 @@ impl<const N: usize> Controller<N> {
         let f = self.force_filter.update(&[e.tool_force.x, e.tool_force.y, e.tool_force.z]);
         e.tool_force = Vec3::from(f);
         e.tau_ext = JointVector::from(self.torque_filter.update(&core::array::from_fn(|j| e.tau_ext[j])));
-        if matches!(self.phase, Phase::Running(_)) && e.tool_force.norm() > self.cfg.collision_force_n {
+        // The reflex wherever the tared estimate is live: holding in ready, and running.
+        if e.tool_force.norm() > self.cfg.collision_force_n {
             self.trip(Fault::Collision, None);
         }
         e

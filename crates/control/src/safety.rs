@@ -91,6 +91,37 @@ impl Fault {
         }
     }
 
+    /// The check that trips it (every phase after init unless said).
+    pub fn trigger(self) -> &'static str {
+        match self {
+            Self::PositionLimit => "a joint is outside `[lower, upper]` of its limits",
+            Self::VelocityLimit => "a joint's estimated speed is above its limit",
+            Self::TorqueLimit => {
+                "a torque command is at the joint's or drive's limit for more than `max_saturated_cycles` cycles in a row"
+            }
+            Self::VoltageLimit => "the drives clamp a command",
+            Self::NotFinite => "a joint position or a computed torque is NaN or infinite",
+            Self::SensorStale => "the sensor's sample counter stops",
+            Self::SensorSaturated => "the sensor flags an axis at full scale",
+            Self::SensorFault => "the sensor reads NaN, flags a device fault, is busy or gives no data",
+            Self::SensorImplausible => {
+                "a finite reading beyond `sensor_full_scale`, or a step above `max_wrench_step` between samples"
+            }
+            Self::EncoderJump => "an encoder steps more than `max_encoder_step_rad` in one period",
+            Self::EncoderFault => "the encoders cannot be read (in init too)",
+            Self::DriveFault => "the drives refuse to enable or to take a command",
+            Self::Collision => {
+                "the tool force of the tared estimate is above `collision_force_n` (ready, running)"
+            }
+            Self::Overrun => {
+                "more than `max_late_cycles` wake-ups in a row are half a period late, or one is `max_stall_periods` late (in init too)"
+            }
+            Self::FollowingError => {
+                "a joint is more than `max_following_error_rad` from its command while the position loop runs (not in impedance, not at stop 0)"
+            }
+        }
+    }
+
     /// How the supervisor knows the cause is gone (a clear is refused until it is): the
     /// check that trips the fault runs in every phase, and the fault is present while it
     /// failed in the last cycle.
