@@ -158,6 +158,75 @@ fn read_id(path: &Path) -> Option<u16> {
     u16::from_str_radix(text.strip_prefix("0x").unwrap_or(text), 16).ok()
 }
 
+/// The PCI identity a driver expects of its card: one vendor id and its device ids.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PciIds {
+    /// The card's name in messages ("JR3 PCI receiver").
+    pub name: &'static str,
+    /// The vendor id.
+    pub vendor: u16,
+    /// The device ids this driver runs.
+    pub devices: &'static [u16],
+}
+
+/// A JR3 PCI receiver, one to four channels.
+pub const JR3_IDS: PciIds =
+    PciIds { name: "JR3 PCI receiver", vendor: jr3::PCI_VENDOR, devices: &jr3::PCI_DEVICES };
+
+/// A Quanser Q8.
+pub const Q8_IDS: PciIds = PciIds {
+    name: "Quanser Q8",
+    vendor: crate::q8::regs::PCI_VENDOR_ID,
+    devices: &[crate::q8::regs::PCI_DEVICE_ID],
+};
+
+/// Check that the device at `address` is the card `expected` (its sysfs `vendor` and
+/// `device` files) before anything maps it; its device id.
+///
+/// # Errors
+/// [`io::ErrorKind::NotFound`] if there is no device at `address`,
+/// [`io::ErrorKind::InvalidInput`] if its ids are not the expected ones; both name the
+/// address, the expected and the found ids.
+pub fn check_ids(address: &str, expected: &PciIds) -> io::Result<u16> {
+    check_ids_in(Path::new(SYSFS_PCI_DEVICES), address, expected)
+}
+
+/// [`check_ids`] under another directory laid out like [`SYSFS_PCI_DEVICES`].
+///
+/// # Errors
+/// As [`check_ids`].
+pub fn check_ids_in(root: &Path, address: &str, expected: &PciIds) -> io::Result<u16> {
+    let dir = root.join(address);
+    let want = format!("vendor 0x{:04x}, device {}", expected.vendor, hex_list(expected.devices));
+    let (Some(vendor), Some(device)) = (read_id(&dir.join("vendor")), read_id(&dir.join("device"))) else {
+        return Err(io::Error::new(
+            io::ErrorKind::NotFound,
+            format!(
+                "no PCI device at {address} (no readable {}/vendor and device): expected a {} ({want}); \
+                 `lspci -nn` lists the addresses",
+                dir.display(),
+                expected.name
+            ),
+        ));
+    };
+    if vendor != expected.vendor || !expected.devices.contains(&device) {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!(
+                "{address} is not a {}: expected {want}, found vendor 0x{vendor:04x}, device 0x{device:04x}",
+                expected.name
+            ),
+        ));
+    }
+    Ok(device)
+}
+
+/// `0x1111` or `one of 0x1111, 0x3111`.
+fn hex_list(ids: &[u16]) -> String {
+    let list: Vec<String> = ids.iter().map(|d| format!("0x{d:04x}")).collect();
+    if list.len() == 1 { list.join("") } else { format!("one of {}", list.join(", ")) }
+}
+
 /// PCI addresses (`0000:03:00.0`, sorted) of the devices with this vendor id and one of
 /// these device ids; empty if there are none.
 ///
@@ -188,6 +257,25 @@ pub fn find_devices_in(root: &Path, vendor: u16, devices: &[u16]) -> io::Result<
     Ok(found)
 }
 
+/// The address of the first card `ids` found (in address order), without opening it.
+///
+/// # Errors
+/// [`io::ErrorKind::NotFound`] if there is none, naming the ids; [`find_devices`]'s.
+pub fn find_first(ids: &PciIds) -> io::Result<String> {
+    let found = find_devices(ids.vendor, ids.devices)?;
+    found.into_iter().next().ok_or_else(|| {
+        io::Error::new(
+            io::ErrorKind::NotFound,
+            format!(
+                "no {} (vendor 0x{:04x}, device {}) under {SYSFS_PCI_DEVICES}",
+                ids.name,
+                ids.vendor,
+                hex_list(ids.devices)
+            ),
+        )
+    })
+}
+
 /// Spin for at least `us` microseconds (the pause comedi puts after each firmware write;
 /// pass `|| pause_us(1)` to [`Jr3::download_firmware_with`]).
 pub fn pause_us(us: u64) {
@@ -205,18 +293,7 @@ impl Jr3<PciBar> {
     /// [`io::ErrorKind::NotFound`] if no JR3 card (vendor 0x1762) is present, or
     /// [`Jr3::<PciBar>::open`]'s error.
     pub fn open_first() -> io::Result<Self> {
-        let found = find_devices(jr3::PCI_VENDOR, &jr3::PCI_DEVICES)?;
-        let Some(first) = found.first() else {
-            return Err(io::Error::new(
-                io::ErrorKind::NotFound,
-                format!(
-                    "no JR3 PCI receiver (vendor 0x{:04x}, devices {:04x?}) under {SYSFS_PCI_DEVICES}",
-                    jr3::PCI_VENDOR,
-                    jr3::PCI_DEVICES
-                ),
-            ));
-        };
-        Self::open(first, 0, Jr3Config::default())
+        Self::open(&find_first(&JR3_IDS)?, 0, Jr3Config::default())
     }
 
     /// Channel `channel` of the JR3 card at `address`: its own `0x80000`-byte block of BAR0.
@@ -230,18 +307,14 @@ impl Jr3<PciBar> {
     /// [`Jr3::<PciBar>::open`] under another directory laid out like [`SYSFS_PCI_DEVICES`].
     ///
     /// # Errors
-    /// [`io::ErrorKind::InvalidInput`] if the device is not a JR3 card or has no such
-    /// channel, [`io::ErrorKind::ResourceBusy`] if a kernel driver is bound to it,
+    /// [`check_ids`]'s if the device is not a JR3 card, [`io::ErrorKind::InvalidInput`] if
+    /// it has no such channel, [`io::ErrorKind::ResourceBusy`] if a kernel driver is bound to it,
     /// [`io::ErrorKind::InvalidData`] if BAR0 is too small for its channels, or the open or
     /// map failure of `resource0`.
     pub fn open_in(root: &Path, address: &str, channel: usize, config: Jr3Config) -> io::Result<Self> {
         let dir: PathBuf = root.join(address);
         let invalid = |msg: String| io::Error::new(io::ErrorKind::InvalidInput, msg);
-        let device =
-            read_id(&dir.join("device")).ok_or_else(|| invalid(format!("{address}: no device id")))?;
-        if read_id(&dir.join("vendor")) != Some(jr3::PCI_VENDOR) {
-            return Err(invalid(format!("{address}: not a JR3 card (vendor is not 0x1762)")));
-        }
+        let device = check_ids_in(root, address, &JR3_IDS)?;
         let channels = jr3::channel_count(device)
             .ok_or_else(|| invalid(format!("{address}: unknown JR3 device id 0x{device:04x}")))?;
         if channel >= channels {
@@ -361,6 +434,37 @@ mod tests {
         assert!(find_devices_in(&tmp.0, 0x1234, &[1]).unwrap().is_empty());
         let err = find_devices_in(&tmp.0.join("missing"), 1, &[1]).unwrap_err();
         assert_eq!(err.kind(), io::ErrorKind::NotFound);
+    }
+
+    #[test]
+    fn ids_are_checked_against_the_fake_sysfs_tree() {
+        let tmp = TempDir::new("ids");
+        fake_device(&tmp.0, "0000:04:00.0", "0x11e3", "0x0010", 0x10);
+        fake_device(&tmp.0, "0000:05:00.0", "0x1762", "0x3112", 0x10);
+        fake_device(&tmp.0, "0000:06:00.0", "0x11e3", "0x0011", 0x10);
+        assert_eq!(check_ids_in(&tmp.0, "0000:04:00.0", &Q8_IDS).unwrap(), 0x0010);
+        assert_eq!(check_ids_in(&tmp.0, "0000:05:00.0", &JR3_IDS).unwrap(), 0x3112);
+        // A JR3 where the Q8 is expected: the address, the expected and the found ids.
+        let err = check_ids_in(&tmp.0, "0000:05:00.0", &Q8_IDS).unwrap_err();
+        assert_eq!(err.kind(), io::ErrorKind::InvalidInput);
+        assert_eq!(
+            err.to_string(),
+            "0000:05:00.0 is not a Quanser Q8: expected vendor 0x11e3, device 0x0010, \
+             found vendor 0x1762, device 0x3112"
+        );
+        // The right vendor with another device id.
+        let err = check_ids_in(&tmp.0, "0000:06:00.0", &Q8_IDS).unwrap_err().to_string();
+        assert!(err.contains("found vendor 0x11e3, device 0x0011"), "{err}");
+        let err = check_ids_in(&tmp.0, "0000:04:00.0", &JR3_IDS).unwrap_err().to_string();
+        assert!(
+            err.contains("not a JR3 PCI receiver")
+                && err.contains("device one of 0x1111, 0x3111, 0x3112, 0x3113, 0x3114"),
+            "{err}"
+        );
+        // No such device.
+        let err = check_ids_in(&tmp.0, "0000:09:00.0", &Q8_IDS).unwrap_err();
+        assert_eq!(err.kind(), io::ErrorKind::NotFound);
+        assert!(err.to_string().starts_with("no PCI device at 0000:09:00.0"), "{err}");
     }
 
     #[test]

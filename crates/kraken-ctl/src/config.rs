@@ -47,8 +47,12 @@
 //!
 //! [hal]
 //! backend = "sim"               # sim | jr3-q8
-//! jr3_pci = "0000:03:00.0"      # jr3-q8 only
-//! q8_pci = "0000:04:00.0"
+//! jr3_pci = "0000:03:00.0"      # jr3-q8 only (absent: the first JR3 found); the ids
+//! q8_pci = "0000:04:00.0"       # in sysfs are checked against the card's before mapping
+//! lock_dir = "/run/lock"        # one kraken-ctl per card: kraken-ctl.pci-<address>.lock
+//!                               # (kraken-ctl.sim-<telemetry.instance>.lock simulated),
+//!                               # flock'ed, holding the pid; default $KRAKEN_LOCK_DIR,
+//!                               # else /run/lock
 //!
 //! [sim]
 //! seed = 1
@@ -438,11 +442,20 @@ pub(crate) struct HalConfig {
     pub jr3_firmware: Option<PathBuf>,
     /// PCI address of the Q8 card (`jr3-q8`).
     pub q8_pci: Option<String>,
+    /// Directory of the per-card lock files; absent: `$KRAKEN_LOCK_DIR`, else `/run/lock`.
+    pub lock_dir: Option<PathBuf>,
 }
 
 impl Default for HalConfig {
     fn default() -> Self {
-        Self { backend: Backend::Sim, jr3_pci: None, jr3_channel: 0, jr3_firmware: None, q8_pci: None }
+        Self {
+            backend: Backend::Sim,
+            jr3_pci: None,
+            jr3_channel: 0,
+            jr3_firmware: None,
+            q8_pci: None,
+            lock_dir: None,
+        }
     }
 }
 

@@ -7,6 +7,7 @@
 //! settings (see `config.rs` for every key).
 
 mod config;
+mod lock;
 mod rt;
 mod run;
 mod scenario;

@@ -2,6 +2,7 @@
 //! operator commands and the log, around the periodic loop.
 
 use crate::config::{Backend, Config, PerJoint, ScenarioKind, pose_of};
+use crate::lock;
 use crate::rt::{self, Histogram, Periodic, RtStatus};
 use crate::scenario::{Action, Scenario};
 use anyhow::{Context, Result, bail};
@@ -202,6 +203,11 @@ fn sim_encoder_truth<const N: usize>(cfg: &Config, dof: usize) -> Result<[Encode
     }))
 }
 
+/// The directory of the per-card locks (`hal.lock_dir`, `$KRAKEN_LOCK_DIR`, `/run/lock`).
+fn lock_dir(cfg: &Config) -> PathBuf {
+    lock::lock_dir(cfg.hal.lock_dir.as_deref())
+}
+
 /// The JR3 driver's configuration: the filter stage of `sensor.filter`.
 fn jr3_config(stage: FilterStage) -> kraken_hal::jr3::Jr3Config {
     kraken_hal::jr3::Jr3Config { filter: stage, ..kraken_hal::jr3::Jr3Config::default() }
@@ -234,6 +240,9 @@ fn run_n<const N: usize>(
     let ctrl = Controller::new(model, ctrl_cfg).context("controller configuration")?;
     match cfg.hal.backend {
         Backend::Sim => {
+            // Before the simulated card exists, its log is created or its services offered.
+            let instance = &cfg.telemetry.instance;
+            let _lock = lock::take(&lock_dir(cfg), &format!("sim-{instance}"), "telemetry.instance")?;
             let truth = sim_encoder_truth::<N>(cfg, chain.dof())?;
             let mut sim_cfg = SimConfig::new(chain);
             sim_cfg.seed = cfg.sim.seed;
@@ -355,16 +364,23 @@ fn hardware<const N: usize>(
 ) -> Result<Summary> {
     use kraken_hal::jr3::Jr3;
     use kraken_hal::jr3::idm::Firmware;
-    use kraken_hal::pci::{PciBar, pause_us};
+    use kraken_hal::pci::{self, PciBar, pause_us};
     use kraken_hal::q8::{Q8, Q8Channel, Q8Config, Q8Drives, Q8Encoders};
     let h = &cfg.hal;
-    let mut jr3 = match &h.jr3_pci {
-        Some(addr) => Jr3::<PciBar>::open(addr, h.jr3_channel, jr3_config(stage))
-            .with_context(|| format!("hal.jr3_pci {addr}"))?,
-        None => Jr3::<PciBar>::open_first().context("hal.jr3_pci: looking for a JR3 card")?,
+    let jr3_addr = match &h.jr3_pci {
+        Some(addr) => addr.clone(),
+        None => pci::find_first(&pci::JR3_IDS).context("hal.jr3_pci: looking for a JR3 card")?,
     };
-    // `open_first` takes the driver's default stage: select the configured one (the JR3
-    // computes every stage all the time, so this is no register access).
+    let q8_addr = h.q8_pci.as_deref().unwrap_or_default();
+    // Both cards are ours before either is touched, and both are what they should be.
+    let dir = lock_dir(cfg);
+    let _locks = [
+        lock::take(&dir, &format!("pci-{jr3_addr}"), "hal.jr3_pci")?,
+        lock::take(&dir, &format!("pci-{q8_addr}"), "hal.q8_pci")?,
+    ];
+    pci::check_ids(q8_addr, &pci::Q8_IDS).with_context(|| format!("hal.q8_pci {q8_addr}"))?;
+    let mut jr3 = Jr3::<PciBar>::open(&jr3_addr, h.jr3_channel, jr3_config(stage))
+        .with_context(|| format!("hal.jr3_pci {jr3_addr}"))?;
     jr3.set_filter(stage).with_context(|| format!("sensor.filter {}", stage.name()))?;
     match &h.jr3_firmware {
         Some(path) => {
@@ -379,7 +395,6 @@ fn hardware<const N: usize>(
             jr3.attach().context("JR3 (already running, no hal.jr3_firmware given)")?;
         }
     }
-    let q8_addr = h.q8_pci.as_deref().unwrap_or_default();
     let bar = PciBar::open(q8_addr).with_context(|| format!("hal.q8_pci {q8_addr}"))?;
     let card = RefCell::new(Q8::new(bar, Q8Config::DEFAULT).with_context(|| format!("Q8 at {q8_addr}"))?);
     let channels: [Q8Channel; N] = core::array::from_fn(Q8Channel::same);

@@ -15,8 +15,10 @@ fn kraken_ctl() -> Command {
 fn config(dir: &Path, instance: &str, extra: &str) -> std::path::PathBuf {
     let path = dir.join("kraken.toml");
     let text = format!(
-        "[telemetry]\ninstance = \"{instance}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n{extra}",
-        dir.join("run.mcap").display()
+        "[telemetry]\ninstance = \"{instance}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
+         [hal]\nlock_dir = \"{}\"\n{extra}",
+        dir.join("run.mcap").display(),
+        dir.display()
     );
     std::fs::write(&path, text).unwrap();
     path
