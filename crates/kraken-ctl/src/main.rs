@@ -38,6 +38,33 @@ struct Args {
     log: Option<PathBuf>,
 }
 
+/// Every signal whose default action ends the process and that a handler may catch: each
+/// only raises the stop flag, so the loop ends as after SIGTERM (drives stopped, log
+/// finished, summary printed, exit 0) instead of dying with the drives at their last volts.
+/// A closed terminal (SIGHUP), a stray `kill -USR1`, a CPU-time limit (SIGXCPU) or a file
+/// size limit (SIGXFSZ: the log write then fails with EFBIG) all stop the arm safely.
+/// SIGPIPE is left ignored (Rust's default: a write to a closed pipe fails instead);
+/// SIGKILL cannot be caught, and SIGSEGV, SIGBUS, SIGILL, SIGFPE and SIGABRT mean this
+/// process is broken and must not go on running code. (SIGPWR: a UPS says the power
+/// fails.)
+const STOP_SIGNALS: [i32; 12] = {
+    use signal_hook::consts::signal::*;
+    [
+        SIGHUP,
+        SIGINT,
+        SIGQUIT,
+        SIGTERM,
+        SIGUSR1,
+        SIGUSR2,
+        SIGALRM,
+        SIGXCPU,
+        SIGXFSZ,
+        SIGVTALRM,
+        SIGPROF,
+        libc::SIGPWR,
+    ]
+};
+
 fn main() -> ExitCode {
     match real_main() {
         Ok(()) => ExitCode::SUCCESS,
@@ -60,7 +87,7 @@ fn real_main() -> Result<()> {
         anyhow::bail!("--duration {d}: must be a positive number of seconds");
     }
     let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in STOP_SIGNALS {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handlers")?;
     }
     let opts = run::RunOptions {

@@ -34,7 +34,7 @@ pub(crate) struct RunOptions {
     pub as_fast_as_possible: bool,
     /// Log path override.
     pub log_path: Option<PathBuf>,
-    /// Set by SIGINT / SIGTERM.
+    /// Set by SIGTERM and the other terminating signals (`main::STOP_SIGNALS`).
     pub stop: Arc<AtomicBool>,
 }
 

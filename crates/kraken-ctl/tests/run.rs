@@ -3,6 +3,7 @@
 
 use kraken_telemetry::ipc::{CommandClient, OperatorCommand, TelemetrySubscriber};
 use kraken_telemetry::log::read_log;
+use nix::sys::signal::Signal;
 use std::io::Read;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -87,22 +88,7 @@ fn live_telemetry_commands_and_a_clean_stop() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut sub = None;
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let mut running = None;
-    while Instant::now() < deadline && running.is_none() {
-        std::thread::sleep(Duration::from_millis(50));
-        if sub.is_none() {
-            sub = TelemetrySubscriber::create(&name).ok();
-        }
-        if let Some(s) = sub.as_mut()
-            && let Ok(Some(sample)) = s.latest()
-            && sample.phase == 3
-        {
-            running = Some(sample);
-        }
-    }
-    let sample = running.expect("live telemetry from a running controller");
+    let sample = running_sample(&name);
     assert_eq!(sample.dof, 2);
     assert!(sample.q[1] > 1.0, "the lab arm holds link 2 horizontal: q2 = {}", sample.q[1]);
 
@@ -115,16 +101,62 @@ fn live_telemetry_commands_and_a_clean_stop() {
     let reply = client.send(&OperatorCommand::set_stiffness(10.0), Duration::from_secs(2)).unwrap();
     assert!(reply.is_accepted(), "{}", reply.reason());
 
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGTERM)
-        .unwrap();
+    stops_cleanly(&mut child, Signal::SIGTERM, dir.path());
+}
+
+/// The first telemetry sample of `instance` with the controller running (phase 3).
+fn running_sample(instance: &str) -> kraken_telemetry::TelemetrySample {
+    let mut sub = None;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+        if sub.is_none() {
+            sub = TelemetrySubscriber::create(instance).ok();
+        }
+        if let Some(s) = sub.as_mut()
+            && let Ok(Some(sample)) = s.latest()
+            && sample.phase == 3
+        {
+            return sample;
+        }
+    }
+    panic!("no live telemetry from a running controller on {instance}");
+}
+
+/// Send `signal` to the running `child`: it exits 0 with its summary printed and the log
+/// in `dir` finished (both come after the drives' `safe_stop` at the end of the loop).
+fn stops_cleanly(child: &mut std::process::Child, signal: Signal, dir: &Path) {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), signal).unwrap();
     let status = child.wait().unwrap();
     let mut stdout = String::new();
     child.stdout.take().unwrap().read_to_string(&mut stdout).unwrap();
-    assert!(status.success(), "exit {status}: {stdout}");
-    assert!(stdout.contains("operator commands answered"), "{stdout}");
-    let log = read_log(&dir.path().join("run.mcap")).unwrap();
-    assert!(!log.truncated, "SIGTERM finishes the log");
+    assert!(status.success(), "{signal}: exit {status}: {stdout}");
+    assert!(stdout.contains("operator commands answered"), "{signal}: {stdout}");
+    let log = read_log(&dir.join("run.mcap")).unwrap();
+    assert!(!log.truncated, "{signal} finishes the log");
     assert!(!log.joint_states.is_empty());
+}
+
+/// Regression: SIGHUP (the terminal closed, the ssh session dropped) killed kraken-ctl with
+/// its drives at their last command and the log unfinished. It, and every other terminating
+/// signal a handler can catch, stops it as SIGTERM does.
+#[test]
+fn sighup_and_the_other_terminating_signals_stop_it_cleanly() {
+    for signal in [Signal::SIGHUP, Signal::SIGINT, Signal::SIGQUIT, Signal::SIGUSR1] {
+        let dir = tempfile::tempdir().unwrap();
+        let name = instance(&format!("signal-{}", signal as i32));
+        let cfg = config(dir.path(), &name, "[scenario]\nkind = \"hold\"\n");
+        let mut child = kraken_ctl()
+            .arg("--config")
+            .arg(&cfg)
+            .args(["--duration", "30"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        running_sample(&name);
+        stops_cleanly(&mut child, signal, dir.path());
+    }
 }
 
 /// A result identified from motion of `model` (its own dynamics as the plant, a sensor
