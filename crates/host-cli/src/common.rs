@@ -45,10 +45,20 @@ pub(crate) fn parse_seconds(s: &str) -> Result<Duration, String> {
 
 /// Send `cmd`, print `accepted` or `refused: <reason>`, exit 0 or 1.
 pub(crate) fn send(ctx: &Context, cmd: &OperatorCommand) -> anyhow::Result<ExitCode> {
-    let mut client = CommandClient::create(&ctx.instance).context("cannot reach kraken-ctl")?;
+    // A stop goes on its own path, which a flood of other commands cannot fill.
+    let mut client = CommandClient::create_for(&ctx.instance, cmd)
+        .context("cannot reach kraken-ctl")?
+        .named(&client_name());
     let reply = client.send(cmd, ctx.timeout)?;
     outln!("{reply}")?;
     Ok(if reply.is_accepted() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
+
+/// Who sends: `host-cli@<hostname>:<pid>`, as kraken-ctl reports it.
+fn client_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+    let host = host.trim();
+    format!("host-cli@{}:{}", if host.is_empty() { "localhost" } else { host }, std::process::id())
 }
 
 /// A mode on the command line.

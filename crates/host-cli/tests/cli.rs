@@ -148,26 +148,34 @@ fn serve_in_background(name: &str) -> (Background<usize>, mpsc::Receiver<Operato
     let handle = {
         let (name, stop) = (name.to_owned(), stop.clone());
         std::thread::spawn(move || {
-            let mut server = CommandServer::create(&name).unwrap();
+            // Every command on its service, `stop` on its own.
+            let mut servers =
+                [CommandServer::create(&name).unwrap(), CommandServer::create_stop(&name).unwrap()];
             ready_tx.send(()).unwrap();
             let mut answered = 0;
             while !stop.load(Ordering::Relaxed) {
-                answered += server
-                    .poll(|cmd| {
-                        seen_tx.send(*cmd).unwrap();
-                        match cmd.kind() {
-                            Some(CommandKind::SetStiffness) if cmd.values[0] <= 100.0 => {
-                                CommandReply::accepted()
+                for server in &mut servers {
+                    answered += server
+                        .poll(|req| {
+                            let cmd = &req.command;
+                            assert!(req.client().starts_with("host-cli@"), "sent by {:?}", req.client());
+                            seen_tx.send(*cmd).unwrap();
+                            match cmd.kind() {
+                                Some(CommandKind::SetStiffness) if cmd.values[0] <= 100.0 => {
+                                    CommandReply::accepted()
+                                }
+                                Some(CommandKind::SetStiffness) => CommandReply::refused_fmt(format_args!(
+                                    "stiffness {} above the limit 100",
+                                    cmd.values[0]
+                                )),
+                                Some(CommandKind::Tare) => {
+                                    CommandReply::refused("not allowed in phase running")
+                                }
+                                _ => CommandReply::accepted(),
                             }
-                            Some(CommandKind::SetStiffness) => CommandReply::refused_fmt(format_args!(
-                                "stiffness {} above the limit 100",
-                                cmd.values[0]
-                            )),
-                            Some(CommandKind::Tare) => CommandReply::refused("not allowed in phase running"),
-                            _ => CommandReply::accepted(),
-                        }
-                    })
-                    .unwrap();
+                        })
+                        .unwrap();
+                }
                 std::thread::sleep(Duration::from_millis(1));
             }
             answered

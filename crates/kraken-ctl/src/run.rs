@@ -499,7 +499,13 @@ impl Outlets {
         let instance = cfg.telemetry.instance.as_str();
         // iceoryx2 allocates per sample and per command: its endpoints live on a relay thread,
         // the loop only touches lock-free rings.
-        let (relay, link) = Relay::spawn(instance).context("telemetry and operator command services")?;
+        // Who changed what, on the relay thread (the loop never prints).
+        let (relay, link) = Relay::spawn(instance, |req, reply| {
+            if reply.is_accepted() {
+                eprintln!("kraken-ctl: {} from {}: accepted", describe(&req.command), req.client());
+            }
+        })
+        .context("telemetry and operator command services")?;
         Ok(Self { log_path, writer, log, relay, link })
     }
 
@@ -523,6 +529,21 @@ impl Outlets {
             stats.bytes as f64 / 1000.0
         );
         Ok(())
+    }
+}
+
+/// A command as the operator typed it: `set stiffness 10`, `set point [0.1, 1.5]`, `start 2`.
+fn describe(cmd: &OperatorCommand) -> String {
+    let Some(kind) = cmd.kind() else { return format!("unknown command kind {}", cmd.kind) };
+    match (kind, cmd.values()) {
+        (CommandKind::Start | CommandKind::SetMode, _) => {
+            let mode =
+                Mode::from_code(cmd.mode).map_or_else(|| cmd.mode.to_string(), |m| m.name().to_owned());
+            format!("{kind} {mode}")
+        }
+        (CommandKind::SetPoint, q) => format!("{kind} {q:?}"),
+        (_, [v]) => format!("{kind} {v}"),
+        _ => kind.name().to_owned(),
     }
 }
 

@@ -1,7 +1,7 @@
 //! `kraken-ctl` as a user runs it: the binary on the simulated arm, its log, its live
 //! telemetry and operator commands, a bad configuration, and a stop by signal.
 
-use kraken_telemetry::ipc::{CommandClient, OperatorCommand, TelemetrySubscriber};
+use kraken_telemetry::ipc::{CommandClient, CommandReply, OperatorCommand, TelemetrySubscriber};
 use kraken_telemetry::log::read_log;
 use nix::sys::signal::Signal;
 use std::io::Read;
@@ -92,7 +92,7 @@ fn live_telemetry_commands_and_a_clean_stop() {
     assert_eq!(sample.dof, 2);
     assert!(sample.q[1] > 1.0, "the lab arm holds link 2 horizontal: q2 = {}", sample.q[1]);
 
-    let mut client = CommandClient::create(&name).unwrap();
+    let mut client = CommandClient::create(&name).unwrap().named("test-operator@lab:1");
     // The client refuses what is obviously wrong; the controller what is out of its range.
     assert!(client.send(&OperatorCommand::set_stiffness(-5.0), Duration::from_secs(2)).is_err());
     let reply = client.send(&OperatorCommand::set_stiffness(1e6), Duration::from_secs(2)).unwrap();
@@ -101,7 +101,20 @@ fn live_telemetry_commands_and_a_clean_stop() {
     let reply = client.send(&OperatorCommand::set_stiffness(10.0), Duration::from_secs(2)).unwrap();
     assert!(reply.is_accepted(), "{}", reply.reason());
 
+    // A stop on its own path, through a flood-proof service.
+    let reply =
+        CommandClient::create_stop(&name).unwrap().send(&OperatorCommand::stop(), Duration::from_secs(2));
+    assert!(reply.as_ref().is_ok_and(CommandReply::is_accepted), "{reply:?}");
+
     stops_cleanly(&mut child, Signal::SIGTERM, dir.path());
+    // kraken-ctl says who changed what, only what it accepted.
+    let mut stderr = String::new();
+    child.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
+    assert!(stderr.contains("kraken-ctl: set stiffness 10 from test-operator@lab:1: accepted\n"), "{stderr}");
+    assert!(!stderr.contains("1000000"), "a refused command is not reported as a change: {stderr}");
+    // An unnamed client is `<program>:<pid>`.
+    let stop = stderr.lines().find(|l| l.starts_with("kraken-ctl: stop from ")).unwrap_or_default();
+    assert!(stop.ends_with(&format!(":{}: accepted", std::process::id())), "{stderr}");
 }
 
 /// The first telemetry sample of `instance` with the controller running (phase 3).

@@ -70,7 +70,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Relay(Relay, LoopLink),
     }
     let mut path = if relay {
-        let (relay, link) = Relay::spawn(&name)?;
+        let (relay, link) = Relay::spawn(&name, |_, _| {})?;
         Path::Relay(relay, link)
     } else {
         Path::Direct(TelemetryPublisher::create(&name)?)

@@ -242,7 +242,8 @@ fn spawn_server(
         let mut answered = 0;
         while !stop.load(Ordering::Relaxed) {
             answered += server
-                .poll(|cmd| {
+                .poll(|req| {
+                    let cmd = &req.command;
                     seen.send(*cmd).unwrap();
                     match cmd.kind() {
                         Some(CommandKind::SetStiffness) if (0.0..=100.0).contains(&cmd.values[0]) => {
@@ -325,6 +326,64 @@ fn a_client_that_starts_before_the_server_still_gets_its_answer() {
     let (server, _) = starter.join().unwrap();
     assert_eq!(server.join().unwrap(), 1, "executed exactly once");
     assert_eq!(seen.try_iter().count(), 1);
+}
+
+/// Regression: a command its client had given up on ("no reply within ...") could still be
+/// taken by the controller afterwards and executed. The request carries its deadline: taken
+/// after it, it is answered "expired" and the handler never sees it.
+#[test]
+fn a_request_taken_after_the_clients_deadline_is_not_executed_and_answered_expired() {
+    let name = instance("expired");
+    let mut server = CommandServer::create(&name).unwrap();
+    let sent = Instant::now();
+    let client = {
+        let name = name.clone();
+        std::thread::spawn(move || {
+            let mut client = CommandClient::create(&name).unwrap().named("slow-test");
+            client.send(&OperatorCommand::set_stiffness(3.0), Duration::from_millis(100))
+        })
+    };
+    // The server takes the request well after the client's 100 ms, within its grace.
+    std::thread::sleep(Duration::from_millis(300).saturating_sub(sent.elapsed()));
+    let mut executed = 0;
+    let mut answered = 0;
+    while answered == 0 && sent.elapsed() < Duration::from_secs(5) {
+        answered += server
+            .poll(|_| {
+                executed += 1;
+                CommandReply::accepted()
+            })
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert_eq!((answered, executed, server.expired()), (1, 0, 1), "answered, but not executed");
+    let reply = client.join().unwrap().expect("the expired verdict reaches the client within its grace");
+    assert!(!reply.is_accepted());
+    assert!(
+        reply.reason().starts_with("expired: taken ") && reply.reason().ends_with("not executed"),
+        "{reply}"
+    );
+
+    // In time, the same request is executed, and the server sees who sent it.
+    let client = {
+        let name = name.clone();
+        std::thread::spawn(move || {
+            let mut client = CommandClient::create(&name).unwrap().named("operator@lab:7");
+            client.send(&OperatorCommand::set_stiffness(3.0), Duration::from_secs(5))
+        })
+    };
+    let mut from = String::new();
+    while from.is_empty() && sent.elapsed() < Duration::from_secs(10) {
+        server
+            .poll(|req| {
+                from = req.client().to_owned();
+                CommandReply::accepted()
+            })
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert_eq!(from, "operator@lab:7");
+    assert!(client.join().unwrap().unwrap().is_accepted());
 }
 
 #[test]

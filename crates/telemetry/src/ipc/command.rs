@@ -259,6 +259,67 @@ impl fmt::Display for InvalidCommand {
 
 impl core::error::Error for InvalidCommand {}
 
+/// Bytes of a request's client name.
+pub const CLIENT_NAME_CAPACITY: usize = 63;
+
+/// Now on `CLOCK_MONOTONIC` (ns): one clock for every process of the machine, so a
+/// request's deadline means the same to its client and to the controller.
+pub fn monotonic_ns() -> u64 {
+    use nix::time::{ClockId, clock_gettime};
+    clock_gettime(ClockId::CLOCK_MONOTONIC)
+        .map_or(0, |t| t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64)
+}
+
+/// An [`OperatorCommand`] as it crosses shared memory: with the time after which it must not
+/// be executed and the name of who sent it.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct CommandRequest {
+    /// What is asked.
+    pub command: OperatorCommand,
+    /// [`monotonic_ns`] after which the controller answers "expired" instead of executing
+    /// it (the client has given up by then); 0 for none (the relay's own timeout only).
+    pub deadline_ns: u64,
+    /// Bytes of `client` in use.
+    pub client_len: u8,
+    /// UTF-8 name of the client ("host-cli@<hostname>:<pid>").
+    pub client: [u8; CLIENT_NAME_CAPACITY],
+}
+
+const _: () = assert!(core::mem::size_of::<CommandRequest>().is_multiple_of(8));
+
+impl CommandRequest {
+    /// `command` from `client` (cut at a character boundary to [`CLIENT_NAME_CAPACITY`]
+    /// bytes), not to be executed after `deadline_ns`.
+    pub fn new(command: OperatorCommand, deadline_ns: u64, client: &str) -> Self {
+        let mut n = client.len().min(CLIENT_NAME_CAPACITY);
+        while !client.is_char_boundary(n) {
+            n -= 1;
+        }
+        let mut name = [0; CLIENT_NAME_CAPACITY];
+        name[..n].copy_from_slice(&client.as_bytes()[..n]);
+        Self { command, deadline_ns, client_len: n as u8, client: name }
+    }
+
+    /// The client's name; the valid UTF-8 prefix if a foreign writer broke it.
+    pub fn client(&self) -> &str {
+        utf8_prefix(&self.client[..(self.client_len as usize).min(CLIENT_NAME_CAPACITY)])
+    }
+
+    /// How long past its deadline `now_ns` is (ns), `None` while it may still be executed.
+    pub fn late_ns(&self, now_ns: u64) -> Option<u64> {
+        (self.deadline_ns != 0 && now_ns >= self.deadline_ns).then(|| now_ns - self.deadline_ns)
+    }
+}
+
+/// The longest valid UTF-8 prefix of `bytes`.
+fn utf8_prefix(bytes: &[u8]) -> &str {
+    match core::str::from_utf8(bytes) {
+        Ok(s) => s,
+        Err(e) => core::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default(),
+    }
+}
+
 /// Bytes of a reply's reason.
 pub const REASON_CAPACITY: usize = 118;
 
@@ -310,6 +371,15 @@ impl CommandReply {
         self.reason_len = (len + n) as u8;
     }
 
+    /// Refused, not executed: the request reached the controller `late_ns` after its
+    /// client's deadline, when the client had given up on it.
+    pub fn expired(late_ns: u64) -> Self {
+        Self::refused_fmt(format_args!(
+            "expired: taken {:.1} ms after the client's deadline, not executed",
+            late_ns as f64 / 1e6
+        ))
+    }
+
     /// True if accepted.
     pub fn is_accepted(&self) -> bool {
         self.accepted != 0
@@ -318,11 +388,7 @@ impl CommandReply {
     /// The reason of a refusal ("" if accepted); the valid UTF-8 prefix if a foreign
     /// writer broke it.
     pub fn reason(&self) -> &str {
-        let bytes = &self.reason[..(self.reason_len as usize).min(REASON_CAPACITY)];
-        match core::str::from_utf8(bytes) {
-            Ok(s) => s,
-            Err(e) => core::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default(),
-        }
+        utf8_prefix(&self.reason[..(self.reason_len as usize).min(REASON_CAPACITY)])
     }
 }
 
@@ -390,6 +456,21 @@ mod tests {
         assert_eq!(
             OperatorCommand::set_mass(-2.0).check().unwrap_err().to_string(),
             "mass must be a finite number > 0, not -2"
+        );
+    }
+
+    #[test]
+    fn a_request_carries_its_client_and_expires_at_its_deadline() {
+        let r = CommandRequest::new(OperatorCommand::stop(), 1_000, "host-cli@lab:42");
+        assert_eq!((r.command, r.client()), (OperatorCommand::stop(), "host-cli@lab:42"));
+        assert_eq!((r.late_ns(999), r.late_ns(1_000), r.late_ns(1_500)), (None, Some(0), Some(500)));
+        assert_eq!(CommandRequest::new(OperatorCommand::stop(), 0, "x").late_ns(u64::MAX), None);
+        let long = CommandRequest::new(OperatorCommand::tare(), 1, &"é".repeat(40));
+        assert_eq!(long.client(), "é".repeat(31));
+        let reply = CommandReply::expired(2_500_000);
+        assert_eq!(
+            reply.to_string(),
+            "refused: expired: taken 2.5 ms after the client's deadline, not executed"
         );
     }
 

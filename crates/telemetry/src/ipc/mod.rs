@@ -4,7 +4,20 @@
 //! kraken-ctl relay thread                          host-cli, recorder, tests
 //!   TelemetryPublisher::publish ---- "kraken/{instance}/telemetry" ----> TelemetrySubscriber
 //!   CommandServer::poll        <---- "kraken/{instance}/command"   ----- CommandClient::send
+//!   CommandServer::poll (stop) <---- "kraken/{instance}/stop"      ----- CommandClient::send (stop)
 //! ```
+//!
+//! A command crosses as a [`CommandRequest`]: the [`OperatorCommand`], the client's name
+//! and its deadline on `CLOCK_MONOTONIC` (the client's timeout); a request taken after its
+//! deadline is answered "expired" and never executed, so a command its client reported as
+//! timed out does not happen later. `stop` has a service of its own with its own clients
+//! and queues, served first, so clients that fill the command service (at most
+//! [`MAX_CLIENTS`], each with two requests in flight) cannot keep a stop out.
+//!
+//! NOTE: any local process may connect to either service; the stop path holds out against
+//! a flood of the command service, not against a process that takes all
+//! [`MAX_STOP_CLIENTS`] stop clients on purpose (the signals, `kill -TERM`, stop the arm
+//! too).
 //!
 //! The 500 Hz loop itself talks to the relay thread only, through lock-free rings
 //! ([`Relay`], [`LoopLink`]), because iceoryx2 allocates (next note).
@@ -29,13 +42,16 @@ mod relay;
 mod service;
 mod telemetry;
 
-pub use command::{CommandKind, CommandReply, InvalidCommand, OperatorCommand, REASON_CAPACITY};
+pub use command::{
+    CLIENT_NAME_CAPACITY, CommandKind, CommandReply, CommandRequest, InvalidCommand, OperatorCommand,
+    REASON_CAPACITY, monotonic_ns,
+};
 pub use names::{
     MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION, fault_names, mode_name,
     mode_of, parse_mode, phase_name,
 };
-pub use relay::{LoopLink, REPLY_TIMEOUT, Relay, RelayStats, SAMPLE_RING};
-pub use service::{CommandClient, CommandServer};
+pub use relay::{LoopLink, OnVerdict, REPLY_TIMEOUT, Relay, RelayStats, SAMPLE_RING};
+pub use service::{CommandClient, CommandServer, REPLY_GRACE};
 pub use telemetry::{TelemetryPublisher, TelemetrySubscriber};
 
 use iceoryx2::port::client::RequestSendError;
@@ -59,6 +75,10 @@ pub const SUBSCRIBER_BUFFER: usize = 512;
 
 /// Most command clients connected at once.
 pub const MAX_CLIENTS: usize = 8;
+
+/// Most clients of the stop path connected at once (`host-cli stop` holds one for the
+/// moment it sends).
+pub const MAX_STOP_CLIENTS: usize = 8;
 
 /// The iceoryx2 service type: thread-safe ports, so endpoints can move between threads.
 pub(crate) type Ipc = iceoryx2::service::ipc_threadsafe::Service;
@@ -140,6 +160,11 @@ pub fn telemetry_service_name(instance: &str) -> String {
 /// The command service's name of `instance`.
 pub fn command_service_name(instance: &str) -> String {
     format!("kraken/{instance}/command")
+}
+
+/// The stop path's service name of `instance`.
+pub fn stop_service_name(instance: &str) -> String {
+    format!("kraken/{instance}/stop")
 }
 
 /// Check an instance name.
