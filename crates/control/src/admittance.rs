@@ -67,8 +67,9 @@ pub enum ParamError {
     DampingRatio(f64),
     /// Impedance damping (N·s/m) outside its range.
     Damping(f64),
-    /// A stop setting ([`crate::stop::StopConfig`]) that is not finite and positive.
-    Stop(&'static str),
+    /// A setting (of [`crate::stop::StopConfig`], or a move's acceleration) that is not
+    /// finite and positive.
+    Setting(&'static str),
 }
 
 impl core::error::Error for ParamError {}
@@ -77,7 +78,7 @@ impl core::fmt::Display for ParamError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::NotFinite => write!(f, "admittance parameters must be finite numbers"),
-            Self::Stop(name) => write!(f, "stop setting {name} must be finite and positive"),
+            Self::Setting(name) => write!(f, "{name} must be finite and positive"),
             Self::Mass(v) => write!(f, "mass {v} is outside the allowed range"),
             Self::Stiffness(v) => write!(f, "stiffness {v} is outside the allowed range"),
             Self::DampingRatio(v) => write!(f, "damping ratio {v} is outside the allowed range"),

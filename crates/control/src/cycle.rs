@@ -215,6 +215,9 @@ pub struct ControllerConfig<const N: usize> {
     pub max_wrench_step: [f64; 6],
     /// How stops are carried out and escalate.
     pub stop: StopConfig,
+    /// Peak joint acceleration a set-point move may ask for (rad/s²); its peak speed stays
+    /// within [`MOVE_SPEED_SHARE`] of the joint's limit.
+    pub move_accel_rad_s2: f64,
     /// Cycles a torque or voltage limit may be hit in a row before it is a fault.
     pub max_saturated_cycles: u32,
     /// Cycles averaged for the tare.
@@ -252,12 +255,22 @@ impl<const N: usize> ControllerConfig<N> {
             sensor_full_scale: [400.0, 400.0, 800.0, 60.0, 60.0, 60.0],
             max_wrench_step: [200.0, 200.0, 400.0, 30.0, 30.0, 30.0],
             stop: StopConfig::DEFAULT,
+            move_accel_rad_s2: 5.0,
             max_saturated_cycles: 250,
             tare_cycles: 100,
             tare_rest_rad_s: 0.02,
         }
     }
 }
+
+/// Share of a joint's speed limit a set-point move may reach at its peak: the rest is the
+/// margin for the admittance on top and for tracking, below the velocity-limit fault.
+pub const MOVE_SPEED_SHARE: f64 = 0.8;
+
+/// Peak speed and acceleration of a minimum-jerk move of unit length over unit time:
+/// `15/8` and `10/sqrt(3)`.
+const MIN_JERK_PEAK_SPEED: f64 = 1.875;
+const MIN_JERK_PEAK_ACCEL: f64 = 5.773_502_691_896_258;
 
 /// A request from the operator or the runtime.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -306,6 +319,13 @@ pub enum CommandError {
     Invalid(ParamError),
     /// A set-point outside the joint limits or not finite (the joint).
     SetPoint(usize),
+    /// A move faster than the joint can make safely: `min_duration_s` is the shortest.
+    TooFast {
+        /// The joint that binds.
+        joint: usize,
+        /// The shortest duration allowed (s).
+        min_duration_s: f64,
+    },
     /// A clear refused: a fault's cause is still present.
     Clear(ClearRefused),
 }
@@ -329,6 +349,11 @@ impl core::fmt::Display for CommandError {
                 write!(f, "set-point of joint {} is outside its limits or not finite", j + 1)
             }
             Self::Clear(e) => write!(f, "cannot clear: {e}"),
+            Self::TooFast { joint, min_duration_s } => write!(
+                f,
+                "the move is too fast for joint {}: it needs at least {min_duration_s:.2} s within its speed and acceleration limits",
+                joint + 1
+            ),
         }
     }
 }
@@ -425,7 +450,10 @@ impl<const N: usize> Controller<N> {
     /// # Errors
     /// [`ParamError`] when the configured admittance or impedance is outside its limits.
     pub fn new(chain: Chain<N>, cfg: ControllerConfig<N>) -> Result<Self, ParamError> {
-        cfg.stop.check().map_err(ParamError::Stop)?;
+        cfg.stop.check().map_err(ParamError::Setting)?;
+        if !(cfg.move_accel_rad_s2.is_finite() && cfg.move_accel_rad_s2 > 0.0) {
+            return Err(ParamError::Setting("move_accel_rad_s2"));
+        }
         Ok(Self {
             estimator: JointEstimator::new(cfg.dt_s, cfg.estimator_bandwidth_hz),
             model_estimator: JointEstimator::new(cfg.dt_s, cfg.model_bandwidth_hz),
@@ -531,6 +559,10 @@ impl<const N: usize> Controller<N> {
                 if !(duration_s.is_finite() && duration_s > 0.0) {
                     return Err(CommandError::SetPoint(0));
                 }
+                let (joint, min_duration_s) = self.move_duration(&q);
+                if duration_s < min_duration_s {
+                    return Err(CommandError::TooFast { joint, min_duration_s });
+                }
                 let t = self.time_s - self.run_start_s;
                 let from = self.trajectory.at(t).q;
                 self.trajectory =
@@ -563,6 +595,24 @@ impl<const N: usize> Controller<N> {
             }
             (_, phase) => Err(CommandError::NotAllowed(phase)),
         }
+    }
+
+    /// The shortest minimum-jerk move from the present set-point to `q` that keeps every
+    /// joint within [`MOVE_SPEED_SHARE`] of its speed limit and `move_accel_rad_s2`, and
+    /// the joint that binds.
+    pub fn move_duration(&self, q: &[f64; N]) -> (usize, f64) {
+        let from = self.trajectory.at(self.time_s - self.run_start_s).q;
+        let mut out = (0, 0.0);
+        for (j, joint) in self.chain.joints().iter().enumerate() {
+            let d = (q[j] - from[j]).abs();
+            let by_speed = MIN_JERK_PEAK_SPEED * d / (MOVE_SPEED_SHARE * joint.limits.velocity);
+            let by_accel = libm::sqrt(MIN_JERK_PEAK_ACCEL * d / self.cfg.move_accel_rad_s2);
+            let t = by_speed.max(by_accel);
+            if t > out.1 {
+                out = (j, t);
+            }
+        }
+        out
     }
 
     fn begin_tare(&mut self) {

@@ -421,3 +421,30 @@ fn set_point_moves_the_arm_and_bad_ones_are_refused() {
     assert!((q[0] - target[0]).abs() < 2e-3 && (q[1] - target[1]).abs() < 2e-3, "{q}");
     assert!(rig.ctrl.supervisor().latched().is_empty(), "{:?}", rig.ctrl.supervisor().first());
 }
+
+/// A set-point move's duration follows from the joint's speed and acceleration limits: a
+/// long move of the 7-joint arm's shoulder in 3 s (peak 1.56 rad/s against its 1.2 rad/s)
+/// is refused with the shortest duration it needs, and that duration runs to the target
+/// with the peak speed inside the limit and no fault.
+#[test]
+fn a_set_point_move_is_as_fast_as_the_joints_allow_and_no_faster() {
+    let mut sim = SimConfig::new(models::kraken_7dof());
+    sim.initial_q = [0.0, 0.6, 0.0, 1.2, 0.0, -0.5, 0.0];
+    let mut rig = Rig::<7>::new(sim, ControllerConfig::lab());
+    rig.ready();
+    rig.ctrl.command(Command::Start { mode: Mode::Position, trajectory: None }).unwrap();
+    let mut target = [0.0, 0.6, 0.0, 1.2, 0.0, -0.5, 0.0];
+    target[0] = 2.5;
+    let refused = rig.ctrl.command(Command::MoveTo { q: target, duration_s: 3.0 });
+    let (joint, min_s) = rig.ctrl.move_duration(&target);
+    assert_eq!(joint, 0);
+    assert_eq!(refused, Err(kraken_control::CommandError::TooFast { joint: 0, min_duration_s: min_s }));
+    // 15/8 d / (0.8 v): the speed binds the shoulder.
+    assert!((min_s - 1.875 * 2.5 / (0.8 * 1.2)).abs() < 1e-9, "{min_s}");
+    rig.ctrl.command(Command::MoveTo { q: target, duration_s: min_s }).unwrap();
+    let mut peak = 0.0_f64;
+    rig.run(min_s + 1.0, |s, _| peak = peak.max(s.qd[0].abs()));
+    assert!(rig.ctrl.supervisor().latched().is_empty(), "{:?}", rig.ctrl.supervisor().first());
+    assert!((rig.sim.borrow().q()[0] - 2.5).abs() < 0.01, "{}", rig.sim.borrow().q()[0]);
+    assert!(peak < 1.2 && peak > 0.7 * 1.2, "peak {peak} rad/s");
+}

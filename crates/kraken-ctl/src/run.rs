@@ -746,7 +746,9 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
                 ));
             }
             let q: [f64; N] = core::array::from_fn(|i| v[i]);
-            ctrl.command(Command::MoveTo { q, duration_s: 3.0 })
+            // As fast as the joints' limits allow, and no faster than a second.
+            let duration_s = ctrl.move_duration(&q).1.max(1.0);
+            ctrl.command(Command::MoveTo { q, duration_s })
         }
         None => return CommandReply::refused_fmt(format_args!("unknown command kind {}", cmd.kind)),
     };
