@@ -19,12 +19,18 @@ const HORIZONTAL: [f64; 2] = [0.0, core::f64::consts::FRAC_PI_2];
 struct Rig<const N: usize = 2> {
     sim: RefCell<SimArm<N>>,
     ctrl: Controller<N>,
+    /// Lateness (us) handed to the next cycle only: one stall.
+    stall_us: u32,
 }
 
 impl<const N: usize> Rig<N> {
     fn new(sim_cfg: SimConfig<N>, cfg: ControllerConfig<N>) -> Self {
         let chain = sim_cfg.chain.clone();
-        Self { sim: RefCell::new(SimArm::new(sim_cfg)), ctrl: Controller::new(chain, cfg).unwrap() }
+        Self {
+            sim: RefCell::new(SimArm::new(sim_cfg)),
+            ctrl: Controller::new(chain, cfg).unwrap(),
+            stall_us: 0,
+        }
     }
 
     /// Run for `seconds`, calling `each` after every cycle.
@@ -32,7 +38,12 @@ impl<const N: usize> Rig<N> {
         let (mut sensor, mut enc, mut drives) = SimArm::handles(&self.sim);
         sensor.set_filter(FilterStage::F1).unwrap();
         for _ in 0..(seconds / DT).round() as usize {
-            let late = self.sim.borrow().injected_lateness_us().unwrap_or(0);
+            let late = self
+                .sim
+                .borrow()
+                .injected_lateness_us()
+                .unwrap_or(0)
+                .max(core::mem::take(&mut self.stall_us));
             let s = self.ctrl.step(&mut sensor, &mut enc, &mut drives, late);
             self.sim.borrow_mut().advance(DT);
             each(&s, &self.sim.borrow());
@@ -447,4 +458,60 @@ fn a_set_point_move_is_as_fast_as_the_joints_allow_and_no_faster() {
     assert!(rig.ctrl.supervisor().latched().is_empty(), "{:?}", rig.ctrl.supervisor().first());
     assert!((rig.sim.borrow().q()[0] - 2.5).abs() < 0.01, "{}", rig.sim.borrow().q()[0]);
     assert!(peak < 1.2 && peak > 0.7 * 1.2, "peak {peak} rad/s");
+}
+
+/// One stop 1 at the peak speed of a set-point move; returns (speed at the trip, time to
+/// the stop 0, distance from the trip to the stop 0, the reference's distance v²/2a).
+fn stop_1_at_speed<const N: usize>(sim: SimConfig<N>, start: [f64; N], reach: f64) -> (f64, f64, f64, f64) {
+    let mut target = start;
+    target[0] += reach;
+    let mut sim = sim;
+    sim.initial_q = start;
+    let mut rig = Rig::<N>::new(sim, ControllerConfig::lab());
+    rig.ready();
+    rig.ctrl.command(Command::Start { mode: Mode::Position, trajectory: None }).unwrap();
+    let (_, t_move) = rig.ctrl.move_duration(&target);
+    rig.ctrl.command(Command::MoveTo { q: target, duration_s: t_move }).unwrap();
+    // A single stall of five periods at the peak speed: an overrun, a stop 1.
+    rig.run(t_move / 2.0, |_, _| {});
+    rig.stall_us = 10_000;
+    let (mut trip, mut end) = (None, None);
+    rig.run(6.0, |s, sim| {
+        if trip.is_none() && !s.faults.is_empty() {
+            trip = Some((s.time_s, sim.q()[0], sim.qd()[0]));
+        }
+        // Stop 0 sends exactly 0 V.
+        if end.is_none() && trip.is_some() && s.volts.iter().all(|v| *v == 0.0) {
+            end = Some((s.time_s, sim.q()[0]));
+        }
+    });
+    let ((t0, q0, v0), (t1, q1)) = (trip.expect("tripped"), end.expect("reached stop 0"));
+    assert!(rig.ctrl.supervisor().latched().contains(Fault::Overrun));
+    let a = ControllerConfig::<N>::lab().stop.decel_rad_s2;
+    (v0, t1 - t0, q1 - q0, v0 * v0 / (2.0 * a))
+}
+
+/// Stop 1 from the peak speed of a move on both arms: the arm decelerates at the
+/// configured rate to rest along its path and then powers off, within the ramp and the
+/// rest cycles, travelling the reference's v²/2a to within 10 % (the tracking lag).
+#[test]
+fn stop_1_decelerates_both_arms_to_rest_then_powers_off() {
+    let mut lab = SimConfig::new(models::lab_2dof());
+    lab.friction = true;
+    let seven = SimConfig::new(models::kraken_7dof());
+    let results = [
+        ("lab_2dof", stop_1_at_speed(lab, HORIZONTAL, 1.5)),
+        ("kraken_7dof", stop_1_at_speed(seven, [0.0, 0.6, 0.0, 1.2, 0.0, -0.5, 0.0], 2.5)),
+    ];
+    let cfg = kraken_control::StopConfig::DEFAULT;
+    for (name, (v, t, d, ideal)) in results {
+        println!(
+            "{name}: stop 1 at {v:.2} rad/s: stop 0 after {t:.3} s (ramp {:.3} s), {d:.3} rad travelled against {ideal:.3} rad ({:+.1} %)",
+            v / cfg.decel_rad_s2,
+            100.0 * (d / ideal - 1.0)
+        );
+        assert!(v > 0.5, "{name}: tripped at speed {v}");
+        assert!(t >= v / cfg.decel_rad_s2 && t < v / cfg.decel_rad_s2 + 0.2, "{name}: {t} s");
+        assert!((d / ideal - 1.0).abs() < 0.1, "{name}: {d} vs {ideal}");
+    }
 }
