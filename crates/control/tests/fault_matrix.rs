@@ -225,18 +225,36 @@ struct Outcome {
     drift: f64,
 }
 
-/// Bring the arm to `at`, inject `inject`, run on; report.
-fn run_case(at: At, inject: Inject) -> Outcome {
-    let mut sim_cfg = SimConfig::new(models::lab_2dof());
-    sim_cfg.initial_q = HORIZONTAL;
-    let sim = RefCell::new(SimArm::new(sim_cfg));
-    let bench = Bench { inject: Cell::new(Inject::None), step: Cell::new(0.0) };
-    let (s, e, d) = SimArm::handles(&sim);
-    let (mut sensor, mut enc, mut drives) = (Sensor(s, &bench), Enc(e, &bench), Drives(d, &bench));
-    sensor.set_filter(FilterStage::F1).unwrap();
-    let mut ctrl = Controller::new(controller_chain(), ControllerConfig::lab()).unwrap();
-    let mut moved_from: Option<(JointVector<2>, f64)> = None;
-    let mut cycle = |ctrl: &mut Controller<2>, bench: &Bench| {
+/// The simulated lab arm behind failing devices, and the controller.
+struct Arm {
+    sim: RefCell<SimArm<2>>,
+    bench: Bench,
+    moved_from: Cell<Option<(JointVector<2>, f64)>>,
+    ctrl: Controller<2>,
+}
+
+impl Arm {
+    fn new() -> Self {
+        let mut sim_cfg = SimConfig::new(models::lab_2dof());
+        sim_cfg.initial_q = HORIZONTAL;
+        let arm = Self {
+            sim: RefCell::new(SimArm::new(sim_cfg)),
+            bench: Bench { inject: Cell::new(Inject::None), step: Cell::new(0.0) },
+            moved_from: Cell::new(None),
+            ctrl: Controller::new(controller_chain(), ControllerConfig::lab()).unwrap(),
+        };
+        SimArm::handles(&arm.sim).0.set_filter(FilterStage::F1).unwrap();
+        arm
+    }
+
+    fn inject(&self, inject: Inject) {
+        self.bench.inject.set(inject);
+        self.moved_from.set(None);
+    }
+
+    /// One period: the plant moved if so injected, the controller's cycle, the plant.
+    fn cycle(&mut self) {
+        let bench = &self.bench;
         let late = match bench.inject.get() {
             Inject::Stall(us) => {
                 bench.inject.set(Inject::None);
@@ -246,58 +264,71 @@ fn run_case(at: At, inject: Inject) -> Outcome {
         };
         if let Inject::Move { per_cycle, to } = bench.inject.get() {
             // Something outside moves joint 0 and holds it there, whatever the drives do.
-            let mut arm = sim.borrow_mut();
-            let (from, moved) = moved_from.get_or_insert((*arm.q(), 0.0));
-            *moved = (*moved + per_cycle).min(to);
+            let mut arm = self.sim.borrow_mut();
+            let (from, moved) = self.moved_from.get().unwrap_or((*arm.q(), 0.0));
+            let moved = (moved + per_cycle).min(to);
+            self.moved_from.set(Some((from, moved)));
             let mut q = *arm.q();
-            q[0] = from[0] + *moved;
+            q[0] = from[0] + moved;
             arm.set_state(&q, &JointVector::zeros());
         }
-        ctrl.step(&mut sensor, &mut enc, &mut drives, late);
-        sim.borrow_mut().advance(DT);
-    };
-    let run = |ctrl: &mut Controller<2>, cycle: &mut dyn FnMut(&mut Controller<2>, &Bench), s: f64| {
-        for _ in 0..(s / DT).round() as usize {
-            cycle(ctrl, &bench);
+        let (s, e, d) = SimArm::handles(&self.sim);
+        let (mut sensor, mut enc, mut drives) = (Sensor(s, bench), Enc(e, bench), Drives(d, bench));
+        self.ctrl.step(&mut sensor, &mut enc, &mut drives, late);
+        self.sim.borrow_mut().advance(DT);
+    }
+
+    fn run(&mut self, seconds: f64) {
+        for _ in 0..(seconds / DT).round() as usize {
+            self.cycle();
         }
-    };
+    }
+
+    fn enabled(&self) -> bool {
+        SimArm::handles(&self.sim).2.is_enabled()
+    }
+}
+
+/// Bring the arm to `at`, inject `inject`, run on; report.
+fn run_case(at: At, inject: Inject) -> Outcome {
+    let mut arm = Arm::new();
     match at {
         At::Init => {}
-        At::Tare => run(&mut ctrl, &mut cycle, 0.01),
-        _ => run(&mut ctrl, &mut cycle, 0.5),
+        At::Tare => arm.run(0.01),
+        _ => arm.run(0.5),
     }
     let expect = match at {
         At::Init => Phase::Init,
         At::Tare => Phase::Tare,
         _ => Phase::Ready,
     };
-    assert_eq!(ctrl.phase(), expect, "{at:?}: {:?}", ctrl.supervisor().first());
+    assert_eq!(arm.ctrl.phase(), expect, "{at:?}: {:?}", arm.ctrl.supervisor().first());
     match at {
-        At::Running(mode) => ctrl.command(Command::Start { mode, trajectory: None }).unwrap(),
+        At::Running(mode) => arm.ctrl.command(Command::Start { mode, trajectory: None }).unwrap(),
         At::Hold => {
-            bench.inject.set(Inject::SensorError(ErrorKind::Stale));
-            run(&mut ctrl, &mut cycle, 0.01);
-            bench.inject.set(Inject::None);
-            run(&mut ctrl, &mut cycle, 0.1);
-            assert_eq!(ctrl.stop_category(), Some(StopCategory::Stop2), "the hold");
+            arm.inject(Inject::SensorError(ErrorKind::Stale));
+            arm.run(0.01);
+            arm.inject(Inject::None);
+            arm.run(0.1);
+            assert_eq!(arm.ctrl.stop_category(), Some(StopCategory::Stop2), "the hold");
         }
         _ => {}
     }
-    bench.inject.set(inject);
-    run(&mut ctrl, &mut cycle, 0.8);
-    bench.inject.set(Inject::None);
-    run(&mut ctrl, &mut cycle, 1.7);
-    let q0 = *sim.borrow().q();
+    arm.inject(inject);
+    arm.run(0.8);
+    arm.inject(Inject::None);
+    arm.run(1.7);
+    let q0 = *arm.sim.borrow().q();
     let mut drift = 0.0_f64;
     for _ in 0..250 {
-        cycle(&mut ctrl, &bench);
-        drift = drift.max((sim.borrow().q() - q0).abs().max());
+        arm.cycle();
+        drift = drift.max((arm.sim.borrow().q() - q0).abs().max());
     }
     Outcome {
-        first: ctrl.supervisor().first(),
-        latched: ctrl.supervisor().latched(),
-        stop: ctrl.stop_category(),
-        enabled: SimArm::handles(&sim).2.is_enabled(),
+        first: arm.ctrl.supervisor().first(),
+        latched: arm.ctrl.supervisor().latched(),
+        stop: arm.ctrl.stop_category(),
+        enabled: arm.enabled(),
         drift,
     }
 }
@@ -389,4 +420,103 @@ fn the_faults_document_is_the_table_of_the_code() {
     let doc = include_str!("../../../docs/FAULTS.md");
     let table = faults_table();
     assert!(doc.contains(&table), "docs/FAULTS.md must hold this table (regenerate it):\n{table}");
+}
+
+/// One step of an operator's or a failing arm's sequence.
+#[derive(Clone, Debug)]
+enum Act {
+    Run(u32),
+    Fail(usize, u32),
+    Tare,
+    Start(usize),
+    Stop,
+    Clear,
+    MoveTo(f64, f64),
+    Admittance(f64, f64),
+    Impedance(f64),
+}
+
+fn act() -> impl proptest::strategy::Strategy<Value = Act> {
+    use proptest::prelude::*;
+    prop_oneof![
+        (1u32..150).prop_map(Act::Run),
+        (0..Fault::ALL.len(), 1u32..40).prop_map(|(f, n)| Act::Fail(f, n)),
+        Just(Act::Tare),
+        (0..Mode::ALL.len()).prop_map(Act::Start),
+        Just(Act::Stop),
+        Just(Act::Clear),
+        (-0.2..0.2f64, 0.0..3.0f64).prop_map(|(q, t)| Act::MoveTo(q, t)),
+        (-1.0..20.0f64, 0.0..3.0f64).prop_map(|(k, m)| Act::Admittance(k, m)),
+        (-100.0..6000.0f64).prop_map(Act::Impedance),
+    ]
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 48, ..Default::default() })]
+
+    /// Whatever the operator sends and whatever fails, in any order: the controller runs a
+    /// mode only with nothing latched, after a completed tare, and after an accepted clear
+    /// of every fault it saw; a start is accepted only from ready; every command is
+    /// answered (accepted or refused, never a panic) and a refused one changes no phase.
+    #[test]
+    fn nothing_runs_without_a_tare_and_an_accepted_clear(acts in proptest::collection::vec(act(), 1..25)) {
+        let mut arm = Arm::new();
+        let (mut tared, mut cleared) = (false, true);
+        let observe = |arm: &Arm, tared: &mut bool, cleared: &mut bool, last: Phase| {
+            if last == Phase::Tare && arm.ctrl.phase() == Phase::Ready {
+                *tared = true;
+            }
+            if !arm.ctrl.supervisor().latched().is_empty() {
+                *cleared = false;
+            }
+            if let Phase::Running(_) = arm.ctrl.phase() {
+                assert!(*tared && *cleared && arm.ctrl.supervisor().latched().is_empty(), "running untared or uncleared");
+            }
+        };
+        for a in acts {
+            let before = arm.ctrl.phase();
+            let cmd = match a {
+                Act::Run(n) | Act::Fail(_, n) => {
+                    if let Act::Fail(f, _) = a {
+                        arm.inject(injection(Fault::ALL[f]));
+                    }
+                    for _ in 0..n {
+                        let last = arm.ctrl.phase();
+                        arm.cycle();
+                        observe(&arm, &mut tared, &mut cleared, last);
+                    }
+                    arm.inject(Inject::None);
+                    continue;
+                }
+                Act::Tare => Command::Tare,
+                Act::Start(m) => Command::Start { mode: Mode::ALL[m], trajectory: None },
+                Act::Stop => Command::Stop,
+                Act::Clear => Command::ClearFaults,
+                Act::MoveTo(dq, t) => Command::MoveTo { q: [HORIZONTAL[0] + dq, HORIZONTAL[1]], duration_s: t },
+                Act::Admittance(k, m) => Command::SetAdmittance(kraken_control::admittance::AxisParams {
+                    mass: m,
+                    stiffness: k,
+                    damping_ratio: 1.0,
+                }),
+                Act::Impedance(k) => Command::SetImpedance { stiffness: k, damping: 30.0 },
+            };
+            let start = matches!(cmd, Command::Start { .. });
+            let clear = cmd == Command::ClearFaults;
+            let answer = arm.ctrl.command(cmd);
+            if answer.is_err() {
+                assert_eq!(arm.ctrl.phase(), before, "a refused command changed the phase");
+            }
+            if start && answer.is_ok() {
+                assert_eq!(before, Phase::Ready);
+            }
+            if clear && answer.is_ok() {
+                cleared = true;
+                assert!(arm.ctrl.supervisor().latched().is_empty());
+                if !tared {
+                    assert_ne!(arm.ctrl.phase(), Phase::Ready, "a clear before any tare went to ready");
+                }
+            }
+            observe(&arm, &mut tared, &mut cleared, before);
+        }
+    }
 }
