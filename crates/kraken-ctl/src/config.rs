@@ -17,6 +17,17 @@
 //! damping_ratio = 1.0
 //! collision_force_n = 40.0
 //!
+//! [safety]                    # docs/FAULTS.md: every fault, its stop and its escalation
+//! stop1_decel_rad_s2 = 2.0      # stop 1: deceleration of the fastest joint
+//! stop1_settle_s = 1.0          # stop 1: time beyond the ramp to come to rest, then stop 0
+//! hold_escalate_s = 10.0        # stop 2: a cause present this long makes it a stop 1
+//! hold_max_error_rad = 0.1      # stop 2: this far off the held position makes it a stop 1
+//! max_following_error_rad = 0.2 # following-error fault while the position loop runs
+//! max_stall_periods = 3         # one wake-up this many periods late is an overrun
+//! move_accel_rad_s2 = 5.0       # peak acceleration of a set-point move
+//! sensor_full_scale = [400.0, 400.0, 800.0, 60.0, 60.0, 60.0] # N, N·m: beyond is implausible
+//! max_wrench_step = [200.0, 200.0, 400.0, 30.0, 30.0, 30.0]   # per sample: above is implausible
+//!
 //! [scenario]
 //! kind = "default"              # default | hold | excitation | poses
 //! push_n = [0.0, 0.15, 0.0]     # the virtual push at the tool (sim), base frame
@@ -90,6 +101,8 @@ pub(crate) struct Config {
     pub model: ModelConfig,
     /// Control law and gains.
     pub controller: ControllerSection,
+    /// Stops and the limits supervised.
+    pub safety: SafetySection,
     /// What the run does.
     pub scenario: ScenarioConfig,
     /// The force/torque sensor: filter stage and mounting.
@@ -288,6 +301,72 @@ impl Default for ControllerSection {
             impedance_damping: 30.0,
             collision_force_n: 40.0,
         }
+    }
+}
+
+/// `[safety]`: how stops are carried out and what the supervisor checks beyond the model's
+/// limits (defaults: `kraken_control`'s).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct SafetySection {
+    /// Stop 1: deceleration of the fastest joint (rad/s²).
+    pub stop1_decel_rad_s2: f64,
+    /// Stop 1: time beyond the ramp to come to rest before a stop 0 (s).
+    pub stop1_settle_s: f64,
+    /// Stop 2: a cause present this long makes it a stop 1 (s).
+    pub hold_escalate_s: f64,
+    /// Stop 2: this far off the held position makes it a stop 1 (rad).
+    pub hold_max_error_rad: f64,
+    /// Following-error bound while the position loop runs (rad).
+    pub max_following_error_rad: f64,
+    /// One wake-up this many periods late is an overrun.
+    pub max_stall_periods: u32,
+    /// Peak acceleration of a set-point move (rad/s²).
+    pub move_accel_rad_s2: f64,
+    /// The sensor's full scale per axis (N, N·m).
+    pub sensor_full_scale: [f64; 6],
+    /// Largest plausible change of a sensor axis between samples (N, N·m).
+    pub max_wrench_step: [f64; 6],
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        let c = kraken_control::ControllerConfig::<1>::lab();
+        Self {
+            stop1_decel_rad_s2: c.stop.decel_rad_s2,
+            stop1_settle_s: c.stop.settle_s,
+            hold_escalate_s: c.stop.hold_escalate_s,
+            hold_max_error_rad: c.stop.hold_max_error_rad,
+            max_following_error_rad: c.max_following_error_rad,
+            max_stall_periods: c.max_stall_periods,
+            move_accel_rad_s2: c.move_accel_rad_s2,
+            sensor_full_scale: c.sensor_full_scale,
+            max_wrench_step: c.max_wrench_step,
+        }
+    }
+}
+
+impl SafetySection {
+    /// Every setting finite and positive (a stall of at least one period).
+    fn validate(&self) -> Result<()> {
+        for (v, key) in [
+            (self.stop1_decel_rad_s2, "safety.stop1_decel_rad_s2"),
+            (self.stop1_settle_s, "safety.stop1_settle_s"),
+            (self.hold_escalate_s, "safety.hold_escalate_s"),
+            (self.hold_max_error_rad, "safety.hold_max_error_rad"),
+            (self.max_following_error_rad, "safety.max_following_error_rad"),
+            (self.move_accel_rad_s2, "safety.move_accel_rad_s2"),
+        ] {
+            check(v.is_finite() && v > 0.0, key, v, "> 0")?;
+        }
+        check(self.max_stall_periods >= 1, "safety.max_stall_periods", self.max_stall_periods, ">= 1")?;
+        for (key, v) in [
+            ("safety.sensor_full_scale", &self.sensor_full_scale),
+            ("safety.max_wrench_step", &self.max_wrench_step),
+        ] {
+            check_debug(v.iter().all(|x| x.is_finite() && *x > 0.0), key, v, "six values > 0")?;
+        }
+        Ok(())
     }
 }
 
@@ -568,6 +647,7 @@ impl Config {
     /// The first key out of range, named.
     pub(crate) fn validate(&self) -> Result<()> {
         self.controller.validate()?;
+        self.safety.validate()?;
         self.scenario.validate()?;
         self.validate_sensor_and_encoders()?;
         if self.hal.backend == Backend::Jr3Q8 && self.hal.q8_pci.is_none() {
@@ -796,6 +876,26 @@ mod tests {
 
     fn err(text: &str) -> String {
         format!("{:#}", Config::parse(text).unwrap_err())
+    }
+
+    /// `[safety]` defaults are the controller's, a setting reaches it, and a bad one is
+    /// named with its range.
+    #[test]
+    fn safety_settings_default_to_the_controllers_and_bad_ones_are_named() {
+        let c = Config::parse("").unwrap();
+        let lab = kraken_control::ControllerConfig::<2>::lab();
+        assert_eq!(c.safety.stop1_decel_rad_s2, lab.stop.decel_rad_s2);
+        assert_eq!(c.safety.max_wrench_step, lab.max_wrench_step);
+        let c = Config::parse("[safety]\nstop1_decel_rad_s2 = 4.0\nmax_stall_periods = 2").unwrap();
+        let cc = crate::run::controller_config(&c, &kraken_dynamics::models::lab_2dof()).unwrap();
+        assert_eq!((cc.stop.decel_rad_s2, cc.max_stall_periods), (4.0, 2));
+        let e = err("[safety]\nhold_escalate_s = 0.0");
+        assert!(e.contains("safety.hold_escalate_s = 0: must be > 0"), "{e}");
+        let e = err("[safety]\nsensor_full_scale = [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]");
+        assert!(e.contains("safety.sensor_full_scale"), "{e}");
+        let e = err("[safety]\nmax_stall_periods = 0");
+        assert!(e.contains("safety.max_stall_periods"), "{e}");
+        assert!(err("[safety]\nstop_decel = 1.0").contains("stop_decel"));
     }
 
     #[test]

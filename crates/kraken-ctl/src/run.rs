@@ -159,7 +159,10 @@ fn controller_model(cfg: &Config, chain: &HostChain) -> Result<(HostChain, Optio
     Ok((model, Some(note)))
 }
 
-fn controller_config<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<ControllerConfig<N>> {
+pub(crate) fn controller_config<const N: usize>(
+    cfg: &Config,
+    chain: &Chain<N>,
+) -> Result<ControllerConfig<N>> {
     let c = &cfg.controller;
     let mut cc = ControllerConfig::<N>::lab();
     cc.dt_s = 1.0 / cfg.rt.rate_hz;
@@ -177,6 +180,16 @@ fn controller_config<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<C
     };
     cc.collision_force_n = c.collision_force_n;
     cc.sensor_in_base = cfg.sensor.sensor_in_base();
+    let s = &cfg.safety;
+    cc.stop.decel_rad_s2 = s.stop1_decel_rad_s2;
+    cc.stop.settle_s = s.stop1_settle_s;
+    cc.stop.hold_escalate_s = s.hold_escalate_s;
+    cc.stop.hold_max_error_rad = s.hold_max_error_rad;
+    cc.max_following_error_rad = s.max_following_error_rad;
+    cc.max_stall_periods = s.max_stall_periods;
+    cc.move_accel_rad_s2 = s.move_accel_rad_s2;
+    cc.sensor_full_scale = s.sensor_full_scale;
+    cc.max_wrench_step = s.max_wrench_step;
     Ok(cc)
 }
 
