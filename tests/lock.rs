@@ -19,7 +19,8 @@ fn a_second_kraken_ctl_on_the_same_card_is_refused_and_the_first_runs_on() {
         &cfg,
         format!(
             "[telemetry]\ninstance = \"{instance}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
-             [scenario]\nkind = \"hold\"\n[hal]\nlock_dir = \"{}\"\n",
+             [scenario]\nkind = \"hold\"\n[hal]\nlock_dir = \"{}\"\n\
+             [safety]\nmax_stall_periods = 500\n",
             log.display(),
             dir.path().display()
         ),

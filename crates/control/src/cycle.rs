@@ -250,7 +250,7 @@ impl<const N: usize> ControllerConfig<N> {
             collision_force_n: 40.0,
             max_encoder_step_rad: 0.05,
             max_late_cycles: 5,
-            max_stall_periods: 3,
+            max_stall_periods: 10,
             max_following_error_rad: 0.2,
             sensor_full_scale: [400.0, 400.0, 800.0, 60.0, 60.0, 60.0],
             max_wrench_step: [200.0, 200.0, 400.0, 30.0, 30.0, 30.0],

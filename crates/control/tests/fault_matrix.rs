@@ -162,8 +162,8 @@ fn injection(f: Fault) -> Inject {
         Fault::DriveFault => Inject::DriveError,
         // 150 N on the sensor: a tool force far above the 40 N threshold.
         Fault::Collision => Inject::SensorLoad(150.0),
-        // One stall of five periods.
-        Fault::Overrun => Inject::Stall(10_000),
+        // One stall of fifteen periods.
+        Fault::Overrun => Inject::Stall(30_000),
         Fault::FollowingError => Inject::DriveReversed,
     }
 }

@@ -472,9 +472,9 @@ fn stop_1_at_speed<const N: usize>(sim: SimConfig<N>, start: [f64; N], reach: f6
     rig.ctrl.command(Command::Start { mode: Mode::Position, trajectory: None }).unwrap();
     let (_, t_move) = rig.ctrl.move_duration(&target);
     rig.ctrl.command(Command::MoveTo { q: target, duration_s: t_move }).unwrap();
-    // A single stall of five periods at the peak speed: an overrun, a stop 1.
+    // A single stall of fifteen periods at the peak speed: an overrun, a stop 1.
     rig.run(t_move / 2.0, |_, _| {});
-    rig.stall_us = 10_000;
+    rig.stall_us = 30_000;
     let (mut trip, mut end) = (None, None);
     rig.run(6.0, |s, sim| {
         if trip.is_none() && !s.faults.is_empty() {

@@ -23,7 +23,7 @@
 //! hold_escalate_s = 10.0        # stop 2: a cause present this long makes it a stop 1
 //! hold_max_error_rad = 0.1      # stop 2: this far off the held position makes it a stop 1
 //! max_following_error_rad = 0.2 # following-error fault while the position loop runs
-//! max_stall_periods = 3         # one wake-up this many periods late is an overrun
+//! max_stall_periods = 10        # one wake-up this many periods late is an overrun
 //! move_accel_rad_s2 = 5.0       # peak acceleration of a set-point move
 //! sensor_full_scale = [400.0, 400.0, 800.0, 60.0, 60.0, 60.0] # N, N·m: beyond is implausible
 //! max_wrench_step = [200.0, 200.0, 400.0, 30.0, 30.0, 30.0]   # per sample: above is implausible

@@ -13,11 +13,16 @@ fn kraken_ctl() -> Command {
     Command::new(env!("CARGO_BIN_EXE_kraken-ctl"))
 }
 
+/// Live runs share two cores with the other tests, without real-time scheduling: a stall of
+/// many periods is the test machine's, not the controller's (the overrun fault has its own
+/// tests in kraken-control).
+const STALL_TOLERANT: &str = "[safety]\nmax_stall_periods = 500\n";
+
 fn config(dir: &Path, instance: &str, extra: &str) -> std::path::PathBuf {
     let path = dir.join("kraken.toml");
     let text = format!(
         "[telemetry]\ninstance = \"{instance}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
-         [hal]\nlock_dir = \"{}\"\n{extra}",
+         [hal]\nlock_dir = \"{}\"\n{STALL_TOLERANT}{extra}",
         dir.join("run.mcap").display(),
         dir.display()
     );
