@@ -160,7 +160,8 @@ def identify_call(x: dict[str, Any]):
 def controller_inputs(rng: np.random.Generator, exact: bool) -> dict[str, np.ndarray]:
     del rng
     return {
-        "q0": np.array([0.0, 2.0]),
+        # Inside joint 2's limit of 2 rad (supervised from the tare on).
+        "q0": np.array([0.0, 1.9]),
         "wrench": np.array([0.0, 0.0, 15.0, 0.0, 0.0, 0.0]),
         "target": np.array([0.0, 1.0]) if exact else np.array([0.1, 1.7]),
         "kp": np.array([1500.0, 1200.0]),
@@ -177,7 +178,7 @@ def controller_call(x: dict[str, Any]):
         out.append(ctrl.step(0.002 * (k + 1), x["q0"], x["wrench"]))
         if k == 30:
             ctrl.start("position")
-            ctrl.move_to(x["target"], 1.0)
+            ctrl.move_to(x["target"], 2.0)
     return np.array(out)
 
 
