@@ -178,7 +178,8 @@ def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
           "/base_wrench":    {"t", "stamp_ns", "wrench": (N, 6), "frame_id": str},  # raw sensor reading
           "/external_wrench": {"t", "stamp_ns", "wrench": (N, 6), "frame_id": str}, # estimate, base frame
           "/kraken/cycle":   {"t", "stamp_ns", "cycle": (N,) uint64, "phase": (N,) uint8,
-                              "mode": (N,) uint8, "faults": (N,) uint32, "sensor_counter",
+                              "mode": (N,) uint8, "stop": (N,) uint8 (0, 1, 2; 255 none),
+                              "faults": (N,) uint32, "sensor_counter",
                               "wake_late_ns", "compute_ns", "period_ns", "overruns": (N,) uint32,
                               "unexplained": (N,), "tool_force": (N, 3), "volts": (N, n),
                               "acceleration": (N, n)},
@@ -271,7 +272,8 @@ class Controller:
     def sample(self) -> dict[str, Any] | None:
         """The last cycle: ``time``, ``q``, ``qd``, ``qdd``, ``q_cmd``, ``torque_cmd``,
         ``volts``, ``wrench_raw``, ``wrench_ext`` (estimated external wrench, base frame),
-        ``tool_force``, ``unexplained``, ``sensor_counter``, ``phase``, ``faults``."""
+        ``tool_force``, ``unexplained``, ``sensor_counter``, ``phase``, ``faults``, ``stop``
+        (the stop category carried out in the fault phase, 0, 1 or 2; ``None`` otherwise)."""
 
 class SimArm:
     """The project's simulated arm (``kraken-hal`` sim): rigid-body plant, motors and

@@ -294,6 +294,7 @@ impl<const N: usize> CtrlState<N> {
             sensor_counter,
             phase,
             faults,
+            stop,
         } = s;
         let d = PyDict::new(py);
         d.set_item("time", time_s)?;
@@ -310,6 +311,7 @@ impl<const N: usize> CtrlState<N> {
         d.set_item("sensor_counter", sensor_counter)?;
         d.set_item("phase", phase.name())?;
         d.set_item("faults", faults.iter().map(|f| f.name()).collect::<Vec<_>>())?;
+        d.set_item("stop", stop.map(|c| c.number()))?;
         Ok(Some(d))
     }
 }

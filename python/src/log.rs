@@ -106,6 +106,7 @@ pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyD
     d.set_item("cycle", PyArray1::from_iter(py, c.iter().map(|m| m.cycle)))?;
     d.set_item("phase", PyArray1::from_iter(py, c.iter().map(|m| m.phase)))?;
     d.set_item("mode", PyArray1::from_iter(py, c.iter().map(|m| m.mode)))?;
+    d.set_item("stop", PyArray1::from_iter(py, c.iter().map(|m| m.stop)))?;
     d.set_item("faults", PyArray1::from_iter(py, c.iter().map(|m| m.faults)))?;
     d.set_item("sensor_counter", PyArray1::from_iter(py, c.iter().map(|m| m.sensor_counter)))?;
     d.set_item("wake_late_ns", PyArray1::from_iter(py, c.iter().map(|m| m.wake_late_ns)))?;

@@ -126,9 +126,12 @@ def test_hard_push_trips_the_collision_reflex_and_clears(lab: kraken.Robot) -> N
     assert "collision" in loop.ctrl.faults
     name, _, when = loop.ctrl.first_fault
     assert name == "collision" and 0.5 < when < 0.8  # the push came at 0.5 s
+    assert loop.ctrl.sample["stop"] == 2  # a collision holds with power on: stop 2
     loop.run(0.5)  # the push is over; the safe state holds
     loop.ctrl.clear_faults()
     assert loop.ctrl.phase == "ready" and loop.ctrl.faults == []
+    loop.run(0.01)
+    assert loop.ctrl.sample["stop"] is None
     with pytest.raises(kraken.CommandRefused):
         loop.ctrl.clear_faults()
 

@@ -43,6 +43,7 @@ def expected(k: int) -> dict:
         "phase": 2 if k < 100 else 3,
         "mode": 255 if k < 100 else (k // 250) % 4,
         "faults": 0 if k < 900 else 1 << 11,
+        "stop": 255 if k < 900 else 2,
         "sensor_counter": 7 + 3 * k,
         "unexplained": (k % 100) / 100.0,
         "wake_late_ns": 1000 + k % 50,
@@ -173,6 +174,7 @@ def test_every_field_of_every_topic(log_path: Path) -> None:
                 for field in (
                     "phase",
                     "mode",
+                    "stop",
                     "faults",
                     "sensor_counter",
                     "wake_late_ns",

@@ -389,6 +389,8 @@ pub struct CycleSample<const N: usize> {
     pub phase: Phase,
     /// Latched faults.
     pub faults: FaultSet,
+    /// The stop carried out (in the fault phase).
+    pub stop: Option<StopCategory>,
 }
 
 /// One cycle's force/torque reading.
@@ -708,6 +710,7 @@ impl<const N: usize> Controller<N> {
             sensor_counter: reading.counter,
             phase: self.phase,
             faults: self.supervisor.latched(),
+            stop: self.stop_category(),
         }
     }
 

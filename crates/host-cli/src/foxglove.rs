@@ -380,6 +380,7 @@ struct Cycle<'a> {
     phase_name: &'static str,
     mode: u8,
     mode_name: &'static str,
+    stop: u8,
     faults: u32,
     fault_names: Vec<&'static str>,
     sensor_counter: u32,
@@ -405,6 +406,7 @@ impl<'a> Cycle<'a> {
             reserved: _, // padding
             phase,
             mode,
+            stop,
             faults,
             sensor_counter,
             q: _,          // joint states
@@ -426,6 +428,7 @@ impl<'a> Cycle<'a> {
             phase_name: phase_name(*phase),
             mode: *mode,
             mode_name: mode_name(u32::from(*mode)).unwrap_or("none"),
+            stop: *stop,
             faults: *faults,
             fault_names: fault_names(*faults).collect(),
             sensor_counter: *sensor_counter,
@@ -596,6 +599,7 @@ fn cycle_schema() -> serde_json::Value {
             "phase_name": { "type": "string" },
             "mode": int("0 position, 1 joint admittance, 2 Cartesian admittance, 3 impedance, 255 not running"),
             "mode_name": { "type": "string" },
+            "stop": int("stop carried out in the fault phase: 0, 1, 2 (IEC 60204-1), 255 none"),
             "faults": int("latched faults, bit n = kraken_control::Fault n"),
             "fault_names": { "type": "array", "items": { "type": "string" } },
             "sensor_counter": int("force sensor sample counter"),

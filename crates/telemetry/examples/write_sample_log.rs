@@ -29,6 +29,8 @@ fn sample(k: u64) -> TelemetrySample {
         phase: if k < 100 { 2 } else { 3 },
         mode: if k < 100 { 255 } else { ((k / 250) % 4) as u8 },
         faults: if k < 900 { 0 } else { 1 << 11 },
+        // Fault 11 is the collision: a stop 2.
+        stop: if k < 900 { 255 } else { 2 },
         sensor_counter: (7 + 3 * k) as u32,
         unexplained: (k % 100) as f64 / 100.0,
         timing: CycleTiming {

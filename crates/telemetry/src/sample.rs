@@ -93,8 +93,11 @@ telemetry_sample! {
     /// Mode while running: 0 position, 1 joint admittance, 2 Cartesian admittance, 3
     /// impedance; 255 when not running.
     mode: u8 = 255, unit "", single, log [TOPIC_CYCLE."mode"];
+    /// The stop carried out in the fault phase: 0, 1 or 2 (IEC 60204-1 stop category);
+    /// 255 when none.
+    stop: u8 = 255, unit "", single, log [TOPIC_CYCLE."stop"];
     /// Padding (zero).
-    reserved: [u8; 2] = [0; 2], unit "", single, log [];
+    reserved: [u8; 1] = [0; 1], unit "", single, log [];
     /// Latched faults, bit `kraken_control::Fault as u8`.
     faults: u32 = 0, unit "", single, log [TOPIC_CYCLE."faults"];
     /// Sensor sample counter.
@@ -156,6 +159,7 @@ impl TelemetrySample {
             sensor_counter,
             phase,
             faults,
+            stop,
         } = *s;
         let mode = match phase {
             kraken_control::Phase::Running(m) => m as u8,
@@ -167,7 +171,8 @@ impl TelemetrySample {
             dof: N.min(MAX_DOF) as u32,
             phase: phase.code(),
             mode,
-            reserved: [0; 2],
+            stop: stop.map_or(255, |c| c.number()),
+            reserved: [0; 1],
             faults: faults.0,
             sensor_counter: u32::from(sensor_counter),
             q: pad(&q),

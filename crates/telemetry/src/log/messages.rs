@@ -126,6 +126,8 @@ pub struct CycleMsg {
     /// Mode while running (0 position, 1 joint admittance, 2 Cartesian admittance, 3
     /// impedance), 255 otherwise.
     pub mode: u8,
+    /// The stop carried out in the fault phase (0, 1, 2), 255 otherwise.
+    pub stop: u8,
     /// Latched faults, bit `kraken_control::Fault as u8`.
     pub faults: u32,
     /// Force sensor sample counter.
@@ -171,6 +173,7 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
         reserved: _, // padding
         phase,
         mode,
+        stop,
         faults,
         sensor_counter,
         q: _,          // joint states
@@ -190,6 +193,7 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     w.u64(*cycle);
     w.u8(*phase);
     w.u8(*mode);
+    w.u8(*stop);
     w.u32(*faults);
     w.u32(*sensor_counter);
     w.u32(*wake_late_ns);
@@ -211,6 +215,7 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         cycle: r.u64("cycle")?,
         phase: r.u8("phase")?,
         mode: r.u8("mode")?,
+        stop: r.u8("stop")?,
         faults: r.u32("faults")?,
         sensor_counter: r.u32("sensor_counter")?,
         wake_late_ns: r.u32("wake_late_ns")?,

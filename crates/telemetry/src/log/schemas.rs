@@ -131,6 +131,9 @@ uint8 phase
 # Mode while running: 0 position, 1 joint admittance, 2 Cartesian admittance,
 # 3 impedance; 255 when not running.
 uint8 mode
+# Stop carried out in the fault phase: 0, 1 or 2 (IEC 60204-1 stop category); 255 when
+# none (docs/FAULTS.md).
+uint8 stop
 # Latched faults, bit n = kraken_control::Fault with code n.
 uint32 faults
 # Force sensor sample counter.
