@@ -19,7 +19,7 @@ use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm as Sim, SimConfig};
 use kraken_hal::{
     DriveModel, EncoderScale, Encoders, ErrorKind, ErrorType, FilterStage, ForceTorqueSensor, JointMask,
-    MotorDrives, SensorStatus, WrenchSample, clamp_volts,
+    MotorDrives, SensorStatus, StopInput, WrenchSample, clamp_volts,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -163,6 +163,10 @@ impl<const N: usize> MotorDrives<N> for CapturedDrives<N> {
     }
     fn is_enabled(&self) -> bool {
         self.enabled
+    }
+    fn stop_input(&mut self) -> Result<StopInput, ErrorKind> {
+        // Python hands over angles and a wrench only: no E-stop circuit behind these drives.
+        Ok(StopInput::Released)
     }
     fn command_volts(&mut self, volts: &[f64; N]) -> Result<JointMask, ErrorKind> {
         if !self.enabled {

@@ -8,7 +8,8 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use kraken_control::{Command, Controller, ControllerConfig, Mode, Phase};
 use kraken_dynamics::{BaseMotion, Chain, JointVector, models};
 use kraken_hal::{
-    EncoderScale, Encoders, ErrorKind, ErrorType, ForceTorqueSensor, JointMask, MotorDrives, WrenchSample,
+    EncoderScale, Encoders, ErrorKind, ErrorType, ForceTorqueSensor, JointMask, MotorDrives, StopInput,
+    WrenchSample,
 };
 use std::hint::black_box;
 
@@ -74,6 +75,10 @@ impl<const N: usize> MotorDrives<N> for Drives {
     }
     fn is_enabled(&self) -> bool {
         self.0
+    }
+    fn stop_input(&mut self) -> Result<StopInput, ErrorKind> {
+        // A bench fixture: no E-stop wired, always released.
+        Ok(StopInput::Released)
     }
     fn command_volts(&mut self, v: &[f64; N]) -> Result<JointMask, ErrorKind> {
         black_box(v);

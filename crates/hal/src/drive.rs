@@ -1,4 +1,5 @@
-//! Motor drives, commanded in volts, and the drive model that turns torque into volts.
+//! Motor drives, commanded in volts, with their enable output, brakes and E-stop input; and
+//! the drive model that turns torque into volts.
 
 use crate::error::ErrorType;
 
@@ -101,35 +102,77 @@ pub fn clamp_volts<const N: usize>(
     Ok((out, clamped))
 }
 
-/// `N` motor drives commanded together.
+/// What the E-stop / enable-switch circuit reads, at the drive card's digital input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum StopInput {
+    /// The circuit is closed: power may be given.
+    Released,
+    /// The E-stop is pressed (or the enable switch let go, or the loop is open): stop 0.
+    Pressed,
+}
+
+impl StopInput {
+    /// True if pressed.
+    pub fn is_pressed(self) -> bool {
+        self == Self::Pressed
+    }
+}
+
+/// `N` motor drives commanded together, with their drive-enable output, their brakes and
+/// the E-stop input wired to the same card.
 ///
-/// Disabled drives output 0 V. A command is written to all channels at once (the Q8's
-/// simultaneous update), so joints never see half a command.
+/// Disabled drives output 0 V, their enable output is off and their brakes are applied. The
+/// brakes are fail-safe (spring-applied, released by power): engaged whenever the drives
+/// are not powered. A command is written to all channels at once (the Q8's simultaneous
+/// update), so joints never see half a command.
 pub trait MotorDrives<const N: usize>: ErrorType {
-    /// Enable the drives (outputs start at 0 V).
+    /// Enable the drives: outputs at 0 V, the drive-enable output on, then the brakes
+    /// released (in that order: the amplifiers hold the joints before the brakes let go).
     ///
     /// # Errors
-    /// The driver's error; the drives stay disabled.
+    /// The driver's error; the drives stay disabled and the brakes applied.
     fn enable(&mut self) -> Result<(), Self::Error>;
 
-    /// Outputs to 0 V, then disable.
+    /// Outputs to 0 V, the drive-enable output off, the brakes applied.
     ///
     /// # Errors
-    /// The driver's error (the outputs are still set to 0 V where possible).
+    /// The driver's error (0 V, enable off and brakes on are still written where possible).
     fn disable(&mut self) -> Result<(), Self::Error>;
 
-    /// Best-effort safe stop that cannot fail: 0 V on every output, drives disabled.
+    /// Stop 0, best effort and unable to fail: 0 V on every output, the drive-enable output
+    /// off, the brakes applied.
     fn safe_stop(&mut self);
 
-    /// True while the drives are enabled.
+    /// True while the driver holds the drives enabled: enabled, and no stop seen since. A
+    /// hardware watchdog that fired on its own shows at the next
+    /// [`command_volts`](Self::command_volts), as its error; from then on this is false.
     fn is_enabled(&self) -> bool;
+
+    /// True while the brakes are applied, as the driver last set them.
+    ///
+    /// The default, `!self.is_enabled()`, is what this trait's contract makes true of every
+    /// implementation: only [`enable`](Self::enable) releases the brakes, and everything
+    /// that ends "enabled" applies them. A driver whose brakes can engage on their own
+    /// (a watchdog) overrides it.
+    fn brakes_engaged(&self) -> bool {
+        !self.is_enabled()
+    }
+
+    /// Read the E-stop / enable-switch input.
+    ///
+    /// # Errors
+    /// The driver's error when the input cannot be read (the caller should treat that as
+    /// pressed).
+    fn stop_input(&mut self) -> Result<StopInput, Self::Error>;
 
     /// Command every drive (V). Values beyond the range are clamped and reported in the
     /// returned mask.
     ///
     /// # Errors
     /// [`crate::ErrorKind::OutOfRange`] for a value that is not finite (then every output is
-    /// set to 0 V), [`crate::ErrorKind::NotReady`] when disabled.
+    /// set to 0 V), [`crate::ErrorKind::NotReady`] when disabled,
+    /// [`crate::ErrorKind::DeviceFault`] when a watchdog fired (the drives are then disabled,
+    /// brakes applied).
     fn command_volts(&mut self, volts: &[f64; N]) -> Result<JointMask, Self::Error>;
 }
 
@@ -145,6 +188,12 @@ impl<const N: usize, T: MotorDrives<N> + ?Sized> MotorDrives<N> for &mut T {
     }
     fn is_enabled(&self) -> bool {
         (**self).is_enabled()
+    }
+    fn brakes_engaged(&self) -> bool {
+        (**self).brakes_engaged()
+    }
+    fn stop_input(&mut self) -> Result<StopInput, Self::Error> {
+        (**self).stop_input()
     }
     fn command_volts(&mut self, volts: &[f64; N]) -> Result<JointMask, Self::Error> {
         (**self).command_volts(volts)

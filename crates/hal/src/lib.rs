@@ -18,7 +18,7 @@ pub mod ft;
 pub mod lowpass;
 pub mod mmio;
 
-pub use drive::{DriveModel, JointMask, MotorDrives, NonFiniteVolts, clamp_volts};
+pub use drive::{DriveModel, JointMask, MotorDrives, NonFiniteVolts, StopInput, clamp_volts};
 pub use encoder::{EncoderScale, Encoders};
 pub use error::{Error, ErrorKind, ErrorType};
 pub use ft::{

@@ -7,8 +7,10 @@ mod suite;
 
 use core::cell::RefCell;
 use core::f64::consts::{FRAC_PI_2, TAU};
-use kraken_hal::q8::{Q8, Q8Channel, Q8Config, Q8Drives, Q8Encoders, Q8Error, fake::FakeQ8, regs, split};
-use kraken_hal::{EncoderScale, Encoders, Error, ErrorKind, JointMask, Mmio, MotorDrives};
+use kraken_hal::q8::{
+    Level, Q8, Q8Channel, Q8Config, Q8Drives, Q8Encoders, Q8Error, fake::FakeQ8, regs, split,
+};
+use kraken_hal::{EncoderScale, Encoders, Error, ErrorKind, JointMask, Mmio, MotorDrives, StopInput};
 use proptest::prelude::*;
 
 type Card = RefCell<Q8<FakeQ8>>;
@@ -610,4 +612,154 @@ fn q8_encoders_conform() {
             }
         }
     });
+}
+
+// ---------------------------------------------------------------- enable, brakes, E-stop
+
+/// Register access that records every value written to the digital I/O register, in order.
+struct Recording<'a> {
+    card: &'a mut FakeQ8,
+    io_writes: Vec<u32>,
+}
+
+impl Mmio for Recording<'_> {
+    fn read_u8(&mut self, offset: usize) -> u8 {
+        self.card.read_u8(offset)
+    }
+    fn write_u8(&mut self, offset: usize, value: u8) {
+        self.card.write_u8(offset, value)
+    }
+    fn read_u16(&mut self, offset: usize) -> u16 {
+        self.card.read_u16(offset)
+    }
+    fn write_u16(&mut self, offset: usize, value: u16) {
+        self.card.write_u16(offset, value)
+    }
+    fn read_u32(&mut self, offset: usize) -> u32 {
+        self.card.read_u32(offset)
+    }
+    fn write_u32(&mut self, offset: usize, value: u32) {
+        if offset == regs::DIGITAL_IO {
+            self.io_writes.push(value);
+        }
+        self.card.write_u32(offset, value)
+    }
+}
+
+/// The card's levels on the default enable (0) and brake (1) lines; `None` while undriven.
+fn power_lines(card: &Card) -> (Option<bool>, Option<bool>) {
+    fake(card, |f| (f.digital_output(0), f.digital_output(1)))
+}
+
+#[test]
+fn open_makes_the_enable_and_brake_lines_outputs_at_off() {
+    let card = card(Q8Config::DEFAULT);
+    // Channels 0 and 1 outputs, every other line (the E-stop on 2) an input.
+    assert_eq!(fake(&card, |f| f.digital_direction()), 0b11);
+    assert_eq!(card.borrow().output_mask(), 0b11);
+    // Active high: low = amplifiers disabled, brakes applied.
+    assert_eq!(power_lines(&card), (Some(false), Some(false)));
+    assert!(card.borrow().brakes_engaged() && !card.borrow().enable_output_on());
+}
+
+#[test]
+fn enable_switches_the_enable_output_on_then_releases_the_brakes_and_a_stop_reverses_it() {
+    let mut f = FakeQ8::new();
+    let mut q8 = Q8::new(Recording { card: &mut f, io_writes: Vec::new() }, Q8Config::DEFAULT).unwrap();
+    q8.mmio_mut().io_writes.clear();
+    q8.enable().unwrap();
+    // Bit 0 enable, bit 1 brake release: enable first, then both.
+    assert_eq!(q8.mmio().io_writes, [0b01, 0b11]);
+    assert!(q8.enable_output_on() && !q8.brakes_engaged());
+    assert_eq!(
+        (q8.mmio().card.digital_output(0), q8.mmio().card.digital_output(1)),
+        (Some(true), Some(true))
+    );
+    q8.command_volts(&[Q8Channel::same(0)], &[3.0]).unwrap();
+    q8.mmio_mut().io_writes.clear();
+    q8.disable().unwrap();
+    // 0 V, then the enable output off (brakes still released), then the brakes applied.
+    assert_eq!(q8.mmio().io_writes, [0b10, 0b00]);
+    assert_eq!(q8.mmio().card.outputs_volts(), [0.0; 8]);
+    assert!(!q8.enable_output_on() && q8.brakes_engaged() && !q8.is_enabled());
+
+    q8.enable().unwrap();
+    q8.mmio_mut().io_writes.clear();
+    q8.safe_stop();
+    assert_eq!(q8.mmio().io_writes, [0b10, 0b00]);
+    assert_eq!(q8.mmio().card.digital_direction(), 0b11);
+}
+
+#[test]
+fn the_drives_handle_sets_the_lines_at_their_configured_channels_and_levels() {
+    let config = Q8Config {
+        enable_output: 7,
+        enable_level: Level::Low,
+        brake_output: 12,
+        brake_release_level: Level::High,
+        ..Q8Config::DEFAULT
+    };
+    let card = card(config);
+    let lines = || fake(&card, |f| (f.digital_output(7), f.digital_output(12)));
+    assert_eq!(fake(&card, |f| f.digital_direction()), 1 << 7 | 1 << 12);
+    // Enable active low: high is "disabled".
+    assert_eq!(lines(), (Some(true), Some(false)));
+    let mut drives = Q8Drives::new(&card, joints::<2>()).unwrap();
+    assert!(drives.brakes_engaged());
+    drives.enable().unwrap();
+    assert_eq!(lines(), (Some(false), Some(true)));
+    assert!(!drives.brakes_engaged());
+    drives.safe_stop();
+    assert_eq!(lines(), (Some(true), Some(false)));
+    assert!(drives.brakes_engaged());
+    drives.enable().unwrap();
+    drop(drives);
+    assert_eq!(lines(), (Some(true), Some(false)), "dropping the handle is a stop 0");
+}
+
+#[test]
+fn the_estop_input_is_read_at_its_configured_level() {
+    let card = card(Q8Config::DEFAULT);
+    let mut drives = Q8Drives::new(&card, joints::<1>()).unwrap();
+    // Default: input 2, high while pressed (an open loop lets the pull-up win).
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Released);
+    fake(&card, |f| f.set_digital_input(2, true));
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Pressed);
+    // Another line changing is not the E-stop.
+    fake(&card, |f| {
+        f.set_digital_input(2, false);
+        f.set_digital_input(3, true);
+    });
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Released);
+    // A card off the bus cannot be read: an error, not "released".
+    fake(&card, |f| f.set_all_ones(true));
+    assert_eq!(drives.stop_input().unwrap_err(), Q8Error::Disconnected);
+    fake(&card, |f| f.set_all_ones(false));
+
+    let card = self::card(Q8Config { estop_input: 20, estop_pressed_level: Level::Low, ..Q8Config::DEFAULT });
+    let mut drives = Q8Drives::new(&card, joints::<1>()).unwrap();
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Pressed, "active low, line low");
+    fake(&card, |f| f.set_digital_input(20, true));
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Released);
+}
+
+#[test]
+fn a_watchdog_expiry_lets_go_of_the_enable_line_and_the_driver_drives_it_off() {
+    let card = card(Q8Config::DEFAULT);
+    let mut drives = enabled(&card, joints::<2>());
+    drives.command_volts(&[3.0, -3.0]).unwrap();
+    assert_eq!(power_lines(&card), (Some(true), Some(true)));
+    // The loop dies: 6 ms later the card releases its digital outputs (inputs, undriven: the
+    // wiring's pull-downs make them "disabled, brakes applied").
+    fake(&card, |f| f.tick(6_000_000));
+    assert!(fake(&card, |f| f.watchdog_expired()));
+    assert_eq!(power_lines(&card), (None, None));
+    assert_eq!(fake(&card, |f| f.outputs_volts()), [0.0; 8]);
+    // A live driver reads the expiry at its next command and drives both lines off again.
+    assert_eq!(drives.command_volts(&[3.0, -3.0]).unwrap_err(), Q8Error::WatchdogExpired);
+    assert_eq!(power_lines(&card), (Some(false), Some(false)));
+    assert!(!drives.is_enabled() && drives.brakes_engaged());
+    // Enabling again turns them on.
+    drives.enable().unwrap();
+    assert_eq!(power_lines(&card), (Some(true), Some(true)));
 }

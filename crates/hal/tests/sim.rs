@@ -8,7 +8,7 @@ use kraken_dynamics::{BaseMotion, GRAVITY_EARTH, JointVector, Vec3, models};
 use kraken_hal::sim::filter::{JR3_RATE_HZ, Jr3Cascade};
 use kraken_hal::sim::world::{Cable, LinkHydro, Obstacle, ScriptedForce, Water};
 use kraken_hal::sim::{Fault, FaultEvent, SimArm, SimConfig};
-use kraken_hal::{Encoders, Error, ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives};
+use kraken_hal::{Encoders, Error, ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives, StopInput};
 
 fn quiet<const N: usize>(mut cfg: SimConfig<N>) -> SimConfig<N> {
     cfg.sensor.noise_std = [0.0; 6];
@@ -333,4 +333,36 @@ fn new_handles_report_the_filter_in_use() {
     sensor.set_filter(FilterStage::F4).unwrap();
     let (again, _, _) = SimArm::handles(&cell);
     assert_eq!(again.filter(), FilterStage::F4);
+}
+
+#[test]
+fn the_estop_input_follows_the_button_and_the_injected_fault() {
+    let mut cfg = held(quiet(SimConfig::new(models::lab_2dof())));
+    cfg.faults[0] = Some(FaultEvent { fault: Fault::EStop, start_s: 0.1, duration_s: 0.05 });
+    let cell = RefCell::new(SimArm::new(cfg));
+    let (_, _, mut drives) = SimArm::handles(&cell);
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Released);
+    cell.borrow_mut().set_estop(true);
+    assert!(cell.borrow().estop_pressed());
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Pressed);
+    cell.borrow_mut().set_estop(false);
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Released);
+    let mut pressed_reads = 0;
+    for _ in 0..100 {
+        cell.borrow_mut().advance(0.002);
+        let now = cell.borrow().time_s();
+        let pressed = drives.stop_input().unwrap().is_pressed();
+        // Pressed inside [0.1, 0.15) s, released outside (a read at an edge may go either way).
+        if (0.1 + 1e-6..0.15 - 1e-6).contains(&now) {
+            assert!(pressed, "released inside the window at {now}");
+        } else if !(0.1 - 1e-6..=0.15 + 1e-6).contains(&now) {
+            assert!(!pressed, "pressed outside the window at {now}");
+        }
+        pressed_reads += usize::from(pressed);
+    }
+    assert!((25..=26).contains(&pressed_reads), "{pressed_reads} reads of 2 ms pressed for 50 ms");
+    // A borrowed simulator is busy, not "released".
+    let held = cell.borrow_mut();
+    assert_eq!(drives.stop_input().unwrap_err().kind(), ErrorKind::Busy);
+    drop(held);
 }

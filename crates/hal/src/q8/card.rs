@@ -3,7 +3,7 @@
 
 use super::error::Q8Error;
 use super::regs;
-use crate::drive::{JointMask, NonFiniteVolts, clamp_volts};
+use crate::drive::{JointMask, NonFiniteVolts, StopInput, clamp_volts};
 use crate::encoder::EncoderScale;
 use crate::mmio::Mmio;
 
@@ -20,6 +20,31 @@ impl Q8Channel {
     /// Encoder `channel` and DAC `channel`: the usual wiring, joint on one channel number.
     pub const fn same(channel: usize) -> Self {
         Self { encoder: channel, dac: channel }
+    }
+}
+
+/// The level of a digital line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Level {
+    /// Logic low (0 V).
+    Low,
+    /// Logic high.
+    High,
+}
+
+impl Level {
+    /// The other level.
+    #[must_use]
+    pub const fn inverted(self) -> Self {
+        match self {
+            Self::Low => Self::High,
+            Self::High => Self::Low,
+        }
+    }
+
+    /// True for [`Level::High`].
+    pub const fn is_high(self) -> bool {
+        matches!(self, Self::High)
     }
 }
 
@@ -43,6 +68,18 @@ pub struct Q8Config {
     pub stuck_volts: f64,
     /// Commands are clamped to `[-volt_limit, volt_limit]` (V, at most 10).
     pub volt_limit: f64,
+    /// Digital channel (0..32) of the drive-enable output to the amplifiers.
+    pub enable_output: u8,
+    /// The level of [`Q8Config::enable_output`] that enables the amplifiers.
+    pub enable_level: Level,
+    /// Digital channel (0..32) of the brake output (fail-safe brakes: powered = released).
+    pub brake_output: u8,
+    /// The level of [`Q8Config::brake_output`] that releases the brakes.
+    pub brake_release_level: Level,
+    /// Digital channel (0..32) of the E-stop / enable-switch input.
+    pub estop_input: u8,
+    /// The level [`Q8Config::estop_input`] reads while the E-stop is pressed.
+    pub estop_pressed_level: Level,
 }
 
 impl Q8Config {
@@ -51,7 +88,16 @@ impl Q8Config {
 
     /// Defaults for the Kraken arm at 2 ms: all eight encoders, watchdog of three periods
     /// (6 ms), glitch limit from 60 rpm on 800 000 counts/rev with a 4x margin (6400
-    /// counts), stuck after 250 reads (0.5 s) above 5 V, the full +-10 V range.
+    /// counts), stuck after 250 reads (0.5 s) above 5 V, the full +-10 V range; drive enable
+    /// on digital channel 0 and brake release on channel 1, both active high, the E-stop on
+    /// input 2, high while pressed.
+    ///
+    /// Why these levels: an undriven line must mean "off". The card leaves its digital lines
+    /// undriven at power-up and after a watchdog expiry (they become inputs), so with
+    /// pull-downs on the enable and brake lines an active-high output falls to "amplifiers
+    /// disabled, brakes applied" on its own. The E-stop loop (normally closed) holds its
+    /// input low while released, so a pressed button or a cut wire, letting the input's
+    /// pull-up win, reads pressed. The wiring must provide those pull resistors.
     pub const DEFAULT: Q8Config = Q8Config {
         encoder_channels: 0xFF,
         watchdog_timeout_ns: 6_000_000,
@@ -59,6 +105,12 @@ impl Q8Config {
         stuck_reads: 250,
         stuck_volts: 5.0,
         volt_limit: regs::DAC_RANGE_V,
+        enable_output: 0,
+        enable_level: Level::High,
+        brake_output: 1,
+        brake_release_level: Level::High,
+        estop_input: 2,
+        estop_pressed_level: Level::High,
     };
 
     /// The glitch limit for a joint: `margin * counts_per_rev * rpm / 60 * period_s`,
@@ -80,7 +132,12 @@ impl Q8Config {
             self.volt_limit.is_finite() && self.volt_limit > 0.0 && self.volt_limit <= regs::DAC_RANGE_V;
         let stuck_ok = self.stuck_volts.is_finite() && self.stuck_volts >= 0.0;
         let glitch_ok = (self.max_counts_per_read as i64) < HALF_RANGE;
-        if volt_ok && stuck_ok && glitch_ok && self.watchdog_timeout_ns > 0 {
+        let lines = [self.enable_output, self.brake_output, self.estop_input];
+        let lines_ok = lines.iter().all(|&c| c < regs::DIGITAL_CHANNELS)
+            && lines[0] != lines[1]
+            && lines[0] != lines[2]
+            && lines[1] != lines[2];
+        if volt_ok && stuck_ok && glitch_ok && lines_ok && self.watchdog_timeout_ns > 0 {
             Ok(())
         } else {
             Err(Q8Error::InvalidConfig)
@@ -172,10 +229,19 @@ impl Track {
 /// A Quanser Q8 at register level over BAR0 ([`Mmio`]).
 ///
 /// [`Q8::new`] initialises the card: encoders in x4 quadrature from zero, every DAC at 0 V
-/// in bipolar +-10 V mode, double-buffered, the watchdog programmed but not running.
-/// [`Q8::enable`] starts the watchdog; every command refreshes it, and if commands stop for
-/// [`Q8Config::watchdog_timeout_ns`] the card itself puts the outputs at 0 V. Disabling and
-/// dropping set 0 V and stop the watchdog.
+/// in bipolar +-10 V mode, double-buffered, the watchdog programmed but not running, the
+/// drive-enable and brake outputs made outputs at "disabled" and "brakes applied".
+/// [`Q8::enable`] starts the watchdog, switches the enable output on, then releases the
+/// brakes; every command refreshes the watchdog. Disabling and dropping set 0 V, switch the
+/// enable output off, apply the brakes and stop the watchdog.
+///
+/// If commands stop for [`Q8Config::watchdog_timeout_ns`] (the process hangs or is killed)
+/// the card itself acts: it sets the analog outputs to 0 V and turns its digital outputs
+/// into inputs (Quanser's Watchdog page, see [`regs`]). The card cannot drive a digital line
+/// to a chosen level on expiry, only let go of it; so the enable and brake lines drop to
+/// "off" in hardware only through the pull-downs [`Q8Config::DEFAULT`] asks of the wiring.
+/// The driver adds its own part when it reads the expiry (at the next command): it drives
+/// both lines to "off" again and reports [`Q8Error::WatchdogExpired`].
 ///
 /// The control cycle uses it through [`super::Q8Encoders`] and [`super::Q8Drives`], which
 /// share one `RefCell<Q8<M>>`.
@@ -185,6 +251,8 @@ pub struct Q8<M: Mmio> {
     config: Q8Config,
     preload: u32,
     enabled: bool,
+    enable_line: bool,
+    brakes_released: bool,
     codes: [u16; regs::CHANNELS],
     volts: [f64; regs::CHANNELS],
     tracks: [Track; regs::CHANNELS],
@@ -203,6 +271,8 @@ impl<M: Mmio> Q8<M> {
             config,
             preload: regs::watchdog_preload(config.watchdog_timeout_ns),
             enabled: false,
+            enable_line: false,
+            brakes_released: false,
             codes: [regs::DAC_ZERO; regs::CHANNELS],
             volts: [0.0; regs::CHANNELS],
             tracks: [Track::default(); regs::CHANNELS],
@@ -224,6 +294,7 @@ impl<M: Mmio> Q8<M> {
         m.write_u32(regs::INTERRUPT_ENABLE, 0);
         m.write_u32(regs::INTERRUPT_STATUS, u32::MAX);
         self.program_dacs_zero();
+        self.write_power_lines(false, false);
         for channel in 0..regs::CHANNELS {
             if self.config.encoder_channels & (1 << channel) != 0 {
                 self.initialise_encoder(channel);
@@ -258,6 +329,56 @@ impl<M: Mmio> Q8<M> {
         m.write_u32(regs::ANALOG_MODE_UPDATE, 0);
         self.codes = [regs::DAC_ZERO; regs::CHANNELS];
         self.volts = [0.0; regs::CHANNELS];
+    }
+
+    /// The enable and brake outputs: levels first, then the direction register making both
+    /// lines outputs (so they never drive a stale level). Rewritten every time, since a
+    /// watchdog expiry turns the outputs into inputs.
+    fn write_power_lines(&mut self, enable_on: bool, brakes_released: bool) {
+        let c = self.config;
+        let bit = |channel: u8, active: Level, on: bool| {
+            let level = if on { active } else { active.inverted() };
+            if level.is_high() { regs::digital_bit(channel) } else { 0 }
+        };
+        let word = bit(c.enable_output, c.enable_level, enable_on)
+            | bit(c.brake_output, c.brake_release_level, brakes_released);
+        self.mmio.write_u32(regs::DIGITAL_IO, word);
+        self.mmio.write_u32(regs::DIGITAL_DIRECTION, self.output_mask());
+        self.enable_line = enable_on;
+        self.brakes_released = brakes_released;
+    }
+
+    /// The direction word: the enable and brake channels are outputs, every other an input.
+    pub fn output_mask(&self) -> u32 {
+        regs::digital_bit(self.config.enable_output) | regs::digital_bit(self.config.brake_output)
+    }
+
+    /// True while the driver holds the drive-enable output on.
+    pub fn enable_output_on(&self) -> bool {
+        self.enable_line
+    }
+
+    /// True while the driver holds the brakes applied (its brake output at "applied"). After
+    /// a watchdog expiry the driver has not read yet, the card has already let go of the line.
+    pub fn brakes_engaged(&self) -> bool {
+        !self.brakes_released
+    }
+
+    /// The E-stop input ([`Q8Config::estop_input`]), [`StopInput::Pressed`] at
+    /// [`Q8Config::estop_pressed_level`].
+    ///
+    /// # Errors
+    /// [`Q8Error::Disconnected`] if the card reads all ones.
+    pub fn stop_input(&mut self) -> Result<StopInput, Q8Error> {
+        if self.card_missing() {
+            return Err(Q8Error::Disconnected);
+        }
+        let high = self.mmio.read_u32(regs::DIGITAL_IO) & regs::digital_bit(self.config.estop_input) != 0;
+        Ok(if high == self.config.estop_pressed_level.is_high() {
+            StopInput::Pressed
+        } else {
+            StopInput::Released
+        })
     }
 
     /// The configuration the card was set up with.
@@ -387,7 +508,8 @@ impl<M: Mmio> Q8<M> {
     }
 
     /// Enable the drives: clear a past watchdog expiry, every output to 0 V in bipolar
-    /// +-10 V mode (the expiry resets the modes), start the watchdog.
+    /// +-10 V mode (the expiry resets the modes), start the watchdog, switch the enable
+    /// output on, then release the brakes.
     ///
     /// # Errors
     /// [`Q8Error::Disconnected`] if the card reads all ones (the drives stay disabled).
@@ -401,11 +523,13 @@ impl<M: Mmio> Q8<M> {
         self.program_dacs_zero();
         self.mmio.write_u32(regs::WATCHDOG_PRELOAD, self.preload);
         self.mmio.write_u32(regs::COUNTER_CONTROL, regs::CCTRL_WATCHDOG_RELOAD);
+        self.write_power_lines(true, false);
+        self.write_power_lines(true, true);
         self.enabled = true;
         Ok(())
     }
 
-    /// Outputs to 0 V, stop the watchdog, disable.
+    /// Outputs to 0 V, the enable output off, the brakes applied, the watchdog stopped.
     ///
     /// # Errors
     /// [`Q8Error::Disconnected`] if the card reads all ones (0 V was still written).
@@ -415,9 +539,12 @@ impl<M: Mmio> Q8<M> {
         if missing { Err(Q8Error::Disconnected) } else { Ok(()) }
     }
 
-    /// Best-effort stop that cannot fail: every output to 0 V, watchdog stopped, disabled.
+    /// Stop 0, best effort, unable to fail: every output to 0 V, the enable output off, the
+    /// brakes applied, the watchdog stopped, disabled.
     pub fn safe_stop(&mut self) {
         self.zero_outputs();
+        self.write_power_lines(false, self.brakes_released);
+        self.write_power_lines(false, false);
         self.mmio.write_u32(regs::COUNTER_CONTROL, 0);
         self.enabled = false;
     }
@@ -450,9 +577,11 @@ impl<M: Mmio> Q8<M> {
         self.mmio.write_u32(regs::COUNTER_CONTROL, regs::CCTRL_WATCHDOG_RELOAD);
     }
 
-    /// The watchdog fired: the card holds 0 V. Record it, stop the counter, disable; leave
-    /// the expiry latched for [`Q8::enable`] to clear.
+    /// The watchdog fired: the card holds 0 V and has let go of its digital outputs. Drive
+    /// the enable and brake lines to "off" again, stop the counter, disable; leave the expiry
+    /// latched for [`Q8::enable`] to clear.
     fn on_watchdog_expired(&mut self) -> Q8Error {
+        self.write_power_lines(false, false);
         self.mmio.write_u32(regs::COUNTER_CONTROL, 0);
         self.codes = [regs::DAC_ZERO; regs::CHANNELS];
         self.volts = [0.0; regs::CHANNELS];
@@ -574,6 +703,9 @@ mod tests {
             Q8Config { stuck_volts: -1.0, ..Q8Config::DEFAULT },
             Q8Config { max_counts_per_read: 1 << 23, ..Q8Config::DEFAULT },
             Q8Config { watchdog_timeout_ns: 0, ..Q8Config::DEFAULT },
+            Q8Config { enable_output: 32, ..Q8Config::DEFAULT },
+            Q8Config { brake_output: 0, ..Q8Config::DEFAULT },
+            Q8Config { estop_input: 1, ..Q8Config::DEFAULT },
         ];
         for config in bad {
             assert_eq!(config.validate(), Err(Q8Error::InvalidConfig), "{config:?}");

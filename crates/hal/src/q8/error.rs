@@ -33,8 +33,9 @@ pub enum Q8Error {
     #[error("drives are disabled")]
     Disabled,
     /// The card's watchdog expired (the loop stopped refreshing it): the card forced its
-    /// outputs to 0 V and the drives are now disabled.
-    #[error("watchdog expired; outputs forced to 0 V")]
+    /// analog outputs to 0 V and let go of its digital outputs; the driver has driven the
+    /// enable output off and the brakes on, and the drives are now disabled.
+    #[error("watchdog expired; outputs forced to 0 V, drives disabled, brakes applied")]
     WatchdogExpired,
     /// The card reads all ones: it is gone from the bus.
     #[error("card reads all ones (not on the bus)")]

@@ -7,12 +7,17 @@
 //! (preload registers, one latch on a write to 0x50, transparent mode if the control
 //! register asks for it), the analog modes with their update register, and the watchdog
 //! (square-wave count-down in 30 ns ticks driven by [`FakeQ8::tick`], reload, expiry latched
-//! in the interrupt status, cleared by writing 1).
+//! in the interrupt status, cleared by writing 1), and the 32 digital lines (an output latch
+//! driven onto the lines whose direction bit is set, the levels the outside world applies,
+//! [`FakeQ8::set_digital_input`], read back on the others; an expiry with the watchdog
+//! features active clears the direction register, every line then undriven).
 //!
 //! **Assumed** where the sources are silent: on an expiry with the watchdog features
 //! active the card resets the analog modes and DAC codes to 0 (0 V, unipolar) and ignores
 //! DAC and mode updates until the expiry is cleared; the byte pointer wraps after the third
-//! byte; a control-byte read returns 0. Not modelled: the A/D converters, the general
+//! byte; a control-byte read returns 0; a set direction bit makes an output (see
+//! [`super::regs`]); digital writes are taken during an expiry; a line driven by the
+//! card reads back its latch. Not modelled: the A/D converters, the general
 //! counter, PWM mode and the second register set, the encoder flags and index.
 //!
 //! Fault injection: [`FakeQ8::set_stuck`], [`FakeQ8::glitch_next_read`],
@@ -146,6 +151,7 @@ pub struct FakeQ8 {
     interrupt_status: u32,
     digital_io: u32,
     digital_direction: u32,
+    digital_pins: u32,
     protected: bool,
     all_ones: bool,
     dac_updates: u32,
@@ -186,6 +192,7 @@ impl FakeQ8 {
             interrupt_status: 0,
             digital_io: 0,
             digital_direction: 0,
+            digital_pins: 0,
             protected: false,
             all_ones: false,
             dac_updates: 0,
@@ -292,6 +299,27 @@ impl FakeQ8 {
         self.dac_updates
     }
 
+    // ---- digital I/O ----
+
+    /// The outside world holds digital line `channel` at `high` (an E-stop loop); seen on
+    /// reads while the line is an input. Ignored for a channel not on the card.
+    pub fn set_digital_input(&mut self, channel: u8, high: bool) {
+        let bit = regs::digital_bit(channel);
+        self.digital_pins = if high { self.digital_pins | bit } else { self.digital_pins & !bit };
+    }
+
+    /// The level the card drives on digital line `channel` (`Some(true)` high), or `None`
+    /// while the line is an input: undriven, at whatever the wiring pulls it to.
+    pub fn digital_output(&self, channel: u8) -> Option<bool> {
+        let bit = regs::digital_bit(channel);
+        (self.digital_direction & bit != 0).then_some(self.digital_io & bit != 0)
+    }
+
+    /// The direction register (bit set: output).
+    pub fn digital_direction(&self) -> u32 {
+        self.digital_direction
+    }
+
     // ---- watchdog and control ----
 
     /// Let `ns` nanoseconds pass: the watchdog counts down one per 30 ns while enabled and
@@ -374,7 +402,9 @@ impl FakeQ8 {
             regs::WATCHDOG_PRELOAD => self.watchdog_preload,
             regs::WATCHDOG_VALUE => self.watchdog_value,
             regs::COUNTER_CONTROL => self.counter_control,
-            regs::DIGITAL_IO => self.digital_io,
+            regs::DIGITAL_IO => {
+                (self.digital_io & self.digital_direction) | (self.digital_pins & !self.digital_direction)
+            }
             regs::DIGITAL_DIRECTION => self.digital_direction,
             0x40..0x50 => {
                 let pair = (offset - regs::ANALOG_OUTPUT) / 4;
@@ -614,6 +644,28 @@ mod tests {
         assert_eq!(q.watchdog_value(), 6);
         q.write_u32(regs::INTERRUPT_STATUS, regs::INT_WATCHDOG);
         assert!(!q.watchdog_expired());
+    }
+
+    #[test]
+    fn digital_lines_drive_their_latch_as_outputs_and_read_the_pins_as_inputs() {
+        let mut q = FakeQ8::new();
+        q.set_digital_input(3, true);
+        q.set_digital_input(5, true);
+        q.write_u32(regs::DIGITAL_IO, 0b0010_0001);
+        assert_eq!(q.digital_output(0), None, "every line an input at power-up");
+        q.write_u32(regs::DIGITAL_DIRECTION, 0b0010_0001);
+        assert_eq!(
+            (q.digital_output(0), q.digital_output(1), q.digital_output(5)),
+            (Some(true), None, Some(true))
+        );
+        // Inputs read the pins, outputs their latch.
+        assert_eq!(q.read_u32(regs::DIGITAL_IO), 0b0010_1001);
+        // An active watchdog's expiry lets go of every output.
+        q.write_u32(regs::WATCHDOG_PRELOAD, 1);
+        q.write_u32(regs::COUNTER_CONTROL, regs::CCTRL_WATCHDOG_RELOAD);
+        q.tick(90);
+        assert!(q.watchdog_expired());
+        assert_eq!((q.digital_output(0), q.digital_direction()), (None, 0));
     }
 
     #[test]

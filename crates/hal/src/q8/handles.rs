@@ -5,7 +5,7 @@
 use super::card::{Q8, Q8Channel};
 use super::error::Q8Error;
 use super::regs;
-use crate::drive::{JointMask, MotorDrives};
+use crate::drive::{JointMask, MotorDrives, StopInput};
 use crate::encoder::{EncoderScale, Encoders};
 use crate::error::ErrorType;
 use crate::mmio::Mmio;
@@ -141,6 +141,16 @@ impl<M: Mmio, const N: usize> MotorDrives<N> for Q8Drives<'_, M, N> {
 
     fn is_enabled(&self) -> bool {
         self.card.try_borrow().is_ok_and(|card| card.is_enabled())
+    }
+
+    fn brakes_engaged(&self) -> bool {
+        // NOTE: a card borrowed elsewhere cannot be asked; the brakes are fail-safe, and
+        // "engaged" is the answer that never lets a caller assume a free joint.
+        self.card.try_borrow().map_or(true, |card| card.brakes_engaged())
+    }
+
+    fn stop_input(&mut self) -> Result<StopInput, Q8Error> {
+        self.card.try_borrow_mut().map_err(|_| Q8Error::Busy)?.stop_input()
     }
 
     fn command_volts(&mut self, volts: &[f64; N]) -> Result<JointMask, Q8Error> {

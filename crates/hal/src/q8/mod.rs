@@ -5,7 +5,8 @@
 //! - [`Q8`]: the card. LS7266 encoders in x4 quadrature, read with the latch sequence and
 //!   unwrapped from 24 bit into continuous `i64` counts, with glitch and stuck-encoder checks;
 //!   12-bit DACs in bipolar +-10 V, all written then latched by one update; the watchdog
-//!   that sets the outputs to 0 V if the loop stops commanding.
+//!   that sets the outputs to 0 V if the loop stops commanding; the drive-enable and brake
+//!   digital outputs and the E-stop digital input ([`Q8Config`]).
 //! - [`Q8Encoders`] and [`Q8Drives`]: the [`Encoders`](crate::Encoders) and
 //!   [`MotorDrives`](crate::MotorDrives) of one card, sharing a `RefCell<Q8<M>>` (see
 //!   [`split`]).
@@ -34,6 +35,6 @@ pub mod fake;
 mod handles;
 pub mod regs;
 
-pub use card::{Q8, Q8Channel, Q8Config, code_to_volts, sign_extend_24, volts_to_code, wrap_delta_24};
+pub use card::{Level, Q8, Q8Channel, Q8Config, code_to_volts, sign_extend_24, volts_to_code, wrap_delta_24};
 pub use error::Q8Error;
 pub use handles::{Q8Drives, Q8Encoders, split};

@@ -14,6 +14,8 @@
 //!   expiry "the analog outputs are reset to 0V and the digital outputs are reconfigured as
 //!   digital inputs"; QUARC's `WatchdogClear` page: the analog modes are reset by the
 //!   expiry and must be reprogrammed.
+//! - **Quanser `q8dig.h`** (same repository): 32 digital I/O channels, their directions set
+//!   by one u32 write to the direction register (`Q8_digConfigure`).
 //!
 //! Constants marked **assumed** could not be confirmed from a public source.
 
@@ -69,6 +71,20 @@ pub const ANALOG_MODE_UPDATE: usize = 0x70;
 
 /// Number of encoder channels and of analog outputs.
 pub const CHANNELS: usize = 8;
+
+/// Number of digital I/O channels, bit `n` of [`DIGITAL_IO`] and [`DIGITAL_DIRECTION`] for
+/// channel `n` (`Q8_NUMBER_OF_DIG_CHANNELS`, q8dig.h).
+pub const DIGITAL_CHANNELS: u8 = 32;
+
+/// The bit of digital channel `channel` (0 for a channel not on the card).
+pub const fn digital_bit(channel: u8) -> u32 {
+    if channel < DIGITAL_CHANNELS { 1 << channel } else { 0 }
+}
+
+// NOTE: **assumed**: a set bit in [`DIGITAL_DIRECTION`] makes the channel an output, a clear
+// bit an input. Consistent with the watchdog page: an expiry "reconfigures the digital
+// outputs as digital inputs" and leaves them undriven (the power-up state: all inputs).
+// Reading [`DIGITAL_IO`] gives the pin levels of the inputs.
 
 /// Byte index (0..8) of encoder `channel` within the data and control blocks: even channels
 /// first (0, 2, 4, 6), then odd (1, 3, 5, 7).

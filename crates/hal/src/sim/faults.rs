@@ -32,6 +32,10 @@ pub enum Fault {
     },
     /// The drives refuse commands and output nothing.
     DriveFault,
+    /// The E-stop is pressed: the drives' stop input reads
+    /// [`StopInput::Pressed`](crate::StopInput::Pressed). Only the input: acting on it is the
+    /// cycle's part.
+    EStop,
     /// The runtime should see its cycle this late (us); see
     /// [`SimArm::injected_lateness_us`](super::SimArm::injected_lateness_us).
     LateCycle {

@@ -4,7 +4,7 @@
 
 use super::error::SimError;
 use super::plant::SimArm;
-use crate::drive::{JointMask, MotorDrives};
+use crate::drive::{JointMask, MotorDrives, StopInput};
 use crate::encoder::{EncoderScale, Encoders};
 use crate::error::ErrorType;
 use crate::ft::{FilterStage, ForceTorqueSensor, WrenchSample};
@@ -110,6 +110,11 @@ impl<const N: usize> MotorDrives<N> for SimDrives<'_, N> {
 
     fn is_enabled(&self) -> bool {
         self.arm.try_borrow().map(|a| a.drives_enabled()).unwrap_or(false)
+    }
+
+    fn stop_input(&mut self) -> Result<StopInput, SimError> {
+        let pressed = self.arm.try_borrow().map_err(|_| SimError::Busy)?.estop_pressed();
+        Ok(if pressed { StopInput::Pressed } else { StopInput::Released })
     }
 
     fn command_volts(&mut self, volts: &[f64; N]) -> Result<JointMask, SimError> {

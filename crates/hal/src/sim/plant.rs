@@ -27,6 +27,8 @@ pub struct SimArm<const N: usize> {
     torque: JointVector<N>,
     volts: [f64; N],
     enabled: bool,
+    /// The E-stop button as the runtime pressed it ([`SimArm::set_estop`]).
+    estop_button: bool,
     ext: [Wrench; N],
     true_base_wrench: Wrench,
     cascade: Jr3Cascade,
@@ -64,6 +66,7 @@ impl<const N: usize> SimArm<N> {
             torque: JointVector::zeros(),
             volts: [0.0; N],
             enabled: false,
+            estop_button: false,
             ext: [Wrench::zeros(); N],
             true_base_wrench: Wrench::zeros(),
             cascade: Jr3Cascade::new([0.0; 6]),
@@ -132,6 +135,16 @@ impl<const N: usize> SimArm<N> {
     /// External wrenches on each link at the last step (link frame, about its origin).
     pub fn external_wrenches(&self) -> &[Wrench; N] {
         &self.ext
+    }
+
+    /// True while the E-stop is pressed: by [`SimArm::set_estop`] or a [`Fault::EStop`].
+    pub fn estop_pressed(&self) -> bool {
+        self.estop_button || self.fault_active(|f| matches!(f, Fault::EStop))
+    }
+
+    /// Press (`true`) or release the E-stop button.
+    pub fn set_estop(&mut self, pressed: bool) {
+        self.estop_button = pressed;
     }
 
     /// Set the joint state directly (tests, initial conditions).

@@ -3,7 +3,9 @@
 
 #![allow(dead_code, unreachable_pub)]
 
-use kraken_hal::{EncoderScale, Encoders, Error, ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives};
+use kraken_hal::{
+    EncoderScale, Encoders, Error, ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives, StopInput,
+};
 
 /// A sensor under a constant, noise-free load; `tick` lets its device produce new samples.
 pub fn force_torque_sensor<S: ForceTorqueSensor>(sensor: &mut S, tick: &mut dyn FnMut(&mut S)) {
@@ -49,18 +51,21 @@ pub fn encoders<const N: usize, E: Encoders<N>>(enc: &mut E, set_angles: &mut dy
     }
 }
 
-/// Drives whose applied outputs (V) can be read back.
+/// Drives whose applied outputs (V) can be read back, with the E-stop released.
 pub fn motor_drives<const N: usize, D: MotorDrives<N>>(
     drives: &mut D,
     outputs: &dyn Fn() -> [f64; N],
     step_v: f64,
 ) {
+    assert_eq!(drives.stop_input().unwrap(), StopInput::Released);
     drives.disable().unwrap();
     assert!(!drives.is_enabled());
+    assert!(drives.brakes_engaged(), "disabled drives hold their brakes");
     assert_eq!(drives.command_volts(&[1.0; N]).unwrap_err().kind(), ErrorKind::NotReady);
     assert!(outputs().iter().all(|v| *v == 0.0), "disabled drives output 0 V");
     drives.enable().unwrap();
     assert!(drives.is_enabled());
+    assert!(!drives.brakes_engaged(), "enabling releases the brakes");
     assert!(outputs().iter().all(|v| *v == 0.0), "enabled drives start at 0 V");
     let cmd: [f64; N] = core::array::from_fn(|i| 2.5 - i as f64);
     assert!(drives.command_volts(&cmd).unwrap().is_empty());
@@ -80,5 +85,6 @@ pub fn motor_drives<const N: usize, D: MotorDrives<N>>(
     drives.command_volts(&cmd).unwrap();
     drives.safe_stop();
     assert!(!drives.is_enabled());
+    assert!(drives.brakes_engaged(), "a safe stop applies the brakes");
     assert!(outputs().iter().all(|v| *v == 0.0), "safe stop outputs 0 V");
 }
