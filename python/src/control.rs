@@ -15,6 +15,7 @@ use crate::errors::{CommandRefused, err};
 use kraken_control::admittance::AxisParams;
 use kraken_control::{Command, Controller as Ctrl, ControllerConfig, CycleSample, Mode, Phase};
 use kraken_dynamics::{Chain, HostChain, JointVector, Vec3};
+use kraken_hal::sim::filter::JR3_RATE_HZ;
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SimArm as Sim, SimConfig};
 use kraken_hal::{
@@ -549,6 +550,9 @@ fn new_sim<const N: usize>(
     cfg.initial_q = core::array::from_fn(|i| q0[i]);
     cfg.seed = seed;
     cfg.friction = friction;
+    // The Python plant is driven straight by a foreign controller: free joints when
+    // unpowered, as this class has always simulated them (no brakes).
+    cfg.brakes = false;
     cfg.world.base = None;
     if !noise {
         cfg.sensor.noise_std = [0.0; 6];
@@ -573,23 +577,33 @@ impl<const N: usize> SimState<N> {
         f(&g.borrow())
     }
 
+    /// `volts` held over `dt`: commanded again every 2 ms (16 steps at 8 kHz), as a 500 Hz
+    /// loop would, so the drives' watchdog sees a live command however long the step.
     fn step(&mut self, dt: f64, volts: Option<Vec<f64>>) -> PyResult<()> {
+        const CHUNK_STEPS: u64 = 16;
         let cell = self.cell();
-        {
-            let (_, _, mut d) = Sim::handles(cell);
-            match volts {
-                Some(v) => {
-                    if !d.is_enabled() {
-                        d.enable().map_err(|e| err(format!("drives: {e}")))?;
-                    }
-                    let v: [f64; N] = core::array::from_fn(|i| v[i]);
-                    d.command_volts(&v).map_err(|e| err(format!("drives: {e}")))?;
+        let Some(v) = volts else {
+            Sim::handles(cell).2.safe_stop();
+            cell.borrow_mut().advance(dt);
+            return Ok(());
+        };
+        let v: [f64; N] = core::array::from_fn(|i| v[i]);
+        let mut left = (dt * JR3_RATE_HZ).round().max(0.0) as u64;
+        loop {
+            {
+                let (_, _, mut d) = Sim::handles(cell);
+                if !d.is_enabled() {
+                    d.enable().map_err(|e| err(format!("drives: {e}")))?;
                 }
-                None => d.safe_stop(),
+                d.command_volts(&v).map_err(|e| err(format!("drives: {e}")))?;
+            }
+            let n = left.min(CHUNK_STEPS);
+            cell.borrow_mut().advance(n as f64 / JR3_RATE_HZ);
+            left -= n;
+            if left == 0 {
+                return Ok(());
             }
         }
-        cell.borrow_mut().advance(dt);
-        Ok(())
     }
 
     fn read_wrench(&mut self) -> PyResult<[f64; 6]> {
@@ -624,7 +638,8 @@ impl<const N: usize> SimState<N> {
 any_dof!(AnySim, SimState);
 
 /// The project's simulated arm (kraken-hal `sim`): the rigid-body plant with motors,
-/// friction and the JR3 model, stepped at 8 kHz inside each `step`.
+/// friction and the JR3 model, stepped at 8 kHz inside each `step`. Its joints have no
+/// brakes (unpowered, they are free), and `step` feeds the drives' watchdog.
 #[pyclass(module = "kraken", name = "SimArm")]
 pub struct SimArm {
     inner: AnySim,

@@ -1,6 +1,7 @@
 //! The simulated arm against physics and its own specification: energy conservation, the
 //! sensor reading at rest, the F0-F6 cut-offs and delays, the world's forces, the drive's
-//! limits, water, and every injected fault.
+//! limits, water, every injected fault, the brakes, the enable output, the E-stop input and
+//! the drives' watchdog.
 
 use approx::assert_relative_eq;
 use core::cell::RefCell;
@@ -33,6 +34,8 @@ fn frictionless_undriven_arm_conserves_energy() {
     ) -> f64 {
         let mut cfg = SimConfig::new(chain);
         cfg.friction = false;
+        // Undriven and free: an arm without brakes.
+        cfg.brakes = false;
         cfg.initial_q = q0;
         let mut sim = SimArm::new(cfg);
         sim.set_state(&JointVector::<N>::from(q0), &JointVector::<N>::from(qd0));
@@ -333,6 +336,172 @@ fn new_handles_report_the_filter_in_use() {
     sensor.set_filter(FilterStage::F4).unwrap();
     let (again, _, _) = SimArm::handles(&cell);
     assert_eq!(again.filter(), FilterStage::F4);
+}
+
+/// The lab arm with link 2 horizontal: joint 2 carries the weight of link 2.
+const HORIZONTAL: [f64; 2] = [0.0, core::f64::consts::FRAC_PI_2];
+
+/// One 8 kHz step (s).
+const STEP_S: f64 = 1.0 / JR3_RATE_HZ;
+
+#[test]
+fn engaged_brakes_hold_a_joint_against_gravity_and_released_it_falls_as_without_brakes() {
+    let mut cfg = quiet(SimConfig::new(models::lab_2dof()));
+    cfg.initial_q = HORIZONTAL;
+    // Frictionless: nothing but the brakes can hold the joint.
+    cfg.friction = false;
+    let mut free_cfg = cfg.clone();
+    free_cfg.brakes = false;
+    let chain = cfg.chain.clone();
+    let q0 = JointVector::<2>::from(HORIZONTAL);
+    let z = JointVector::<2>::zeros();
+    let gravity = chain.gravity_torques(&q0, &BaseMotion::EARTH.gravity);
+    assert!(gravity[1].abs() > 0.5, "joint 2 is loaded: {gravity:?}");
+
+    let cell = RefCell::new(SimArm::new(cfg));
+    let (mut sensor, _, mut drives) = SimArm::handles(&cell);
+    assert!(cell.borrow().brakes_engaged() && drives.brakes_engaged() && !cell.borrow().enable_output());
+    cell.borrow_mut().advance(0.5);
+    {
+        let arm = cell.borrow();
+        assert_eq!(*arm.q(), q0, "not a step of motion in 0.5 s");
+        assert_eq!((*arm.qd(), *arm.qdd()), (z, z));
+    }
+    // The locked chain still loads the sensor with its weight: the resting reading.
+    let w = chain.base_wrench(&q0, &z, &z, &BaseMotion::EARTH);
+    let r = sensor.read_wrench().unwrap();
+    let bias = cell.borrow().config().sensor.bias;
+    for k in 0..6 {
+        assert_relative_eq!(r.wrench_sensor[k], -w[k] + bias[k], epsilon = 1e-6);
+    }
+
+    // Released (enabled at 0 V, fed every period): the arm falls exactly as one without
+    // brakes that was never powered.
+    let mut free = SimArm::new(free_cfg);
+    drives.enable().unwrap();
+    assert!(!drives.brakes_engaged() && cell.borrow().enable_output());
+    for _ in 0..100 {
+        drives.command_volts(&[0.0, 0.0]).unwrap();
+        cell.borrow_mut().advance(0.002);
+        free.advance(0.002);
+    }
+    let arm = cell.borrow();
+    assert!((arm.q()[1] - HORIZONTAL[1]).abs() > 0.1, "link 2 fell: {}", arm.q()[1]);
+    assert_relative_eq!(*arm.q(), *free.q(), epsilon = 1e-12);
+    assert_relative_eq!(*arm.qd(), *free.qd(), epsilon = 1e-12);
+}
+
+#[test]
+fn no_torque_reaches_the_joints_while_the_drives_are_disabled() {
+    // Without brakes, so the joints could move if any torque got through.
+    let mut cfg = quiet(SimConfig::new(models::lab_2dof()));
+    cfg.brakes = false;
+    cfg.friction = false;
+    cfg.initial_q = HORIZONTAL;
+    let cell = RefCell::new(SimArm::new(cfg.clone()));
+    let (_, _, mut drives) = SimArm::handles(&cell);
+    drives.enable().unwrap();
+    for _ in 0..20 {
+        drives.command_volts(&[6.0, 6.0]).unwrap();
+        cell.borrow_mut().advance(0.002);
+    }
+    assert!(cell.borrow().motor_torque().iter().all(|t| t.abs() > 20.0), "the drives were delivering torque");
+    drives.disable().unwrap();
+    assert_eq!(drives.command_volts(&[6.0, 6.0]).unwrap_err().kind(), ErrorKind::NotReady);
+    // From here the driven arm must move exactly as an undriven one from the same state.
+    let (q, qd) = (*cell.borrow().q(), *cell.borrow().qd());
+    let mut undriven = SimArm::new(cfg);
+    undriven.set_state(&q, &qd);
+    for _ in 0..50 {
+        cell.borrow_mut().advance(STEP_S);
+        undriven.advance(STEP_S);
+        assert_eq!(*cell.borrow().motor_torque(), JointVector::<2>::zeros());
+    }
+    assert_relative_eq!(*cell.borrow().q(), *undriven.q(), epsilon = 1e-12);
+    assert_relative_eq!(*cell.borrow().qd(), *undriven.qd(), epsilon = 1e-12);
+}
+
+#[test]
+fn the_watchdog_lets_a_command_every_timeout_pass_and_fires_one_step_later() {
+    // Fed every 48 steps (6 ms, the timeout) for 1 s: still enabled. Every 49: fires.
+    let run = |every_steps: u32| {
+        let mut cfg = held(quiet(SimConfig::new(models::lab_2dof())));
+        cfg.initial_q = HORIZONTAL;
+        let cell = RefCell::new(SimArm::new(cfg));
+        let (_, _, mut drives) = SimArm::handles(&cell);
+        drives.enable().unwrap();
+        for _ in 0..(8000 / every_steps) {
+            if drives.command_volts(&[0.5, 0.5]).is_err() {
+                return false;
+            }
+            cell.borrow_mut().advance(f64::from(every_steps) * STEP_S);
+        }
+        cell.borrow().enable_output()
+    };
+    assert!(run(48));
+    assert!(!run(49));
+}
+
+#[test]
+fn commands_that_stop_drop_enable_and_brake_the_arm_within_the_watchdog_bound() {
+    // Joint 1 (vertical axis, no gravity) run up at full command, joint 2 held upright.
+    let mut cfg = quiet(SimConfig::new(models::lab_2dof()));
+    cfg.friction = false;
+    cfg.motors[1].rotor_inertia = 1e9;
+    let motor = cfg.motors[0];
+    let timeout_s = cfg.watchdog_timeout_s;
+    assert_eq!(timeout_s, 0.006, "the Q8's default: three periods at 500 Hz");
+    let cell = RefCell::new(SimArm::new(cfg));
+    let (_, _, mut drives) = SimArm::handles(&cell);
+    drives.enable().unwrap();
+    for _ in 0..150 {
+        drives.command_volts(&[10.0, 0.0]).unwrap();
+        cell.borrow_mut().advance(0.002);
+        assert!(cell.borrow().enable_output(), "fed every period: the watchdog stays quiet");
+    }
+    // The last command (kill -9 of the loop right after it).
+    drives.command_volts(&[10.0, 0.0]).unwrap();
+    let (t_last, q_last, qd_last) = {
+        let arm = cell.borrow();
+        (arm.time_s(), arm.q()[0], arm.qd()[0])
+    };
+    assert!(qd_last > 5.0, "joint 1 at speed: {qd_last} rad/s");
+    let mut t_stop = None;
+    for _ in 0..800 {
+        cell.borrow_mut().advance(STEP_S);
+        let arm = cell.borrow();
+        if t_stop.is_none() && !arm.enable_output() {
+            assert!(arm.brakes_engaged() && arm.watchdog_expired(), "enable and brakes together");
+            t_stop = Some(arm.time_s() - STEP_S);
+        }
+    }
+    let t_stop = t_stop.expect("the watchdog fired") - t_last;
+    // The bound: the timeout, plus the one 8 kHz step in which it is noticed.
+    assert!(t_stop >= timeout_s - 1e-9, "not before the timeout: {t_stop} s");
+    assert!(t_stop <= timeout_s + STEP_S + 1e-9, "within timeout + one step: {t_stop} s");
+    // Stopped: rates zero, and joint 1 travelled no farther than its speed at the last command
+    // plus the drive's peak torque on the rotor's inertia (the least a joint has) allow over
+    // T = timeout + one step.
+    let t = timeout_s + STEP_S;
+    let a_max = motor.drive.max_torque / motor.rotor_inertia;
+    let bound = qd_last.abs() * t + 0.5 * a_max * t * t;
+    let arm = cell.borrow();
+    assert_eq!(*arm.qd(), JointVector::<2>::zeros());
+    let travelled = (arm.q()[0] - q_last).abs();
+    println!(
+        "stop 0 {:.3} ms after the last command, joint 1 travelled {travelled:.4} rad (bound {bound:.4})",
+        t_stop * 1e3
+    );
+    assert!(travelled <= bound, "{travelled} rad beyond {bound}");
+    // The drives' handle still believes itself enabled until a command reports the expiry.
+    drop(arm);
+    assert!(drives.is_enabled());
+    let e = drives.command_volts(&[10.0, 0.0]).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::DeviceFault);
+    assert!(!drives.is_enabled() && drives.brakes_engaged());
+    // Enabling again releases the brakes and restarts the watchdog.
+    drives.enable().unwrap();
+    assert!(!cell.borrow().brakes_engaged() && !cell.borrow().watchdog_expired());
 }
 
 #[test]

@@ -158,6 +158,12 @@ fn controller_model(cfg: &Config, chain: &HostChain) -> Result<(HostChain, Optio
     Ok((model, Some(note)))
 }
 
+/// The drives' watchdog timeout (s): three periods of the loop (6 ms at 500 Hz, the Q8's
+/// default), so a loop at any rate keeps it fed and a dead one stops the arm within three.
+fn watchdog_s(cfg: &Config) -> f64 {
+    3.0 / cfg.rt.rate_hz
+}
+
 fn controller_config<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<ControllerConfig<N>> {
     let c = &cfg.controller;
     let mut cc = ControllerConfig::<N>::lab();
@@ -244,6 +250,7 @@ fn run_n<const N: usize>(
             sim_cfg.initial_q = start_pose::<N>(name);
             sim_cfg.sensor.sensor_in_base = pose_of(cfg.sim.sensor_xyz, cfg.sim.sensor_rpy);
             sim_cfg.encoders = truth;
+            sim_cfg.watchdog_timeout_s = watchdog_s(cfg);
             let sim = RefCell::new(SimArm::new(sim_cfg));
             let (mut s, e, mut d) = SimArm::handles(&sim);
             // The simulated hardware counts as it really is; kraken-ctl reads the counts
@@ -381,7 +388,8 @@ fn hardware<const N: usize>(
     }
     let q8_addr = h.q8_pci.as_deref().unwrap_or_default();
     let bar = PciBar::open(q8_addr).with_context(|| format!("hal.q8_pci {q8_addr}"))?;
-    let card = RefCell::new(Q8::new(bar, Q8Config::DEFAULT).with_context(|| format!("Q8 at {q8_addr}"))?);
+    let q8_cfg = Q8Config { watchdog_timeout_ns: (watchdog_s(cfg) * 1e9) as u64, ..Q8Config::DEFAULT };
+    let card = RefCell::new(Q8::new(bar, q8_cfg).with_context(|| format!("Q8 at {q8_addr}"))?);
     let channels: [Q8Channel; N] = core::array::from_fn(Q8Channel::same);
     let mut enc = Q8Encoders::new(&card, channels).context("Q8 encoders")?.with_scales(scales);
     let mut drives = Q8Drives::new(&card, channels).context("Q8 drives")?;

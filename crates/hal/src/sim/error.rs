@@ -15,6 +15,9 @@ pub enum SimError {
     DriveFault,
     /// Drives commanded while disabled.
     NotEnabled,
+    /// The drives' watchdog fired (no command for longer than its timeout): they disabled
+    /// themselves and applied the brakes.
+    WatchdogExpired,
     /// A command that is not a finite number.
     NotFinite,
     /// The simulator is borrowed elsewhere (a handle used inside another's call).
@@ -26,7 +29,7 @@ impl Error for SimError {
         match self {
             Self::Dropout => ErrorKind::Disconnected,
             Self::Stale => ErrorKind::Stale,
-            Self::DriveFault => ErrorKind::DeviceFault,
+            Self::DriveFault | Self::WatchdogExpired => ErrorKind::DeviceFault,
             Self::NotEnabled => ErrorKind::NotReady,
             Self::NotFinite => ErrorKind::OutOfRange,
             Self::Busy => ErrorKind::Busy,
@@ -43,6 +46,7 @@ impl fmt::Display for SimError {
             Self::Stale => "simulated sensor counter stopped",
             Self::DriveFault => "simulated drive fault",
             Self::NotEnabled => "drives are disabled",
+            Self::WatchdogExpired => "drive watchdog expired: drives disabled, brakes applied",
             Self::NotFinite => "command is not a finite number",
             Self::Busy => "simulator busy",
         })

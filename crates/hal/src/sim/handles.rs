@@ -112,6 +112,11 @@ impl<const N: usize> MotorDrives<N> for SimDrives<'_, N> {
         self.arm.try_borrow().map(|a| a.drives_enabled()).unwrap_or(false)
     }
 
+    fn brakes_engaged(&self) -> bool {
+        // A simulator borrowed elsewhere: "engaged", as the Q8's handle says (fail-safe).
+        self.arm.try_borrow().map_or(true, |a| a.brakes_engaged())
+    }
+
     fn stop_input(&mut self) -> Result<StopInput, SimError> {
         let pressed = self.arm.try_borrow().map_err(|_| SimError::Busy)?.estop_pressed();
         Ok(if pressed { StopInput::Pressed } else { StopInput::Released })

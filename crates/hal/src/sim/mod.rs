@@ -12,6 +12,12 @@
 //! classic Runge-Kutta step of the forward dynamics (with the rotor inertias reflected
 //! through the gear added to the mass matrix). The sensor then samples the true base wrench
 //! at that step, adds bias, noise and saturation, and feeds the F0-F6 cascade.
+//!
+//! Power and stop 0 as on the real arm: fail-safe brakes lock the joints while the drives
+//! are not enabled (an ideal brake: at once, no slip); a disabled amplifier delivers no
+//! torque; the E-stop input ([`SimArm::set_estop`], [`Fault::EStop`]); and the drives'
+//! watchdog, which drops enable and applies the brakes when commands stop for
+//! [`SimConfig::watchdog_timeout_s`] (the hardware's answer to a killed loop).
 
 mod error;
 mod faults;

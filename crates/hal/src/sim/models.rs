@@ -97,11 +97,19 @@ pub struct SimConfig<const N: usize> {
     pub seed: u64,
     /// Joint positions at time 0 (rad); the arm starts at rest.
     pub initial_q: [f64; N],
+    /// The joints have fail-safe brakes: applied whenever the drives are not enabled (the
+    /// joints locked), released by enabling. Off: the joints are free when unpowered.
+    pub brakes: bool,
+    /// The drives' watchdog (s): enabled drives that get no command for this long disable
+    /// themselves and apply the brakes, as the Q8's does when the loop dies. Positive;
+    /// `f64::INFINITY` turns it off.
+    pub watchdog_timeout_s: f64,
 }
 
 impl<const N: usize> SimConfig<N> {
     /// A chain with FHA-8C-100 motors, SC-610 drives, its own friction, 800 000
-    /// counts/rev encoders and the lab JR3, at rest at `q = 0`, in air.
+    /// counts/rev encoders and the lab JR3, at rest at `q = 0`, in air; brakes on the joints
+    /// and the Q8's watchdog (three periods at 500 Hz, 6 ms).
     pub fn new(chain: Chain<N>) -> Self {
         Self {
             chain,
@@ -115,6 +123,8 @@ impl<const N: usize> SimConfig<N> {
             faults: [None; MAX_FAULTS],
             seed: 1,
             initial_q: [0.0; N],
+            brakes: true,
+            watchdog_timeout_s: 0.006,
         }
     }
 }

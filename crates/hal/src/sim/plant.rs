@@ -27,8 +27,17 @@ pub struct SimArm<const N: usize> {
     torque: JointVector<N>,
     volts: [f64; N],
     enabled: bool,
+    /// The brakes hold the joints.
+    braked: bool,
     /// The E-stop button as the runtime pressed it ([`SimArm::set_estop`]).
     estop_button: bool,
+    /// 8 kHz steps since the last command reached the enabled drives.
+    steps_since_command: u64,
+    /// The watchdog fired since the last enable.
+    watchdog_fired: bool,
+    /// The watchdog fired and no command has reported it yet (the driver still believes
+    /// the drives enabled, as the Q8's does).
+    expiry_unseen: bool,
     ext: [Wrench; N],
     true_base_wrench: Wrench,
     cascade: Jr3Cascade,
@@ -42,7 +51,8 @@ pub struct SimArm<const N: usize> {
 }
 
 impl<const N: usize> SimArm<N> {
-    /// A simulator at rest at `cfg.initial_q`, drives disabled, sensor on F2.
+    /// A simulator at rest at `cfg.initial_q`, drives disabled (brakes applied if the arm has
+    /// them), sensor on F2.
     pub fn new(cfg: SimConfig<N>) -> Self {
         let mut wet = cfg.chain.clone();
         if let Some(water) = &cfg.world.water {
@@ -66,7 +76,11 @@ impl<const N: usize> SimArm<N> {
             torque: JointVector::zeros(),
             volts: [0.0; N],
             enabled: false,
+            braked: cfg.brakes,
             estop_button: false,
+            steps_since_command: 0,
+            watchdog_fired: false,
+            expiry_unseen: false,
             ext: [Wrench::zeros(); N],
             true_base_wrench: Wrench::zeros(),
             cascade: Jr3Cascade::new([0.0; 6]),
@@ -137,6 +151,18 @@ impl<const N: usize> SimArm<N> {
         &self.ext
     }
 
+    /// The drive-enable output: true while the amplifiers are enabled (off at once when
+    /// the watchdog fires).
+    pub fn enable_output(&self) -> bool {
+        self.enabled
+    }
+
+    /// True while the brakes hold the joints (always false for an arm without brakes,
+    /// [`SimConfig::brakes`]).
+    pub fn brakes_engaged(&self) -> bool {
+        self.braked
+    }
+
     /// True while the E-stop is pressed: by [`SimArm::set_estop`] or a [`Fault::EStop`].
     pub fn estop_pressed(&self) -> bool {
         self.estop_button || self.fault_active(|f| matches!(f, Fault::EStop))
@@ -147,7 +173,13 @@ impl<const N: usize> SimArm<N> {
         self.estop_button = pressed;
     }
 
-    /// Set the joint state directly (tests, initial conditions).
+    /// True if the drives' watchdog has fired since they were last enabled.
+    pub fn watchdog_expired(&self) -> bool {
+        self.watchdog_fired
+    }
+
+    /// Set the joint state directly (tests, initial conditions). While the brakes are
+    /// applied the next step zeroes the rates again.
     pub fn set_state(&mut self, q: &JointVector<N>, qd: &JointVector<N>) {
         self.q = *q;
         self.qd = *qd;
@@ -195,8 +227,19 @@ impl<const N: usize> SimArm<N> {
 
     fn step(&mut self) {
         let dt = 1.0 / JR3_RATE_HZ;
+        self.watch_commands();
         self.update_world();
         self.update_motor_torque(dt);
+        if self.braked {
+            // Locked joints: the brakes take any load (no slip modelled), the rates are zero
+            // and the motor torque goes into the brakes. The sensor still sees the arm's
+            // weight and the world's forces through the locked chain.
+            self.qd = JointVector::zeros();
+            self.qdd = JointVector::zeros();
+            self.sample_sensor();
+            self.t_s += dt;
+            return;
+        }
         let (q0, qd0) = (self.q, self.qd);
         // Classic RK4 on (q, qd); external and motor torques held over the step.
         let k1v = qd0;
@@ -213,6 +256,24 @@ impl<const N: usize> SimArm<N> {
         self.q = q0 + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (dt / 6.0);
         self.qd = qd0 + (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (dt / 6.0);
         self.t_s += dt;
+    }
+
+    /// The drives' watchdog, at the start of each step: enabled drives without a command for
+    /// [`SimConfig::watchdog_timeout_s`] (rounded up to whole steps) disable themselves and
+    /// apply the brakes before this step integrates. A NaN timeout fires at once.
+    fn watch_commands(&mut self) {
+        if !self.enabled {
+            return;
+        }
+        // The tolerance keeps 6 ms at 48 steps (0.006 * 8000 is not exactly 48 in binary).
+        let limit_steps = libm::ceil(self.cfg.watchdog_timeout_s * JR3_RATE_HZ - 1e-9);
+        let within = (self.steps_since_command as f64) < limit_steps;
+        if !within {
+            self.disable_drives();
+            self.watchdog_fired = true;
+            self.expiry_unseen = true;
+        }
+        self.steps_since_command = self.steps_since_command.saturating_add(1);
     }
 
     fn friction(&self, qd: &JointVector<N>) -> JointVector<N> {
@@ -249,11 +310,17 @@ impl<const N: usize> SimArm<N> {
         }
     }
 
+    /// The current loops follow the command with their lag while the drive works; a disabled
+    /// or faulted amplifier's output stage is off and delivers no torque at once.
     fn update_motor_torque(&mut self, dt: f64) {
         let drive_ok = self.enabled && !self.fault_active(|f| matches!(f, Fault::DriveFault));
+        if !drive_ok {
+            self.torque = JointVector::zeros();
+            return;
+        }
         for i in 0..self.wet.dof() {
             let m = &self.cfg.motors[i];
-            let target = if drive_ok { m.drive.torque_for_volts(self.volts[i]) } else { 0.0 };
+            let target = m.drive.torque_for_volts(self.volts[i]);
             let alpha = 1.0 - libm::exp(-dt / m.time_constant_s.max(1e-9));
             self.torque[i] += (target - self.torque[i]) * alpha;
         }
@@ -386,9 +453,16 @@ impl<const N: usize> SimArm<N> {
             self.volts = [0.0; N];
             return Err(SimError::DriveFault);
         }
+        if self.expiry_unseen {
+            self.expiry_unseen = false;
+            return Err(SimError::WatchdogExpired);
+        }
         if !self.enabled {
             return Err(SimError::NotEnabled);
         }
+        // The command reached the drives (a refused value too: it sets 0 V), as the Q8
+        // refreshes its watchdog before it checks the values.
+        self.steps_since_command = 0;
         let limits = core::array::from_fn(|i| self.cfg.motors[i].drive.volt_limit);
         match clamp_volts(volts, &limits) {
             Ok((volts, clamped)) => {
@@ -421,24 +495,32 @@ impl<const N: usize> SimArm<N> {
         Ok(())
     }
 
-    /// Enable the drives at 0 V, unless they are faulted.
+    /// Enable the drives at 0 V (the enable output on, then the brakes released, within the
+    /// same instant), the watchdog restarted, unless they are faulted.
     pub(super) fn enable_drives(&mut self) -> Result<(), SimError> {
         if self.fault_active(|f| matches!(f, Fault::DriveFault)) {
             return Err(SimError::DriveFault);
         }
         self.volts = [0.0; N];
         self.enabled = true;
+        self.braked = false;
+        self.steps_since_command = 0;
+        self.watchdog_fired = false;
+        self.expiry_unseen = false;
         Ok(())
     }
 
-    /// 0 V on every drive, drives disabled.
+    /// 0 V on every drive, the enable output off, the brakes applied (if any).
     pub(super) fn disable_drives(&mut self) {
         self.volts = [0.0; N];
         self.enabled = false;
+        self.braked = self.cfg.brakes;
+        self.expiry_unseen = false;
     }
 
-    /// True while the drives are enabled.
+    /// True while the driver holds the drives enabled: also after a watchdog expiry until a
+    /// command reports it ([`MotorDrives::is_enabled`](crate::MotorDrives::is_enabled)).
     pub(super) fn drives_enabled(&self) -> bool {
-        self.enabled
+        self.enabled || self.expiry_unseen
     }
 }
