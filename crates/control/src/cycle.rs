@@ -215,6 +215,9 @@ pub struct ControllerConfig<const N: usize> {
     pub max_wrench_step: [f64; 6],
     /// How stops are carried out and escalate.
     pub stop: StopConfig,
+    /// The stop an E-stop calls for: stop 0 (the default) or stop 1 (a cell whose arm must
+    /// not drop or coast; a stop 2 is refused).
+    pub estop_category: StopCategory,
     /// Peak joint acceleration a set-point move may ask for (rad/s²); its peak speed stays
     /// within [`MOVE_SPEED_SHARE`] of the joint's limit.
     pub move_accel_rad_s2: f64,
@@ -255,6 +258,7 @@ impl<const N: usize> ControllerConfig<N> {
             sensor_full_scale: [400.0, 400.0, 800.0, 60.0, 60.0, 60.0],
             max_wrench_step: [200.0, 200.0, 400.0, 30.0, 30.0, 30.0],
             stop: StopConfig::DEFAULT,
+            estop_category: StopCategory::Stop0,
             move_accel_rad_s2: 5.0,
             max_saturated_cycles: 250,
             tare_cycles: 100,
@@ -453,6 +457,9 @@ impl<const N: usize> Controller<N> {
     /// [`ParamError`] when the configured admittance or impedance is outside its limits.
     pub fn new(chain: Chain<N>, cfg: ControllerConfig<N>) -> Result<Self, ParamError> {
         cfg.stop.check().map_err(ParamError::Setting)?;
+        if cfg.estop_category == StopCategory::Stop2 {
+            return Err(ParamError::Setting("estop_category (stop 0 or stop 1)"));
+        }
         if !(cfg.move_accel_rad_s2.is_finite() && cfg.move_accel_rad_s2 > 0.0) {
             return Err(ParamError::Setting("move_accel_rad_s2"));
         }
@@ -643,7 +650,7 @@ impl<const N: usize> Controller<N> {
     /// fault begins its stop; a later one escalates it if its category is stricter.
     fn trip_caused(&mut self, fault: Fault, index: Option<usize>, cause: Option<ErrorKind>) {
         self.supervisor.trip_caused(fault, index.map(|i| i as u8), self.time_s, cause);
-        let category = fault.stop_category();
+        let category = if fault == Fault::EStop { self.cfg.estop_category } else { fault.stop_category() };
         let st = self.estimator.state();
         match &mut self.stop {
             Some(stop) if self.phase == Phase::Fault => {
@@ -687,6 +694,7 @@ impl<const N: usize> Controller<N> {
         self.supervise_joint_limits(&q, &qd);
         self.supervise_following(&q);
         let reading = self.read_sensor(sensor);
+        self.supervise_stop_input(drives);
         self.advance_phase(measured.is_some(), &reading, &st.q, &qd);
         // The kinematic workspace of the cycle: the tool's pose and Jacobian at the measured
         // joints, computed once for the estimate and the mode.
@@ -790,6 +798,16 @@ impl<const N: usize> Controller<N> {
             (0..self.chain.dof()).find(|&j| (q[j] - self.q_cmd[j]).abs() > self.cfg.max_following_error_rad)
         {
             self.trip(Fault::FollowingError, Some(j));
+        }
+    }
+
+    /// The E-stop input, every cycle in every phase: pressed trips the E-stop; a drive that
+    /// cannot tell is a drive fault.
+    fn supervise_stop_input<D: MotorDrives<N>>(&mut self, drives: &mut D) {
+        match drives.stop_input() {
+            Ok(kraken_hal::StopInput::Released) => {}
+            Ok(kraken_hal::StopInput::Pressed) => self.trip(Fault::EStop, None),
+            Err(e) => self.trip_caused(Fault::DriveFault, None, Some(e.kind())),
         }
     }
 

@@ -40,11 +40,13 @@ pub enum Fault {
     /// A finite force/torque reading no arm can produce: beyond the sensor's full scale, or
     /// a jump between two samples larger than the configured step.
     SensorImplausible = 14,
+    /// The emergency stop (or the enable switch) is pressed.
+    EStop = 15,
 }
 
 impl Fault {
     /// Every fault, in bit order.
-    pub const ALL: [Fault; 15] = [
+    pub const ALL: [Fault; 16] = [
         Self::PositionLimit,
         Self::VelocityLimit,
         Self::TorqueLimit,
@@ -60,6 +62,7 @@ impl Fault {
         Self::Overrun,
         Self::FollowingError,
         Self::SensorImplausible,
+        Self::EStop,
     ];
 
     /// The stop this fault calls for.
@@ -70,6 +73,9 @@ impl Fault {
             Self::NotFinite | Self::EncoderJump | Self::EncoderFault | Self::DriveFault => {
                 StopCategory::Stop0
             }
+            // The operator's emergency stop: power off now (a cell may configure a stop 1,
+            // `ControllerConfig::estop_category`).
+            Self::EStop => StopCategory::Stop0,
             // The arm does not follow its position loop, which a controlled stop relies on.
             Self::FollowingError => StopCategory::Stop0,
             // Position and drives are sound but the motion must end: decelerate under
@@ -116,6 +122,7 @@ impl Fault {
             Self::Overrun => {
                 "more than `max_late_cycles` wake-ups in a row are half a period late, or one is `max_stall_periods` late (in init too)"
             }
+            Self::EStop => "the drives' E-stop / enable-switch input reads pressed (in init too)",
             Self::FollowingError => {
                 "a joint is more than `max_following_error_rad` from its command while the position loop runs (not in impedance, not at stop 0)"
             }
@@ -142,6 +149,7 @@ impl Fault {
             Self::Collision => "an event: the external force is below the threshold once held",
             Self::Overrun => "the last cycle was on time",
             Self::FollowingError => "every joint is within the following-error bound of its command",
+            Self::EStop => "the E-stop is released",
         }
     }
 
@@ -163,6 +171,7 @@ impl Fault {
             Self::Overrun => "overrun",
             Self::FollowingError => "following error",
             Self::SensorImplausible => "sensor implausible",
+            Self::EStop => "emergency stop",
         }
     }
 }

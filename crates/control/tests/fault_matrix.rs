@@ -11,7 +11,7 @@ use kraken_dynamics::{Chain, JointLimits, JointVector, models};
 use kraken_hal::sim::{SimArm, SimConfig, SimDrives, SimEncoders, SimSensor};
 use kraken_hal::{
     AxisMask, EncoderScale, Encoders, ErrorKind, ErrorType, FilterStage, ForceTorqueSensor, JointMask,
-    MotorDrives, WrenchSample,
+    MotorDrives, StopInput, WrenchSample,
 };
 
 const DT: f64 = 0.002;
@@ -51,6 +51,8 @@ enum Inject {
     DriveReversed,
     /// One wake-up this late (µs).
     Stall(u32),
+    /// The E-stop pressed.
+    EStop,
 }
 
 struct Bench {
@@ -129,6 +131,15 @@ impl MotorDrives<2> for Drives<'_> {
     fn is_enabled(&self) -> bool {
         self.0.is_enabled()
     }
+    fn brakes_engaged(&self) -> bool {
+        self.0.brakes_engaged()
+    }
+    fn stop_input(&mut self) -> Result<StopInput, ErrorKind> {
+        if self.1.inject.get() == Inject::EStop {
+            return Ok(StopInput::Pressed);
+        }
+        self.0.stop_input().map_err(|e| kraken_hal::Error::kind(&e))
+    }
     fn command_volts(&mut self, v: &[f64; 2]) -> Result<JointMask, ErrorKind> {
         let out = match self.1.inject.get() {
             Inject::DriveError => return Err(ErrorKind::DeviceFault),
@@ -165,6 +176,7 @@ fn injection(f: Fault) -> Inject {
         // One stall of fifteen periods.
         Fault::Overrun => Inject::Stall(30_000),
         Fault::FollowingError => Inject::DriveReversed,
+        Fault::EStop => Inject::EStop,
     }
 }
 
@@ -221,6 +233,8 @@ struct Outcome {
     latched: kraken_control::FaultSet,
     stop: Option<StopCategory>,
     enabled: bool,
+    /// The simulated brakes applied.
+    brakes: bool,
     /// Largest joint move over the last half second.
     drift: f64,
 }
@@ -329,12 +343,14 @@ fn run_case(at: At, inject: Inject) -> Outcome {
         latched: arm.ctrl.supervisor().latched(),
         stop: arm.ctrl.stop_category(),
         enabled: arm.enabled(),
+        brakes: arm.sim.borrow().brakes_engaged(),
         drift,
     }
 }
 
 /// The named fault latched, the strictest latched stop carried out (a stop 1 ends in a
-/// stop 0), the power as the stop says, a hold that stays put.
+/// stop 0), the power and the brakes as the stop says, and nothing moving: a hold within
+/// 2 mrad, a braked arm not at all.
 fn check(f: Fault, out: &Outcome) -> Result<(), String> {
     if !out.latched.contains(f) {
         return Err("not latched".into());
@@ -345,8 +361,13 @@ fn check(f: Fault, out: &Outcome) -> Result<(), String> {
         return Err(format!("stop {:?}, expected {expect}", out.stop));
     }
     match out.stop {
-        Some(StopCategory::Stop0) if out.enabled => Err("stop 0 with the drives on".into()),
-        Some(StopCategory::Stop2) if !out.enabled => Err("a stop 2 without power".into()),
+        Some(StopCategory::Stop0) if out.enabled || !out.brakes => {
+            Err("stop 0 with the drives on or the brakes off".into())
+        }
+        Some(StopCategory::Stop0) if out.drift >= 1e-6 => {
+            Err(format!("the braked arm moved {} rad", out.drift))
+        }
+        Some(StopCategory::Stop2) if !out.enabled || out.brakes => Err("a stop 2 without power".into()),
         Some(StopCategory::Stop2) if out.drift >= 2e-3 => Err(format!("the hold moved {} rad", out.drift)),
         Some(StopCategory::Stop0 | StopCategory::Stop2) => Ok(()),
         other => Err(format!("ended in {other:?}")),
