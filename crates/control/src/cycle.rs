@@ -812,11 +812,10 @@ impl<const N: usize> Controller<N> {
     }
 
     /// A finite reading beyond full scale, or a step between samples no load makes.
-    fn implausible_axis(&self, w: &[f64; 6]) -> Option<usize> {
+    fn implausible_axis(&self, w: &[f64; 6], previous: Option<[f64; 6]>) -> Option<usize> {
         let beyond = (0..6).find(|&k| w[k].abs() > self.cfg.sensor_full_scale[k]);
-        let jump = self
-            .last_wrench
-            .and_then(|last| (0..6).find(|&k| (w[k] - last[k]).abs() > self.cfg.max_wrench_step[k]));
+        let jump =
+            previous.and_then(|last| (0..6).find(|&k| (w[k] - last[k]).abs() > self.cfg.max_wrench_step[k]));
         beyond.or(jump)
     }
 
@@ -824,6 +823,9 @@ impl<const N: usize> Controller<N> {
     /// usable; anything else trips its fault (the position loop stays sound: a held fault).
     fn read_sensor<S: ForceTorqueSensor>(&mut self, sensor: &mut S) -> SensorReading {
         let mut reading = SensorReading { wrench: [0.0; 6], counter: 0, usable: false };
+        // The step is checked between consecutive usable readings only, from the tare on
+        // (the first reading after power-up or a gap has nothing to step from).
+        let previous = self.last_wrench.take();
         match sensor.read_wrench() {
             Ok(s) => {
                 reading.wrench = s.wrench_sensor;
@@ -832,10 +834,12 @@ impl<const N: usize> Controller<N> {
                     self.trip(Fault::SensorFault, None);
                 } else {
                     match s.status.fault() {
-                        None => match self.implausible_axis(&reading.wrench) {
+                        None => match self.implausible_axis(&reading.wrench, previous) {
                             None => {
                                 reading.usable = true;
-                                self.last_wrench = Some(reading.wrench);
+                                if self.phase != Phase::Init {
+                                    self.last_wrench = Some(reading.wrench);
+                                }
                             }
                             Some(k) => self.trip(Fault::SensorImplausible, Some(k)),
                         },
