@@ -14,7 +14,7 @@ pub struct ToolKinematics<const N: usize> {
     /// Pose of the tool frame in the base frame.
     pub pose: Pose,
     /// Geometric Jacobian of the tool point, rows `[v; w]` in the base frame
-    /// ([`Chain::jacobian`]'s convention).
+    /// ([`Chain::point_jacobian`]'s convention).
     pub jacobian: Jacobian<N>,
 }
 

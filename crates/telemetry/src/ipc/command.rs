@@ -282,7 +282,7 @@ pub struct CommandRequest {
     pub deadline_ns: u64,
     /// Bytes of `client` in use.
     pub client_len: u8,
-    /// UTF-8 name of the client ("host-cli@<hostname>:<pid>").
+    /// UTF-8 name of the client (`host-cli@<hostname>:<pid>`).
     pub client: [u8; CLIENT_NAME_CAPACITY],
 }
 
