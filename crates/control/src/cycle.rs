@@ -589,6 +589,10 @@ impl<const N: usize> Controller<N> {
             (Command::ClearFaults, Phase::Fault) => {
                 self.supervisor.clear().map_err(CommandError::Clear)?;
                 self.stop = None;
+                // The force filters froze with the fault (no estimate while stopped): what
+                // they held then must not trip the reflex again in ready.
+                self.force_filter.reset();
+                self.torque_filter.reset();
                 self.drives_wanted = true;
                 self.late_cycles = 0;
                 self.saturated_cycles = 0;
