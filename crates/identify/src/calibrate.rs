@@ -180,15 +180,68 @@ pub fn calibrate_sensor(
     if poses.len() < 3 {
         return Err(CalibrationError::TooFewPoses { found: poses.len(), needed: 3 });
     }
+    let (loads, reads) = loads_and_readings(chain, poses, mounting_xyz, base)?;
+    let mean = |v: &[[Vec3; 2]]| -> [Vec3; 2] {
+        let k = v.len() as f64;
+        [v.iter().map(|p| p[0]).sum::<Vec3>() / k, v.iter().map(|p| p[1]).sum::<Vec3>() / k]
+    };
+    let (L0, r0) = (mean(&loads), mean(&reads));
+    // How well the poses span directions: the centred model loads' scatter S, and their
+    // cross-covariance H with the readings.
+    let mut S = Matrix3::zeros();
+    let mut H = Matrix3::zeros();
+    for (l, r) in loads.iter().zip(&reads) {
+        for a in 0..2 {
+            let dl = l[a] - L0[a];
+            S += dl * dl.transpose();
+            H += dl * (r[a] - r0[a]).transpose();
+        }
+    }
+    let k = poses.len() as f64;
+    let spread = check_spread(&S, k)?;
+    let Q = best_rotation(&H)?;
+    let R = Rotation3::from_matrix_unchecked(Q.transpose());
+    let (b_f, b_m) = (r0[0] - Q * L0[0], r0[1] - Q * L0[1]);
+    let (mut ef, mut em) = (0.0, 0.0);
+    for (l, r) in loads.iter().zip(&reads) {
+        ef += (r[0] - Q * l[0] - b_f).norm_squared();
+        em += (r[1] - Q * l[1] - b_m).norm_squared();
+    }
+    let (roll, pitch, yaw) = R.euler_angles();
+    let m = R.matrix();
+    Ok(SensorCalibration {
+        rotation: core::array::from_fn(|i| core::array::from_fn(|j| m[(i, j)])),
+        mounting_rpy: [roll, pitch, yaw],
+        mounting_xyz,
+        bias: [b_f.x, b_f.y, b_f.z, b_m.x, b_m.y, b_m.z],
+        residual_rms: [(ef / k).sqrt(), (em / k).sqrt()],
+        spread,
+        poses: poses.len(),
+    })
+}
+
+/// A force and a moment (N, N·m).
+type Pair = [Vec3; 2];
+
+/// The model loads `L` (base axes, about the sensor origin `mounting_xyz`) and the readings
+/// `r` of every pose, as (force, moment) pairs.
+///
+/// # Errors
+/// A pose with the wrong number of joints or a value that is not finite, naming it.
+fn loads_and_readings(
+    chain: &HostChain,
+    poses: &[StaticPose],
+    mounting_xyz: [f64; 3],
+    base: &BaseMotion,
+) -> Result<(Vec<Pair>, Vec<Pair>), CalibrationError> {
     let n = chain.dof();
     let at_p = Pose::from_parts(
         Translation3::new(mounting_xyz[0], mounting_xyz[1], mounting_xyz[2]),
         Rotation3::identity(),
     );
     let zero = JointVector::<MAX_DOF>::zeros();
-    // Model loads L (base axes, about p) and readings r, as (force, moment) 3-vector pairs.
-    let mut loads: Vec<[Vec3; 2]> = Vec::with_capacity(poses.len());
-    let mut reads: Vec<[Vec3; 2]> = Vec::with_capacity(poses.len());
+    let mut loads = Vec::with_capacity(poses.len());
+    let mut reads = Vec::with_capacity(poses.len());
     for (index, pose) in poses.iter().enumerate() {
         if pose.q.len() != n {
             return Err(CalibrationError::BadPose {
@@ -208,23 +261,17 @@ pub fn calibrate_sensor(
         loads.push(pair(&load));
         reads.push(pair(&Wrench::from_column_slice(&pose.wrench_sensor)));
     }
-    let mean = |v: &[[Vec3; 2]]| -> [Vec3; 2] {
-        let k = v.len() as f64;
-        [v.iter().map(|p| p[0]).sum::<Vec3>() / k, v.iter().map(|p| p[1]).sum::<Vec3>() / k]
-    };
-    let (L0, r0) = (mean(&loads), mean(&reads));
-    // How well the poses span directions: the centred model loads' scatter.
-    let mut S = Matrix3::zeros();
-    let mut H = Matrix3::zeros();
-    for (l, r) in loads.iter().zip(&reads) {
-        for a in 0..2 {
-            let dl = l[a] - L0[a];
-            S += dl * dl.transpose();
-            H += dl * (r[a] - r0[a]).transpose();
-        }
-    }
-    let k = poses.len() as f64;
-    let mut eig: Vec<f64> = S.symmetric_eigenvalues().iter().map(|v| (v.max(0.0) / k).sqrt()).collect();
+    Ok((loads, reads))
+}
+
+/// The singular values of the centred loads, rms per pose, when the second is large
+/// enough to fix a rotation ([`MIN_SPREAD`], [`MIN_RATIO`]).
+///
+/// # Errors
+/// [`CalibrationError::RankDeficient`] with the spread found.
+#[allow(non_snake_case)]
+fn check_spread(S: &Matrix3<f64>, poses: f64) -> Result<[f64; 3], CalibrationError> {
+    let mut eig: Vec<f64> = S.symmetric_eigenvalues().iter().map(|v| (v.max(0.0) / poses).sqrt()).collect();
     eig.sort_by(|a, b| b.total_cmp(a));
     let spread = [eig[0], eig[1], eig[2]];
     let ok = |s: f64| s >= MIN_SPREAD && s >= MIN_RATIO * spread[0];
@@ -237,31 +284,23 @@ pub fn calibrate_sensor(
             min_ratio: MIN_RATIO,
         });
     }
+    Ok(spread)
+}
+
+/// The rotation `Q` (base to sensor axes) that best maps the centred loads onto the
+/// centred readings, from their cross-covariance `H` (Kabsch: `V diag(1, 1, d) Uᵀ`).
+///
+/// # Errors
+/// An SVD that does not converge.
+#[allow(non_snake_case)]
+fn best_rotation(H: &Matrix3<f64>) -> Result<Matrix3<f64>, CalibrationError> {
     let svd = H.svd(true, true);
     let (Some(U), Some(Vt)) = (svd.u, svd.v_t) else {
         return Err(CalibrationError::Setting("the SVD did not converge".into()));
     };
     let V = Vt.transpose();
     let d = (V * U.transpose()).determinant().signum();
-    let Q = V * Matrix3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * U.transpose();
-    let R = Rotation3::from_matrix_unchecked(Q.transpose());
-    let (b_f, b_m) = (r0[0] - Q * L0[0], r0[1] - Q * L0[1]);
-    let (mut ef, mut em) = (0.0, 0.0);
-    for (l, r) in loads.iter().zip(&reads) {
-        ef += (r[0] - Q * l[0] - b_f).norm_squared();
-        em += (r[1] - Q * l[1] - b_m).norm_squared();
-    }
-    let (roll, pitch, yaw) = R.euler_angles();
-    let m = R.matrix();
-    Ok(SensorCalibration {
-        rotation: core::array::from_fn(|i| core::array::from_fn(|j| m[(i, j)])),
-        mounting_rpy: [roll, pitch, yaw],
-        mounting_xyz,
-        bias: [b_f.x, b_f.y, b_f.z, b_m.x, b_m.y, b_m.z],
-        residual_rms: [(ef / k).sqrt(), (em / k).sqrt()],
-        spread,
-        poses: poses.len(),
-    })
+    Ok(V * Matrix3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * U.transpose())
 }
 
 fn pair(w: &Wrench) -> [Vec3; 2] {
