@@ -1,6 +1,6 @@
 //! The 500 Hz path allocates nothing: a counting global allocator sees no allocation on
 //! this thread while the controller runs thousands of cycles against the simulated arm, in
-//! every mode, through a fault and its clearing.
+//! every mode, through a stop 2 and a stop 1 ending in a stop 0, and their clearing.
 
 use core::cell::RefCell;
 use kraken_control::{Command, Controller, ControllerConfig, Mode};
@@ -27,6 +27,9 @@ fn thousands_of_cycles_allocate_nothing() {
         ramp_s: 0.1,
     });
     cfg.faults[0] = Some(FaultEvent { fault: Fault::SensorStuck, start_s: 7.0, duration_s: 0.1 });
+    // A stall: an overrun, a stop 1 that ends in a stop 0 (power off, brakes on).
+    cfg.faults[1] =
+        Some(FaultEvent { fault: Fault::LateCycle { late_us: 30_000 }, start_s: 8.5, duration_s: 0.002 });
     let chain = cfg.chain.clone();
     let sim = RefCell::new(SimArm::new(cfg));
     let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
@@ -36,7 +39,8 @@ fn thousands_of_cycles_allocate_nothing() {
     let mut cycles = 0;
     let mut run = |ctrl: &mut Controller<2>, seconds: f64| {
         for _ in 0..(seconds / 0.002) as usize {
-            let s = ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+            let late = sim.borrow().injected_lateness_us().unwrap_or(0);
+            let s = ctrl.step(&mut sensor, &mut enc, &mut drives, late);
             std::hint::black_box(&s);
             sim.borrow_mut().advance(0.002);
             cycles += 1;
@@ -52,6 +56,16 @@ fn thousands_of_cycles_allocate_nothing() {
     // Into a fault (the stuck sensor at 7 s) and out again.
     run(&mut ctrl, 1.0);
     assert!(!ctrl.supervisor().latched().is_empty(), "the stuck sensor tripped a fault");
+    ctrl.command(Command::ClearFaults).unwrap();
+    run(&mut ctrl, 0.5);
+    ctrl.command(Command::Start { mode: Mode::Position, trajectory: None }).unwrap();
+    run(&mut ctrl, 1.0);
+    assert_eq!(
+        ctrl.stop_category(),
+        Some(kraken_control::StopCategory::Stop0),
+        "{:?}",
+        ctrl.supervisor().first()
+    );
     ctrl.command(Command::ClearFaults).unwrap();
     run(&mut ctrl, 0.5);
     assert_eq!(allocations() - start, 0, "the cycle allocated");
