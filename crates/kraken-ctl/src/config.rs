@@ -24,6 +24,7 @@
 //! hold_max_error_rad = 0.1      # stop 2: this far off the held position makes it a stop 1
 //! max_following_error_rad = 0.2 # following-error fault while the position loop runs
 //! max_stall_periods = 10        # one wake-up this many periods late is an overrun
+//! estop_category = 0            # the E-stop input's stop: 0, or 1 (decelerate, then 0)
 //! move_accel_rad_s2 = 5.0       # peak acceleration of a set-point move
 //! sensor_full_scale = [400.0, 400.0, 800.0, 60.0, 60.0, 60.0] # N, N·m: beyond is implausible
 //! max_wrench_step = [200.0, 200.0, 400.0, 30.0, 30.0, 30.0]   # per sample: above is implausible
@@ -321,6 +322,8 @@ pub(crate) struct SafetySection {
     pub max_following_error_rad: f64,
     /// One wake-up this many periods late is an overrun.
     pub max_stall_periods: u32,
+    /// The E-stop input's stop category: 0 or 1.
+    pub estop_category: u8,
     /// Peak acceleration of a set-point move (rad/s²).
     pub move_accel_rad_s2: f64,
     /// The sensor's full scale per axis (N, N·m).
@@ -339,6 +342,7 @@ impl Default for SafetySection {
             hold_max_error_rad: c.stop.hold_max_error_rad,
             max_following_error_rad: c.max_following_error_rad,
             max_stall_periods: c.max_stall_periods,
+            estop_category: c.estop_category.number(),
             move_accel_rad_s2: c.move_accel_rad_s2,
             sensor_full_scale: c.sensor_full_scale,
             max_wrench_step: c.max_wrench_step,
@@ -360,6 +364,12 @@ impl SafetySection {
             check(v.is_finite() && v > 0.0, key, v, "> 0")?;
         }
         check(self.max_stall_periods >= 1, "safety.max_stall_periods", self.max_stall_periods, ">= 1")?;
+        check(
+            self.estop_category <= 1,
+            "safety.estop_category",
+            self.estop_category,
+            "0 or 1 (stop 0, stop 1)",
+        )?;
         for (key, v) in [
             ("safety.sensor_full_scale", &self.sensor_full_scale),
             ("safety.max_wrench_step", &self.max_wrench_step),
@@ -893,6 +903,10 @@ mod tests {
         assert!(e.contains("safety.hold_escalate_s = 0: must be > 0"), "{e}");
         let e = err("[safety]\nsensor_full_scale = [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]");
         assert!(e.contains("safety.sensor_full_scale"), "{e}");
+        let c = Config::parse("[safety]\nestop_category = 1").unwrap();
+        let cc = crate::run::controller_config(&c, &kraken_dynamics::models::lab_2dof()).unwrap();
+        assert_eq!(cc.estop_category, kraken_control::StopCategory::Stop1);
+        assert!(err("[safety]\nestop_category = 2").contains("safety.estop_category = 2: must be 0 or 1"));
         let e = err("[safety]\nmax_stall_periods = 0");
         assert!(e.contains("safety.max_stall_periods"), "{e}");
         assert!(err("[safety]\nstop_decel = 1.0").contains("stop_decel"));

@@ -193,6 +193,11 @@ pub(crate) fn controller_config<const N: usize>(
     cc.stop.hold_max_error_rad = s.hold_max_error_rad;
     cc.max_following_error_rad = s.max_following_error_rad;
     cc.max_stall_periods = s.max_stall_periods;
+    cc.estop_category = if s.estop_category == 1 {
+        kraken_control::StopCategory::Stop1
+    } else {
+        kraken_control::StopCategory::Stop0
+    };
     cc.move_accel_rad_s2 = s.move_accel_rad_s2;
     cc.sensor_full_scale = s.sensor_full_scale;
     cc.max_wrench_step = s.max_wrench_step;
