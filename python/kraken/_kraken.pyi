@@ -180,6 +180,7 @@ def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
           "/kraken/cycle":   {"t", "stamp_ns", "cycle": (N,) uint64, "phase": (N,) uint8,
                               "mode": (N,) uint8, "stop": (N,) uint8 (0, 1, 2; 255 none),
                               "faults": (N,) uint32, "sensor_counter",
+                              "soft_limited": (N,) uint32 (bit j: joint j at a soft limit),
                               "wake_late_ns", "compute_ns", "period_ns", "overruns": (N,) uint32,
                               "unexplained": (N,), "tool_force": (N, 3), "volts": (N, n),
                               "acceleration": (N, n)},
@@ -273,7 +274,8 @@ class Controller:
         """The last cycle: ``time``, ``q``, ``qd``, ``qdd``, ``q_cmd``, ``torque_cmd``,
         ``volts``, ``wrench_raw``, ``wrench_ext`` (estimated external wrench, base frame),
         ``tool_force``, ``unexplained``, ``sensor_counter``, ``phase``, ``faults``, ``stop``
-        (the stop category carried out in the fault phase, 0, 1 or 2; ``None`` otherwise)."""
+        (the stop category carried out in the fault phase, 0, 1 or 2; ``None`` otherwise),
+        ``soft_limited`` (the joints, from 0, held at a soft limit this cycle)."""
 
 class SimArm:
     """The project's simulated arm (``kraken-hal`` sim): rigid-body plant, motors and
@@ -289,8 +291,11 @@ class SimArm:
         friction: bool = True,
         noise: bool = True,
         filter: int = 1,
+        brakes: bool = False,
     ) -> None:
-        """At rest at ``q0`` (rad), drives off; ``filter`` is the JR3 stage read (0 to 6)."""
+        """At rest at ``q0`` (rad), drives off; ``filter`` is the JR3 stage read (0 to 6).
+        With ``brakes``, fail-safe brakes lock the joints while the drives are off (a step
+        without ``volts`` or ``torque``), as on the real arm; without, they are free."""
     def step(self, dt: float, *, volts: ArrayLike | None = None, torque: ArrayLike | None = None) -> None:
         """Advance ``dt`` s with the drives commanded in ``volts`` or ``torque`` (N·m, via
         the drive model); neither switches the drives off."""
@@ -313,6 +318,9 @@ class SimArm:
         """Remove every push."""
     def set_state(self, q: ArrayLike, qd: ArrayLike) -> None:
         """Set the joint state (rad, rad/s)."""
+    @property
+    def brakes_engaged(self) -> bool:
+        """True while the brakes lock the joints (``brakes=True``, drives off)."""
     @property
     def dof(self) -> int:
         """Number of joints."""

@@ -300,6 +300,7 @@ impl<const N: usize> CtrlState<N> {
             phase,
             faults,
             stop,
+            soft_limited,
         } = s;
         let d = PyDict::new(py);
         d.set_item("time", time_s)?;
@@ -317,6 +318,7 @@ impl<const N: usize> CtrlState<N> {
         d.set_item("phase", phase.name())?;
         d.set_item("faults", faults.iter().map(|f| f.name()).collect::<Vec<_>>())?;
         d.set_item("stop", stop.map(|c| c.number()))?;
+        d.set_item("soft_limited", (0..N).filter(|j| soft_limited & (1 << j) != 0).collect::<Vec<_>>())?;
         Ok(Some(d))
     }
 }
@@ -546,15 +548,16 @@ fn new_sim<const N: usize>(
     friction: bool,
     noise: bool,
     filter: u8,
+    brakes: bool,
 ) -> PyResult<SimState<N>> {
     let chain = resized::<N>(&robot.chain)?;
     let mut cfg = SimConfig::new(chain);
     cfg.initial_q = core::array::from_fn(|i| q0[i]);
     cfg.seed = seed;
     cfg.friction = friction;
-    // The Python plant is driven straight by a foreign controller: free joints when
-    // unpowered, as this class has always simulated them (no brakes).
-    cfg.brakes = false;
+    // Free joints when unpowered unless asked for: a foreign controller driving the plant
+    // straight expects them free, as this class has always simulated them.
+    cfg.brakes = brakes;
     cfg.world.base = None;
     if !noise {
         cfg.sensor.noise_std = [0.0; 6];
@@ -641,7 +644,8 @@ any_dof!(AnySim, SimState);
 
 /// The project's simulated arm (kraken-hal `sim`): the rigid-body plant with motors,
 /// friction and the JR3 model, stepped at 8 kHz inside each `step`. Its joints have no
-/// brakes (unpowered, they are free), and `step` feeds the drives' watchdog.
+/// brakes unless `brakes=True` (then, as on the real arm, fail-safe brakes lock them while
+/// the drives are off), and `step` feeds the drives' watchdog.
 #[pyclass(module = "kraken", name = "SimArm")]
 pub struct SimArm {
     inner: AnySim,
@@ -656,7 +660,7 @@ fn jv<const N: usize>(v: &JointVector<N>) -> Vec<f64> {
 impl SimArm {
     /// A simulated `robot` at rest at `q0` (rad; default zeros), drives off.
     #[new]
-    #[pyo3(signature = (robot, *, q0 = None, seed = 1, friction = true, noise = true, filter = 1))]
+    #[pyo3(signature = (robot, *, q0 = None, seed = 1, friction = true, noise = true, filter = 1, brakes = false))]
     fn new(
         robot: &Robot,
         q0: Option<&Bound<'_, PyAny>>,
@@ -664,6 +668,7 @@ impl SimArm {
         friction: bool,
         noise: bool,
         filter: u8,
+        brakes: bool,
     ) -> PyResult<Self> {
         let n = robot.chain.dof();
         let q0 = match q0 {
@@ -673,7 +678,7 @@ impl SimArm {
         if robot.base.gravity != kraken_dynamics::BaseMotion::EARTH.gravity {
             return Err(err("SimArm simulates standard gravity along -z of the base only"));
         }
-        let inner = make_dof!(AnySim, n, new_sim(robot, &q0, seed, friction, noise, filter));
+        let inner = make_dof!(AnySim, n, new_sim(robot, &q0, seed, friction, noise, filter, brakes));
         Ok(Self { inner, dof: n })
     }
 
@@ -770,6 +775,12 @@ impl SimArm {
     #[getter]
     fn time(&self) -> f64 {
         with_dof!(AnySim, &self.inner, s => s.with(|a| a.time_s()))
+    }
+
+    /// True while the brakes lock the joints (only with `brakes=True`, drives off).
+    #[getter]
+    fn brakes_engaged(&self) -> bool {
+        with_dof!(AnySim, &self.inner, s => s.with(|a| a.brakes_engaged()))
     }
 
     /// True joint positions (rad), shape (n,).

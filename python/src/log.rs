@@ -109,6 +109,7 @@ pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyD
     d.set_item("stop", PyArray1::from_iter(py, c.iter().map(|m| m.stop)))?;
     d.set_item("faults", PyArray1::from_iter(py, c.iter().map(|m| m.faults)))?;
     d.set_item("sensor_counter", PyArray1::from_iter(py, c.iter().map(|m| m.sensor_counter)))?;
+    d.set_item("soft_limited", PyArray1::from_iter(py, c.iter().map(|m| m.soft_limited)))?;
     d.set_item("wake_late_ns", PyArray1::from_iter(py, c.iter().map(|m| m.wake_late_ns)))?;
     d.set_item("compute_ns", PyArray1::from_iter(py, c.iter().map(|m| m.compute_ns)))?;
     d.set_item("period_ns", PyArray1::from_iter(py, c.iter().map(|m| m.period_ns)))?;

@@ -206,6 +206,22 @@ def test_passive_sim_arm_falls_under_gravity(lab: kraken.Robot) -> None:
     assert w.shape == (6,) and np.abs(w + sim.base_wrench).max() < 5.0
     sim.set_state(HORIZONTAL, [0.0, 0.0])
     assert np.allclose(sim.q, HORIZONTAL)
+    assert not sim.brakes_engaged
+
+
+def test_a_sim_arm_with_brakes_holds_unpowered_and_moves_powered(lab: kraken.Robot) -> None:
+    sim = kraken.SimArm(lab, q0=HORIZONTAL, noise=False, brakes=True)
+    assert sim.brakes_engaged
+    z0 = sim.tool_pose[2, 3]
+    sim.step(0.2)  # drives off: the brakes hold link 2 where it is
+    assert sim.tool_pose[2, 3] == z0 and np.array_equal(sim.q, HORIZONTAL)
+    # Powered with no torque: the brakes let go and link 2 falls.
+    sim.step(0.2, torque=[0.0, 0.0])
+    assert not sim.brakes_engaged and sim.tool_pose[2, 3] < z0 - 0.005
+    sim.step(0.01)  # off again: locked at once, wherever it is
+    q = sim.q.copy()
+    sim.step(0.2)
+    assert sim.brakes_engaged and np.array_equal(sim.q, q)
 
 
 @pytest.mark.parametrize("name", ["kraken_7dof", "lab_2dof"])

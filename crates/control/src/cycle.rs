@@ -18,7 +18,7 @@ use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
 use crate::impedance::LiveImpedance;
 pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
-use crate::safety::{ClearRefused, Fault, FaultSet, StopCategory, Supervisor};
+use crate::safety::{ClearRefused, Fault, FaultSet, Heartbeat, StopCategory, Supervisor};
 use crate::stop::{Stop, StopConfig, StopOutput};
 use crate::trajectory::{Setpoint, Trajectory};
 use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, ToolKinematics, Vec3, Wrench};
@@ -221,6 +221,13 @@ pub struct ControllerConfig<const N: usize> {
     /// Peak joint acceleration a set-point move may ask for (rad/s²); its peak speed stays
     /// within [`MOVE_SPEED_SHARE`] of the joint's limit.
     pub move_accel_rad_s2: f64,
+    /// Soft limits: the running mode's joint reference is kept this far inside each joint's
+    /// position limits (rad), and in impedance a joint past it is pushed back, so the
+    /// position-limit fault is the last resort, not the way a push ends.
+    pub soft_limit_margin_rad: f64,
+    /// The operator station's heartbeat: `None` (the lab: nobody's link to lose), or what
+    /// a running mode needs and what its loss calls for.
+    pub heartbeat: Option<Heartbeat>,
     /// Cycles a torque or voltage limit may be hit in a row before it is a fault.
     pub max_saturated_cycles: u32,
     /// Cycles averaged for the tare.
@@ -260,6 +267,8 @@ impl<const N: usize> ControllerConfig<N> {
             stop: StopConfig::DEFAULT,
             estop_category: StopCategory::Stop0,
             move_accel_rad_s2: 5.0,
+            soft_limit_margin_rad: 0.05,
+            heartbeat: None,
             max_saturated_cycles: 250,
             tare_cycles: 100,
             tare_rest_rad_s: 0.02,
@@ -312,6 +321,9 @@ pub enum Command<const N: usize> {
     /// position, or to tare when the tare never completed (the drives are re-enabled after
     /// a stop 0, which the cycle does).
     ClearFaults,
+    /// The operator station is there (accepted in every phase; see
+    /// [`ControllerConfig::heartbeat`]).
+    Heartbeat,
 }
 
 /// Why a command was refused (nothing changed).
@@ -332,6 +344,8 @@ pub enum CommandError {
     },
     /// A clear refused: a fault's cause is still present.
     Clear(ClearRefused),
+    /// A start without a recent operator heartbeat, which this arm requires.
+    NoOperator,
 }
 
 impl core::error::Error for CommandError {
@@ -353,6 +367,9 @@ impl core::fmt::Display for CommandError {
                 write!(f, "set-point of joint {} is outside its limits or not finite", j + 1)
             }
             Self::Clear(e) => write!(f, "cannot clear: {e}"),
+            Self::NoOperator => f.write_str(
+                "no operator heartbeat: this arm runs a mode only while an operator station sends one (host-cli heartbeat)",
+            ),
             Self::TooFast { joint, min_duration_s } => write!(
                 f,
                 "the move is too fast for joint {}: it needs at least {min_duration_s:.2} s within its speed and acceleration limits",
@@ -395,6 +412,8 @@ pub struct CycleSample<const N: usize> {
     pub faults: FaultSet,
     /// The stop carried out (in the fault phase).
     pub stop: Option<StopCategory>,
+    /// Joints held at a soft limit this cycle, bit `j` for joint `j`.
+    pub soft_limited: u32,
 }
 
 /// One cycle's force/torque reading.
@@ -448,6 +467,13 @@ pub struct Controller<const N: usize> {
     tared: bool,
     /// The previous usable sensor reading, for the plausibility of the next.
     last_wrench: Option<[f64; 6]>,
+    /// Joints at a soft limit in this cycle (bit per joint).
+    soft_limited: u32,
+    /// Controller time of the operator's last heartbeat.
+    last_heartbeat_s: Option<f64>,
+    /// A mode started under the heartbeat's watch and not yet stopped or cleared: its loss
+    /// is a fault.
+    operator_armed: bool,
 }
 
 impl<const N: usize> Controller<N> {
@@ -462,6 +488,19 @@ impl<const N: usize> Controller<N> {
         }
         if !(cfg.move_accel_rad_s2.is_finite() && cfg.move_accel_rad_s2 > 0.0) {
             return Err(ParamError::Setting("move_accel_rad_s2"));
+        }
+        let m = cfg.soft_limit_margin_rad;
+        // Both soft limits inside the range, with room between them.
+        if !(m.is_finite()
+            && m >= 0.0
+            && chain.joints().iter().all(|j| j.limits.upper - j.limits.lower > 2.0 * m))
+        {
+            return Err(ParamError::Setting("soft_limit_margin_rad (below half of every joint's range)"));
+        }
+        if let Some(h) = cfg.heartbeat
+            && !(h.timeout_s.is_finite() && h.timeout_s > 0.0)
+        {
+            return Err(ParamError::Setting("heartbeat timeout_s"));
         }
         Ok(Self {
             estimator: JointEstimator::new(cfg.dt_s, cfg.estimator_bandwidth_hz),
@@ -490,6 +529,9 @@ impl<const N: usize> Controller<N> {
             stop: None,
             tared: false,
             last_wrench: None,
+            soft_limited: 0,
+            last_heartbeat_s: None,
+            operator_armed: false,
             chain,
             cfg,
         })
@@ -543,6 +585,10 @@ impl<const N: usize> Controller<N> {
                 Ok(())
             }
             (Command::Start { mode, trajectory }, Phase::Ready) => {
+                if self.cfg.heartbeat.is_some() && !self.operator_present() {
+                    return Err(CommandError::NoOperator);
+                }
+                self.operator_armed = self.cfg.heartbeat.is_some();
                 self.trajectory = trajectory.unwrap_or(Trajectory::Hold(self.hold_q));
                 self.run_start_s = self.time_s;
                 self.cartesian.reset();
@@ -556,12 +602,14 @@ impl<const N: usize> Controller<N> {
             }
             (Command::Stop, Phase::Running(_)) => {
                 self.hold_here();
+                self.operator_armed = false;
                 self.phase = Phase::Ready;
                 Ok(())
             }
             (Command::MoveTo { q, duration_s }, Phase::Running(_)) => {
-                for (j, joint) in self.chain.joints().iter().enumerate() {
-                    if !(q[j].is_finite() && q[j] >= joint.limits.lower && q[j] <= joint.limits.upper) {
+                for (j, qj) in q.iter().enumerate().take(self.chain.dof()) {
+                    let (lower, upper) = self.soft_bounds(j);
+                    if !(qj.is_finite() && *qj >= lower && *qj <= upper) {
                         return Err(CommandError::SetPoint(j));
                     }
                 }
@@ -596,6 +644,7 @@ impl<const N: usize> Controller<N> {
                 self.drives_wanted = true;
                 self.late_cycles = 0;
                 self.saturated_cycles = 0;
+                self.operator_armed = false;
                 if self.tared {
                     self.hold_here();
                     self.phase = Phase::Ready;
@@ -606,8 +655,26 @@ impl<const N: usize> Controller<N> {
                 }
                 Ok(())
             }
+            (Command::Heartbeat, _) => {
+                self.last_heartbeat_s = Some(self.time_s);
+                Ok(())
+            }
             (_, phase) => Err(CommandError::NotAllowed(phase)),
         }
+    }
+
+    /// A heartbeat younger than the configured timeout (false without a heartbeat setting).
+    fn operator_present(&self) -> bool {
+        match (self.cfg.heartbeat, self.last_heartbeat_s) {
+            (Some(h), Some(t)) => self.time_s - t <= h.timeout_s,
+            _ => false,
+        }
+    }
+
+    /// The soft limits of joint `j`: its position limits, `soft_limit_margin_rad` inside.
+    pub fn soft_bounds(&self, j: usize) -> (f64, f64) {
+        let l = self.chain.joints()[j].limits;
+        (l.lower + self.cfg.soft_limit_margin_rad, l.upper - self.cfg.soft_limit_margin_rad)
     }
 
     /// The shortest minimum-jerk move from the present set-point to `q` that keeps every
@@ -654,7 +721,11 @@ impl<const N: usize> Controller<N> {
     /// fault begins its stop; a later one escalates it if its category is stricter.
     fn trip_caused(&mut self, fault: Fault, index: Option<usize>, cause: Option<ErrorKind>) {
         self.supervisor.trip_caused(fault, index.map(|i| i as u8), self.time_s, cause);
-        let category = if fault == Fault::EStop { self.cfg.estop_category } else { fault.stop_category() };
+        let category = match (fault, self.cfg.heartbeat) {
+            (Fault::EStop, _) => self.cfg.estop_category,
+            (Fault::OperatorLost, Some(h)) => h.category,
+            _ => fault.stop_category(),
+        };
         let st = self.estimator.state();
         match &mut self.stop {
             Some(stop) if self.phase == Phase::Fault => {
@@ -690,6 +761,7 @@ impl<const N: usize> Controller<N> {
         D: MotorDrives<N>,
     {
         self.time_s += self.cfg.dt_s;
+        self.soft_limited = 0;
         self.supervisor.begin_cycle();
         self.supervise_timing(late_us);
         let measured = self.read_joints(encoders);
@@ -699,6 +771,7 @@ impl<const N: usize> Controller<N> {
         self.supervise_following(&q);
         let reading = self.read_sensor(sensor);
         self.supervise_stop_input(drives);
+        self.supervise_operator();
         self.advance_phase(measured.is_some(), &reading, &st.q, &qd);
         // The kinematic workspace of the cycle: the tool's pose and Jacobian at the measured
         // joints, computed once for the estimate and the mode.
@@ -723,6 +796,7 @@ impl<const N: usize> Controller<N> {
             phase: self.phase,
             faults: self.supervisor.latched(),
             stop: self.stop_category(),
+            soft_limited: self.soft_limited,
         }
     }
 
@@ -812,6 +886,14 @@ impl<const N: usize> Controller<N> {
             Ok(kraken_hal::StopInput::Released) => {}
             Ok(kraken_hal::StopInput::Pressed) => self.trip(Fault::EStop, None),
             Err(e) => self.trip_caused(Fault::DriveFault, None, Some(e.kind())),
+        }
+    }
+
+    /// The operator's heartbeat, while a mode it started runs (and in the fault that
+    /// followed, so a clear waits for the operator's return).
+    fn supervise_operator(&mut self) {
+        if self.operator_armed && !self.operator_present() {
+            self.trip(Fault::OperatorLost, None);
         }
     }
 
@@ -1057,20 +1139,15 @@ impl<const N: usize> Controller<N> {
                 self.q_cmd = JointVector::from(sp.q);
                 self.qd_cmd = JointVector::from(sp.qd);
                 self.qdd_cmd = JointVector::from(sp.qdd);
-                self.pd(&sp, q, qd)
+                self.track_within_soft_limits(q, qd)
             }
             Mode::JointAdmittance => {
                 let tau: [f64; N] = core::array::from_fn(|j| est.tau_ext[j]);
                 let (x, xd, xdd) = self.joint.step(&tau, dt);
-                let cmd = Setpoint {
-                    q: core::array::from_fn(|j| sp.q[j] + x[j]),
-                    qd: core::array::from_fn(|j| sp.qd[j] + xd[j]),
-                    qdd: core::array::from_fn(|j| sp.qdd[j] + xdd[j]),
-                };
-                self.q_cmd = JointVector::from(cmd.q);
-                self.qd_cmd = JointVector::from(cmd.qd);
-                self.qdd_cmd = JointVector::from(cmd.qdd);
-                self.pd(&cmd, q, qd)
+                self.q_cmd = JointVector::from_fn(|j, _| sp.q[j] + x[j]);
+                self.qd_cmd = JointVector::from_fn(|j, _| sp.qd[j] + xd[j]);
+                self.qdd_cmd = JointVector::from_fn(|j, _| sp.qdd[j] + xdd[j]);
+                self.track_within_soft_limits(q, qd)
             }
             Mode::CartesianAdmittance => {
                 let f = [est.tool_force.x, est.tool_force.y, est.tool_force.z];
@@ -1090,12 +1167,8 @@ impl<const N: usize> Controller<N> {
                 let qd_cmd = dls(xd_target);
                 self.qdd_cmd = (qd_cmd - self.qd_cmd) / dt;
                 self.qd_cmd = qd_cmd;
-                let cmd = Setpoint {
-                    q: core::array::from_fn(|j| self.q_cmd[j]),
-                    qd: core::array::from_fn(|j| qd_cmd[j]),
-                    qdd: [0.0; N],
-                };
-                self.pd(&cmd, q, qd)
+                // The clamp acts on the integrated command itself: no wind-up past the limit.
+                self.track_within_soft_limits(q, qd)
             }
             Mode::Impedance => {
                 // tau = g(q) + Jvᵀ (K (x_d - x) + D (xd_d - xd)) - D_joint qd.
@@ -1113,9 +1186,50 @@ impl<const N: usize> Controller<N> {
                     Vec3::from_fn(|i, _| p.stiffness[i] * (x_d[i] - x[i]) + p.damping[i] * (xd_d[i] - xd[i]));
                 let mut tau = jv.transpose() * f - qd * p.joint_damping;
                 tau += self.chain.gravity_torques(q, &self.cfg.base.gravity);
-                tau
+                tau + self.soft_limit_push(q, qd)
             }
         }
+    }
+
+    /// The PD loop on the commanded reference, each joint's reference first clamped into
+    /// its soft limits (at rest there: its speed and acceleration zeroed), flagged in
+    /// [`CycleSample::soft_limited`].
+    fn track_within_soft_limits(&mut self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
+        for j in 0..self.chain.dof() {
+            let (lower, upper) = self.soft_bounds(j);
+            let c = self.q_cmd[j];
+            if c < lower || c > upper {
+                self.q_cmd[j] = c.clamp(lower, upper);
+                self.qd_cmd[j] = 0.0;
+                self.qdd_cmd[j] = 0.0;
+                self.soft_limited |= 1 << j;
+            }
+        }
+        let sp = Setpoint {
+            q: core::array::from_fn(|j| self.q_cmd[j]),
+            qd: core::array::from_fn(|j| self.qd_cmd[j]),
+            qdd: core::array::from_fn(|j| self.qdd_cmd[j]),
+        };
+        self.pd(&sp, q, qd)
+    }
+
+    /// Impedance has no reference to clamp: a joint pushed past a soft limit meets a wall,
+    /// the position loop's stiffness from the soft limit, damped while it moves outwards.
+    fn soft_limit_push(&mut self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
+        let mut tau = JointVector::zeros();
+        for j in 0..self.chain.dof() {
+            let (lower, upper) = self.soft_bounds(j);
+            let (past, outward) = if q[j] > upper {
+                (q[j] - upper, qd[j].max(0.0))
+            } else if q[j] < lower {
+                (q[j] - lower, qd[j].min(0.0))
+            } else {
+                continue;
+            };
+            tau[j] = -self.cfg.kp[j] * past - self.cfg.kd[j] * outward;
+            self.soft_limited |= 1 << j;
+        }
+        tau
     }
 }
 

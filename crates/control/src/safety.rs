@@ -42,11 +42,14 @@ pub enum Fault {
     SensorImplausible = 14,
     /// The emergency stop (or the enable switch) is pressed.
     EStop = 15,
+    /// The operator station's heartbeat stopped while a mode ran (only when a heartbeat is
+    /// required: [`Heartbeat`]).
+    OperatorLost = 16,
 }
 
 impl Fault {
     /// Every fault, in bit order.
-    pub const ALL: [Fault; 16] = [
+    pub const ALL: [Fault; 17] = [
         Self::PositionLimit,
         Self::VelocityLimit,
         Self::TorqueLimit,
@@ -63,6 +66,7 @@ impl Fault {
         Self::FollowingError,
         Self::SensorImplausible,
         Self::EStop,
+        Self::OperatorLost,
     ];
 
     /// The stop this fault calls for.
@@ -76,6 +80,10 @@ impl Fault {
             // The operator's emergency stop: power off now (a cell may configure a stop 1,
             // `ControllerConfig::estop_category`).
             Self::EStop => StopCategory::Stop0,
+            // Nobody watches the arm any more, but it is sound: hold where it is, power on
+            // (an ROV arm must not drop its load or sag onto the vehicle; a cell may
+            // configure a stop 1 or 0, `Heartbeat::category`).
+            Self::OperatorLost => StopCategory::Stop2,
             // The arm does not follow its position loop, which a controlled stop relies on.
             Self::FollowingError => StopCategory::Stop0,
             // Position and drives are sound but the motion must end: decelerate under
@@ -123,6 +131,9 @@ impl Fault {
                 "more than `max_late_cycles` wake-ups in a row are half a period late, or one is `max_stall_periods` late (in init too)"
             }
             Self::EStop => "the drives' E-stop / enable-switch input reads pressed (in init too)",
+            Self::OperatorLost => {
+                "no operator heartbeat for `heartbeat_timeout_s` while a mode runs (`heartbeat = \"required\"` only)"
+            }
             Self::FollowingError => {
                 "a joint is more than `max_following_error_rad` from its command while the position loop runs (not in impedance, not at stop 0)"
             }
@@ -150,6 +161,7 @@ impl Fault {
             Self::Overrun => "the last cycle was on time",
             Self::FollowingError => "every joint is within the following-error bound of its command",
             Self::EStop => "the E-stop is released",
+            Self::OperatorLost => "a heartbeat arrived within the timeout",
         }
     }
 
@@ -172,6 +184,7 @@ impl Fault {
             Self::FollowingError => "following error",
             Self::SensorImplausible => "sensor implausible",
             Self::EStop => "emergency stop",
+            Self::OperatorLost => "operator lost",
         }
     }
 }
@@ -180,6 +193,17 @@ impl fmt::Display for Fault {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
     }
+}
+
+/// The operator station's heartbeat, when the arm may only run while someone watches it
+/// (an ROV's topside pilot): a running mode needs a heartbeat younger than `timeout_s`, and
+/// its loss trips [`Fault::OperatorLost`] with `category` as its stop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Heartbeat {
+    /// Age of the last heartbeat beyond which the operator counts as lost (s).
+    pub timeout_s: f64,
+    /// The stop the loss calls for.
+    pub category: StopCategory,
 }
 
 /// A stop category of IEC 60204-1 (9.2.2), ordered from the mildest: the strictest of the

@@ -6,6 +6,7 @@
 //! the faults, kept equal to the code here.
 
 use core::cell::{Cell, RefCell};
+use kraken_control::safety::Heartbeat;
 use kraken_control::{Command, Controller, ControllerConfig, Fault, Mode, Phase, StopCategory};
 use kraken_dynamics::{Chain, JointLimits, JointVector, models};
 use kraken_hal::sim::{SimArm, SimConfig, SimDrives, SimEncoders, SimSensor};
@@ -53,6 +54,8 @@ enum Inject {
     Stall(u32),
     /// The E-stop pressed.
     EStop,
+    /// The operator station stops sending its heartbeat.
+    OperatorSilent,
 }
 
 struct Bench {
@@ -177,6 +180,7 @@ fn injection(f: Fault) -> Inject {
         Fault::Overrun => Inject::Stall(30_000),
         Fault::FollowingError => Inject::DriveReversed,
         Fault::EStop => Inject::EStop,
+        Fault::OperatorLost => Inject::OperatorSilent,
     }
 }
 
@@ -214,6 +218,9 @@ fn not_applicable(f: Fault, at: At) -> Option<&'static str> {
         (Fault::TorqueLimit, At::Init | At::Tare) => {
             Some("the tare holds wherever the arm comes to rest: a moved arm takes its set-point along")
         }
+        (Fault::OperatorLost, At::Init | At::Tare | At::Ready | At::Hold) => Some(
+            "the heartbeat watches the modes an operator started; the controller holds on its own otherwise",
+        ),
         (Fault::TorqueLimit, At::Running(Mode::Impedance)) => {
             Some("impedance asks K e at the tool: the position limit trips long before the torque limit")
         }
@@ -239,6 +246,13 @@ struct Outcome {
     drift: f64,
 }
 
+/// The lab settings, with an operator heartbeat required (0.2 s, its loss a stop 2) as on
+/// the ROV.
+fn config() -> ControllerConfig<2> {
+    let heartbeat = Some(Heartbeat { timeout_s: 0.2, category: StopCategory::Stop2 });
+    ControllerConfig { heartbeat, ..ControllerConfig::lab() }
+}
+
 /// The simulated lab arm behind failing devices, and the controller.
 struct Arm {
     sim: RefCell<SimArm<2>>,
@@ -255,7 +269,7 @@ impl Arm {
             sim: RefCell::new(SimArm::new(sim_cfg)),
             bench: Bench { inject: Cell::new(Inject::None), step: Cell::new(0.0) },
             moved_from: Cell::new(None),
-            ctrl: Controller::new(controller_chain(), ControllerConfig::lab()).unwrap(),
+            ctrl: Controller::new(controller_chain(), config()).unwrap(),
         };
         SimArm::handles(&arm.sim).0.set_filter(FilterStage::F1).unwrap();
         arm
@@ -285,6 +299,9 @@ impl Arm {
             let mut q = *arm.q();
             q[0] = from[0] + moved;
             arm.set_state(&q, &JointVector::zeros());
+        }
+        if bench.inject.get() != Inject::OperatorSilent {
+            self.ctrl.command(Command::Heartbeat).expect("a heartbeat is taken in every phase");
         }
         let (s, e, d) = SimArm::handles(&self.sim);
         let (mut sensor, mut enc, mut drives) = (Sensor(s, bench), Enc(e, bench), Drives(d, bench));

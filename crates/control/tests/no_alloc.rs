@@ -1,9 +1,11 @@
 //! The 500 Hz path allocates nothing: a counting global allocator sees no allocation on
 //! this thread while the controller runs thousands of cycles against the simulated arm, in
-//! every mode, through a stop 2 and a stop 1 ending in a stop 0, and their clearing.
+//! every mode, through a stop 2 and a stop 1 ending in a stop 0, and their clearing, with
+//! the operator's heartbeat required and sent every cycle, and a soft limit reached.
 
 use core::cell::RefCell;
-use kraken_control::{Command, Controller, ControllerConfig, Mode};
+use kraken_control::safety::Heartbeat;
+use kraken_control::{Command, Controller, ControllerConfig, Mode, StopCategory};
 use kraken_dynamics::{Vec3, models};
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{Fault, FaultEvent, SimArm, SimConfig};
@@ -21,7 +23,7 @@ fn thousands_of_cycles_allocate_nothing() {
     cfg.world.forces[0] = Some(ScriptedForce {
         link: 1,
         point_link: Vec3::zeros(),
-        force_base: Vec3::new(0.0, 0.2, 0.0),
+        force_base: Vec3::new(0.0, 0.6, 0.0),
         start_s: 1.5,
         hold_s: 1.0,
         ramp_s: 0.1,
@@ -30,17 +32,24 @@ fn thousands_of_cycles_allocate_nothing() {
     // A stall: an overrun, a stop 1 that ends in a stop 0 (power off, brakes on).
     cfg.faults[1] =
         Some(FaultEvent { fault: Fault::LateCycle { late_us: 30_000 }, start_s: 8.5, duration_s: 0.002 });
-    let chain = cfg.chain.clone();
+    // The controller believes joint 1 ends at ±0.15 rad (soft ±0.10): the push reaches it.
+    let mut chain = cfg.chain.clone();
+    let l = chain.joints()[0].limits;
+    chain.set_limits(0, kraken_dynamics::JointLimits { lower: -0.15, upper: 0.15, ..l }).unwrap();
     let sim = RefCell::new(SimArm::new(cfg));
     let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
-    let mut ctrl = Controller::new(chain, ControllerConfig::lab()).unwrap();
+    let heartbeat = Some(Heartbeat { timeout_s: 0.1, category: StopCategory::Stop2 });
+    let mut ctrl = Controller::new(chain, ControllerConfig { heartbeat, ..ControllerConfig::lab() }).unwrap();
+    let mut soft_limited = 0;
 
     let start = allocations();
     let mut cycles = 0;
     let mut run = |ctrl: &mut Controller<2>, seconds: f64| {
         for _ in 0..(seconds / 0.002) as usize {
             let late = sim.borrow().injected_lateness_us().unwrap_or(0);
+            ctrl.command(Command::Heartbeat).unwrap();
             let s = ctrl.step(&mut sensor, &mut enc, &mut drives, late);
+            soft_limited += usize::from(s.soft_limited != 0);
             std::hint::black_box(&s);
             sim.borrow_mut().advance(0.002);
             cycles += 1;
@@ -69,5 +78,6 @@ fn thousands_of_cycles_allocate_nothing() {
     ctrl.command(Command::ClearFaults).unwrap();
     run(&mut ctrl, 0.5);
     assert_eq!(allocations() - start, 0, "the cycle allocated");
+    assert!(soft_limited > 10, "the push reached the soft limit in {soft_limited} cycles");
     assert!(cycles > 4000, "{cycles} cycles");
 }

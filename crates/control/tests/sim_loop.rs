@@ -515,3 +515,103 @@ fn stop_1_decelerates_both_arms_to_rest_then_powers_off() {
         assert!((d / ideal - 1.0).abs() < 0.1, "{name}: {d} vs {ideal}");
     }
 }
+
+/// Soft limits: joint 1 of the lab arm limited to ±0.15 rad (soft ±0.10) and pushed at the
+/// tool harder than its compliance allows (joint admittance 0.2 rad, Cartesian admittance
+/// further, impedance 0.13 rad at equilibrium): in every mode the joint stops at the soft
+/// limit (a reference clamped, or the impedance's wall), flagged in the sample, and the
+/// position-limit fault never trips; a set-point past the soft limit is refused.
+#[test]
+fn soft_limits_keep_every_mode_inside_the_joint_limits() {
+    for (mode, force) in
+        [(Mode::JointAdmittance, 2.0), (Mode::CartesianAdmittance, 2.0), (Mode::Impedance, 12.0)]
+    {
+        let mut sim = lab_sim();
+        let l = sim.chain.joints()[0].limits;
+        sim.chain.set_limits(0, kraken_dynamics::JointLimits { lower: -0.15, upper: 0.15, ..l }).unwrap();
+        sim.world.forces[0] = push(Vec3::new(0.0, force, 0.0), 1.0, 60.0);
+        let mut cfg = ControllerConfig::<2>::lab();
+        cfg.joint = AxisParams { mass: 0.5, stiffness: 3.0, damping_ratio: 1.0 };
+        let mut rig = Rig::new(sim, cfg);
+        rig.ready();
+        let (lower, upper) = rig.ctrl.soft_bounds(0);
+        assert!((lower + 0.1).abs() < 1e-12 && (upper - 0.1).abs() < 1e-12, "{lower} {upper}");
+        rig.ctrl.command(Command::Start { mode, trajectory: None }).unwrap();
+        let (mut peak, mut flagged) = (f64::NEG_INFINITY, 0);
+        rig.run(6.0, |s, arm| {
+            peak = peak.max(arm.q()[0]);
+            flagged += usize::from(s.soft_limited & 1 != 0);
+            assert!(s.q_cmd[0] <= 0.1 + 1e-12 || mode == Mode::Impedance, "{mode:?}: {}", s.q_cmd[0]);
+        });
+        assert!(rig.ctrl.supervisor().latched().is_empty(), "{mode:?}: {:?}", rig.ctrl.supervisor().first());
+        // A reference stopped at the soft limit at speed overshoots by a few mrad, well
+        // inside the 50 mrad margin; at rest the joint sits on the soft limit.
+        let rest = rig.sim.borrow().q()[0];
+        println!("{mode:?}: peak {peak:.5} rad, at rest {rest:.5} rad");
+        assert!(peak < 0.106, "{mode:?}: joint 1 reached {peak} rad (soft limit 0.10)");
+        assert!((rest - 0.1).abs() < 1.5e-3, "{mode:?}: joint 1 rests at {rest} rad (soft limit 0.10)");
+        assert!(flagged > 1000, "{mode:?}: flagged in {flagged} cycles");
+        let q1 = rig.sim.borrow().q()[1];
+        assert_eq!(
+            rig.ctrl.command(Command::MoveTo { q: [0.12, q1], duration_s: 3.0 }),
+            Err(kraken_control::CommandError::SetPoint(0)),
+            "inside the hard limit but past the soft one"
+        );
+    }
+}
+
+/// The operator heartbeat (required, 0.2 s, its loss a stop 1): no start without one; its
+/// loss while running trips the operator-lost fault and its stop (a stop 1 ending in a
+/// stop 0); a clear waits for the operator's return; a stop back to ready ends the watch.
+#[test]
+fn a_required_heartbeat_gates_the_modes_and_its_loss_stops_the_arm() {
+    use kraken_control::safety::Heartbeat;
+    let heartbeat = Some(Heartbeat { timeout_s: 0.2, category: StopCategory::Stop1 });
+    let mut rig = Rig::new(lab_sim(), ControllerConfig { heartbeat, ..ControllerConfig::lab() });
+    rig.ready();
+    let start = Command::Start { mode: Mode::Position, trajectory: None };
+    assert_eq!(rig.ctrl.command(start), Err(kraken_control::CommandError::NoOperator));
+    rig.ctrl.command(Command::Heartbeat).unwrap();
+    rig.run(0.25, |_, _| {});
+    assert_eq!(rig.ctrl.command(start), Err(kraken_control::CommandError::NoOperator), "a stale heartbeat");
+    // An operator beating at 10 Hz: the mode starts and runs.
+    let beat = |rig: &mut Rig, seconds: f64| {
+        for _ in 0..(seconds / 0.1).round() as usize {
+            rig.ctrl.command(Command::Heartbeat).unwrap();
+            rig.run(0.1, |_, _| {});
+        }
+    };
+    beat(&mut rig, 0.3);
+    rig.ctrl.command(start).unwrap();
+    beat(&mut rig, 2.0);
+    assert_eq!(rig.ctrl.phase(), Phase::Running(Mode::Position));
+    // The operator goes: after the timeout, the fault and its stop 1, then a stop 0.
+    let (mut tripped_at, mut silent_from) = (None, None);
+    rig.run(3.0, |s, _| {
+        // The last heartbeat came 0.1 s before this run's first cycle.
+        silent_from.get_or_insert(s.time_s - 0.1);
+        if tripped_at.is_none() && s.faults.contains(Fault::OperatorLost) {
+            tripped_at = Some(s.time_s);
+        }
+    });
+    let first = rig.ctrl.supervisor().first().unwrap();
+    assert_eq!(first.fault, Fault::OperatorLost);
+    assert_eq!(rig.ctrl.stop_category(), Some(StopCategory::Stop0), "the stop 1 ended in a stop 0");
+    assert!(!rig.sim.borrow().enable_output() && rig.sim.borrow().brakes_engaged());
+    let after = tripped_at.expect("tripped") - silent_from.unwrap();
+    assert!((after - 0.2).abs() < 0.005, "tripped {after} s after the last heartbeat (timeout 0.2 s)");
+    let clear = rig.ctrl.command(Command::ClearFaults);
+    assert!(matches!(clear, Err(kraken_control::CommandError::Clear(r)) if r.fault == Fault::OperatorLost));
+    beat(&mut rig, 0.3);
+    rig.ctrl.command(Command::ClearFaults).unwrap();
+    assert_eq!(rig.ctrl.phase(), Phase::Ready);
+    // Back in ready the controller holds on its own: no heartbeat needed to stay there.
+    rig.run(1.0, |_, _| {});
+    assert!(rig.ctrl.supervisor().latched().is_empty(), "{:?}", rig.ctrl.supervisor().first());
+    // And a mode stopped by the operator ends the watch too.
+    beat(&mut rig, 0.2);
+    rig.ctrl.command(start).unwrap();
+    rig.ctrl.command(Command::Stop).unwrap();
+    rig.run(1.0, |_, _| {});
+    assert!(rig.ctrl.supervisor().latched().is_empty(), "{:?}", rig.ctrl.supervisor().first());
+}

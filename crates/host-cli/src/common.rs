@@ -55,7 +55,7 @@ pub(crate) fn send(ctx: &Context, cmd: &OperatorCommand) -> anyhow::Result<ExitC
 }
 
 /// Who sends: `host-cli@<hostname>:<pid>`, as kraken-ctl reports it.
-fn client_name() -> String {
+pub(crate) fn client_name() -> String {
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
     let host = host.trim();
     format!("host-cli@{}:{}", if host.is_empty() { "localhost" } else { host }, std::process::id())

@@ -384,6 +384,7 @@ struct Cycle<'a> {
     faults: u32,
     fault_names: Vec<&'static str>,
     sensor_counter: u32,
+    soft_limited: u32,
     wake_late_ns: u32,
     compute_ns: u32,
     period_ns: u32,
@@ -409,6 +410,8 @@ impl<'a> Cycle<'a> {
             stop,
             faults,
             sensor_counter,
+            soft_limited,
+            reserved_2: _, // padding
             q: _,          // joint states
             qd: _,         // joint states
             q_cmd: _,      // joint commands
@@ -432,6 +435,7 @@ impl<'a> Cycle<'a> {
             faults: *faults,
             fault_names: fault_names(*faults).collect(),
             sensor_counter: *sensor_counter,
+            soft_limited: *soft_limited,
             wake_late_ns: *wake_late_ns,
             compute_ns: *compute_ns,
             period_ns: *period_ns,
@@ -603,6 +607,7 @@ fn cycle_schema() -> serde_json::Value {
             "faults": int("latched faults, bit n = kraken_control::Fault n"),
             "fault_names": { "type": "array", "items": { "type": "string" } },
             "sensor_counter": int("force sensor sample counter"),
+            "soft_limited": int("joints held at a soft limit, bit j = joint j"),
             "wake_late_ns": int("ns"),
             "compute_ns": int("ns"),
             "period_ns": int("ns"),

@@ -26,8 +26,15 @@
 //! max_stall_periods = 10        # one wake-up this many periods late is an overrun
 //! estop_category = 0            # the E-stop input's stop: 0, or 1 (decelerate, then 0)
 //! move_accel_rad_s2 = 5.0       # peak acceleration of a set-point move
+//! soft_limit_margin_rad = 0.05  # the running reference stays this far inside the limits
 //! sensor_full_scale = [400.0, 400.0, 800.0, 60.0, 60.0, 60.0] # N, N·m: beyond is implausible
 //! max_wrench_step = [200.0, 200.0, 400.0, 30.0, 30.0, 30.0]   # per sample: above is implausible
+//!
+//! [operator]                    # the operator station's heartbeat (host-cli heartbeat)
+//! heartbeat = "none"            # none (the lab) | required (the ROV: a mode runs only
+//!                               # while an operator station sends heartbeats)
+//! heartbeat_timeout_s = 0.5     # required: older than this, the operator is lost
+//! heartbeat_loss_stop = 2       # required: the stop on its loss, 0, 1 or 2 (hold)
 //!
 //! [scenario]
 //! kind = "default"              # default | hold | excitation | poses
@@ -104,6 +111,8 @@ pub(crate) struct Config {
     pub controller: ControllerSection,
     /// Stops and the limits supervised.
     pub safety: SafetySection,
+    /// The operator station's heartbeat.
+    pub operator: OperatorSection,
     /// What the run does.
     pub scenario: ScenarioConfig,
     /// The force/torque sensor: filter stage and mounting.
@@ -330,6 +339,8 @@ pub(crate) struct SafetySection {
     pub sensor_full_scale: [f64; 6],
     /// Largest plausible change of a sensor axis between samples (N, N·m).
     pub max_wrench_step: [f64; 6],
+    /// Soft limits: the running reference stays this far inside the joint limits (rad).
+    pub soft_limit_margin_rad: f64,
 }
 
 impl Default for SafetySection {
@@ -346,6 +357,7 @@ impl Default for SafetySection {
             move_accel_rad_s2: c.move_accel_rad_s2,
             sensor_full_scale: c.sensor_full_scale,
             max_wrench_step: c.max_wrench_step,
+            soft_limit_margin_rad: c.soft_limit_margin_rad,
         }
     }
 }
@@ -376,7 +388,70 @@ impl SafetySection {
         ] {
             check_debug(v.iter().all(|x| x.is_finite() && *x > 0.0), key, v, "six values > 0")?;
         }
+        // Against each joint's range once the model is known (`run::controller_config`).
+        let m = self.soft_limit_margin_rad;
+        check(m.is_finite() && m >= 0.0, "safety.soft_limit_margin_rad", m, ">= 0")?;
         Ok(())
+    }
+}
+
+/// Whether the arm needs an operator station's heartbeat.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub(crate) enum HeartbeatSetting {
+    /// No operator link to supervise (the lab).
+    #[default]
+    None,
+    /// A mode runs only while heartbeats arrive (the ROV).
+    Required,
+}
+
+/// `[operator]`: the operator station's heartbeat.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct OperatorSection {
+    /// `none` or `required`.
+    pub heartbeat: HeartbeatSetting,
+    /// Age beyond which the operator counts as lost (s).
+    pub heartbeat_timeout_s: f64,
+    /// The stop its loss calls for: 0, 1 or 2.
+    pub heartbeat_loss_stop: u8,
+}
+
+impl Default for OperatorSection {
+    fn default() -> Self {
+        Self { heartbeat: HeartbeatSetting::None, heartbeat_timeout_s: 0.5, heartbeat_loss_stop: 2 }
+    }
+}
+
+impl OperatorSection {
+    fn validate(&self, rate_hz: f64) -> Result<()> {
+        let t = self.heartbeat_timeout_s;
+        // At least two loop periods, so one late cycle is no loss.
+        check(
+            t.is_finite() && t * rate_hz >= 2.0 && t <= 60.0,
+            "operator.heartbeat_timeout_s",
+            t,
+            "at least two loop periods and at most 60 s",
+        )?;
+        check(
+            self.heartbeat_loss_stop <= 2,
+            "operator.heartbeat_loss_stop",
+            self.heartbeat_loss_stop,
+            "0, 1 or 2 (stop 0, stop 1, stop 2)",
+        )
+    }
+
+    /// The controller's heartbeat setting.
+    pub(crate) fn heartbeat(&self) -> Option<kraken_control::safety::Heartbeat> {
+        use kraken_control::StopCategory;
+        let category = match self.heartbeat_loss_stop {
+            0 => StopCategory::Stop0,
+            1 => StopCategory::Stop1,
+            _ => StopCategory::Stop2,
+        };
+        (self.heartbeat == HeartbeatSetting::Required)
+            .then_some(kraken_control::safety::Heartbeat { timeout_s: self.heartbeat_timeout_s, category })
     }
 }
 
@@ -658,6 +733,7 @@ impl Config {
     pub(crate) fn validate(&self) -> Result<()> {
         self.controller.validate()?;
         self.safety.validate()?;
+        self.operator.validate(self.rt.rate_hz)?;
         self.scenario.validate()?;
         self.validate_sensor_and_encoders()?;
         if self.hal.backend == Backend::Jr3Q8 && self.hal.q8_pci.is_none() {
@@ -910,6 +986,38 @@ mod tests {
         let e = err("[safety]\nmax_stall_periods = 0");
         assert!(e.contains("safety.max_stall_periods"), "{e}");
         assert!(err("[safety]\nstop_decel = 1.0").contains("stop_decel"));
+        // Soft limits: a margin that leaves no room on some joint is refused with the joint.
+        let lab_chain = kraken_dynamics::models::lab_2dof();
+        let c = Config::parse("[safety]\nsoft_limit_margin_rad = 0.1").unwrap();
+        assert_eq!(crate::run::controller_config(&c, &lab_chain).unwrap().soft_limit_margin_rad, 0.1);
+        let c = Config::parse("[safety]\nsoft_limit_margin_rad = 2.5").unwrap();
+        let e = format!("{:#}", crate::run::controller_config(&c, &lab_chain).unwrap_err());
+        assert!(e.contains("safety.soft_limit_margin_rad = 2.5: joint") && e.contains("no room"), "{e}");
+        assert!(err("[safety]\nsoft_limit_margin_rad = -0.1").contains("safety.soft_limit_margin_rad"));
+    }
+
+    /// `[operator]`: no heartbeat by default (the lab); required, with its timeout and the
+    /// stop its loss calls for; bad values named.
+    #[test]
+    fn operator_heartbeat_is_off_by_default_and_checked_when_required() {
+        let lab_chain = kraken_dynamics::models::lab_2dof();
+        let c = Config::parse("").unwrap();
+        assert_eq!(crate::run::controller_config(&c, &lab_chain).unwrap().heartbeat, None);
+        let c = Config::parse(
+            "[operator]\nheartbeat = \"required\"\nheartbeat_timeout_s = 0.3\nheartbeat_loss_stop = 1",
+        )
+        .unwrap();
+        let h = crate::run::controller_config(&c, &lab_chain).unwrap().heartbeat.unwrap();
+        assert_eq!((h.timeout_s, h.category), (0.3, kraken_control::StopCategory::Stop1));
+        let c = Config::parse("[operator]\nheartbeat = \"required\"").unwrap();
+        let h = crate::run::controller_config(&c, &lab_chain).unwrap().heartbeat.unwrap();
+        assert_eq!(h.category, kraken_control::StopCategory::Stop2, "an ROV arm holds by default");
+        assert!(err("[operator]\nheartbeat = \"sometimes\"").contains("heartbeat"));
+        let e = err("[operator]\nheartbeat_loss_stop = 3");
+        assert!(e.contains("operator.heartbeat_loss_stop = 3: must be 0, 1 or 2"), "{e}");
+        let e = err("[operator]\nheartbeat_timeout_s = 0.001");
+        assert!(e.contains("operator.heartbeat_timeout_s"), "{e}");
+        assert!(err("[operator]\nheartbeat_timout_s = 1.0").contains("heartbeat_timout_s"));
     }
 
     #[test]

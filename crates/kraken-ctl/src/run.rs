@@ -10,7 +10,7 @@ use kraken_control::admittance::AxisParams;
 use kraken_control::cycle::ImpedanceParams;
 use kraken_control::{Command, Controller, ControllerConfig, CycleSample, Fault, Mode, Phase};
 use kraken_dynamics::urdf::UrdfOptions;
-use kraken_dynamics::{Chain, HostChain, Vec3, models};
+use kraken_dynamics::{Chain, HostChain, JointLimits, Vec3, models};
 use kraken_formats::excitation::ExcitationFile;
 use kraken_formats::identification::IdentificationResult;
 use kraken_hal::sim::world::ScriptedForce;
@@ -201,6 +201,18 @@ pub(crate) fn controller_config<const N: usize>(
     cc.move_accel_rad_s2 = s.move_accel_rad_s2;
     cc.sensor_full_scale = s.sensor_full_scale;
     cc.max_wrench_step = s.max_wrench_step;
+    cc.soft_limit_margin_rad = s.soft_limit_margin_rad;
+    if let Some(j) =
+        chain.joints().iter().find(|j| j.limits.upper - j.limits.lower <= 2.0 * s.soft_limit_margin_rad)
+    {
+        bail!(
+            "safety.soft_limit_margin_rad = {}: joint {} has a range of {} rad, which leaves no room between its soft limits",
+            s.soft_limit_margin_rad,
+            j.name,
+            j.limits.upper - j.limits.lower
+        );
+    }
+    cc.heartbeat = cfg.operator.heartbeat();
     Ok(cc)
 }
 
@@ -257,8 +269,8 @@ fn run_n<const N: usize>(
     let push = Vec3::from(cfg.scenario.push_n);
     let scenario = match cfg.scenario.kind {
         ScenarioKind::Hold => Scenario::hold(mode),
-        ScenarioKind::Excitation => excitation_scenario(cfg, &chain)?,
-        ScenarioKind::Poses => poses_scenario(cfg, &chain)?,
+        ScenarioKind::Excitation => excitation_scenario(cfg, &soft_limited(cfg, &chain)?)?,
+        ScenarioKind::Poses => poses_scenario(cfg, &soft_limited(cfg, &chain)?)?,
         ScenarioKind::Default => Scenario::default_run(mode, push, chain.joints()[0].limits.velocity),
     };
     let ctrl = Controller::new(model, ctrl_cfg).context("controller configuration")?;
@@ -304,11 +316,23 @@ fn run_n<const N: usize>(
     }
 }
 
+/// The model with its joints' position limits moved `safety.soft_limit_margin_rad` inwards:
+/// the soft limits, where the running reference is clamped, which a scenario stays within.
+fn soft_limited<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Chain<N>> {
+    let m = cfg.safety.soft_limit_margin_rad;
+    let mut soft = chain.clone();
+    for (j, joint) in chain.joints().iter().enumerate() {
+        let l = joint.limits;
+        soft.set_limits(j, JointLimits { lower: l.lower + m, upper: l.upper - m, ..l })?;
+    }
+    Ok(soft)
+}
+
 /// The excitation run of `scenario.trajectory`, checked against the model before anything
 /// is opened or moves: readable, this format, the model's joints by name and count, and the
-/// whole trajectory (one period at 1 ms, it repeats) within the joints' position and speed
-/// limits: a file designed for other limits, or edited by hand, is refused, not run into
-/// the safety supervisor.
+/// whole trajectory (one period at 1 ms, it repeats) within the joints' speed limits and
+/// soft position limits (`chain` has them): a file designed for other limits, or edited by
+/// hand, is refused, not run into the safety supervisor.
 fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scenario<N>> {
     let path = cfg.scenario.trajectory.as_deref().context("scenario.trajectory: not given")?;
     let file =
@@ -323,8 +347,12 @@ fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result
         );
     }
     let fourier = file.fourier::<N>().with_context(|| format!("scenario.trajectory {}", path.display()))?;
-    kraken_formats::limits::check_fourier(&fourier, file.duration_s, chain)
-        .with_context(|| format!("scenario.trajectory {}", path.display()))?;
+    kraken_formats::limits::check_fourier(&fourier, file.duration_s, chain).with_context(|| {
+        format!(
+            "scenario.trajectory {} (the limits are the soft limits, safety.soft_limit_margin_rad inside the model's)",
+            path.display()
+        )
+    })?;
     let limits: Vec<_> = chain.joints().iter().map(|j| j.limits).collect();
     let lower = core::array::from_fn(|j| limits[j].lower);
     let upper = core::array::from_fn(|j| limits[j].upper);
@@ -332,7 +360,8 @@ fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result
 }
 
 /// The static-poses run of `scenario.poses`, checked against the model before anything
-/// is opened or moves: one angle per joint, every pose within the joints' limits.
+/// is opened or moves: one angle per joint, every pose within the joints' soft limits
+/// (`chain` has them).
 fn poses_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scenario<N>> {
     let poses = cfg.scenario.poses.as_deref().context("scenario.poses: not given")?;
     let limits: Vec<_> = chain.joints().iter().map(|j| j.limits).collect();
@@ -342,7 +371,7 @@ fn poses_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scen
         for (j, l) in limits.iter().enumerate() {
             if !(q[j] >= l.lower && q[j] <= l.upper) {
                 bail!(
-                    "scenario.poses[{i}]: q{} = {} rad is outside the joint's limits [{}, {}]",
+                    "scenario.poses[{i}]: q{} = {} rad is outside the joint's soft limits [{}, {}] (safety.soft_limit_margin_rad inside the model's)",
                     j + 1,
                     q[j],
                     l.lower,
@@ -525,9 +554,12 @@ impl Outlets {
         let instance = cfg.telemetry.instance.as_str();
         // iceoryx2 allocates per sample and per command: its endpoints live on a relay thread,
         // the loop only touches lock-free rings.
-        // Who changed what, on the relay thread (the loop never prints).
-        let (relay, link) = Relay::spawn(instance, |req, reply| {
-            if reply.is_accepted() {
+        // Who changed what, on the relay thread (the loop never prints); of an operator
+        // station's heartbeats only the first.
+        let mut beating = std::collections::HashSet::new();
+        let (relay, link) = Relay::spawn(instance, move |req, reply| {
+            let heartbeat = req.command.kind() == Some(CommandKind::Heartbeat);
+            if reply.is_accepted() && (!heartbeat || beating.insert(req.client().to_owned())) {
                 eprintln!("kraken-ctl: {} from {}: accepted", describe(&req.command), req.client());
             }
         })
@@ -741,6 +773,7 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
         Some(CommandKind::Stop) => ctrl.command(Command::Stop),
         Some(CommandKind::Tare) => ctrl.command(Command::Tare),
         Some(CommandKind::ClearFaults) => ctrl.command(Command::ClearFaults),
+        Some(CommandKind::Heartbeat) => ctrl.command(Command::Heartbeat),
         Some(CommandKind::SetStiffness) if impedance => {
             let now = ctrl.impedance_target();
             let (k0, d0) = (now.stiffness[0], now.damping[0]);

@@ -32,6 +32,8 @@ fn sample(k: u64) -> TelemetrySample {
         // Fault 11 is the collision: a stop 2.
         stop: if k < 900 { 255 } else { 2 },
         sensor_counter: (7 + 3 * k) as u32,
+        // Joint 2 at its soft limit for a while.
+        soft_limited: if (400..500).contains(&k) { 0b10 } else { 0 },
         unexplained: (k % 100) as f64 / 100.0,
         timing: CycleTiming {
             wake_late_ns: (1000 + k % 50) as u32,

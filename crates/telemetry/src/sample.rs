@@ -102,6 +102,10 @@ telemetry_sample! {
     faults: u32 = 0, unit "", single, log [TOPIC_CYCLE."faults"];
     /// Sensor sample counter.
     sensor_counter: u32 = 0, unit "", single, log [TOPIC_CYCLE."sensor_counter"];
+    /// Joints whose reference is held at a soft limit this cycle, bit `j` for joint `j`.
+    soft_limited: u32 = 0, unit "", single, log [TOPIC_CYCLE."soft_limited"];
+    /// Padding (zero).
+    reserved_2: u32 = 0, unit "", single, log [];
     /// Measured joint positions (rad).
     q: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "rad", joints, log [TOPIC_JOINT_STATES."position"];
     /// Estimated joint rates (rad/s).
@@ -160,6 +164,7 @@ impl TelemetrySample {
             phase,
             faults,
             stop,
+            soft_limited,
         } = *s;
         let mode = match phase {
             kraken_control::Phase::Running(m) => m as u8,
@@ -175,6 +180,8 @@ impl TelemetrySample {
             reserved: [0; 1],
             faults: faults.0,
             sensor_counter: u32::from(sensor_counter),
+            soft_limited,
+            reserved_2: 0,
             q: pad(&q),
             qd: pad(&qd),
             qdd: pad(&qdd),

@@ -27,11 +27,13 @@ pub enum CommandKind {
     SetPoint = 8,
     /// Switch the mode (`mode`).
     SetMode = 9,
+    /// The operator station is there (`host-cli heartbeat`, a few times a second).
+    Heartbeat = 10,
 }
 
 impl CommandKind {
     /// Every kind, in code order.
-    pub const ALL: [CommandKind; 9] = [
+    pub const ALL: [CommandKind; 10] = [
         Self::Start,
         Self::Stop,
         Self::Tare,
@@ -41,6 +43,7 @@ impl CommandKind {
         Self::SetDampingRatio,
         Self::SetPoint,
         Self::SetMode,
+        Self::Heartbeat,
     ];
 
     /// The kind of a code.
@@ -60,6 +63,7 @@ impl CommandKind {
             Self::SetDampingRatio => "set damping ratio",
             Self::SetPoint => "set point",
             Self::SetMode => "set mode",
+            Self::Heartbeat => "heartbeat",
         }
     }
 }
@@ -143,6 +147,11 @@ impl OperatorCommand {
     /// Switch to `mode`.
     pub fn set_mode(mode: u32) -> Self {
         Self::new(CommandKind::SetMode, mode, 0.0)
+    }
+
+    /// The operator station's heartbeat.
+    pub fn heartbeat() -> Self {
+        Self::new(CommandKind::Heartbeat, 0, 0.0)
     }
 
     /// The kind; `None` for an unknown code.
@@ -429,7 +438,8 @@ mod tests {
             assert_eq!(CommandKind::from_code(k as u32), Some(k));
         }
         assert_eq!(CommandKind::from_code(0), None);
-        assert_eq!(CommandKind::from_code(10), None);
+        assert_eq!(OperatorCommand::heartbeat().kind(), Some(CommandKind::Heartbeat));
+        assert_eq!(CommandKind::from_code(11), None);
     }
 
     #[test]

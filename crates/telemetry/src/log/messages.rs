@@ -132,6 +132,8 @@ pub struct CycleMsg {
     pub faults: u32,
     /// Force sensor sample counter.
     pub sensor_counter: u32,
+    /// Joints whose reference is held at a soft limit, bit `j` for joint `j`.
+    pub soft_limited: u32,
     /// How late the loop woke after its deadline (ns).
     pub wake_late_ns: u32,
     /// Compute time of the cycle (ns).
@@ -176,6 +178,8 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
         stop,
         faults,
         sensor_counter,
+        soft_limited,
+        reserved_2: _, // padding
         q: _,          // joint states
         qd: _,         // joint states
         q_cmd: _,      // joint commands
@@ -196,6 +200,7 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     w.u8(*stop);
     w.u32(*faults);
     w.u32(*sensor_counter);
+    w.u32(*soft_limited);
     w.u32(*wake_late_ns);
     w.u32(*compute_ns);
     w.u32(*period_ns);
@@ -218,6 +223,7 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         stop: r.u8("stop")?,
         faults: r.u32("faults")?,
         sensor_counter: r.u32("sensor_counter")?,
+        soft_limited: r.u32("soft_limited")?,
         wake_late_ns: r.u32("wake_late_ns")?,
         compute_ns: r.u32("compute_ns")?,
         period_ns: r.u32("period_ns")?,

@@ -77,6 +77,8 @@ impl LogContents {
                 reserved: [0; 1],
                 faults: c.faults,
                 sensor_counter: c.sensor_counter,
+                soft_limited: c.soft_limited,
+                reserved_2: 0,
                 q: pad(&js.position),
                 qd: pad(&js.velocity),
                 qdd: pad(&c.acceleration),

@@ -138,6 +138,8 @@ uint8 stop
 uint32 faults
 # Force sensor sample counter.
 uint32 sensor_counter
+# Joints whose reference is held at a soft limit this cycle: bit j for joint j.
+uint32 soft_limited
 
 # Loop timing (ns): lateness of the wake-up, compute time, period since the previous
 # wake-up; overruns so far.
