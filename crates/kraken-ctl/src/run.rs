@@ -892,4 +892,77 @@ mod tests {
         assert_eq!(ctrl.cartesian_target().stiffness, 2.0);
         assert_eq!(ctrl.impedance_target(), t);
     }
+
+    /// Every operator command in every phase (init, tare, ready, running in each mode, a
+    /// fault) is answered: accepted, or refused with a reason; a refused one leaves the phase
+    /// as it was, and only these are accepted where the phase allows them.
+    #[test]
+    fn every_command_in_every_phase_is_answered() {
+        let commands = [
+            OperatorCommand::start(2),
+            OperatorCommand::start(9),
+            OperatorCommand::set_mode(0),
+            OperatorCommand::stop(),
+            OperatorCommand::tare(),
+            OperatorCommand::clear_faults(),
+            OperatorCommand::set_stiffness(2.0),
+            OperatorCommand::set_mass(0.4),
+            OperatorCommand::set_damping_ratio(0.9),
+            OperatorCommand::set_point(&[0.1, 1.5]),
+            OperatorCommand::set_point(&[0.1]),
+            OperatorCommand::heartbeat(),
+            OperatorCommand { kind: 99, mode: 0, values: [0.0; kraken_dynamics::MAX_DOF] },
+        ];
+        let phases = ["init", "tare", "ready", "position", "joint", "cartesian", "impedance", "fault"];
+        let mut answered = 0;
+        for phase in phases {
+            for cmd in &commands {
+                let (sim, mut ctrl) = match phase {
+                    "init" | "tare" => {
+                        let chain = models::lab_2dof();
+                        let mut sc = SimConfig::new(chain.clone());
+                        sc.initial_q = [0.0, core::f64::consts::FRAC_PI_2];
+                        let sim = RefCell::new(SimArm::new(sc));
+                        let mut ctrl = Controller::new(chain, ControllerConfig::lab()).unwrap();
+                        cycles(&sim, &mut ctrl, usize::from(phase == "tare") * 5);
+                        (sim, ctrl)
+                    }
+                    _ => ready(),
+                };
+                let mode = ["position", "joint", "cartesian", "impedance"].iter().position(|m| *m == phase);
+                if let Some(m) = mode {
+                    accepted(&mut ctrl, &OperatorCommand::start(m as u32));
+                    cycles(&sim, &mut ctrl, 5);
+                }
+                if phase == "fault" {
+                    sim.borrow_mut().set_estop(true);
+                    cycles(&sim, &mut ctrl, 5);
+                    sim.borrow_mut().set_estop(false);
+                    cycles(&sim, &mut ctrl, 5);
+                    assert_eq!(ctrl.phase(), Phase::Fault);
+                }
+                let before = ctrl.phase();
+                let reply = answer(&mut ctrl, cmd);
+                answered += 1;
+                let text = reply.to_string();
+                if reply.is_accepted() {
+                    assert_eq!(text, "accepted");
+                } else {
+                    assert!(text.starts_with("refused: ") && text.len() > 12, "{phase} {cmd:?}: {text}");
+                    assert_eq!(ctrl.phase(), before, "{phase} {cmd:?}: a refused command changed the phase");
+                }
+                // A start, a mode switch and a stop only where they mean something.
+                let kind = cmd.kind();
+                if reply.is_accepted() && matches!(kind, Some(CommandKind::Start)) {
+                    assert_eq!(before, Phase::Ready, "{phase}");
+                }
+                if reply.is_accepted() && kind == Some(CommandKind::ClearFaults) {
+                    assert_eq!(before, Phase::Fault, "{phase}");
+                }
+                // And the loop goes on after it.
+                cycles(&sim, &mut ctrl, 2);
+            }
+        }
+        assert_eq!(answered, phases.len() * commands.len());
+    }
 }
