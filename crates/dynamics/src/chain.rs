@@ -45,6 +45,50 @@ impl Default for JointLimits {
     }
 }
 
+/// Why a joint's limits are physically impossible ([`JointLimits::check`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LimitError {
+    /// A NaN limit.
+    #[error("a limit is NaN")]
+    NaN,
+    /// `lower` above `upper`, `lower = +inf` or `upper = -inf`: no position satisfies them.
+    #[error("the lower position limit is above the upper one")]
+    EmptyRange,
+    /// A speed limit below zero.
+    #[error("the velocity limit is negative")]
+    NegativeVelocity,
+    /// A torque (or force) limit below zero.
+    #[error("the effort limit is negative")]
+    NegativeEffort,
+}
+
+impl JointLimits {
+    /// Check that some motion satisfies the limits: none NaN, `lower <= upper` (a position
+    /// limit may be infinite on its own side only), velocity and effort `>= 0` (`+inf` for
+    /// none). The cycle clamps with them (`clamp(-effort, effort)` panics for a negative
+    /// effort), so a chain holds only limits that pass.
+    ///
+    /// # Errors
+    /// The first [`LimitError`].
+    pub fn check(&self) -> Result<(), LimitError> {
+        let all = [self.lower, self.upper, self.velocity, self.effort];
+        if all.iter().any(|v| v.is_nan()) {
+            return Err(LimitError::NaN);
+        }
+        if self.lower > self.upper || self.lower == f64::INFINITY || self.upper == f64::NEG_INFINITY {
+            return Err(LimitError::EmptyRange);
+        }
+        if self.velocity < 0.0 {
+            return Err(LimitError::NegativeVelocity);
+        }
+        if self.effort < 0.0 {
+            return Err(LimitError::NegativeEffort);
+        }
+        Ok(())
+    }
+}
+
 /// Joint friction: `tau_f = viscous qd + coulomb sign(qd)` (thesis eq. 2.24-2.25), the sign
 /// smoothed to `tanh(qd / velocity_band)` when a band is given.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -191,6 +235,14 @@ pub enum ModelError {
     NotFinite {
         /// Index of the joint and its link.
         index: usize,
+    },
+    /// Joint limits no motion satisfies (negative effort or speed, lower above upper, NaN).
+    #[error("joint {joint} has impossible limits: {why}")]
+    BadLimits {
+        /// Index of the joint.
+        joint: usize,
+        /// What is wrong.
+        why: LimitError,
     },
     /// A parameter vector whose length is not 10 per joint.
     #[error("expected {expected} parameters (10 per joint), got {got}")]
@@ -391,7 +443,8 @@ impl<const N: usize> Chain<N> {
     ///
     /// # Errors
     /// [`ModelError::TooManyJoints`] past the capacity, [`ModelError::ZeroAxis`], or
-    /// [`ModelError::NotFinite`] for NaN or infinite geometry or inertia.
+    /// [`ModelError::NotFinite`] for NaN or infinite geometry or inertia,
+    /// [`ModelError::BadLimits`] for limits that fail [`JointLimits::check`].
     pub fn push(&mut self, mut joint: Joint, link: Link) -> Result<(), ModelError> {
         let i = self.dof;
         if i >= N {
@@ -412,6 +465,7 @@ impl<const N: usize> Chain<N> {
         if norm < 1e-9 {
             return Err(ModelError::ZeroAxis { joint: i });
         }
+        joint.limits.check().map_err(|why| ModelError::BadLimits { joint: i, why })?;
         joint.axis = Unit::new_unchecked(axis / norm);
         self.cache[i] = JointCache::new(&joint, &link);
         self.joints[i] = joint;
@@ -491,7 +545,8 @@ impl<const N: usize> Chain<N> {
     /// Replace a joint's limits.
     ///
     /// # Errors
-    /// As [`Chain::set_link_inertia`]; NaN limits give [`ModelError::NotFinite`].
+    /// As [`Chain::set_link_inertia`]; NaN limits give [`ModelError::NotFinite`], other
+    /// impossible ones [`ModelError::BadLimits`].
     pub fn set_limits(&mut self, joint: usize, limits: JointLimits) -> Result<(), ModelError> {
         if joint >= self.dof {
             return Err(ModelError::TooManyJoints { capacity: self.dof });
@@ -500,6 +555,7 @@ impl<const N: usize> Chain<N> {
         if l.iter().any(|v| v.is_nan()) {
             return Err(ModelError::NotFinite { index: joint });
         }
+        limits.check().map_err(|why| ModelError::BadLimits { joint, why })?;
         self.joints[joint].limits = limits;
         Ok(())
     }
@@ -626,5 +682,35 @@ mod tests {
         c.push(ok, EMPTY_LINK).unwrap();
         assert_eq!(c.push(ok, EMPTY_LINK), Err(ModelError::TooManyJoints { capacity: 1 }));
         assert_eq!(c.dof(), 1);
+    }
+
+    /// A negative effort limit used to reach the cycle and panic in `clamp(-effort, effort)`.
+    #[test]
+    fn impossible_limits_are_refused() {
+        let ok = JointLimits { lower: -1.0, upper: 1.0, velocity: 2.0, effort: 3.0 };
+        assert_eq!(ok.check(), Ok(()));
+        assert_eq!(JointLimits::NONE.check(), Ok(()));
+        assert_eq!(JointLimits { lower: 0.5, upper: 0.5, velocity: 0.0, effort: 0.0 }.check(), Ok(()));
+        let cases = [
+            (JointLimits { effort: -1.0, ..ok }, LimitError::NegativeEffort),
+            (JointLimits { velocity: -0.1, ..ok }, LimitError::NegativeVelocity),
+            (JointLimits { lower: 1.5, ..ok }, LimitError::EmptyRange),
+            (JointLimits { lower: f64::INFINITY, upper: f64::INFINITY, ..ok }, LimitError::EmptyRange),
+            (
+                JointLimits { upper: f64::NEG_INFINITY, lower: f64::NEG_INFINITY, ..ok },
+                LimitError::EmptyRange,
+            ),
+            (JointLimits { effort: f64::NAN, ..ok }, LimitError::NaN),
+        ];
+        for (limits, why) in cases {
+            assert_eq!(limits.check(), Err(why), "{limits:?}");
+            let mut c: Chain<1> = Chain::new();
+            let j = Joint::revolute(Name::EMPTY, Pose::identity(), Vec3::z()).with_limits(limits);
+            assert_eq!(c.push(j, EMPTY_LINK), Err(ModelError::BadLimits { joint: 0, why }));
+            let mut c: Chain<1> = Chain::new();
+            c.push(Joint::revolute(Name::EMPTY, Pose::identity(), Vec3::z()), EMPTY_LINK).unwrap();
+            assert!(c.set_limits(0, limits).is_err());
+            assert_eq!(c.joints()[0].limits, JointLimits::NONE);
+        }
     }
 }

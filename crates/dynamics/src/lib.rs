@@ -28,7 +28,7 @@ mod spatial;
 #[cfg(feature = "std")]
 pub mod urdf;
 
-pub use chain::{Chain, Friction, Joint, JointKind, JointLimits, Link, ModelError};
+pub use chain::{Chain, Friction, Joint, JointKind, JointLimits, LimitError, Link, ModelError};
 pub use consistency::{ConsistencyReport, LinkConsistency, Violation};
 pub use dh::{DhJoint, DhRow};
 pub use inertia::{PARAMS_PER_LINK, RigidInertia};

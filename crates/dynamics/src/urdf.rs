@@ -207,6 +207,17 @@ pub enum UrdfError {
     /// A chain without moving joints.
     #[error("the robot has no moving joint")]
     NoJoints,
+    /// A `<limit>` no motion satisfies: negative `effort` or `velocity`, `lower` above
+    /// `upper` (the cycle clamps its torque with the effort limit).
+    #[error("line {line}: joint '{joint}' <limit>: {why}")]
+    ImpossibleLimit {
+        /// Joint name.
+        joint: String,
+        /// What is wrong.
+        why: crate::chain::LimitError,
+        /// Line in the file.
+        line: u32,
+    },
     /// The chain rejected a joint.
     #[error("joint '{joint}': {source}")]
     Model {
@@ -465,7 +476,7 @@ fn parse_joints(
         let parent = joint_link(doc, node, "parent", &name, links)?;
         let child_link = joint_link(doc, node, "child", &name, links)?;
         let axis = joint_axis(doc, node, kind, &name)?;
-        let limits = joint_limits(doc, node, kind)?;
+        let limits = joint_limits(doc, node, kind, &name)?;
         let friction = joint_friction(doc, node)?;
         if let Some(&first) = parent_of.get(&child_link) {
             return Err(UrdfError::TwoParents {
@@ -547,7 +558,13 @@ fn joint_axis(doc: &Document<'_>, node: Node<'_, '_>, kind: Kind, joint: &str) -
 }
 
 /// A joint's `<limit>`: unlimited where absent; a continuous joint has no position limits.
-fn joint_limits(doc: &Document<'_>, node: Node<'_, '_>, kind: Kind) -> Result<JointLimits, UrdfError> {
+/// Limits no motion satisfies are refused here, with the line.
+fn joint_limits(
+    doc: &Document<'_>,
+    node: Node<'_, '_>,
+    kind: Kind,
+    joint: &str,
+) -> Result<JointLimits, UrdfError> {
     let mut limits = JointLimits::NONE;
     if let Some(l) = child(node, "limit") {
         if kind != Kind::Continuous {
@@ -556,6 +573,11 @@ fn joint_limits(doc: &Document<'_>, node: Node<'_, '_>, kind: Kind) -> Result<Jo
         }
         limits.velocity = opt_number(doc, l, "velocity", f64::INFINITY)?;
         limits.effort = opt_number(doc, l, "effort", f64::INFINITY)?;
+        limits.check().map_err(|why| UrdfError::ImpossibleLimit {
+            joint: joint.to_string(),
+            why,
+            line: line(doc, l),
+        })?;
     }
     Ok(limits)
 }

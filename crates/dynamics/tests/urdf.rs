@@ -401,6 +401,34 @@ fn malformed_files_are_clear_errors() {
 
 /// A gripper branch is still an error with the tip named, and the error names the
 /// branch that is off the path to the tip.
+/// Limits no arm has: a negative effort used to load and then panic the control cycle at
+/// `clamp(-effort, effort)`.
+#[test]
+fn physically_impossible_limits_are_refused_with_the_line() {
+    let with_limit = |limit: &str| {
+        robot(&format!(
+            r#"<link name="a"/><link name="b">{LINK}</link>
+        <joint name="j" type="revolute"><parent link="a"/><child link="b"/>
+        {limit}</joint>"#
+        ))
+    };
+    for (limit, what) in [
+        (r#"<limit lower="-1" upper="1" effort="-5" velocity="1"/>"#, "effort limit is negative"),
+        (r#"<limit lower="-1" upper="1" effort="5" velocity="-1"/>"#, "velocity limit is negative"),
+        (r#"<limit lower="1" upper="-1" effort="5" velocity="1"/>"#, "lower position limit is above"),
+    ] {
+        let e = err(&with_limit(limit));
+        assert!(matches!(e, UrdfError::ImpossibleLimit { line: 3, .. }), "{e}");
+        assert!(e.to_string().contains(what) && e.to_string().contains("'j'"), "{e}");
+    }
+    let e = err(&with_limit(r#"<limit lower="-1" upper="1" effort="inf" velocity="1"/>"#));
+    assert!(matches!(e, UrdfError::BadNumber { .. }), "{e}");
+    // A continuous joint ignores position limits, so only effort and velocity count.
+    let continuous = with_limit(r#"<limit lower="1" upper="-1" effort="5" velocity="1"/>"#)
+        .replace("revolute", "continuous");
+    assert!(HostChain::from_urdf_str(&continuous, UrdfOptions::default()).is_ok());
+}
+
 #[test]
 fn off_chain_error_names_the_branch_away_from_the_tip() {
     let xml = robot(&format!(

@@ -39,6 +39,15 @@ use serde::{Deserialize, Serialize};
 /// The value of [`ExcitationFile::format`].
 pub const FORMAT: &str = "kraken-excitation/1";
 
+/// Lowest fundamental a file may have (Hz): a period of at most 1000 s, so the check of one
+/// period against the limits ([`crate::limits::check_fourier`], at 1 ms) stays within a
+/// million samples and cannot stall start-up.
+pub const MIN_FUNDAMENTAL_HZ: f64 = 1e-3;
+
+/// kraken-ctl's default loop rate (Hz), the rate a file's highest harmonic is checked
+/// against by [`ExcitationFile::check`]; [`ExcitationFile::check_sampling`] checks another.
+pub const LOOP_RATE_HZ: f64 = 500.0;
+
 /// The limits a design respected, one entry per joint.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -196,6 +205,14 @@ impl ExcitationFile {
         if !(self.fundamental_hz.is_finite() && self.fundamental_hz > 0.0) {
             return bad(format!("fundamental_hz = {}: must be a positive number", self.fundamental_hz));
         }
+        if self.fundamental_hz < MIN_FUNDAMENTAL_HZ {
+            return bad(format!(
+                "fundamental_hz = {}: below {MIN_FUNDAMENTAL_HZ} Hz (a period above {} s)",
+                self.fundamental_hz,
+                1.0 / MIN_FUNDAMENTAL_HZ
+            ));
+        }
+        self.check_sampling(LOOP_RATE_HZ)?;
         if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
             return bad(format!("duration_s = {}: must be a positive number", self.duration_s));
         }
@@ -237,6 +254,30 @@ impl ExcitationFile {
             }
         }
         Ok(())
+    }
+
+    /// Frequency of the highest harmonic (Hz): `harmonics * fundamental_hz`.
+    pub fn highest_frequency_hz(&self) -> f64 {
+        self.harmonics as f64 * self.fundamental_hz
+    }
+
+    /// Check that a loop at `rate_hz` samples the trajectory: its highest harmonic below the
+    /// Nyquist frequency `rate_hz / 2`, else the loop would run an aliased trajectory.
+    ///
+    /// # Errors
+    /// [`ExcitationFileError::Invalid`] naming the harmonic and the rate.
+    pub fn check_sampling(&self, rate_hz: f64) -> Result<(), ExcitationFileError> {
+        let f = self.highest_frequency_hz();
+        if f < rate_hz / 2.0 {
+            return Ok(());
+        }
+        Err(ExcitationFileError::Invalid(format!(
+            "harmonics = {} at fundamental_hz = {}: the highest harmonic, {f} Hz, is not below the \
+             Nyquist frequency {} Hz of a {rate_hz} Hz loop (it would alias)",
+            self.harmonics,
+            self.fundamental_hz,
+            rate_hz / 2.0
+        )))
     }
 
     /// The trajectory for an arm of `N` joints (the controller's type).
@@ -312,6 +353,33 @@ mod tests {
             - 0.1 * (2.0 * w * t).sin();
         assert!((tr.at(t).q[0] - q).abs() < 1e-12);
         assert!(back.fourier::<3>().is_err());
+    }
+
+    /// Harmonics the loop cannot sample, and a fundamental so low that checking one period
+    /// against the limits would stall start-up (1e-300 Hz: 1e303 check samples).
+    #[test]
+    fn aliased_and_endless_trajectories_are_refused() {
+        let with = |fundamental_hz: f64, harmonics: usize, periods: u32| {
+            let mut f = sample();
+            f.fundamental_hz = fundamental_hz;
+            f.harmonics = harmonics;
+            f.periods = periods;
+            f.duration_s = f64::from(periods) / fundamental_hz;
+            f.a = vec![vec![0.0; harmonics]; 2];
+            f.b = vec![vec![0.0; harmonics]; 2];
+            f
+        };
+        assert!(with(30.0, 8, 3).check().is_ok());
+        // 8 x 31.25 Hz = 250 Hz: at Nyquist of the 500 Hz loop.
+        let e = with(31.25, 8, 3).check().unwrap_err().to_string();
+        assert!(e.contains("Nyquist") && e.contains("250"), "{e}");
+        let f = with(10.0, 8, 3);
+        assert!(f.check().is_ok() && f.check_sampling(200.0).is_ok());
+        let e = f.check_sampling(100.0).unwrap_err().to_string();
+        assert!(e.contains("80 Hz") && e.contains("100 Hz loop"), "{e}");
+        let e = with(1e-300, 1, 1).check().unwrap_err().to_string();
+        assert!(e.contains("fundamental_hz") && e.contains("below"), "{e}");
+        assert!(with(MIN_FUNDAMENTAL_HZ, 1, 1).check().is_ok());
     }
 
     #[test]

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use kraken_dynamics::{Friction, HostChain, PARAMS_PER_LINK};
+use kraken_dynamics::{Friction, HostChain, MAX_DOF, PARAMS_PER_LINK};
 use serde::{Deserialize, Serialize};
 
 use crate::layout::{Channels, Layout, MOTOR_PARAMS_PER_JOINT};
@@ -195,13 +195,29 @@ impl IdentificationResult {
     /// # Errors
     /// [`ResultFileError::Bad`] if unreadable, not this format, or inconsistent.
     pub fn load(path: &Path) -> Result<Self, ResultFileError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ResultFileError::Bad { path: path.to_owned(), reason: e.to_string() })?;
+        Self::from_json(&text, path)
+    }
+
+    /// Parse and check the text of a result file (`path` only names it in errors).
+    ///
+    /// # Errors
+    /// [`ResultFileError::Bad`] if not this format or inconsistent: a `dof` outside
+    /// `1..=MAX_DOF`, sizes that do not match the layout, a non-finite parameter.
+    pub fn from_json(text: &str, path: &Path) -> Result<Self, ResultFileError> {
         let bad = |reason: String| ResultFileError::Bad { path: path.to_owned(), reason };
-        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
-        let r: Self = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let r: Self = serde_json::from_str(text).map_err(|e| bad(e.to_string()))?;
         if r.format != FORMAT {
             return Err(bad(format!("format `{}`, expected `{FORMAT}`", r.format)));
         }
-        let n = r.layout.len();
+        if r.dof == 0 || r.dof > MAX_DOF {
+            return Err(bad(format!("dof = {}: an arm has 1 to {MAX_DOF} joints", r.dof)));
+        }
+        // `dof` is checked above, `layout.dof` only against it below: the size may overflow.
+        let Some(n) = r.layout.checked_len() else {
+            return Err(bad(format!("layout.dof = {}: the column count overflows", r.layout.dof)));
+        };
         if r.layout.dof != r.dof
             || r.joint_names.len() != r.dof
             || r.parameters.len() != n
@@ -278,4 +294,73 @@ pub fn with_coulomb_band(chain: &HostChain, band: f64) -> HostChain {
         let _ = out.set_friction(j, f);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(dof: usize) -> IdentificationResult {
+        let layout = Layout { dof, motor: true, offset: true };
+        let n = layout.len();
+        IdentificationResult {
+            format: FORMAT.into(),
+            model: "lab_2dof".into(),
+            dof,
+            joint_names: (1..=dof).map(|j| format!("joint{j}")).collect(),
+            layout,
+            channels: Channels { wrench: true, torques: true },
+            gravity: [0.0, 0.0, -9.81],
+            coulomb_band_rad_s: 0.0,
+            parameter_names: layout.names(),
+            prior: vec![0.0; n],
+            parameters: vec![1.0; n],
+            base_parameters: Vec::new(),
+            offset: None,
+            unidentifiable: Vec::new(),
+            filter: FilterSettings {
+                kind: "butterworth".into(),
+                order: 4,
+                cutoff_hz: 10.0,
+                differentiation: "central".into(),
+                rates_hz: vec![500.0],
+            },
+            fit: FitStatistics {
+                samples: 1,
+                edge_samples_unused: 0,
+                rank: 1,
+                condition_number: 1.0,
+                condition_number_scaled: 1.0,
+                channels: Vec::new(),
+                logs: Vec::new(),
+            },
+        }
+    }
+
+    #[test]
+    fn a_result_round_trips_through_json() {
+        let r = result(2);
+        let text = serde_json::to_string(&r).unwrap();
+        assert_eq!(IdentificationResult::from_json(&text, Path::new("R.json")).unwrap(), r);
+    }
+
+    /// A `layout.dof` near `usize::MAX / 13` overflowed the column count (a panic in a debug
+    /// build, a wrapped size that could pass the length checks in release).
+    #[test]
+    fn layouts_whose_sizes_overflow_are_refused() {
+        let text = serde_json::to_string(&result(2)).unwrap();
+        let huge = usize::MAX / 13 + 1;
+        let layout = text.replacen(r#""dof":2,"motor""#, &format!(r#""dof":{huge},"motor""#), 1);
+        assert_ne!(layout, text);
+        let e = IdentificationResult::from_json(&layout, Path::new("R.json")).unwrap_err().to_string();
+        assert!(e.contains("overflows"), "{e}");
+        let dof = text.replacen(r#""dof":2,"joint_names""#, &format!(r#""dof":{huge},"joint_names""#), 1);
+        assert_ne!(dof, text);
+        let e = IdentificationResult::from_json(&dof, Path::new("R.json")).unwrap_err().to_string();
+        assert!(e.contains("1 to 12 joints"), "{e}");
+        let e = IdentificationResult::from_json(&serde_json::to_string(&result(0)).unwrap(), Path::new("R"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("dof = 0"), "{e}");
+    }
 }

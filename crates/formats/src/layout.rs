@@ -31,10 +31,19 @@ pub const MOTOR_PARAMS_PER_JOINT: usize = 3;
 
 impl Layout {
     /// Number of columns.
+    ///
+    /// # Panics
+    /// When it overflows `usize` (in debug builds; [`Layout::checked_len`] does not).
     pub fn len(&self) -> usize {
         PARAMS_PER_LINK * self.dof
             + if self.motor { MOTOR_PARAMS_PER_JOINT * self.dof } else { 0 }
             + self.offset_len()
+    }
+
+    /// Number of columns, `None` when it overflows `usize` (a corrupt `dof` in a file).
+    pub fn checked_len(&self) -> Option<usize> {
+        let per_joint = PARAMS_PER_LINK + if self.motor { MOTOR_PARAMS_PER_JOINT } else { 0 };
+        per_joint.checked_mul(self.dof)?.checked_add(self.offset_len())
     }
 
     /// Never empty for an arm; for clippy's `len_without_is_empty`.
@@ -140,5 +149,7 @@ mod tests {
         assert_eq!(n[25], "Ia_2");
         assert_eq!(n[28], "offset_Fz");
         assert_eq!(n.len(), l.len());
+        assert_eq!(l.checked_len(), Some(l.len()));
+        assert_eq!(Layout { dof: usize::MAX / 4, motor: false, offset: true }.checked_len(), None);
     }
 }

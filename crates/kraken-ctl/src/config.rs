@@ -97,7 +97,7 @@ use std::path::{Path, PathBuf};
 /// The whole configuration.
 #[derive(Clone, Debug, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct Config {
+pub struct Config {
     /// The arm model.
     pub model: ModelConfig,
     /// Control law and gains.
@@ -126,7 +126,7 @@ pub(crate) struct Config {
 /// `[model]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct ModelConfig {
+pub struct ModelConfig {
     /// A built-in model name.
     pub name: Option<String>,
     /// A URDF file instead.
@@ -147,7 +147,7 @@ impl Default for ModelConfig {
 /// A gain for every joint, or one per joint.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(untagged)]
-pub(crate) enum PerJoint {
+pub enum PerJoint {
     /// The same for all.
     All(f64),
     /// One per joint.
@@ -159,7 +159,7 @@ impl PerJoint {
     ///
     /// # Errors
     /// A list of the wrong length.
-    pub(crate) fn resolve(&self, n: usize, key: &str) -> Result<Vec<f64>> {
+    pub fn resolve(&self, n: usize, key: &str) -> Result<Vec<f64>> {
         match self {
             Self::All(v) => Ok(vec![*v; n]),
             Self::Each(v) if v.len() == n => Ok(v.clone()),
@@ -182,11 +182,11 @@ macro_rules! named_enum {
     ($(#[$m:meta])* $ty:ident, $key:literal, { $($(#[$vm:meta])* $v:ident => $name:literal),+ $(,)? }) => {
         $(#[$m])*
         #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-        pub(crate) enum $ty { $($(#[$vm])* $v),+ }
+        pub enum $ty { $($(#[$vm])* $v),+ }
 
         impl $ty {
             /// The name the configuration spells.
-            pub(crate) fn name(self) -> &'static str {
+            pub fn name(self) -> &'static str {
                 match self { $(Self::$v => $name),+ }
             }
         }
@@ -231,11 +231,11 @@ named_enum!(
 /// `[controller] mode`: a [`Mode`] by its name (kebab or snake case, as `Mode`'s
 /// `FromStr` takes it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) struct ModeSetting(pub Mode);
+pub struct ModeSetting(pub Mode);
 
 impl ModeSetting {
     /// The configuration's spelling: kebab case.
-    pub(crate) fn name(self) -> String {
+    pub fn name(self) -> String {
         self.0.name().replace('_', "-")
     }
 }
@@ -254,7 +254,7 @@ impl<'de> Deserialize<'de> for ModeSetting {
 /// `[sensor] filter`: a JR3 [`FilterStage`] by its name, `"F0"` to `"F6"` (lower case too,
 /// as [`FilterStage::from_name`] takes it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) struct FilterSetting(pub FilterStage);
+pub struct FilterSetting(pub FilterStage);
 
 impl<'de> Deserialize<'de> for FilterSetting {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
@@ -268,7 +268,7 @@ impl<'de> Deserialize<'de> for FilterSetting {
 /// `[controller]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct ControllerSection {
+pub struct ControllerSection {
     /// position | joint-admittance | cartesian-admittance | impedance.
     pub mode: ModeSetting,
     /// PD proportional gain (N·m/rad).
@@ -309,7 +309,7 @@ impl Default for ControllerSection {
 /// limits (defaults: `kraken_control`'s).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct SafetySection {
+pub struct SafetySection {
     /// Stop 1: deceleration of the fastest joint (rad/s²).
     pub stop1_decel_rad_s2: f64,
     /// Stop 1: time beyond the ramp to come to rest before a stop 0 (s).
@@ -383,7 +383,7 @@ impl SafetySection {
 /// `[scenario]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct ScenarioConfig {
+pub struct ScenarioConfig {
     /// What the run does.
     pub kind: ScenarioKind,
     /// The virtual push at the tool in the simulator (base frame, N).
@@ -411,7 +411,7 @@ impl Default for ScenarioConfig {
 /// `[sensor]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct SensorSection {
+pub struct SensorSection {
     /// JR3 filter stage, `"F0"` to `"F6"`.
     pub filter: FilterSetting,
     /// Sensor frame origin in the base frame (m).
@@ -428,19 +428,19 @@ impl Default for SensorSection {
 
 impl SensorSection {
     /// The filter stage.
-    pub(crate) fn filter_stage(&self) -> FilterStage {
+    pub fn filter_stage(&self) -> FilterStage {
         self.filter.0
     }
 
     /// The sensor's pose in the base frame.
-    pub(crate) fn sensor_in_base(&self) -> Pose {
+    pub fn sensor_in_base(&self) -> Pose {
         pose_of(self.mounting_xyz, self.mounting_rpy)
     }
 }
 
 /// A pose from a translation (m) and URDF roll-pitch-yaw angles (rad):
 /// `R = Rz(yaw) Ry(pitch) Rx(roll)`.
-pub(crate) fn pose_of(xyz: [f64; 3], rpy: [f64; 3]) -> Pose {
+pub fn pose_of(xyz: [f64; 3], rpy: [f64; 3]) -> Pose {
     Pose::from_parts(
         Translation3::new(xyz[0], xyz[1], xyz[2]),
         Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]),
@@ -450,7 +450,7 @@ pub(crate) fn pose_of(xyz: [f64; 3], rpy: [f64; 3]) -> Pose {
 /// Whole counts for every joint, or one per joint.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(untagged)]
-pub(crate) enum PerJointCounts {
+pub enum PerJointCounts {
     /// The same for all.
     All(i64),
     /// One per joint.
@@ -460,7 +460,7 @@ pub(crate) enum PerJointCounts {
 /// `[encoders]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct EncoderSection {
+pub struct EncoderSection {
     /// Counts per joint revolution.
     pub counts_per_rev: PerJoint,
     /// +1 or -1 per joint.
@@ -491,7 +491,7 @@ impl EncoderSection {
     ///
     /// # Errors
     /// A list of the wrong length, naming the key.
-    pub(crate) fn scales(&self, n: usize) -> Result<Vec<EncoderScale>> {
+    pub fn scales(&self, n: usize) -> Result<Vec<EncoderScale>> {
         let cpr = self.counts_per_rev.resolve(n, "encoders.counts_per_rev")?;
         let sign = self.sign.resolve(n, "encoders.sign")?;
         let offset = match (&self.offset_rad, &self.zero_counts, &self.home_rad) {
@@ -520,7 +520,7 @@ impl EncoderSection {
 /// `[hal]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct HalConfig {
+pub struct HalConfig {
     /// sim | jr3-q8.
     pub backend: Backend,
     /// PCI address of the JR3 card (`jr3-q8`), e.g. "0000:03:00.0"; first JR3 found if absent.
@@ -551,7 +551,7 @@ impl Default for HalConfig {
 /// `[sim]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct SimSection {
+pub struct SimSection {
     /// Noise seed.
     pub seed: u64,
     /// Sensor noise on.
@@ -585,7 +585,7 @@ impl Default for SimSection {
 /// `[log]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct LogConfig {
+pub struct LogConfig {
     /// MCAP file to write.
     pub path: PathBuf,
 }
@@ -599,7 +599,7 @@ impl Default for LogConfig {
 /// `[loop]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct LoopConfig {
+pub struct LoopConfig {
     /// Control rate (Hz).
     pub rate_hz: f64,
     /// Ask for SCHED_FIFO and mlockall.
@@ -619,7 +619,7 @@ impl Default for LoopConfig {
 /// `[telemetry]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub(crate) struct TelemetryConfig {
+pub struct TelemetryConfig {
     /// iceoryx2 instance name (services `kraken/<instance>/...`).
     pub instance: String,
 }
@@ -635,7 +635,7 @@ impl Config {
     ///
     /// # Errors
     /// Unreadable file, TOML error (with the key and line), or a value out of range.
-    pub(crate) fn load(path: &Path) -> Result<Self> {
+    pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read config {}", path.display()))?;
         Self::parse(&text).with_context(|| format!("bad config {}", path.display()))
@@ -645,7 +645,7 @@ impl Config {
     ///
     /// # Errors
     /// As [`Config::load`].
-    pub(crate) fn parse(text: &str) -> Result<Self> {
+    pub fn parse(text: &str) -> Result<Self> {
         let cfg: Config = toml::from_str(text)?;
         cfg.validate()?;
         Ok(cfg)
@@ -655,7 +655,7 @@ impl Config {
     ///
     /// # Errors
     /// The first key out of range, named.
-    pub(crate) fn validate(&self) -> Result<()> {
+    pub fn validate(&self) -> Result<()> {
         self.controller.validate()?;
         self.safety.validate()?;
         self.scenario.validate()?;
@@ -886,30 +886,6 @@ mod tests {
 
     fn err(text: &str) -> String {
         format!("{:#}", Config::parse(text).unwrap_err())
-    }
-
-    /// `[safety]` defaults are the controller's, a setting reaches it, and a bad one is
-    /// named with its range.
-    #[test]
-    fn safety_settings_default_to_the_controllers_and_bad_ones_are_named() {
-        let c = Config::parse("").unwrap();
-        let lab = kraken_control::ControllerConfig::<2>::lab();
-        assert_eq!(c.safety.stop1_decel_rad_s2, lab.stop.decel_rad_s2);
-        assert_eq!(c.safety.max_wrench_step, lab.max_wrench_step);
-        let c = Config::parse("[safety]\nstop1_decel_rad_s2 = 4.0\nmax_stall_periods = 2").unwrap();
-        let cc = crate::run::controller_config(&c, &kraken_dynamics::models::lab_2dof()).unwrap();
-        assert_eq!((cc.stop.decel_rad_s2, cc.max_stall_periods), (4.0, 2));
-        let e = err("[safety]\nhold_escalate_s = 0.0");
-        assert!(e.contains("safety.hold_escalate_s = 0: must be > 0"), "{e}");
-        let e = err("[safety]\nsensor_full_scale = [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]");
-        assert!(e.contains("safety.sensor_full_scale"), "{e}");
-        let c = Config::parse("[safety]\nestop_category = 1").unwrap();
-        let cc = crate::run::controller_config(&c, &kraken_dynamics::models::lab_2dof()).unwrap();
-        assert_eq!(cc.estop_category, kraken_control::StopCategory::Stop1);
-        assert!(err("[safety]\nestop_category = 2").contains("safety.estop_category = 2: must be 0 or 1"));
-        let e = err("[safety]\nmax_stall_periods = 0");
-        assert!(e.contains("safety.max_stall_periods"), "{e}");
-        assert!(err("[safety]\nstop_decel = 1.0").contains("stop_decel"));
     }
 
     #[test]

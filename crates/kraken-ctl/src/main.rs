@@ -6,14 +6,15 @@
 //! model, gains, mode, scenario, HAL backend (`sim` or `jr3-q8`), log path and loop
 //! settings (see `config.rs` for every key).
 
-mod config;
 mod lock;
 mod rt;
 mod run;
 mod scenario;
 
 use anyhow::{Context, Result};
+// The configuration lives in the library (so the fuzzer reaches it); `crate::config` here.
 use clap::Parser;
+use kraken_ctl::config;
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -307,8 +307,8 @@ fn run_n<const N: usize>(
 /// The excitation run of `scenario.trajectory`, checked against the model before anything
 /// is opened or moves: readable, this format, the model's joints by name and count, and the
 /// whole trajectory (one period at 1 ms, it repeats) within the joints' position and speed
-/// limits: a file designed for other limits, or edited by hand, is refused, not run into
-/// the safety supervisor.
+/// limits, its highest harmonic below the loop's Nyquist frequency: a file designed for
+/// other limits, or edited by hand, is refused, not run into the safety supervisor.
 fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scenario<N>> {
     let path = cfg.scenario.trajectory.as_deref().context("scenario.trajectory: not given")?;
     let file =
@@ -322,6 +322,8 @@ fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result
             file.model
         );
     }
+    file.check_sampling(cfg.rt.rate_hz)
+        .with_context(|| format!("scenario.trajectory {} at loop.rate_hz", path.display()))?;
     let fourier = file.fourier::<N>().with_context(|| format!("scenario.trajectory {}", path.display()))?;
     kraken_formats::limits::check_fourier(&fourier, file.duration_s, chain)
         .with_context(|| format!("scenario.trajectory {}", path.display()))?;
@@ -858,5 +860,36 @@ mod tests {
         accepted(&mut ctrl, &OperatorCommand::set_stiffness(2.0));
         assert_eq!(ctrl.cartesian_target().stiffness, 2.0);
         assert_eq!(ctrl.impedance_target(), t);
+    }
+
+    fn config_err(text: &str) -> String {
+        format!("{:#}", crate::config::Config::parse(text).unwrap_err())
+    }
+
+    /// `[safety]` defaults are the controller's, a setting reaches it, and a bad one is
+    /// named with its range.
+    #[test]
+    fn safety_settings_default_to_the_controllers_and_bad_ones_are_named() {
+        let c = crate::config::Config::parse("").unwrap();
+        let lab = kraken_control::ControllerConfig::<2>::lab();
+        assert_eq!(c.safety.stop1_decel_rad_s2, lab.stop.decel_rad_s2);
+        assert_eq!(c.safety.max_wrench_step, lab.max_wrench_step);
+        let c = crate::config::Config::parse("[safety]\nstop1_decel_rad_s2 = 4.0\nmax_stall_periods = 2")
+            .unwrap();
+        let cc = controller_config(&c, &kraken_dynamics::models::lab_2dof()).unwrap();
+        assert_eq!((cc.stop.decel_rad_s2, cc.max_stall_periods), (4.0, 2));
+        let e = config_err("[safety]\nhold_escalate_s = 0.0");
+        assert!(e.contains("safety.hold_escalate_s = 0: must be > 0"), "{e}");
+        let e = config_err("[safety]\nsensor_full_scale = [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]");
+        assert!(e.contains("safety.sensor_full_scale"), "{e}");
+        let c = crate::config::Config::parse("[safety]\nestop_category = 1").unwrap();
+        let cc = controller_config(&c, &kraken_dynamics::models::lab_2dof()).unwrap();
+        assert_eq!(cc.estop_category, kraken_control::StopCategory::Stop1);
+        assert!(
+            config_err("[safety]\nestop_category = 2").contains("safety.estop_category = 2: must be 0 or 1")
+        );
+        let e = config_err("[safety]\nmax_stall_periods = 0");
+        assert!(e.contains("safety.max_stall_periods"), "{e}");
+        assert!(config_err("[safety]\nstop_decel = 1.0").contains("stop_decel"));
     }
 }

@@ -85,25 +85,35 @@ impl<'a> CdrWriter<'a> {
     }
 }
 
+/// Most elements a decoded sequence may have (joint names, positions, volts, ...).
+pub const MAX_SEQUENCE_LEN: usize = 1024;
+/// Longest decoded string (bytes, the NUL included): a frame id, a joint name.
+pub const MAX_STRING_BYTES: usize = 4096;
+
 /// Why a CDR message did not decode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum CdrError {
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CdrError {
     /// Fewer than 4 bytes, or an encapsulation other than plain CDR.
+    #[error("not plain CDR (bad encapsulation header)")]
     BadEncapsulation,
     /// The message ended inside the named field.
+    #[error("message ends inside `{0}`")]
     Eof(&'static str),
     /// A string that is not NUL-terminated UTF-8.
+    #[error("`{0}` is not a NUL-terminated UTF-8 string")]
     BadString(&'static str),
-}
-
-impl core::fmt::Display for CdrError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::BadEncapsulation => write!(f, "not plain CDR (bad encapsulation header)"),
-            Self::Eof(field) => write!(f, "message ends inside `{field}`"),
-            Self::BadString(field) => write!(f, "`{field}` is not a NUL-terminated UTF-8 string"),
-        }
-    }
+    /// A sequence or string longer than the decoder's limit
+    /// ([`MAX_SEQUENCE_LEN`], [`MAX_STRING_BYTES`]).
+    #[error("`{field}` has length {len}, above the limit {limit}")]
+    TooLong {
+        /// The field.
+        field: &'static str,
+        /// The length the message gives.
+        len: u32,
+        /// The limit.
+        limit: u32,
+    },
 }
 
 /// Reads one CDR message field by field.
@@ -158,10 +168,14 @@ impl<'a> CdrReader<'a> {
         Ok(f64::from_le_bytes(self.take(field)?))
     }
 
-    /// A count, checked against the bytes left so corrupt data cannot ask for a huge
-    /// allocation.
-    fn count(&mut self, field: &'static str, min_elem_size: usize) -> Result<usize, CdrError> {
-        let n = self.u32(field)? as usize;
+    /// A count of at most `limit`, checked against the bytes left so corrupt data cannot
+    /// ask for a huge allocation.
+    fn count(&mut self, field: &'static str, min_elem_size: usize, limit: usize) -> Result<usize, CdrError> {
+        let len = self.u32(field)?;
+        let n = len as usize;
+        if n > limit {
+            return Err(CdrError::TooLong { field, len, limit: limit as u32 });
+        }
         if n.saturating_mul(min_elem_size) > self.body.len() - self.pos {
             return Err(CdrError::Eof(field));
         }
@@ -169,7 +183,7 @@ impl<'a> CdrReader<'a> {
     }
 
     pub(crate) fn string(&mut self, field: &'static str) -> Result<String, CdrError> {
-        let n = self.count(field, 1)?;
+        let n = self.count(field, 1, MAX_STRING_BYTES)?;
         let bytes = &self.body[self.pos..self.pos + n];
         self.pos += n;
         // Some writers encode the empty string as length 0, without the NUL.
@@ -190,12 +204,12 @@ impl<'a> CdrReader<'a> {
     }
 
     pub(crate) fn f64_seq(&mut self, field: &'static str) -> Result<Vec<f64>, CdrError> {
-        let n = self.count(field, 8)?;
+        let n = self.count(field, 8, MAX_SEQUENCE_LEN)?;
         (0..n).map(|_| self.f64(field)).collect()
     }
 
     pub(crate) fn string_seq(&mut self, field: &'static str) -> Result<Vec<String>, CdrError> {
-        let n = self.count(field, 4)?;
+        let n = self.count(field, 4, MAX_SEQUENCE_LEN)?;
         (0..n).map(|_| self.string(field)).collect()
     }
 }
@@ -241,8 +255,30 @@ mod tests {
         assert!(CdrReader::new(&[0, 1]).is_err());
         assert!(CdrReader::new(&[0, 7, 0, 0]).is_err());
         let mut r = CdrReader::new(&[0, 1, 0, 0, 0xff, 0xff, 0xff, 0xff]).unwrap();
+        assert_eq!(r.f64_seq("x"), Err(CdrError::TooLong { field: "x", len: u32::MAX, limit: 1024 }));
+        let mut r = CdrReader::new(&[0, 1, 0, 0, 8, 0, 0, 0]).unwrap();
         assert_eq!(r.f64_seq("x"), Err(CdrError::Eof("x")));
         let mut r = CdrReader::new(&[0, 1, 0, 0, 2, 0, 0, 0, b'a', b'b']).unwrap();
         assert_eq!(r.string("s"), Err(CdrError::BadString("s")));
+    }
+
+    #[test]
+    fn lengths_above_the_limits_are_named() {
+        let mut buf = Vec::new();
+        let mut w = CdrWriter::new(&mut buf);
+        w.f64_seq(&[0.0; MAX_SEQUENCE_LEN + 1]);
+        w.string(&"x".repeat(MAX_STRING_BYTES));
+        let mut r = CdrReader::new(&buf).unwrap();
+        let e = r.f64_seq("position").unwrap_err();
+        assert_eq!(e, CdrError::TooLong { field: "position", len: 1025, limit: 1024 });
+        assert_eq!(e.to_string(), "`position` has length 1025, above the limit 1024");
+        let mut buf = Vec::new();
+        let mut w = CdrWriter::new(&mut buf);
+        w.string(&"x".repeat(MAX_STRING_BYTES));
+        let mut r = CdrReader::new(&buf).unwrap();
+        assert!(matches!(r.string("frame_id"), Err(CdrError::TooLong { field: "frame_id", .. })));
+        let mut buf = Vec::new();
+        CdrWriter::new(&mut buf).string(&"x".repeat(MAX_STRING_BYTES - 1));
+        assert_eq!(CdrReader::new(&buf).unwrap().string("s").unwrap().len(), MAX_STRING_BYTES - 1);
     }
 }

@@ -62,6 +62,22 @@ pub(crate) fn encode_joint_state(
     w.f64_seq(effort);
 }
 
+impl JointStateMsg {
+    /// Decode a CDR `sensor_msgs/msg/JointState` (as a log stores it).
+    ///
+    /// # Errors
+    /// [`CdrError`]: cut short, not plain CDR, a bad string, or a sequence or string above
+    /// the decoder's limits.
+    pub fn from_cdr(data: &[u8]) -> Result<Self, CdrError> {
+        decode_joint_state(data)
+    }
+
+    /// Encode as CDR into `buf` (cleared first); the header's frame id is empty.
+    pub fn to_cdr(&self, buf: &mut Vec<u8>) {
+        encode_joint_state(buf, self.stamp_ns, &self.names, &self.position, &self.velocity, &self.effort);
+    }
+}
+
 pub(crate) fn decode_joint_state(data: &[u8]) -> Result<JointStateMsg, CdrError> {
     let mut r = CdrReader::new(data)?;
     let (stamp_ns, _frame) = read_header(&mut r)?;
@@ -99,6 +115,21 @@ pub(crate) fn encode_wrench(buf: &mut Vec<u8>, stamp_ns: u64, frame_id: &str, wr
     let mut w = CdrWriter::new(buf);
     write_header(&mut w, stamp_ns, frame_id);
     w.f64_array(wrench);
+}
+
+impl WrenchMsg {
+    /// Decode a CDR `geometry_msgs/msg/WrenchStamped`.
+    ///
+    /// # Errors
+    /// As [`JointStateMsg::from_cdr`].
+    pub fn from_cdr(data: &[u8]) -> Result<Self, CdrError> {
+        decode_wrench(data)
+    }
+
+    /// Encode as CDR into `buf` (cleared first).
+    pub fn to_cdr(&self, buf: &mut Vec<u8>) {
+        encode_wrench(buf, self.stamp_ns, &self.frame_id, &self.as_array());
+    }
 }
 
 pub(crate) fn decode_wrench(data: &[u8]) -> Result<WrenchMsg, CdrError> {
@@ -206,6 +237,40 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     w.f64_seq(&qdd[..n]);
 }
 
+impl CycleMsg {
+    /// Decode a CDR `kraken_msgs/msg/Cycle`.
+    ///
+    /// # Errors
+    /// As [`JointStateMsg::from_cdr`].
+    pub fn from_cdr(data: &[u8]) -> Result<Self, CdrError> {
+        decode_cycle(data)
+    }
+
+    /// Encode as CDR into `buf` (cleared first), field for field as the log's writer does.
+    pub fn to_cdr(&self, buf: &mut Vec<u8>) {
+        let mut w = CdrWriter::new(buf);
+        write_header(&mut w, self.stamp_ns, &self.frame_id);
+        w.u64(self.cycle);
+        w.u8(self.phase);
+        w.u8(self.mode);
+        w.u8(self.stop);
+        for v in [
+            self.faults,
+            self.sensor_counter,
+            self.wake_late_ns,
+            self.compute_ns,
+            self.period_ns,
+            self.overruns,
+        ] {
+            w.u32(v);
+        }
+        w.f64(self.unexplained);
+        w.f64_array(&self.tool_force);
+        w.f64_seq(&self.volts);
+        w.f64_seq(&self.acceleration);
+    }
+}
+
 pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
     let mut r = CdrReader::new(data)?;
     let (stamp_ns, frame_id) = read_header(&mut r)?;
@@ -264,5 +329,30 @@ mod tests {
         assert!(m.velocity.is_empty());
         assert_eq!(m.effort, [3.0, 4.0]);
         assert!(decode_joint_state(&buf[..buf.len() - 1]).is_err());
+    }
+
+    #[test]
+    fn cycle_to_cdr_is_what_the_writer_writes() {
+        let mut s = crate::TelemetrySample {
+            time_ns: 3_000_000_005,
+            cycle: 9,
+            dof: 2,
+            phase: 3,
+            ..Default::default()
+        };
+        s.volts[..2].copy_from_slice(&[1.5, -2.0]);
+        s.qdd[..2].copy_from_slice(&[0.25, 4.0]);
+        s.tool_force = [1.0, 2.0, 3.0];
+        s.timing.overruns = 7;
+        let mut written = Vec::new();
+        encode_cycle(&mut written, &s, "base");
+        let m = CycleMsg::from_cdr(&written).unwrap();
+        assert_eq!(
+            (m.stamp_ns, m.cycle, m.volts.as_slice(), m.overruns),
+            (s.time_ns, 9, &[1.5, -2.0][..], 7)
+        );
+        let mut again = Vec::new();
+        m.to_cdr(&mut again);
+        assert_eq!(again, written);
     }
 }

@@ -9,6 +9,15 @@
 //! chunk being written. [`read_log`] reads a log back, and every intact message of a log
 //! cut short.
 //!
+//! Both readers ([`read_log`], [`LogStream`]) stay within fixed limits on any input, and
+//! refuse a file that exceeds one with [`LogError::TooLarge`] naming it: a record at most
+//! [`MAX_RECORD_BYTES`] (and no longer than the file, above 1 MiB), at most
+//! [`MAX_CHANNELS`] schemas and channels with names of at most [`MAX_NAME_BYTES`], CDR
+//! sequences of at most [`MAX_SEQUENCE_LEN`] elements and strings of at most
+//! [`MAX_STRING_BYTES`]; [`read_log`], which holds the whole log, also at most
+//! [`MAX_LOG_BYTES`] of file, [`MAX_LOG_MESSAGES`] messages and [`MAX_LOG_MESSAGE_BYTES`] of
+//! message payload.
+//!
 //! ```no_run
 //! use kraken_telemetry::TelemetrySample;
 //! use kraken_telemetry::log::{LogMeta, LogWriter};
@@ -29,6 +38,7 @@
 mod cdr;
 mod messages;
 mod reader;
+mod records;
 pub(crate) mod schemas;
 mod stream;
 mod writer;
@@ -36,8 +46,10 @@ mod writer;
 use std::path::PathBuf;
 use std::time::Duration;
 
+pub use cdr::{CdrError, MAX_SEQUENCE_LEN, MAX_STRING_BYTES};
 pub use messages::{CycleMsg, JointStateMsg, WrenchMsg};
-pub use reader::{LogContents, read_log};
+pub use reader::{LogContents, MAX_LOG_BYTES, MAX_LOG_MESSAGE_BYTES, MAX_LOG_MESSAGES, read_log};
+pub use records::{MAX_CHANNELS, MAX_NAME_BYTES, MAX_RECORD_BYTES};
 pub use schemas::{
     CYCLE_MSG, CYCLE_TYPE, JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE,
     QOS_KEY, SCHEMA_ENCODING, TOPIC_BASE_WRENCH, TOPIC_CYCLE, TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS,
@@ -161,6 +173,18 @@ pub enum LogError {
         index: usize,
         /// What was wrong.
         reason: String,
+    },
+    /// The file exceeds one of the readers' limits (see the [module docs](self)).
+    #[error("{path}: {what} {value} is above the reader's limit {limit}")]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// What is too large: "record length", "file size", "message count", ...
+        what: &'static str,
+        /// The value the file has (for a count, the first one past the limit).
+        value: u64,
+        /// The limit.
+        limit: u64,
     },
     /// The writer was set up with a value it cannot use.
     #[error("invalid log setup: {reason}")]

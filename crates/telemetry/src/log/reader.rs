@@ -4,12 +4,12 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use kraken_dynamics::MAX_DOF;
-use mcap::McapError;
 use mcap::read::Options;
 use mcap::records::Record;
 
 use super::cdr::CdrError;
 use super::messages::{decode_cycle, decode_joint_state, decode_wrench};
+use super::records::{ChannelInfo, Event, Stop, Walk};
 use super::schemas::{MESSAGE_ENCODING, METADATA_NAME, SCHEMA_ENCODING, TOPICS};
 use super::{CycleMsg, JointStateMsg, LogError, WrenchMsg};
 use crate::{CycleTiming, TelemetrySample};
@@ -99,27 +99,58 @@ impl LogContents {
     }
 }
 
+/// Largest file [`read_log`] reads (bytes): it holds the whole file and every message in
+/// memory (an hour at 500 Hz is about 0.3 GB of file); [`LogStream`](super::LogStream) reads
+/// longer logs in bounded memory.
+pub const MAX_LOG_BYTES: u64 = 1 << 30;
+/// Most messages [`read_log`] decodes (an hour at 500 Hz is 9 million).
+pub const MAX_LOG_MESSAGES: u64 = 20_000_000;
+/// Most message payload [`read_log`] decodes (bytes, summed over the messages).
+pub const MAX_LOG_MESSAGE_BYTES: u64 = 4 << 30;
+
 /// Read a log back (our own reader, for host tools and Python): recovers every intact message of a truncated file and says it was truncated.
 ///
-/// Chunk CRCs are checked; reading stops at the first damaged or incomplete record.
+/// Chunk CRCs are checked; reading stops at the first damaged or incomplete record. Memory
+/// stays bounded whatever the file says (the limits: the [module docs](super)).
 ///
 /// # Errors
 /// [`LogError::Io`] if the file cannot be read, [`LogError::NotMcap`] if it is not MCAP,
 /// [`LogError::MissingTopic`] / [`LogError::WrongSchema`] if it is not a Kraken log,
-/// [`LogError::BadMessage`] if a message of an intact chunk does not decode.
+/// [`LogError::BadMessage`] if a message of an intact chunk does not decode,
+/// [`LogError::TooLarge`] past a limit.
 pub fn read_log(path: &Path) -> Result<LogContents, LogError> {
-    let data = std::fs::read(path).map_err(|source| LogError::Io { path: path.to_owned(), source })?;
+    let io = |source| LogError::Io { path: path.to_owned(), source };
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    if len > MAX_LOG_BYTES {
+        return Err(too_large(path, "file size", len, MAX_LOG_BYTES));
+    }
+    let data = std::fs::read(path).map_err(io)?;
+    read_log_bytes(path, &data)
+}
+
+/// [`read_log`] of the bytes of a file (`path` only names it in errors).
+///
+/// # Errors
+/// As [`read_log`].
+pub(crate) fn read_log_bytes(path: &Path, data: &[u8]) -> Result<LogContents, LogError> {
+    if data.len() as u64 > MAX_LOG_BYTES {
+        return Err(too_large(path, "file size", data.len() as u64, MAX_LOG_BYTES));
+    }
     if !data.starts_with(mcap::MAGIC) {
         return Err(LogError::NotMcap { path: path.to_owned() });
     }
     let mut out = LogContents::default();
-    let metadata = find_metadata(&data);
-    let (topics, stop) = read_messages(path, &data, &mut out)?;
-    check_topics(path, &data, &topics)?;
-    out.truncation = truncation(stop, &data);
+    let metadata = find_metadata(data);
+    let (topics, stop) = read_messages(path, data, &mut out)?;
+    check_topics(path, &topics)?;
+    out.truncation = stop;
     out.truncated = out.truncation.is_some();
     out.set_metadata(metadata.as_ref());
     Ok(out)
+}
+
+fn too_large(path: &Path, what: &'static str, value: u64, limit: u64) -> LogError {
+    LogError::TooLarge { path: path.to_owned(), what, value, limit }
 }
 
 /// The topic index of each channel id, checked once per channel.
@@ -131,15 +162,15 @@ impl ChannelTopics {
     ///
     /// # Errors
     /// [`LogError::WrongSchema`] the first time a channel of ours has the wrong schema.
-    fn topic(&mut self, path: &Path, channel: &mcap::Channel<'_>) -> Result<Option<usize>, LogError> {
-        if let Some(&t) = self.0.get(&channel.id) {
+    fn topic(&mut self, path: &Path, id: u16, channel: &ChannelInfo) -> Result<Option<usize>, LogError> {
+        if let Some(&t) = self.0.get(&id) {
             return Ok(t);
         }
         let t = TOPICS.iter().position(|(topic, _)| *topic == channel.topic);
         if let Some(i) = t {
             check_schema(path, i, channel)?;
         }
-        self.0.insert(channel.id, t);
+        self.0.insert(id, t);
         Ok(t)
     }
 
@@ -149,53 +180,61 @@ impl ChannelTopics {
     }
 }
 
-/// Decode every intact message of our topics into `out`; the channels met, and the error
-/// that stopped the stream early, if one did.
+/// Decode every intact message of our topics into `out`; the channels met (every channel
+/// record up to where reading stopped, with or without messages), and why the file is not
+/// whole, if it is not.
 fn read_messages(
     path: &Path,
     data: &[u8],
     out: &mut LogContents,
-) -> Result<(ChannelTopics, Option<McapError>), LogError> {
-    let stream = mcap::MessageStream::new_with_options(data, Options::ValidateChunkCrcs.into())
-        .map_err(|source| LogError::Mcap { path: path.to_owned(), source })?;
+) -> Result<(ChannelTopics, Option<String>), LogError> {
+    let mut walk = Walk::new(data, data.len() as u64);
     let mut topics = ChannelTopics::default();
-    for message in stream {
-        let message = match message {
-            Ok(m) => m,
-            Err(e) => return Ok((topics, Some(e))),
-        };
-        if let Some(topic) = topics.topic(path, &message.channel)? {
-            out.decode(path, topic, &message.data)?;
+    let (mut messages, mut payload) = (0u64, 0u64);
+    loop {
+        let step = walk.next_with(|channels, event| -> Result<(), LogError> {
+            match event {
+                Event::Channel(id) => {
+                    topics.topic(path, id, &channels[&id])?;
+                }
+                Event::Message { channel, data } => {
+                    messages += 1;
+                    payload += data.len() as u64;
+                    if messages > MAX_LOG_MESSAGES {
+                        return Err(too_large(path, "message count", messages, MAX_LOG_MESSAGES));
+                    }
+                    if payload > MAX_LOG_MESSAGE_BYTES {
+                        return Err(too_large(path, "message payload", payload, MAX_LOG_MESSAGE_BYTES));
+                    }
+                    if let Some(topic) = topics.topic(path, channel, &channels[&channel])? {
+                        out.decode(path, topic, data)?;
+                    }
+                }
+                Event::Other => {}
+            }
+            Ok(())
+        });
+        match step {
+            None => return Ok((topics, None)),
+            Some(Ok(result)) => result?,
+            Some(Err(Stop::Limit { what, value, limit })) => return Err(too_large(path, what, value, limit)),
+            Some(Err(Stop::Damaged(e))) => return Ok((topics, Some(e.to_string()))),
         }
     }
-    Ok((topics, None))
 }
 
 /// Every topic has a channel.
 ///
 /// Every channel is written (and flushed) before the first sample, so even a log cut
 /// right after its creation has them all.
-fn check_topics(path: &Path, data: &[u8], topics: &ChannelTopics) -> Result<(), LogError> {
+fn check_topics(path: &Path, topics: &ChannelTopics) -> Result<(), LogError> {
     let seen = topics.seen();
-    if seen.len() < TOPICS.len() {
-        let channels = channels_before(data);
-        for (i, (topic, _)) in TOPICS.iter().enumerate() {
-            if !seen.contains(&i) && !channels.iter().any(|c| c == topic) {
-                return Err(LogError::MissingTopic { path: path.to_owned(), topic: (*topic).to_owned() });
-            }
+    for (i, (topic, _)) in TOPICS.iter().enumerate() {
+        if !seen.contains(&i) {
+            return Err(LogError::MissingTopic { path: path.to_owned(), topic: (*topic).to_owned() });
         }
     }
     Ok(())
-}
-
-/// Why the file is not whole (`stop`: the error that ended the messages), or `None`.
-fn truncation(stop: Option<McapError>, data: &[u8]) -> Option<String> {
-    let finished = stop.is_none() && mcap::read::footer(data).is_ok() && data.ends_with(mcap::MAGIC);
-    match (stop, finished) {
-        (Some(e), _) => Some(e.to_string()),
-        (None, false) => Some("the file ends without the MCAP footer".into()),
-        (None, true) => None,
-    }
 }
 
 impl LogContents {
@@ -239,16 +278,16 @@ impl LogContents {
     }
 }
 
-fn check_schema(path: &Path, topic: usize, channel: &mcap::Channel<'_>) -> Result<(), LogError> {
+fn check_schema(path: &Path, topic: usize, channel: &ChannelInfo) -> Result<(), LogError> {
     let (name, ty) = TOPICS[topic];
-    let schema = channel.schema.as_ref();
-    let found = format!(
-        "{} ({}), {}",
-        schema.map_or("no schema", |s| s.name.as_str()),
-        schema.map_or("-", |s| s.encoding.as_str()),
-        channel.message_encoding
-    );
-    let ok = schema.is_some_and(|s| s.name == ty && s.encoding == SCHEMA_ENCODING)
+    let has_schema = !channel.schema_name.is_empty() || !channel.schema_encoding.is_empty();
+    let found = if has_schema {
+        format!("{} ({}), {}", channel.schema_name, channel.schema_encoding, channel.message_encoding)
+    } else {
+        format!("no schema (-), {}", channel.message_encoding)
+    };
+    let ok = channel.schema_name == ty
+        && channel.schema_encoding == SCHEMA_ENCODING
         && channel.message_encoding == MESSAGE_ENCODING;
     if ok {
         return Ok(());
@@ -262,7 +301,9 @@ fn check_schema(path: &Path, topic: usize, channel: &mcap::Channel<'_>) -> Resul
 }
 
 /// The `kraken` metadata record, found by a linear scan of the top-level records (it sits
-/// right after the first chunk, so a cut file has it too).
+/// right after the first chunk, so a cut file has it too, and one whose first chunk is
+/// damaged). The scan opens no chunk; no record is longer than the file (the `mcap` crate
+/// sets that limit on an in-memory file).
 fn find_metadata(data: &[u8]) -> Option<BTreeMap<String, String>> {
     let records = mcap::read::LinearReader::new_with_options(data, Options::IgnoreEndMagic.into()).ok()?;
     for record in records {
@@ -273,21 +314,4 @@ fn find_metadata(data: &[u8]) -> Option<BTreeMap<String, String>> {
         }
     }
     None
-}
-
-/// Topics of the channels of the intact records, for a log that holds no message at all.
-fn channels_before(data: &[u8]) -> Vec<String> {
-    let mut topics = Vec::new();
-    let Ok(stream) = mcap::read::ChunkFlattener::new_with_options(data, Options::IgnoreEndMagic.into())
-    else {
-        return topics;
-    };
-    for record in stream {
-        match record {
-            Ok(Record::Channel(c)) => topics.push(c.topic),
-            Ok(Record::DataEnd(_)) | Err(_) => break,
-            Ok(_) => {}
-        }
-    }
-    topics
 }

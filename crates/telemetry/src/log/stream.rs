@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use mcap::records::{MessageHeader, Metadata};
 
 use super::messages::{decode_joint_state, decode_wrench, encode_joint_state, encode_wrench};
+use super::records::{ChannelInfo, Event, Stop, Walk};
 use super::schemas::{
     JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
     SCHEMA_ENCODING, WRENCH_STAMPED_TYPE, schema_text,
@@ -43,10 +44,11 @@ pub enum StreamMessage {
 /// Streams the messages of chosen topics of an MCAP log in file order, in bounded memory.
 ///
 /// Chunk CRCs are checked. A file cut short yields its intact messages and then
-/// [`LogStream::truncation`] says why it stopped.
+/// [`LogStream::truncation`] says why it stopped. A file past one of the reader's limits
+/// (the [module docs](super)) yields [`LogError::TooLarge`] where it is met.
 pub struct LogStream {
     path: PathBuf,
-    reader: mcap::io::MessageReader<BufReader<File>>,
+    reader: Walk<BufReader<File>>,
     topics: Vec<String>,
     /// Per channel id: the index of its topic and whether it is a joint state, or `None` for
     /// a channel not asked for.
@@ -97,7 +99,8 @@ impl LogStream {
             }
         }
         let file = File::open(path).map_err(io)?;
-        let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file));
+        let len = file.metadata().map_err(io)?.len();
+        let reader = Walk::new(BufReader::with_capacity(1 << 20, file), len);
         Ok(Self {
             path: path.to_owned(),
             reader,
@@ -128,75 +131,79 @@ impl LogStream {
 
     /// Topics asked for that have not had a channel in the file read so far.
     pub fn unseen_topics(&self) -> Vec<&str> {
-        let seen: Vec<usize> = self.channels.values().flatten().map(|(t, _)| *t).collect();
-        (0..self.topics.len()).filter(|t| !seen.contains(t)).map(|t| self.topics[t].as_str()).collect()
+        let seen: Vec<&str> = self.reader.channels().map(|(_, c)| c.topic.as_str()).collect();
+        self.topics.iter().map(String::as_str).filter(|t| !seen.contains(t)).collect()
     }
+}
 
-    fn classify(&mut self, channel: &mcap::Channel<'_>) -> Result<Option<(usize, bool)>, LogError> {
-        let Some(topic) = self.topics.iter().position(|t| *t == channel.topic) else {
-            return Ok(None);
-        };
-        let (name, encoding) =
-            channel.schema.as_ref().map_or(("", ""), |s| (s.name.as_str(), s.encoding.as_str()));
-        check_type(&self.path, &channel.topic, name, encoding, &channel.message_encoding)?;
-        Ok(Some((topic, name == JOINT_STATE_TYPE)))
-    }
+/// The topic index (into `topics`) of `channel` and whether it is a joint state, `None` for a
+/// channel not asked for.
+fn classify(
+    path: &Path,
+    topics: &[String],
+    channel: &ChannelInfo,
+) -> Result<Option<(usize, bool)>, LogError> {
+    let Some(topic) = topics.iter().position(|t| *t == channel.topic) else {
+        return Ok(None);
+    };
+    let name = channel.schema_name.as_str();
+    check_type(path, &channel.topic, name, &channel.schema_encoding, &channel.message_encoding)?;
+    Ok(Some((topic, name == JOINT_STATE_TYPE)))
 }
 
 impl Iterator for LogStream {
     type Item = Result<StreamMessage, LogError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        while !self.done {
-            let message = match self.reader.next() {
-                None => {
-                    self.done = true;
-                    return None;
+        let Self { path, reader, topics, channels, counts, truncation, done, .. } = self;
+        while !*done {
+            let step = reader.next_with(|table, event| -> Result<Option<StreamMessage>, LogError> {
+                let Event::Message { channel, data } = event else { return Ok(None) };
+                let kind = match channels.get(&channel) {
+                    Some(k) => *k,
+                    None => {
+                        let k = classify(path, topics, &table[&channel])?;
+                        channels.insert(channel, k);
+                        k
+                    }
+                };
+                let Some((topic, is_joint_state)) = kind else { return Ok(None) };
+                let index = counts[topic];
+                counts[topic] += 1;
+                let bad = |reason: String| LogError::BadMessage {
+                    path: path.clone(),
+                    topic: topics[topic].clone(),
+                    index,
+                    reason,
+                };
+                if is_joint_state {
+                    decode_joint_state(data)
+                        .map(|msg| Some(StreamMessage::JointState { topic, msg }))
+                        .map_err(|e| bad(e.to_string()))
+                } else {
+                    decode_wrench(data)
+                        .map(|msg| Some(StreamMessage::Wrench { topic, msg }))
+                        .map_err(|e| bad(e.to_string()))
                 }
-                Some(Err(e)) => {
+            });
+            match step {
+                None => *done = true,
+                Some(Ok(Ok(None))) => {}
+                Some(Ok(Ok(Some(message)))) => return Some(Ok(message)),
+                Some(Ok(Err(e))) => {
+                    *done = true;
+                    return Some(Err(e));
+                }
+                Some(Err(Stop::Damaged(e))) => {
                     // Everything intact has been yielded; say where the file stopped.
-                    self.done = true;
-                    self.truncation = Some(e.to_string());
-                    return None;
+                    *done = true;
+                    *truncation = Some(e.to_string());
                 }
-                Some(Ok(m)) => m,
-            };
-            let kind = match self.channels.get(&message.channel.id) {
-                Some(k) => *k,
-                None => {
-                    let k = match self.classify(&message.channel) {
-                        Ok(k) => k,
-                        Err(e) => {
-                            self.done = true;
-                            return Some(Err(e));
-                        }
-                    };
-                    self.channels.insert(message.channel.id, k);
-                    k
+                Some(Err(Stop::Limit { what, value, limit })) => {
+                    *done = true;
+                    return Some(Err(LogError::TooLarge { path: path.clone(), what, value, limit }));
                 }
-            };
-            let Some((topic, is_joint_state)) = kind else { continue };
-            let index = self.counts[topic];
-            self.counts[topic] += 1;
-            let bad = |reason: String| LogError::BadMessage {
-                path: self.path.clone(),
-                topic: self.topics[topic].clone(),
-                index,
-                reason,
-            };
-            let decoded = if is_joint_state {
-                decode_joint_state(&message.data)
-                    .map(|msg| StreamMessage::JointState { topic, msg })
-                    .map_err(|e| bad(e.to_string()))
-            } else {
-                decode_wrench(&message.data)
-                    .map(|msg| StreamMessage::Wrench { topic, msg })
-                    .map_err(|e| bad(e.to_string()))
-            };
-            if decoded.is_err() {
-                self.done = true;
             }
-            return Some(decoded);
         }
         None
     }
