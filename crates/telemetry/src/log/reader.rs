@@ -4,12 +4,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use kraken_dynamics::MAX_DOF;
-use mcap::read::Options;
 use mcap::records::Record;
 
 use super::cdr::CdrError;
 use super::messages::{decode_cycle, decode_joint_state, decode_wrench};
-use super::records::{ChannelInfo, Event, Stop, Walk};
+use super::records::{ChannelInfo, Event, Stop, Walk, lengths_fit, op, top_level};
 use super::schemas::{MESSAGE_ENCODING, METADATA_NAME, SCHEMA_ENCODING, TOPICS};
 use super::{CycleMsg, JointStateMsg, LogError, WrenchMsg};
 use crate::{CycleTiming, TelemetrySample};
@@ -302,15 +301,19 @@ fn check_schema(path: &Path, topic: usize, channel: &ChannelInfo) -> Result<(), 
 
 /// The `kraken` metadata record, found by a linear scan of the top-level records (it sits
 /// right after the first chunk, so a cut file has it too, and one whose first chunk is
-/// damaged). The scan opens no chunk; no record is longer than the file (the `mcap` crate
-/// sets that limit on an in-memory file).
+/// damaged). The scan opens no chunk, and a record is parsed only when its lengths fit.
 fn find_metadata(data: &[u8]) -> Option<BTreeMap<String, String>> {
-    let records = mcap::read::LinearReader::new_with_options(data, Options::IgnoreEndMagic.into()).ok()?;
-    for record in records {
-        match record {
-            Ok(Record::Metadata(m)) if m.name == METADATA_NAME => return Some(m.metadata),
-            Ok(Record::DataEnd(_)) | Err(_) => return None,
-            Ok(_) => {}
+    for (opcode, body, _) in top_level(data, mcap::MAGIC.len(), data.len()) {
+        match opcode {
+            op::METADATA if lengths_fit(opcode, body) => {
+                if let Ok(Record::Metadata(m)) = mcap::parse_record(opcode, body)
+                    && m.name == METADATA_NAME
+                {
+                    return Some(m.metadata);
+                }
+            }
+            op::METADATA | op::DATA_END => return None,
+            _ => {}
         }
     }
     None

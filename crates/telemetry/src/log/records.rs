@@ -28,6 +28,90 @@ pub const MAX_CHANNELS: usize = 4096;
 /// Longest topic, schema name or encoding name kept (bytes).
 pub const MAX_NAME_BYTES: usize = 1024;
 
+/// MCAP opcodes the readers parse.
+pub(crate) mod op {
+    /// Footer.
+    pub(crate) const FOOTER: u8 = 0x02;
+    /// Schema.
+    pub(crate) const SCHEMA: u8 = 0x03;
+    /// Channel.
+    pub(crate) const CHANNEL: u8 = 0x04;
+    /// Message.
+    pub(crate) const MESSAGE: u8 = 0x05;
+    /// Metadata.
+    pub(crate) const METADATA: u8 = 0x0C;
+    /// Metadata index.
+    pub(crate) const METADATA_INDEX: u8 = 0x0D;
+    /// Data end.
+    pub(crate) const DATA_END: u8 = 0x0F;
+}
+
+/// A cursor over a record's fields that only checks lengths.
+struct Fields<'a>(&'a [u8]);
+
+impl Fields<'_> {
+    fn skip(&mut self, n: usize) -> Option<()> {
+        self.0 = self.0.get(n..)?;
+        Some(())
+    }
+
+    fn len(&mut self) -> Option<usize> {
+        let (head, rest) = self.0.split_first_chunk::<4>()?;
+        self.0 = rest;
+        Some(u32::from_le_bytes(*head) as usize)
+    }
+
+    /// A string or byte array: `u32` length, then that many bytes within the record.
+    fn bytes(&mut self) -> Option<()> {
+        let n = self.len()?;
+        self.skip(n)
+    }
+
+    /// A string map: `u32` byte length, then key and value strings filling it exactly.
+    fn map(&mut self) -> Option<()> {
+        let n = self.len()?;
+        let mut inner = Fields(self.0.get(..n)?);
+        while !inner.0.is_empty() {
+            inner.bytes()?;
+            inner.bytes()?;
+        }
+        self.skip(n)
+    }
+}
+
+/// Whether every length inside a record of `opcode` stays within the record, checked before
+/// the `mcap` crate parses it: its parser reserves a string's stated length first (a 4 GB
+/// `u32` length in a 100-byte record was a 4 GB allocation). Opcodes not listed: `true`.
+pub(crate) fn lengths_fit(opcode: u8, data: &[u8]) -> bool {
+    let mut f = Fields(data);
+    let fits = match opcode {
+        op::SCHEMA => f.skip(2).and_then(|_| f.bytes()).and_then(|_| f.bytes()).and_then(|_| f.bytes()),
+        op::CHANNEL => f.skip(4).and_then(|_| f.bytes()).and_then(|_| f.bytes()).and_then(|_| f.map()),
+        op::METADATA => f.bytes().and_then(|_| f.map()),
+        op::METADATA_INDEX => f.skip(16).and_then(|_| f.bytes()),
+        _ => Some(()),
+    };
+    fits.is_some()
+}
+
+/// The top-level records of `data` from `start` to `end` (opcode, body, offset), stopping
+/// at the first that does not fit.
+pub(crate) fn top_level(data: &[u8], start: usize, end: usize) -> impl Iterator<Item = (u8, &[u8], usize)> {
+    let end = end.min(data.len());
+    let mut pos = start;
+    std::iter::from_fn(move || {
+        let head = data.get(pos..pos.checked_add(9)?)?;
+        let len = usize::try_from(u64::from_le_bytes(head[1..9].try_into().ok()?)).ok()?;
+        let body_end = pos.checked_add(9)?.checked_add(len)?;
+        if body_end > end {
+            return None;
+        }
+        let out = (head[0], &data[pos + 9..body_end], pos);
+        pos = body_end;
+        Some(out)
+    })
+}
+
 /// Why the walk stopped before the end of the file.
 #[derive(Debug)]
 pub(crate) enum Stop {
@@ -167,6 +251,13 @@ impl<R: Read> Walk<R> {
                 }
                 LinearReadEvent::Record { opcode, data } => (opcode, data),
             };
+            // Only the records the readers use are parsed, each checked first.
+            if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+                return Some(Ok(f(&self.channels, Event::Other)));
+            }
+            if !lengths_fit(opcode, data) {
+                return Some(Err(Stop::Damaged(McapError::UnexpectedEoc)));
+            }
             let record = match mcap::parse_record(opcode, data) {
                 Ok(r) => r,
                 Err(e) => return Some(Err(Stop::Damaged(e))),

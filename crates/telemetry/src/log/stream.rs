@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use mcap::records::{MessageHeader, Metadata};
 
 use super::messages::{decode_joint_state, decode_wrench, encode_joint_state, encode_wrench};
-use super::records::{ChannelInfo, Event, Stop, Walk};
+use super::records::{ChannelInfo, Event, MAX_CHANNELS, Stop, Walk, lengths_fit, op, top_level};
 use super::schemas::{
     JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
     SCHEMA_ENCODING, WRENCH_STAMPED_TYPE, schema_text,
@@ -236,31 +236,72 @@ fn check_type(
 
 /// Channels (topic, schema name, schema encoding, message encoding) and the `kraken`
 /// metadata from the summary section, read through a memory map (only the summary's pages
-/// are touched). `None` when the file has no usable summary (cut short).
+/// are touched). `None` when the file has no usable summary (cut short). Each record is
+/// parsed only when its lengths fit in it (see `records::lengths_fit`).
 type SummaryChannels = Vec<(String, String, String, String)>;
 fn read_summary(file: &File) -> (Option<SummaryChannels>, Option<BTreeMap<String, String>>) {
     let Some(map) = map_read_only(file) else { return (None, None) };
-    let Ok(Some(summary)) = mcap::Summary::read(&map) else { return (None, None) };
-    let channels = summary
-        .channels
-        .values()
-        .map(|c| {
-            let (name, enc) = c
-                .schema
-                .as_ref()
-                .map_or((String::new(), String::new()), |s| (s.name.clone(), s.encoding.clone()));
-            (c.topic.clone(), name, enc, c.message_encoding.clone())
-        })
-        .collect();
+    summary_of(&map)
+}
+
+/// [`read_summary`] of the bytes of a whole file.
+fn summary_of(data: &[u8]) -> (Option<SummaryChannels>, Option<BTreeMap<String, String>>) {
+    use mcap::records::Record;
+    // The file ends with the footer record (opcode, length 20, two offsets, a CRC) and the
+    // magic.
+    const FOOTER_LEN: usize = 9 + 20;
+    let Some(footer_at) = data.len().checked_sub(FOOTER_LEN + mcap::MAGIC.len()) else { return (None, None) };
+    if !data.ends_with(mcap::MAGIC) || data[footer_at] != op::FOOTER {
+        return (None, None);
+    }
+    let summary_start = u64::from_le_bytes(data[footer_at + 9..footer_at + 17].try_into().expect("8 bytes"));
+    let Ok(summary_start) = usize::try_from(summary_start) else { return (None, None) };
+    if summary_start == 0 || summary_start > footer_at {
+        return (None, None);
+    }
+    let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
+    let mut channels = Vec::new();
     let mut metadata = None;
-    for index in &summary.metadata_indexes {
-        if index.name == METADATA_NAME
-            && let Ok(m) = mcap::read::metadata(&map, index)
-        {
-            metadata = Some(m.metadata);
+    for (opcode, body, _) in top_level(data, summary_start, footer_at) {
+        if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::METADATA_INDEX) {
+            continue;
+        }
+        if !lengths_fit(opcode, body) {
+            return (None, None);
+        }
+        match mcap::parse_record(opcode, body) {
+            Ok(Record::Schema { header, .. }) => {
+                schemas.insert(header.id, (header.name, header.encoding));
+            }
+            Ok(Record::Channel(c)) => {
+                let (name, enc) = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                channels.push((c.topic, name, enc, c.message_encoding));
+            }
+            Ok(Record::MetadataIndex(index)) if index.name == METADATA_NAME => {
+                metadata = metadata_at(data, index.offset, index.length);
+            }
+            Ok(_) => {}
+            Err(_) => return (None, None),
+        }
+        if channels.len() > MAX_CHANNELS {
+            return (None, None);
         }
     }
     (Some(channels), metadata)
+}
+
+/// The metadata record at `offset` (`length` bytes with its opcode and length), if it is one.
+fn metadata_at(data: &[u8], offset: u64, length: u64) -> Option<BTreeMap<String, String>> {
+    let start = usize::try_from(offset).ok()?;
+    let end = start.checked_add(usize::try_from(length).ok()?)?;
+    let (opcode, body, _) = top_level(data, start, end).next()?;
+    if opcode != op::METADATA || !lengths_fit(opcode, body) {
+        return None;
+    }
+    match mcap::parse_record(opcode, body) {
+        Ok(mcap::records::Record::Metadata(m)) => Some(m.metadata),
+        _ => None,
+    }
 }
 
 #[allow(unsafe_code)]
