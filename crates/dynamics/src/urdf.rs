@@ -798,7 +798,8 @@ impl<const N: usize> Chain<N> {
     /// joint moves into the next joint's origin, and a joint offset is folded into its
     /// joint's origin. Positions `q`, the dynamics and the tool pose are unchanged
     /// (`from_urdf_str(to_urdf())` has the same torques and base wrench), only the link
-    /// frames of the parameters differ. The tool frame becomes a fixed link.
+    /// frames of the parameters differ. The tool frame becomes a fixed link (none when it is
+    /// the last link's own frame; `<name>_tool` when its name is taken by another link).
     pub fn to_urdf(&self, robot_name: &str) -> String {
         use std::fmt::Write;
         let (base, tool) = (self.base_frame(), self.tool_frame());
@@ -815,12 +816,21 @@ impl<const N: usize> Chain<N> {
             after_prev = j.joint_to_link;
             parent = l.name.to_string();
         }
+        let tool_pose = after_prev * self.tool();
+        // The tool frame may be the last link itself (a URDF whose tip is its last moving
+        // link): a second link of that name would make the file invalid.
+        let taken = tool == base || self.links().iter().any(|l| l.name.as_str() == tool);
+        if taken && tool == parent && tool_pose == Pose::identity() {
+            let _ = writeln!(s, "</robot>");
+            return s;
+        }
+        let tool = if taken { format!("{tool}_tool") } else { tool.to_string() };
         let _ = writeln!(s, r#"  <link name="{tool}"/>"#);
         let _ = write!(
             s,
             r#"  <joint name="{tool}_joint" type="fixed"><parent link="{parent}"/><child link="{tool}"/>"#
         );
-        write_urdf_origin(&mut s, &(after_prev * self.tool()));
+        write_urdf_origin(&mut s, &tool_pose);
         let _ = writeln!(s, "</joint>\n</robot>");
         s
     }

@@ -449,6 +449,27 @@ fn off_chain_error_names_the_branch_away_from_the_tip() {
 
 /// Export and import again: names, limits, friction, tool pose and dynamics survive
 /// (link frames move to the joints, so compare frame-independent quantities).
+/// A URDF whose tip is its last moving link (no flange): the chain's tool frame is that
+/// link's, and `to_urdf` wrote a second `<link>` of the same name, a file it could not read
+/// back (found by the fuzzer, target `urdf`, on its seed `bench/pinocchio/test_arm_2dof.urdf`).
+#[test]
+fn export_of_a_chain_whose_tool_is_its_last_link_loads_back() {
+    let xml = robot(&format!(
+        r#"<link name="base"/><link name="l1">{LINK}</link><link name="l2">{LINK}</link>
+        <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/></joint>
+        <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.4"/>
+        <axis xyz="0 1 0"/></joint>"#
+    ));
+    let chain = HostChain::from_urdf_str(&xml, UrdfOptions::default()).unwrap();
+    assert_eq!(chain.tool_frame(), "l2");
+    let back = HostChain::from_urdf_str(&chain.to_urdf("r"), UrdfOptions::default()).unwrap();
+    assert_eq!((back.dof(), back.tool_frame()), (2, "l2"));
+    assert_eq!(back.tool(), chain.tool());
+    let pinocchio = include_str!("../../../bench/pinocchio/test_arm_2dof.urdf");
+    let chain = HostChain::from_urdf_str(pinocchio, UrdfOptions::default()).unwrap();
+    HostChain::from_urdf_str(&chain.to_urdf("r"), UrdfOptions::default()).unwrap();
+}
+
 #[test]
 fn urdf_export_round_trips() {
     fn check<const N: usize>(chain: &Chain<N>, seed: u64) {
