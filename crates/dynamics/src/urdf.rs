@@ -900,7 +900,8 @@ fn offset_motion(j: &Joint) -> Pose {
 
 /// The URDF type of a joint: a revolute joint without both position limits is continuous.
 fn urdf_joint_type(j: &Joint) -> &'static str {
-    match (j.kind, j.limits.lower.is_finite() && j.limits.upper.is_finite()) {
+    // One finite position limit makes a revolute joint too (a continuous one would drop it).
+    match (j.kind, j.limits.lower.is_finite() || j.limits.upper.is_finite()) {
         (crate::JointKind::Prismatic, _) => "prismatic",
         (crate::JointKind::Revolute, true) => "revolute",
         (crate::JointKind::Revolute, false) => "continuous",
@@ -908,11 +909,17 @@ fn urdf_joint_type(j: &Joint) -> &'static str {
 }
 
 /// `<limit>` with the finite limits of a joint of URDF type `kind`; nothing when none is.
+/// A missing `lower` or `upper` reads back as no limit on that side (the import's rule).
 fn write_urdf_limits(s: &mut String, kind: &str, lim: &JointLimits) {
     use std::fmt::Write;
     let mut attrs = String::new();
-    if kind != "continuous" && lim.lower.is_finite() && lim.upper.is_finite() {
-        let _ = write!(attrs, r#" lower="{:?}" upper="{:?}""#, lim.lower, lim.upper);
+    if kind != "continuous" {
+        if lim.lower.is_finite() {
+            let _ = write!(attrs, r#" lower="{:?}""#, lim.lower);
+        }
+        if lim.upper.is_finite() {
+            let _ = write!(attrs, r#" upper="{:?}""#, lim.upper);
+        }
     }
     if lim.effort.is_finite() {
         let _ = write!(attrs, r#" effort="{:?}""#, lim.effort);

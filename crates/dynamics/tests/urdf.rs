@@ -465,6 +465,13 @@ fn export_of_a_chain_whose_tool_is_its_last_link_loads_back() {
     let back = HostChain::from_urdf_str(&chain.to_urdf("r"), UrdfOptions::default()).unwrap();
     assert_eq!((back.dof(), back.tool_frame()), (2, "l2"));
     assert_eq!(back.tool(), chain.tool());
+    // One position limit only (found by the fuzzer next): exported as continuous, it lost it.
+    let one_sided =
+        xml.replace(r#"<axis xyz="0 1 0"/>"#, r#"<axis xyz="0 1 0"/><limit upper="2.9" effort="1"/>"#);
+    let chain = HostChain::from_urdf_str(&one_sided, UrdfOptions::default()).unwrap();
+    let back = HostChain::from_urdf_str(&chain.to_urdf("r"), UrdfOptions::default()).unwrap();
+    assert_eq!(back.joints()[1].limits, chain.joints()[1].limits);
+    assert_eq!(back.joints()[1].limits.upper, 2.9);
     let pinocchio = include_str!("../../../bench/pinocchio/test_arm_2dof.urdf");
     let chain = HostChain::from_urdf_str(pinocchio, UrdfOptions::default()).unwrap();
     HostChain::from_urdf_str(&chain.to_urdf("r"), UrdfOptions::default()).unwrap();
