@@ -14,7 +14,7 @@ cd "$(dirname "$0")/.."
 budget=${1:-20}
 shift || true
 case $budget in
-  runs=*,*) limit=(-runs="${budget%%,*}" -max_total_time="${budget#*,}"); limit[0]=-runs="${limit[0]#-runs=runs=}" ;;
+  runs=*,*) r=${budget#runs=}; limit=(-runs="${r%%,*}" -max_total_time="${r#*,}") ;;
   runs=*) limit=(-runs="${budget#runs=}") ;;
   *) limit=(-max_total_time="$budget") ;;
 esac
