@@ -87,7 +87,9 @@ def test_files_that_are_not_kraken_logs(tmp_path: Path) -> None:
         kraken.read_mcap(junk)
     magic_then_junk = tmp_path / "magic.mcap"
     magic_then_junk.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
-    with pytest.raises(kraken.KrakenError, match="not a Kraken telemetry log"):
+    # Its first "record" claims 5.8e17 bytes: refused by the reader's limits before anything
+    # is allocated, naming the limit.
+    with pytest.raises(kraken.KrakenError, match="record length 578437695752307201 is above the reader's limit"):
         kraken.read_mcap(magic_then_junk)
     with pytest.raises(FileNotFoundError):
         kraken.read_mcap(tmp_path / "missing.mcap")

@@ -207,6 +207,17 @@ pub enum UrdfError {
     /// A chain without moving joints.
     #[error("the robot has no moving joint")]
     NoJoints,
+    /// A `<limit>` no motion satisfies: negative `effort` or `velocity`, `lower` above
+    /// `upper` (the cycle clamps its torque with the effort limit).
+    #[error("line {line}: joint '{joint}' <limit>: {why}")]
+    ImpossibleLimit {
+        /// Joint name.
+        joint: String,
+        /// What is wrong.
+        why: crate::chain::LimitError,
+        /// Line in the file.
+        line: u32,
+    },
     /// The chain rejected a joint.
     #[error("joint '{joint}': {source}")]
     Model {
@@ -465,7 +476,7 @@ fn parse_joints(
         let parent = joint_link(doc, node, "parent", &name, links)?;
         let child_link = joint_link(doc, node, "child", &name, links)?;
         let axis = joint_axis(doc, node, kind, &name)?;
-        let limits = joint_limits(doc, node, kind)?;
+        let limits = joint_limits(doc, node, kind, &name)?;
         let friction = joint_friction(doc, node)?;
         if let Some(&first) = parent_of.get(&child_link) {
             return Err(UrdfError::TwoParents {
@@ -547,7 +558,13 @@ fn joint_axis(doc: &Document<'_>, node: Node<'_, '_>, kind: Kind, joint: &str) -
 }
 
 /// A joint's `<limit>`: unlimited where absent; a continuous joint has no position limits.
-fn joint_limits(doc: &Document<'_>, node: Node<'_, '_>, kind: Kind) -> Result<JointLimits, UrdfError> {
+/// Limits no motion satisfies are refused here, with the line.
+fn joint_limits(
+    doc: &Document<'_>,
+    node: Node<'_, '_>,
+    kind: Kind,
+    joint: &str,
+) -> Result<JointLimits, UrdfError> {
     let mut limits = JointLimits::NONE;
     if let Some(l) = child(node, "limit") {
         if kind != Kind::Continuous {
@@ -556,6 +573,11 @@ fn joint_limits(doc: &Document<'_>, node: Node<'_, '_>, kind: Kind) -> Result<Jo
         }
         limits.velocity = opt_number(doc, l, "velocity", f64::INFINITY)?;
         limits.effort = opt_number(doc, l, "effort", f64::INFINITY)?;
+        limits.check().map_err(|why| UrdfError::ImpossibleLimit {
+            joint: joint.to_string(),
+            why,
+            line: line(doc, l),
+        })?;
     }
     Ok(limits)
 }
@@ -776,7 +798,8 @@ impl<const N: usize> Chain<N> {
     /// joint moves into the next joint's origin, and a joint offset is folded into its
     /// joint's origin. Positions `q`, the dynamics and the tool pose are unchanged
     /// (`from_urdf_str(to_urdf())` has the same torques and base wrench), only the link
-    /// frames of the parameters differ. The tool frame becomes a fixed link.
+    /// frames of the parameters differ. The tool frame becomes a fixed link (none when it is
+    /// the last link's own frame; `<name>_tool` when its name is taken by another link).
     pub fn to_urdf(&self, robot_name: &str) -> String {
         use std::fmt::Write;
         let (base, tool) = (self.base_frame(), self.tool_frame());
@@ -793,12 +816,21 @@ impl<const N: usize> Chain<N> {
             after_prev = j.joint_to_link;
             parent = l.name.to_string();
         }
+        let tool_pose = after_prev * self.tool();
+        // The tool frame may be the last link itself (a URDF whose tip is its last moving
+        // link): a second link of that name would make the file invalid.
+        let taken = tool == base || self.links().iter().any(|l| l.name.as_str() == tool);
+        if taken && tool == parent && tool_pose == Pose::identity() {
+            let _ = writeln!(s, "</robot>");
+            return s;
+        }
+        let tool = if taken { format!("{tool}_tool") } else { tool.to_string() };
         let _ = writeln!(s, r#"  <link name="{tool}"/>"#);
         let _ = write!(
             s,
             r#"  <joint name="{tool}_joint" type="fixed"><parent link="{parent}"/><child link="{tool}"/>"#
         );
-        write_urdf_origin(&mut s, &(after_prev * self.tool()));
+        write_urdf_origin(&mut s, &tool_pose);
         let _ = writeln!(s, "</joint>\n</robot>");
         s
     }
@@ -868,7 +900,8 @@ fn offset_motion(j: &Joint) -> Pose {
 
 /// The URDF type of a joint: a revolute joint without both position limits is continuous.
 fn urdf_joint_type(j: &Joint) -> &'static str {
-    match (j.kind, j.limits.lower.is_finite() && j.limits.upper.is_finite()) {
+    // One finite position limit makes a revolute joint too (a continuous one would drop it).
+    match (j.kind, j.limits.lower.is_finite() || j.limits.upper.is_finite()) {
         (crate::JointKind::Prismatic, _) => "prismatic",
         (crate::JointKind::Revolute, true) => "revolute",
         (crate::JointKind::Revolute, false) => "continuous",
@@ -876,11 +909,17 @@ fn urdf_joint_type(j: &Joint) -> &'static str {
 }
 
 /// `<limit>` with the finite limits of a joint of URDF type `kind`; nothing when none is.
+/// A missing `lower` or `upper` reads back as no limit on that side (the import's rule).
 fn write_urdf_limits(s: &mut String, kind: &str, lim: &JointLimits) {
     use std::fmt::Write;
     let mut attrs = String::new();
-    if kind != "continuous" && lim.lower.is_finite() && lim.upper.is_finite() {
-        let _ = write!(attrs, r#" lower="{:?}" upper="{:?}""#, lim.lower, lim.upper);
+    if kind != "continuous" {
+        if lim.lower.is_finite() {
+            let _ = write!(attrs, r#" lower="{:?}""#, lim.lower);
+        }
+        if lim.upper.is_finite() {
+            let _ = write!(attrs, r#" upper="{:?}""#, lim.upper);
+        }
     }
     if lim.effort.is_finite() {
         let _ = write!(attrs, r#" effort="{:?}""#, lim.effort);

@@ -401,6 +401,34 @@ fn malformed_files_are_clear_errors() {
 
 /// A gripper branch is still an error with the tip named, and the error names the
 /// branch that is off the path to the tip.
+/// Limits no arm has: a negative effort used to load and then panic the control cycle at
+/// `clamp(-effort, effort)`.
+#[test]
+fn physically_impossible_limits_are_refused_with_the_line() {
+    let with_limit = |limit: &str| {
+        robot(&format!(
+            r#"<link name="a"/><link name="b">{LINK}</link>
+        <joint name="j" type="revolute"><parent link="a"/><child link="b"/>
+        {limit}</joint>"#
+        ))
+    };
+    for (limit, what) in [
+        (r#"<limit lower="-1" upper="1" effort="-5" velocity="1"/>"#, "effort limit is negative"),
+        (r#"<limit lower="-1" upper="1" effort="5" velocity="-1"/>"#, "velocity limit is negative"),
+        (r#"<limit lower="1" upper="-1" effort="5" velocity="1"/>"#, "lower position limit is above"),
+    ] {
+        let e = err(&with_limit(limit));
+        assert!(matches!(e, UrdfError::ImpossibleLimit { line: 3, .. }), "{e}");
+        assert!(e.to_string().contains(what) && e.to_string().contains("'j'"), "{e}");
+    }
+    let e = err(&with_limit(r#"<limit lower="-1" upper="1" effort="inf" velocity="1"/>"#));
+    assert!(matches!(e, UrdfError::BadNumber { .. }), "{e}");
+    // A continuous joint ignores position limits, so only effort and velocity count.
+    let continuous = with_limit(r#"<limit lower="1" upper="-1" effort="5" velocity="1"/>"#)
+        .replace("revolute", "continuous");
+    assert!(HostChain::from_urdf_str(&continuous, UrdfOptions::default()).is_ok());
+}
+
 #[test]
 fn off_chain_error_names_the_branch_away_from_the_tip() {
     let xml = robot(&format!(
@@ -421,6 +449,34 @@ fn off_chain_error_names_the_branch_away_from_the_tip() {
 
 /// Export and import again: names, limits, friction, tool pose and dynamics survive
 /// (link frames move to the joints, so compare frame-independent quantities).
+/// A URDF whose tip is its last moving link (no flange): the chain's tool frame is that
+/// link's, and `to_urdf` wrote a second `<link>` of the same name, a file it could not read
+/// back (found by the fuzzer, target `urdf`, on its seed `bench/pinocchio/test_arm_2dof.urdf`).
+#[test]
+fn export_of_a_chain_whose_tool_is_its_last_link_loads_back() {
+    let xml = robot(&format!(
+        r#"<link name="base"/><link name="l1">{LINK}</link><link name="l2">{LINK}</link>
+        <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/></joint>
+        <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.4"/>
+        <axis xyz="0 1 0"/></joint>"#
+    ));
+    let chain = HostChain::from_urdf_str(&xml, UrdfOptions::default()).unwrap();
+    assert_eq!(chain.tool_frame(), "l2");
+    let back = HostChain::from_urdf_str(&chain.to_urdf("r"), UrdfOptions::default()).unwrap();
+    assert_eq!((back.dof(), back.tool_frame()), (2, "l2"));
+    assert_eq!(back.tool(), chain.tool());
+    // One position limit only (found by the fuzzer next): exported as continuous, it lost it.
+    let one_sided =
+        xml.replace(r#"<axis xyz="0 1 0"/>"#, r#"<axis xyz="0 1 0"/><limit upper="2.9" effort="1"/>"#);
+    let chain = HostChain::from_urdf_str(&one_sided, UrdfOptions::default()).unwrap();
+    let back = HostChain::from_urdf_str(&chain.to_urdf("r"), UrdfOptions::default()).unwrap();
+    assert_eq!(back.joints()[1].limits, chain.joints()[1].limits);
+    assert_eq!(back.joints()[1].limits.upper, 2.9);
+    let pinocchio = include_str!("../../../bench/pinocchio/test_arm_2dof.urdf");
+    let chain = HostChain::from_urdf_str(pinocchio, UrdfOptions::default()).unwrap();
+    HostChain::from_urdf_str(&chain.to_urdf("r"), UrdfOptions::default()).unwrap();
+}
+
 #[test]
 fn urdf_export_round_trips() {
     fn check<const N: usize>(chain: &Chain<N>, seed: u64) {

@@ -331,8 +331,9 @@ fn soft_limited<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Chain<
 /// The excitation run of `scenario.trajectory`, checked against the model before anything
 /// is opened or moves: readable, this format, the model's joints by name and count, and the
 /// whole trajectory (one period at 1 ms, it repeats) within the joints' speed limits and
-/// soft position limits (`chain` has them): a file designed for other limits, or edited by
-/// hand, is refused, not run into the safety supervisor.
+/// soft position limits (`chain` has them), its highest harmonic below the loop's Nyquist
+/// frequency: a file designed for other limits, or edited by hand, is refused, not run into
+/// the safety supervisor.
 fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scenario<N>> {
     let path = cfg.scenario.trajectory.as_deref().context("scenario.trajectory: not given")?;
     let file =
@@ -346,6 +347,8 @@ fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result
             file.model
         );
     }
+    file.check_sampling(cfg.rt.rate_hz)
+        .with_context(|| format!("scenario.trajectory {} at loop.rate_hz", path.display()))?;
     let fourier = file.fourier::<N>().with_context(|| format!("scenario.trajectory {}", path.display()))?;
     kraken_formats::limits::check_fourier(&fourier, file.duration_s, chain).with_context(|| {
         format!(
@@ -964,5 +967,70 @@ mod tests {
             }
         }
         assert_eq!(answered, phases.len() * commands.len());
+    }
+
+    fn config_err(text: &str) -> String {
+        format!("{:#}", crate::config::Config::parse(text).unwrap_err())
+    }
+
+    /// `[safety]` defaults are the controller's, a setting reaches it, and a bad one is
+    /// named with its range.
+    #[test]
+    fn safety_settings_default_to_the_controllers_and_bad_ones_are_named() {
+        let c = crate::config::Config::parse("").unwrap();
+        let lab = kraken_control::ControllerConfig::<2>::lab();
+        assert_eq!(c.safety.stop1_decel_rad_s2, lab.stop.decel_rad_s2);
+        assert_eq!(c.safety.max_wrench_step, lab.max_wrench_step);
+        let c = crate::config::Config::parse("[safety]\nstop1_decel_rad_s2 = 4.0\nmax_stall_periods = 2")
+            .unwrap();
+        let cc = controller_config(&c, &kraken_dynamics::models::lab_2dof()).unwrap();
+        assert_eq!((cc.stop.decel_rad_s2, cc.max_stall_periods), (4.0, 2));
+        let e = config_err("[safety]\nhold_escalate_s = 0.0");
+        assert!(e.contains("safety.hold_escalate_s = 0: must be > 0"), "{e}");
+        let e = config_err("[safety]\nsensor_full_scale = [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]");
+        assert!(e.contains("safety.sensor_full_scale"), "{e}");
+        let c = crate::config::Config::parse("[safety]\nestop_category = 1").unwrap();
+        let cc = controller_config(&c, &kraken_dynamics::models::lab_2dof()).unwrap();
+        assert_eq!(cc.estop_category, kraken_control::StopCategory::Stop1);
+        assert!(
+            config_err("[safety]\nestop_category = 2").contains("safety.estop_category = 2: must be 0 or 1")
+        );
+        let e = config_err("[safety]\nmax_stall_periods = 0");
+        assert!(e.contains("safety.max_stall_periods"), "{e}");
+        assert!(config_err("[safety]\nstop_decel = 1.0").contains("stop_decel"));
+        // Soft limits: a margin that leaves no room on some joint is refused with the joint.
+        let lab_chain = kraken_dynamics::models::lab_2dof();
+        let c = crate::config::Config::parse("[safety]\nsoft_limit_margin_rad = 0.1").unwrap();
+        assert_eq!(controller_config(&c, &lab_chain).unwrap().soft_limit_margin_rad, 0.1);
+        let c = crate::config::Config::parse("[safety]\nsoft_limit_margin_rad = 2.5").unwrap();
+        let e = format!("{:#}", controller_config(&c, &lab_chain).unwrap_err());
+        assert!(e.contains("safety.soft_limit_margin_rad = 2.5: joint") && e.contains("no room"), "{e}");
+        assert!(
+            config_err("[safety]\nsoft_limit_margin_rad = -0.1").contains("safety.soft_limit_margin_rad")
+        );
+    }
+
+    /// `[operator]`: no heartbeat by default (the lab); required, with its timeout and the
+    /// stop its loss calls for; bad values named.
+    #[test]
+    fn operator_heartbeat_is_off_by_default_and_checked_when_required() {
+        let lab_chain = kraken_dynamics::models::lab_2dof();
+        let c = crate::config::Config::parse("").unwrap();
+        assert_eq!(controller_config(&c, &lab_chain).unwrap().heartbeat, None);
+        let c = crate::config::Config::parse(
+            "[operator]\nheartbeat = \"required\"\nheartbeat_timeout_s = 0.3\nheartbeat_loss_stop = 1",
+        )
+        .unwrap();
+        let h = controller_config(&c, &lab_chain).unwrap().heartbeat.unwrap();
+        assert_eq!((h.timeout_s, h.category), (0.3, kraken_control::StopCategory::Stop1));
+        let c = crate::config::Config::parse("[operator]\nheartbeat = \"required\"").unwrap();
+        let h = controller_config(&c, &lab_chain).unwrap().heartbeat.unwrap();
+        assert_eq!(h.category, kraken_control::StopCategory::Stop2, "an ROV arm holds by default");
+        assert!(config_err("[operator]\nheartbeat = \"sometimes\"").contains("heartbeat"));
+        let e = config_err("[operator]\nheartbeat_loss_stop = 3");
+        assert!(e.contains("operator.heartbeat_loss_stop = 3: must be 0, 1 or 2"), "{e}");
+        let e = config_err("[operator]\nheartbeat_timeout_s = 0.001");
+        assert!(e.contains("operator.heartbeat_timeout_s"), "{e}");
+        assert!(config_err("[operator]\nheartbeat_timout_s = 1.0").contains("heartbeat_timout_s"));
     }
 }

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use mcap::records::{MessageHeader, Metadata};
 
 use super::messages::{decode_joint_state, decode_wrench, encode_joint_state, encode_wrench};
+use super::records::{ChannelInfo, Event, MAX_CHANNELS, Stop, Walk, lengths_fit, op, top_level};
 use super::schemas::{
     JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
     SCHEMA_ENCODING, WRENCH_STAMPED_TYPE, schema_text,
@@ -43,10 +44,11 @@ pub enum StreamMessage {
 /// Streams the messages of chosen topics of an MCAP log in file order, in bounded memory.
 ///
 /// Chunk CRCs are checked. A file cut short yields its intact messages and then
-/// [`LogStream::truncation`] says why it stopped.
+/// [`LogStream::truncation`] says why it stopped. A file past one of the reader's limits
+/// (the [module docs](super)) yields [`LogError::TooLarge`] where it is met.
 pub struct LogStream {
     path: PathBuf,
-    reader: mcap::io::MessageReader<BufReader<File>>,
+    reader: Walk<BufReader<File>>,
     topics: Vec<String>,
     /// Per channel id: the index of its topic and whether it is a joint state, or `None` for
     /// a channel not asked for.
@@ -97,7 +99,8 @@ impl LogStream {
             }
         }
         let file = File::open(path).map_err(io)?;
-        let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file));
+        let len = file.metadata().map_err(io)?.len();
+        let reader = Walk::new(BufReader::with_capacity(1 << 20, file), len);
         Ok(Self {
             path: path.to_owned(),
             reader,
@@ -128,75 +131,79 @@ impl LogStream {
 
     /// Topics asked for that have not had a channel in the file read so far.
     pub fn unseen_topics(&self) -> Vec<&str> {
-        let seen: Vec<usize> = self.channels.values().flatten().map(|(t, _)| *t).collect();
-        (0..self.topics.len()).filter(|t| !seen.contains(t)).map(|t| self.topics[t].as_str()).collect()
+        let seen: Vec<&str> = self.reader.channels().map(|(_, c)| c.topic.as_str()).collect();
+        self.topics.iter().map(String::as_str).filter(|t| !seen.contains(t)).collect()
     }
+}
 
-    fn classify(&mut self, channel: &mcap::Channel<'_>) -> Result<Option<(usize, bool)>, LogError> {
-        let Some(topic) = self.topics.iter().position(|t| *t == channel.topic) else {
-            return Ok(None);
-        };
-        let (name, encoding) =
-            channel.schema.as_ref().map_or(("", ""), |s| (s.name.as_str(), s.encoding.as_str()));
-        check_type(&self.path, &channel.topic, name, encoding, &channel.message_encoding)?;
-        Ok(Some((topic, name == JOINT_STATE_TYPE)))
-    }
+/// The topic index (into `topics`) of `channel` and whether it is a joint state, `None` for a
+/// channel not asked for.
+fn classify(
+    path: &Path,
+    topics: &[String],
+    channel: &ChannelInfo,
+) -> Result<Option<(usize, bool)>, LogError> {
+    let Some(topic) = topics.iter().position(|t| *t == channel.topic) else {
+        return Ok(None);
+    };
+    let name = channel.schema_name.as_str();
+    check_type(path, &channel.topic, name, &channel.schema_encoding, &channel.message_encoding)?;
+    Ok(Some((topic, name == JOINT_STATE_TYPE)))
 }
 
 impl Iterator for LogStream {
     type Item = Result<StreamMessage, LogError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        while !self.done {
-            let message = match self.reader.next() {
-                None => {
-                    self.done = true;
-                    return None;
+        let Self { path, reader, topics, channels, counts, truncation, done, .. } = self;
+        while !*done {
+            let step = reader.next_with(|table, event| -> Result<Option<StreamMessage>, LogError> {
+                let Event::Message { channel, data } = event else { return Ok(None) };
+                let kind = match channels.get(&channel) {
+                    Some(k) => *k,
+                    None => {
+                        let k = classify(path, topics, &table[&channel])?;
+                        channels.insert(channel, k);
+                        k
+                    }
+                };
+                let Some((topic, is_joint_state)) = kind else { return Ok(None) };
+                let index = counts[topic];
+                counts[topic] += 1;
+                let bad = |reason: String| LogError::BadMessage {
+                    path: path.clone(),
+                    topic: topics[topic].clone(),
+                    index,
+                    reason,
+                };
+                if is_joint_state {
+                    decode_joint_state(data)
+                        .map(|msg| Some(StreamMessage::JointState { topic, msg }))
+                        .map_err(|e| bad(e.to_string()))
+                } else {
+                    decode_wrench(data)
+                        .map(|msg| Some(StreamMessage::Wrench { topic, msg }))
+                        .map_err(|e| bad(e.to_string()))
                 }
-                Some(Err(e)) => {
+            });
+            match step {
+                None => *done = true,
+                Some(Ok(Ok(None))) => {}
+                Some(Ok(Ok(Some(message)))) => return Some(Ok(message)),
+                Some(Ok(Err(e))) => {
+                    *done = true;
+                    return Some(Err(e));
+                }
+                Some(Err(Stop::Damaged(e))) => {
                     // Everything intact has been yielded; say where the file stopped.
-                    self.done = true;
-                    self.truncation = Some(e.to_string());
-                    return None;
+                    *done = true;
+                    *truncation = Some(e.to_string());
                 }
-                Some(Ok(m)) => m,
-            };
-            let kind = match self.channels.get(&message.channel.id) {
-                Some(k) => *k,
-                None => {
-                    let k = match self.classify(&message.channel) {
-                        Ok(k) => k,
-                        Err(e) => {
-                            self.done = true;
-                            return Some(Err(e));
-                        }
-                    };
-                    self.channels.insert(message.channel.id, k);
-                    k
+                Some(Err(Stop::Limit { what, value, limit })) => {
+                    *done = true;
+                    return Some(Err(LogError::TooLarge { path: path.clone(), what, value, limit }));
                 }
-            };
-            let Some((topic, is_joint_state)) = kind else { continue };
-            let index = self.counts[topic];
-            self.counts[topic] += 1;
-            let bad = |reason: String| LogError::BadMessage {
-                path: self.path.clone(),
-                topic: self.topics[topic].clone(),
-                index,
-                reason,
-            };
-            let decoded = if is_joint_state {
-                decode_joint_state(&message.data)
-                    .map(|msg| StreamMessage::JointState { topic, msg })
-                    .map_err(|e| bad(e.to_string()))
-            } else {
-                decode_wrench(&message.data)
-                    .map(|msg| StreamMessage::Wrench { topic, msg })
-                    .map_err(|e| bad(e.to_string()))
-            };
-            if decoded.is_err() {
-                self.done = true;
             }
-            return Some(decoded);
         }
         None
     }
@@ -229,31 +236,72 @@ fn check_type(
 
 /// Channels (topic, schema name, schema encoding, message encoding) and the `kraken`
 /// metadata from the summary section, read through a memory map (only the summary's pages
-/// are touched). `None` when the file has no usable summary (cut short).
+/// are touched). `None` when the file has no usable summary (cut short). Each record is
+/// parsed only when its lengths fit in it (see `records::lengths_fit`).
 type SummaryChannels = Vec<(String, String, String, String)>;
 fn read_summary(file: &File) -> (Option<SummaryChannels>, Option<BTreeMap<String, String>>) {
     let Some(map) = map_read_only(file) else { return (None, None) };
-    let Ok(Some(summary)) = mcap::Summary::read(&map) else { return (None, None) };
-    let channels = summary
-        .channels
-        .values()
-        .map(|c| {
-            let (name, enc) = c
-                .schema
-                .as_ref()
-                .map_or((String::new(), String::new()), |s| (s.name.clone(), s.encoding.clone()));
-            (c.topic.clone(), name, enc, c.message_encoding.clone())
-        })
-        .collect();
+    summary_of(&map)
+}
+
+/// [`read_summary`] of the bytes of a whole file.
+fn summary_of(data: &[u8]) -> (Option<SummaryChannels>, Option<BTreeMap<String, String>>) {
+    use mcap::records::Record;
+    // The file ends with the footer record (opcode, length 20, two offsets, a CRC) and the
+    // magic.
+    const FOOTER_LEN: usize = 9 + 20;
+    let Some(footer_at) = data.len().checked_sub(FOOTER_LEN + mcap::MAGIC.len()) else { return (None, None) };
+    if !data.ends_with(mcap::MAGIC) || data[footer_at] != op::FOOTER {
+        return (None, None);
+    }
+    let summary_start = u64::from_le_bytes(data[footer_at + 9..footer_at + 17].try_into().expect("8 bytes"));
+    let Ok(summary_start) = usize::try_from(summary_start) else { return (None, None) };
+    if summary_start == 0 || summary_start > footer_at {
+        return (None, None);
+    }
+    let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
+    let mut channels = Vec::new();
     let mut metadata = None;
-    for index in &summary.metadata_indexes {
-        if index.name == METADATA_NAME
-            && let Ok(m) = mcap::read::metadata(&map, index)
-        {
-            metadata = Some(m.metadata);
+    for (opcode, body, _) in top_level(data, summary_start, footer_at) {
+        if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::METADATA_INDEX) {
+            continue;
+        }
+        if !lengths_fit(opcode, body) {
+            return (None, None);
+        }
+        match mcap::parse_record(opcode, body) {
+            Ok(Record::Schema { header, .. }) => {
+                schemas.insert(header.id, (header.name, header.encoding));
+            }
+            Ok(Record::Channel(c)) => {
+                let (name, enc) = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                channels.push((c.topic, name, enc, c.message_encoding));
+            }
+            Ok(Record::MetadataIndex(index)) if index.name == METADATA_NAME => {
+                metadata = metadata_at(data, index.offset, index.length);
+            }
+            Ok(_) => {}
+            Err(_) => return (None, None),
+        }
+        if channels.len() > MAX_CHANNELS {
+            return (None, None);
         }
     }
     (Some(channels), metadata)
+}
+
+/// The metadata record at `offset` (`length` bytes with its opcode and length), if it is one.
+fn metadata_at(data: &[u8], offset: u64, length: u64) -> Option<BTreeMap<String, String>> {
+    let start = usize::try_from(offset).ok()?;
+    let end = start.checked_add(usize::try_from(length).ok()?)?;
+    let (opcode, body, _) = top_level(data, start, end).next()?;
+    if opcode != op::METADATA || !lengths_fit(opcode, body) {
+        return None;
+    }
+    match mcap::parse_record(opcode, body) {
+        Ok(mcap::records::Record::Metadata(m)) => Some(m.metadata),
+        _ => None,
+    }
 }
 
 #[allow(unsafe_code)]
