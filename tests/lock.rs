@@ -20,7 +20,7 @@ fn a_second_kraken_ctl_on_the_same_card_is_refused_and_the_first_runs_on() {
         format!(
             "[telemetry]\ninstance = \"{instance}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
              [scenario]\nkind = \"hold\"\n[hal]\nlock_dir = \"{}\"\n\
-             [safety]\nmax_stall_periods = 500\n",
+             [safety]\nmax_stall_periods = 500\nmax_late_cycles = 1000\n",
             log.display(),
             dir.path().display()
         ),
@@ -68,11 +68,14 @@ fn a_second_kraken_ctl_on_the_same_card_is_refused_and_the_first_runs_on() {
     let log = read_log(&log).unwrap();
     assert!(!log.truncated);
     assert!(log.joint_states.len() >= 900, "{} joint states in 2 s at 500 Hz", log.joint_states.len());
-    // The lock goes with the process: the card is free again.
-    let (ok, _, stderr) = run(Command::new(kraken_ctl()).arg("--config").arg(&cfg).args([
-        "--duration",
-        "0.2",
-        "--as-fast-as-possible",
-    ]));
+    // The lock goes with the process: the card is free again (a log of its own: the first
+    // one is never overwritten).
+    let again = dir.path().join("again.mcap");
+    let (ok, _, stderr) = run(Command::new(kraken_ctl())
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--log")
+        .arg(&again)
+        .args(["--duration", "0.2", "--as-fast-as-possible"]));
     assert!(ok, "{stderr}");
 }

@@ -25,7 +25,7 @@ fn a_required_heartbeat_gates_the_modes_and_its_loss_holds_the_arm() {
         format!(
             "[telemetry]\ninstance = \"{instance}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
              [scenario]\nkind = \"hold\"\n[hal]\nlock_dir = \"{}\"\n\
-             [safety]\nmax_stall_periods = 500\n\
+             [safety]\nmax_stall_periods = 500\nmax_late_cycles = 1000\n\
              [operator]\nheartbeat = \"required\"\nheartbeat_timeout_s = 0.5\n",
             log.display(),
             dir.path().display()

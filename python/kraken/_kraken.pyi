@@ -172,6 +172,8 @@ def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
           "joint_names": list[str], "model": str, "base_frame": str, "sensor_frame": str,
           "truncated": bool,          # the file was cut short: only its intact chunks are here
           "truncation": str | None,   # why reading stopped, when truncated
+          "gaps": {"first_cycle", "missing", "after_ns", "before_ns": (G,) uint64},
+                                       # holes in the samples (cycles that never reached the log)
           "/joint_states":   {"t": (N,) s, "stamp_ns": (N,) uint64, "position": (N, n) rad,
                               "velocity": (N, n) rad/s, "effort": (N, n) N·m (commanded)},
           "/joint_commands": {"t", "stamp_ns", "position": (N, n), "effort": (N, n)},
@@ -181,6 +183,7 @@ def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
                               "mode": (N,) uint8, "stop": (N,) uint8 (0, 1, 2; 255 none),
                               "faults": (N,) uint32, "sensor_counter",
                               "soft_limited": (N,) uint32 (bit j: joint j at a soft limit),
+                              "warnings": (N,) uint32 (bit 0: the log writer failed),
                               "wake_late_ns", "compute_ns", "period_ns", "overruns": (N,) uint32,
                               "unexplained": (N,), "tool_force": (N, 3), "volts": (N, n),
                               "acceleration": (N, n)},

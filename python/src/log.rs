@@ -92,6 +92,12 @@ pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyD
     out.set_item("sensor_frame", log.sensor_frame.clone())?;
     out.set_item("truncated", log.truncated)?;
     out.set_item("truncation", log.truncation.clone())?;
+    let gaps = PyDict::new(py);
+    gaps.set_item("first_cycle", PyArray1::from_iter(py, log.gaps.iter().map(|g| g.first_cycle)))?;
+    gaps.set_item("missing", PyArray1::from_iter(py, log.gaps.iter().map(|g| g.missing)))?;
+    gaps.set_item("after_ns", PyArray1::from_iter(py, log.gaps.iter().map(|g| g.after_ns)))?;
+    gaps.set_item("before_ns", PyArray1::from_iter(py, log.gaps.iter().map(|g| g.before_ns)))?;
+    out.set_item("gaps", gaps)?;
     out.set_item(TOPIC_JOINT_STATES, joint_states(py, TOPIC_JOINT_STATES, &log.joint_states, n, true)?)?;
     out.set_item(
         TOPIC_JOINT_COMMANDS,
@@ -110,6 +116,7 @@ pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyD
     d.set_item("faults", PyArray1::from_iter(py, c.iter().map(|m| m.faults)))?;
     d.set_item("sensor_counter", PyArray1::from_iter(py, c.iter().map(|m| m.sensor_counter)))?;
     d.set_item("soft_limited", PyArray1::from_iter(py, c.iter().map(|m| m.soft_limited)))?;
+    d.set_item("warnings", PyArray1::from_iter(py, c.iter().map(|m| m.warnings)))?;
     d.set_item("wake_late_ns", PyArray1::from_iter(py, c.iter().map(|m| m.wake_late_ns)))?;
     d.set_item("compute_ns", PyArray1::from_iter(py, c.iter().map(|m| m.compute_ns)))?;
     d.set_item("period_ns", PyArray1::from_iter(py, c.iter().map(|m| m.period_ns)))?;

@@ -40,6 +40,7 @@ pub(crate) fn kraken_ctl() -> PathBuf {
 }
 
 /// Run `cmd`: success, stdout, stderr.
+#[allow(dead_code)] // not every test binary runs a command to its end
 pub(crate) fn run(cmd: &mut Command) -> (bool, String, String) {
     let out = cmd.output().unwrap();
     (

@@ -178,7 +178,8 @@ impl ExcitationFile {
         self.check()?;
         let text = toml::to_string(self)
             .map_err(|e| ExcitationFileError::Parse { path: path.to_owned(), reason: e.to_string() })?;
-        std::fs::write(path, text).map_err(|source| ExcitationFileError::Io { path: path.to_owned(), source })
+        crate::durable::write_atomically(path, text.as_bytes())
+            .map_err(|(path, source)| ExcitationFileError::Io { path, source })
     }
 
     /// Number of joints.

@@ -184,10 +184,9 @@ impl IdentificationResult {
     /// [`ResultFileError::Io`].
     pub fn save(&self, path: &Path) -> Result<(), ResultFileError> {
         let text = serde_json::to_string_pretty(self).expect("the result serialises");
-        // Written whole to a temporary file and renamed: a failed run leaves no result file.
-        let tmp = path.with_extension("json.partial");
-        std::fs::write(&tmp, text).map_err(|source| ResultFileError::Io { path: tmp.clone(), source })?;
-        std::fs::rename(&tmp, path).map_err(|source| ResultFileError::Io { path: path.to_owned(), source })
+        // Whole or not at all, also across a crash: a failed run leaves no result file.
+        crate::durable::write_atomically(path, text.as_bytes())
+            .map_err(|(path, source)| ResultFileError::Io { path, source })
     }
 
     /// Read and check a result file.

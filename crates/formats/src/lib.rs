@@ -5,11 +5,13 @@
 //!   excite` designs and `kraken-ctl` runs;
 //! - [`identification`] and [`layout`]: `RESULT.json` (`kraken-identification/1`) that
 //!   `host-cli identify` writes and `kraken-ctl` and Python load as a model;
-//! - [`limits`]: the check of a trajectory against an arm's joint limits.
+//! - [`limits`]: the check of a trajectory against an arm's joint limits;
+//! - [`durable`]: how they are written (atomically, synced).
 //!
 //! Serde and the model only: no logs, no linear algebra, so the target binary links this
 //! and not the identification crate.
 
+pub mod durable;
 pub mod excitation;
 pub mod identification;
 pub mod layout;

@@ -385,6 +385,7 @@ struct Cycle<'a> {
     fault_names: Vec<&'static str>,
     sensor_counter: u32,
     soft_limited: u32,
+    warnings: u32,
     wake_late_ns: u32,
     compute_ns: u32,
     period_ns: u32,
@@ -411,7 +412,7 @@ impl<'a> Cycle<'a> {
             faults,
             sensor_counter,
             soft_limited,
-            reserved_2: _, // padding
+            warnings,
             q: _,          // joint states
             qd: _,         // joint states
             q_cmd: _,      // joint commands
@@ -436,6 +437,7 @@ impl<'a> Cycle<'a> {
             fault_names: fault_names(*faults).collect(),
             sensor_counter: *sensor_counter,
             soft_limited: *soft_limited,
+            warnings: *warnings,
             wake_late_ns: *wake_late_ns,
             compute_ns: *compute_ns,
             period_ns: *period_ns,
@@ -608,6 +610,7 @@ fn cycle_schema() -> serde_json::Value {
             "fault_names": { "type": "array", "items": { "type": "string" } },
             "sensor_counter": int("force sensor sample counter"),
             "soft_limited": int("joints held at a soft limit, bit j = joint j"),
+            "warnings": int("warnings that are not faults: bit 0, the log writer stopped on an error"),
             "wake_late_ns": int("ns"),
             "compute_ns": int("ns"),
             "period_ns": int("ns"),

@@ -24,6 +24,7 @@
 //! hold_max_error_rad = 0.1      # stop 2: this far off the held position makes it a stop 1
 //! max_following_error_rad = 0.2 # following-error fault while the position loop runs
 //! max_stall_periods = 10        # one wake-up this many periods late is an overrun
+//! max_late_cycles = 5           # more wake-ups in a row half a period late: an overrun
 //! estop_category = 0            # the E-stop input's stop: 0, or 1 (decelerate, then 0)
 //! move_accel_rad_s2 = 5.0       # peak acceleration of a set-point move
 //! soft_limit_margin_rad = 0.05  # the running reference stays this far inside the limits
@@ -85,7 +86,8 @@
 //! encoder_offset_rad = 0.0      # the true angle at zero counts (one or one per joint)
 //!
 //! [log]
-//! path = "kraken.mcap"
+//! path = "run.mcap"             # default kraken-YYYYmmdd-HHMMSS.mcap (start, UTC); an
+//!                               # existing file is never overwritten: the run is refused
 //!
 //! [loop]
 //! rate_hz = 500.0
@@ -331,6 +333,8 @@ pub struct SafetySection {
     pub max_following_error_rad: f64,
     /// One wake-up this many periods late is an overrun.
     pub max_stall_periods: u32,
+    /// More wake-ups than this in a row, each half a period late, are an overrun.
+    pub max_late_cycles: u32,
     /// The E-stop input's stop category: 0 or 1.
     pub estop_category: u8,
     /// Peak acceleration of a set-point move (rad/s²).
@@ -353,6 +357,7 @@ impl Default for SafetySection {
             hold_max_error_rad: c.stop.hold_max_error_rad,
             max_following_error_rad: c.max_following_error_rad,
             max_stall_periods: c.max_stall_periods,
+            max_late_cycles: c.max_late_cycles,
             estop_category: c.estop_category.number(),
             move_accel_rad_s2: c.move_accel_rad_s2,
             sensor_full_scale: c.sensor_full_scale,
@@ -658,16 +663,26 @@ impl Default for SimSection {
 }
 
 /// `[log]`.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct LogConfig {
-    /// MCAP file to write.
-    pub path: PathBuf,
+    /// MCAP file to write; absent: `kraken-YYYYmmdd-HHMMSS.mcap` (the start, UTC) in the
+    /// working directory. An existing file is never overwritten: the run is refused.
+    pub path: Option<PathBuf>,
 }
 
-impl Default for LogConfig {
-    fn default() -> Self {
-        Self { path: "kraken.mcap".into() }
+impl LogConfig {
+    /// The log's path for a run that starts at `now`: `path`, or the name that carries the
+    /// start time (with `-2`, `-3`, ... when a run in the same second took it).
+    pub fn path_at(&self, now: jiff::Timestamp) -> PathBuf {
+        if let Some(p) = &self.path {
+            return p.clone();
+        }
+        let stem = format!("kraken-{}", now.strftime("%Y%m%d-%H%M%S"));
+        (1..)
+            .map(|k| PathBuf::from(if k == 1 { format!("{stem}.mcap") } else { format!("{stem}-{k}.mcap") }))
+            .find(|p| !p.exists())
+            .expect("an unused name")
     }
 }
 

@@ -42,28 +42,17 @@ struct Args {
 /// Every signal whose default action ends the process and that a handler may catch: each
 /// only raises the stop flag, so the loop ends as after SIGTERM (drives stopped, log
 /// finished, summary printed, exit 0) instead of dying with the drives at their last volts.
-/// A closed terminal (SIGHUP), a stray `kill -USR1`, a CPU-time limit (SIGXCPU) or a file
-/// size limit (SIGXFSZ: the log write then fails with EFBIG) all stop the arm safely.
+/// A closed terminal (SIGHUP), a stray `kill -USR1` or a CPU-time limit (SIGXCPU) all stop
+/// the arm safely. A file size limit (SIGXFSZ) is ignored instead: the log's write then
+/// fails with EFBIG, which the log writer reports, and logging is not safety, so the arm
+/// goes on being controlled (`[log]`: the summary says the log is incomplete).
 /// SIGPIPE is left ignored (Rust's default: a write to a closed pipe fails instead);
 /// SIGKILL cannot be caught, and SIGSEGV, SIGBUS, SIGILL, SIGFPE and SIGABRT mean this
 /// process is broken and must not go on running code. (SIGPWR: a UPS says the power
 /// fails.)
-const STOP_SIGNALS: [i32; 12] = {
+const STOP_SIGNALS: [i32; 11] = {
     use signal_hook::consts::signal::*;
-    [
-        SIGHUP,
-        SIGINT,
-        SIGQUIT,
-        SIGTERM,
-        SIGUSR1,
-        SIGUSR2,
-        SIGALRM,
-        SIGXCPU,
-        SIGXFSZ,
-        SIGVTALRM,
-        SIGPROF,
-        libc::SIGPWR,
-    ]
+    [SIGHUP, SIGINT, SIGQUIT, SIGTERM, SIGUSR1, SIGUSR2, SIGALRM, SIGXCPU, SIGVTALRM, SIGPROF, libc::SIGPWR]
 };
 
 fn main() -> ExitCode {
@@ -97,14 +86,30 @@ fn real_main() -> Result<()> {
         log_path: args.log,
         stop,
     };
+    ignore_file_size_signal()?;
     let summary = run::run(&cfg, &opts)?;
     // `kraken-ctl | head`: the run is over and its log finished when the summary is written,
     // so a reader that has gone ends the process as it would end a Unix tool (SIGPIPE, shell
     // status 141), without a panic.
     match writeln!(std::io::stdout().lock(), "{summary}") {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => die_of_sigpipe(),
-        r => r.context("writing the summary"),
+        r => r.context("writing the summary")?,
     }
+    // The run went on without its log; a script must still learn that the log is short.
+    match summary.log_error {
+        Some(e) => anyhow::bail!(e),
+        None => Ok(()),
+    }
+}
+
+/// `SIGXFSZ` ignored: a write past the file size limit fails with EFBIG instead of killing
+/// the process with the drives at their last volts.
+#[allow(unsafe_code)]
+fn ignore_file_size_signal() -> Result<()> {
+    use nix::sys::signal::{SigHandler, Signal, signal};
+    // SAFETY: SIG_IGN installs no handler code; nothing else changes SIGXFSZ's disposition.
+    unsafe { signal(Signal::SIGXFSZ, SigHandler::SigIgn) }.context("ignoring SIGXFSZ")?;
+    Ok(())
 }
 
 /// Restore `SIGPIPE`'s default action (Rust ignores it) and raise it.

@@ -67,6 +67,8 @@ pub(crate) struct Summary {
     pub first_fault: Option<String>,
     /// Log file and its statistics.
     pub log: String,
+    /// Why the log is incomplete, when its writer failed (the run itself went on).
+    pub log_error: Option<String>,
     /// Telemetry published and lost.
     pub telemetry: (u64, u64),
     /// Operator commands answered.
@@ -193,6 +195,7 @@ pub(crate) fn controller_config<const N: usize>(
     cc.stop.hold_max_error_rad = s.hold_max_error_rad;
     cc.max_following_error_rad = s.max_following_error_rad;
     cc.max_stall_periods = s.max_stall_periods;
+    cc.max_late_cycles = s.max_late_cycles;
     cc.estop_category = if s.estop_category == 1 {
         kraken_control::StopCategory::Stop1
     } else {
@@ -517,13 +520,18 @@ where
         state.record(&sample);
         let timing = cycle_timing(&wake, compute_ns, timer.overruns());
         let time_ns = log_time_ns(opts, &sample, t_start);
-        let t = TelemetrySample::from_cycle(&sample, state.summary.cycles - 1, time_ns, timing);
+        let mut t = TelemetrySample::from_cycle(&sample, state.summary.cycles - 1, time_ns, timing);
+        // Logging is not safety: a failed writer is a warning the operator sees live, and
+        // the arm goes on being controlled.
+        if outlets.log.writer_failed() {
+            t.warnings |= kraken_telemetry::WARN_LOG_FAILED;
+        }
         outlets.link.publish(&t);
         outlets.log.push(&t);
     }
     drives.safe_stop();
     let mut summary = state.finish(&ctrl, timer.overruns());
-    outlets.finish(&mut summary)?;
+    outlets.finish(&mut summary);
     Ok(summary)
 }
 
@@ -544,7 +552,7 @@ impl Outlets {
     /// The log cannot be created or the iceoryx2 services cannot be opened, naming which.
     fn open<const N: usize>(cfg: &Config, opts: &RunOptions, what: &str, chain: &Chain<N>) -> Result<Self> {
         let names: Vec<String> = chain.joints().iter().map(|j| j.name.to_string()).collect();
-        let log_path = opts.log_path.clone().unwrap_or_else(|| cfg.log.path.clone());
+        let log_path = opts.log_path.clone().unwrap_or_else(|| cfg.log.path_at(jiff::Timestamp::now()));
         let meta = LogMeta {
             joint_names: names,
             base_frame: chain.base_frame().into(),
@@ -570,26 +578,35 @@ impl Outlets {
         Ok(Self { log_path, writer, log, relay, link })
     }
 
-    /// Stop the relay, finish the log, and note what each did in `summary`.
-    ///
-    /// # Errors
-    /// The log could not be finished.
-    fn finish(self, summary: &mut Summary) -> Result<()> {
+    /// Stop the relay, finish the log, and note what each did in `summary` (a log that
+    /// failed too: the summary is printed all the same, `Summary::log_error` says why).
+    fn finish(self, summary: &mut Summary) {
         let relayed = self.relay.finish();
         summary.telemetry = (relayed.published, relayed.lost + self.link.dropped());
         let dropped = self.log.dropped();
         let log_path = self.log_path;
-        let stats =
-            self.writer.finish().with_context(|| format!("finishing the log {}", log_path.display()))?;
-        summary.log = format!(
-            "{} ({} samples, {} messages, {} dropped, {:.1} kB)",
-            log_path.display(),
-            stats.samples,
-            stats.messages,
-            dropped.max(stats.dropped),
-            stats.bytes as f64 / 1000.0
-        );
-        Ok(())
+        let written = self.writer.stats();
+        match self.writer.finish() {
+            Ok(stats) => {
+                summary.log = format!(
+                    "{} ({} samples, {} messages, {} dropped, {:.1} kB)",
+                    log_path.display(),
+                    stats.samples,
+                    stats.messages,
+                    dropped.max(stats.dropped),
+                    stats.bytes as f64 / 1000.0
+                );
+            }
+            Err(e) => {
+                let e = anyhow::Error::from(e);
+                summary.log = format!(
+                    "{} FAILED: {e:#}; it holds the {} samples of its closed chunks, {dropped} were not logged",
+                    log_path.display(),
+                    written.samples,
+                );
+                summary.log_error = Some(format!("the log {} is incomplete: {e:#}", log_path.display()));
+            }
+        }
     }
 }
 

@@ -16,7 +16,7 @@ fn kraken_ctl() -> Command {
 /// Live runs share two cores with the other tests, without real-time scheduling: a stall of
 /// many periods is the test machine's, not the controller's (the overrun fault has its own
 /// tests in kraken-control).
-const STALL_TOLERANT: &str = "[safety]\nmax_stall_periods = 500\n";
+const STALL_TOLERANT: &str = "[safety]\nmax_stall_periods = 500\nmax_late_cycles = 1000\n";
 
 fn config(dir: &Path, instance: &str, extra: &str) -> std::path::PathBuf {
     let path = dir.join("kraken.toml");

@@ -34,6 +34,7 @@ fn sample(k: u64) -> TelemetrySample {
         sensor_counter: (7 + 3 * k) as u32,
         // Joint 2 at its soft limit for a while.
         soft_limited: if (400..500).contains(&k) { 0b10 } else { 0 },
+        warnings: u32::from(k >= 950),
         unexplained: (k % 100) as f64 / 100.0,
         timing: CycleTiming {
             wake_late_ns: (1000 + k % 50) as u32,

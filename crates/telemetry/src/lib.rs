@@ -6,7 +6,7 @@
 
 pub mod sample;
 
-pub use sample::{CycleTiming, LogPlace, SAMPLE_FIELDS, SampleField, TelemetrySample};
+pub use sample::{CycleTiming, LogPlace, SAMPLE_FIELDS, SampleField, TelemetrySample, WARN_LOG_FAILED};
 
 pub mod log;
 

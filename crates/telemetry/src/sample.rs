@@ -104,8 +104,9 @@ telemetry_sample! {
     sensor_counter: u32 = 0, unit "", single, log [TOPIC_CYCLE."sensor_counter"];
     /// Joints whose reference is held at a soft limit this cycle, bit `j` for joint `j`.
     soft_limited: u32 = 0, unit "", single, log [TOPIC_CYCLE."soft_limited"];
-    /// Padding (zero).
-    reserved_2: u32 = 0, unit "", single, log [];
+    /// Warnings of the run that are not faults (logging is not safety), bit [`WARN_LOG_FAILED`]:
+    /// the log writer stopped on an error.
+    warnings: u32 = 0, unit "", single, log [TOPIC_CYCLE."warnings"];
     /// Measured joint positions (rad).
     q: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "rad", joints, log [TOPIC_JOINT_STATES."position"];
     /// Estimated joint rates (rad/s).
@@ -131,6 +132,10 @@ telemetry_sample! {
     timing: CycleTiming = CycleTiming::default(), unit "ns", single, log [TOPIC_CYCLE."wake_late_ns",
         TOPIC_CYCLE."compute_ns", TOPIC_CYCLE."period_ns", TOPIC_CYCLE."overruns"];
 }
+
+/// [`TelemetrySample::warnings`] bit: the log writer stopped on an error (disk full, I/O
+/// error); the arm is still controlled, the log has what was written before.
+pub const WARN_LOG_FAILED: u32 = 1;
 
 // The layout is shared across processes: keep it 8-byte aligned in size.
 const _: () = assert!(core::mem::size_of::<TelemetrySample>().is_multiple_of(8));
@@ -181,7 +186,7 @@ impl TelemetrySample {
             faults: faults.0,
             sensor_counter: u32::from(sensor_counter),
             soft_limited,
-            reserved_2: 0,
+            warnings: 0,
             q: pad(&q),
             qd: pad(&qd),
             qdd: pad(&qdd),

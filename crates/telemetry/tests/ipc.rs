@@ -38,7 +38,7 @@ fn sample(cycle: u64) -> TelemetrySample {
         faults: 0b1_0000_0000_0101,
         sensor_counter: 40_000 + cycle as u32,
         soft_limited: 0b101 ^ cycle as u32,
-        reserved_2: 0,
+        warnings: 1,
         q: arr(1.0),
         qd: arr(2.0),
         qdd: arr(3.0),

@@ -186,6 +186,73 @@ fn a_full_ring_drops_and_counts_instead_of_blocking() {
     assert!(!log.truncated);
 }
 
+/// What the ring drops is in the file: the reader finds every hole from the cycle numbers,
+/// with the stamps either side, and the writer's `kraken_gaps` metadata records (read here
+/// with the `mcap` crate, as another tool would) list the same holes.
+#[test]
+fn dropped_samples_leave_holes_that_the_log_lists() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("holes.mcap");
+    let (writer, mut producer) = LogWriter::create_with_options(&path, meta(), 8, fast()).unwrap();
+    let data = samples(5000, 9);
+    // Bursts of 100 into a ring of 8, with time between them for the writer to drain it.
+    let queued: Vec<bool> = data
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            if k % 100 == 0 {
+                std::thread::sleep(Duration::from_millis(3));
+            }
+            producer.push(s)
+        })
+        .collect();
+    let last = queued.iter().rposition(|&q| q).unwrap();
+    let inside = queued[..last].iter().filter(|&&q| !q).count() as u64;
+    assert!(inside > 1000, "{inside}: a ring of 8 cannot take bursts of 100");
+    writer.finish().unwrap();
+    let log = read_log(&path).unwrap();
+    assert_eq!(log.missing(), inside, "every hole before the last sample");
+    for g in &log.gaps {
+        let (before, after) =
+            (&data[g.first_cycle as usize - 1], &data[(g.first_cycle + g.missing) as usize]);
+        assert_eq!((g.after_ns, g.before_ns), (before.time_ns, after.time_ns));
+        assert!((g.first_cycle..g.first_cycle + g.missing).all(|c| !queued[c as usize]));
+    }
+    // The writer's records, through the mcap crate.
+    let bytes = std::fs::read(&path).unwrap();
+    let mut recorded = Vec::new();
+    for record in mcap::read::LinearReader::new(&bytes).unwrap() {
+        if let mcap::records::Record::Metadata(m) = record.unwrap()
+            && m.name == kraken_telemetry::log::GAPS_METADATA_NAME
+        {
+            let n: usize = m.metadata["gaps"].parse().unwrap();
+            for i in 0..n {
+                let v: Vec<u64> =
+                    m.metadata[&format!("gap{i}")].split(',').map(|x| x.parse().unwrap()).collect();
+                recorded.push(kraken_telemetry::log::Gap {
+                    first_cycle: v[0],
+                    missing: v[1],
+                    after_ns: v[2],
+                    before_ns: v[3],
+                });
+            }
+        }
+    }
+    assert_eq!(recorded, log.gaps);
+}
+
+/// A log is never overwritten: an existing file is refused, and left as it was.
+#[test]
+fn an_existing_file_is_never_overwritten() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("incident.mcap");
+    std::fs::write(&path, b"the log that shows what went wrong").unwrap();
+    let err = LogWriter::create(&path, meta(), 8).err().expect("refused");
+    assert!(matches!(err, LogError::Exists { .. }), "{err}");
+    assert!(err.to_string().contains("never overwritten"), "{err}");
+    assert_eq!(std::fs::read(&path).unwrap(), b"the log that shows what went wrong");
+}
+
 #[test]
 fn the_producer_moves_to_the_loop_thread() {
     fn send<T: Send>() {}

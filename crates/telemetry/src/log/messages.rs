@@ -165,6 +165,8 @@ pub struct CycleMsg {
     pub sensor_counter: u32,
     /// Joints whose reference is held at a soft limit, bit `j` for joint `j`.
     pub soft_limited: u32,
+    /// Warnings that are not faults: bit 0, the log writer stopped on an error.
+    pub warnings: u32,
     /// How late the loop woke after its deadline (ns).
     pub wake_late_ns: u32,
     /// Compute time of the cycle (ns).
@@ -210,7 +212,7 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
         faults,
         sensor_counter,
         soft_limited,
-        reserved_2: _, // padding
+        warnings,
         q: _,          // joint states
         qd: _,         // joint states
         q_cmd: _,      // joint commands
@@ -232,6 +234,7 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     w.u32(*faults);
     w.u32(*sensor_counter);
     w.u32(*soft_limited);
+    w.u32(*warnings);
     w.u32(*wake_late_ns);
     w.u32(*compute_ns);
     w.u32(*period_ns);
@@ -264,6 +267,7 @@ impl CycleMsg {
             faults,
             sensor_counter,
             soft_limited,
+            warnings,
             wake_late_ns,
             compute_ns,
             period_ns,
@@ -279,7 +283,9 @@ impl CycleMsg {
         w.u8(*phase);
         w.u8(*mode);
         w.u8(*stop);
-        for v in [faults, sensor_counter, soft_limited, wake_late_ns, compute_ns, period_ns, overruns] {
+        for v in
+            [faults, sensor_counter, soft_limited, warnings, wake_late_ns, compute_ns, period_ns, overruns]
+        {
             w.u32(*v);
         }
         w.f64(*unexplained);
@@ -302,6 +308,7 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         faults: r.u32("faults")?,
         sensor_counter: r.u32("sensor_counter")?,
         soft_limited: r.u32("soft_limited")?,
+        warnings: r.u32("warnings")?,
         wake_late_ns: r.u32("wake_late_ns")?,
         compute_ns: r.u32("compute_ns")?,
         period_ns: r.u32("period_ns")?,

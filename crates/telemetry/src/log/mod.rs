@@ -51,12 +51,12 @@ pub use messages::{CycleMsg, JointStateMsg, WrenchMsg};
 pub use reader::{LogContents, MAX_LOG_BYTES, MAX_LOG_MESSAGE_BYTES, MAX_LOG_MESSAGES, read_log};
 pub use records::{MAX_CHANNELS, MAX_NAME_BYTES, MAX_RECORD_BYTES};
 pub use schemas::{
-    CYCLE_MSG, CYCLE_TYPE, JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE,
-    QOS_KEY, SCHEMA_ENCODING, TOPIC_BASE_WRENCH, TOPIC_CYCLE, TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS,
-    TOPIC_JOINT_STATES, WRENCH_STAMPED_TYPE,
+    CYCLE_MSG, CYCLE_TYPE, GAPS_METADATA_NAME, JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME,
+    OFFERED_QOS_PROFILES, PROFILE, QOS_KEY, SCHEMA_ENCODING, TOPIC_BASE_WRENCH, TOPIC_CYCLE,
+    TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES, WRENCH_STAMPED_TYPE,
 };
 pub use stream::{LogStream, StreamMessage, TopicWriter};
-pub use writer::{LogProducer, LogWriter};
+pub use writer::{LogProducer, LogWriter, sync_parent_dir};
 
 /// What a log says about the arm besides the samples (stored in the `kraken` metadata
 /// record and in the messages' names and frames).
@@ -70,6 +70,20 @@ pub struct LogMeta {
     pub sensor_frame: String,
     /// Name of the arm model the controller ran.
     pub model: String,
+}
+
+/// A hole in a log's samples: cycles that never reached the writer (dropped by a full ring,
+/// lost on the way to a recorder). The samples either side are intact.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Gap {
+    /// The first missing cycle number.
+    pub first_cycle: u64,
+    /// How many cycles are missing.
+    pub missing: u64,
+    /// Stamp of the last sample before the hole (ns).
+    pub after_ns: u64,
+    /// Stamp of the first sample after it (ns).
+    pub before_ns: u64,
 }
 
 /// Counts of a log writer.
@@ -185,6 +199,13 @@ pub enum LogError {
         value: u64,
         /// The limit.
         limit: u64,
+    },
+    /// The file exists: a log is never overwritten (the last run's may be the one that
+    /// shows what went wrong).
+    #[error("{path} exists: a log is never overwritten (choose another name, or move the old log away)")]
+    Exists {
+        /// The file.
+        path: PathBuf,
     },
     /// The writer was set up with a value it cannot use.
     #[error("invalid log setup: {reason}")]

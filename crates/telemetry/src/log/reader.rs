@@ -10,7 +10,7 @@ use super::cdr::CdrError;
 use super::messages::{decode_cycle, decode_joint_state, decode_wrench};
 use super::records::{ChannelInfo, Event, Stop, Walk, lengths_fit, op, top_level};
 use super::schemas::{MESSAGE_ENCODING, METADATA_NAME, SCHEMA_ENCODING, TOPICS};
-use super::{CycleMsg, JointStateMsg, LogError, WrenchMsg};
+use super::{CycleMsg, Gap, JointStateMsg, LogError, WrenchMsg};
 use crate::{CycleTiming, TelemetrySample};
 
 /// Everything a log holds, topic by topic in file order.
@@ -39,6 +39,9 @@ pub struct LogContents {
     pub base_frame: String,
     /// Sensor frame (metadata; empty if absent).
     pub sensor_frame: String,
+    /// The holes in the samples, from the cycle numbers of `/kraken/cycle`: cycles the
+    /// writer never got (the writer lists the same in its `kraken_gaps` records).
+    pub gaps: Vec<Gap>,
 }
 
 impl LogContents {
@@ -77,7 +80,7 @@ impl LogContents {
                 faults: c.faults,
                 sensor_counter: c.sensor_counter,
                 soft_limited: c.soft_limited,
-                reserved_2: 0,
+                warnings: c.warnings,
                 q: pad(&js.position),
                 qd: pad(&js.velocity),
                 qdd: pad(&c.acceleration),
@@ -147,7 +150,29 @@ pub(crate) fn read_log_bytes(path: &Path, data: &[u8]) -> Result<LogContents, Lo
     out.truncation = stop;
     out.truncated = out.truncation.is_some();
     out.set_metadata(metadata.as_ref());
+    out.gaps = gaps(&out.cycles);
     Ok(out)
+}
+
+/// The jumps in the cycle numbers.
+fn gaps(cycles: &[CycleMsg]) -> Vec<Gap> {
+    cycles
+        .windows(2)
+        .filter(|w| w[1].cycle > w[0].cycle + 1)
+        .map(|w| Gap {
+            first_cycle: w[0].cycle + 1,
+            missing: w[1].cycle - w[0].cycle - 1,
+            after_ns: w[0].stamp_ns,
+            before_ns: w[1].stamp_ns,
+        })
+        .collect()
+}
+
+impl LogContents {
+    /// Samples missing in all [`LogContents::gaps`].
+    pub fn missing(&self) -> u64 {
+        self.gaps.iter().map(|g| g.missing).sum()
+    }
 }
 
 fn too_large(path: &Path, what: &'static str, value: u64, limit: u64) -> LogError {

@@ -34,6 +34,11 @@ pub const CYCLE_TYPE: &str = "kraken_msgs/msg/Cycle";
 /// Name of the MCAP metadata record that describes the arm.
 pub const METADATA_NAME: &str = "kraken";
 
+/// Name of the MCAP metadata records that list the holes in the samples (samples dropped
+/// before they reached the writer), one after each chunk that had some: `gaps`, `missing`,
+/// `missing_total`, and `gap<i>` = `first_cycle,missing,after_ns,before_ns`.
+pub const GAPS_METADATA_NAME: &str = "kraken_gaps";
+
 /// Channel metadata key rosbag2 reads the publishers' QoS from.
 pub const QOS_KEY: &str = "offered_qos_profiles";
 
@@ -140,6 +145,9 @@ uint32 faults
 uint32 sensor_counter
 # Joints whose reference is held at a soft limit this cycle: bit j for joint j.
 uint32 soft_limited
+# Warnings that are not faults: bit 0, the log writer stopped on an error (the arm is
+# still controlled; a live recorder sees it, the log itself ends there).
+uint32 warnings
 
 # Loop timing (ns): lateness of the wake-up, compute time, period since the previous
 # wake-up; overruns so far.

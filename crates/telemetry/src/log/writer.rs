@@ -14,16 +14,18 @@ use mcap::records::{MessageHeader, Metadata};
 
 use super::messages::{encode_cycle, encode_joint_state, encode_wrench};
 use super::schemas::{
-    MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY, SCHEMA_ENCODING, TOPICS,
-    schema_text,
+    GAPS_METADATA_NAME, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
+    SCHEMA_ENCODING, TOPICS, schema_text,
 };
-use super::{LogError, LogMeta, LogOptions, LogStats};
+use super::{Gap, LogError, LogMeta, LogOptions, LogStats};
 use crate::TelemetrySample;
 
 /// Counters shared by the producer, the writer thread and the [`LogWriter`] handle.
 #[derive(Default)]
 struct Shared {
     stop: AtomicBool,
+    /// The writer thread stopped on an error: nothing more reaches the file.
+    failed: AtomicBool,
     dropped: AtomicU64,
     samples: AtomicU64,
     messages: AtomicU64,
@@ -69,6 +71,13 @@ impl LogProducer {
     /// Free slots in the ring now.
     pub fn free_slots(&self) -> usize {
         self.ring.slots()
+    }
+
+    /// The writer thread stopped on an error (disk full, an I/O error): samples pushed now
+    /// are dropped. One relaxed atomic load: the 500 Hz loop may ask every cycle, to warn
+    /// in its telemetry; [`LogWriter::finish`] returns the error.
+    pub fn writer_failed(&self) -> bool {
+        self.shared.failed.load(Ordering::Relaxed)
     }
 }
 
@@ -121,7 +130,11 @@ impl LogWriter {
         let thread_shared = Arc::clone(&shared);
         let thread = thread::Builder::new()
             .name("kraken-log".into())
-            .spawn(move || sink.run(consumer, &thread_shared, options))
+            .spawn(move || {
+                let result = sink.run(consumer, &thread_shared, options);
+                thread_shared.failed.store(result.is_err(), Ordering::Relaxed);
+                result
+            })
             .map_err(|source| LogError::Io { path: path.to_owned(), source })?;
         let writer = LogWriter { thread: Some(thread), shared: Arc::clone(&shared), path: path.to_owned() };
         Ok((writer, LogProducer { ring: producer, dropped: 0, shared }))
@@ -181,6 +194,19 @@ impl Drop for LogWriter {
     }
 }
 
+/// `fsync` the directory that holds `path`, so a file just created (or renamed into place)
+/// is there after a crash.
+///
+/// # Errors
+/// The directory cannot be opened or synced.
+pub fn sync_parent_dir(path: &Path) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    File::open(dir)?.sync_all()
+}
+
 /// The `kraken` metadata record's entries for `meta`, with the stamps' `time_base`.
 pub(super) fn metadata_record(meta: &LogMeta, time_base: &str) -> BTreeMap<String, String> {
     let start_unix_ns = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos());
@@ -200,6 +226,13 @@ struct Sink {
     mcap: mcap::Writer<BufWriter<File>>,
     /// A second handle of the file, for `fdatasync` and its length.
     file: File,
+    /// The cycle number and stamp of the last sample written: a jump in the numbers is
+    /// samples dropped before they reached the writer (the ring, or the IPC of a recorder).
+    last: Option<(u64, u64)>,
+    /// Holes seen since the last chunk closed, written with it (a `kraken_gaps` record).
+    gaps: Vec<Gap>,
+    /// Samples missing in all holes so far.
+    missing: u64,
     path: PathBuf,
     channels: [u16; TOPICS.len()],
     sequence: u32,
@@ -217,7 +250,12 @@ impl Sink {
     fn create(path: &Path, meta: LogMeta, options: LogOptions) -> Result<Self, LogError> {
         let io = |source| LogError::Io { path: path.to_owned(), source };
         let mc = |source| LogError::Mcap { path: path.to_owned(), source };
-        let file = File::create(path).map_err(io)?;
+        let file = match File::create_new(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                return Err(LogError::Exists { path: path.to_owned() });
+            }
+            other => other.map_err(io)?,
+        };
         let handle = file.try_clone().map_err(io)?;
         let write_options = mcap::WriteOptions::new()
             .profile(PROFILE)
@@ -243,6 +281,8 @@ impl Sink {
         mcap.flush().map_err(mc)?;
         if options.sync_chunks {
             handle.sync_data().map_err(io)?;
+            // The file's directory entry too: a crash must not lose the whole file.
+            sync_parent_dir(path).map_err(io)?;
         }
 
         let names = (0..MAX_DOF)
@@ -251,6 +291,9 @@ impl Sink {
         Ok(Self {
             mcap,
             file: handle,
+            last: None,
+            gaps: Vec::new(),
+            missing: 0,
             path: path.to_owned(),
             channels,
             sequence: 0,
@@ -300,6 +343,19 @@ impl Sink {
         if self.chunk_samples == 0 {
             self.chunk_started = Instant::now();
         }
+        if let Some((cycle, stamp)) = self.last
+            && s.cycle > cycle + 1
+        {
+            let gap = Gap {
+                first_cycle: cycle + 1,
+                missing: s.cycle - cycle - 1,
+                after_ns: stamp,
+                before_ns: s.time_ns,
+            };
+            self.missing += gap.missing;
+            self.gaps.push(gap);
+        }
+        self.last = Some((s.cycle, s.time_ns));
         let n = s.joints();
         let t = s.time_ns;
         let Self { mcap, buf, names, meta, channels, sequence, path, .. } = self;
@@ -331,9 +387,11 @@ impl Sink {
         Ok(())
     }
 
-    /// Ends the chunk and pushes it to the file, so a crash after this loses none of it.
+    /// Ends the chunk and pushes it to the file, so a crash after this loses none of it;
+    /// the holes among its samples follow it as a `kraken_gaps` metadata record.
     fn close_chunk(&mut self, shared: &Shared) -> Result<(), LogError> {
         self.mcap.flush().map_err(|source| LogError::Mcap { path: self.path.clone(), source })?;
+        self.write_gaps()?;
         if self.sync {
             self.file.sync_data().map_err(|source| LogError::Io { path: self.path.clone(), source })?;
         }
@@ -348,8 +406,34 @@ impl Sink {
         self.file.metadata().map_or(0, |m| m.len())
     }
 
+    /// The holes since the last record, if any, as one `kraken_gaps` metadata record:
+    /// `gaps` (how many), `missing` (samples in them), `missing_total` (in the log so far),
+    /// and per hole `gap<i>` = `first_cycle,missing,after_ns,before_ns` (the stamps of the
+    /// samples either side).
+    fn write_gaps(&mut self) -> Result<(), LogError> {
+        if self.gaps.is_empty() {
+            return Ok(());
+        }
+        let mut m = BTreeMap::from([
+            ("gaps".to_string(), self.gaps.len().to_string()),
+            ("missing".to_string(), self.gaps.iter().map(|g| g.missing).sum::<u64>().to_string()),
+            ("missing_total".to_string(), self.missing.to_string()),
+        ]);
+        for (i, g) in self.gaps.drain(..).enumerate() {
+            m.insert(
+                format!("gap{i}"),
+                format!("{},{},{},{}", g.first_cycle, g.missing, g.after_ns, g.before_ns),
+            );
+        }
+        self.mcap
+            .write_metadata(&Metadata { name: GAPS_METADATA_NAME.into(), metadata: m })
+            .map_err(|source| LogError::Mcap { path: self.path.clone(), source })?;
+        self.mcap.flush().map_err(|source| LogError::Mcap { path: self.path.clone(), source })
+    }
+
     fn finish(mut self) -> Result<LogStats, LogError> {
         let path = self.path.clone();
+        self.write_gaps()?;
         self.mcap.finish().map_err(|source| LogError::Mcap { path: path.clone(), source })?;
         let io = |source| LogError::Io { path: path.clone(), source };
         let file = self.mcap.into_inner().into_inner().map_err(|e| io(e.into_error()))?;
