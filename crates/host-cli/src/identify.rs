@@ -46,6 +46,10 @@ pub(crate) struct IdentifyArgs {
     /// joint-torque rows and the predictions; 0 is the ideal sign, which chatters at rest.
     #[arg(long, default_value_t = kraken_identify::estimate::DEFAULT_COULOMB_BAND_RAD_S)]
     coulomb_band: f64,
+    /// Write the result even when no physical arm has its base parameters (a sign
+    /// convention, a wrong model or an external load is then the likely cause).
+    #[arg(long)]
+    allow_unphysical: bool,
     /// The logs (MCAP, ros2 profile, CDR); several are fitted together.
     #[arg(required = true)]
     logs: Vec<PathBuf>,
@@ -112,8 +116,27 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
     let result = identify_logs(&chain, &args.model.name, &args.logs, &options, &mut |n| bar.set_position(n));
     bar.finish_and_clear();
     let result = result.context("identification failed; no result written")?;
-    result.save(&args.out)?;
     print_result(&result)?;
+    for log in &result.fit.logs {
+        if log.segments > 1 {
+            outln!(
+                "{}: {} segments (the streams have {} holes; the filters start afresh after each)",
+                log.path.display(),
+                log.segments,
+                log.segments - 1
+            )?;
+        }
+    }
+    let physical = kraken_identify::physical::check(&result);
+    match physical.explanation() {
+        None => outln!("physically consistent: a physical arm has these base parameters")?,
+        Some(why) if args.allow_unphysical => eprintln!("host-cli: warning: {why}"),
+        Some(why) => {
+            eprintln!("host-cli: {why}.\nNo result written; --allow-unphysical writes it anyway.");
+            return Ok(ExitCode::FAILURE);
+        }
+    }
+    result.save(&args.out)?;
     outln!("wrote {}", args.out.display())?;
     Ok(ExitCode::SUCCESS)
 }

@@ -29,6 +29,7 @@ pub mod accumulate;
 pub mod calibrate;
 pub mod estimate;
 pub mod excite;
+pub mod physical;
 pub mod result;
 pub mod rows;
 pub mod signal;

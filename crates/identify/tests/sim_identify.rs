@@ -65,7 +65,32 @@ fn check<const N: usize>(
     for c in report.channels.iter().take(6) {
         assert!(c.ratio < 0.01, "{N} joints, {}: prediction error {:.4} of the spread", c.name, c.ratio);
     }
+    // A real arm made these logs: some physical parameter set has the identified base
+    // parameters, and the witness found predicts as the result does.
+    let physical = kraken_identify::physical::check(&result);
+    assert!(physical.is_physical(), "{N} joints: {:?}", physical.explanation());
+    println!("  physical: margins {:?}", physical.margins);
     result
+}
+
+/// The lab arm's sensor read with the opposite sign (the base wrench alone, as the thesis
+/// had it): the fit is as good as ever, but no physical arm has its base parameters, and
+/// the check says so with the likely cause.
+#[test]
+fn a_negated_sensor_is_found_unphysical() {
+    let dir = tempfile::tempdir().unwrap();
+    let chain = models::lab_2dof();
+    let speed: [f64; 2] = core::array::from_fn(|j| 0.7 * chain.joints()[j].limits.velocity);
+    let log = dir.path().join("negated.mcap");
+    let trajectory = common::fourier(11, 0.3, 5, 1.0, speed, [0.0, 0.8]);
+    common::simulate_log_with_sensor_sign(chain.clone(), trajectory, 40.0, 3, &log, -1.0);
+    let host: HostChain = chain.resized().unwrap();
+    let options = FitOptions { use_efforts: Some(false), ..FitOptions::default() };
+    let result = identify_logs(&host, "sim", &[log], &options, &mut |_| {}).unwrap();
+    let physical = kraken_identify::physical::check(&result);
+    let why = physical.explanation().expect("a negated sensor is no physical arm");
+    println!("{why}");
+    assert!(why.contains("sign convention") && why.contains("link"), "{why}");
 }
 
 #[test]

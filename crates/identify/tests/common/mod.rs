@@ -86,6 +86,19 @@ pub fn simulate_log<const N: usize>(
     seed: u64,
     path: &Path,
 ) {
+    simulate_log_with_sensor_sign(chain, trajectory, seconds, seed, path, 1.0);
+}
+
+/// [`simulate_log`] with the logged sensor reading multiplied by `sign`: -1 is a sensor
+/// read with the opposite sign convention (or mounted the other way round).
+pub fn simulate_log_with_sensor_sign<const N: usize>(
+    chain: Chain<N>,
+    trajectory: Fourier<N>,
+    seconds: f64,
+    seed: u64,
+    path: &Path,
+    sign: f64,
+) {
     let mut cfg = SimConfig::new(chain.clone());
     cfg.seed = seed;
     cfg.initial_q = trajectory.at(0.0).q;
@@ -143,7 +156,7 @@ pub fn simulate_log<const N: usize>(
                 let arm = sim.borrow();
                 let (truth, bias) = (arm.true_base_wrench(), arm.config().sensor.bias);
                 for c in 0..6 {
-                    sum[c] += w[c] / 8.0;
+                    sum[c] += sign * w[c] / 8.0;
                     truth_sum[c] += (bias[c] - truth[c]) / 8.0;
                 }
             }
