@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{host_cli, kraken_ctl, run};
+use common::{host_cli, kraken_ctl, live_config, run};
 use kraken_telemetry::log::read_log;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -14,18 +14,8 @@ fn a_second_kraken_ctl_on_the_same_card_is_refused_and_the_first_runs_on() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("run.mcap");
     let instance = format!("test-{}-lock", std::process::id());
-    let cfg = dir.path().join("kraken.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[telemetry]\ninstance = \"{instance}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
-             [scenario]\nkind = \"hold\"\n[hal]\nlock_dir = \"{}\"\n\
-             [safety]\nmax_stall_periods = 500\nmax_late_cycles = 1000\n",
-            log.display(),
-            dir.path().display()
-        ),
-    )
-    .unwrap();
+    let extra = format!("[log]\npath = \"{}\"\n[scenario]\nkind = \"hold\"\n", log.display());
+    let cfg = live_config(dir.path(), &instance, &extra);
     let first = Command::new(kraken_ctl())
         .arg("--config")
         .arg(&cfg)

@@ -6,67 +6,16 @@
 
 mod common;
 
-use common::{host_cli, kraken_ctl};
-use kraken_telemetry::log::{LogContents, read_log};
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
-
-fn config(dir: &Path, instance: &str) -> std::path::PathBuf {
-    let cfg = dir.join("kraken.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[telemetry]\ninstance = \"{instance}\"\n[loop]\nrealtime = false\n[hal]\nlock_dir = \"{}\"\n\
-             [safety]\nmax_stall_periods = 500\nmax_late_cycles = 1000\n",
-            dir.display()
-        ),
-    )
-    .unwrap();
-    cfg
-}
-
-/// A log cut anywhere is consistent: the five topics carry the same samples (same count,
-/// same stamps), the cycles count up from 0 without a hole, stamps rise, values are finite.
-fn check_consistent(log: &LogContents, what: &str) {
-    let n = log.cycles.len();
-    assert!(
-        [log.joint_states.len(), log.joint_commands.len(), log.base_wrench.len(), log.external_wrench.len()]
-            .iter()
-            .all(|&m| m == n),
-        "{what}: topics of unequal length"
-    );
-    assert_eq!(log.samples().len(), n, "{what}: a sample's five messages differ in stamp");
-    assert!(log.gaps.is_empty(), "{what}: holes {:?}", log.gaps);
-    let first = log.cycles.first().map_or(0, |c| c.cycle);
-    for (k, c) in log.cycles.iter().enumerate() {
-        assert_eq!(c.cycle, first + k as u64, "{what}: cycle numbers");
-    }
-    assert!(log.cycles.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns), "{what}: stamps");
-    assert!(
-        log.joint_states.iter().all(|j| j.position.iter().chain(&j.velocity).all(|v| v.is_finite())),
-        "{what}: a non-finite joint state"
-    );
-}
-
-fn wait_for(path: &Path, bytes: u64) {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while std::fs::metadata(path).map_or(0, |m| m.len()) < bytes {
-        assert!(Instant::now() < deadline, "{} never reached {bytes} bytes", path.display());
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
-fn kill(mut child: Child) {
-    child.kill().unwrap();
-    child.wait().unwrap();
-}
+use common::{check_consistent, host_cli, kill, kraken_ctl, live_config, wait_for};
+use kraken_telemetry::log::read_log;
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 #[test]
 fn sigkill_at_random_instants_leaves_readable_logs() {
     let dir = tempfile::tempdir().unwrap();
     let instance = format!("test-{}-kill", std::process::id());
-    let cfg = config(dir.path(), &instance);
+    let cfg = live_config(dir.path(), &instance, "");
     let mut rng = kraken_testkit::Rng::new(20261220);
     let mut samples = Vec::new();
     for k in 0..20 {
@@ -131,7 +80,7 @@ fn sigkill_at_random_instants_leaves_readable_logs() {
 fn a_full_disk_stops_the_log_not_the_arm() {
     let dir = tempfile::tempdir().unwrap();
     let instance = format!("test-{}-full", std::process::id());
-    let cfg = config(dir.path(), &instance);
+    let cfg = live_config(dir.path(), &instance, "");
     let log = dir.path().join("full.mcap");
     let ctl = Command::new(kraken_ctl())
         .arg("--config")

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{host_cli, kraken_ctl, run};
+use common::{host_cli, kraken_ctl, live_config, run};
 use kraken_telemetry::log::read_log;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -19,19 +19,12 @@ fn a_required_heartbeat_gates_the_modes_and_its_loss_holds_the_arm() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("run.mcap");
     let instance = format!("test-{}-operator", std::process::id());
-    let cfg = dir.path().join("kraken.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[telemetry]\ninstance = \"{instance}\"\n[log]\npath = \"{}\"\n[loop]\nrealtime = false\n\
-             [scenario]\nkind = \"hold\"\n[hal]\nlock_dir = \"{}\"\n\
-             [safety]\nmax_stall_periods = 500\nmax_late_cycles = 1000\n\
-             [operator]\nheartbeat = \"required\"\nheartbeat_timeout_s = 0.5\n",
-            log.display(),
-            dir.path().display()
-        ),
-    )
-    .unwrap();
+    let extra = format!(
+        "[log]\npath = \"{}\"\n[scenario]\nkind = \"hold\"\n\
+         [operator]\nheartbeat = \"required\"\nheartbeat_timeout_s = 0.5\n",
+        log.display()
+    );
+    let cfg = live_config(dir.path(), &instance, &extra);
     let ctl = Command::new(kraken_ctl())
         .arg("--config")
         .arg(&cfg)

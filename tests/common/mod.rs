@@ -1,9 +1,11 @@
 //! What the end-to-end tests share: the workspace's binaries, built with this test's
 //! profile, and running them.
 
+use kraken_telemetry::log::LogContents;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, Command};
 use std::sync::OnceLock;
+use std::time::{Duration, Instant};
 
 /// The directory of this profile's binaries (`target/debug` for the dev profile), with
 /// `kraken-ctl` and `host-cli` built in it once per test process. They are other packages'
@@ -48,4 +50,61 @@ pub(crate) fn run(cmd: &mut Command) -> (bool, String, String) {
         String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
+}
+
+/// A kraken-ctl configuration file in `dir` for a test that talks to a live run: telemetry
+/// `instance`, no real-time scheduling, the card's lock in `dir`, a supervisor that lets a
+/// loaded test machine's late wake-ups pass (these tests are about other things), then the
+/// test's own `extra` sections.
+#[allow(dead_code)] // not every test binary runs kraken-ctl live
+pub(crate) fn live_config(dir: &Path, instance: &str, extra: &str) -> PathBuf {
+    let cfg = dir.join("kraken.toml");
+    let text = format!(
+        "[telemetry]\ninstance = \"{instance}\"\n[loop]\nrealtime = false\n[hal]\nlock_dir = \"{}\"\n\
+         [safety]\nmax_stall_periods = 500\nmax_late_cycles = 1000\n{extra}",
+        dir.display()
+    );
+    std::fs::write(&cfg, text).expect("the test's directory is writable");
+    cfg
+}
+
+/// A log cut anywhere is consistent: the five topics carry the same samples (same count,
+/// same stamps), the cycles count up from 0 without a hole, stamps rise, values are finite.
+#[allow(dead_code)] // not every test binary reads logs or kills processes
+pub(crate) fn check_consistent(log: &LogContents, what: &str) {
+    let n = log.cycles.len();
+    assert!(
+        [log.joint_states.len(), log.joint_commands.len(), log.base_wrench.len(), log.external_wrench.len()]
+            .iter()
+            .all(|&m| m == n),
+        "{what}: topics of unequal length"
+    );
+    assert_eq!(log.samples().len(), n, "{what}: a sample's five messages differ in stamp");
+    assert!(log.gaps.is_empty(), "{what}: holes {:?}", log.gaps);
+    let first = log.cycles.first().map_or(0, |c| c.cycle);
+    for (k, c) in log.cycles.iter().enumerate() {
+        assert_eq!(c.cycle, first + k as u64, "{what}: cycle numbers");
+    }
+    assert!(log.cycles.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns), "{what}: stamps");
+    assert!(
+        log.joint_states.iter().all(|j| j.position.iter().chain(&j.velocity).all(|v| v.is_finite())),
+        "{what}: a non-finite joint state"
+    );
+}
+
+/// Wait (at most 30 s) until the file at `path` holds `bytes` bytes.
+#[allow(dead_code)] // not every test binary reads logs or kills processes
+pub(crate) fn wait_for(path: &Path, bytes: u64) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::fs::metadata(path).map_or(0, |m| m.len()) < bytes {
+        assert!(Instant::now() < deadline, "{} never reached {bytes} bytes", path.display());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// SIGKILL `child` and reap it.
+#[allow(dead_code)] // not every test binary reads logs or kills processes
+pub(crate) fn kill(mut child: Child) {
+    child.kill().unwrap();
+    child.wait().unwrap();
 }

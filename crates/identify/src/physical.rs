@@ -34,6 +34,11 @@ pub const SIGMAS: f64 = 3.0;
 /// optimistic (filtered, oversampled data).
 pub const TOLERANCE_M2: f64 = 4e-4;
 
+/// A channel whose fit leaves more than this share of its spread unexplained (residual RMS
+/// over the measurement's standard deviation) is a poor fit: a right model on a simulated or
+/// lab log leaves 1 to 2 %, the lab arm's log fitted with the column's twist flipped 180 %.
+pub const POOR_FIT: f64 = 0.05;
+
 /// The answer of [`check`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct PhysicalCheck {
@@ -46,6 +51,8 @@ pub struct PhysicalCheck {
     /// The first base parameter that is a sum of link masses only, and its value (kg): a
     /// negative one is the plainest sign of a sensor read with the wrong sign.
     pub mass_sum: Option<(String, f64)>,
+    /// The channel the fit explains worst and its `rms / spread`.
+    pub worst_fit: Option<(String, f64)>,
 }
 
 impl PhysicalCheck {
@@ -83,6 +90,20 @@ impl PhysicalCheck {
              mounting_rpy), a wrong model (another arm's geometry or joint order), or an external load \
              during the run, such as a tensioned cable pulling on the arm",
         );
+        match &self.worst_fit {
+            Some((name, ratio)) if *ratio > POOR_FIT => s.push_str(&format!(
+                ". The fit is poor ({name} keeps {:.0} % of its spread unexplained, a right model keeps \
+                 about 1 %): a wrong model, or a load that changed during the run, is the likelier cause",
+                ratio * 100.0
+            )),
+            Some((name, ratio)) => s.push_str(&format!(
+                ". The fit is good (at worst {name}, {:.1} % of its spread unexplained): the data are \
+                 consistent, so a sign convention, a mounting or a steady external load is likelier \
+                 than a wrong model",
+                ratio * 100.0
+            )),
+            None => {}
+        }
         Some(s)
     }
 }
@@ -121,7 +142,14 @@ pub fn check(result: &IdentificationResult) -> PhysicalCheck {
     let theta = problem.theta(&z);
     let margins = problem.margins(&theta);
     let witness = margins.iter().all(|m| *m >= -TOLERANCE_M2).then_some(theta);
-    PhysicalCheck { witness, margins, mass_sum: mass_sum(result) }
+    let worst_fit = result
+        .fit
+        .channels
+        .iter()
+        .filter(|c| c.ratio.is_finite())
+        .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
+        .map(|c| (c.name.clone(), c.ratio));
+    PhysicalCheck { witness, margins, mass_sum: mass_sum(result), worst_fit }
 }
 
 /// A base parameter: its estimate, its leading column, its other (column, coefficient).

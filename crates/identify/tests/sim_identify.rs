@@ -91,6 +91,8 @@ fn a_negated_sensor_is_found_unphysical() {
     let why = physical.explanation().expect("a negated sensor is no physical arm");
     println!("{why}");
     assert!(why.contains("sign convention") && why.contains("link"), "{why}");
+    // The fit is as good as ever: the explanation puts the sign before a wrong model.
+    assert!(why.contains("fit is good"), "{why}");
 }
 
 #[test]
@@ -108,4 +110,56 @@ fn lab_arm_predicts_a_different_trajectory() {
 fn seven_joint_arm_predicts_a_different_trajectory() {
     let dir = tempfile::tempdir().unwrap();
     check(models::kraken_7dof(), [0.0, 0.6, 0.0, 1.0, 0.0, 0.5, 0.0], 0.25, 60.0, 0.8, dir.path());
+}
+
+/// The lab arm's log identified with another arm's geometry. A column of the wrong height
+/// or with its twist the other way round is no physical arm and a poor fit, and the check
+/// says a wrong model is the likelier cause. A different length or zero angle of the last
+/// link only moves its frame within the body: the same arm (its parameters absorb the
+/// change), found physical and fitting as well as the right model.
+#[test]
+fn a_log_of_another_arm_is_found_unphysical() {
+    use core::f64::consts::FRAC_PI_2;
+    use kraken_dynamics::DhRow;
+    let dir = tempfile::tempdir().unwrap();
+    let chain = models::lab_2dof();
+    let speed: [f64; 2] = core::array::from_fn(|j| 0.7 * chain.joints()[j].limits.velocity);
+    let log = dir.path().join("lab.mcap");
+    let trajectory = common::fourier(11, 0.3, 5, 1.0, speed, [0.0, 0.8]);
+    common::simulate_log(chain.clone(), trajectory, 40.0, 3, &log);
+    let links = [chain.links()[0].inertia, chain.links()[1].inertia];
+    let fit = |rows: [DhRow; 2]| {
+        let mut model: Chain<2> = Chain::from_standard_dh(&rows, &links).unwrap();
+        for j in 0..2 {
+            model.set_limits(j, chain.joints()[j].limits).unwrap();
+            model.set_friction(j, chain.joints()[j].friction).unwrap();
+        }
+        let host: HostChain = model.resized().unwrap();
+        let result =
+            identify_logs(&host, "sim", std::slice::from_ref(&log), &FitOptions::default(), &mut |_| {})
+                .unwrap();
+        kraken_identify::physical::check(&result)
+    };
+    let link2 = DhRow::revolute(0.0, 0.3, 0.0, -FRAC_PI_2);
+    let right = fit([DhRow::revolute(0.25, 0.0, -FRAC_PI_2, 0.0), link2]);
+    assert!(right.is_physical(), "{:?}", right.explanation());
+    let right_fit = right.worst_fit.clone().unwrap().1;
+    assert!(right_fit < 0.03, "{right_fit}");
+    for (what, rows) in [
+        ("twist flipped", [DhRow::revolute(0.25, 0.0, FRAC_PI_2, 0.0), link2]),
+        ("column 0.10 m", [DhRow::revolute(0.10, 0.0, -FRAC_PI_2, 0.0), link2]),
+    ] {
+        let check = fit(rows);
+        let why = check.explanation().unwrap_or_else(|| panic!("{what}: found physical"));
+        println!("{what}: {why}");
+        assert!(why.contains("fit is poor") && why.contains("wrong model"), "{what}: {why}");
+    }
+    for (what, row) in [
+        ("last link 0.5 m", DhRow::revolute(0.0, 0.5, 0.0, -FRAC_PI_2)),
+        ("no offset", DhRow::revolute(0.0, 0.3, 0.0, 0.0)),
+    ] {
+        let check = fit([DhRow::revolute(0.25, 0.0, -FRAC_PI_2, 0.0), row]);
+        assert!(check.is_physical(), "{what}: {:?}", check.explanation());
+        assert!((check.worst_fit.unwrap().1 - right_fit).abs() < 1e-3, "{what}");
+    }
 }

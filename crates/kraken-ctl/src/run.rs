@@ -71,6 +71,8 @@ pub(crate) struct Summary {
     pub log_error: Option<String>,
     /// Telemetry published and lost.
     pub telemetry: (u64, u64),
+    /// Nodes of dead processes (a killed monitor or recorder) the relay removed.
+    pub dead_nodes_cleaned: u64,
     /// Operator commands answered.
     pub commands: u64,
 }
@@ -108,8 +110,9 @@ impl std::fmt::Display for Summary {
         writeln!(f, "log: {}", self.log)?;
         write!(
             f,
-            "telemetry: {} samples published, {} lost; {} operator commands answered",
-            self.telemetry.0, self.telemetry.1, self.commands
+            "telemetry: {} samples published, {} lost; {} operator commands answered; \
+             {} dead processes' iceoryx2 nodes removed",
+            self.telemetry.0, self.telemetry.1, self.commands, self.dead_nodes_cleaned
         )
     }
 }
@@ -583,6 +586,7 @@ impl Outlets {
     fn finish(self, summary: &mut Summary) {
         let relayed = self.relay.finish();
         summary.telemetry = (relayed.published, relayed.lost + self.link.dropped());
+        summary.dead_nodes_cleaned = relayed.dead_nodes_cleaned;
         let dropped = self.log.dropped();
         let log_path = self.log_path;
         let written = self.writer.stats();

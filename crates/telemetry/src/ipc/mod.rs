@@ -26,6 +26,11 @@
 //! oldest samples and the publisher never waits for it. Every process shares one iceoryx2
 //! node among all its endpoints; the node goes away with the last endpoint.
 //!
+//! A process killed with SIGKILL leaves its node and ports registered. Every process
+//! removes dead nodes when it creates its own, and the relay thread sweeps them every
+//! [`DEAD_NODE_SWEEP`] ([`RelayStats::dead_nodes_cleaned`]), so a killed monitor or
+//! recorder frees its subscriber slot even when no new process starts.
+//!
 //! NOTE: iceoryx2 0.10 allocates one small block per published sample and two per
 //! answered command (per-sample shared state inside its loan path); receiving allocates
 //! nothing. See [`TelemetryPublisher::publish`]. This is why a real-time loop uses a
@@ -50,9 +55,9 @@ pub use names::{
     MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION, fault_names, mode_name,
     mode_of, parse_mode, phase_name,
 };
-pub use relay::{LoopLink, OnVerdict, REPLY_TIMEOUT, Relay, RelayStats, SAMPLE_RING};
+pub use relay::{DEAD_NODE_SWEEP, LoopLink, OnVerdict, REPLY_TIMEOUT, Relay, RelayStats, SAMPLE_RING};
 pub use service::{CommandClient, CommandServer, REPLY_GRACE};
-pub use telemetry::{TelemetryPublisher, TelemetrySubscriber};
+pub use telemetry::{Cleanup, TelemetryPublisher, TelemetrySubscriber};
 
 use iceoryx2::port::client::RequestSendError;
 use iceoryx2::port::{ReceiveError, SendError};

@@ -24,7 +24,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::{self, JoinHandle, Thread};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use super::{
     CommandReply, CommandRequest, CommandServer, IpcError, OperatorCommand, TelemetryPublisher, monotonic_ns,
@@ -43,6 +43,10 @@ pub const REPLY_TIMEOUT: Duration = Duration::from_millis(500);
 /// How often the relay thread looks for commands when no sample wakes it.
 const IDLE_POLL: Duration = Duration::from_millis(1);
 
+/// How often the relay thread removes the nodes of dead processes (a monitor or recorder
+/// killed with SIGKILL), freeing their subscriber slots.
+pub const DEAD_NODE_SWEEP: Duration = Duration::from_secs(1);
+
 /// Set in a lane's claim when the loop has taken the request of that id.
 const TAKEN: u64 = 1 << 63;
 
@@ -60,6 +64,8 @@ struct Shared {
     lost: AtomicU64,
     answered: AtomicU64,
     timed_out: AtomicU64,
+    dead_nodes_cleaned: AtomicU64,
+    dead_nodes_failed: AtomicU64,
 }
 
 /// A request handed to the loop: its id in the lane, the command, and the time
@@ -209,6 +215,10 @@ pub struct RelayStats {
     pub answered: u64,
     /// Commands refused because the loop did not answer in time.
     pub timed_out: u64,
+    /// Nodes of dead processes the relay's sweeps removed (see [`DEAD_NODE_SWEEP`]).
+    pub dead_nodes_cleaned: u64,
+    /// Dead nodes a sweep could not remove.
+    pub dead_nodes_failed: u64,
 }
 
 /// The relay thread's owner.
@@ -269,6 +279,8 @@ impl Relay {
             lost: load(&self.shared.lost),
             answered: load(&self.shared.answered),
             timed_out: load(&self.shared.timed_out),
+            dead_nodes_cleaned: load(&self.shared.dead_nodes_cleaned),
+            dead_nodes_failed: load(&self.shared.dead_nodes_failed),
         }
     }
 
@@ -334,7 +346,15 @@ impl Worker {
         });
     }
 
+    /// Remove dead processes' nodes (their subscriber slots) and count them.
+    fn sweep(publisher: &TelemetryPublisher, shared: &Shared) {
+        let done = publisher.cleanup_dead_nodes();
+        shared.dead_nodes_cleaned.fetch_add(done.cleaned, Ordering::Relaxed);
+        shared.dead_nodes_failed.fetch_add(done.failed, Ordering::Relaxed);
+    }
+
     fn run(mut self, shared: &Shared) {
+        let mut next_sweep = Instant::now() + DEAD_NODE_SWEEP;
         loop {
             let stopping = shared.stop.load(Ordering::Acquire);
             Self::drain(&mut self.samples, &mut self.publisher, shared);
@@ -355,6 +375,10 @@ impl Worker {
                 on_verdict(req, &reply);
                 reply
             });
+            if Instant::now() >= next_sweep {
+                Self::sweep(publisher, shared);
+                next_sweep = Instant::now() + DEAD_NODE_SWEEP;
+            }
             thread::park_timeout(IDLE_POLL);
         }
     }

@@ -46,7 +46,16 @@ pub struct TelemetryPublisher {
     failed: u64,
     degraded: Arc<AtomicU64>,
     // Dropped last: the ports first.
-    _node: Arc<SharedNode>,
+    node: Arc<SharedNode>,
+}
+
+/// What one dead-node sweep did ([`TelemetryPublisher::cleanup_dead_nodes`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Cleanup {
+    /// Nodes of dead processes whose ports and resources were removed.
+    pub cleaned: u64,
+    /// Dead nodes that could not be removed (another user's, or being removed elsewhere).
+    pub failed: u64,
 }
 
 impl TelemetryPublisher {
@@ -82,7 +91,7 @@ impl TelemetryPublisher {
                 }
                 e => IpcError::Port { service: name.clone(), port: "publisher", detail: e.to_string() },
             })?;
-        Ok(Self { publisher, service, published: 0, failed: 0, degraded, _node: node })
+        Ok(Self { publisher, service, published: 0, failed: 0, degraded, node })
     }
 
     /// Publish `sample` to every subscriber; never blocks (a full queue drops its oldest).
@@ -129,6 +138,15 @@ impl TelemetryPublisher {
     /// Subscribers connected to the service now.
     pub fn subscribers(&self) -> usize {
         self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Remove what dead processes left registered (iceoryx2's dead-node cleanup, without
+    /// waiting for a node another process is removing): a subscriber killed with SIGKILL
+    /// keeps one of the [`super::MAX_SUBSCRIBERS`] slots and its queue until some process
+    /// does this. Takes the node's lock and walks the node registry: not for the loop.
+    pub fn cleanup_dead_nodes(&self) -> Cleanup {
+        let state = self.node.with(|node| node.try_cleanup_dead_nodes());
+        Cleanup { cleaned: state.cleanups, failed: state.failed_cleanups }
     }
 }
 
