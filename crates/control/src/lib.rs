@@ -4,6 +4,7 @@
 #![no_std]
 
 pub mod admittance;
+pub mod contact;
 pub mod cycle;
 pub mod estimate;
 pub mod external;

@@ -8,6 +8,7 @@ extern crate std;
 mod chain;
 mod consistency;
 mod dh;
+pub mod geometry;
 mod inertia;
 mod kinematics;
 

@@ -7,8 +7,10 @@
 
 use crate::chain::{Chain, Friction, JointLimits, ModelError};
 use crate::dh::DhRow;
+use crate::geometry::{Collider, Geometry, Shape};
 use crate::{HostChain, Pose, RigidInertia, Vec3};
 use core::f64::consts::{FRAC_PI_2, PI};
+use nalgebra::{Rotation3, Translation3};
 
 /// Names accepted by [`builtin`].
 pub const BUILTIN_MODELS: [&str; 2] = ["lab_2dof", "kraken_7dof"];
@@ -30,6 +32,18 @@ pub fn builtin(name: &str) -> Result<HostChain, UnknownModel> {
     };
     // Both fit in MAX_DOF joints by construction.
     chain.map_err(|_| UnknownModel)
+}
+
+/// A built-in model's surface by name ([`lab_2dof_geometry`], [`kraken_7dof_geometry`]).
+///
+/// # Errors
+/// [`UnknownModel`] for a name not in [`BUILTIN_MODELS`].
+pub fn builtin_geometry(name: &str) -> Result<Geometry, UnknownModel> {
+    match name {
+        "lab_2dof" => Ok(lab_2dof_geometry()),
+        "kraken_7dof" => Ok(kraken_7dof_geometry()),
+        _ => Err(UnknownModel),
+    }
 }
 
 /// A model name that is not built in.
@@ -76,6 +90,20 @@ pub fn lab_2dof() -> Chain<2> {
     chain
 }
 
+/// The 7-joint arm's links: the housing of the next joint's motor (a cylinder on the next
+/// joint's axis, z of this link's frame, at its origin) plus a structural tube from this
+/// joint to the next. Masses in air, from electric ROV arms of this size (10-20 kg):
+/// (motor kg, motor radius m, motor length m, tube kg, tube radius m).
+const KRAKEN_7DOF_BUILD: [(f64, f64, f64, f64, f64); 7] = [
+    (2.5, 0.070, 0.14, 0.5, 0.05),  // shoulder yaw: column and shoulder-pitch motor
+    (2.0, 0.065, 0.13, 0.0, 0.0),   // shoulder pitch: upper-arm roll motor
+    (2.0, 0.060, 0.12, 1.0, 0.045), // upper arm: elbow motor
+    (1.5, 0.055, 0.11, 0.0, 0.0),   // elbow: forearm roll motor
+    (1.2, 0.050, 0.10, 0.8, 0.04),  // forearm: wrist pitch motor
+    (0.9, 0.045, 0.09, 0.0, 0.0),   // wrist pitch: wrist roll motor
+    (0.0, 0.0, 0.0, 0.4, 0.04),     // wrist roll: flange (gripper added below)
+];
+
 /// A plausible 7-joint electric ROV arm of about 1 m reach (all values assumed).
 ///
 /// Standard DH, the S-R-S layout of redundant arms (shoulder yaw-pitch-roll, elbow,
@@ -103,21 +131,8 @@ pub fn kraken_7dof() -> Chain<7> {
         DhRow::revolute(0.0, 0.0, FRAC_PI_2, 0.0),
         DhRow::revolute(0.12, 0.0, 0.0, 0.0),
     ];
-    // Each link: the housing of the next joint's motor (a cylinder on the next joint's
-    // axis, z of this link's frame, at its origin) plus a structural tube from this
-    // joint to the next. Masses in air, from electric ROV arms of this size (10-20 kg):
-    // (motor kg, motor radius m, motor length m, tube kg, tube radius m).
-    let build = [
-        (2.5, 0.070, 0.14, 0.5, 0.05),  // shoulder yaw: column and shoulder-pitch motor
-        (2.0, 0.065, 0.13, 0.0, 0.0),   // shoulder pitch: upper-arm roll motor
-        (2.0, 0.060, 0.12, 1.0, 0.045), // upper arm: elbow motor
-        (1.5, 0.055, 0.11, 0.0, 0.0),   // elbow: forearm roll motor
-        (1.2, 0.050, 0.10, 0.8, 0.04),  // forearm: wrist pitch motor
-        (0.9, 0.045, 0.09, 0.0, 0.0),   // wrist pitch: wrist roll motor
-        (0.0, 0.0, 0.0, 0.4, 0.04),     // wrist roll: flange (gripper added below)
-    ];
     let mut links = [RigidInertia::ZERO; 7];
-    for (i, (row, &(mm, mr, ml, tm, tr))) in rows.iter().zip(&build).enumerate() {
+    for (i, (row, &(mm, mr, ml, tm, tr))) in rows.iter().zip(&KRAKEN_7DOF_BUILD).enumerate() {
         let motor = RigidInertia::solid_cylinder(mm, mr, ml, 2, Vec3::zeros());
         // The tube runs along z of the moved joint frame from 0 to d; the link frame sits
         // at its end (joint_to_link), so move it into link coordinates.
@@ -154,6 +169,61 @@ pub fn kraken_7dof() -> Chain<7> {
     chain
 }
 
+/// The lab arm's surface (assumed cross-sections; the thesis gives the lengths only): the
+/// column, a cylinder of radius 30 mm from the sensor's top face to the joint-2 motor;
+/// that motor, a cylinder of radius 40 mm and length 100 mm about the joint-2 axis (as
+/// [`lab_2dof`]'s inertia); the 0.3 m bar of link 2, a 300 x 30 x 30 mm box (as its
+/// inertia).
+pub fn lab_2dof_geometry() -> Geometry {
+    // Frame 1 sits at the top of the column, its y axis pointing down the column.
+    let column = Pose::from_parts(
+        Translation3::new(0.0, 0.145, 0.0),
+        Rotation3::from_axis_angle(&Vec3::x_axis(), -FRAC_PI_2),
+    );
+    let bar = Pose::translation(-0.15, 0.0, 0.049);
+    let colliders = [
+        Collider::new(0, column, Shape::Cylinder { radius: 0.03, length: 0.21 }),
+        Collider::new(0, Pose::identity(), Shape::Cylinder { radius: 0.04, length: 0.10 }),
+        Collider::new(1, bar, Shape::Box { size: Vec3::new(0.30, 0.03, 0.03) }),
+    ];
+    geometry_of(&colliders)
+}
+
+/// The 7-joint arm's surface, from the same build table as [`kraken_7dof`]'s inertia:
+/// each link's motor housing (a cylinder on the next joint's axis at the link frame's
+/// origin), its structural tube (a cylinder from this joint to the next), and on the last
+/// link the gripper (a cylinder of radius 50 mm over the 0.15 m to the tool frame).
+pub fn kraken_7dof_geometry() -> Geometry {
+    let chain = kraken_7dof();
+    let mut out = [Collider::new(0, Pose::identity(), Shape::Sphere { radius: 1.0 }); 14];
+    let mut n = 0;
+    for (i, &(_, mr, ml, _, tr)) in KRAKEN_7DOF_BUILD.iter().enumerate() {
+        if mr > 0.0 {
+            out[n] = Collider::new(i, Pose::identity(), Shape::Cylinder { radius: mr, length: ml });
+            n += 1;
+        }
+        let post = chain.joints()[i].joint_to_link;
+        let d = post.translation.vector.norm();
+        if tr > 0.0 && d > 0.0 {
+            let tube = post.inverse() * Pose::translation(0.0, 0.0, d / 2.0);
+            out[n] = Collider::new(i, tube, Shape::Cylinder { radius: tr, length: d });
+            n += 1;
+        }
+    }
+    out[n] =
+        Collider::new(6, Pose::translation(0.0, 0.0, 0.075), Shape::Cylinder { radius: 0.05, length: 0.15 });
+    n += 1;
+    geometry_of(&out[..n])
+}
+
+fn geometry_of(colliders: &[Collider]) -> Geometry {
+    let mut g = Geometry::new();
+    for c in colliders {
+        g.push(*c).expect("a built-in collider is valid");
+    }
+    g
+}
+
 impl<const N: usize> Chain<N> {
     /// The same chain with capacity `M` (for example a firmware `Chain<7>` as a
     /// [`HostChain`]).
@@ -188,6 +258,33 @@ mod tests {
             assert!(builtin(name).is_ok());
         }
         assert_eq!(builtin("nope"), Err(UnknownModel));
+        for name in BUILTIN_MODELS {
+            let (chain, geometry) = (builtin(name).unwrap(), builtin_geometry(name).unwrap());
+            geometry.check(chain.dof()).unwrap();
+            assert!((0..chain.dof()).all(|l| geometry.covers(l)), "{name}: a link without a surface");
+        }
+    }
+
+    #[test]
+    fn builtin_surfaces_hold_the_links_centres_of_mass() {
+        // Each link's centre of mass is inside its own surface (or on a link of no mass):
+        // geometry and inertia describe one arm.
+        let lab = lab_2dof();
+        let k = kraken_7dof();
+        let check = |poses: &[Pose], links: &[crate::Link], g: &Geometry| {
+            for (l, (pose, link)) in poses.iter().zip(links).enumerate() {
+                let com = pose.transform_point(&link.inertia.com.into()).coords;
+                let inside = g.colliders().iter().filter(|c| c.link == l).any(|c| {
+                    let local = c.pose_in_base(pose).inverse_transform_point(&com.into()).coords;
+                    c.shape.signed_distance(&local) < 0.0
+                });
+                assert!(inside, "link {l}: centre of mass {com:?} outside its surface");
+            }
+        };
+        let q = nalgebra::SVector::<f64, 2>::new(0.4, -0.7);
+        check(&lab.link_poses(&q), lab.links(), &lab_2dof_geometry());
+        let q = nalgebra::SVector::<f64, 7>::from_fn(|i, _| 0.3 * i as f64 - 0.8);
+        check(&k.link_poses(&q), k.links(), &kraken_7dof_geometry());
     }
 
     #[test]
