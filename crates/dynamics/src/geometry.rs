@@ -14,6 +14,7 @@
 
 use crate::{Pose, Vec3};
 use core::f64::consts::PI;
+use nalgebra::{Rotation3, Translation3};
 
 /// Most colliders a [`Geometry`] holds (about four per link of a 7-joint arm).
 pub const MAX_COLLIDERS: usize = 32;
@@ -343,6 +344,42 @@ impl Shape {
     }
 }
 
+/// The smallest capsule along the longest side of the points' axis-aligned bounding box,
+/// through its centre, that holds every point: its pose (z along that side) and shape.
+/// `None` without points. How meshes are approximated.
+pub fn bounding_capsule(points: &[Vec3]) -> Option<(Pose, Shape)> {
+    let first = points.first()?;
+    let (mut lo, mut hi) = (*first, *first);
+    for p in points {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let centre = (lo + hi) / 2.0;
+    let axis = (hi - lo).imax();
+    let rotation = match axis {
+        0 => Rotation3::from_axis_angle(&Vec3::y_axis(), PI / 2.0),
+        1 => Rotation3::from_axis_angle(&Vec3::x_axis(), -PI / 2.0),
+        _ => Rotation3::identity(),
+    };
+    let pose = Pose::from_parts(Translation3::from(centre), rotation);
+    let local = |p: &Vec3| rotation.inverse() * (p - centre);
+    let radius = points
+        .iter()
+        .map(|p| {
+            let l = local(p);
+            sqrt(l.x * l.x + l.y * l.y)
+        })
+        .fold(1e-6_f64, f64::max);
+    let half = points
+        .iter()
+        .map(|p| {
+            let l = local(p);
+            l.z.abs() - sqrt((radius * radius - l.x * l.x - l.y * l.y).max(0.0))
+        })
+        .fold(0.0_f64, f64::max);
+    Some((pose, Shape::Capsule { radius, length: 2.0 * half }))
+}
+
 /// A shape fixed to a link.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Collider {
@@ -574,6 +611,26 @@ mod tests {
             }
             assert!(hits > 20, "{shape:?}: {hits}");
         }
+    }
+
+    #[test]
+    fn the_bounding_capsule_holds_every_point_and_touches_the_extremes() {
+        let mut rng = Lcg(9);
+        // Points in a box 0.4 long in y, 0.1 x 0.06 across, off the origin.
+        let points: [Vec3; 500] = core::array::from_fn(|_| {
+            Vec3::new(0.1 * (rng.next() - 0.5), 0.4 * (rng.next() - 0.5), 0.06 * (rng.next() - 0.5))
+                + Vec3::new(0.3, -0.2, 0.1)
+        });
+        let (pose, capsule) = bounding_capsule(&points).unwrap();
+        let sd: [f64; 500] = core::array::from_fn(|k| {
+            capsule.signed_distance(&pose.inverse_transform_point(&points[k].into()).coords)
+        });
+        assert!(sd.iter().all(|d| *d <= 1e-12), "a point outside");
+        // Tight: the farthest point from the axis and the farthest along it are on it.
+        assert!(sd.iter().any(|d| d.abs() < 1e-12));
+        // Along y, as the box's longest side.
+        assert!((pose.rotation * Vec3::z()).y.abs() > 1.0 - 1e-12);
+        assert!(bounding_capsule(&[]).is_none());
     }
 
     #[test]

@@ -4,7 +4,8 @@
 //! of mass in the inertial frame), `<joint>` of type `revolute`, `continuous`, `prismatic`
 //! or `fixed` with `<parent>`, `<child>`, `<origin xyz rpy>` (rpy = fixed-axis roll,
 //! pitch, yaw: `R = Rz(y) Ry(p) Rx(r)`), `<axis xyz>` (any direction, normalised),
-//! `<limit>` and `<dynamics damping friction>`. Visuals, collisions and everything else
+//! `<limit>` and `<dynamics damping friction>`. The `<collision>` elements are the arm's
+//! surface ([`geometry_from_urdf_str`], for locating contacts); visuals and everything else
 //! are ignored.
 //!
 //! The base is the root link (the one that is no joint's child); it and everything
@@ -14,6 +15,12 @@
 //! frames. The moving joints must form one path from the base to the tip; a moving joint
 //! off that path is an error, as are a cycle, an unknown joint type, a moving link
 //! without mass, and an inertial that no body can have.
+
+mod collision;
+
+pub use collision::{
+    MAX_MESH_BYTES, UrdfGeometry, geometry_from_urdf_file, geometry_from_urdf_str, stl_vertices,
+};
 
 use crate::chain::{Chain, Friction, Joint, JointLimits, Link, ModelError};
 use crate::consistency::{ConsistencyReport, Violation};
@@ -218,6 +225,28 @@ pub enum UrdfError {
         /// Line in the file.
         line: u32,
     },
+    /// A `<collision>` that is not understood or not a valid shape.
+    #[error("line {line}: link '{link}' <collision>: {why}")]
+    Collision {
+        /// Link name.
+        link: String,
+        /// Line of the `<collision>`.
+        line: u32,
+        /// What is wrong.
+        why: String,
+    },
+    /// A collision mesh that cannot be found or read.
+    #[error("line {line}: link '{link}' collision mesh '{file}': {why}")]
+    Mesh {
+        /// Link name.
+        link: String,
+        /// The `filename` as written.
+        file: String,
+        /// Line of the `<collision>`.
+        line: u32,
+        /// What is wrong.
+        why: String,
+    },
     /// The chain rejected a joint.
     #[error("joint '{joint}': {source}")]
     Model {
@@ -236,7 +265,7 @@ enum Kind {
     Fixed,
 }
 
-struct UJoint {
+pub(crate) struct UJoint {
     name: String,
     kind: Kind,
     parent: String,
@@ -273,22 +302,22 @@ impl<const N: usize> Chain<N> {
     }
 }
 
-fn line(doc: &Document<'_>, node: Node<'_, '_>) -> u32 {
+pub(crate) fn line(doc: &Document<'_>, node: Node<'_, '_>) -> u32 {
     doc.text_pos_at(node.range().start).row
 }
 
-fn label(node: Node<'_, '_>) -> String {
+pub(crate) fn label(node: Node<'_, '_>) -> String {
     match node.attribute("name") {
         Some(n) => format!("{} name=\"{n}\"", node.tag_name().name()),
         None => node.tag_name().name().to_string(),
     }
 }
 
-fn child<'a, 'i>(node: Node<'a, 'i>, tag: &str) -> Option<Node<'a, 'i>> {
+pub(crate) fn child<'a, 'i>(node: Node<'a, 'i>, tag: &str) -> Option<Node<'a, 'i>> {
     node.children().find(|c| c.is_element() && c.tag_name().name() == tag)
 }
 
-fn required<'a>(doc: &Document<'_>, node: Node<'a, '_>, attr: &str) -> Result<&'a str, UrdfError> {
+pub(crate) fn required<'a>(doc: &Document<'_>, node: Node<'a, '_>, attr: &str) -> Result<&'a str, UrdfError> {
     node.attribute(attr).ok_or_else(|| UrdfError::Missing {
         element: label(node),
         what: format!("attribute '{attr}'"),
@@ -296,7 +325,7 @@ fn required<'a>(doc: &Document<'_>, node: Node<'a, '_>, attr: &str) -> Result<&'
     })
 }
 
-fn numbers<const K: usize>(
+pub(crate) fn numbers<const K: usize>(
     doc: &Document<'_>,
     node: Node<'_, '_>,
     attr: &str,
@@ -322,14 +351,19 @@ fn numbers<const K: usize>(
     Ok(out)
 }
 
-fn opt_number(doc: &Document<'_>, node: Node<'_, '_>, attr: &str, default: f64) -> Result<f64, UrdfError> {
+pub(crate) fn opt_number(
+    doc: &Document<'_>,
+    node: Node<'_, '_>,
+    attr: &str,
+    default: f64,
+) -> Result<f64, UrdfError> {
     match node.attribute(attr) {
         Some(t) => Ok(numbers::<1>(doc, node, attr, t)?[0]),
         None => Ok(default),
     }
 }
 
-fn origin(doc: &Document<'_>, parent: Node<'_, '_>) -> Result<Pose, UrdfError> {
+pub(crate) fn origin(doc: &Document<'_>, parent: Node<'_, '_>) -> Result<Pose, UrdfError> {
     let Some(o) = child(parent, "origin") else {
         return Ok(Pose::identity());
     };
@@ -406,37 +440,69 @@ fn to_name(s: &str) -> Result<Name, UrdfError> {
     Name::new(s).map_err(|_| UrdfError::NameTooLong { name: s.to_string() })
 }
 
-fn build<const N: usize>(xml: &str, options: UrdfOptions<'_>) -> Result<Chain<N>, UrdfError> {
-    let doc = Document::parse(xml)?;
-    let robot = doc.root_element();
-    if robot.tag_name().name() != "robot" {
-        return Err(UrdfError::NotUrdf { found: robot.tag_name().name().to_string() });
+/// What the chain and its surface are read from: the parsed file, its links and joints,
+/// the tree of bodies and the moving path to the tip.
+pub(crate) struct Parsed<'x> {
+    pub(crate) doc: Document<'x>,
+    links: HashMap<String, ULink>,
+    pub(crate) link_order: Vec<String>,
+    pub(crate) joints: Vec<UJoint>,
+    pub(crate) root: String,
+    /// The moving joints from the base to the tip (joint `path[i]` moves chain link `i`).
+    pub(crate) path: Vec<usize>,
+}
+
+impl<'x> Parsed<'x> {
+    pub(crate) fn new(xml: &'x str, options: UrdfOptions<'_>) -> Result<Self, UrdfError> {
+        let doc = Document::parse(xml)?;
+        let robot = doc.root_element();
+        if robot.tag_name().name() != "robot" {
+            return Err(UrdfError::NotUrdf { found: robot.tag_name().name().to_string() });
+        }
+        let (links, link_order) = parse_links(&doc, robot)?;
+        let (joints, parent_of) = parse_joints(&doc, robot, &links)?;
+        let root = root_link(&link_order, &parent_of)?;
+        let path = Tree::walk(&joints, &root, &link_order)?.moving_path(&root, options.tip_link)?;
+        Ok(Self { doc, links, link_order, joints, root, path })
     }
-    let (links, link_order) = parse_links(&doc, robot)?;
-    let (joints, parent_of) = parse_joints(&doc, robot, &links)?;
-    let root = root_link(&link_order, &parent_of)?;
-    let tree = Tree::walk(&joints, &root, &link_order)?;
-    let path = tree.moving_path(&root, options.tip_link)?;
+
+    pub(crate) fn tree(&self) -> Tree<'_> {
+        // Walked once already in `new`, so it cannot fail here.
+        Tree::walk(&self.joints, &self.root, &self.link_order).expect("walked before")
+    }
+
+    /// Each link's chain link (`None`: on the base side of the sensor) and its pose in that
+    /// link's frame.
+    pub(crate) fn placement(&self, tree: &Tree<'_>, link: &str) -> (Option<usize>, Pose) {
+        let (body, pose) = tree.body_of[link];
+        (body.and_then(|b| self.path.iter().position(|&k| k == b)), pose)
+    }
+}
+
+fn build<const N: usize>(xml: &str, options: UrdfOptions<'_>) -> Result<Chain<N>, UrdfError> {
+    let parsed = Parsed::new(xml, options)?;
+    let Parsed { links, link_order, joints, root, path, .. } = &parsed;
     if path.len() > N {
         return Err(UrdfError::TooManyJoints { dof: path.len(), capacity: N });
     }
+    let tree = parsed.tree();
     let last = *path.last().unwrap_or(&0);
-    let (tool, tool_name) = tree.tool(&link_order, options.tip_link, last)?;
-    let body_inertia = tree.merged_inertias(&links, &link_order);
+    let (tool, tool_name) = tree.tool(link_order, options.tip_link, last)?;
+    let body_inertia = tree.merged_inertias(links, link_order);
     let mut chain = Chain::<N>::new();
-    for &k in &path {
+    for &k in path {
         let (joint, link) = tree.chain_link(k, &body_inertia)?;
         chain
             .push(joint, link)
             .map_err(|source| UrdfError::Model { joint: joints[k].name.clone(), source })?;
     }
     chain.set_tool(tool);
-    chain.set_frame_names(to_name(&root)?, to_name(&tool_name)?);
+    chain.set_frame_names(to_name(root)?, to_name(&tool_name)?);
     Ok(chain)
 }
 
 /// The element children of `node` with tag `tag`, in file order.
-fn elements<'a, 'i>(node: Node<'a, 'i>, tag: &'static str) -> impl Iterator<Item = Node<'a, 'i>> {
+pub(crate) fn elements<'a, 'i>(node: Node<'a, 'i>, tag: &'static str) -> impl Iterator<Item = Node<'a, 'i>> {
     node.children().filter(move |c| c.is_element() && c.tag_name().name() == tag)
 }
 
@@ -604,7 +670,7 @@ fn root_link(link_order: &[String], parent_of: &HashMap<String, usize>) -> Resul
 
 /// The robot as a tree of bodies: the base and one body per moving joint, each link merged
 /// into the body it is rigidly fixed to.
-struct Tree<'a> {
+pub(crate) struct Tree<'a> {
     joints: &'a [UJoint],
     /// Each link's body (None = the base, else the index of the moving joint that carries
     /// it) and its pose in that body's frame.
