@@ -232,6 +232,11 @@ pub struct ControllerConfig<const N: usize> {
     pub max_saturated_cycles: u32,
     /// Cycles averaged for the tare.
     pub tare_cycles: u32,
+    /// Readings discarded when a tare begins, while the sensor's own filter settles from
+    /// its start (0.1 s by default: the JR3's filters F1 to F3 settle within a few ms; a
+    /// slower filter needs more). Without it a heavy arm's tare keeps part of the filter's
+    /// rise: the 7-joint arm's bias was 0.5 N off.
+    pub tare_settle_cycles: u32,
     /// Joint rates below which the arm counts as at rest for the tare (rad/s).
     pub tare_rest_rad_s: f64,
 }
@@ -271,6 +276,7 @@ impl<const N: usize> ControllerConfig<N> {
             heartbeat: None,
             max_saturated_cycles: 250,
             tare_cycles: 100,
+            tare_settle_cycles: 50,
             tare_rest_rad_s: 0.02,
         }
     }
@@ -456,7 +462,10 @@ pub struct Controller<const N: usize> {
     force_filter: LowPass<3>,
     torque_filter: LowPass<N>,
     last_q: Option<[f64; N]>,
+    /// Sum of the unexplained base wrench (base frame) over the tare so far.
     tare_sum: [f64; 6],
+    /// Readings still to discard before the tare averages.
+    tare_skip: u32,
     tare_count: u32,
     late_cycles: u32,
     saturated_cycles: u32,
@@ -522,6 +531,7 @@ impl<const N: usize> Controller<N> {
             qdd_cmd: JointVector::zeros(),
             last_q: None,
             tare_sum: [0.0; 6],
+            tare_skip: 0,
             tare_count: 0,
             late_cycles: 0,
             saturated_cycles: 0,
@@ -701,6 +711,7 @@ impl<const N: usize> Controller<N> {
         self.torque_filter.reset();
         self.tare_sum = [0.0; 6];
         self.tare_count = 0;
+        self.tare_skip = self.cfg.tare_settle_cycles;
         self.phase = Phase::Tare;
     }
 
@@ -972,15 +983,28 @@ impl<const N: usize> Controller<N> {
         if !reading.usable {
             return;
         }
-        for (s, r) in self.tare_sum.iter_mut().zip(&reading.wrench) {
+        if self.tare_skip > 0 {
+            self.tare_skip -= 1;
+            return;
+        }
+        // What the model leaves unexplained at this cycle's state: an arm at rest still
+        // settles a little, and a heavy one's inertia shows in the base wrench.
+        let m = self.model_estimator.state();
+        let unexplained = self.external.unexplained(
+            &self.chain,
+            &JointVector::from(*q),
+            &JointVector::from(m.qd),
+            &JointVector::from(m.qdd),
+            &reading.wrench,
+            &self.cfg.base,
+        );
+        for (s, r) in self.tare_sum.iter_mut().zip(unexplained.iter()) {
             *s += r;
         }
         self.tare_count += 1;
         if self.tare_count >= self.cfg.tare_cycles {
             let n = f64::from(self.tare_count);
-            let mean = self.tare_sum.map(|s| s / n);
-            // The model's reaction at the pose the arm rests in.
-            self.external.tare(&self.chain, &JointVector::from(*q), &mean, &self.cfg.base);
+            self.external.set_bias(Wrench::from(self.tare_sum.map(|s| s / n)));
             self.tared = true;
             self.phase = Phase::Ready;
         }

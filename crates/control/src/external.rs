@@ -57,7 +57,29 @@ impl ExternalWrenchEstimator {
         base: &BaseMotion,
     ) {
         let z = JointVector::<N>::zeros();
-        self.bias_base = self.measured_base_wrench(reading_sensor) - chain.base_wrench(q, &z, &z, base);
+        self.bias_base = self.unexplained(chain, q, &z, &z, reading_sensor, base);
+    }
+
+    /// What the model does not explain of one reading at state `(q, qd, qdd)`,
+    /// `W_meas - W_model(q, qd, qdd)` (base frame): the bias, when nothing touches the arm.
+    /// A tare averages it over many cycles ([`Self::set_bias`]), so an arm that still
+    /// settles (a small oscillation of a heavy arm under its PD) leaves no inertial share in
+    /// the bias.
+    pub fn unexplained<const N: usize>(
+        &self,
+        chain: &Chain<N>,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        reading_sensor: &[f64; 6],
+        base: &BaseMotion,
+    ) -> Wrench {
+        self.measured_base_wrench(reading_sensor) - chain.base_wrench(q, qd, qdd, base)
+    }
+
+    /// Set the bias (base frame), the mean of [`Self::unexplained`] over a tare.
+    pub fn set_bias(&mut self, bias_base: Wrench) {
+        self.bias_base = bias_base;
     }
 
     /// The bias found by the last tare (base frame).

@@ -1,0 +1,284 @@
+//! Contact location on the simulated arm, as the cycle sees it: pushes of 2, 5 and 20 N at
+//! random points of every link (random poses, random directions into the surface), the
+//! JR3's noise at 8 kHz through its filter and the estimator, joint friction; located from
+//! the cycle's external wrench alone and with the external joint torques (the model's
+//! torques less the commanded ones). The table gives, per arm, link and force, the
+//! localisation error's median and 95th percentile and the share put on the wrong link.
+
+use core::cell::RefCell;
+use kraken_control::contact::{ContactLocator, LocatorConfig};
+use kraken_control::{Controller, ControllerConfig, Phase};
+use kraken_dynamics::geometry::Geometry;
+use kraken_dynamics::{BaseMotion, Chain, JointVector, Vec3, Wrench, models};
+use kraken_hal::drive::DriveModel;
+use kraken_hal::sim::world::ScriptedForce;
+use kraken_hal::sim::{SensorModel, SimArm, SimConfig};
+use kraken_hal::{FilterStage, ForceTorqueSensor};
+use kraken_testkit::Rng;
+
+const DT: f64 = 0.002;
+const FORCES: [f64; 3] = [2.0, 5.0, 20.0];
+const POINTS_PER_LINK: usize = 50;
+const PUSHES_PER_POSE: usize = 6;
+/// Cycles the external wrench is averaged over before locating (0.1 s).
+const AVERAGE: usize = 50;
+
+/// One push's outcome.
+#[derive(Clone, Copy, Debug)]
+struct Outcome {
+    link: usize,
+    force: f64,
+    /// Error (m) and link right, base sensor alone; `None` when not located.
+    base: Option<(f64, bool)>,
+    /// The same with the joint torques.
+    torques: Option<(f64, bool)>,
+}
+
+/// A point on `link`'s outer surface at `q` and its normal, base frame.
+fn surface_point<const N: usize>(
+    chain: &Chain<N>,
+    geometry: &Geometry,
+    q: &JointVector<N>,
+    link: usize,
+    rng: &mut Rng,
+) -> (Vec3, Vec3) {
+    let poses = chain.link_poses(q);
+    let area = geometry.link_area(link);
+    loop {
+        let mut pick = rng.uniform(0.0, area);
+        let mut chosen = None;
+        for (k, c) in geometry.colliders().iter().enumerate().filter(|(_, c)| c.link == link) {
+            chosen = Some((k, c));
+            pick -= c.shape.area();
+            if pick <= 0.0 {
+                break;
+            }
+        }
+        let (k, c) = chosen.expect("every link has a surface");
+        let (p, n) =
+            c.shape.surface_point(rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0));
+        let x = c.pose_in_base(&poses[link]);
+        let (p, n) = (x.transform_point(&p.into()).coords, x.rotation * n);
+        let outer = geometry.colliders().iter().enumerate().all(|(j, o)| {
+            j == k || {
+                let local = o.pose_in_base(&poses[o.link]).inverse_transform_point(&p.into()).coords;
+                o.shape.signed_distance(&local) > 1e-6
+            }
+        });
+        if outer {
+            return (p, n);
+        }
+    }
+}
+
+fn inward(n: &Vec3, rng: &mut Rng) -> Vec3 {
+    loop {
+        let u = Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+        let d = (-n + u * 0.9).normalize();
+        if d.dot(n) < -0.5 {
+            return d;
+        }
+    }
+}
+
+/// Every push on `chain` at random poses.
+fn survey<const N: usize>(
+    chain: Chain<N>,
+    geometry: Geometry,
+    sensor: SensorModel,
+    seed: u64,
+) -> Vec<Outcome> {
+    let locator = ContactLocator::new(geometry, LocatorConfig::DEFAULT);
+    let mut rng = Rng::new(seed);
+    let (lo, hi) = chain.position_limits();
+    // Every (link, force) pair POINTS_PER_LINK times, shuffled over the poses.
+    let mut plan: Vec<(usize, f64)> = (0..chain.dof())
+        .flat_map(|l| FORCES.iter().flat_map(move |&f| core::iter::repeat_n((l, f), POINTS_PER_LINK)))
+        .collect();
+    for i in (1..plan.len()).rev() {
+        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+        plan.swap(i, j);
+    }
+    let mut out = Vec::with_capacity(plan.len());
+    for pushes in plan.chunks(PUSHES_PER_POSE) {
+        let mut sim_cfg = SimConfig::new(chain.clone());
+        sim_cfg.sensor = sensor;
+        sim_cfg.initial_q = core::array::from_fn(|j| rng.uniform(0.8 * lo[j], 0.8 * hi[j]));
+        // Drives sized to each joint's torque (the lab's SC-610 on the FHA-8C for the lab
+        // arm; the same scaling to the 7-joint arm's larger joints).
+        let drives: [DriveModel; N] = core::array::from_fn(|j| {
+            let effort = chain.joints()[j].limits.effort;
+            DriveModel { amps_per_volt: effort / 2.7 / 10.0, max_torque: effort, ..DriveModel::SC610_FHA8C }
+        });
+        for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
+            m.drive = *d;
+        }
+        let mut cfg = ControllerConfig::<N>::lab();
+        cfg.drives = drives;
+        cfg.sensor_full_scale = sensor.full_scale;
+        // The reflex would stop the survey at the larger pushes near the base.
+        cfg.collision_force_n = 1e6;
+        let sim = RefCell::new(SimArm::new(sim_cfg));
+        let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
+        let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
+        sensor.set_filter(FilterStage::F1).unwrap();
+        // Run `n` cycles: the last sample, and the external wrench averaged over the last
+        // AVERAGE of them (the per-cycle estimate carries the joint accelerations' noise
+        // through the model's inertia).
+        let mut cycles = |ctrl: &mut Controller<N>, n: usize| {
+            let mut last = None;
+            let mut sum = Wrench::zeros();
+            for k in 0..n {
+                let s = ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+                if k + AVERAGE >= n {
+                    sum += Wrench::from(s.wrench_ext);
+                }
+                last = Some(s);
+                sim.borrow_mut().advance(DT);
+            }
+            (last.unwrap(), sum / AVERAGE.min(n) as f64)
+        };
+        cycles(&mut ctrl, 250);
+        assert_eq!(ctrl.phase(), Phase::Ready, "{:?}", ctrl.supervisor().first());
+        for &(link, force) in pushes {
+            let q_now = *sim.borrow().q();
+            let (p, n) = surface_point(&chain, &geometry, &q_now, link, &mut rng);
+            let point_link = chain.link_poses(&q_now)[link].inverse_transform_point(&p.into()).coords;
+            let f = inward(&n, &mut rng) * force;
+            let start = sim.borrow().time_s() + 0.02;
+            sim.borrow_mut().world_mut().forces[0] = Some(ScriptedForce {
+                link,
+                point_link,
+                force_base: f,
+                start_s: start,
+                hold_s: 0.3,
+                ramp_s: 0.03,
+            });
+            // To the end of the hold.
+            let (s, wrench) = cycles(&mut ctrl, 160);
+            assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
+            let q = JointVector::<N>::from(s.q);
+            let truth = chain.link_poses(sim.borrow().q())[link].transform_point(&point_link.into()).coords;
+            let model =
+                chain.rnea(&q, &JointVector::from(s.qd), &JointVector::from(s.qdd), &BaseMotion::default());
+            let tau_ext = model - JointVector::from(s.torque_cmd);
+            let score = |c: kraken_control::contact::Contact| {
+                c.is_located().then(|| ((c.point - truth).norm(), c.link == link))
+            };
+            out.push(Outcome {
+                link,
+                force,
+                base: score(locator.locate(&chain, &q, &wrench, None)),
+                torques: score(locator.locate(&chain, &q, &wrench, Some(&tau_ext))),
+            });
+            // Let the push end and the arm settle.
+            sim.borrow_mut().world_mut().forces[0] = None;
+            cycles(&mut ctrl, 50);
+        }
+    }
+    out
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Per (link, force): median and p95 error (cm) and wrong-link share (%), and how many
+/// were not located, for the base sensor alone and with torques; printed as a table.
+fn table(arm: &str, outcomes: &[Outcome], dof: usize) -> Vec<(usize, f64, [f64; 6])> {
+    println!("\n{arm}: localisation error (cm) median / p95, wrong link %, not located");
+    println!(
+        "| link | force | base alone: median | p95 | wrong link | none | with torques: median | p95 | wrong link | none |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    for link in 0..dof {
+        for &force in &FORCES {
+            let these: Vec<&Outcome> =
+                outcomes.iter().filter(|o| o.link == link && o.force == force).collect();
+            let stats = |pick: &dyn Fn(&Outcome) -> Option<(f64, bool)>| {
+                let mut err: Vec<f64> =
+                    these.iter().filter_map(|o| pick(o)).map(|(e, _)| e * 100.0).collect();
+                let wrong = these.iter().filter_map(|o| pick(o)).filter(|(_, ok)| !ok).count();
+                let none = these.iter().filter(|o| pick(o).is_none()).count();
+                let located = err.len().max(1) as f64;
+                (
+                    percentile(&mut err.clone(), 0.5),
+                    percentile(&mut err, 0.95),
+                    100.0 * wrong as f64 / located,
+                    none,
+                )
+            };
+            let b = stats(&|o| o.base);
+            let t = stats(&|o| o.torques);
+            println!(
+                "| {} | {force:.0} N | {:.2} | {:.2} | {:.0} | {} | {:.2} | {:.2} | {:.0} | {} |",
+                link + 1,
+                b.0,
+                b.1,
+                b.2,
+                b.3,
+                t.0,
+                t.1,
+                t.2,
+                t.3
+            );
+            rows.push((link, force, [b.0, b.1, b.2, t.0, t.1, t.2]));
+        }
+    }
+    rows
+}
+
+fn overall(
+    outcomes: &[Outcome],
+    min_force: f64,
+    pick: impl Fn(&Outcome) -> Option<(f64, bool)>,
+) -> (f64, f64) {
+    let these: Vec<(f64, bool)> = outcomes.iter().filter(|o| o.force >= min_force).filter_map(pick).collect();
+    let mut err: Vec<f64> = these.iter().map(|(e, _)| *e).collect();
+    let right = these.iter().filter(|(_, ok)| *ok).count() as f64 / these.len().max(1) as f64;
+    (percentile(&mut err, 0.5), right)
+}
+
+#[test]
+fn pushes_on_the_lab_arm_are_located() {
+    let outcomes = survey(models::lab_2dof(), models::lab_2dof_geometry(), SensorModel::LAB, 20_261_221);
+    table("lab arm", &outcomes, 2);
+    let (median, right) = overall(&outcomes, 5.0, |o| o.base);
+    let (_, right_t) = overall(&outcomes, 0.0, |o| o.torques);
+    println!(
+        "lab arm, >= 5 N, base alone: median {:.2} cm, right link {:.1} %; all forces with torques: right link {:.1} %",
+        median * 100.0,
+        right * 100.0,
+        right_t * 100.0
+    );
+    // The goals: under 2 cm median at 5 N and more with the base sensor alone, the right
+    // link at least 95 % of the time with the joint torques.
+    assert!(median < 0.02, "median {median} m");
+    assert!(right_t >= 0.95, "right link {right_t}");
+}
+
+#[test]
+fn pushes_on_the_7_joint_arm_are_located() {
+    // The 7-joint arm's weight needs a larger sensor at its base: four times the lab JR3's
+    // full scale, and four times its noise (a sensor's noise scales with its range).
+    let big = SensorModel {
+        noise_std: SensorModel::LAB.noise_std.map(|s| 4.0 * s),
+        full_scale: SensorModel::LAB.full_scale.map(|s| 4.0 * s),
+        ..SensorModel::LAB
+    };
+    let outcomes = survey(models::kraken_7dof(), models::kraken_7dof_geometry(), big, 20_261_222);
+    table("7-joint arm", &outcomes, 7);
+    let (median, right) = overall(&outcomes, 5.0, |o| o.base);
+    let (_, right_t) = overall(&outcomes, 0.0, |o| o.torques);
+    println!(
+        "7-joint arm, >= 5 N, base alone: median {:.2} cm, right link {:.1} %; all forces with torques: right link {:.1} %",
+        median * 100.0,
+        right * 100.0,
+        right_t * 100.0
+    );
+}
