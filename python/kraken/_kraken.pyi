@@ -89,6 +89,27 @@ class Robot:
     def jacobian(self, q: ArrayLike) -> ArrayF64:
         """Geometric Jacobian of the tool origin, rows ``[vx, vy, vz, wx, wy, wz]`` in the
         base frame: (6, n) or (N, 6, n)."""
+    def locate_contact(
+        self,
+        q: ArrayLike,
+        wrench: ArrayLike,
+        tau_ext: ArrayLike | None = None,
+        *,
+        min_force: float = 1.0,
+        max_miss: float = 0.03,
+    ) -> dict[str, npt.NDArray[Any]]:
+        """Where a single point contact with a pure force touches the arm, from the
+        external wrench on the arm (base frame about its origin, ``[F; M]``: (6,) or
+        (N, 6)) at ``q`` ((n,) or (N, n)), and the external joint torques ``tau_ext`` when
+        known (shape of ``q``). The surface: the built-in model's, or the URDF's
+        ``<collision>`` elements (meshes by their bounding capsule).
+
+        A dict of arrays, per state: ``state`` (0 located, 1 no force, 2 not a point
+        force, 3 the line misses the arm), ``located``, ``link`` (0-based, -1 when not
+        located), ``point``, ``normal``, ``force`` (base frame, 3 each), ``line_moment``,
+        ``miss``, ``torque_residual`` (NaN without torques), ``next_candidate``,
+        ``candidates``, ``ambiguous``. Without torques the first entry along the force is
+        chosen; a line through two links is flagged ``ambiguous``."""
 
 class Identification:
     """An identification result (``host-cli identify``'s RESULT.json, or :func:`identify`):

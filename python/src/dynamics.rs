@@ -7,7 +7,9 @@
 
 use crate::arrays::{Input, check_finite, input, output, shape_str, vec1, vector};
 use crate::errors::err;
-use kraken_dynamics::urdf::{UrdfError, UrdfOptions};
+use kraken_control::contact::{Contact, ContactLocator, ContactState, LocatorConfig};
+use kraken_dynamics::geometry::Geometry;
+use kraken_dynamics::urdf::{UrdfError, UrdfOptions, geometry_from_urdf_file, geometry_from_urdf_str};
 use kraken_dynamics::{
     BaseMotion, GRAVITY_EARTH, HostChain, JointVector, MAX_DOF, PARAMS_PER_LINK, Vec3, models,
 };
@@ -31,6 +33,8 @@ const PARALLEL_MIN_STATES: usize = 2048;
 pub struct Robot {
     pub(crate) chain: HostChain,
     pub(crate) base: BaseMotion,
+    /// The surface for `locate_contact`, or why there is none.
+    pub(crate) surface: Result<Geometry, String>,
 }
 
 fn urdf_error(path: &str, e: UrdfError) -> PyErr {
@@ -147,25 +151,28 @@ impl Robot {
     #[pyo3(signature = (path, *, tip_link = None))]
     fn from_urdf(path: PathBuf, tip_link: Option<String>) -> PyResult<Self> {
         let shown = path.display().to_string();
-        let chain = HostChain::from_urdf_file(&path, UrdfOptions { tip_link: tip_link.as_deref() })
-            .map_err(|e| urdf_error(&shown, e))?;
-        Self::checked(chain)
+        let options = UrdfOptions { tip_link: tip_link.as_deref() };
+        let chain = HostChain::from_urdf_file(&path, options).map_err(|e| urdf_error(&shown, e))?;
+        let surface = geometry_from_urdf_file(&path, options);
+        Ok(Self::checked(chain)?.with_surface(surface.map(|g| g.geometry).map_err(|e| e.to_string())))
     }
 
     /// A robot from URDF text.
     #[staticmethod]
     #[pyo3(signature = (xml, *, tip_link = None))]
     fn from_urdf_string(xml: &str, tip_link: Option<String>) -> PyResult<Self> {
-        let chain = HostChain::from_urdf_str(xml, UrdfOptions { tip_link: tip_link.as_deref() })
-            .map_err(|e| urdf_error("<string>", e))?;
-        Self::checked(chain)
+        let options = UrdfOptions { tip_link: tip_link.as_deref() };
+        let chain = HostChain::from_urdf_str(xml, options).map_err(|e| urdf_error("<string>", e))?;
+        let surface = geometry_from_urdf_str(xml, options);
+        Ok(Self::checked(chain)?.with_surface(surface.map(|g| g.geometry).map_err(|e| e.to_string())))
     }
 
     /// A built-in model: "lab_2dof" (the thesis' lab arm) or "kraken_7dof".
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
         let chain = models::builtin(name).map_err(|e| err(format!("{name:?}: {e}")))?;
-        Self::checked(chain)
+        let surface = models::builtin_geometry(name).map_err(|e| e.to_string());
+        Ok(Self::checked(chain)?.with_surface(surface))
     }
 
     /// Names of the built-in models.
@@ -177,7 +184,11 @@ impl Robot {
     /// The same robot under another gravity (base frame, m/s²; default (0, 0, -9.80665)).
     fn with_gravity(&self, gravity: &Bound<'_, PyAny>) -> PyResult<Self> {
         let g = vector("gravity", gravity, 3)?;
-        Ok(Self { chain: self.chain.clone(), base: BaseMotion::fixed(Vec3::new(g[0], g[1], g[2])) })
+        Ok(Self {
+            chain: self.chain.clone(),
+            base: BaseMotion::fixed(Vec3::new(g[0], g[1], g[2])),
+            surface: self.surface.clone(),
+        })
     }
 
     /// Gravity the dynamics assume (base frame, m/s²), shape (3,).
@@ -323,6 +334,80 @@ impl Robot {
         })
     }
 
+    /// Where a single point contact with a pure force touches the arm, from the external
+    /// wrench on the arm (base frame about its origin, `[F; M]`, shape (6,) or (N, 6)) at
+    /// joint positions `q` ((n,) or (N, n)), and the external joint torques `tau_ext` when
+    /// known (same shape as `q`). The surface is the built-in model's or the URDF's
+    /// `<collision>` elements (meshes by their bounding capsule).
+    ///
+    /// Returns a dict of arrays, one entry per state (stacked along a first axis for N
+    /// states): `state` (0 located, 1 no force, 2 not a point force, 3 the line misses the
+    /// arm), `located` (bool), `link` (the 0-based link, -1 when not located), `point`,
+    /// `normal` (outward) and `force` (base frame, (3,) each), `line_moment` (N·m),
+    /// `miss` (m), `torque_residual` (N·m, NaN without torques), `next_candidate` (m),
+    /// `candidates`, `ambiguous` (bool). Thresholds: `min_force` (N), `max_miss` (m).
+    #[pyo3(signature = (q, wrench, tau_ext = None, *, min_force = LocatorConfig::DEFAULT.min_force_n, max_miss = LocatorConfig::DEFAULT.max_miss_m))]
+    fn locate_contact<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        wrench: &Bound<'py, PyAny>,
+        tau_ext: Option<&Bound<'py, PyAny>>,
+        min_force: f64,
+        max_miss: f64,
+    ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let geometry =
+            self.surface.as_ref().map_err(|why| err(format!("no surface to locate contacts on: {why}")))?;
+        if !(min_force.is_finite() && min_force > 0.0 && max_miss.is_finite() && max_miss >= 0.0) {
+            return Err(err("min_force must be positive and max_miss not negative"));
+        }
+        let config = LocatorConfig { min_force_n: min_force, max_miss_m: max_miss, ..LocatorConfig::DEFAULT };
+        let locator = ContactLocator::new(*geometry, config);
+        let n = self.chain.dof();
+        let q = input("q", q)?;
+        let stacked = q.shape.len() == 2;
+        let count = if stacked { q.shape[0] } else { 1 };
+        let want = |name: &str, width: usize, x: &crate::arrays::Input| -> PyResult<()> {
+            let ok = if stacked { x.shape == [count, width] } else { x.shape == [width] };
+            if ok {
+                check_finite(name, x)
+            } else {
+                let expect = if stacked { format!("({count}, {width})") } else { format!("({width},)") };
+                Err(err(format!(
+                    "{name}: expected shape {expect} for this {n}-joint robot, got {}",
+                    shape_str(&x.shape)
+                )))
+            }
+        };
+        if !matches!(q.shape.as_slice(), [d] | [_, d] if *d == n) {
+            return Err(err(format!("q: expected shape ({n},) or (N, {n}), got {}", shape_str(&q.shape))));
+        }
+        want("q", n, &q)?;
+        let w = input("wrench", wrench)?;
+        want("wrench", 6, &w)?;
+        let tau = tau_ext.map(|t| input("tau_ext", t)).transpose()?;
+        if let Some(t) = &tau {
+            want("tau_ext", n, t)?;
+        }
+        let chain = &self.chain;
+        let found: Vec<Contact> = py.detach(|| {
+            (0..count)
+                .map(|s| {
+                    let mut qs = V::zeros();
+                    qs.as_mut_slice()[..n].copy_from_slice(&q.data[s * n..(s + 1) * n]);
+                    let ws = kraken_dynamics::Wrench::from_column_slice(&w.data[s * 6..(s + 1) * 6]);
+                    let ts = tau.as_ref().map(|t| {
+                        let mut v = V::zeros();
+                        v.as_mut_slice()[..n].copy_from_slice(&t.data[s * n..(s + 1) * n]);
+                        v
+                    });
+                    locator.locate(chain, &qs, &ws, ts.as_ref())
+                })
+                .collect()
+        });
+        contacts_dict(py, &found, stacked)
+    }
+
     /// Geometric Jacobian of the tool origin, rows `[v; w]` in the base frame: shape
     /// (6, n) or (N, 6, n).
     fn jacobian<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
@@ -340,12 +425,77 @@ impl Robot {
         if chain.dof() == 0 {
             return Err(err("the model has no moving joints"));
         }
-        Ok(Self { chain, base: BaseMotion::fixed(Vec3::new(0.0, 0.0, -GRAVITY_EARTH)) })
+        Ok(Self {
+            chain,
+            base: BaseMotion::fixed(Vec3::new(0.0, 0.0, -GRAVITY_EARTH)),
+            surface: Err("the model has no surface".into()),
+        })
+    }
+
+    /// The same robot with `surface` for `locate_contact` (checked against its links).
+    pub(crate) fn with_surface(mut self, surface: Result<Geometry, String>) -> Self {
+        self.surface = surface.and_then(|g| {
+            g.check(self.chain.dof()).map_err(|e| e.to_string())?;
+            if g.is_empty() { Err("the URDF has no <collision> on the arm's links".into()) } else { Ok(g) }
+        });
+        self
     }
 
     pub(crate) fn kernel(&self, out_shape: Vec<usize>) -> Kernel<'_> {
         Kernel { robot: self, out_shape }
     }
+}
+
+/// `locate_contact`'s answer as a dict of numpy arrays.
+fn contacts_dict<'py>(
+    py: Python<'py>,
+    found: &[Contact],
+    stacked: bool,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    use pyo3::types::PyDictMethods;
+    let lead = |width: Option<usize>| {
+        let mut shape = if stacked { vec![found.len()] } else { vec![] };
+        shape.extend(width);
+        shape
+    };
+    let scalar = |f: &dyn Fn(&Contact) -> f64| output(py, lead(None), found.iter().map(f).collect());
+    let vec3 = |f: &dyn Fn(&Contact) -> Vec3| {
+        output(
+            py,
+            lead(Some(3)),
+            found.iter().flat_map(|c| f(c).iter().copied().collect::<Vec<_>>()).collect(),
+        )
+    };
+    let ints = |f: &dyn Fn(&Contact) -> i64| -> PyResult<Bound<'py, PyAny>> {
+        let a = numpy::ndarray::ArrayD::from_shape_vec(lead(None), found.iter().map(f).collect())
+            .map_err(|e| err(format!("internal shape error: {e}")))?;
+        Ok(numpy::IntoPyArray::into_pyarray(a, py).into_any())
+    };
+    let bools = |f: &dyn Fn(&Contact) -> bool| -> PyResult<Bound<'py, PyAny>> {
+        let a = numpy::ndarray::ArrayD::from_shape_vec(lead(None), found.iter().map(f).collect())
+            .map_err(|e| err(format!("internal shape error: {e}")))?;
+        Ok(numpy::IntoPyArray::into_pyarray(a, py).into_any())
+    };
+    let d = pyo3::types::PyDict::new(py);
+    let code = |s: ContactState| match s {
+        ContactState::Located => 0,
+        ContactState::NoForce => 1,
+        ContactState::NotPointForce => 2,
+        ContactState::Missed => 3,
+    };
+    d.set_item("state", ints(&|c| code(c.state))?)?;
+    d.set_item("located", bools(&|c| c.is_located())?)?;
+    d.set_item("link", ints(&|c| if c.is_located() { c.link as i64 } else { -1 })?)?;
+    d.set_item("point", vec3(&|c| c.point)?)?;
+    d.set_item("normal", vec3(&|c| c.normal)?)?;
+    d.set_item("force", vec3(&|c| c.force)?)?;
+    d.set_item("line_moment", scalar(&|c| c.line_moment_nm)?)?;
+    d.set_item("miss", scalar(&|c| c.miss_m)?)?;
+    d.set_item("torque_residual", scalar(&|c| c.torque_residual_nm)?)?;
+    d.set_item("next_candidate", scalar(&|c| c.next_candidate_m)?)?;
+    d.set_item("candidates", ints(&|c| c.candidates as i64)?)?;
+    d.set_item("ambiguous", bools(&|c| c.ambiguous)?)?;
+    Ok(d)
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -31,7 +31,13 @@ impl Identification {
     fn new(result: IdentificationResult, chain: &HostChain, path: &Path) -> PyResult<Self> {
         let identified = result.apply_to(chain, path).map_err(|e| err(e.to_string()))?;
         let g = result.gravity;
-        let model = Robot { chain: identified, base: BaseMotion::fixed(Vec3::new(g[0], g[1], g[2])) };
+        let model = Robot {
+            chain: identified,
+            base: BaseMotion::fixed(Vec3::new(g[0], g[1], g[2])),
+            surface: Err(
+                "an identified model carries no surface: locate with the model it was identified from".into(),
+            ),
+        };
         let l = result.layout;
         let offset = match &result.offset {
             Some(o) => o.values,

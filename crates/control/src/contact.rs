@@ -233,13 +233,19 @@ impl ContactLocator {
         let poses = &poses[..chain.dof()];
         let mut found = [NO_CANDIDATE; MAX_COLLIDERS];
         let mut n = 0;
-        for (k, c) in self.geometry.colliders().iter().enumerate() {
-            let Some(link_pose) = poses.get(c.link) else { continue };
-            if let Some(cand) = self.candidate(k, &c.pose_in_base(link_pose), &p0, &d)
-                && self.on_outer_surface(poses, k, &cand.point)
-            {
-                found[n] = Candidate { link: c.link, ..cand };
-                n += 1;
+        // Entry points first; near misses only when the line enters no collider.
+        for near in [false, true] {
+            for (k, c) in self.geometry.colliders().iter().enumerate() {
+                let Some(link_pose) = poses.get(c.link) else { continue };
+                if let Some(cand) = self.candidate(k, &c.pose_in_base(link_pose), &p0, &d, near)
+                    && self.on_outer_surface(poses, k, &cand.point)
+                {
+                    found[n] = Candidate { link: c.link, ..cand };
+                    n += 1;
+                }
+            }
+            if n > 0 {
+                break;
             }
         }
         let found = &mut found[..n];
@@ -283,13 +289,15 @@ impl ContactLocator {
     }
 
     /// The entry point of the line `p0 + l d` into collider `k` (its frame `x` in the
-    /// base), or the nearest surface point when the line passes within `max_miss_m`.
-    fn candidate(&self, k: usize, x: &Pose, p0: &Vec3, d: &Vec3) -> Option<Candidate> {
+    /// base), or with `near` the nearest surface point when the line passes within
+    /// `max_miss_m`.
+    fn candidate(&self, k: usize, x: &Pose, p0: &Vec3, d: &Vec3, near: bool) -> Option<Candidate> {
         let shape = &self.geometry.colliders()[k].shape;
         let r = x.rotation.matrix();
         let o = r.tr_mul(&(p0 - x.translation.vector));
         let dl = r.tr_mul(d);
-        if let Some((t0, _)) = shape.line_interval(&o, &dl) {
+        if !near {
+            let (t0, _) = shape.line_interval(&o, &dl)?;
             let local = o + dl * t0;
             return Some(Candidate {
                 point: p0 + d * t0,
@@ -303,6 +311,10 @@ impl ContactLocator {
         // golden-section search about the point nearest the shape's centre finds its least.
         let centre = -o.dot(&dl);
         let reach = shape.bounding_radius() + self.config.max_miss_m;
+        // Too far to be a near miss, or entered (where another collider hides the entry).
+        if (o + dl * centre).norm() > reach || shape.line_interval(&o, &dl).is_some() {
+            return None;
+        }
         let (mut a, mut b) = (centre - reach, centre + reach);
         let g = 0.5 * (libm::sqrt(5.0) - 1.0);
         let sd = |t: f64| shape.signed_distance(&(o + dl * t));
