@@ -344,9 +344,12 @@ fn nan_and_infinity_are_refused_with_every_output_at_0_v() {
     let card = card(Q8Config::DEFAULT);
     let mut drives = enabled(&card, joints::<3>());
     drives.command_volts(&[3.0, -2.0, 1.0]).unwrap();
+    let reloads = fake(&card, |f| f.watchdog_reloads());
     let e = drives.command_volts(&[1.0, f64::NAN, 1.0]).unwrap_err();
     assert_eq!((e, e.kind()), (Q8Error::NotFinite { joint: 1 }, ErrorKind::OutOfRange));
     assert_eq!(fake(&card, |f| f.outputs_volts()), [0.0; 8]);
+    // Only a healthy command refreshes the watchdog.
+    assert_eq!(fake(&card, |f| f.watchdog_reloads()), reloads);
 
     drives.command_volts(&[3.0, -2.0, 1.0]).unwrap();
     let e = drives.command_volts(&[f64::INFINITY, 0.0, f64::NEG_INFINITY]).unwrap_err();

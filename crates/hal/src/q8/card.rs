@@ -617,7 +617,8 @@ impl<M: Mmio> Q8<M> {
         if self.watchdog_expired() {
             return Err(self.on_watchdog_expired());
         }
-        self.refresh_watchdog();
+        // A command that is not finite sets 0 V and does not refresh the watchdog: only a
+        // healthy command keeps the drives alive.
         let (volts, clamped) = match clamp_volts(volts, &[self.config.volt_limit; N]) {
             Ok(ok) => ok,
             Err(NonFiniteVolts { joint }) => {
@@ -625,6 +626,7 @@ impl<M: Mmio> Q8<M> {
                 return Err(Q8Error::NotFinite { joint });
             }
         };
+        self.refresh_watchdog();
         let mut codes = self.codes;
         for (ch, &v) in channels.iter().zip(&volts) {
             codes[ch.dac] = volts_to_code(v);

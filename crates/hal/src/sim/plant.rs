@@ -460,12 +460,12 @@ impl<const N: usize> SimArm<N> {
         if !self.enabled {
             return Err(SimError::NotEnabled);
         }
-        // The command reached the drives (a refused value too: it sets 0 V), as the Q8
-        // refreshes its watchdog before it checks the values.
-        self.steps_since_command = 0;
+        // Only a healthy command refreshes the watchdog (as on the Q8): a refused value sets
+        // 0 V and lets it run on.
         let limits = core::array::from_fn(|i| self.cfg.motors[i].drive.volt_limit);
         match clamp_volts(volts, &limits) {
             Ok((volts, clamped)) => {
+                self.steps_since_command = 0;
                 self.volts = volts;
                 Ok(clamped)
             }
