@@ -301,6 +301,7 @@ impl<const N: usize> CtrlState<N> {
             faults,
             stop,
             soft_limited,
+            contact,
         } = s;
         let d = PyDict::new(py);
         d.set_item("time", time_s)?;
@@ -319,6 +320,12 @@ impl<const N: usize> CtrlState<N> {
         d.set_item("faults", faults.iter().map(|f| f.name()).collect::<Vec<_>>())?;
         d.set_item("stop", stop.map(|c| c.number()))?;
         d.set_item("soft_limited", (0..N).filter(|j| soft_limited & (1 << j) != 0).collect::<Vec<_>>())?;
+        // The contact: its state's name, and where (None when not located).
+        d.set_item("contact_state", contact.state.name())?;
+        let located = contact.is_located();
+        d.set_item("contact_link", located.then_some(contact.link))?;
+        d.set_item("contact_point", located.then(|| vec1(py, contact.point.as_slice())))?;
+        d.set_item("contact_force", located.then(|| vec1(py, contact.force.as_slice())))?;
         Ok(Some(d))
     }
 }

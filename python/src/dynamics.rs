@@ -7,7 +7,7 @@
 
 use crate::arrays::{Input, check_finite, input, output, shape_str, vec1, vector};
 use crate::errors::err;
-use kraken_control::contact::{Contact, ContactLocator, ContactState, LocatorConfig};
+use kraken_control::contact::{Contact, ContactLocator, LocatorConfig};
 use kraken_dynamics::geometry::Geometry;
 use kraken_dynamics::urdf::{UrdfError, UrdfOptions, geometry_from_urdf_file, geometry_from_urdf_str};
 use kraken_dynamics::{
@@ -477,13 +477,7 @@ fn contacts_dict<'py>(
         Ok(numpy::IntoPyArray::into_pyarray(a, py).into_any())
     };
     let d = pyo3::types::PyDict::new(py);
-    let code = |s: ContactState| match s {
-        ContactState::Located => 0,
-        ContactState::NoForce => 1,
-        ContactState::NotPointForce => 2,
-        ContactState::Missed => 3,
-    };
-    d.set_item("state", ints(&|c| code(c.state))?)?;
+    d.set_item("state", ints(&|c| i64::from(c.state.code()))?)?;
     d.set_item("located", bools(&|c| c.is_located())?)?;
     d.set_item("link", ints(&|c| if c.is_located() { c.link as i64 } else { -1 })?)?;
     d.set_item("point", vec3(&|c| c.point)?)?;

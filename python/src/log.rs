@@ -129,6 +129,12 @@ pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyD
         "acceleration",
         rows(py, TOPIC_CYCLE, "acceleration", n, c.iter().map(|m| m.acceleration.as_slice()))?,
     )?;
+    d.set_item("contact_state", PyArray1::from_iter(py, c.iter().map(|m| m.contact_state)))?;
+    d.set_item("contact_link", PyArray1::from_iter(py, c.iter().map(|m| m.contact_link)))?;
+    let point: Vec<f64> = c.iter().flat_map(|m| m.contact_point).collect();
+    d.set_item("contact_point", mat2(py, c.len(), 3, point)?)?;
+    let force: Vec<f64> = c.iter().flat_map(|m| m.contact_force).collect();
+    d.set_item("contact_force", mat2(py, c.len(), 3, force)?)?;
     out.set_item(TOPIC_CYCLE, d)?;
     Ok(out)
 }

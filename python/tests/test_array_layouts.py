@@ -174,9 +174,10 @@ def controller_call(x: dict[str, Any]):
     a move, every torque it returns."""
     ctrl = kraken.Controller(LAB, kp=x["kp"], kd=x["kd"], tare_cycles=20)
     out = []
-    for k in range(60):
+    # The tare: 0.1 s while the sensor's filter settles, then 20 cycles.
+    for k in range(110):
         out.append(ctrl.step(0.002 * (k + 1), x["q0"], x["wrench"]))
-        if k == 30:
+        if k == 80:
             ctrl.start("position")
             ctrl.move_to(x["target"], 2.0)
     return np.array(out)
@@ -203,6 +204,24 @@ def sim_call(x: dict[str, Any]):
     sim.set_state(x["q0"], x["qd"])
     sim.step(0.01)
     return (*a, sim.q, sim.qd, sim.read_wrench())
+
+
+def contact_inputs(rng: np.random.Generator, exact: bool) -> dict[str, np.ndarray]:
+    """Pushes on the lab arm: wrenches of a force at a point (whole newtons and points on an
+    eighth-of-a-metre grid when exact, so the wrench is exact too), with joint torques."""
+    q = rng.uniform([-2.0, -1.5], [2.0, 1.5], (6, 2))
+    f = rng.uniform(-20, 20, (6, 3))
+    p = rng.uniform(-0.3, 0.3, (6, 3)) + [0.0, 0.0, 0.3]
+    if exact:
+        q, f, p = np.round(q), np.round(f), np.round(p * 8) / 8
+    w = np.concatenate([f, np.cross(p, f)], axis=1)
+    tau = np.round(rng.uniform(-3, 3, (6, 2))) if exact else rng.uniform(-3, 3, (6, 2))
+    return {"q": q, "wrench": w, "tau": tau}
+
+
+def contact_call(x: dict[str, Any]):
+    c = LAB.locate_contact(x["q"], x["wrench"], x["tau"])
+    return tuple(np.asarray(c[k], dtype=float) for k in sorted(c))
 
 
 def gravity_inputs(rng: np.random.Generator, exact: bool) -> dict[str, np.ndarray]:
@@ -254,6 +273,7 @@ CASES: list[Case] = [
         ),
     ),
     Case("identify", ["identify"], identify_inputs, identify_call),
+    Case("Robot.locate_contact", ["Robot.locate_contact"], contact_inputs, contact_call),
     Case(
         "Controller",
         ["Controller.__init__", "Controller.step", "Controller.move_to"],

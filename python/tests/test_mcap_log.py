@@ -61,6 +61,10 @@ def expected(k: int) -> dict:
         "wrench_raw": [0.1 * j + 0.002 * kf for j in range(6)],
         "wrench_ext": [0.001 * kf - 0.2 * j for j in range(6)],
         "tool_force": [0.5 * j - 0.0001 * kf for j in range(3)],
+        "contact_state": 1 if k < 600 else 0,
+        "contact_link": -1 if k < 600 else 1,
+        "contact_point": [0.0, 0.0, 0.0] if k < 600 else [0.2, -0.001 * kf, 0.3],
+        "contact_force": [0.0, 0.0, 0.0] if k < 600 else [0.0, 0.01 * kf, -5.0],
     }
 
 
@@ -188,6 +192,10 @@ def test_every_field_of_every_topic(log_path: Path) -> None:
                     "unexplained",
                     "tool_force",
                     "volts",
+                    "contact_state",
+                    "contact_link",
+                    "contact_point",
+                    "contact_force",
                 ):
                     assert getattr(msg, field) == e[field], (k, field)
                 assert msg.acceleration == e["qdd"]

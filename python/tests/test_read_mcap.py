@@ -53,6 +53,8 @@ def check_against_formulas(log: dict, count: int) -> None:
     assert np.array_equal(c["tool_force"], [x["tool_force"] for x in e])
     assert np.array_equal(c["volts"], [x["volts"] for x in e])
     assert np.array_equal(c["acceleration"], [x["qdd"] for x in e])
+    for field in ("contact_state", "contact_link", "contact_point", "contact_force"):
+        assert np.array_equal(c[field], [x[field] for x in e]), field
 
 
 def test_whole_log(sample_log: Path) -> None:
@@ -73,8 +75,9 @@ def test_truncated_log_returns_the_intact_chunks(sample_log: Path, tmp_path: Pat
     assert log["truncated"] is True
     assert isinstance(log["truncation"], str) and log["truncation"]
     count = len(log["/joint_states"]["t"])
-    # Chunks of 250 cycles: at least one intact, not all of them.
-    assert count % 250 == 0 and 250 <= count < CYCLES
+    # Chunks of 250 cycles: at least one intact, not all of them (the reader decompresses
+    # as it reads, so the cut chunk's whole samples before the cut come back too).
+    assert 250 <= count < CYCLES
     assert all(len(log[t]["t"]) == count for t in ("/joint_commands", "/base_wrench", "/external_wrench", "/kraken/cycle"))
     check_against_formulas(log, count)
     assert log["joint_names"] == NAMES

@@ -44,6 +44,8 @@ pub enum ContactState {
     NotPointForce,
     /// The line of action passes no link within [`LocatorConfig::max_miss_m`].
     Missed,
+    /// The controller has no surface to locate on ([`crate::Controller::set_surface`]).
+    NoSurface,
 }
 
 impl ContactState {
@@ -54,6 +56,19 @@ impl ContactState {
             ContactState::NoForce => "no force",
             ContactState::NotPointForce => "not a point force",
             ContactState::Missed => "line misses the arm",
+            ContactState::NoSurface => "no surface",
+        }
+    }
+
+    /// The code the telemetry carries: 0 located, 1 no force, 2 not a point force, 3 the
+    /// line misses the arm, 4 no surface.
+    pub const fn code(self) -> u8 {
+        match self {
+            ContactState::Located => 0,
+            ContactState::NoForce => 1,
+            ContactState::NotPointForce => 2,
+            ContactState::Missed => 3,
+            ContactState::NoSurface => 4,
         }
     }
 }

@@ -14,6 +14,7 @@
 //! fault's safe state is to hold the present position or to switch the drives off.
 
 use crate::admittance::{Admittance, AdmittanceLimits, AxisParams, ParamError};
+use crate::contact::{Contact, ContactLocator, ContactState, LocatorConfig};
 use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
 use crate::impedance::LiveImpedance;
@@ -21,6 +22,7 @@ pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
 use crate::safety::{ClearRefused, Fault, FaultSet, Heartbeat, StopCategory, Supervisor};
 use crate::stop::{Stop, StopConfig, StopOutput};
 use crate::trajectory::{Setpoint, Trajectory};
+use kraken_dynamics::geometry::{Geometry, GeometryError};
 use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, ToolKinematics, Vec3, Wrench};
 use kraken_hal::lowpass::TwoPole;
 use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, ForceTorqueSensor, MotorDrives};
@@ -420,6 +422,9 @@ pub struct CycleSample<const N: usize> {
     pub stop: Option<StopCategory>,
     /// Joints held at a soft limit this cycle, bit `j` for joint `j`.
     pub soft_limited: u32,
+    /// Where the arm is touched ([`Controller::set_surface`]): located from the external
+    /// wrench low-passed like the tool force, in ready and running.
+    pub contact: Contact,
 }
 
 /// One cycle's force/torque reading.
@@ -460,6 +465,9 @@ pub struct Controller<const N: usize> {
     model_estimator: JointEstimator<N>,
     /// Low-pass of the tool force and joint torques fed to the admittance and the reflex.
     force_filter: LowPass<3>,
+    /// The external wrench for the contact locator, low-passed like the tool force.
+    contact_filter: LowPass<6>,
+    locator: Option<ContactLocator>,
     torque_filter: LowPass<N>,
     last_q: Option<[f64; N]>,
     /// Sum of the unexplained base wrench (base frame) over the tare so far.
@@ -515,6 +523,8 @@ impl<const N: usize> Controller<N> {
             estimator: JointEstimator::new(cfg.dt_s, cfg.estimator_bandwidth_hz),
             model_estimator: JointEstimator::new(cfg.dt_s, cfg.model_bandwidth_hz),
             force_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
+            contact_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
+            locator: None,
             torque_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             external: ExternalWrenchEstimator::new(cfg.sensor_in_base),
             cartesian: Admittance::new(cfg.cartesian, cfg.admittance_limits)?,
@@ -545,6 +555,17 @@ impl<const N: usize> Controller<N> {
             chain,
             cfg,
         })
+    }
+
+    /// Locate contacts on `geometry` from now on (every cycle in ready and running, with
+    /// the base sensor alone), with `config`'s thresholds.
+    ///
+    /// # Errors
+    /// [`GeometryError::NoSuchLink`] for a collider on a link the chain does not have.
+    pub fn set_surface(&mut self, geometry: Geometry, config: LocatorConfig) -> Result<(), GeometryError> {
+        geometry.check(self.chain.dof())?;
+        self.locator = Some(ContactLocator::new(geometry, config));
+        Ok(())
     }
 
     /// The phase.
@@ -650,6 +671,7 @@ impl<const N: usize> Controller<N> {
                 // The force filters froze with the fault (no estimate while stopped): what
                 // they held then must not trip the reflex again in ready.
                 self.force_filter.reset();
+                self.contact_filter.reset();
                 self.torque_filter.reset();
                 self.drives_wanted = true;
                 self.late_cycles = 0;
@@ -708,6 +730,7 @@ impl<const N: usize> Controller<N> {
     fn begin_tare(&mut self) {
         self.hold_here();
         self.force_filter.reset();
+        self.contact_filter.reset();
         self.torque_filter.reset();
         self.tare_sum = [0.0; 6];
         self.tare_count = 0;
@@ -788,6 +811,7 @@ impl<const N: usize> Controller<N> {
         // joints, computed once for the estimate and the mode.
         let tool = self.chain.tool_kinematics(&q);
         let est = self.estimate_external(&reading, &q, &tool);
+        let contact = self.locate_contact(&q, &est);
         let torque = self.control_law(&q, &qd, &tool, &est);
         let volts = self.volts_for(&torque);
         let volts = self.command_drives(drives, volts);
@@ -808,6 +832,19 @@ impl<const N: usize> Controller<N> {
             faults: self.supervisor.latched(),
             stop: self.stop_category(),
             soft_limited: self.soft_limited,
+            contact,
+        }
+    }
+
+    /// The contact of this cycle's external wrench, low-passed; none before the tare, in
+    /// a fault, and without a surface.
+    fn locate_contact(&mut self, q: &JointVector<N>, est: &ExternalEstimate<N>) -> Contact {
+        let w = self.contact_filter.update(&core::array::from_fn(|k| est.wrench_base[k]));
+        let live = matches!(self.phase, Phase::Ready | Phase::Running(_));
+        match &self.locator {
+            Some(locator) if live => locator.locate(&self.chain, q, &Wrench::from(w), None),
+            Some(_) => Contact::none(ContactState::NoForce, Vec3::zeros(), f64::NAN),
+            None => Contact::none(ContactState::NoSurface, Vec3::zeros(), f64::NAN),
         }
     }
 

@@ -282,3 +282,52 @@ fn pushes_on_the_7_joint_arm_are_located() {
         right_t * 100.0
     );
 }
+
+/// The cycle itself locates: with the lab arm's surface set, a 5 N push on the bar shows
+/// in every cycle's sample as a contact on link 2 within a millimetre of the point, and
+/// none before the push.
+#[test]
+fn the_cycle_publishes_where_the_arm_is_touched() {
+    let chain = models::lab_2dof();
+    let mut sim_cfg = SimConfig::new(chain.clone());
+    sim_cfg.initial_q = [0.3, 1.2];
+    let point_link = Vec3::new(-0.12, 0.0, 0.064);
+    let q0 = JointVector::<2>::from(sim_cfg.initial_q);
+    let pose = chain.link_poses(&q0)[1];
+    let force = pose.rotation * Vec3::new(0.0, 0.0, -5.0);
+    sim_cfg.world.forces[0] = Some(ScriptedForce {
+        link: 1,
+        point_link,
+        force_base: force,
+        start_s: 1.0,
+        hold_s: 60.0,
+        ramp_s: 0.05,
+    });
+    let sim = RefCell::new(SimArm::new(sim_cfg));
+    let mut ctrl = Controller::new(chain.clone(), ControllerConfig::lab()).unwrap();
+    ctrl.set_surface(models::lab_2dof_geometry(), LocatorConfig::DEFAULT).unwrap();
+    let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
+    sensor.set_filter(FilterStage::F1).unwrap();
+    let mut errors = Vec::new();
+    for k in 0..1000 {
+        let s = ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        sim.borrow_mut().advance(DT);
+        let t = f64::from(k) * DT;
+        if (0.4..0.95).contains(&t) {
+            assert!(!s.contact.is_located(), "located before the push at {t} s: {:?}", s.contact);
+        }
+        if t > 1.5 {
+            assert!(s.contact.is_located() && s.contact.link == 1, "{t} s: {:?}", s.contact);
+            let truth = chain.link_poses(sim.borrow().q())[1].transform_point(&point_link.into()).coords;
+            errors.push((s.contact.point - truth).norm());
+            assert!((s.contact.force - force).norm() < 0.2, "{:?}", s.contact.force);
+        }
+    }
+    let worst = errors.iter().copied().fold(0.0, f64::max);
+    println!(
+        "cycle's contact during the push: worst error {:.2} mm over {} cycles",
+        worst * 1e3,
+        errors.len()
+    );
+    assert!(worst < 1e-3, "worst {worst} m");
+}

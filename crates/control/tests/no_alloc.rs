@@ -4,6 +4,7 @@
 //! the operator's heartbeat required and sent every cycle, and a soft limit reached.
 
 use core::cell::RefCell;
+use kraken_control::contact::LocatorConfig;
 use kraken_control::safety::Heartbeat;
 use kraken_control::{Command, Controller, ControllerConfig, Mode, StopCategory};
 use kraken_dynamics::{Vec3, models};
@@ -40,7 +41,11 @@ fn thousands_of_cycles_allocate_nothing() {
     let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
     let heartbeat = Some(Heartbeat { timeout_s: 0.1, category: StopCategory::Stop2 });
     let mut ctrl = Controller::new(chain, ControllerConfig { heartbeat, ..ControllerConfig::lab() }).unwrap();
+    // The contact locator too, with a threshold under the push.
+    let locate = LocatorConfig { min_force_n: 0.3, ..LocatorConfig::DEFAULT };
+    ctrl.set_surface(models::lab_2dof_geometry(), locate).unwrap();
     let mut soft_limited = 0;
+    let mut located = 0;
 
     let start = allocations();
     let mut cycles = 0;
@@ -50,6 +55,7 @@ fn thousands_of_cycles_allocate_nothing() {
             ctrl.command(Command::Heartbeat).unwrap();
             let s = ctrl.step(&mut sensor, &mut enc, &mut drives, late);
             soft_limited += usize::from(s.soft_limited != 0);
+            located += usize::from(s.contact.is_located());
             std::hint::black_box(&s);
             sim.borrow_mut().advance(0.002);
             cycles += 1;
@@ -80,4 +86,5 @@ fn thousands_of_cycles_allocate_nothing() {
     assert_eq!(allocations() - start, 0, "the cycle allocated");
     assert!(soft_limited > 10, "the push reached the soft limit in {soft_limited} cycles");
     assert!(cycles > 4000, "{cycles} cycles");
+    assert!(located > 100, "the push was located in {located} cycles");
 }

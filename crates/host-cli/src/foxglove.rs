@@ -394,6 +394,10 @@ struct Cycle<'a> {
     tool_force: [f64; 3],
     volts: &'a [f64],
     acceleration: &'a [f64],
+    contact_state: u32,
+    contact_link: i32,
+    contact_point: [f64; 3],
+    contact_force: [f64; 3],
 }
 
 impl<'a> Cycle<'a> {
@@ -423,6 +427,10 @@ impl<'a> Cycle<'a> {
             volts,
             tool_force,
             unexplained,
+            contact_state,
+            contact_link,
+            contact_point,
+            contact_force,
             timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns },
         } = s;
         Self {
@@ -446,6 +454,10 @@ impl<'a> Cycle<'a> {
             tool_force: *tool_force,
             volts: &volts[..n],
             acceleration: &qdd[..n],
+            contact_state: *contact_state,
+            contact_link: *contact_link,
+            contact_point: *contact_point,
+            contact_force: *contact_force,
         }
     }
 }
@@ -619,6 +631,10 @@ fn cycle_schema() -> serde_json::Value {
             "tool_force": numbers("base frame, N"),
             "volts": numbers("drive commands, V"),
             "acceleration": numbers("rad/s²"),
+            "contact_state": int("0 located, 1 no force, 2 not a point force, 3 line misses the arm, 4 no surface"),
+            "contact_link": int("link touched, 0-based; -1 when not located"),
+            "contact_point": numbers("base frame, m; zero when not located"),
+            "contact_force": numbers("base frame, N; zero when not located"),
         }
     })
 }

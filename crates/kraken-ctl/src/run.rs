@@ -7,9 +7,11 @@ use crate::rt::{self, Histogram, Periodic, RtStatus};
 use crate::scenario::{Action, Scenario};
 use anyhow::{Context, Result, bail};
 use kraken_control::admittance::AxisParams;
+use kraken_control::contact::LocatorConfig;
 use kraken_control::cycle::ImpedanceParams;
 use kraken_control::{Command, Controller, ControllerConfig, CycleSample, Fault, Mode, Phase};
-use kraken_dynamics::urdf::UrdfOptions;
+use kraken_dynamics::geometry::Geometry;
+use kraken_dynamics::urdf::{UrdfOptions, geometry_from_urdf_file};
 use kraken_dynamics::{Chain, HostChain, JointLimits, Vec3, models};
 use kraken_formats::excitation::ExcitationFile;
 use kraken_formats::identification::IdentificationResult;
@@ -131,6 +133,43 @@ pub(crate) fn load_model(cfg: &Config) -> Result<(String, HostChain)> {
     let name = cfg.model.name.clone().unwrap_or_default();
     let chain = models::builtin(&name).with_context(|| format!("model.name {name}"))?;
     Ok((name, chain))
+}
+
+/// The arm's surface for the contact locator: the built-in model's, or the URDF's
+/// `<collision>` elements (what was approximated or left out said on stderr); `None`, with
+/// the reason on stderr, when there is none: the run goes on without contact location.
+fn contact_surface(cfg: &Config) -> Option<Geometry> {
+    let found = match &cfg.model.urdf {
+        Some(path) => {
+            let opts = UrdfOptions { tip_link: cfg.model.tip_link.as_deref() };
+            geometry_from_urdf_file(path, opts).map_err(|e| e.to_string()).map(|u| {
+                for note in &u.notes {
+                    eprintln!("kraken-ctl: contact location: {note}");
+                }
+                if !u.uncovered.is_empty() {
+                    eprintln!(
+                        "kraken-ctl: contact location: no <collision> on {}: contacts there are not located",
+                        u.uncovered.join(", ")
+                    );
+                }
+                u.geometry
+            })
+        }
+        None => {
+            models::builtin_geometry(cfg.model.name.as_deref().unwrap_or_default()).map_err(|e| e.to_string())
+        }
+    };
+    match found {
+        Ok(g) if !g.is_empty() => Some(g),
+        Ok(_) => {
+            eprintln!("kraken-ctl: contact location off: the model has no <collision> on its moving links");
+            None
+        }
+        Err(e) => {
+            eprintln!("kraken-ctl: contact location off: {e}");
+            None
+        }
+    }
 }
 
 /// Run the configured job.
@@ -279,7 +318,10 @@ fn run_n<const N: usize>(
         ScenarioKind::Poses => poses_scenario(cfg, &soft_limited(cfg, &chain)?)?,
         ScenarioKind::Default => Scenario::default_run(mode, push, chain.joints()[0].limits.velocity),
     };
-    let ctrl = Controller::new(model, ctrl_cfg).context("controller configuration")?;
+    let mut ctrl = Controller::new(model, ctrl_cfg).context("controller configuration")?;
+    if let Some(surface) = contact_surface(cfg) {
+        ctrl.set_surface(surface, LocatorConfig::DEFAULT).context("the model's collision surface")?;
+    }
     match cfg.hal.backend {
         Backend::Sim => {
             // Before the simulated card exists, its log is created or its services offered.

@@ -36,6 +36,11 @@ fn sample(k: u64) -> TelemetrySample {
         soft_limited: if (400..500).contains(&k) { 0b10 } else { 0 },
         warnings: u32::from(k >= 950),
         unexplained: (k % 100) as f64 / 100.0,
+        // Touched on link 2 from cycle 600 on (located), before that no force.
+        contact_state: if k < 600 { 1 } else { 0 },
+        contact_link: if k < 600 { -1 } else { 1 },
+        contact_point: if k < 600 { [0.0; 3] } else { [0.2, -0.001 * kf, 0.3] },
+        contact_force: if k < 600 { [0.0; 3] } else { [0.0, 0.01 * kf, -5.0] },
         timing: CycleTiming {
             wake_late_ns: (1000 + k % 50) as u32,
             compute_ns: (20_000 + 3 * k) as u32,

@@ -107,6 +107,11 @@ telemetry_sample! {
     /// Warnings of the run that are not faults (logging is not safety), bit [`WARN_LOG_FAILED`]:
     /// the log writer stopped on an error.
     warnings: u32 = 0, unit "", single, log [TOPIC_CYCLE."warnings"];
+    /// Where the arm is touched: 0 located, 1 no force, 2 not a point force, 3 the line of
+    /// action misses the arm, 4 no surface to locate on.
+    contact_state: u32 = 4, unit "", single, log [TOPIC_CYCLE."contact_state"];
+    /// The link touched, 0-based (link `i` moves with joint `i`); -1 when not located.
+    contact_link: i32 = -1, unit "", single, log [TOPIC_CYCLE."contact_link"];
     /// Measured joint positions (rad).
     q: [f64; MAX_DOF] = [0.0; MAX_DOF], unit "rad", joints, log [TOPIC_JOINT_STATES."position"];
     /// Estimated joint rates (rad/s).
@@ -128,6 +133,10 @@ telemetry_sample! {
     tool_force: [f64; 3] = [0.0; 3], unit "N", single, log [TOPIC_CYCLE."tool_force"];
     /// Share of the external wrench a tool force cannot explain (0..1).
     unexplained: f64 = 0.0, unit "", single, log [TOPIC_CYCLE."unexplained"];
+    /// The contact point, base frame (m); zero when not located.
+    contact_point: [f64; 3] = [0.0; 3], unit "m", single, log [TOPIC_CYCLE."contact_point"];
+    /// The force at the contact point, base frame (N); zero when not located.
+    contact_force: [f64; 3] = [0.0; 3], unit "N", single, log [TOPIC_CYCLE."contact_force"];
     /// Loop timing.
     timing: CycleTiming = CycleTiming::default(), unit "ns", single, log [TOPIC_CYCLE."wake_late_ns",
         TOPIC_CYCLE."compute_ns", TOPIC_CYCLE."period_ns", TOPIC_CYCLE."overruns"];
@@ -170,7 +179,10 @@ impl TelemetrySample {
             faults,
             stop,
             soft_limited,
+            contact,
         } = *s;
+        let located = contact.is_located();
+        let v3 = |v: kraken_dynamics::Vec3| if located { [v.x, v.y, v.z] } else { [0.0; 3] };
         let mode = match phase {
             kraken_control::Phase::Running(m) => m as u8,
             _ => 255,
@@ -187,6 +199,8 @@ impl TelemetrySample {
             sensor_counter: u32::from(sensor_counter),
             soft_limited,
             warnings: 0,
+            contact_state: u32::from(contact.state.code()),
+            contact_link: if located { i32::try_from(contact.link).unwrap_or(i32::MAX) } else { -1 },
             q: pad(&q),
             qd: pad(&qd),
             qdd: pad(&qdd),
@@ -197,6 +211,8 @@ impl TelemetrySample {
             wrench_ext,
             tool_force,
             unexplained,
+            contact_point: v3(contact.point),
+            contact_force: v3(contact.force),
             timing,
         }
     }

@@ -49,6 +49,10 @@ fn sample(cycle: u64) -> TelemetrySample {
         wrench_ext: core::array::from_fn(|i| -8.0 - i as f64 - c),
         tool_force: core::array::from_fn(|i| 9.5 + i as f64 + c),
         unexplained: 0.25,
+        contact_state: 0,
+        contact_link: 3 + cycle as i32,
+        contact_point: core::array::from_fn(|i| 0.125 * i as f64 + c),
+        contact_force: core::array::from_fn(|i| 10.5 + i as f64 - c),
         timing: CycleTiming { wake_late_ns: 11, compute_ns: 12, period_ns: 2_000_013, overruns: 14 },
     }
 }

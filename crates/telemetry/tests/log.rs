@@ -342,6 +342,38 @@ fn a_copy_cut_inside_the_last_chunk_reads_back_its_intact_chunks() {
     assert_eq!(log.samples(), data[..400]);
 }
 
+/// Cut anywhere, a log reads back as whole samples: every topic the same length, each a
+/// prefix of what was written (a chunk cut in its middle gives back the zstd blocks before
+/// the cut, and a block may end inside a sample: that sample is dropped on every topic).
+#[test]
+fn a_log_cut_anywhere_reads_back_whole_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("whole.mcap");
+    // Chunks of 1000 samples (about 0.7 MB raw): several zstd blocks each.
+    let data = samples(3000, 5);
+    write_all(&path, &data, LogOptions { chunk_samples: 1000, ..fast() });
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    let mut partial = 0;
+    for k in 1..200 {
+        let at = bytes.len() * k / 200;
+        std::fs::write(&cut, &bytes[..at]).unwrap();
+        let Ok(log) = read_log(&cut) else { continue };
+        let n = log.cycles.len();
+        for m in [
+            log.joint_states.len(),
+            log.joint_commands.len(),
+            log.base_wrench.len(),
+            log.external_wrench.len(),
+        ] {
+            assert_eq!(m, n, "cut at {at}: topics of unequal length");
+        }
+        assert_eq!(log.samples(), data[..n], "cut at {at}");
+        partial += usize::from(n % 1000 != 0);
+    }
+    assert!(partial > 0, "no cut gave back part of a chunk: the test does not test that");
+}
+
 #[test]
 fn a_crash_loses_only_the_open_chunk() {
     let dir = tempfile::tempdir().unwrap();
@@ -511,4 +543,47 @@ fn the_file_is_what_foxglove_and_ros2_expect() {
         assert_eq!(m.sequence as u64, s.cycle);
         assert_eq!(&m.data[..4], &[0, 1, 0, 0]);
     }
+}
+
+/// A Cycle message of a log written before the contact fields existed (it ends after the
+/// accelerations) reads with "no surface" and no contact; one of today's layout round-trips.
+#[test]
+fn cycle_messages_without_the_contact_fields_still_read() {
+    use kraken_telemetry::log::CycleMsg;
+    let msg = CycleMsg {
+        stamp_ns: 7,
+        frame_id: "base".into(),
+        cycle: 3,
+        phase: 3,
+        mode: 2,
+        stop: 255,
+        faults: 0,
+        sensor_counter: 9,
+        soft_limited: 0,
+        warnings: 0,
+        wake_late_ns: 1,
+        compute_ns: 2,
+        period_ns: 3,
+        overruns: 0,
+        unexplained: 0.5,
+        tool_force: [1.0, 2.0, 3.0],
+        volts: vec![0.1, 0.2],
+        acceleration: vec![0.3, 0.4],
+        contact_state: 0,
+        contact_link: 1,
+        contact_point: [0.1, 0.2, 0.3],
+        contact_force: [4.0, 5.0, 6.0],
+    };
+    let mut buf = Vec::new();
+    msg.to_cdr(&mut buf);
+    assert_eq!(CycleMsg::from_cdr(&buf).unwrap(), msg);
+    // The old layout: the same bytes without the 56 of the contact fields.
+    buf.truncate(buf.len() - 56);
+    let old = CycleMsg::from_cdr(&buf).unwrap();
+    assert_eq!((old.contact_state, old.contact_link), (4, -1));
+    assert_eq!((old.contact_point, old.contact_force), ([0.0; 3], [0.0; 3]));
+    assert_eq!(old.acceleration, msg.acceleration);
+    // Cut inside the contact fields: an error naming the field, not a guess.
+    buf.extend_from_slice(&[0, 0, 0, 0, 1, 0]);
+    assert!(CycleMsg::from_cdr(&buf).unwrap_err().to_string().contains("contact"));
 }

@@ -135,6 +135,12 @@ impl<'a> CdrReader<'a> {
         Ok(Self { body, pos: 0, little_endian })
     }
 
+    /// True when every byte has been read: a message of an older layout ends before the
+    /// fields added since.
+    pub(crate) fn at_end(&self) -> bool {
+        self.pos >= self.body.len()
+    }
+
     fn take<const N: usize>(&mut self, field: &'static str) -> Result<[u8; N], CdrError> {
         let pad = (N - self.pos % N) % N;
         let start = self.pos + pad;

@@ -183,6 +183,15 @@ pub struct CycleMsg {
     pub volts: Vec<f64>,
     /// Estimated joint accelerations (rad/s²), one per joint.
     pub acceleration: Vec<f64>,
+    /// Where the arm is touched: 0 located, 1 no force, 2 not a point force, 3 the line
+    /// misses the arm, 4 no surface (also for logs written before the field).
+    pub contact_state: u32,
+    /// The link touched, 0-based; -1 when not located.
+    pub contact_link: i32,
+    /// The contact point, base frame (m); zero when not located.
+    pub contact_point: [f64; 3],
+    /// The force at the contact point, base frame (N); zero when not located.
+    pub contact_force: [f64; 3],
 }
 
 impl CycleMsg {
@@ -223,6 +232,10 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
         volts,
         tool_force,
         unexplained,
+        contact_state,
+        contact_link,
+        contact_point,
+        contact_force,
         timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns },
     } = s;
     let mut w = CdrWriter::new(buf);
@@ -243,6 +256,10 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     w.f64_array(tool_force);
     w.f64_seq(&volts[..n]);
     w.f64_seq(&qdd[..n]);
+    w.u32(*contact_state);
+    w.i32(*contact_link);
+    w.f64_array(contact_point);
+    w.f64_array(contact_force);
 }
 
 impl CycleMsg {
@@ -276,6 +293,10 @@ impl CycleMsg {
             tool_force,
             volts,
             acceleration,
+            contact_state,
+            contact_link,
+            contact_point,
+            contact_force,
         } = self;
         let mut w = CdrWriter::new(buf);
         write_header(&mut w, *stamp_ns, frame_id);
@@ -292,13 +313,17 @@ impl CycleMsg {
         w.f64_array(tool_force);
         w.f64_seq(volts);
         w.f64_seq(acceleration);
+        w.u32(*contact_state);
+        w.i32(*contact_link);
+        w.f64_array(contact_point);
+        w.f64_array(contact_force);
     }
 }
 
 pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
     let mut r = CdrReader::new(data)?;
     let (stamp_ns, frame_id) = read_header(&mut r)?;
-    Ok(CycleMsg {
+    let mut msg = CycleMsg {
         stamp_ns,
         frame_id,
         cycle: r.u64("cycle")?,
@@ -317,7 +342,19 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         tool_force: r.f64_array("tool_force")?,
         volts: r.f64_seq("volts")?,
         acceleration: r.f64_seq("acceleration")?,
-    })
+        contact_state: 4,
+        contact_link: -1,
+        contact_point: [0.0; 3],
+        contact_force: [0.0; 3],
+    };
+    // The contact fields came later: a log written before them ends here.
+    if !r.at_end() {
+        msg.contact_state = r.u32("contact_state")?;
+        msg.contact_link = r.i32("contact_link")?;
+        msg.contact_point = r.f64_array("contact_point")?;
+        msg.contact_force = r.f64_array("contact_force")?;
+    }
+    Ok(msg)
 }
 
 #[cfg(test)]

@@ -45,6 +45,25 @@ pub struct LogContents {
 }
 
 impl LogContents {
+    /// Drop the last cycle's messages on the topics that have them when not all five
+    /// survived a cut: a truncated log ends with whole samples. (The reader decompresses as
+    /// it reads, so a chunk cut by a crash gives back the whole zstd blocks before the cut,
+    /// and a block boundary may fall inside a sample.)
+    fn trim_to_whole_samples(&mut self) {
+        let n = self
+            .joint_states
+            .len()
+            .min(self.joint_commands.len())
+            .min(self.base_wrench.len())
+            .min(self.external_wrench.len())
+            .min(self.cycles.len());
+        self.joint_states.truncate(n);
+        self.joint_commands.truncate(n);
+        self.base_wrench.truncate(n);
+        self.external_wrench.truncate(n);
+        self.cycles.truncate(n);
+    }
+
     /// The telemetry samples the log was written from, rebuilt from its five topics.
     ///
     /// Stops at the first cycle whose five messages are not all there with the same stamp
@@ -91,6 +110,10 @@ impl LogContents {
                 wrench_ext: ext.as_array(),
                 tool_force: c.tool_force,
                 unexplained: c.unexplained,
+                contact_state: c.contact_state,
+                contact_link: c.contact_link,
+                contact_point: c.contact_point,
+                contact_force: c.contact_force,
                 timing: CycleTiming {
                     wake_late_ns: c.wake_late_ns,
                     compute_ns: c.compute_ns,
@@ -149,6 +172,9 @@ pub(crate) fn read_log_bytes(path: &Path, data: &[u8]) -> Result<LogContents, Lo
     check_topics(path, &topics)?;
     out.truncation = stop;
     out.truncated = out.truncation.is_some();
+    if out.truncated {
+        out.trim_to_whole_samples();
+    }
     out.set_metadata(metadata.as_ref());
     out.gaps = gaps(&out.cycles);
     Ok(out)

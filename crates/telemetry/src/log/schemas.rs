@@ -164,6 +164,16 @@ float64[3] tool_force
 float64[] volts
 # Estimated joint accelerations (rad/s^2 or m/s^2).
 float64[] acceleration
+
+# Where the arm is touched (a single point contact with a pure force, located from the
+# external wrench): 0 located, 1 no force, 2 not a point force, 3 the line of action
+# misses the arm, 4 no surface to locate on. Logs written before these fields end here.
+uint32 contact_state
+# The link touched, 0-based (link i moves with joint i); -1 when not located.
+int32 contact_link
+# The contact point and the force there, base frame (m, N); zero when not located.
+float64[3] contact_point
+float64[3] contact_force
 ";
 
 fn full_text(top: &str, deps: &[(&str, &str)]) -> String {
