@@ -812,6 +812,7 @@ impl<const N: usize> Controller<N> {
         let tool = self.chain.tool_kinematics(&q);
         let est = self.estimate_external(&reading, &q, &tool);
         let contact = self.locate_contact(&q, &est);
+        self.collision_reflex(&est, &contact);
         let torque = self.control_law(&q, &qd, &tool, &est);
         let volts = self.volts_for(&torque);
         let volts = self.command_drives(drives, volts);
@@ -1070,11 +1071,17 @@ impl<const N: usize> Controller<N> {
         let f = self.force_filter.update(&[e.tool_force.x, e.tool_force.y, e.tool_force.z]);
         e.tool_force = Vec3::from(f);
         e.tau_ext = JointVector::from(self.torque_filter.update(&core::array::from_fn(|j| e.tau_ext[j])));
-        // The reflex wherever the tared estimate is live: holding in ready, and running.
-        if e.tool_force.norm() > self.cfg.collision_force_n {
-            self.trip(Fault::Collision, None);
-        }
         e
+    }
+
+    /// The collision reflex wherever the tared estimate is live (holding in ready, and
+    /// running; the estimate is zero elsewhere), naming the link hit when the contact is
+    /// located.
+    fn collision_reflex(&mut self, est: &ExternalEstimate<N>, contact: &Contact) {
+        if est.tool_force.norm() > self.cfg.collision_force_n {
+            let link = contact.is_located().then_some(contact.link);
+            self.trip(Fault::Collision, link);
+        }
     }
 
     /// The joint torques of the phase: the mode's law while running, nothing with the

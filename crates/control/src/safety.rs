@@ -293,7 +293,8 @@ impl FaultSet {
 pub struct FaultRecord {
     /// The fault.
     pub fault: Fault,
-    /// Joint or axis it concerns, if one.
+    /// Joint or axis it concerns, if one; for a collision, the link hit (0-based) when the
+    /// contact was located.
     pub index: Option<u8>,
     /// Controller time (s).
     pub time_s: f64,

@@ -331,3 +331,35 @@ fn the_cycle_publishes_where_the_arm_is_touched() {
     );
     assert!(worst < 1e-3, "worst {worst} m");
 }
+
+/// The collision reflex names where the arm was hit: a 60 N push on the lab arm's bar
+/// trips it with link 2 (index 1) in the fault record.
+#[test]
+fn the_collision_reflex_names_the_link_hit() {
+    let chain = models::lab_2dof();
+    let mut sim_cfg = SimConfig::new(chain.clone());
+    sim_cfg.initial_q = [0.3, 1.2];
+    let q0 = JointVector::<2>::from(sim_cfg.initial_q);
+    let force = chain.link_poses(&q0)[1].rotation * Vec3::new(0.0, 0.0, -60.0);
+    let point_link = Vec3::new(-0.05, 0.0, 0.064);
+    sim_cfg.world.forces[0] = Some(ScriptedForce {
+        link: 1,
+        point_link,
+        force_base: force,
+        start_s: 1.0,
+        hold_s: 1.0,
+        ramp_s: 0.05,
+    });
+    let sim = RefCell::new(SimArm::new(sim_cfg));
+    let mut ctrl = Controller::new(chain, ControllerConfig::lab()).unwrap();
+    ctrl.set_surface(models::lab_2dof_geometry(), LocatorConfig::DEFAULT).unwrap();
+    let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
+    sensor.set_filter(FilterStage::F1).unwrap();
+    for _ in 0..750 {
+        ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        sim.borrow_mut().advance(DT);
+    }
+    let first = ctrl.supervisor().first().expect("the reflex tripped");
+    assert_eq!(first.fault, kraken_control::Fault::Collision, "{first:?}");
+    assert_eq!(first.index, Some(1), "{first:?}");
+}

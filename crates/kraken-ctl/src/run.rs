@@ -731,7 +731,14 @@ impl<const N: usize> LoopState<N> {
             if self.tracking_n > 0 { (self.tracking_sq / self.tracking_n as f64).sqrt() } else { 0.0 };
         let sup = ctrl.supervisor();
         summary.faults = sup.latched().iter().map(Fault::name).collect();
-        summary.first_fault = sup.first().map(|r| format!("{} at {:.3} s", r.fault, r.time_s));
+        summary.first_fault = sup.first().map(|r| {
+            // A collision names the link hit, when the contact was located.
+            let place = match (r.fault, r.index) {
+                (Fault::Collision, Some(link)) => format!(" on link {}", u32::from(link) + 1),
+                _ => String::new(),
+            };
+            format!("{}{place} at {:.3} s", r.fault, r.time_s)
+        });
         summary
     }
 }
