@@ -1,6 +1,7 @@
 //! Both log readers on any bytes: `read_log` and the streaming `LogStream` (what
 //! `host-cli identify` uses) never panic or allocate without bound, and agree on the joint
-//! states and wrenches of a file both accept.
+//! states and wrenches of a file both accept; of a truncated one, `read_log` keeps whole
+//! samples only, a prefix of what the stream gives.
 #![no_main]
 
 use kraken_telemetry::log::{LogStream, StreamMessage, TOPIC_BASE_WRENCH, TOPIC_JOINT_STATES, read_log};
@@ -43,8 +44,13 @@ fuzz_target!(|data: &[u8]| {
                 })
                 .collect()
         };
-        assert_eq!(bits(&states), bits(&log.joint_states));
-        assert_eq!(wrenches.len(), log.base_wrench.len());
+        if log.truncated {
+            assert!(states.len() >= log.joint_states.len() && wrenches.len() >= log.base_wrench.len());
+            assert_eq!(bits(&states[..log.joint_states.len()]), bits(&log.joint_states));
+        } else {
+            assert_eq!(bits(&states), bits(&log.joint_states));
+            assert_eq!(wrenches.len(), log.base_wrench.len());
+        }
     }
     let _ = std::fs::remove_file(&path);
 });

@@ -33,6 +33,26 @@ fn metadata_string_longer_than_its_record_is_not_allocated() {
     assert!(stream.is_err(), "{stream:?}");
 }
 
+/// A damaged log whose last cycle kept its joint state but lost the other four messages
+/// (libFuzzer, target `log_read`, once `read_log` ended truncated files with whole
+/// samples): `read_log` keeps whole samples only, so its joint states are a prefix of what
+/// the streaming reader returns, which passes on every message it could read.
+#[test]
+fn a_truncated_log_keeps_whole_samples_a_prefix_of_the_stream() {
+    let path = data("cut-inside-a-sample.mcap");
+    let log = read_log(&path).unwrap();
+    assert!(log.truncated, "{:?}", log.truncation);
+    let n = log.cycles.len();
+    for m in
+        [log.joint_states.len(), log.joint_commands.len(), log.base_wrench.len(), log.external_wrench.len()]
+    {
+        assert_eq!(m, n);
+    }
+    let stream: Vec<_> =
+        LogStream::open(&path, &[TOPIC_JOINT_STATES]).unwrap().collect::<Result<Vec<_>, _>>().unwrap();
+    assert!(stream.len() > n, "the stream gives the partial sample's joint state too");
+}
+
 fn record(opcode: u8, body: &[u8]) -> Vec<u8> {
     let mut out = vec![opcode];
     out.extend_from_slice(&(body.len() as u64).to_le_bytes());
