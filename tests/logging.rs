@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{check_consistent, host_cli, kill, kraken_ctl, live_config, wait_for};
+use common::{check_consistent, host_cli, kill, kraken_ctl, live_config, run_logging, wait_for};
 use kraken_telemetry::log::read_log;
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -40,16 +40,7 @@ fn sigkill_at_random_instants_leaves_readable_logs() {
 
     // The recorder too, beside a kraken-ctl that runs on.
     let main_log = dir.path().join("main.mcap");
-    let ctl = Command::new(kraken_ctl())
-        .arg("--config")
-        .arg(&cfg)
-        .arg("--log")
-        .arg(&main_log)
-        .args(["--duration", "12"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let ctl = run_logging(&cfg, &main_log, "12");
     wait_for(&main_log, 1);
     for k in 0..5 {
         let out = dir.path().join(format!("recorded-{k}.mcap"));
@@ -82,16 +73,7 @@ fn a_full_disk_stops_the_log_not_the_arm() {
     let instance = format!("test-{}-full", std::process::id());
     let cfg = live_config(dir.path(), &instance, "");
     let log = dir.path().join("full.mcap");
-    let ctl = Command::new(kraken_ctl())
-        .arg("--config")
-        .arg(&cfg)
-        .arg("--log")
-        .arg(&log)
-        .args(["--duration", "5"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let ctl = run_logging(&cfg, &log, "5");
     // Once it runs (its shared memory made), the disk fills up as the process sees it:
     // 150 kB more of file, then writes fail with EFBIG (a file size limit, set from outside).
     wait_for(&log, 20_000);

@@ -5,12 +5,12 @@
 
 mod common;
 
-use common::{check_consistent, host_cli, kill, kraken_ctl, live_config, wait_for};
+use common::{check_consistent, host_cli, kill, live_config, run_logging, wait_for};
 use kraken_telemetry::ipc::{DEAD_NODE_SWEEP, MAX_SUBSCRIBERS};
 use kraken_telemetry::log::read_log;
 use std::io::Read;
 use std::path::Path;
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{Child, ChildStdout, Stdio};
 
 const ROUNDS: usize = 3;
 
@@ -64,16 +64,7 @@ fn killed_subscribers_are_cleaned_up_and_new_ones_attach() {
     let instance = format!("test-{}-subs", std::process::id());
     let cfg = live_config(dir.path(), &instance, "");
     let main_log = dir.path().join("main.mcap");
-    let ctl = Command::new(kraken_ctl())
-        .arg("--config")
-        .arg(&cfg)
-        .arg("--log")
-        .arg(&main_log)
-        .args(["--duration", "30"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let ctl = run_logging(&cfg, &main_log, "30");
     let mut killed = 0u64;
     for round in 0..ROUNDS {
         // Every slot taken, half by monitors and half by recorders: with the previous

@@ -3,7 +3,7 @@
 
 use kraken_telemetry::log::LogContents;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
@@ -90,6 +90,22 @@ pub(crate) fn check_consistent(log: &LogContents, what: &str) {
         log.joint_states.iter().all(|j| j.position.iter().chain(&j.velocity).all(|v| v.is_finite())),
         "{what}: a non-finite joint state"
     );
+}
+
+/// kraken-ctl started with the configuration `cfg`, logging to `log`, for `seconds`, its
+/// output captured for the test to read when it ends.
+#[allow(dead_code)] // not every test binary runs kraken-ctl live
+pub(crate) fn run_logging(cfg: &Path, log: &Path, seconds: &str) -> Child {
+    Command::new(kraken_ctl())
+        .arg("--config")
+        .arg(cfg)
+        .arg("--log")
+        .arg(log)
+        .args(["--duration", seconds])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("kraken-ctl starts")
 }
 
 /// Wait (at most 30 s) until the file at `path` holds `bytes` bytes.

@@ -8,60 +8,8 @@ use kraken_dynamics::{Chain, JointVector, Vec3, Wrench, models, point_wrench};
 use kraken_testkit::Rng;
 use proptest::prelude::*;
 
-/// A point on `link`'s outer surface (inside no other collider), its outward normal, and
-/// the point in the link's frame.
-fn surface_point<const N: usize>(
-    chain: &Chain<N>,
-    geometry: &Geometry,
-    q: &JointVector<N>,
-    link: usize,
-    rng: &mut Rng,
-) -> (Vec3, Vec3) {
-    let poses = chain.link_poses(q);
-    let poses = &poses[..chain.dof()];
-    let area = geometry.link_area(link);
-    loop {
-        // A collider of the link by area, then a point uniform on it.
-        let mut pick = rng.uniform(0.0, area);
-        let (k, c) = geometry
-            .colliders()
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| c.link == link)
-            .find(|(_, c)| {
-                pick -= c.shape.area();
-                pick <= 0.0
-            })
-            .unwrap_or_else(|| {
-                geometry.colliders().iter().enumerate().rfind(|(_, c)| c.link == link).unwrap()
-            });
-        let (p, n) =
-            c.shape.surface_point(rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0));
-        let x = c.pose_in_base(&poses[link]);
-        let p = x.transform_point(&p.into()).coords;
-        let n = x.rotation * n;
-        let outer = geometry.colliders().iter().enumerate().all(|(j, o)| {
-            j == k || {
-                let local = o.pose_in_base(&poses[o.link]).inverse_transform_point(&p.into()).coords;
-                o.shape.signed_distance(&local) > 1e-6
-            }
-        });
-        if outer {
-            return (p, n);
-        }
-    }
-}
-
-/// A direction into the surface of normal `n`, at most 60° from `-n`.
-fn inward(n: &Vec3, rng: &mut Rng) -> Vec3 {
-    loop {
-        let u = Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
-        let d = (-n + u * 0.9).normalize();
-        if d.dot(n) < -0.5 {
-            return d;
-        }
-    }
-}
+mod common;
+use common::{inward, surface_point};
 
 fn random_pose<const N: usize>(chain: &Chain<N>, rng: &mut Rng) -> JointVector<N> {
     let (lo, hi) = chain.position_limits();

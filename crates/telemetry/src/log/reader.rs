@@ -50,13 +50,7 @@ impl LogContents {
     /// it reads, so a chunk cut by a crash gives back the whole zstd blocks before the cut,
     /// and a block boundary may fall inside a sample.)
     fn trim_to_whole_samples(&mut self) {
-        let n = self
-            .joint_states
-            .len()
-            .min(self.joint_commands.len())
-            .min(self.base_wrench.len())
-            .min(self.external_wrench.len())
-            .min(self.cycles.len());
+        let n = self.shortest_topic();
         self.joint_states.truncate(n);
         self.joint_commands.truncate(n);
         self.base_wrench.truncate(n);
@@ -64,18 +58,22 @@ impl LogContents {
         self.cycles.truncate(n);
     }
 
+    /// The message count of the topic with the fewest.
+    fn shortest_topic(&self) -> usize {
+        self.joint_states
+            .len()
+            .min(self.joint_commands.len())
+            .min(self.base_wrench.len())
+            .min(self.external_wrench.len())
+            .min(self.cycles.len())
+    }
+
     /// The telemetry samples the log was written from, rebuilt from its five topics.
     ///
     /// Stops at the first cycle whose five messages are not all there with the same stamp
     /// (only possible at the cut of a damaged file).
     pub fn samples(&self) -> Vec<TelemetrySample> {
-        let n = self
-            .joint_states
-            .len()
-            .min(self.joint_commands.len())
-            .min(self.base_wrench.len())
-            .min(self.external_wrench.len())
-            .min(self.cycles.len());
+        let n = self.shortest_topic();
         let mut out = Vec::with_capacity(n);
         for i in 0..n {
             let (js, jc, c) = (&self.joint_states[i], &self.joint_commands[i], &self.cycles[i]);
