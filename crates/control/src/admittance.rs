@@ -142,6 +142,13 @@ impl<const A: usize> Admittance<A> {
         (self.x, self.xd)
     }
 
+    /// Continue from offset `x` and rate `xd` (the parameters and the last force stay), as
+    /// when the point the admittance drives moves to another place on the arm.
+    pub fn set_state(&mut self, x: [f64; A], xd: [f64; A]) {
+        self.x = x;
+        self.xd = xd;
+    }
+
     /// Back to rest at zero offset.
     pub fn reset(&mut self) {
         self.x = [0.0; A];

@@ -6,6 +6,7 @@
 //!            mode: position   q_cmd = trajectory                        |
 //!                  admittance q_cmd = trajectory (+) M x'' + D x' + K x = F
 //!                  impedance  tau   = g(q) + J^T (K e + D e')           |
+//!                  (Cartesian admittance and impedance at the tool or the contact)
 //! PD: tau = Kp (q_cmd - q) + Kd (qd_cmd - qd) + g(q) -> drive model -> volts -> drives
 //! supervisor: limits, NaN, sensor, encoders, drives, collision, overruns -> latched fault
 //! ```
@@ -19,11 +20,12 @@ use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
 use crate::impedance::LiveImpedance;
 pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
+use crate::interaction::{Anchor, DISTAL_RETURN_S, InteractionPoint, REANCHOR_M};
 use crate::safety::{ClearRefused, Fault, FaultSet, Heartbeat, StopCategory, Supervisor};
 use crate::stop::{Stop, StopConfig, StopOutput};
 use crate::trajectory::{Setpoint, Trajectory};
 use kraken_dynamics::geometry::{Geometry, GeometryError};
-use kraken_dynamics::{BaseMotion, Chain, JointVector, Pose, ToolKinematics, Vec3, Wrench};
+use kraken_dynamics::{BaseMotion, Chain, Jacobian, JointVector, Pose, ToolKinematics, Vec3, Wrench};
 use kraken_hal::lowpass::TwoPole;
 use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, ForceTorqueSensor, MotorDrives};
 use nalgebra::Matrix3;
@@ -194,6 +196,10 @@ pub struct ControllerConfig<const N: usize> {
     pub joint: AxisParams,
     /// Allowed admittance parameters and their rate of change.
     pub admittance_limits: AdmittanceLimits,
+    /// Where the Cartesian admittance and the impedance act at the start: the tool, or the
+    /// located contact (which needs a surface, [`Controller::set_surface`]);
+    /// [`Command::SetInteraction`] changes it.
+    pub interaction: InteractionPoint,
     /// Impedance gains at the start.
     pub impedance: ImpedanceParams,
     /// Allowed impedance gains and their rate of change.
@@ -262,6 +268,7 @@ impl<const N: usize> ControllerConfig<N> {
             cartesian: axis,
             joint: axis,
             admittance_limits: AdmittanceLimits::DEFAULT,
+            interaction: InteractionPoint::Tool,
             impedance: ImpedanceParams { stiffness: [300.0; 3], damping: [30.0; 3], joint_damping: 1.0 },
             impedance_limits: ImpedanceLimits::DEFAULT,
             collision_force_n: 40.0,
@@ -317,6 +324,10 @@ pub enum Command<const N: usize> {
     },
     /// New Cartesian and joint admittance parameters (reached smoothly).
     SetAdmittance(AxisParams),
+    /// Where the Cartesian admittance and the impedance act from now on (any phase; a
+    /// contact needs a surface). While a mode runs the change takes effect at once, without
+    /// a jump (`crate::interaction`).
+    SetInteraction(InteractionPoint),
     /// New impedance stiffness (N/m) and damping (N·s/m) on every axis, reached smoothly
     /// (at [`ImpedanceLimits::rate_per_s`]) while impedance runs.
     SetImpedance {
@@ -354,6 +365,8 @@ pub enum CommandError {
     Clear(ClearRefused),
     /// A start without a recent operator heartbeat, which this arm requires.
     NoOperator,
+    /// The law is to act at the contact, but the controller has no surface to locate it on.
+    NoSurface,
 }
 
 impl core::error::Error for CommandError {
@@ -375,6 +388,9 @@ impl core::fmt::Display for CommandError {
                 write!(f, "set-point of joint {} is outside its limits or not finite", j + 1)
             }
             Self::Clear(e) => write!(f, "cannot clear: {e}"),
+            Self::NoSurface => f.write_str(
+                "acting at the contact needs the arm's surface to locate it on (a built-in model's or the URDF's collisions)",
+            ),
             Self::NoOperator => f.write_str(
                 "no operator heartbeat: this arm runs a mode only while an operator station sends one (host-cli heartbeat)",
             ),
@@ -468,6 +484,10 @@ pub struct Controller<const N: usize> {
     /// The external wrench for the contact locator, low-passed like the tool force.
     contact_filter: LowPass<6>,
     locator: Option<ContactLocator>,
+    /// Where the Cartesian admittance and the impedance act.
+    interaction: InteractionPoint,
+    /// The point they act at in this run (the tool until a contact is located).
+    anchor: Anchor,
     torque_filter: LowPass<N>,
     last_q: Option<[f64; N]>,
     /// Sum of the unexplained base wrench (base frame) over the tare so far.
@@ -525,6 +545,8 @@ impl<const N: usize> Controller<N> {
             force_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             contact_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             locator: None,
+            interaction: cfg.interaction,
+            anchor: Anchor::tool(&chain),
             torque_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             external: ExternalWrenchEstimator::new(cfg.sensor_in_base),
             cartesian: Admittance::new(cfg.cartesian, cfg.admittance_limits)?,
@@ -595,6 +617,17 @@ impl<const N: usize> Controller<N> {
         self.cartesian.target()[0]
     }
 
+    /// Where the Cartesian admittance and the impedance act.
+    pub fn interaction(&self) -> InteractionPoint {
+        self.interaction
+    }
+
+    /// The point they act at in this run: the tool, or the contact last located (its link
+    /// and the point in the link's frame).
+    pub fn anchor(&self) -> Anchor {
+        self.anchor
+    }
+
     /// The impedance gains in force (moving towards [`Controller::impedance_target`]).
     pub fn impedance_params(&self) -> ImpedanceParams {
         *self.impedance.params()
@@ -619,7 +652,11 @@ impl<const N: usize> Controller<N> {
                 if self.cfg.heartbeat.is_some() && !self.operator_present() {
                     return Err(CommandError::NoOperator);
                 }
+                if self.interaction == InteractionPoint::Contact && self.locator.is_none() {
+                    return Err(CommandError::NoSurface);
+                }
                 self.operator_armed = self.cfg.heartbeat.is_some();
+                self.anchor = Anchor::tool(&self.chain);
                 self.trajectory = trajectory.unwrap_or(Trajectory::Hold(self.hold_q));
                 self.run_start_s = self.time_s;
                 self.cartesian.reset();
@@ -660,6 +697,13 @@ impl<const N: usize> Controller<N> {
             (Command::SetAdmittance(p), _) => {
                 self.cartesian.set_target(p).map_err(CommandError::Invalid)?;
                 self.joint.set_target(p).map_err(CommandError::Invalid)?;
+                Ok(())
+            }
+            (Command::SetInteraction(point), _) => {
+                if point == InteractionPoint::Contact && self.locator.is_none() {
+                    return Err(CommandError::NoSurface);
+                }
+                self.interaction = point;
                 Ok(())
             }
             (Command::SetImpedance { stiffness, damping }, _) => {
@@ -813,7 +857,7 @@ impl<const N: usize> Controller<N> {
         let est = self.estimate_external(&reading, &q, &tool);
         let contact = self.locate_contact(&q, &est);
         self.collision_reflex(&est, &contact);
-        let torque = self.control_law(&q, &qd, &tool, &est);
+        let torque = self.control_law(&q, &qd, &tool, &est, &contact);
         let volts = self.volts_for(&torque);
         let volts = self.command_drives(drives, volts);
         CycleSample {
@@ -1092,9 +1136,10 @@ impl<const N: usize> Controller<N> {
         qd: &JointVector<N>,
         tool: &ToolKinematics<N>,
         est: &ExternalEstimate<N>,
+        contact: &Contact,
     ) -> JointVector<N> {
         match self.phase {
-            Phase::Running(mode) => self.run(mode, q, qd, tool, est),
+            Phase::Running(mode) => self.run(mode, q, qd, tool, est, contact),
             Phase::Fault => self.carry_out_stop(q, qd),
             Phase::Init => JointVector::zeros(),
             _ => {
@@ -1192,6 +1237,38 @@ impl<const N: usize> Controller<N> {
         tau
     }
 
+    /// Move the anchor to this cycle's contact when the law acts at the contact and one is
+    /// located on another link or farther than [`REANCHOR_M`]; back to the tool when it
+    /// acts at the tool. True when it moved.
+    fn update_anchor(&mut self, q: &JointVector<N>, contact: &Contact) -> bool {
+        let next = match self.interaction {
+            InteractionPoint::Tool => Anchor::tool(&self.chain),
+            InteractionPoint::Contact if contact.is_located() => {
+                let link_pose = self.chain.link_poses(q)[contact.link];
+                let point = link_pose.inverse_transform_point(&contact.point.into()).coords;
+                let near =
+                    self.anchor.link == contact.link && (self.anchor.point - point).norm() <= REANCHOR_M;
+                if near { self.anchor } else { Anchor { link: contact.link, point } }
+            }
+            InteractionPoint::Contact => self.anchor,
+        };
+        let moved = next != self.anchor;
+        self.anchor = next;
+        moved
+    }
+
+    /// The force the Cartesian admittance yields to at the anchor: the tool force at the
+    /// tool, the located force at the contact (none while nothing is located).
+    fn anchor_force(&self, est: &ExternalEstimate<N>, contact: &Contact) -> [f64; 3] {
+        match self.interaction {
+            InteractionPoint::Tool => [est.tool_force.x, est.tool_force.y, est.tool_force.z],
+            InteractionPoint::Contact if contact.is_located() && contact.link == self.anchor.link => {
+                [contact.force.x, contact.force.y, contact.force.z]
+            }
+            InteractionPoint::Contact => [0.0; 3],
+        }
+    }
+
     fn run(
         &mut self,
         mode: Mode,
@@ -1199,9 +1276,18 @@ impl<const N: usize> Controller<N> {
         qd: &JointVector<N>,
         tool: &ToolKinematics<N>,
         est: &ExternalEstimate<N>,
+        contact: &Contact,
     ) -> JointVector<N> {
         let dt = self.cfg.dt_s;
         let sp = self.trajectory.at(self.time_s - self.run_start_s);
+        let moved =
+            matches!(mode, Mode::CartesianAdmittance | Mode::Impedance) && self.update_anchor(q, contact);
+        let (link, frame) = (self.anchor.link, self.anchor.frame());
+        let at = |chain: &Chain<N>, q: &JointVector<N>| {
+            chain
+                .frame_kinematics(q, link, &frame)
+                .unwrap_or(ToolKinematics { pose: frame, jacobian: Jacobian::zeros() })
+        };
         match mode {
             Mode::Position => {
                 self.q_cmd = JointVector::from(sp.q);
@@ -1218,41 +1304,59 @@ impl<const N: usize> Controller<N> {
                 self.track_within_soft_limits(q, qd)
             }
             Mode::CartesianAdmittance => {
-                let f = [est.tool_force.x, est.tool_force.y, est.tool_force.z];
-                let (x, xd, _) = self.cartesian.step(&f, dt);
-                // Tool target: the trajectory's tool position plus the admittance offset; the
-                // joint command follows it by one damped least-squares step per cycle.
-                let traj = self.chain.tool_kinematics(&JointVector::from(sp.q));
-                let target = traj.position() + Vec3::from(x);
-                let xd_target = traj.linear_jacobian() * JointVector::from(sp.qd) + Vec3::from(xd);
-                let commanded = self.chain.tool_kinematics(&self.q_cmd);
+                // The anchor's target: where the trajectory puts it plus the admittance
+                // offset; the joint command follows it by one damped least-squares step per
+                // cycle.
+                let traj = at(&self.chain, &JointVector::from(sp.q));
+                let traj_qd = JointVector::from(sp.qd);
+                let commanded = at(&self.chain, &self.q_cmd);
                 let (here, jv) = (commanded.position(), commanded.linear_jacobian());
+                if moved {
+                    // The new point's own offset and rate: the command does not jump.
+                    let x = here - traj.position();
+                    let xd = jv * self.qd_cmd - traj.linear_jacobian() * traj_qd;
+                    self.cartesian.set_state([x.x, x.y, x.z], [xd.x, xd.y, xd.z]);
+                }
+                let (x, xd, _) = self.cartesian.step(&self.anchor_force(est, contact), dt);
+                let target = traj.position() + Vec3::from(x);
+                let xd_target = traj.linear_jacobian() * traj_qd + Vec3::from(xd);
                 let dls = |v: Vec3| {
                     let jjt = jv * jv.transpose() + Matrix3::identity() * 1e-4;
                     jv.transpose() * jjt.cholesky().map_or(Vec3::zeros(), |c| c.solve(&v))
                 };
                 self.q_cmd += dls(target - here);
-                let qd_cmd = dls(xd_target);
+                let mut qd_cmd = dls(xd_target);
+                // The joints past the anchor's link do not move it: back to the trajectory.
+                let back = 1.0 - libm::exp(-dt / DISTAL_RETURN_S);
+                for j in link + 1..self.chain.dof() {
+                    self.q_cmd[j] += back * (sp.q[j] - self.q_cmd[j]);
+                    qd_cmd[j] = sp.qd[j] + (sp.q[j] - self.q_cmd[j]) / DISTAL_RETURN_S;
+                }
                 self.qdd_cmd = (qd_cmd - self.qd_cmd) / dt;
                 self.qd_cmd = qd_cmd;
                 // The clamp acts on the integrated command itself: no wind-up past the limit.
                 self.track_within_soft_limits(q, qd)
             }
             Mode::Impedance => {
-                // tau = g(q) + Jvᵀ (K (x_d - x) + D (xd_d - xd)) - D_joint qd.
+                // tau = g(q) + Jvᵀ (K (x_d - x) + D (xd_d - xd)) - D_joint qd at the anchor.
                 let q_traj = JointVector::from(sp.q);
-                let traj = self.chain.tool_kinematics(&q_traj);
+                let traj = at(&self.chain, &q_traj);
                 let x_d = traj.position();
                 let xd_d = traj.linear_jacobian() * JointVector::from(sp.qd);
                 self.q_cmd = q_traj;
                 self.qd_cmd = JointVector::from(sp.qd);
                 self.qdd_cmd = JointVector::from(sp.qdd);
-                let (x, jv) = (tool.position(), tool.linear_jacobian());
+                let here = if self.anchor == Anchor::tool(&self.chain) { *tool } else { at(&self.chain, q) };
+                let (x, jv) = (here.position(), here.linear_jacobian());
                 let xd = jv * qd;
                 let p = *self.impedance.step(dt);
                 let f =
                     Vec3::from_fn(|i, _| p.stiffness[i] * (x_d[i] - x[i]) + p.damping[i] * (xd_d[i] - xd[i]));
                 let mut tau = jv.transpose() * f - qd * p.joint_damping;
+                // The joints past the anchor's link: the position loop holds their trajectory.
+                for j in link + 1..self.chain.dof() {
+                    tau[j] += self.cfg.kp[j] * (sp.q[j] - q[j]) + self.cfg.kd[j] * (sp.qd[j] - qd[j]);
+                }
                 tau += self.chain.gravity_torques(q, &self.cfg.base.gravity);
                 tau + self.soft_limit_push(q, qd)
             }

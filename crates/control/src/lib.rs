@@ -9,11 +9,13 @@ pub mod cycle;
 pub mod estimate;
 pub mod external;
 pub mod impedance;
+pub mod interaction;
 pub mod safety;
 pub mod stop;
 pub mod trajectory;
 
 pub use cycle::{Command, CommandError, Controller, ControllerConfig, CycleSample, Mode, Phase, UnknownMode};
+pub use interaction::InteractionPoint;
 pub use safety::{ClearRefused, Fault, FaultSet, StopCategory, Supervisor};
 pub use stop::StopConfig;
 

@@ -6,10 +6,12 @@
 //! localisation error's median and 95th percentile and the share put on the wrong link.
 
 use core::cell::RefCell;
+use kraken_control::admittance::AxisParams;
 use kraken_control::contact::{ContactLocator, LocatorConfig};
-use kraken_control::{Controller, ControllerConfig, Phase};
+use kraken_control::cycle::ImpedanceParams;
+use kraken_control::{Command, Controller, ControllerConfig, InteractionPoint, Mode, Phase};
 use kraken_dynamics::geometry::Geometry;
-use kraken_dynamics::{BaseMotion, Chain, JointVector, Vec3, Wrench, models};
+use kraken_dynamics::{BaseMotion, Chain, Friction, JointVector, Vec3, Wrench, models};
 use kraken_hal::drive::DriveModel;
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{SensorModel, SimArm, SimConfig};
@@ -318,4 +320,131 @@ fn the_collision_reflex_names_the_link_hit() {
     let first = ctrl.supervisor().first().expect("the reflex tripped");
     assert_eq!(first.fault, kraken_control::Fault::Collision, "{first:?}");
     assert_eq!(first.index, Some(1), "{first:?}");
+}
+
+/// A 5 N push at the lab arm's "elbow" (link 2, a third of the bar from joint 2) held for
+/// 3 s, on face `face` of the bar: `y` turns joint 2, `z` mostly joint 1. Returns the
+/// point's displacement (m, base frame, averaged over the last second), the force, and the
+/// controller at the end.
+fn elbow_push(
+    mode: Mode,
+    interaction: InteractionPoint,
+    face: char,
+    friction: bool,
+) -> (Vec3, Vec3, Controller<2>) {
+    let mut chain = models::lab_2dof();
+    if !friction {
+        for j in 0..2 {
+            chain.set_friction(j, Friction::default()).unwrap();
+        }
+    }
+    let mut sim_cfg = SimConfig::new(chain.clone());
+    sim_cfg.initial_q = [0.3, 1.2];
+    let q0 = JointVector::<2>::from(sim_cfg.initial_q);
+    // The bar is a 300 x 30 x 30 mm box centred at (-0.15, 0, 0.049) in frame 2 (at the
+    // tip, x2 along the bar, z2 along joint 2's axis); joint 2 sits at x2 = -0.3.
+    let (point_link, inward) = match face {
+        'y' => (Vec3::new(-0.2, 0.015, 0.049), -Vec3::y()),
+        _ => (Vec3::new(-0.2, 0.0, 0.064), -Vec3::z()),
+    };
+    let force = chain.link_poses(&q0)[1].rotation * inward * ELBOW_PUSH_N;
+    sim_cfg.world.forces[0] = Some(ScriptedForce {
+        link: 1,
+        point_link,
+        force_base: force,
+        start_s: 1.0,
+        hold_s: 60.0,
+        ramp_s: 0.2,
+    });
+    let sim = RefCell::new(SimArm::new(sim_cfg));
+    let mut cfg = ControllerConfig::<2>::lab();
+    cfg.cartesian = AxisParams { mass: 2.0, stiffness: ELBOW_K, damping_ratio: 1.0 };
+    cfg.impedance = ImpedanceParams { stiffness: [ELBOW_K; 3], damping: [30.0; 3], joint_damping: 1.0 };
+    cfg.interaction = interaction;
+    let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
+    ctrl.set_surface(models::lab_2dof_geometry(), LocatorConfig::DEFAULT).unwrap();
+    let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
+    sensor.set_filter(FilterStage::F1).unwrap();
+    let point = |sim: &SimArm<2>| chain.link_poses(sim.q())[1].transform_point(&point_link.into()).coords;
+    let (mut p0, mut sum, mut n) = (Vec3::zeros(), Vec3::zeros(), 0);
+    for k in 1..=2500 {
+        let t = f64::from(k) * DT;
+        if k == 250 {
+            assert_eq!(ctrl.phase(), Phase::Ready, "{:?}", ctrl.supervisor().first());
+            ctrl.command(Command::Start { mode, trajectory: None }).unwrap();
+        }
+        ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        sim.borrow_mut().advance(DT);
+        if k == 475 {
+            p0 = point(&sim.borrow());
+        }
+        if t > 4.0 {
+            sum += point(&sim.borrow()) - p0;
+            n += 1;
+        }
+    }
+    assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
+    (sum / f64::from(n), force, ctrl)
+}
+
+const ELBOW_PUSH_N: f64 = 5.0;
+const ELBOW_K: f64 = 250.0;
+
+/// What a spring `K` at the point gives for force `f`: the force's share the point can move
+/// along (its projection on the range of the point's Jacobian at the start; a 2-joint arm
+/// moves a point in a plane) over `K`. The point moves on an arc (a fifth of a radian
+/// here), so the tests compare the displacement along this vector.
+fn spring_at_point(f: &Vec3, point_link: &Vec3) -> Vec3 {
+    let chain = models::lab_2dof();
+    let jv = chain
+        .point_jacobian(&JointVector::from([0.3, 1.2]), 1, point_link)
+        .unwrap()
+        .fixed_rows::<3>(0)
+        .clone_owned();
+    let p = jv * (jv.transpose() * jv).try_inverse().unwrap() * jv.transpose();
+    p * f / ELBOW_K
+}
+
+/// Contact-point admittance: a push on the elbow makes the elbow yield, by `F / K` along the
+/// force (within 10 %) for the push across the bar that turns joint 2; for the push along
+/// joint 2's axis, which joint 1 yields to only in part, by the share it can move along.
+/// The law anchors at the located point. At the tool the same push moves the elbow by far
+/// less (the tool force that explains the wrench is smaller than the push). Impedance at
+/// the contact gives the same stiffness where friction does not hold the joints (impedance
+/// has no position loop to overcome it: 0.8 N·m at joint 2 is 8 N at the elbow).
+#[test]
+fn a_push_on_the_elbow_makes_the_elbow_yield() {
+    let points = [('y', Vec3::new(-0.2, 0.015, 0.049)), ('z', Vec3::new(-0.2, 0.0, 0.064))];
+    for (face, point_link) in points {
+        let (d, f, ctrl) = elbow_push(Mode::CartesianAdmittance, InteractionPoint::Contact, face, true);
+        let expect = spring_at_point(&f, &point_link);
+        let along = d.dot(&f) / f.norm();
+        println!(
+            "admittance at the contact, face {face}: {:.2} mm along F (F/K {:.2} mm), {:.2} mm along the spring's {:.2} mm",
+            along * 1e3,
+            f.norm() / ELBOW_K * 1e3,
+            d.dot(&expect.normalize()) * 1e3,
+            expect.norm() * 1e3
+        );
+        assert!((d.dot(&expect) / expect.norm_squared() - 1.0).abs() < 0.1, "face {face}: {d} vs {expect}");
+        if face == 'y' {
+            assert!((along * ELBOW_K / f.norm() - 1.0).abs() < 0.1, "along F {along} m");
+        }
+        let anchor = ctrl.anchor();
+        assert_eq!(anchor.link, 1, "{anchor:?}");
+        assert!((anchor.point - point_link).norm() < 0.01, "{anchor:?}");
+        let (d_tool, _, _) = elbow_push(Mode::CartesianAdmittance, InteractionPoint::Tool, face, true);
+        let along_tool = d_tool.dot(&f) / f.norm();
+        println!("admittance at the tool, face {face}: {:.2} mm along F", along_tool * 1e3);
+        assert!(along_tool < 0.5 * expect.norm(), "face {face}: the tool law moved the elbow {along_tool} m");
+    }
+    let (face, point_link) = points[0];
+    let (d, f, _) = elbow_push(Mode::Impedance, InteractionPoint::Contact, face, false);
+    let expect = spring_at_point(&f, &point_link);
+    println!(
+        "impedance at the contact, no friction: {:.2} mm along the spring's {:.2} mm",
+        d.dot(&expect.normalize()) * 1e3,
+        expect.norm() * 1e3
+    );
+    assert!((d.dot(&expect) / expect.norm_squared() - 1.0).abs() < 0.1, "impedance: {d} vs {expect}");
 }

@@ -6,7 +6,7 @@
 use core::cell::RefCell;
 use kraken_control::contact::LocatorConfig;
 use kraken_control::safety::Heartbeat;
-use kraken_control::{Command, Controller, ControllerConfig, Mode, StopCategory};
+use kraken_control::{Command, Controller, ControllerConfig, InteractionPoint, Mode, StopCategory};
 use kraken_dynamics::{Vec3, models};
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{Fault, FaultEvent, SimArm, SimConfig};
@@ -64,7 +64,11 @@ fn thousands_of_cycles_allocate_nothing() {
     run(&mut ctrl, 0.5);
     for mode in [Mode::CartesianAdmittance, Mode::JointAdmittance, Mode::Impedance, Mode::Position] {
         ctrl.command(Command::Start { mode, trajectory: None }).unwrap();
-        run(&mut ctrl, 1.5);
+        run(&mut ctrl, 0.75);
+        // Half of the run at the tool, half at the contact (the switch while running too).
+        ctrl.command(Command::SetInteraction(InteractionPoint::Contact)).unwrap();
+        run(&mut ctrl, 0.75);
+        ctrl.command(Command::SetInteraction(InteractionPoint::Tool)).unwrap();
         ctrl.command(Command::Stop).unwrap();
         run(&mut ctrl, 0.1);
     }

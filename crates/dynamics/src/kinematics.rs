@@ -126,15 +126,35 @@ impl<const N: usize> Chain<N> {
     pub fn tool_kinematics(&self, q: &JointVector<N>) -> ToolKinematics<N> {
         match self.dof() {
             0 => ToolKinematics { pose: *self.tool(), jacobian: Jacobian::zeros() },
-            n => {
-                let poses = self.link_pose_parts(q);
-                let (r, p) = &poses[n - 1];
-                let last = Pose::from_parts(Translation3::from(*p), Rotation3::from_matrix_unchecked(*r));
-                let pose = last * self.tool();
-                let jacobian = self.jacobian_at(&poses, n - 1, &pose.translation.vector);
-                ToolKinematics { pose, jacobian }
-            }
+            n => self.frame_kinematics_unchecked(q, n - 1, self.tool()),
         }
+    }
+
+    /// The pose and Jacobian of a frame fixed to `link` (`frame_in_link`, in that link's
+    /// coordinates) from one forward-kinematics pass: [`Self::tool_kinematics`] for any
+    /// point of the arm, such as a contact. Columns of joints past `link` are zero.
+    ///
+    /// # Errors
+    /// [`DynamicsError::NoSuchLink`] when `link >= dof`.
+    pub fn frame_kinematics(
+        &self,
+        q: &JointVector<N>,
+        link: usize,
+        frame_in_link: &Pose,
+    ) -> Result<ToolKinematics<N>, DynamicsError> {
+        if link >= self.dof() {
+            return Err(DynamicsError::NoSuchLink { link, dof: self.dof() });
+        }
+        Ok(self.frame_kinematics_unchecked(q, link, frame_in_link))
+    }
+
+    fn frame_kinematics_unchecked(&self, q: &JointVector<N>, link: usize, frame: &Pose) -> ToolKinematics<N> {
+        let poses = self.link_pose_parts(q);
+        let (r, p) = &poses[link];
+        let link_pose = Pose::from_parts(Translation3::from(*p), Rotation3::from_matrix_unchecked(*r));
+        let pose = link_pose * frame;
+        let jacobian = self.jacobian_at(&poses, link, &pose.translation.vector);
+        ToolKinematics { pose, jacobian }
     }
 
     fn jacobian_at(&self, poses: &[(Mat3, Vec3); N], link: usize, point: &Vec3) -> Jacobian<N> {

@@ -126,6 +126,13 @@ proptest! {
         prop_assert!((both.pose.to_homogeneous() - pose.to_homogeneous()).norm() < 1e-12);
         prop_assert!((both.jacobian - last).norm() < 1e-12);
         prop_assert!((both.linear_jacobian() - last.fixed_rows::<3>(0)).norm() < 1e-12);
+        // Any frame on any link (a contact): the link's pose times the frame, the point
+        // Jacobian of its origin; a link past the chain is refused.
+        let frame = Pose::translation(point.x, point.y, point.z);
+        let at = chain.frame_kinematics(&q, link, &frame).unwrap();
+        prop_assert!((at.pose.to_homogeneous() - (chain.link_poses(&q)[link] * frame).to_homogeneous()).norm() < 1e-12);
+        prop_assert!((at.jacobian - jac).norm() < 1e-12);
+        prop_assert!(chain.frame_kinematics(&q, dof, &frame).is_err());
     }
 
     /// The mass matrix: symmetric positive definite, equal column by column to the RNEA
