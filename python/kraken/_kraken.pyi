@@ -11,6 +11,7 @@ ArrayF64: TypeAlias = npt.NDArray[np.float64]
 ArrayLike: TypeAlias = npt.ArrayLike
 Mode: TypeAlias = Literal["position", "joint_admittance", "cartesian_admittance", "impedance"]
 Phase: TypeAlias = Literal["init", "tare", "ready", "running", "fault"]
+Interaction: TypeAlias = Literal["tool", "contact"]
 
 __version__: str
 """The workspace version (the same as ``host-cli --version`` and ``kraken-ctl --version``)."""
@@ -244,11 +245,17 @@ class Controller:
         damping_ratio: float = 1.0,
         collision_force: float = 40.0,
         tare_cycles: int = 100,
+        tare_settle_cycles: int = 50,
         counts_per_rev: float = 800000.0,
+        interaction: Interaction = "tool",
     ) -> None:
         """Period ``dt`` (s); PD gains ``kp`` (N·m/rad, default 1500) and ``kd`` (N·m·s/rad,
         default 10), scalar or per joint; admittance ``mass`` (kg), ``stiffness`` (N/m),
-        ``damping_ratio``; the collision reflex threshold (N); the robot's gravity."""
+        ``damping_ratio``; the collision reflex threshold (N); the robot's gravity. The
+        tare discards ``tare_settle_cycles`` readings, then averages ``tare_cycles``. The
+        cycle locates contacts on the robot's surface when it has one (``sample["contact_*"]``);
+        ``interaction`` says where Cartesian admittance and impedance act: ``"tool"``, or
+        ``"contact"`` (the located point; needs the surface)."""
     def step(self, time: float, q: ArrayLike, measured_wrench: ArrayLike) -> ArrayF64:
         """One cycle. ``time`` (s) must increase; a call later than ``dt`` after its slot
         counts as a late cycle. ``q`` (rad, (n,)); ``measured_wrench`` (6,): the wrench the
@@ -267,6 +274,18 @@ class Controller:
     def set_impedance(self, stiffness: float, damping: float) -> None:
         """New impedance stiffness (N/m) and damping (N·s/m), approached at a bounded rate.
         :class:`CommandRefused` outside 0..5000 N/m, 0..500 N·s/m or not finite."""
+    def set_interaction(self, point: Interaction) -> None:
+        """Where Cartesian admittance and impedance act from now on: ``"tool"``, or
+        ``"contact"`` (the arm yields where it is pushed, at the located point; a running
+        mode switches without a jump). :class:`CommandRefused` for ``"contact"`` without a
+        surface."""
+    @property
+    def interaction(self) -> Interaction:
+        """Where Cartesian admittance and impedance act."""
+    @property
+    def anchor(self) -> tuple[int, ArrayF64]:
+        """The point they act at in this run: ``(link, point)``, the point (m, (3,)) in the
+        link's frame; the tool until a contact is located."""
     def clear_faults(self) -> None:
         """Clear latched faults (from fault: back to ready holding position)."""
     @property

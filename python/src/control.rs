@@ -13,7 +13,10 @@ use crate::arrays::{mat2, vec1, vector};
 use crate::dynamics::Robot;
 use crate::errors::{CommandRefused, err};
 use kraken_control::admittance::AxisParams;
-use kraken_control::{Command, Controller as Ctrl, ControllerConfig, CycleSample, Mode, Phase};
+use kraken_control::contact::LocatorConfig;
+use kraken_control::{
+    Command, Controller as Ctrl, ControllerConfig, CycleSample, InteractionPoint, Mode, Phase,
+};
 use kraken_dynamics::{Chain, HostChain, JointVector, Vec3};
 use kraken_hal::sim::filter::JR3_RATE_HZ;
 use kraken_hal::sim::world::ScriptedForce;
@@ -220,7 +223,9 @@ struct Settings {
     axis: AxisParams,
     collision_force_n: f64,
     tare_cycles: u32,
+    tare_settle_cycles: u32,
     counts_per_rev: f64,
+    interaction: InteractionPoint,
 }
 
 fn new_ctrl<const N: usize>(robot: &Robot, s: &Settings) -> PyResult<CtrlState<N>> {
@@ -234,9 +239,21 @@ fn new_ctrl<const N: usize>(robot: &Robot, s: &Settings) -> PyResult<CtrlState<N
     cfg.joint = s.axis;
     cfg.collision_force_n = s.collision_force_n;
     cfg.tare_cycles = s.tare_cycles;
+    cfg.tare_settle_cycles = s.tare_settle_cycles;
     cfg.base = robot.base;
+    cfg.interaction = s.interaction;
     let drives = cfg.drives;
-    let ctrl = Ctrl::new(chain, cfg).map_err(|e| err(format!("admittance parameters: {e}")))?;
+    let mut ctrl = Ctrl::new(chain, cfg).map_err(|e| err(format!("admittance parameters: {e}")))?;
+    // The robot's surface (built-in or the URDF's collisions): the cycle locates contacts.
+    match &robot.surface {
+        Ok(g) => ctrl
+            .set_surface(*g, LocatorConfig::DEFAULT)
+            .map_err(|e| err(format!("the robot's surface: {e}")))?,
+        Err(why) if s.interaction == InteractionPoint::Contact => {
+            return Err(err(format!("interaction=\"contact\" needs a surface to locate contacts on: {why}")));
+        }
+        Err(_) => {}
+    }
     let scale = EncoderScale { counts_per_rev: s.counts_per_rev, sign: 1.0, offset_rad: 0.0 };
     Ok(CtrlState {
         ctrl,
@@ -356,7 +373,7 @@ impl Controller {
     #[pyo3(signature = (
         robot, *, dt = 0.002, kp = None, kd = None, gravity_compensation = true, mass = 0.5,
         stiffness = 3.0, damping_ratio = 1.0, collision_force = 40.0, tare_cycles = 100,
-        counts_per_rev = 800_000.0
+        tare_settle_cycles = 50, counts_per_rev = 800_000.0, interaction = "tool"
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -370,7 +387,9 @@ impl Controller {
         damping_ratio: f64,
         collision_force: f64,
         tare_cycles: u32,
+        tare_settle_cycles: u32,
         counts_per_rev: f64,
+        interaction: &str,
     ) -> PyResult<Self> {
         let n = robot.chain.dof();
         if !(dt.is_finite() && dt > 0.0) {
@@ -398,7 +417,9 @@ impl Controller {
             axis: AxisParams { mass, stiffness, damping_ratio },
             collision_force_n: collision_force,
             tare_cycles: tare_cycles.max(1),
+            tare_settle_cycles,
             counts_per_rev,
+            interaction: interaction_point(interaction)?,
         };
         let inner = make_dof!(AnyCtrl, n, new_ctrl(robot, &s));
         Ok(Self { inner, dof: n })
@@ -458,6 +479,26 @@ impl Controller {
     /// bounded rate (the gains of the impedance mode, live).
     fn set_impedance(&mut self, stiffness: f64, damping: f64) -> PyResult<()> {
         with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_impedance", Command::SetImpedance { stiffness, damping }))
+    }
+
+    /// Where Cartesian admittance and impedance act from now on: `"tool"` or `"contact"`.
+    fn set_interaction(&mut self, point: &str) -> PyResult<()> {
+        let p = interaction_point(point)?;
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_interaction", Command::SetInteraction(p)))
+    }
+
+    /// Where Cartesian admittance and impedance act: `"tool"` or `"contact"`.
+    #[getter]
+    fn interaction(&self) -> &'static str {
+        with_dof!(AnyCtrl, &self.inner, c => c.ctrl.interaction().name())
+    }
+
+    /// The point they act at in this run: `(link, point)`, the point (m) in the link's
+    /// frame; the tool until a contact is located.
+    #[getter]
+    fn anchor<'py>(&self, py: Python<'py>) -> (usize, Bound<'py, numpy::PyArray1<f64>>) {
+        let a = with_dof!(AnyCtrl, &self.inner, c => c.ctrl.anchor());
+        (a.link, vec1(py, a.point.as_slice()))
     }
 
     /// Clear latched faults (back to ready, holding position).
@@ -525,6 +566,12 @@ impl Controller {
     fn __repr__(&self) -> String {
         format!("Controller(dof={}, phase={:?})", self.dof, self.phase())
     }
+}
+
+/// `"tool"` or `"contact"`.
+fn interaction_point(name: &str) -> PyResult<InteractionPoint> {
+    name.parse::<InteractionPoint>()
+        .map_err(|_| err(format!("unknown interaction point {name:?} (known: tool, contact)")))
 }
 
 fn shaped(name: &str, obj: &Bound<'_, PyAny>, len: usize) -> PyResult<Vec<f64>> {

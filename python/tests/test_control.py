@@ -265,3 +265,48 @@ def test_the_controller_is_built_for_1_to_8_joints_and_refuses_9() -> None:
     for make in (lambda: kraken.Controller(nine, dt=DT), lambda: kraken.SimArm(nine, q0=np.zeros(9))):
         with pytest.raises(kraken.KrakenError, match="run arms of 1 to 8 joints; this one has 9"):
             make()
+
+
+def test_a_push_on_the_elbow_yields_there_under_contact_admittance(lab: kraken.Robot) -> None:
+    """The cycle locates the push on link 2 from the base sensor, and with the law at the
+    contact the pushed point yields by F / K along the force (the tool law moves it a third
+    of that: the tool force that explains the wrench is smaller than the push)."""
+    q0 = np.array([0.3, 1.2])
+    stiffness, newtons = 250.0, 5.0
+    # A third of the bar from joint 2, on the face across it (frame 2 = the tool frame).
+    point = np.array([-0.2, 0.015, 0.049])
+    rotation = lab.forward_kinematics(q0)[:3, :3]
+    force = rotation @ np.array([0.0, -newtons, 0.0])
+
+    def moved(interaction: str) -> tuple[float, Loop]:
+        loop = Loop(lab, q0, mass=2.0, stiffness=stiffness, interaction=interaction)
+        assert loop.ctrl.interaction == interaction
+        loop.run(0.5)
+        loop.ctrl.start("cartesian_admittance")
+        loop.run(0.4)
+
+        def where() -> np.ndarray:
+            t = loop.sim.tool_pose
+            return t[:3, :3] @ point + t[:3, 3]
+
+        before = where()
+        loop.sim.push(force, link=1, point=point, ramp=0.2)
+        loop.run(3.5)
+        assert loop.ctrl.faults == [], loop.ctrl.first_fault
+        return float((where() - before) @ force / newtons), loop
+
+    along, loop = moved("contact")
+    assert along == pytest.approx(newtons / stiffness, rel=0.1)
+    s = loop.ctrl.sample
+    assert s["contact_state"] == "located" and s["contact_link"] == 1
+    link, anchor = loop.ctrl.anchor
+    assert link == 1 and np.linalg.norm(anchor - point) < 0.01
+    at_tool, _ = moved("tool")
+    assert at_tool < 0.5 * newtons / stiffness
+    # Switching back while running is accepted; a name that is not a point is refused.
+    loop.ctrl.set_interaction("tool")
+    assert loop.ctrl.interaction == "tool"
+    with pytest.raises(kraken.KrakenError, match='unknown interaction point "elbow"'):
+        loop.ctrl.set_interaction("elbow")
+    with pytest.raises(kraken.KrakenError, match="unknown interaction point"):
+        kraken.Controller(lab, interaction="wrist")

@@ -1,7 +1,8 @@
-//! `host-cli set stiffness 3 | mass 0.5 | damping 0.9 | mode admittance | point q1 q2 ...`.
+//! `host-cli set stiffness 3 | mass 0.5 | damping 0.9 | mode admittance | point q1 q2 ... |
+//! interaction contact`.
 
 use crate::common::{Context, ModeArg, send};
-use kraken_telemetry::ipc::OperatorCommand;
+use kraken_telemetry::ipc::{InteractionPoint, OperatorCommand};
 use std::process::ExitCode;
 
 /// What to set.
@@ -44,6 +45,31 @@ enum What {
         #[arg(required = true, num_args = 1.., allow_negative_numbers = true)]
         q: Vec<f64>,
     },
+    /// Where Cartesian admittance and impedance act: at the tool, or at the point where the
+    /// arm is touched (located from the base sensor; the arm yields there).
+    Interaction {
+        /// The point.
+        #[arg(value_enum)]
+        at: InteractionArg,
+    },
+}
+
+/// `tool` or `contact`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum InteractionArg {
+    /// The tool frame's origin.
+    Tool,
+    /// The located contact point.
+    Contact,
+}
+
+impl InteractionArg {
+    fn point(self) -> InteractionPoint {
+        match self {
+            Self::Tool => InteractionPoint::Tool,
+            Self::Contact => InteractionPoint::Contact,
+        }
+    }
 }
 
 /// Send the command.
@@ -54,6 +80,7 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
         What::Damping { value } => OperatorCommand::set_damping_ratio(*value),
         What::Mode { mode } => OperatorCommand::set_mode(mode.code()),
         What::Point { q } => OperatorCommand::set_point(q),
+        What::Interaction { at } => OperatorCommand::set_interaction(at.point()),
     };
     send(ctx, &cmd)
 }

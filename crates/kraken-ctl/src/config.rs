@@ -16,6 +16,8 @@
 //! stiffness = 3.0
 //! damping_ratio = 1.0
 //! collision_force_n = 40.0
+//! interaction = "tool"          # where Cartesian admittance and impedance act: tool |
+//!                               # contact (the located contact point; needs the surface)
 //!
 //! [safety]                    # docs/FAULTS.md: every fault, its stop and its escalation
 //! stop1_decel_rad_s2 = 2.0      # stop 1: deceleration of the fastest joint
@@ -96,7 +98,7 @@
 //! ```
 
 use anyhow::{Context, Result, bail};
-use kraken_control::Mode;
+use kraken_control::{InteractionPoint, Mode};
 use kraken_dynamics::Pose;
 use kraken_hal::{EncoderScale, FilterStage};
 use nalgebra::{Rotation3, Translation3};
@@ -262,6 +264,21 @@ impl<'de> Deserialize<'de> for ModeSetting {
     }
 }
 
+/// `[controller] interaction`: an [`InteractionPoint`] by its name, `tool` or `contact`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InteractionSetting(pub InteractionPoint);
+
+impl<'de> Deserialize<'de> for InteractionSetting {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse::<InteractionPoint>().map(Self).map_err(|_| {
+            serde::de::Error::custom(format!(
+                "controller.interaction = {s:?}: must be \"tool\" or \"contact\""
+            ))
+        })
+    }
+}
+
 /// `[sensor] filter`: a JR3 [`FilterStage`] by its name, `"F0"` to `"F6"` (lower case too,
 /// as [`FilterStage::from_name`] takes it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -298,6 +315,8 @@ pub struct ControllerSection {
     pub impedance_damping: f64,
     /// Collision reflex threshold (N).
     pub collision_force_n: f64,
+    /// Where Cartesian admittance and impedance act: tool | contact.
+    pub interaction: InteractionSetting,
 }
 
 impl Default for ControllerSection {
@@ -312,6 +331,7 @@ impl Default for ControllerSection {
             impedance_stiffness: 300.0,
             impedance_damping: 30.0,
             collision_force_n: 40.0,
+            interaction: InteractionSetting(InteractionPoint::Tool),
         }
     }
 }

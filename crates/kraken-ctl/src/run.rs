@@ -9,7 +9,9 @@ use anyhow::{Context, Result, bail};
 use kraken_control::admittance::AxisParams;
 use kraken_control::contact::LocatorConfig;
 use kraken_control::cycle::ImpedanceParams;
-use kraken_control::{Command, Controller, ControllerConfig, CycleSample, Fault, Mode, Phase};
+use kraken_control::{
+    Command, Controller, ControllerConfig, CycleSample, Fault, InteractionPoint, Mode, Phase,
+};
 use kraken_dynamics::geometry::Geometry;
 use kraken_dynamics::urdf::{UrdfOptions, geometry_from_urdf_file};
 use kraken_dynamics::{Chain, HostChain, JointLimits, Vec3, models};
@@ -229,6 +231,7 @@ pub(crate) fn controller_config<const N: usize>(
         joint_damping: cc.impedance.joint_damping,
     };
     cc.collision_force_n = c.collision_force_n;
+    cc.interaction = c.interaction.0;
     cc.sensor_in_base = cfg.sensor.sensor_in_base();
     let s = &cfg.safety;
     cc.stop.decel_rad_s2 = s.stop1_decel_rad_s2;
@@ -319,8 +322,14 @@ fn run_n<const N: usize>(
         ScenarioKind::Default => Scenario::default_run(mode, push, chain.joints()[0].limits.velocity),
     };
     let mut ctrl = Controller::new(model, ctrl_cfg).context("controller configuration")?;
-    if let Some(surface) = contact_surface(cfg) {
-        ctrl.set_surface(surface, LocatorConfig::DEFAULT).context("the model's collision surface")?;
+    match contact_surface(cfg) {
+        Some(surface) => {
+            ctrl.set_surface(surface, LocatorConfig::DEFAULT).context("the model's collision surface")?
+        }
+        None if cfg.controller.interaction.0 == InteractionPoint::Contact => bail!(
+            "controller.interaction = \"contact\" needs the arm's surface to locate contacts on, and this model has none (see above)"
+        ),
+        None => {}
     }
     match cfg.hal.backend {
         Backend::Sim => {
@@ -847,6 +856,12 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
         Some(CommandKind::Tare) => ctrl.command(Command::Tare),
         Some(CommandKind::ClearFaults) => ctrl.command(Command::ClearFaults),
         Some(CommandKind::Heartbeat) => ctrl.command(Command::Heartbeat),
+        Some(CommandKind::SetInteraction) => match InteractionPoint::from_code(cmd.mode) {
+            Some(point) => ctrl.command(Command::SetInteraction(point)),
+            None => {
+                return CommandReply::refused_fmt(format_args!("unknown interaction point {}", cmd.mode));
+            }
+        },
         Some(CommandKind::SetStiffness) if impedance => {
             let now = ctrl.impedance_target();
             let (k0, d0) = (now.stiffness[0], now.damping[0]);
@@ -984,6 +999,9 @@ mod tests {
             OperatorCommand::set_point(&[0.1, 1.5]),
             OperatorCommand::set_point(&[0.1]),
             OperatorCommand::heartbeat(),
+            OperatorCommand::set_interaction(InteractionPoint::Contact),
+            OperatorCommand::set_interaction(InteractionPoint::Tool),
+            OperatorCommand { mode: 7, ..OperatorCommand::set_interaction(InteractionPoint::Tool) },
             OperatorCommand { kind: 99, mode: 0, values: [0.0; kraken_dynamics::MAX_DOF] },
         ];
         let phases = ["init", "tare", "ready", "position", "joint", "cartesian", "impedance", "fault"];
@@ -1037,6 +1055,31 @@ mod tests {
             }
         }
         assert_eq!(answered, phases.len() * commands.len());
+    }
+
+    /// `set interaction`: refused without a surface, with the reason; accepted with one, and
+    /// the controller acts there; an unknown point is refused. The configuration's
+    /// `controller.interaction` reaches the controller, and a bad one is named.
+    #[test]
+    fn set_interaction_needs_a_surface_and_reaches_the_controller() {
+        let (sim, mut ctrl) = ready();
+        let reply = answer(&mut ctrl, &OperatorCommand::set_interaction(InteractionPoint::Contact));
+        assert!(!reply.is_accepted() && reply.to_string().contains("surface"), "{reply}");
+        ctrl.set_surface(models::lab_2dof_geometry(), LocatorConfig::DEFAULT).unwrap();
+        accepted(&mut ctrl, &OperatorCommand::start(2));
+        accepted(&mut ctrl, &OperatorCommand::set_interaction(InteractionPoint::Contact));
+        assert_eq!(ctrl.interaction(), InteractionPoint::Contact);
+        cycles(&sim, &mut ctrl, 10);
+        let unknown = OperatorCommand { mode: 7, ..OperatorCommand::set_interaction(InteractionPoint::Tool) };
+        let reply = answer(&mut ctrl, &unknown);
+        assert!(!reply.is_accepted() && reply.to_string().contains("interaction point 7"), "{reply}");
+        assert_eq!(ctrl.interaction(), InteractionPoint::Contact);
+
+        let cfg = crate::config::Config::parse("[controller]\ninteraction = \"contact\"").unwrap();
+        let chain = models::lab_2dof();
+        assert_eq!(controller_config::<2>(&cfg, &chain).unwrap().interaction, InteractionPoint::Contact);
+        let e = config_err("[controller]\ninteraction = \"elbow\"");
+        assert!(e.contains("controller.interaction = \"elbow\": must be \"tool\" or \"contact\""), "{e}");
     }
 
     fn config_err(text: &str) -> String {

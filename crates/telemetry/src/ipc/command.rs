@@ -3,6 +3,7 @@
 use super::names::mode_of;
 use core::fmt::{self, Write as _};
 use iceoryx2::prelude::ZeroCopySend;
+use kraken_control::InteractionPoint;
 use kraken_dynamics::MAX_DOF;
 
 /// What an [`OperatorCommand`] asks for.
@@ -29,11 +30,14 @@ pub enum CommandKind {
     SetMode = 9,
     /// The operator station is there (`host-cli heartbeat`, a few times a second).
     Heartbeat = 10,
+    /// Where the Cartesian admittance and the impedance act (`mode`: 0 the tool, 1 the
+    /// located contact; `kraken_control::InteractionPoint`).
+    SetInteraction = 11,
 }
 
 impl CommandKind {
     /// Every kind, in code order.
-    pub const ALL: [CommandKind; 10] = [
+    pub const ALL: [CommandKind; 11] = [
         Self::Start,
         Self::Stop,
         Self::Tare,
@@ -44,6 +48,7 @@ impl CommandKind {
         Self::SetPoint,
         Self::SetMode,
         Self::Heartbeat,
+        Self::SetInteraction,
     ];
 
     /// The kind of a code.
@@ -64,6 +69,7 @@ impl CommandKind {
             Self::SetPoint => "set point",
             Self::SetMode => "set mode",
             Self::Heartbeat => "heartbeat",
+            Self::SetInteraction => "set interaction",
         }
     }
 }
@@ -77,8 +83,9 @@ impl fmt::Display for CommandKind {
 /// A request from the operator, as it crosses shared memory.
 ///
 /// `kind` is a [`CommandKind`] code. `mode` is the mode code for `Start` and `SetMode`
-/// (0 position, 1 joint admittance, 2 Cartesian admittance, 3 impedance) and the number
-/// of joint values for `SetPoint`; `values[0]` is the parameter of `SetStiffness`,
+/// (0 position, 1 joint admittance, 2 Cartesian admittance, 3 impedance), the number
+/// of joint values for `SetPoint`, the interaction point for `SetInteraction` (0 tool,
+/// 1 contact); `values[0]` is the parameter of `SetStiffness`,
 /// `SetMass` and `SetDampingRatio`. Unused fields are zero.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -154,6 +161,11 @@ impl OperatorCommand {
         Self::new(CommandKind::Heartbeat, 0, 0.0)
     }
 
+    /// Act at `point` from now on (Cartesian admittance and impedance).
+    pub fn set_interaction(point: InteractionPoint) -> Self {
+        Self::new(CommandKind::SetInteraction, point as u32, 0.0)
+    }
+
     /// The kind; `None` for an unknown code.
     pub fn kind(&self) -> Option<CommandKind> {
         CommandKind::from_code(self.kind)
@@ -183,6 +195,10 @@ impl OperatorCommand {
         match kind {
             CommandKind::Start | CommandKind::SetMode => {
                 mode_of(self.mode).ok_or(InvalidCommand::UnknownMode(self.mode))?;
+            }
+            CommandKind::SetInteraction => {
+                InteractionPoint::from_code(self.mode)
+                    .ok_or(InvalidCommand::UnknownInteraction(self.mode))?;
             }
             CommandKind::SetStiffness | CommandKind::SetDampingRatio if !v.is_finite() || v < 0.0 => {
                 return Err(InvalidCommand::Negative { what: kind.parameter(), value: v });
@@ -223,6 +239,8 @@ pub enum InvalidCommand {
     UnknownKind(u32),
     /// Not a mode code (0..=3).
     UnknownMode(u32),
+    /// Not an interaction point code (0 tool, 1 contact).
+    UnknownInteraction(u32),
     /// A parameter that must be a finite number >= 0.
     Negative {
         /// Which parameter.
@@ -256,6 +274,7 @@ impl fmt::Display for InvalidCommand {
                     "unknown mode {m} (0 position, 1 joint admittance, 2 Cartesian admittance, 3 impedance)"
                 )
             }
+            Self::UnknownInteraction(p) => write!(f, "unknown interaction point {p} (0 tool, 1 contact)"),
             Self::Negative { what, value } => write!(f, "{what} must be a finite number >= 0, not {value}"),
             Self::NotPositive { what, value } => write!(f, "{what} must be a finite number > 0, not {value}"),
             Self::PointLength(n) => write!(f, "a set-point needs 1 to {MAX_DOF} joint values, not {n}"),
@@ -439,7 +458,9 @@ mod tests {
         }
         assert_eq!(CommandKind::from_code(0), None);
         assert_eq!(OperatorCommand::heartbeat().kind(), Some(CommandKind::Heartbeat));
-        assert_eq!(CommandKind::from_code(11), None);
+        let i = OperatorCommand::set_interaction(InteractionPoint::Contact);
+        assert_eq!((i.kind(), i.mode, i.values()), (Some(CommandKind::SetInteraction), 1, &[][..]));
+        assert_eq!(CommandKind::from_code(12), None);
     }
 
     #[test]
@@ -452,6 +473,9 @@ mod tests {
         assert!(OperatorCommand::set_damping_ratio(0.9).check().is_ok());
         assert_eq!(OperatorCommand::start(4).check(), Err(InvalidCommand::UnknownMode(4)));
         assert!(OperatorCommand::set_mode(3).check().is_ok());
+        assert!(OperatorCommand::set_interaction(InteractionPoint::Tool).check().is_ok());
+        let unknown = OperatorCommand { mode: 2, ..OperatorCommand::set_interaction(InteractionPoint::Tool) };
+        assert_eq!(unknown.check(), Err(InvalidCommand::UnknownInteraction(2)));
         assert_eq!(OperatorCommand::set_point(&[]).check(), Err(InvalidCommand::PointLength(0)));
         assert_eq!(
             OperatorCommand::set_point(&[0.0; MAX_DOF + 1]).check(),

@@ -51,6 +51,8 @@ pub use command::{
     CLIENT_NAME_CAPACITY, CommandKind, CommandReply, CommandRequest, InvalidCommand, OperatorCommand,
     REASON_CAPACITY, monotonic_ns,
 };
+/// The interaction point a [`CommandKind::SetInteraction`] carries (the controller's type).
+pub use kraken_control::InteractionPoint;
 pub use names::{
     MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION, fault_names, mode_name,
     mode_of, parse_mode, phase_name,
