@@ -1,12 +1,16 @@
 //! One full control cycle (encoders, estimation, base-sensor external wrench, Cartesian
 //! admittance or impedance, PD, safety, drive commands) at 2 and 7 joints, against fixture
-//! devices that answer at once, so only the cycle's own work is timed.
+//! devices that answer at once, so only the cycle's own work is timed. Each mode twice: without
+//! a surface (the baseline), and `_located`: with the model's surface, a steady 5 N push on
+//! the last link located every cycle, and the law acting at the contact.
 //!
 //! Run: `cargo bench -p kraken-control --bench cycle`.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use kraken_control::{Command, Controller, ControllerConfig, Mode, Phase};
-use kraken_dynamics::{BaseMotion, Chain, JointVector, models};
+use kraken_control::contact::{ContactLocator, LocatorConfig};
+use kraken_control::{Command, Controller, ControllerConfig, InteractionPoint, Mode, Phase};
+use kraken_dynamics::geometry::Geometry;
+use kraken_dynamics::{BaseMotion, Chain, JointVector, Vec3, Wrench, models, point_wrench};
 use kraken_hal::{
     EncoderScale, Encoders, ErrorKind, ErrorType, ForceTorqueSensor, JointMask, MotorDrives, StopInput,
     WrenchSample,
@@ -86,35 +90,93 @@ impl<const N: usize> MotorDrives<N> for Drives {
     }
 }
 
-fn bench_cycle<const N: usize>(c: &mut Criterion, label: &str, chain: Chain<N>, q: [f64; N]) {
+/// A 5 N push into the last link's surface at `q` that the locator finds there: its wrench
+/// on the arm (base frame, about the base origin).
+fn push_on_last_link<const N: usize>(chain: &Chain<N>, geometry: &Geometry, q: &JointVector<N>) -> Wrench {
+    let link = chain.dof() - 1;
+    let poses = chain.link_poses(q);
+    let locator = ContactLocator::new(*geometry, LocatorConfig::DEFAULT);
+    for c in geometry.colliders().iter().filter(|c| c.link == link) {
+        for k in 1..10 {
+            let (p, n) = c.shape.surface_point(0.1 * f64::from(k), 0.37, 0.61);
+            let x = c.pose_in_base(&poses[link]);
+            let (p, n) = (x.transform_point(&p.into()).coords, x.rotation * n);
+            let w = point_wrench(&p, &(-n * 5.0));
+            let found = locator.locate(chain, q, &w, None);
+            if found.is_located() && found.link == link && (found.point - p).norm() < 1e-6 {
+                return w;
+            }
+        }
+    }
+    panic!("no point of the last link's surface is located");
+}
+
+fn bench_cycle<const N: usize>(
+    c: &mut Criterion,
+    label: &str,
+    chain: Chain<N>,
+    geometry: Geometry,
+    q: [f64; N],
+) {
     let scales = [EncoderScale::FHA8C_100; N];
     let counts: [i64; N] = core::array::from_fn(|i| scales[i].counts(q[i]));
     let z = JointVector::<N>::zeros();
     let w = chain.base_wrench(&JointVector::from(q), &z, &z, &BaseMotion::EARTH);
+    let push = push_on_last_link(&chain, &geometry, &JointVector::from(q));
     for (mode, name) in
         [(Mode::CartesianAdmittance, "cycle_cartesian_admittance"), (Mode::Impedance, "cycle_impedance")]
     {
-        let mut sensor = Sensor { reading: core::array::from_fn(|k| -w[k]), counter: 0 };
-        let mut enc = Enc { counts, scales, k: 0 };
-        let mut drives = Drives(false);
-        let mut cfg = ControllerConfig::<N>::lab();
-        cfg.collision_force_n = 1e9;
-        let mut ctrl = Controller::new(chain.clone(), cfg).expect("lab config is valid");
-        for _ in 0..300 {
-            ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        for located in [false, true] {
+            let mut cfg = ControllerConfig::<N>::lab();
+            cfg.collision_force_n = 1e9;
+            // Stiff enough that the push moves the command by a millimetre (the encoders stay).
+            cfg.cartesian.stiffness = 5000.0;
+            let mut ctrl = Controller::new(chain.clone(), cfg).expect("lab config is valid");
+            let mut reading: [f64; 6] = core::array::from_fn(|k| -w[k]);
+            if located {
+                ctrl.set_surface(geometry, LocatorConfig::DEFAULT).expect("the model's surface");
+                ctrl.command(Command::SetInteraction(InteractionPoint::Contact)).unwrap();
+            }
+            let mut sensor = Sensor { reading, counter: 0 };
+            let mut enc = Enc { counts, scales, k: 0 };
+            let mut drives = Drives(false);
+            for _ in 0..300 {
+                ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+            }
+            assert_eq!(ctrl.phase(), Phase::Ready);
+            ctrl.command(Command::Start { mode, trajectory: None }).unwrap();
+            if located {
+                // The base holds the arm against the push with minus its wrench, and the
+                // sensor reads minus the base's wrench: plus the push.
+                for (r, p) in reading.iter_mut().zip(push.iter()) {
+                    *r += p;
+                }
+                sensor.reading = reading;
+                for _ in 0..300 {
+                    ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+                }
+                let s = ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+                assert!(s.contact.is_located(), "{:?}", s.contact);
+                assert_eq!((s.contact.link, ctrl.anchor().link), (chain.dof() - 1, chain.dof() - 1));
+            }
+            let name = if located { format!("{name}_located") } else { name.to_string() };
+            c.bench_with_input(BenchmarkId::new(name, label), &(), |b, ()| {
+                b.iter(|| black_box(ctrl.step(&mut sensor, &mut enc, &mut drives, 0)))
+            });
+            assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
         }
-        assert_eq!(ctrl.phase(), Phase::Ready);
-        ctrl.command(Command::Start { mode, trajectory: None }).unwrap();
-        c.bench_with_input(BenchmarkId::new(name, label), &(), |b, ()| {
-            b.iter(|| black_box(ctrl.step(&mut sensor, &mut enc, &mut drives, 0)))
-        });
-        assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
     }
 }
 
 fn benches(c: &mut Criterion) {
-    bench_cycle(c, "lab_2dof", models::lab_2dof(), [0.0, 1.5]);
-    bench_cycle(c, "kraken_7dof", models::kraken_7dof(), [0.1, 0.6, -0.2, 1.2, 0.3, -0.5, 0.2]);
+    bench_cycle(c, "lab_2dof", models::lab_2dof(), models::lab_2dof_geometry(), [0.0, 1.5]);
+    bench_cycle(
+        c,
+        "kraken_7dof",
+        models::kraken_7dof(),
+        models::kraken_7dof_geometry(),
+        [0.1, 0.6, -0.2, 1.2, 0.3, -0.5, 0.2],
+    );
 }
 
 criterion_group! {
