@@ -10,7 +10,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use kraken_control::contact::{ContactLocator, LocatorConfig};
 use kraken_control::{Command, Controller, ControllerConfig, InteractionPoint, Mode, Phase};
 use kraken_dynamics::geometry::Geometry;
-use kraken_dynamics::{BaseMotion, Chain, JointVector, Vec3, Wrench, models, point_wrench};
+use kraken_dynamics::{BaseMotion, Chain, JointVector, Wrench, models, point_wrench};
 use kraken_hal::{
     EncoderScale, Encoders, ErrorKind, ErrorType, ForceTorqueSensor, JointMask, MotorDrives, StopInput,
     WrenchSample,
