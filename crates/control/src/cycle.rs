@@ -196,6 +196,11 @@ pub struct ControllerConfig<const N: usize> {
     pub joint: AxisParams,
     /// Allowed admittance parameters and their rate of change.
     pub admittance_limits: AdmittanceLimits,
+    /// Locate contacts with the external joint torques too (the model's joint torques less
+    /// the torques the drives were commanded over the last period, low-passed like the
+    /// wrench): they tell apart the links a line of action passes through. Off for drives
+    /// whose torque is not known well; the base sensor alone then.
+    pub contact_joint_torques: bool,
     /// Where the Cartesian admittance and the impedance act at the start: the tool, or the
     /// located contact (which needs a surface, [`Controller::set_surface`]);
     /// [`Command::SetInteraction`] changes it.
@@ -268,6 +273,7 @@ impl<const N: usize> ControllerConfig<N> {
             cartesian: axis,
             joint: axis,
             admittance_limits: AdmittanceLimits::DEFAULT,
+            contact_joint_torques: true,
             interaction: InteractionPoint::Tool,
             impedance: ImpedanceParams { stiffness: [300.0; 3], damping: [30.0; 3], joint_damping: 1.0 },
             impedance_limits: ImpedanceLimits::DEFAULT,
@@ -484,6 +490,10 @@ pub struct Controller<const N: usize> {
     /// The external wrench for the contact locator, low-passed like the tool force.
     contact_filter: LowPass<6>,
     locator: Option<ContactLocator>,
+    /// The external joint torques for the locator, low-passed like its wrench.
+    contact_torque_filter: LowPass<N>,
+    /// The torques the drives were commanded in the last cycle (N·m; zero while off).
+    last_torque: JointVector<N>,
     /// Where the Cartesian admittance and the impedance act.
     interaction: InteractionPoint,
     /// The point they act at in this run (the tool until a contact is located).
@@ -545,6 +555,8 @@ impl<const N: usize> Controller<N> {
             force_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             contact_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             locator: None,
+            contact_torque_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
+            last_torque: JointVector::zeros(),
             interaction: cfg.interaction,
             anchor: Anchor::tool(&chain),
             torque_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
@@ -716,6 +728,7 @@ impl<const N: usize> Controller<N> {
                 // they held then must not trip the reflex again in ready.
                 self.force_filter.reset();
                 self.contact_filter.reset();
+                self.contact_torque_filter.reset();
                 self.torque_filter.reset();
                 self.drives_wanted = true;
                 self.late_cycles = 0;
@@ -775,6 +788,7 @@ impl<const N: usize> Controller<N> {
         self.hold_here();
         self.force_filter.reset();
         self.contact_filter.reset();
+        self.contact_torque_filter.reset();
         self.torque_filter.reset();
         self.tare_sum = [0.0; 6];
         self.tare_count = 0;
@@ -860,6 +874,9 @@ impl<const N: usize> Controller<N> {
         let torque = self.control_law(&q, &qd, &tool, &est, &contact);
         let volts = self.volts_for(&torque);
         let volts = self.command_drives(drives, volts);
+        self.last_torque = JointVector::from_fn(|j, _| {
+            if j < self.chain.dof() { volts[j] * self.cfg.drives[j].torque_per_volt() } else { 0.0 }
+        });
         CycleSample {
             time_s: self.time_s,
             q: st.q,
@@ -881,13 +898,17 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// The contact of this cycle's external wrench, low-passed; none before the tare, in
-    /// a fault, and without a surface.
+    /// The contact of this cycle's external wrench (and joint torques, when configured),
+    /// low-passed; none before the tare, in a fault, and without a surface.
     fn locate_contact(&mut self, q: &JointVector<N>, est: &ExternalEstimate<N>) -> Contact {
         let w = self.contact_filter.update(&core::array::from_fn(|k| est.wrench_base[k]));
         let live = matches!(self.phase, Phase::Ready | Phase::Running(_));
+        let tau = (live && self.cfg.contact_joint_torques).then(|| {
+            let t = est.model_torque - self.last_torque;
+            JointVector::from(self.contact_torque_filter.update(&core::array::from_fn(|j| t[j])))
+        });
         match &self.locator {
-            Some(locator) if live => locator.locate(&self.chain, q, &Wrench::from(w), None),
+            Some(locator) if live => locator.locate(&self.chain, q, &Wrench::from(w), tau.as_ref()),
             Some(_) => Contact::none(ContactState::NoForce, Vec3::zeros(), f64::NAN),
             None => Contact::none(ContactState::NoSurface, Vec3::zeros(), f64::NAN),
         }
@@ -1106,6 +1127,7 @@ impl<const N: usize> Controller<N> {
                 tool_force: Vec3::zeros(),
                 tau_ext: JointVector::zeros(),
                 unexplained: 0.0,
+                model_torque: JointVector::zeros(),
             };
         }
         let m = self.model_estimator.state();

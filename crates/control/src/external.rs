@@ -23,6 +23,10 @@ pub struct ExternalEstimate<const N: usize> {
     /// Share of the external wrench a tool force cannot explain, `|r| / |W_ext|`, 0..1:
     /// near 0 for contact at the tool, large when the contact is elsewhere.
     pub unexplained: f64,
+    /// The model's joint torques at the state, `M qdd + c + g` without friction (N·m), from
+    /// the pass that gives its base wrench: less the motors' torques, the external joint
+    /// torques.
+    pub model_torque: JointVector<N>,
 }
 
 /// Base-sensor external wrench estimator.
@@ -100,11 +104,11 @@ impl ExternalWrenchEstimator {
         reading_sensor: &[f64; 6],
         base: &BaseMotion,
     ) -> ExternalEstimate<N> {
-        let model = chain.base_wrench(q, qd, qdd, base);
-        let w = model - (self.measured_base_wrench(reading_sensor) - self.bias_base);
+        let model = chain.inverse_dynamics(q, qd, qdd, base, None);
+        let w = model.base_wrench - (self.measured_base_wrench(reading_sensor) - self.bias_base);
         let (tool_force, unexplained) = tool_force(&w, &tool.position(), self.floor_n);
         let tau_ext = tool.linear_jacobian().transpose() * tool_force;
-        ExternalEstimate { wrench_base: w, tool_force, tau_ext, unexplained }
+        ExternalEstimate { wrench_base: w, tool_force, tau_ext, unexplained, model_torque: model.torque }
     }
 }
 

@@ -266,7 +266,7 @@ fn the_cycle_publishes_where_the_arm_is_touched() {
     ctrl.set_surface(models::lab_2dof_geometry(), LocatorConfig::DEFAULT).unwrap();
     let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
     sensor.set_filter(FilterStage::F1).unwrap();
-    let mut errors = Vec::new();
+    let (mut errors, mut residuals) = (Vec::new(), Vec::new());
     for k in 0..1000 {
         let s = ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
         sim.borrow_mut().advance(DT);
@@ -279,15 +279,20 @@ fn the_cycle_publishes_where_the_arm_is_touched() {
             let truth = chain.link_poses(sim.borrow().q())[1].transform_point(&point_link.into()).coords;
             errors.push((s.contact.point - truth).norm());
             assert!((s.contact.force - force).norm() < 0.2, "{:?}", s.contact.force);
+            // Located with the external joint torques too: they agree with the point.
+            residuals.push(s.contact.torque_residual_nm);
         }
     }
     let worst = errors.iter().copied().fold(0.0, f64::max);
+    let worst_residual = residuals.iter().copied().fold(0.0, f64::max);
     println!(
-        "cycle's contact during the push: worst error {:.2} mm over {} cycles",
+        "cycle's contact during the push: worst error {:.2} mm over {} cycles, torque residual at most {worst_residual:.3} N·m",
         worst * 1e3,
         errors.len()
     );
     assert!(worst < 1e-3, "worst {worst} m");
+    // Friction (0.8 N·m at each joint) is what the joint torques cannot see past.
+    assert!(residuals.iter().all(|r| r.is_finite()) && worst_residual < 1.0, "{worst_residual}");
 }
 
 /// The collision reflex names where the arm was hit: a 60 N push on the lab arm's bar
