@@ -337,6 +337,17 @@ fn elbow_push(
     face: char,
     friction: bool,
 ) -> (Vec3, Vec3, Controller<2>) {
+    elbow_push_with(mode, interaction, face, friction, |_, _, _| {})
+}
+
+/// [`elbow_push`], calling `each(cycle, controller, sample)` after every cycle.
+fn elbow_push_with(
+    mode: Mode,
+    interaction: InteractionPoint,
+    face: char,
+    friction: bool,
+    mut each: impl FnMut(usize, &mut Controller<2>, &kraken_control::CycleSample<2>),
+) -> (Vec3, Vec3, Controller<2>) {
     let mut chain = models::lab_2dof();
     if !friction {
         for j in 0..2 {
@@ -372,13 +383,14 @@ fn elbow_push(
     sensor.set_filter(FilterStage::F1).unwrap();
     let point = |sim: &SimArm<2>| chain.link_poses(sim.q())[1].transform_point(&point_link.into()).coords;
     let (mut p0, mut sum, mut n) = (Vec3::zeros(), Vec3::zeros(), 0);
-    for k in 1..=2500 {
-        let t = f64::from(k) * DT;
+    for k in 1..=2500_usize {
+        let t = k as f64 * DT;
         if k == 250 {
             assert_eq!(ctrl.phase(), Phase::Ready, "{:?}", ctrl.supervisor().first());
             ctrl.command(Command::Start { mode, trajectory: None }).unwrap();
         }
-        ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        let sample = ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        each(k, &mut ctrl, &sample);
         sim.borrow_mut().advance(DT);
         if k == 475 {
             p0 = point(&sim.borrow());
@@ -452,4 +464,41 @@ fn a_push_on_the_elbow_makes_the_elbow_yield() {
         expect.norm() * 1e3
     );
     assert!((d.dot(&expect) / expect.norm_squared() - 1.0).abs() < 0.1, "impedance: {d} vs {expect}");
+}
+
+/// The operator switches to the contact in the middle of the push (the tool law has yielded
+/// for a second): the command does not jump at the switch (the admittance's offset becomes
+/// the elbow's own), and the elbow then settles at `F / K` as if the law had been there
+/// from the start.
+#[test]
+fn switching_to_the_contact_mid_push_does_not_jump() {
+    let mut steps = Vec::new();
+    let mut last = None::<[f64; 2]>;
+    let (d, f, ctrl) =
+        elbow_push_with(Mode::CartesianAdmittance, InteractionPoint::Tool, 'y', true, |k, ctrl, s| {
+            if k == 1000 {
+                ctrl.command(Command::SetInteraction(InteractionPoint::Contact)).unwrap();
+            }
+            if let Some(prev) = last {
+                steps.push((k, (s.q_cmd[0] - prev[0]).abs().max((s.q_cmd[1] - prev[1]).abs())));
+            }
+            last = Some(s.q_cmd);
+        });
+    let step = |k: usize| steps.iter().find(|s| s.0 == k).map_or(f64::NAN, |s| s.1);
+    let accel = step(1003) - step(1002);
+    println!(
+        "command step per cycle: {:.1e} rad before the switch, then {:.1e}, {:.1e}, {:.1e}: growing by {accel:.1e} a cycle",
+        step(1000),
+        step(1001),
+        step(1002),
+        step(1003)
+    );
+    // No jump: the command leaves the tool's rest at the admittance's own acceleration (the
+    // located 5 N less the spring on a 2 kg virtual mass), its steps growing by the same
+    // amount each cycle from a microradian; a jump would be one step of millimetres.
+    assert!(step(1000) < 1e-5, "{}", step(1000));
+    assert!(step(1001) < 2.0 * accel && accel < 1e-4, "{} {accel}", step(1001));
+    assert_eq!(ctrl.interaction(), InteractionPoint::Contact);
+    let expect = spring_at_point(&f, &Vec3::new(-0.2, 0.015, 0.049));
+    assert!((d.dot(&expect) / expect.norm_squared() - 1.0).abs() < 0.1, "{d} vs {expect}");
 }
