@@ -20,12 +20,15 @@
 //! | `/base_wrench` | `geometry_msgs/msg/WrenchStamped` | raw sensor reading, `frame_id` = sensor frame |
 //! | `/external_wrench` | `geometry_msgs/msg/WrenchStamped` | estimated external wrench, `frame_id` = base frame |
 //! | `/kraken/cycle` | `kraken_msgs/msg/Cycle` | the log's cycle fields plus `phase_name`, `mode_name`, `fault_names` |
+//! | `/kraken/contact` | `visualization_msgs/msg/Marker` | the located contact as the log draws it: an ADD arrow `[point - 0.01 m/N * force, point]`, frame base; a DELETE when none is located |
 //!
 //! Messages are JSON (`encoding: json`) described by a JSON Schema (`schemaEncoding:
 //! jsonschema`): Foxglove's well-known schemas have no wrench and would give joint states
 //! another shape than the log's, while JSON keeps the log's field names and adds the
 //! readable names of phase, mode and faults. JSON has no NaN or infinity: a non-finite
-//! value arrives as `null` (the `not finite` fault names it).
+//! value arrives as `null` (the `not finite` fault names it). The 3D panel draws
+//! `/kraken/contact` by its schema name, from JSON as from the log's CDR; a contact with a
+//! non-finite point or force is not drawn.
 //!
 //! Each message's log time and `header.stamp` are the sample's `time_ns` (the controller's
 //! monotonic clock since it started, as in the log), so Foxglove shows the time near
@@ -36,8 +39,9 @@
 //! `--rate HZ` (default 100) relays at most about `HZ` samples per second of controller
 //! time: the first sample at or after each tick of a `1/HZ` grid, not an average (a spike
 //! shows at its true height or not at all). `--rate 0` relays every sample (500 Hz). A
-//! sample is about 1.4 kB of JSON for 2 joints (2.2 kB for 7): 0.15 MB/s per connected app
-//! at 100 Hz, 0.7 MB/s at 500 Hz. Channels nobody subscribes to are not encoded.
+//! sample is about 2 kB of JSON for 2 joints (2.8 kB for 7; the contact marker is 0.4 to
+//! 0.6 kB of it): 0.2 MB/s per connected app at 100 Hz, 1 MB/s at 500 Hz. Channels nobody
+//! subscribes to are not encoded.
 //!
 //! # Lifetime
 //!
@@ -51,8 +55,10 @@ use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocket
 use anyhow::{Context as _, Result, bail};
 use kraken_telemetry::ipc::{TelemetrySubscriber, fault_names, mode_name, phase_name};
 use kraken_telemetry::log::{
-    CYCLE_TYPE, JOINT_STATE_TYPE, TOPIC_BASE_WRENCH, TOPIC_CYCLE, TOPIC_EXTERNAL_WRENCH,
-    TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES, WRENCH_STAMPED_TYPE,
+    CONTACT_ARROW_HEAD_DIAMETER_M, CONTACT_ARROW_HEAD_LENGTH_M, CONTACT_ARROW_RGBA,
+    CONTACT_ARROW_SHAFT_DIAMETER_M, CONTACT_MARKER_ID, CONTACT_MARKER_NS, CYCLE_TYPE, ContactMarker,
+    JOINT_STATE_TYPE, MARKER_ARROW, MARKER_TYPE, TOPIC_BASE_WRENCH, TOPIC_CONTACT, TOPIC_CYCLE,
+    TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES, WRENCH_STAMPED_TYPE,
 };
 use kraken_telemetry::{CycleTiming, TelemetrySample};
 use serde::Serialize;
@@ -462,13 +468,107 @@ impl<'a> Cycle<'a> {
     }
 }
 
-/// The five channels and what the messages need besides the sample.
+/// `geometry_msgs/Point`.
+#[derive(Debug, Serialize)]
+struct Point {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+/// `geometry_msgs/Quaternion`.
+#[derive(Debug, Serialize)]
+struct Quaternion {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+/// `geometry_msgs/Pose`.
+#[derive(Debug, Serialize)]
+struct Pose {
+    position: Point,
+    orientation: Quaternion,
+}
+
+/// `std_msgs/ColorRGBA`.
+#[derive(Debug, Serialize)]
+struct ColorRgba {
+    r: f32,
+    g: f32,
+    b: f32,
+    a: f32,
+}
+
+/// `builtin_interfaces/Duration`.
+#[derive(Debug, Serialize)]
+struct RosDuration {
+    sec: i32,
+    nanosec: u32,
+}
+
+/// `visualization_msgs/msg/Marker` (ROS 2 Humble's fields), the log's `/kraken/contact`.
+#[derive(Debug, Serialize)]
+struct Marker<'a> {
+    header: Header<'a>,
+    ns: &'static str,
+    id: i32,
+    #[serde(rename = "type")]
+    kind: i32,
+    action: i32,
+    pose: Pose,
+    scale: Vector3,
+    color: ColorRgba,
+    lifetime: RosDuration,
+    frame_locked: bool,
+    points: Vec<Point>,
+    colors: &'static [ColorRgba],
+    text: &'static str,
+    mesh_resource: &'static str,
+    mesh_use_embedded_materials: bool,
+}
+
+impl Marker<'_> {
+    /// The contact marker of `s`, as the log writes it ([`ContactMarker`]).
+    fn contact(s: &TelemetrySample) -> Self {
+        let marker = ContactMarker::of(s);
+        let [r, g, b, a] = CONTACT_ARROW_RGBA;
+        Self {
+            header: Header::new(s.time_ns, BASE_FRAME),
+            ns: CONTACT_MARKER_NS,
+            id: CONTACT_MARKER_ID,
+            kind: MARKER_ARROW,
+            action: marker.action(),
+            pose: Pose {
+                position: Point { x: 0.0, y: 0.0, z: 0.0 },
+                orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
+            },
+            scale: Vector3 {
+                x: CONTACT_ARROW_SHAFT_DIAMETER_M,
+                y: CONTACT_ARROW_HEAD_DIAMETER_M,
+                z: CONTACT_ARROW_HEAD_LENGTH_M,
+            },
+            color: ColorRgba { r, g, b, a },
+            lifetime: RosDuration { sec: 0, nanosec: 0 },
+            frame_locked: false,
+            points: marker.points().iter().map(|&[x, y, z]| Point { x, y, z }).collect(),
+            colors: &[],
+            text: "",
+            mesh_resource: "",
+            mesh_use_embedded_materials: false,
+        }
+    }
+}
+
+/// The six channels and what the messages need besides the sample.
 struct Relay {
     joint_states: Arc<RawChannel>,
     joint_commands: Arc<RawChannel>,
     base_wrench: Arc<RawChannel>,
     external_wrench: Arc<RawChannel>,
     cycle: Arc<RawChannel>,
+    contact: Arc<RawChannel>,
     /// Names given with `--joints` (empty: `joint1`...).
     given_names: Vec<String>,
     names: Vec<String>,
@@ -492,13 +592,14 @@ impl Relay {
             base_wrench: channel(TOPIC_BASE_WRENCH, WRENCH_STAMPED_TYPE, wrench_schema())?,
             external_wrench: channel(TOPIC_EXTERNAL_WRENCH, WRENCH_STAMPED_TYPE, wrench_schema())?,
             cycle: channel(TOPIC_CYCLE, CYCLE_TYPE, cycle_schema())?,
+            contact: channel(TOPIC_CONTACT, MARKER_TYPE, marker_schema())?,
             given_names,
             names: Vec::new(),
             buf: Vec::with_capacity(4096),
         })
     }
 
-    /// Log the five messages of `s` to the channels someone subscribes to.
+    /// Log the six messages of `s` to the channels someone subscribes to.
     fn send(&mut self, s: &TelemetrySample) {
         let n = s.joints();
         if self.names.len() != n {
@@ -529,6 +630,7 @@ impl Relay {
         log(&self.base_wrench, &mut self.buf, t, &WrenchStamped::new(t, SENSOR_FRAME, &s.wrench_raw));
         log(&self.external_wrench, &mut self.buf, t, &WrenchStamped::new(t, BASE_FRAME, &s.wrench_ext));
         log(&self.cycle, &mut self.buf, t, &Cycle::new(s));
+        log(&self.contact, &mut self.buf, t, &Marker::contact(s));
     }
 }
 
@@ -639,6 +741,53 @@ fn cycle_schema() -> serde_json::Value {
     })
 }
 
+fn marker_schema() -> serde_json::Value {
+    let number = json!({ "type": "number" });
+    let int = |description: &str| json!({ "type": "integer", "description": description });
+    let object = |description: &str, fields: &[&str]| {
+        let properties: serde_json::Map<String, serde_json::Value> =
+            fields.iter().map(|f| ((*f).to_owned(), number.clone())).collect();
+        json!({ "type": "object", "description": description, "properties": properties })
+    };
+    let color = object("0..1", &["r", "g", "b", "a"]);
+    json!({
+        "title": "visualization_msgs/msg/Marker",
+        "type": "object",
+        "properties": {
+            "header": header_schema(),
+            "ns": { "type": "string" },
+            "id": int("0: the one contact arrow"),
+            "type": int("0 ARROW"),
+            "action": int("0 ADD: a contact located this cycle; 2 DELETE: none"),
+            "pose": {
+                "type": "object",
+                "description": "identity: the points are in the base frame",
+                "properties": {
+                    "position": object("m", &["x", "y", "z"]),
+                    "orientation": object("quaternion", &["x", "y", "z", "w"])
+                }
+            },
+            "scale": object("shaft diameter, head diameter, head length, m", &["x", "y", "z"]),
+            "color": color,
+            "lifetime": {
+                "type": "object",
+                "description": "0: until the next marker",
+                "properties": { "sec": { "type": "integer" }, "nanosec": { "type": "integer" } }
+            },
+            "frame_locked": { "type": "boolean" },
+            "points": {
+                "type": "array",
+                "items": object("base frame, m", &["x", "y", "z"]),
+                "description": "[tail, head]: head the contact point, tail 0.01 m per N back along the force on the arm; empty for DELETE"
+            },
+            "colors": { "type": "array", "items": color },
+            "text": { "type": "string" },
+            "mesh_resource": { "type": "string" },
+            "mesh_use_embedded_materials": { "type": "boolean" }
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -703,6 +852,76 @@ mod tests {
         };
         assert_eq!(keys(&c), keys(&cycle_schema()["properties"]));
         assert_eq!(keys(&v), keys(&wrench_schema()["properties"]));
+    }
+
+    /// Every object in `value` has exactly the properties `schema` gives it, at every depth.
+    fn same_fields(value: &serde_json::Value, schema: &serde_json::Value, path: &str) {
+        match value {
+            serde_json::Value::Object(fields) => {
+                let props =
+                    schema["properties"].as_object().unwrap_or_else(|| panic!("{path}: no properties"));
+                let mut have: Vec<&String> = fields.keys().collect();
+                let mut want: Vec<&String> = props.keys().collect();
+                have.sort();
+                want.sort();
+                assert_eq!(have, want, "{path}");
+                for (k, v) in fields {
+                    same_fields(v, &props[k], &format!("{path}.{k}"));
+                }
+            }
+            serde_json::Value::Array(items) => {
+                for (i, v) in items.iter().enumerate() {
+                    same_fields(v, &schema["items"], &format!("{path}[{i}]"));
+                }
+            }
+            _ => {}
+        }
+    }
+
+    #[test]
+    fn the_contact_marker_is_an_arrow_onto_the_located_point_or_a_delete() {
+        let mut s = TelemetrySample {
+            time_ns: 2_000_000_003,
+            dof: 2,
+            contact_state: 0,
+            contact_link: 1,
+            contact_point: [0.25, -0.5, 1.0],
+            contact_force: [2.0, 0.0, -4.0],
+            ..Default::default()
+        };
+        let m = serde_json::to_value(Marker::contact(&s)).unwrap();
+        // 1 cm per N back from the point along the force: the arrow ends at the point.
+        let tail = [0.25 - 0.01 * 2.0, -0.5, 1.0 + 0.01 * 4.0];
+        assert_eq!(
+            m,
+            json!({
+                "header": { "stamp": { "sec": 2, "nanosec": 3 }, "frame_id": BASE_FRAME },
+                "ns": "kraken/contact", "id": 0, "type": 0, "action": 0,
+                "pose": {
+                    "position": { "x": 0.0, "y": 0.0, "z": 0.0 },
+                    "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 }
+                },
+                "scale": { "x": 0.008, "y": 0.016, "z": 0.02 },
+                "color": { "r": 1.0f32, "g": 0.15f32, "b": 0.1f32, "a": 1.0f32 },
+                "lifetime": { "sec": 0, "nanosec": 0 },
+                "frame_locked": false,
+                "points": [
+                    { "x": tail[0], "y": tail[1], "z": tail[2] },
+                    { "x": 0.25, "y": -0.5, "z": 1.0 }
+                ],
+                "colors": [], "text": "", "mesh_resource": "", "mesh_use_embedded_materials": false
+            })
+        );
+        same_fields(&m, &marker_schema(), "marker");
+        // Not located, or located with a value JSON cannot carry: DELETE, no points.
+        for (state, force_z) in [(1, -4.0), (4, -4.0), (0, f64::NAN)] {
+            s.contact_state = state;
+            s.contact_force[2] = force_z;
+            let m = serde_json::to_value(Marker::contact(&s)).unwrap();
+            assert_eq!((&m["action"], &m["points"]), (&json!(2), &json!([])), "state {state}");
+            assert_eq!((&m["ns"], &m["id"]), (&json!("kraken/contact"), &json!(0)));
+            same_fields(&m, &marker_schema(), "marker");
+        }
     }
 
     #[test]

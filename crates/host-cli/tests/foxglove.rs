@@ -1,5 +1,5 @@
 //! `host-cli foxglove` against telemetry the test publishes: a WebSocket client speaking
-//! `foxglove.sdk.v1` gets the five channels advertised, subscribes, and decodes messages
+//! `foxglove.sdk.v1` gets the six channels advertised, subscribes, and decodes messages
 //! whose values, names, frames and times are those published, at the rate asked for. The
 //! relay survives a publisher that goes away and comes back, and exits 0 on SIGTERM.
 
@@ -49,8 +49,20 @@ fn sample(t0_ns: u64, cycle: u64) -> TelemetrySample {
     s.wrench_raw = [1.5, 2.5, 3.5, 0.25, 0.5, 0.75];
     s.wrench_ext = [-4.5, 5.5, -6.5, 0.125, -0.375, 0.625];
     s.tool_force = [7.25, -8.25, 9.25];
+    // Touched in alternate tens of cycles (so in alternate samples at --rate 100).
+    if (cycle / 10).is_multiple_of(2) {
+        s.contact_state = 0;
+        s.contact_link = 1;
+        s.contact_point = CONTACT_POINT;
+        s.contact_force = CONTACT_FORCE;
+    } else {
+        s.contact_state = 1;
+    }
     s
 }
+
+const CONTACT_POINT: [f64; 3] = [0.25, -0.5, 0.75];
+const CONTACT_FORCE: [f64; 3] = [2.0, -1.0, -4.0];
 
 /// Publishes `sample(t0_ns, 0..)` at about 1 kHz until dropped.
 struct Publisher {
@@ -294,7 +306,14 @@ fn foxglove_relays_the_published_telemetry() {
     topics.sort_unstable();
     assert_eq!(
         topics,
-        ["/base_wrench", "/external_wrench", "/joint_commands", "/joint_states", "/kraken/cycle"]
+        [
+            "/base_wrench",
+            "/external_wrench",
+            "/joint_commands",
+            "/joint_states",
+            "/kraken/contact",
+            "/kraken/cycle"
+        ]
     );
     for (topic, schema_name) in [
         ("/joint_states", "sensor_msgs/msg/JointState"),
@@ -302,6 +321,7 @@ fn foxglove_relays_the_published_telemetry() {
         ("/base_wrench", "geometry_msgs/msg/WrenchStamped"),
         ("/external_wrench", "geometry_msgs/msg/WrenchStamped"),
         ("/kraken/cycle", "kraken_msgs/msg/Cycle"),
+        ("/kraken/contact", "visualization_msgs/msg/Marker"),
     ] {
         let c = &channels[topic];
         assert_eq!(
@@ -310,13 +330,21 @@ fn foxglove_relays_the_published_telemetry() {
             "{topic}"
         );
     }
-    let order = ["/joint_states", "/joint_commands", "/base_wrench", "/external_wrench", "/kraken/cycle"];
+    let order = [
+        "/joint_states",
+        "/joint_commands",
+        "/base_wrench",
+        "/external_wrench",
+        "/kraken/cycle",
+        "/kraken/contact",
+    ];
     let subscriptions: Vec<Value> =
         order.iter().enumerate().map(|(i, t)| json!({ "id": i + 1, "channelId": channels[*t].id })).collect();
     socket
         .send(Message::text(json!({ "op": "subscribe", "subscriptions": subscriptions }).to_string()))
         .unwrap();
-    let got = receive(&mut socket, &[1, 2, 3, 4, 5], 5);
+    let got = receive(&mut socket, &[1, 2, 3, 4, 5, 6], 5);
+    let mut actions = Vec::new();
 
     for (i, topic) in order.iter().enumerate() {
         let schema = &channels[*topic].schema;
@@ -345,6 +373,24 @@ fn foxglove_relays_the_published_telemetry() {
                 ),
                 "/base_wrench" => ("jr3", json!({ "wrench": wrench(&s.wrench_raw) })),
                 "/external_wrench" => ("base", json!({ "wrench": wrench(&s.wrench_ext) })),
+                "/kraken/contact" => {
+                    actions.push(msg["action"].as_i64().unwrap());
+                    let (p, f) = (CONTACT_POINT, CONTACT_FORCE);
+                    let points = if s.contact_state == 0 {
+                        // An arrow ending at the point, 1 cm per N long, along the force.
+                        json!([
+                            { "x": p[0] - 0.01 * f[0], "y": p[1] - 0.01 * f[1], "z": p[2] - 0.01 * f[2] },
+                            { "x": p[0], "y": p[1], "z": p[2] }
+                        ])
+                    } else {
+                        json!([])
+                    };
+                    let action = if s.contact_state == 0 { 0 } else { 2 };
+                    (
+                        "base",
+                        json!({ "ns": "kraken/contact", "id": 0, "type": 0, "action": action, "points": points }),
+                    )
+                }
                 _ => (
                     "base",
                     json!({
@@ -366,6 +412,8 @@ fn foxglove_relays_the_published_telemetry() {
         let times: Vec<u64> = msgs.iter().map(|m| m.0).collect();
         assert!(times.windows(2).all(|w| w[1] - w[0] == 10 * MS), "{topic}: {times:?}");
     }
+    // Five samples ten cycles apart: both a drawn contact and a deletion went out.
+    assert!(actions.contains(&0) && actions.contains(&2), "{actions:?}");
     // The cycle's position says which sample it is: the relayed value is that sample's.
     let (t, js) = &got[&1][0];
     assert_eq!(js["position"][0].as_f64().unwrap(), ((t - t0) / MS) as f64 / 1024.0);

@@ -73,6 +73,16 @@ fn samples(n: usize, seed: u64) -> Vec<TelemetrySample> {
             s.wrench_raw = std::array::from_fn(|_| rng.f64());
             s.wrench_ext = std::array::from_fn(|_| rng.f64());
             s.tool_force = std::array::from_fn(|_| rng.f64());
+            // Two samples in three touched: a located contact (a point within 1 m, a force
+            // of up to 17 N); the others in one of the states without a contact.
+            if k % 3 != 0 {
+                s.contact_state = 0;
+                s.contact_link = (rng.next() % DOF as u64) as i32;
+                s.contact_point = std::array::from_fn(|_| rng.f64() / 10.0);
+                s.contact_force = std::array::from_fn(|_| rng.f64());
+            } else {
+                s.contact_state = 1 + (rng.next() % 4) as u32;
+            }
             s
         })
         .collect()
@@ -105,7 +115,8 @@ fn every_field_of_thousands_of_samples_round_trips() {
     let path = dir.path().join("run.mcap");
     let data = samples(3000, 0x9e37_79b9_7f4a_7c15);
     let stats = write_all(&path, &data, LogOptions::default());
-    assert_eq!(stats.messages, 5 * 3000);
+    // The five sample topics and the contact marker.
+    assert_eq!(stats.messages, 6 * 3000);
     assert_eq!(stats.bytes, std::fs::metadata(&path).unwrap().len());
 
     let log = read_log(&path).unwrap();
@@ -499,16 +510,17 @@ fn the_file_is_what_foxglove_and_ros2_expect() {
 
     let summary = mcap::Summary::read(&bytes).unwrap().expect("summary");
     let stats = summary.stats.as_ref().expect("statistics");
-    assert_eq!(stats.message_count, 5 * 600);
-    assert_eq!(stats.channel_count, 5);
-    assert_eq!(stats.schema_count, 3);
+    // Five sample topics and the contact marker, with four schemas between them.
+    assert_eq!(stats.message_count, 6 * 600);
+    assert_eq!(stats.channel_count, 6);
+    assert_eq!(stats.schema_count, 4);
     assert_eq!(stats.message_start_time, data[0].time_ns);
     assert_eq!(stats.message_end_time, data[599].time_ns);
     assert!(stats.channel_message_counts.values().all(|&n| n == 600));
     // 0.5 s chunks at 500 Hz, zstd, indexed.
     assert_eq!(summary.chunk_indexes.len(), 1 + 600 / 250 + 1);
     assert!(summary.chunk_indexes.iter().all(|c| c.compression == "zstd"));
-    assert!(summary.chunk_indexes[1..].iter().all(|c| c.message_index_offsets.len() == 5));
+    assert!(summary.chunk_indexes[1..].iter().all(|c| c.message_index_offsets.len() == 6));
 
     let sep = format!("\n{}\nMSG: std_msgs/Header\n", "=".repeat(80));
     let mut topics: Vec<(String, String)> = Vec::new();
@@ -530,6 +542,7 @@ fn the_file_is_what_foxglove_and_ros2_expect() {
             ("/external_wrench", "geometry_msgs/msg/WrenchStamped"),
             ("/joint_commands", "sensor_msgs/msg/JointState"),
             ("/joint_states", "sensor_msgs/msg/JointState"),
+            ("/kraken/contact", "visualization_msgs/msg/Marker"),
             ("/kraken/cycle", "kraken_msgs/msg/Cycle"),
         ]
         .map(|(a, b)| (a.to_string(), b.to_string()))
@@ -538,7 +551,7 @@ fn the_file_is_what_foxglove_and_ros2_expect() {
     // Log time = publish time = the sample's time, CDR little-endian.
     for (i, m) in mcap::MessageStream::new(&bytes).unwrap().enumerate() {
         let m = m.unwrap();
-        let s = &data[i / 5];
+        let s = &data[i / 6];
         assert_eq!((m.log_time, m.publish_time), (s.time_ns, s.time_ns));
         assert_eq!(m.sequence as u64, s.cycle);
         assert_eq!(&m.data[..4], &[0, 1, 0, 0]);
@@ -586,4 +599,331 @@ fn cycle_messages_without_the_contact_fields_still_read() {
     // Cut inside the contact fields: an error naming the field, not a guess.
     buf.extend_from_slice(&[0, 0, 0, 0, 1, 0]);
     assert!(CycleMsg::from_cdr(&buf).unwrap_err().to_string().contains("contact"));
+}
+
+/// How a field of a `ros2msg` definition repeats.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Repeat {
+    Once,
+    /// `T[]`: a `u32` count, then the elements.
+    Sequence,
+    /// `T[N]`: the elements alone.
+    Fixed(usize),
+}
+
+/// A field of a `ros2msg` definition: its type (a primitive, or `pkg/Type`), how it
+/// repeats, its name.
+#[derive(Clone, Debug)]
+struct FieldDef {
+    ty: String,
+    repeat: Repeat,
+    name: String,
+}
+
+/// A schema text in the rosbag2 layout, parsed: the fields of the top-level type and of
+/// each `MSG:` section (constants and default values left out).
+struct MsgSchema {
+    root: String,
+    types: BTreeMap<String, Vec<FieldDef>>,
+}
+
+const PRIMITIVES: [&str; 15] = [
+    "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
+    "float32", "float64", "string", "wstring",
+];
+
+/// The fields of one `.msg` body of package `pkg` (a bare type name is of that package).
+fn msg_fields(pkg: &str, body: &str) -> Vec<FieldDef> {
+    body.lines()
+        .filter_map(|line| {
+            let line = line.split('#').next().unwrap().trim();
+            let mut words = line.split_whitespace();
+            let (ty, name) = (words.next()?, words.next().expect("a field name"));
+            if name.contains('=') {
+                return None; // a constant such as `int32 ARROW=0`
+            }
+            let (ty, repeat) = match ty.split_once('[') {
+                None => (ty, Repeat::Once),
+                Some((t, "]")) => (t, Repeat::Sequence),
+                Some((t, n)) => (t, Repeat::Fixed(n.trim_end_matches(']').parse().expect("an array size"))),
+            };
+            let ty = if PRIMITIVES.contains(&ty) || ty.contains('/') {
+                ty.replace("/msg/", "/")
+            } else {
+                format!("{pkg}/{ty}")
+            };
+            Some(FieldDef { ty, repeat, name: name.to_owned() })
+        })
+        .collect()
+}
+
+fn parse_schema(name: &str, text: &str) -> MsgSchema {
+    let separator = format!("\n{}\n", "=".repeat(80));
+    let mut sections = text.split(separator.as_str());
+    let pkg = name.split('/').next().unwrap();
+    let root = format!("{pkg}/{}", name.rsplit('/').next().unwrap());
+    let mut types = BTreeMap::from([(root.clone(), msg_fields(pkg, sections.next().unwrap()))]);
+    for section in sections {
+        let (head, body) = section.split_once('\n').unwrap();
+        let ty = head.strip_prefix("MSG: ").unwrap_or_else(|| panic!("{name}: section {head:?}"));
+        let fields = msg_fields(ty.split('/').next().unwrap(), body);
+        assert!(types.insert(ty.to_owned(), fields).is_none(), "{name}: {ty} twice");
+    }
+    MsgSchema { root, types }
+}
+
+/// A value decoded along a schema.
+#[derive(Clone, Debug, PartialEq)]
+enum Value {
+    Int(i128),
+    Float(f64),
+    Bool(bool),
+    Str(String),
+    List(Vec<Value>),
+    Msg(Vec<(String, Value)>),
+}
+
+impl Value {
+    /// The field at `path` (`pose.position.x`).
+    fn at(&self, path: &str) -> &Value {
+        path.split('.').fold(self, |v, name| match v {
+            Value::Msg(fields) => {
+                &fields.iter().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no field {name}")).1
+            }
+            other => panic!("{name} of {other:?}"),
+        })
+    }
+
+    fn num(&self) -> f64 {
+        match self {
+            Value::Float(x) => *x,
+            Value::Int(i) => *i as f64,
+            other => panic!("not a number: {other:?}"),
+        }
+    }
+
+    fn xyz(&self) -> [f64; 3] {
+        ["x", "y", "z"].map(|c| self.at(c).num())
+    }
+}
+
+/// Walks plain little-endian CDR along a schema, each primitive aligned to its size from
+/// the end of the encapsulation header. Shares nothing with the crate's decoder.
+struct CdrWalk<'a> {
+    body: &'a [u8],
+    pos: usize,
+}
+
+impl CdrWalk<'_> {
+    fn take<const N: usize>(&mut self) -> [u8; N] {
+        self.pos = self.pos.next_multiple_of(N);
+        let bytes = self.body[self.pos..self.pos + N].try_into().unwrap();
+        self.pos += N;
+        bytes
+    }
+
+    fn value(&mut self, schema: &MsgSchema, ty: &str) -> Value {
+        match ty {
+            "bool" => Value::Bool(match self.take::<1>()[0] {
+                0 => false,
+                1 => true,
+                b => panic!("bool {b}"),
+            }),
+            "byte" | "char" | "uint8" => Value::Int(self.take::<1>()[0].into()),
+            "int8" => Value::Int(i8::from_le_bytes(self.take()).into()),
+            "int16" => Value::Int(i16::from_le_bytes(self.take()).into()),
+            "uint16" => Value::Int(u16::from_le_bytes(self.take()).into()),
+            "int32" => Value::Int(i32::from_le_bytes(self.take()).into()),
+            "uint32" => Value::Int(u32::from_le_bytes(self.take()).into()),
+            "int64" => Value::Int(i64::from_le_bytes(self.take()).into()),
+            "uint64" => Value::Int(u64::from_le_bytes(self.take()).into()),
+            "float32" => Value::Float(f32::from_le_bytes(self.take()).into()),
+            "float64" => Value::Float(f64::from_le_bytes(self.take())),
+            "string" => {
+                let n = u32::from_le_bytes(self.take()) as usize;
+                let bytes = &self.body[self.pos..self.pos + n];
+                self.pos += n;
+                let (nul, text) = bytes.split_last().expect("a string counts its NUL");
+                assert_eq!(*nul, 0, "a string ends with NUL");
+                Value::Str(String::from_utf8(text.to_vec()).unwrap())
+            }
+            _ => {
+                let fields = schema.types.get(ty).unwrap_or_else(|| panic!("the schema has no {ty}"));
+                Value::Msg(fields.iter().map(|f| (f.name.clone(), self.field(schema, f))).collect())
+            }
+        }
+    }
+
+    fn field(&mut self, schema: &MsgSchema, f: &FieldDef) -> Value {
+        let n = match f.repeat {
+            Repeat::Once => return self.value(schema, &f.ty),
+            Repeat::Sequence => u32::from_le_bytes(self.take()) as usize,
+            Repeat::Fixed(n) => n,
+        };
+        Value::List((0..n).map(|_| self.value(schema, &f.ty)).collect())
+    }
+}
+
+/// Message `data` decoded along `schema`; every byte belongs to a field of it.
+fn walk(schema: &MsgSchema, data: &[u8]) -> Value {
+    assert_eq!(&data[..4], &[0, 1, 0, 0], "little-endian plain CDR");
+    let mut w = CdrWalk { body: &data[4..], pos: 0 };
+    let value = w.value(schema, &schema.root);
+    assert_eq!(w.pos, w.body.len(), "{}: bytes after the schema's last field", schema.root);
+    value
+}
+
+/// Every message of every topic, walked along the schema text the file holds for it (a
+/// decoder that shares nothing with the writer), ends exactly at the message's end: each
+/// text names every field its encoder writes, in order and type. On `/kraken/contact`,
+/// Humble's `visualization_msgs/msg/Marker`: a located contact is an ADD arrow from
+/// `point - 0.01 * force` to the point, any other state a DELETE of the same marker.
+#[test]
+fn every_message_walks_along_its_schema_text_and_the_marker_draws_the_contact() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("marker.mcap");
+    let mut data = samples(600, 21);
+    // A located contact with a non-finite value draws nothing (JSON, the relay's encoding,
+    // has no NaN).
+    data[1].contact_force[2] = f64::NAN;
+    write_all(&path, &data, fast());
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let schemas: BTreeMap<u16, MsgSchema> = summary
+        .channels
+        .iter()
+        .map(|(id, c)| {
+            let schema = c.schema.as_ref().unwrap();
+            (*id, parse_schema(&schema.name, std::str::from_utf8(&schema.data).unwrap()))
+        })
+        .collect();
+    let contact = summary.channels.values().find(|c| c.topic == "/kraken/contact").expect("the marker topic");
+    assert_eq!(contact.schema.as_ref().unwrap().name, "visualization_msgs/msg/Marker");
+    let marker = &schemas[&contact.id];
+    let fields: Vec<&str> = marker.types[&marker.root].iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(
+        fields,
+        [
+            "header",
+            "ns",
+            "id",
+            "type",
+            "action",
+            "pose",
+            "scale",
+            "color",
+            "lifetime",
+            "frame_locked",
+            "points",
+            "colors",
+            "text",
+            "mesh_resource",
+            "mesh_use_embedded_materials"
+        ]
+    );
+    let text = std::str::from_utf8(&contact.schema.as_ref().unwrap().data).unwrap();
+    for constant in ["int32 ARROW=0", "int32 ADD=0", "int32 MODIFY=0", "int32 DELETE=2", "int32 DELETEALL=3"]
+    {
+        assert!(text.lines().any(|l| l == constant), "{constant}");
+    }
+
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    let (mut arrows, mut deletes) = (0, 0);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v = walk(&schemas[&m.channel.id], &m.data);
+        let k = counts.entry(m.channel.topic.clone()).or_default();
+        let s = &data[*k];
+        *k += 1;
+        let stamp = v.at("header.stamp");
+        assert_eq!(
+            stamp.at("sec").num() as u64 * 1_000_000_000 + stamp.at("nanosec").num() as u64,
+            s.time_ns
+        );
+        if m.channel.topic != "/kraken/contact" {
+            continue;
+        }
+        assert_eq!(v.at("header.frame_id"), &Value::Str("base_link".into()));
+        assert_eq!(v.at("ns"), &Value::Str("kraken/contact".into()));
+        assert_eq!((v.at("id").num(), v.at("type").num()), (0.0, 0.0), "id 0, ARROW");
+        assert_eq!(v.at("pose.position").xyz(), [0.0; 3]);
+        let q = ["x", "y", "z", "w"].map(|c| v.at("pose.orientation").at(c).num());
+        assert_eq!(q, [0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(v.at("scale").xyz(), [0.008, 0.016, 0.02]);
+        let rgba = ["r", "g", "b", "a"].map(|c| v.at("color").at(c).num());
+        assert_eq!(rgba, [1.0, f64::from(0.15f32), f64::from(0.1f32), 1.0]);
+        assert_eq!((v.at("lifetime.sec").num(), v.at("lifetime.nanosec").num()), (0.0, 0.0));
+        assert_eq!(v.at("frame_locked"), &Value::Bool(false));
+        assert_eq!(v.at("colors"), &Value::List(vec![]));
+        assert_eq!(v.at("text"), &Value::Str(String::new()));
+        assert_eq!(v.at("mesh_resource"), &Value::Str(String::new()));
+        assert_eq!(v.at("mesh_use_embedded_materials"), &Value::Bool(false));
+        let Value::List(points) = v.at("points") else { panic!("points") };
+        let (p, f) = (s.contact_point, s.contact_force);
+        if s.contact_state == 0 && f.iter().all(|x| x.is_finite()) {
+            assert_eq!(v.at("action").num(), 0.0, "ADD");
+            let tail: [f64; 3] = std::array::from_fn(|i| p[i] - 0.01 * f[i]);
+            assert_eq!([points[0].xyz(), points[1].xyz()], [tail, p], "cycle {}", s.cycle);
+            arrows += 1;
+        } else {
+            assert_eq!(v.at("action").num(), 2.0, "DELETE");
+            assert!(points.is_empty());
+            deletes += 1;
+        }
+    }
+    assert_eq!(counts.len(), 6);
+    assert!(counts.values().all(|&n| n == 600), "{counts:?}");
+    // Two in three located, less the one with a NaN force.
+    assert_eq!((arrows, deletes), (399, 201));
+}
+
+/// A log written before `/kraken/contact` existed reads the same: here the writer's log
+/// copied without the marker's channel and messages, which the reader never needed.
+#[test]
+fn a_log_without_the_contact_marker_reads_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("now.mcap");
+    let data = samples(300, 23);
+    write_all(&path, &data, fast());
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+
+    let older = dir.path().join("older.mcap");
+    let file = std::io::BufWriter::new(std::fs::File::create(&older).unwrap());
+    let mut w = mcap::WriteOptions::new().profile("ros2").create(file).unwrap();
+    let mut channels: Vec<_> = summary.channels.values().collect();
+    channels.sort_by_key(|c| c.id);
+    let mut ids = BTreeMap::new();
+    for c in channels.into_iter().filter(|c| c.topic != "/kraken/contact") {
+        let s = c.schema.as_ref().unwrap();
+        let schema = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+        ids.insert(c.id, w.add_channel(schema, &c.topic, &c.message_encoding, &c.metadata).unwrap());
+    }
+    for record in mcap::read::LinearReader::new(&bytes).unwrap() {
+        if let mcap::records::Record::Metadata(m) = record.unwrap() {
+            w.write_metadata(&m).unwrap();
+        }
+    }
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if let Some(&channel_id) = ids.get(&m.channel.id) {
+            let header = mcap::records::MessageHeader {
+                channel_id,
+                sequence: m.sequence,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+            };
+            w.write_to_known_channel(&header, &m.data).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    drop(w);
+    let old_bytes = std::fs::read(&older).unwrap();
+    let old_summary = mcap::Summary::read(&old_bytes).unwrap().unwrap();
+    assert_eq!(old_summary.stats.unwrap().channel_count, 5);
+
+    let (now, old) = (read_log(&path).unwrap(), read_log(&older).unwrap());
+    assert!(!old.truncated, "{:?}", old.truncation);
+    assert_eq!(old.samples(), data);
+    assert_eq!(old, now);
 }

@@ -35,6 +35,11 @@ impl<'a> CdrWriter<'a> {
         self.buf.push(v);
     }
 
+    /// A `bool`: one byte, 0 or 1.
+    pub(crate) fn bool(&mut self, v: bool) {
+        self.buf.push(u8::from(v));
+    }
+
     pub(crate) fn u32(&mut self, v: u32) {
         self.align(4);
         self.buf.extend_from_slice(&v.to_le_bytes());
@@ -50,13 +55,19 @@ impl<'a> CdrWriter<'a> {
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
+    pub(crate) fn f32(&mut self, v: f32) {
+        self.align(4);
+        self.buf.extend_from_slice(&v.to_le_bytes());
+    }
+
     pub(crate) fn f64(&mut self, v: f64) {
         self.align(8);
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
-    /// A sequence or string length; saturates (a log never holds 4 G elements).
-    fn len(&mut self, n: usize) {
+    /// A sequence or string length; saturates (a log never holds 4 G elements). Before
+    /// the elements of a sequence of structs, which the caller writes.
+    pub(crate) fn len(&mut self, n: usize) {
         self.u32(u32::try_from(n).unwrap_or(u32::MAX));
     }
 

@@ -357,6 +357,111 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
     Ok(msg)
 }
 
+/// Length of the `/kraken/contact` arrow per newton of contact force (m/N): 1 cm per N.
+pub const CONTACT_ARROW_M_PER_N: f64 = 0.01;
+/// Shaft diameter of the contact arrow (m), the marker's `scale.x`.
+pub const CONTACT_ARROW_SHAFT_DIAMETER_M: f64 = 0.008;
+/// Head diameter of the contact arrow (m), the marker's `scale.y`.
+pub const CONTACT_ARROW_HEAD_DIAMETER_M: f64 = 0.016;
+/// Head length of the contact arrow (m), the marker's `scale.z`.
+pub const CONTACT_ARROW_HEAD_LENGTH_M: f64 = 0.02;
+/// Colour of the contact arrow, `[r, g, b, a]` in 0..1: red.
+pub const CONTACT_ARROW_RGBA: [f32; 4] = [1.0, 0.15, 0.1, 1.0];
+/// Namespace (`ns`) of the contact marker.
+pub const CONTACT_MARKER_NS: &str = "kraken/contact";
+/// Id of the contact marker in its namespace: one arrow, replaced each cycle.
+pub const CONTACT_MARKER_ID: i32 = 0;
+/// `visualization_msgs/msg/Marker` `type` ARROW.
+pub const MARKER_ARROW: i32 = 0;
+/// `visualization_msgs/msg/Marker` `action` ADD (also MODIFY).
+pub const MARKER_ADD: i32 = 0;
+/// `visualization_msgs/msg/Marker` `action` DELETE (the marker of the same `ns` and `id`).
+pub const MARKER_DELETE: i32 = 2;
+
+/// `contact_state` of a located contact (`kraken_control::contact::ContactState::code`).
+const CONTACT_LOCATED: u32 = kraken_control::contact::ContactState::Located.code() as u32;
+
+/// What `/kraken/contact` shows of a sample: an arrow onto the located contact point, or
+/// the removal of the last one. The log and the live relay draw the same from it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ContactMarker {
+    /// ADD an ARROW through `points = [tail, head]` (base frame, m): `head` is the contact
+    /// point, `tail = point - force * CONTACT_ARROW_M_PER_N`, so the arrow points into the
+    /// surface along the force on the arm and its length shows the force (1 cm per N).
+    Arrow {
+        /// `[tail, head]`.
+        points: [[f64; 3]; 2],
+    },
+    /// DELETE the arrow: no contact located this cycle.
+    Delete,
+}
+
+impl ContactMarker {
+    /// The marker of sample `s`: an arrow when its contact is located (`contact_state` 0)
+    /// with a finite point and force, otherwise a deletion.
+    pub fn of(s: &crate::TelemetrySample) -> Self {
+        let (p, f) = (s.contact_point, s.contact_force);
+        if s.contact_state != CONTACT_LOCATED || !p.iter().chain(&f).all(|v| v.is_finite()) {
+            return Self::Delete;
+        }
+        let tail = core::array::from_fn(|i| p[i] - f[i] * CONTACT_ARROW_M_PER_N);
+        Self::Arrow { points: [tail, p] }
+    }
+
+    /// The marker's `action`: [`MARKER_ADD`] or [`MARKER_DELETE`].
+    pub fn action(&self) -> i32 {
+        match self {
+            Self::Arrow { .. } => MARKER_ADD,
+            Self::Delete => MARKER_DELETE,
+        }
+    }
+
+    /// The marker's `points`: `[tail, head]` for an arrow, none for a deletion.
+    pub fn points(&self) -> &[[f64; 3]] {
+        match self {
+            Self::Arrow { points } => points,
+            Self::Delete => &[],
+        }
+    }
+}
+
+/// The `visualization_msgs/msg/Marker` of `s` on `/kraken/contact`, field for field in
+/// the order of the schema text (`schemas::MARKER_MSG`); allocates nothing once `buf` has
+/// grown to a message.
+pub(crate) fn encode_contact_marker(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_id: &str) {
+    let marker = ContactMarker::of(s);
+    let mut w = CdrWriter::new(buf);
+    write_header(&mut w, s.time_ns, frame_id);
+    w.string(CONTACT_MARKER_NS);
+    w.i32(CONTACT_MARKER_ID);
+    w.i32(MARKER_ARROW);
+    w.i32(marker.action());
+    // pose: identity (position, orientation x y z w); the points are in the frame itself.
+    w.f64_array(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+    // scale: shaft diameter, head diameter, head length.
+    w.f64_array(&[
+        CONTACT_ARROW_SHAFT_DIAMETER_M,
+        CONTACT_ARROW_HEAD_DIAMETER_M,
+        CONTACT_ARROW_HEAD_LENGTH_M,
+    ]);
+    for c in CONTACT_ARROW_RGBA {
+        w.f32(c);
+    }
+    // lifetime 0 (forever: the next cycle's marker replaces or deletes it), not frame locked.
+    w.i32(0);
+    w.u32(0);
+    w.bool(false);
+    let points = marker.points();
+    w.len(points.len());
+    for p in points {
+        w.f64_array(p);
+    }
+    w.len(0); // colors
+    w.string(""); // text
+    w.string(""); // mesh_resource
+    w.bool(false); // mesh_use_embedded_materials
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

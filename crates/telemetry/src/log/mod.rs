@@ -4,10 +4,11 @@
 //!
 //! The 500 Hz thread only [`LogProducer::push`]es the [`TelemetrySample`](crate::TelemetrySample)
 //! into a lock-free ring: no blocking, no allocation, a full ring drops and counts. A
-//! [`LogWriter`] thread drains the ring, encodes the five topics and closes a chunk every
-//! half second, flushed (and by default synced) to the file, so a crash loses at most the
-//! chunk being written. [`read_log`] reads a log back, and every intact message of a log
-//! cut short.
+//! [`LogWriter`] thread drains the ring, encodes the five sample topics and the contact
+//! marker ([`TOPIC_CONTACT`], a drawing of the cycle's contact fields) and closes a chunk
+//! every half second, flushed (and by default synced) to the file, so a crash loses at most
+//! the chunk being written. [`read_log`] reads a log back, and every intact message of a
+//! log cut short; it reads the five sample topics and ignores the marker.
 //!
 //! Both readers ([`read_log`], [`LogStream`]) stay within fixed limits on any input, and
 //! refuse a file that exceeds one with [`LogError::TooLarge`] naming it: a record at most
@@ -47,13 +48,17 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 pub use cdr::{CdrError, MAX_SEQUENCE_LEN, MAX_STRING_BYTES};
-pub use messages::{CycleMsg, JointStateMsg, WrenchMsg};
+pub use messages::{
+    CONTACT_ARROW_HEAD_DIAMETER_M, CONTACT_ARROW_HEAD_LENGTH_M, CONTACT_ARROW_M_PER_N, CONTACT_ARROW_RGBA,
+    CONTACT_ARROW_SHAFT_DIAMETER_M, CONTACT_MARKER_ID, CONTACT_MARKER_NS, ContactMarker, CycleMsg,
+    JointStateMsg, MARKER_ADD, MARKER_ARROW, MARKER_DELETE, WrenchMsg,
+};
 pub use reader::{LogContents, MAX_LOG_BYTES, MAX_LOG_MESSAGE_BYTES, MAX_LOG_MESSAGES, read_log};
 pub use records::{MAX_CHANNELS, MAX_NAME_BYTES, MAX_RECORD_BYTES};
 pub use schemas::{
-    CYCLE_MSG, CYCLE_TYPE, GAPS_METADATA_NAME, JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME,
-    OFFERED_QOS_PROFILES, PROFILE, QOS_KEY, SCHEMA_ENCODING, TOPIC_BASE_WRENCH, TOPIC_CYCLE,
-    TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES, WRENCH_STAMPED_TYPE,
+    CYCLE_MSG, CYCLE_TYPE, GAPS_METADATA_NAME, JOINT_STATE_TYPE, MARKER_TYPE, MESSAGE_ENCODING,
+    METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY, SCHEMA_ENCODING, TOPIC_BASE_WRENCH, TOPIC_CONTACT,
+    TOPIC_CYCLE, TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES, WRENCH_STAMPED_TYPE,
 };
 pub use stream::{LogStream, StreamMessage, TopicWriter};
 pub use writer::{LogProducer, LogWriter, sync_parent_dir};
@@ -91,7 +96,8 @@ pub struct Gap {
 pub struct LogStats {
     /// Samples written to the file.
     pub samples: u64,
-    /// MCAP messages written (five per sample).
+    /// MCAP messages written (six per sample: the five sample topics and the contact
+    /// marker).
     pub messages: u64,
     /// Samples the producer dropped because the ring was full (or the writer had stopped).
     pub dropped: u64,

@@ -128,7 +128,8 @@ impl LogContents {
 /// memory (an hour at 500 Hz is about 0.3 GB of file); [`LogStream`](super::LogStream) reads
 /// longer logs in bounded memory.
 pub const MAX_LOG_BYTES: u64 = 1 << 30;
-/// Most messages [`read_log`] decodes (an hour at 500 Hz is 9 million).
+/// Most messages [`read_log`] reads, of every topic (an hour at 500 Hz is 10.8 million:
+/// six per sample).
 pub const MAX_LOG_MESSAGES: u64 = 20_000_000;
 /// Most message payload [`read_log`] decodes (bytes, summed over the messages).
 pub const MAX_LOG_MESSAGE_BYTES: u64 = 4 << 30;
@@ -208,7 +209,9 @@ fn too_large(path: &Path, what: &'static str, value: u64, limit: u64) -> LogErro
 struct ChannelTopics(BTreeMap<u16, Option<usize>>);
 
 impl ChannelTopics {
-    /// The index in [`TOPICS`] of `channel`'s topic, `None` for a topic not ours.
+    /// The index in [`TOPICS`] of `channel`'s topic, `None` for a topic not read (another
+    /// tool's, or one of the writer's view topics such as `/kraken/contact`, derived from
+    /// the cycle).
     ///
     /// # Errors
     /// [`LogError::WrongSchema`] the first time a channel of ours has the wrong schema.

@@ -23,6 +23,10 @@ pub const TOPIC_BASE_WRENCH: &str = "/base_wrench";
 pub const TOPIC_EXTERNAL_WRENCH: &str = "/external_wrench";
 /// Topic of the cycle's mode, faults and timing (`kraken_msgs/msg/Cycle`).
 pub const TOPIC_CYCLE: &str = "/kraken/cycle";
+/// Topic of the located contact as an arrow Foxglove and RViz draw
+/// (`visualization_msgs/msg/Marker`): a view of the cycle's contact fields, written but
+/// never read back.
+pub const TOPIC_CONTACT: &str = "/kraken/contact";
 
 /// Schema name of the joint states and commands.
 pub const JOINT_STATE_TYPE: &str = "sensor_msgs/msg/JointState";
@@ -30,6 +34,8 @@ pub const JOINT_STATE_TYPE: &str = "sensor_msgs/msg/JointState";
 pub const WRENCH_STAMPED_TYPE: &str = "geometry_msgs/msg/WrenchStamped";
 /// Schema name of the cycle message.
 pub const CYCLE_TYPE: &str = "kraken_msgs/msg/Cycle";
+/// Schema name of the contact marker.
+pub const MARKER_TYPE: &str = "visualization_msgs/msg/Marker";
 
 /// Name of the MCAP metadata record that describes the arm.
 pub const METADATA_NAME: &str = "kraken";
@@ -123,6 +129,117 @@ float64 y
 float64 z
 ";
 
+/// `visualization_msgs/msg/Marker` as of ROS 2 Humble (later distributions add texture
+/// and mesh-file fields, which a Humble reader would not expect).
+const MARKER_MSG: &str = "\
+# See:
+#  - http://www.ros.org/wiki/rviz/DisplayTypes/Marker
+#  - http://www.ros.org/wiki/rviz/Tutorials/Markers%3A%20Basic%20Shapes
+#
+# for more information on using this message with rviz.
+
+int32 ARROW=0
+int32 CUBE=1
+int32 SPHERE=2
+int32 CYLINDER=3
+int32 LINE_STRIP=4
+int32 LINE_LIST=5
+int32 CUBE_LIST=6
+int32 SPHERE_LIST=7
+int32 POINTS=8
+int32 TEXT_VIEW_FACING=9
+int32 MESH_RESOURCE=10
+int32 TRIANGLE_LIST=11
+
+int32 ADD=0
+int32 MODIFY=0
+int32 DELETE=2
+int32 DELETEALL=3
+
+# Header for timestamp and frame id.
+std_msgs/Header header
+# Namespace in which to place the object.
+# Used in conjunction with id to create a unique name for the object.
+string ns
+# Object ID used in conjunction with the namespace for manipulating and deleting the object later.
+int32 id
+# Type of object.
+int32 type
+# Action to take; one of:
+#  - 0 add/modify an object
+#  - 1 (deprecated)
+#  - 2 deletes an object (with the given ns and id)
+#  - 3 deletes all objects (or those with the given ns if any)
+int32 action
+# Pose of the object with respect the frame_id specified in the header.
+geometry_msgs/Pose pose
+# Scale of the object; 1,1,1 means default (usually 1 meter square).
+geometry_msgs/Vector3 scale
+# Color of the object; in the range: [0.0-1.0]
+std_msgs/ColorRGBA color
+# How long the object should last before being automatically deleted.
+# 0 indicates forever.
+builtin_interfaces/Duration lifetime
+# If this marker should be frame-locked, i.e. retransformed into its frame every timestep.
+bool frame_locked
+
+# Only used if the type specified has some use for them (eg. POINTS, LINE_STRIP, etc.)
+geometry_msgs/Point[] points
+# Only used if the type specified has some use for them (eg. POINTS, LINE_STRIP, etc.)
+# The number of colors provided must either be 0 or equal to the number of points provided.
+# NOTE: alpha is not yet used
+std_msgs/ColorRGBA[] colors
+
+# NOTE: only used for text markers
+string text
+
+# NOTE: only used for MESH_RESOURCE markers
+string mesh_resource
+bool mesh_use_embedded_materials
+";
+
+const DURATION_MSG: &str = "\
+# Duration defines a period between two time points.
+# Messages of this datatype are of ROS Time following this design:
+# https://design.ros2.org/articles/clock_and_time.html
+
+# Seconds component, range is valid over any possible int32 value.
+int32 sec
+
+# Nanoseconds component in the range of [0, 1e9).
+uint32 nanosec
+";
+
+const POINT_MSG: &str = "\
+# This contains the position of a point in free space
+float64 x
+float64 y
+float64 z
+";
+
+const POSE_MSG: &str = "\
+# A representation of pose in free space, composed of position and orientation.
+
+Point position
+Quaternion orientation
+";
+
+const QUATERNION_MSG: &str = "\
+# This represents an orientation in free space in quaternion form.
+
+float64 x 0
+float64 y 0
+float64 z 0
+float64 w 1
+";
+
+const COLOR_RGBA_MSG: &str = "\
+float32 r
+float32 g
+float32 b
+float32 a
+";
+
 /// The Kraken cycle message, `kraken_msgs/msg/Cycle` (also in `docs/telemetry-format.md`).
 pub const CYCLE_MSG: &str = "\
 # One 500 Hz cycle of the Kraken arm controller.
@@ -204,11 +321,27 @@ pub(crate) fn schema_text(type_name: &str) -> Option<String> {
             ],
         ),
         CYCLE_TYPE => full_text(CYCLE_MSG, &header),
+        // Depth first, each type's dependencies sorted: Pose brings Quaternion (its Point
+        // is listed already), Header brings Time.
+        MARKER_TYPE => full_text(
+            MARKER_MSG,
+            &[
+                ("builtin_interfaces/Duration", DURATION_MSG),
+                ("geometry_msgs/Point", POINT_MSG),
+                ("geometry_msgs/Pose", POSE_MSG),
+                ("geometry_msgs/Quaternion", QUATERNION_MSG),
+                ("geometry_msgs/Vector3", VECTOR3_MSG),
+                ("std_msgs/ColorRGBA", COLOR_RGBA_MSG),
+                header[0],
+                header[1],
+            ],
+        ),
         _ => return None,
     })
 }
 
-/// Every topic of the log with its schema, in the order the channels are written.
+/// The sample topics with their schemas, in the order the channels are written: between
+/// them every field of the sample, what the reader requires and rebuilds samples from.
 pub(crate) const TOPICS: [(&str, &str); 5] = [
     (TOPIC_JOINT_STATES, JOINT_STATE_TYPE),
     (TOPIC_JOINT_COMMANDS, JOINT_STATE_TYPE),
@@ -217,13 +350,21 @@ pub(crate) const TOPICS: [(&str, &str); 5] = [
     (TOPIC_CYCLE, CYCLE_TYPE),
 ];
 
+/// The view topics with their schemas, written after [`TOPICS`] (one message each per
+/// sample too): drawings derived from the sample topics, which the reader neither requires
+/// nor reads (logs written before them read the same).
+pub(crate) const VIEW_TOPICS: [(&str, &str); 1] = [(TOPIC_CONTACT, MARKER_TYPE)];
+
+/// Messages the writer writes per sample: one on each sample and view topic.
+pub(crate) const MESSAGES_PER_SAMPLE: usize = TOPICS.len() + VIEW_TOPICS.len();
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn dependencies_follow_80_equals_and_msg_lines() {
-        for (_, ty) in TOPICS {
+        for (_, ty) in TOPICS.into_iter().chain(VIEW_TOPICS) {
             let text = schema_text(ty).unwrap();
             let sep = format!("\n{}\nMSG: std_msgs/Header\n", "=".repeat(80));
             assert!(text.contains(&sep), "{ty}");
@@ -241,6 +382,21 @@ mod tests {
             [
                 "MSG: geometry_msgs/Wrench",
                 "MSG: geometry_msgs/Vector3",
+                "MSG: std_msgs/Header",
+                "MSG: builtin_interfaces/Time"
+            ]
+        );
+        let m = schema_text(MARKER_TYPE).unwrap();
+        let order: Vec<_> = m.lines().filter(|l| l.starts_with("MSG: ")).collect();
+        assert_eq!(
+            order,
+            [
+                "MSG: builtin_interfaces/Duration",
+                "MSG: geometry_msgs/Point",
+                "MSG: geometry_msgs/Pose",
+                "MSG: geometry_msgs/Quaternion",
+                "MSG: geometry_msgs/Vector3",
+                "MSG: std_msgs/ColorRGBA",
                 "MSG: std_msgs/Header",
                 "MSG: builtin_interfaces/Time"
             ]

@@ -12,10 +12,10 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use kraken_dynamics::MAX_DOF;
 use mcap::records::{MessageHeader, Metadata};
 
-use super::messages::{encode_cycle, encode_joint_state, encode_wrench};
+use super::messages::{encode_contact_marker, encode_cycle, encode_joint_state, encode_wrench};
 use super::schemas::{
-    GAPS_METADATA_NAME, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
-    SCHEMA_ENCODING, TOPICS, schema_text,
+    GAPS_METADATA_NAME, MESSAGE_ENCODING, MESSAGES_PER_SAMPLE, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE,
+    QOS_KEY, SCHEMA_ENCODING, TOPICS, VIEW_TOPICS, schema_text,
 };
 use super::{Gap, LogError, LogMeta, LogOptions, LogStats};
 use crate::TelemetrySample;
@@ -234,7 +234,8 @@ struct Sink {
     /// Samples missing in all holes so far.
     missing: u64,
     path: PathBuf,
-    channels: [u16; TOPICS.len()],
+    /// Channel ids of [`TOPICS`] then [`VIEW_TOPICS`].
+    channels: [u16; MESSAGES_PER_SAMPLE],
     sequence: u32,
     names: Vec<String>,
     meta: LogMeta,
@@ -269,8 +270,8 @@ impl Sink {
         let mut mcap = write_options.create(BufWriter::with_capacity(256 * 1024, file)).map_err(mc)?;
 
         let qos = BTreeMap::from([(QOS_KEY.to_string(), OFFERED_QOS_PROFILES.to_string())]);
-        let mut channels = [0; TOPICS.len()];
-        for (channel, (topic, ty)) in channels.iter_mut().zip(TOPICS) {
+        let mut channels = [0; MESSAGES_PER_SAMPLE];
+        for (channel, (topic, ty)) in channels.iter_mut().zip(TOPICS.into_iter().chain(VIEW_TOPICS)) {
             let text = schema_text(ty).expect("every topic's type has a schema");
             let schema = mcap.add_schema(ty, SCHEMA_ENCODING, text.as_bytes()).map_err(mc)?;
             *channel = mcap.add_channel(schema, topic, MESSAGE_ENCODING, &qos).map_err(mc)?;
@@ -380,8 +381,10 @@ impl Sink {
         put(3, buf)?;
         encode_cycle(buf, s, &meta.base_frame);
         put(4, buf)?;
+        encode_contact_marker(buf, s, &meta.base_frame);
+        put(TOPICS.len(), buf)?;
         self.sequence = self.sequence.wrapping_add(1);
-        self.messages += TOPICS.len() as u64;
+        self.messages += MESSAGES_PER_SAMPLE as u64;
         self.samples += 1;
         self.chunk_samples += 1;
         Ok(())
