@@ -32,6 +32,7 @@ TOPICS = {
     "/base_wrench": "geometry_msgs/msg/WrenchStamped",
     "/external_wrench": "geometry_msgs/msg/WrenchStamped",
     "/kraken/cycle": "kraken_msgs/msg/Cycle",
+    "/kraken/contact": "visualization_msgs/msg/Marker",
 }
 
 
@@ -105,20 +106,20 @@ def test_header_summary_and_statistics(log_path: Path) -> None:
         assert summary is not None, "the summary section is written at close"
         stats = summary.statistics
         assert stats is not None, "the statistics record is written at close"
-        assert stats.message_count == 5 * CYCLES
-        assert stats.channel_count == 5
-        assert stats.schema_count == 3
+        assert stats.message_count == 6 * CYCLES
+        assert stats.channel_count == 6
+        assert stats.schema_count == 4
         assert stats.metadata_count == 1
         assert stats.message_start_time == expected(0)["time_ns"]
         assert stats.message_end_time == expected(CYCLES - 1)["time_ns"]
-        assert sorted(stats.channel_message_counts.values()) == [CYCLES] * 5
+        assert sorted(stats.channel_message_counts.values()) == [CYCLES] * 6
         # The schema/channel chunk, then 0.5 s chunks (250 samples) at 500 Hz, all zstd.
         assert len(summary.chunk_indexes) == 1 + CYCLES // 250
         assert stats.chunk_count == len(summary.chunk_indexes)
         for chunk in summary.chunk_indexes:
             assert chunk.compression == "zstd"
             assert chunk.compressed_size < chunk.uncompressed_size
-        assert all(len(c.message_index_offsets) == 5 for c in summary.chunk_indexes[1:])
+        assert all(len(c.message_index_offsets) == 6 for c in summary.chunk_indexes[1:])
 
         topics = {}
         for channel in summary.channels.values():
@@ -174,6 +175,18 @@ def test_every_field_of_every_topic(log_path: Path) -> None:
                 check_wrench(msg, e["wrench_raw"], SENSOR_FRAME, t)
             elif topic == "/external_wrench":
                 check_wrench(msg, e["wrench_ext"], BASE_FRAME, t)
+            elif topic == "/kraken/contact":
+                # An arrow from 1 cm per N back along the force to the located point, else a DELETE.
+                assert stamp_ns(msg.header) == t and msg.header.frame_id == BASE_FRAME
+                assert (msg.ns, msg.id, msg.type) == ("kraken/contact", 0, 0)
+                points = [[p.x, p.y, p.z] for p in msg.points]
+                if e["contact_state"] == 0:
+                    point, force = e["contact_point"], e["contact_force"]
+                    assert msg.action == 0
+                    assert points == [[p - 0.01 * f for p, f in zip(point, force)], point], k
+                    assert [msg.scale.x, msg.scale.y, msg.scale.z] == [0.008, 0.016, 0.02]
+                else:
+                    assert msg.action == 2 and points == []
             else:
                 assert stamp_ns(msg.header) == t and msg.header.frame_id == BASE_FRAME
                 assert msg.cycle == k
@@ -208,5 +221,5 @@ def test_linear_read_with_crcs(log_path: Path) -> None:
     with open(log_path, "rb") as f:
         reader = NonSeekingReader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
         topics = [channel.topic for _, channel, _, _ in reader.iter_decoded_messages()]
-    assert len(topics) == 5 * CYCLES
-    assert topics[:5] == list(TOPICS)
+    assert len(topics) == 6 * CYCLES
+    assert topics[:6] == list(TOPICS)
