@@ -15,6 +15,7 @@
 //! fault's safe state is to hold the present position or to switch the drives off.
 
 use crate::admittance::{Admittance, AdmittanceLimits, AxisParams, ParamError};
+use crate::cartesian::{CartesianAxes, dls, orientation_error};
 use crate::contact::{Contact, ContactLocator, ContactState, LocatorConfig};
 use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
@@ -28,7 +29,7 @@ use kraken_dynamics::geometry::{Geometry, GeometryError};
 use kraken_dynamics::{BaseMotion, Chain, Jacobian, JointVector, Pose, ToolKinematics, Vec3, Wrench};
 use kraken_hal::lowpass::TwoPole;
 use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, ForceTorqueSensor, MotorDrives};
-use nalgebra::Matrix3;
+use nalgebra::{Rotation3, SVector};
 
 /// What the running arm does.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -190,8 +191,14 @@ pub struct ControllerConfig<const N: usize> {
     pub sensor_in_base: Pose,
     /// Gravity and base motion the model assumes.
     pub base: BaseMotion,
-    /// Cartesian admittance per axis.
+    /// Cartesian admittance per translational axis (kg, N/m, damping ratio).
     pub cartesian: AxisParams,
+    /// Cartesian admittance per rotational axis (kg·m², N·m/rad, damping ratio), where the
+    /// arm controls the tool's orientation ([`ControllerConfig::cartesian_axes`]).
+    pub rotational: AxisParams,
+    /// The tool directions Cartesian admittance and impedance control: `Auto` (the
+    /// default) is the pose for 6 joints or more, the position for fewer.
+    pub cartesian_axes: CartesianAxes,
     /// Joint admittance per joint.
     pub joint: AxisParams,
     /// Allowed admittance parameters and their rate of change.
@@ -271,11 +278,13 @@ impl<const N: usize> ControllerConfig<N> {
             sensor_in_base: Pose::identity(),
             base: BaseMotion::EARTH,
             cartesian: axis,
+            rotational: AxisParams { mass: 0.05, stiffness: 5.0, damping_ratio: 1.0 },
+            cartesian_axes: CartesianAxes::Auto,
             joint: axis,
             admittance_limits: AdmittanceLimits::DEFAULT,
             contact_joint_torques: true,
             interaction: InteractionPoint::Tool,
-            impedance: ImpedanceParams { stiffness: [300.0; 3], damping: [30.0; 3], joint_damping: 1.0 },
+            impedance: ImpedanceParams::uniform(300.0, 30.0, 20.0, 2.0, 1.0),
             impedance_limits: ImpedanceLimits::DEFAULT,
             collision_force_n: 40.0,
             max_encoder_step_rad: 0.05,
@@ -328,8 +337,19 @@ pub enum Command<const N: usize> {
         /// Time for the move (s), > 0.
         duration_s: f64,
     },
-    /// New Cartesian and joint admittance parameters (reached smoothly).
+    /// New Cartesian (translational) and joint admittance parameters (reached smoothly).
     SetAdmittance(AxisParams),
+    /// New rotational admittance parameters of the tool (inertia kg·m², N·m/rad, damping
+    /// ratio; reached smoothly).
+    SetRotationalAdmittance(AxisParams),
+    /// New rotational impedance stiffness (N·m/rad) and damping (N·m·s/rad) about every
+    /// axis, reached smoothly.
+    SetRotationalImpedance {
+        /// Stiffness (N·m/rad).
+        stiffness: f64,
+        /// Damping (N·m·s/rad).
+        damping: f64,
+    },
     /// Where the Cartesian admittance and the impedance act from now on (any phase; a
     /// contact needs a surface). While a mode runs the change takes effect at once, without
     /// a jump (`crate::interaction`).
@@ -449,6 +469,14 @@ pub struct CycleSample<const N: usize> {
     pub contact: Contact,
 }
 
+/// What the cycle saw of the arm's surroundings, for the law: the located contact and the
+/// external wrench low-passed (base frame, about its origin).
+#[derive(Clone, Copy, Debug)]
+struct Interaction {
+    contact: Contact,
+    wrench: Wrench,
+}
+
 /// One cycle's force/torque reading.
 #[derive(Clone, Copy, Debug)]
 struct SensorReading {
@@ -468,6 +496,10 @@ pub struct Controller<const N: usize> {
     estimator: JointEstimator<N>,
     external: ExternalWrenchEstimator,
     cartesian: Admittance<3>,
+    /// The tool's rotational admittance (used where the axes are the pose).
+    rotational: Admittance<3>,
+    /// The tool directions the Cartesian laws control (resolved for the chain).
+    axes: CartesianAxes,
     joint: Admittance<N>,
     impedance: LiveImpedance,
     supervisor: Supervisor,
@@ -544,6 +576,9 @@ impl<const N: usize> Controller<N> {
         {
             return Err(ParamError::Setting("soft_limit_margin_rad (below half of every joint's range)"));
         }
+        if cfg.cartesian_axes.resolve(chain.dof()) == CartesianAxes::Pose && chain.dof() < 6 {
+            return Err(ParamError::Setting("cartesian_axes (the tool's pose needs 6 joints or more)"));
+        }
         if let Some(h) = cfg.heartbeat
             && !(h.timeout_s.is_finite() && h.timeout_s > 0.0)
         {
@@ -562,6 +597,8 @@ impl<const N: usize> Controller<N> {
             torque_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             external: ExternalWrenchEstimator::new(cfg.sensor_in_base),
             cartesian: Admittance::new(cfg.cartesian, cfg.admittance_limits)?,
+            rotational: Admittance::new(cfg.rotational, cfg.admittance_limits)?,
+            axes: cfg.cartesian_axes.resolve(chain.dof()),
             joint: Admittance::new(cfg.joint, cfg.admittance_limits)?,
             impedance: LiveImpedance::new(cfg.impedance, cfg.impedance_limits)?,
             supervisor: Supervisor::default(),
@@ -640,6 +677,16 @@ impl<const N: usize> Controller<N> {
         self.anchor
     }
 
+    /// The rotational admittance parameters asked for last.
+    pub fn rotational_target(&self) -> AxisParams {
+        self.rotational.target()[0]
+    }
+
+    /// The tool directions the Cartesian laws control (`Auto` resolved for the chain).
+    pub fn cartesian_axes(&self) -> CartesianAxes {
+        self.axes
+    }
+
     /// The impedance gains in force (moving towards [`Controller::impedance_target`]).
     pub fn impedance_params(&self) -> ImpedanceParams {
         *self.impedance.params()
@@ -672,6 +719,7 @@ impl<const N: usize> Controller<N> {
                 self.trajectory = trajectory.unwrap_or(Trajectory::Hold(self.hold_q));
                 self.run_start_s = self.time_s;
                 self.cartesian.reset();
+                self.rotational.reset();
                 self.joint.reset();
                 let sp = self.trajectory.at(0.0);
                 self.q_cmd = JointVector::from(sp.q);
@@ -717,6 +765,12 @@ impl<const N: usize> Controller<N> {
                 }
                 self.interaction = point;
                 Ok(())
+            }
+            (Command::SetRotationalAdmittance(p), _) => {
+                self.rotational.set_target(p).map_err(CommandError::Invalid)
+            }
+            (Command::SetRotationalImpedance { stiffness, damping }, _) => {
+                self.impedance.set_rotational_target(stiffness, damping).map_err(CommandError::Invalid)
             }
             (Command::SetImpedance { stiffness, damping }, _) => {
                 self.impedance.set_target(stiffness, damping).map_err(CommandError::Invalid)
@@ -869,9 +923,9 @@ impl<const N: usize> Controller<N> {
         // joints, computed once for the estimate and the mode.
         let tool = self.chain.tool_kinematics(&q);
         let est = self.estimate_external(&reading, &q, &tool);
-        let contact = self.locate_contact(&q, &est);
+        let (contact, wrench) = self.locate_contact(&q, &est);
         self.collision_reflex(&est, &contact);
-        let torque = self.control_law(&q, &qd, &tool, &est, &contact);
+        let torque = self.control_law(&q, &qd, &tool, &est, &Interaction { contact, wrench });
         let volts = self.volts_for(&torque);
         let volts = self.command_drives(drives, volts);
         self.last_torque = JointVector::from_fn(|j, _| {
@@ -900,15 +954,19 @@ impl<const N: usize> Controller<N> {
 
     /// The contact of this cycle's external wrench (and joint torques, when configured),
     /// low-passed; none before the tare, in a fault, and without a surface.
-    fn locate_contact(&mut self, q: &JointVector<N>, est: &ExternalEstimate<N>) -> Contact {
+    fn locate_contact(&mut self, q: &JointVector<N>, est: &ExternalEstimate<N>) -> (Contact, Wrench) {
         let w = self.contact_filter.update(&core::array::from_fn(|k| est.wrench_base[k]));
+        (self.locate_filtered(q, est, &w), Wrench::from(w))
+    }
+
+    fn locate_filtered(&mut self, q: &JointVector<N>, est: &ExternalEstimate<N>, w: &[f64; 6]) -> Contact {
         let live = matches!(self.phase, Phase::Ready | Phase::Running(_));
         let tau = (live && self.cfg.contact_joint_torques).then(|| {
             let t = est.model_torque - self.last_torque;
             JointVector::from(self.contact_torque_filter.update(&core::array::from_fn(|j| t[j])))
         });
         match &self.locator {
-            Some(locator) if live => locator.locate(&self.chain, q, &Wrench::from(w), tau.as_ref()),
+            Some(locator) if live => locator.locate(&self.chain, q, &Wrench::from(*w), tau.as_ref()),
             Some(_) => Contact::none(ContactState::NoForce, Vec3::zeros(), f64::NAN),
             None => Contact::none(ContactState::NoSurface, Vec3::zeros(), f64::NAN),
         }
@@ -1158,10 +1216,10 @@ impl<const N: usize> Controller<N> {
         qd: &JointVector<N>,
         tool: &ToolKinematics<N>,
         est: &ExternalEstimate<N>,
-        contact: &Contact,
+        seen: &Interaction,
     ) -> JointVector<N> {
         match self.phase {
-            Phase::Running(mode) => self.run(mode, q, qd, tool, est, contact),
+            Phase::Running(mode) => self.run(mode, q, qd, tool, est, seen),
             Phase::Fault => self.carry_out_stop(q, qd),
             Phase::Init => JointVector::zeros(),
             _ => {
@@ -1279,15 +1337,29 @@ impl<const N: usize> Controller<N> {
         moved
     }
 
-    /// The force the Cartesian admittance yields to at the anchor: the tool force at the
-    /// tool, the located force at the contact (none while nothing is located).
-    fn anchor_force(&self, est: &ExternalEstimate<N>, contact: &Contact) -> [f64; 3] {
+    /// The force and moment the Cartesian admittance yields to at the anchor. At the tool:
+    /// where the axes are the position, the tool force that explains the external wrench
+    /// best; where they are the pose, the whole external wrench taken to the tool (force,
+    /// and moment about the tool point). At the contact: the located force (none while
+    /// nothing is located).
+    fn anchor_wrench(
+        &self,
+        tool: &ToolKinematics<N>,
+        est: &ExternalEstimate<N>,
+        seen: &Interaction,
+    ) -> ([f64; 3], [f64; 3]) {
+        let contact = &seen.contact;
         match self.interaction {
-            InteractionPoint::Tool => [est.tool_force.x, est.tool_force.y, est.tool_force.z],
-            InteractionPoint::Contact if contact.is_located() && contact.link == self.anchor.link => {
-                [contact.force.x, contact.force.y, contact.force.z]
+            InteractionPoint::Tool if self.axes == CartesianAxes::Pose => {
+                let f = Vec3::new(seen.wrench[0], seen.wrench[1], seen.wrench[2]);
+                let m = Vec3::new(seen.wrench[3], seen.wrench[4], seen.wrench[5]) - tool.position().cross(&f);
+                ([f.x, f.y, f.z], [m.x, m.y, m.z])
             }
-            InteractionPoint::Contact => [0.0; 3],
+            InteractionPoint::Tool => ([est.tool_force.x, est.tool_force.y, est.tool_force.z], [0.0; 3]),
+            InteractionPoint::Contact if contact.is_located() && contact.link == self.anchor.link => {
+                ([contact.force.x, contact.force.y, contact.force.z], [0.0; 3])
+            }
+            InteractionPoint::Contact => ([0.0; 3], [0.0; 3]),
         }
     }
 
@@ -1298,8 +1370,9 @@ impl<const N: usize> Controller<N> {
         qd: &JointVector<N>,
         tool: &ToolKinematics<N>,
         est: &ExternalEstimate<N>,
-        contact: &Contact,
+        seen: &Interaction,
     ) -> JointVector<N> {
+        let contact = &seen.contact;
         let dt = self.cfg.dt_s;
         let sp = self.trajectory.at(self.time_s - self.run_start_s);
         let moved =
@@ -1327,8 +1400,9 @@ impl<const N: usize> Controller<N> {
             }
             Mode::CartesianAdmittance => {
                 // The anchor's target: where the trajectory puts it plus the admittance
-                // offset; the joint command follows it by one damped least-squares step per
-                // cycle.
+                // offset (and at the tool, where the axes are the pose, its orientation
+                // turned by the rotational offset); the joint command follows it by one
+                // damped least-squares step per cycle.
                 let traj = at(&self.chain, &JointVector::from(sp.q));
                 let traj_qd = JointVector::from(sp.qd);
                 let commanded = at(&self.chain, &self.q_cmd);
@@ -1339,15 +1413,25 @@ impl<const N: usize> Controller<N> {
                     let xd = jv * self.qd_cmd - traj.linear_jacobian() * traj_qd;
                     self.cartesian.set_state([x.x, x.y, x.z], [xd.x, xd.y, xd.z]);
                 }
-                let (x, xd, _) = self.cartesian.step(&self.anchor_force(est, contact), dt);
+                let (force, moment) = self.anchor_wrench(tool, est, seen);
+                let (x, xd, _) = self.cartesian.step(&force, dt);
                 let target = traj.position() + Vec3::from(x);
                 let xd_target = traj.linear_jacobian() * traj_qd + Vec3::from(xd);
-                let dls = |v: Vec3| {
-                    let jjt = jv * jv.transpose() + Matrix3::identity() * 1e-4;
-                    jv.transpose() * jjt.cholesky().map_or(Vec3::zeros(), |c| c.solve(&v))
+                let (step, mut qd_cmd) = if self.pose_at_anchor() {
+                    let (th, thd, _) = self.rotational.step(&moment, dt);
+                    let r_target = Rotation3::new(Vec3::from(th)) * traj.pose.rotation;
+                    let e_r = orientation_error(&r_target, &commanded.pose.rotation);
+                    let w_target = traj.angular_jacobian() * traj_qd + Vec3::from(thd);
+                    let e = SVector::<f64, 6>::from_fn(
+                        |i, _| if i < 3 { target[i] - here[i] } else { e_r[i - 3] },
+                    );
+                    let v =
+                        SVector::<f64, 6>::from_fn(|i, _| if i < 3 { xd_target[i] } else { w_target[i - 3] });
+                    (dls(&commanded.jacobian, &e), dls(&commanded.jacobian, &v))
+                } else {
+                    (dls(&jv, &(target - here)), dls(&jv, &xd_target))
                 };
-                self.q_cmd += dls(target - here);
-                let mut qd_cmd = dls(xd_target);
+                self.q_cmd += step;
                 // The joints past the anchor's link do not move it: back to the trajectory.
                 let back = 1.0 - libm::exp(-dt / DISTAL_RETURN_S);
                 for j in link + 1..self.chain.dof() {
@@ -1360,13 +1444,15 @@ impl<const N: usize> Controller<N> {
                 self.track_within_soft_limits(q, qd)
             }
             Mode::Impedance => {
-                // tau = g(q) + Jvᵀ (K (x_d - x) + D (xd_d - xd)) - D_joint qd at the anchor.
+                // tau = g(q) + Jvᵀ (K (x_d - x) + D (xd_d - xd)) - D_joint qd at the anchor,
+                // + Jwᵀ (K_r log(R_d Rᵀ) + D_r (w_d - w)) at the tool where the axes are the pose.
                 let q_traj = JointVector::from(sp.q);
+                let traj_qd = JointVector::from(sp.qd);
                 let traj = at(&self.chain, &q_traj);
                 let x_d = traj.position();
-                let xd_d = traj.linear_jacobian() * JointVector::from(sp.qd);
+                let xd_d = traj.linear_jacobian() * traj_qd;
                 self.q_cmd = q_traj;
-                self.qd_cmd = JointVector::from(sp.qd);
+                self.qd_cmd = traj_qd;
                 self.qdd_cmd = JointVector::from(sp.qdd);
                 let here = if self.anchor == Anchor::tool(&self.chain) { *tool } else { at(&self.chain, q) };
                 let (x, jv) = (here.position(), here.linear_jacobian());
@@ -1375,6 +1461,15 @@ impl<const N: usize> Controller<N> {
                 let f =
                     Vec3::from_fn(|i, _| p.stiffness[i] * (x_d[i] - x[i]) + p.damping[i] * (xd_d[i] - xd[i]));
                 let mut tau = jv.transpose() * f - qd * p.joint_damping;
+                if self.pose_at_anchor() {
+                    let jw = here.angular_jacobian();
+                    let e_r = orientation_error(&traj.pose.rotation, &here.pose.rotation);
+                    let w_err = traj.angular_jacobian() * traj_qd - jw * qd;
+                    let m = Vec3::from_fn(|i, _| {
+                        p.rotational_stiffness[i] * e_r[i] + p.rotational_damping[i] * w_err[i]
+                    });
+                    tau += jw.transpose() * m;
+                }
                 // The joints past the anchor's link: the position loop holds their trajectory.
                 for j in link + 1..self.chain.dof() {
                     tau[j] += self.cfg.kp[j] * (sp.q[j] - q[j]) + self.cfg.kd[j] * (sp.qd[j] - qd[j]);
@@ -1383,6 +1478,12 @@ impl<const N: usize> Controller<N> {
                 tau + self.soft_limit_push(q, qd)
             }
         }
+    }
+
+    /// The law controls the anchor's orientation too: the axes are the pose and the anchor
+    /// is the tool (a contact is a point: its law is translational).
+    fn pose_at_anchor(&self) -> bool {
+        self.axes == CartesianAxes::Pose && self.anchor == Anchor::tool(&self.chain)
     }
 
     /// The PD loop on the commanded reference, each joint's reference first clamped into

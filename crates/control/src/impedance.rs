@@ -1,20 +1,39 @@
 //! Cartesian impedance gains that the operator changes live, as the admittance's:
 //! validated, then approached at a bounded rate so the force the arm exerts does not jump.
 //!
-//! The law itself (`tau = g(q) + Jvᵀ (K e + D e') - D_joint qd`) lives in the cycle; this
-//! holds the `K` and `D` in force and the ones asked for.
+//! The law itself (`tau = g(q) + Jvᵀ (K e + D e') + Jwᵀ (K_r e_r + D_r e_r') - D_joint qd`)
+//! lives in the cycle; this holds the gains in force and the ones asked for. The rotational
+//! gains act where the arm controls the tool's orientation (`crate::CartesianAxes::Pose`).
 
 use crate::admittance::{ParamError, geometric_step};
 
-/// Impedance parameters of the tool position.
+/// Impedance parameters of the tool's position and orientation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ImpedanceParams {
     /// Stiffness per axis (N/m).
     pub stiffness: [f64; 3],
     /// Damping per axis (N·s/m).
     pub damping: [f64; 3],
+    /// Rotational stiffness about each base axis (N·m/rad), on the rotation-vector error.
+    pub rotational_stiffness: [f64; 3],
+    /// Rotational damping about each base axis (N·m·s/rad).
+    pub rotational_damping: [f64; 3],
     /// Joint damping that keeps the joints the task does not constrain still (N·m·s/rad).
     pub joint_damping: f64,
+}
+
+impl ImpedanceParams {
+    /// Translational stiffness `k` and damping `d` on every axis, rotational `k_rot` and
+    /// `d_rot`, joint damping `joint_damping`.
+    pub const fn uniform(k: f64, d: f64, k_rot: f64, d_rot: f64, joint_damping: f64) -> Self {
+        Self {
+            stiffness: [k; 3],
+            damping: [d; 3],
+            rotational_stiffness: [k_rot; 3],
+            rotational_damping: [d_rot; 3],
+            joint_damping,
+        }
+    }
 }
 
 /// Allowed impedance gains and their rate of change.
@@ -24,15 +43,24 @@ pub struct ImpedanceLimits {
     pub stiffness: (f64, f64),
     /// Smallest and largest damping (N·s/m).
     pub damping: (f64, f64),
+    /// Smallest and largest rotational stiffness (N·m/rad).
+    pub rotational_stiffness: (f64, f64),
+    /// Smallest and largest rotational damping (N·m·s/rad).
+    pub rotational_damping: (f64, f64),
     /// Largest relative change per second of stiffness and damping (4.0: 4x in 1 s).
     pub rate_per_s: f64,
 }
 
 impl ImpedanceLimits {
-    /// K in 0..5000 N/m, D in 0..500 N·s/m (kraken-ctl's configuration ranges), at most 4x
-    /// per second (as the admittance).
-    pub const DEFAULT: ImpedanceLimits =
-        ImpedanceLimits { stiffness: (0.0, 5000.0), damping: (0.0, 500.0), rate_per_s: 4.0 };
+    /// K in 0..5000 N/m, D in 0..500 N·s/m (kraken-ctl's configuration ranges), K_r in
+    /// 0..500 N·m/rad, D_r in 0..50 N·m·s/rad, at most 4x per second (as the admittance).
+    pub const DEFAULT: ImpedanceLimits = ImpedanceLimits {
+        stiffness: (0.0, 5000.0),
+        damping: (0.0, 500.0),
+        rotational_stiffness: (0.0, 500.0),
+        rotational_damping: (0.0, 50.0),
+        rate_per_s: 4.0,
+    };
 }
 
 /// The impedance gains in force, moving towards the last ones asked for.
@@ -66,6 +94,22 @@ impl LiveImpedance {
         Ok(())
     }
 
+    /// Ask for rotational stiffness `stiffness` (N·m/rad) and damping `damping`
+    /// (N·m·s/rad) about every axis; reached at the limits' rate.
+    ///
+    /// # Errors
+    /// As [`Self::set_target`]; nothing changes then.
+    pub fn set_rotational_target(&mut self, stiffness: f64, damping: f64) -> Result<(), ParamError> {
+        let t = ImpedanceParams {
+            rotational_stiffness: [stiffness; 3],
+            rotational_damping: [damping; 3],
+            ..self.target
+        };
+        validate(&t, &self.limits)?;
+        self.target = t;
+        Ok(())
+    }
+
     /// The gains in force.
     pub fn params(&self) -> &ImpedanceParams {
         &self.params
@@ -84,13 +128,31 @@ impl LiveImpedance {
                 geometric_step(self.params.stiffness[i], self.target.stiffness[i], 0.01, rate);
             self.params.damping[i] =
                 geometric_step(self.params.damping[i], self.target.damping[i], 0.01, rate);
+            self.params.rotational_stiffness[i] = geometric_step(
+                self.params.rotational_stiffness[i],
+                self.target.rotational_stiffness[i],
+                0.001,
+                rate,
+            );
+            self.params.rotational_damping[i] = geometric_step(
+                self.params.rotational_damping[i],
+                self.target.rotational_damping[i],
+                0.001,
+                rate,
+            );
         }
         &self.params
     }
 }
 
 fn validate(p: &ImpedanceParams, l: &ImpedanceLimits) -> Result<(), ParamError> {
-    let all = p.stiffness.iter().chain(&p.damping).chain(core::iter::once(&p.joint_damping));
+    let all = p
+        .stiffness
+        .iter()
+        .chain(&p.damping)
+        .chain(&p.rotational_stiffness)
+        .chain(&p.rotational_damping)
+        .chain(core::iter::once(&p.joint_damping));
     if !all.clone().all(|v| v.is_finite()) {
         return Err(ParamError::NotFinite);
     }
@@ -98,6 +160,13 @@ fn validate(p: &ImpedanceParams, l: &ImpedanceLimits) -> Result<(), ParamError> 
         return Err(ParamError::Stiffness(k));
     }
     if let Some(&d) = p.damping.iter().find(|&&d| d < l.damping.0 || d > l.damping.1) {
+        return Err(ParamError::Damping(d));
+    }
+    let (kr, dr) = (l.rotational_stiffness, l.rotational_damping);
+    if let Some(&k) = p.rotational_stiffness.iter().find(|&&k| k < kr.0 || k > kr.1) {
+        return Err(ParamError::Stiffness(k));
+    }
+    if let Some(&d) = p.rotational_damping.iter().find(|&&d| d < dr.0 || d > dr.1) {
         return Err(ParamError::Damping(d));
     }
     if p.joint_damping < 0.0 {
@@ -111,7 +180,7 @@ mod tests {
     use super::*;
 
     fn lab() -> ImpedanceParams {
-        ImpedanceParams { stiffness: [300.0; 3], damping: [30.0; 3], joint_damping: 1.0 }
+        ImpedanceParams::uniform(300.0, 30.0, 20.0, 2.0, 1.0)
     }
 
     #[test]
@@ -134,6 +203,13 @@ mod tests {
         assert!((steps - expected).abs() <= 1, "{steps} cycles, expected {expected}");
         assert_eq!(z.params().damping, [15.0; 3]);
         assert_eq!(z.params().joint_damping, 1.0);
+        assert_eq!(z.params().rotational_stiffness, [20.0; 3], "the rotational gains stay");
+        z.set_rotational_target(5.0, 1.0).unwrap();
+        for _ in 0..1000 {
+            z.step(dt);
+        }
+        assert_eq!((z.params().rotational_stiffness, z.params().rotational_damping), ([5.0; 3], [1.0; 3]));
+        assert_eq!(z.params().stiffness, [75.0; 3]);
     }
 
     #[test]
@@ -143,6 +219,8 @@ mod tests {
         assert_eq!(z.set_target(6000.0, 10.0), Err(ParamError::Stiffness(6000.0)));
         assert_eq!(z.set_target(100.0, 501.0), Err(ParamError::Damping(501.0)));
         assert_eq!(z.set_target(f64::NAN, 10.0), Err(ParamError::NotFinite));
+        assert_eq!(z.set_rotational_target(600.0, 1.0), Err(ParamError::Stiffness(600.0)));
+        assert_eq!(z.set_rotational_target(10.0, -1.0), Err(ParamError::Damping(-1.0)));
         assert_eq!(*z.target(), lab());
         assert!(
             LiveImpedance::new(ImpedanceParams { joint_damping: -1.0, ..lab() }, ImpedanceLimits::DEFAULT)

@@ -4,6 +4,7 @@
 #![no_std]
 
 pub mod admittance;
+pub mod cartesian;
 pub mod contact;
 pub mod cycle;
 pub mod estimate;
@@ -14,6 +15,7 @@ pub mod safety;
 pub mod stop;
 pub mod trajectory;
 
+pub use cartesian::CartesianAxes;
 pub use cycle::{Command, CommandError, Controller, ControllerConfig, CycleSample, Mode, Phase, UnknownMode};
 pub use interaction::InteractionPoint;
 pub use safety::{ClearRefused, Fault, FaultSet, StopCategory, Supervisor};

@@ -375,7 +375,7 @@ fn elbow_push_with(
     let sim = RefCell::new(SimArm::new(sim_cfg));
     let mut cfg = ControllerConfig::<2>::lab();
     cfg.cartesian = AxisParams { mass: 2.0, stiffness: ELBOW_K, damping_ratio: 1.0 };
-    cfg.impedance = ImpedanceParams { stiffness: [ELBOW_K; 3], damping: [30.0; 3], joint_damping: 1.0 };
+    cfg.impedance = ImpedanceParams::uniform(ELBOW_K, 30.0, 20.0, 2.0, 1.0);
     cfg.interaction = interaction;
     let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
     ctrl.set_surface(models::lab_2dof_geometry(), LocatorConfig::DEFAULT).unwrap();

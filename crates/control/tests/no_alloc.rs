@@ -8,6 +8,7 @@ use kraken_control::contact::LocatorConfig;
 use kraken_control::safety::Heartbeat;
 use kraken_control::{Command, Controller, ControllerConfig, InteractionPoint, Mode, StopCategory};
 use kraken_dynamics::{Vec3, models};
+use kraken_hal::drive::DriveModel;
 use kraken_hal::sim::world::ScriptedForce;
 use kraken_hal::sim::{Fault, FaultEvent, SimArm, SimConfig};
 use kraken_testkit::{CountingAllocator, allocations, assert_counting};
@@ -91,4 +92,64 @@ fn thousands_of_cycles_allocate_nothing() {
     assert!(soft_limited > 10, "the push reached the soft limit in {soft_limited} cycles");
     assert!(cycles > 4000, "{cycles} cycles");
     assert!(located > 100, "the push was located in {located} cycles");
+}
+
+/// The 7-joint arm's laws on the tool's pose (the 6-row least-squares step, the
+/// orientation error) and at a located contact allocate nothing either.
+#[test]
+fn the_7_joint_pose_laws_allocate_nothing() {
+    assert_counting();
+    let chain = models::kraken_7dof();
+    let mut cfg = SimConfig::new(chain.clone());
+    cfg.initial_q = [0.1, 0.6, -0.2, 1.2, 0.3, -0.5, 0.2];
+    cfg.sensor.full_scale = cfg.sensor.full_scale.map(|s| 4.0 * s);
+    cfg.world.forces[0] = Some(ScriptedForce {
+        link: 6,
+        point_link: chain.tool().translation.vector,
+        force_base: Vec3::new(0.0, 8.0, 0.0),
+        start_s: 0.7,
+        hold_s: 10.0,
+        ramp_s: 0.1,
+    });
+    // Drives sized to each joint's torque (the lab's SC-610 scaled).
+    let sized: [DriveModel; 7] = core::array::from_fn(|j| {
+        let effort = chain.joints()[j].limits.effort;
+        DriveModel { amps_per_volt: effort / 2.7 / 10.0, max_torque: effort, ..DriveModel::SC610_FHA8C }
+    });
+    for (m, d) in cfg.motors.iter_mut().zip(&sized) {
+        m.drive = *d;
+    }
+    let sim = RefCell::new(SimArm::new(cfg));
+    let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
+    let mut ctrl_cfg = ControllerConfig::<7>::lab();
+    ctrl_cfg.drives = sized;
+    ctrl_cfg.sensor_full_scale = ctrl_cfg.sensor_full_scale.map(|s| 4.0 * s);
+    ctrl_cfg.collision_force_n = 1e6;
+    // A stiff tool (the lab's 3 N/m would let the push run the arm into a speed limit).
+    ctrl_cfg.cartesian =
+        kraken_control::admittance::AxisParams { mass: 5.0, stiffness: 500.0, damping_ratio: 1.0 };
+    let mut ctrl = Controller::new(chain, ctrl_cfg).unwrap();
+    ctrl.set_surface(models::kraken_7dof_geometry(), LocatorConfig::DEFAULT).unwrap();
+    let start = allocations();
+    let mut run = |ctrl: &mut Controller<7>, seconds: f64| {
+        for _ in 0..(seconds / 0.002) as usize {
+            std::hint::black_box(ctrl.step(&mut sensor, &mut enc, &mut drives, 0));
+            sim.borrow_mut().advance(0.002);
+        }
+    };
+    run(&mut ctrl, 0.5);
+    for mode in [Mode::CartesianAdmittance, Mode::Impedance] {
+        let started = ctrl.command(Command::Start { mode, trajectory: None });
+        assert!(started.is_ok(), "{mode:?}: {started:?}, {:?}", ctrl.supervisor().first());
+        run(&mut ctrl, 0.5);
+        ctrl.command(Command::SetInteraction(InteractionPoint::Contact)).unwrap();
+        run(&mut ctrl, 0.3);
+        ctrl.command(Command::SetInteraction(InteractionPoint::Tool)).unwrap();
+        assert!(ctrl.supervisor().latched().is_empty(), "{mode:?}: {:?}", ctrl.supervisor().first());
+        ctrl.command(Command::Stop).unwrap();
+        run(&mut ctrl, 0.1);
+    }
+    assert_eq!(allocations() - start, 0, "the cycle allocated");
+    assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
+    assert_eq!(ctrl.cartesian_axes(), kraken_control::CartesianAxes::Pose);
 }

@@ -28,6 +28,11 @@ impl<const N: usize> ToolKinematics<N> {
     pub fn linear_jacobian(&self) -> nalgebra::SMatrix<f64, 3, N> {
         self.jacobian.fixed_rows::<3>(0).clone_owned()
     }
+
+    /// The rotational rows: `w = Jw qd`, `tau = Jwᵀ M`.
+    pub fn angular_jacobian(&self) -> nalgebra::SMatrix<f64, 3, N> {
+        self.jacobian.fixed_rows::<3>(3).clone_owned()
+    }
 }
 
 impl<const N: usize> Chain<N> {

@@ -126,6 +126,7 @@ proptest! {
         prop_assert!((both.pose.to_homogeneous() - pose.to_homogeneous()).norm() < 1e-12);
         prop_assert!((both.jacobian - last).norm() < 1e-12);
         prop_assert!((both.linear_jacobian() - last.fixed_rows::<3>(0)).norm() < 1e-12);
+        prop_assert!((both.angular_jacobian() - last.fixed_rows::<3>(3)).norm() < 1e-12);
         // Any frame on any link (a contact): the link's pose times the frame, the point
         // Jacobian of its origin; a link past the chain is refused.
         let frame = Pose::translation(point.x, point.y, point.z);

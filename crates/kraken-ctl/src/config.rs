@@ -16,6 +16,13 @@
 //! stiffness = 3.0
 //! damping_ratio = 1.0
 //! collision_force_n = 40.0
+//! rotational_inertia = 0.05     # admittance about the tool's axes (kg·m²), where the
+//! rotational_stiffness = 5.0    # arm controls its orientation (N·m/rad)
+//! rotational_damping_ratio = 1.0
+//! impedance_rotational_stiffness = 20.0 # N·m/rad
+//! impedance_rotational_damping = 2.0    # N·m·s/rad
+//! axes = "auto"                 # the tool directions controlled: auto (the pose with 6
+//!                               # joints or more, else the position) | translation | pose
 //! interaction = "tool"          # where Cartesian admittance and impedance act: tool |
 //!                               # contact (the located contact point; needs the surface)
 //!
@@ -98,7 +105,7 @@
 //! ```
 
 use anyhow::{Context, Result, bail};
-use kraken_control::{InteractionPoint, Mode};
+use kraken_control::{CartesianAxes, InteractionPoint, Mode};
 use kraken_dynamics::Pose;
 use kraken_hal::{EncoderScale, FilterStage};
 use nalgebra::{Rotation3, Translation3};
@@ -279,6 +286,21 @@ impl<'de> Deserialize<'de> for InteractionSetting {
     }
 }
 
+/// `[controller] axes`: [`CartesianAxes`] by name, `auto`, `translation` or `pose`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AxesSetting(pub CartesianAxes);
+
+impl<'de> Deserialize<'de> for AxesSetting {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse::<CartesianAxes>().map(Self).map_err(|_| {
+            serde::de::Error::custom(format!(
+                "controller.axes = {s:?}: must be \"auto\", \"translation\" or \"pose\""
+            ))
+        })
+    }
+}
+
 /// `[sensor] filter`: a JR3 [`FilterStage`] by its name, `"F0"` to `"F6"` (lower case too,
 /// as [`FilterStage::from_name`] takes it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -315,6 +337,18 @@ pub struct ControllerSection {
     pub impedance_damping: f64,
     /// Collision reflex threshold (N).
     pub collision_force_n: f64,
+    /// Rotational admittance inertia (kg·m²).
+    pub rotational_inertia: f64,
+    /// Rotational admittance stiffness (N·m/rad).
+    pub rotational_stiffness: f64,
+    /// Rotational admittance damping ratio.
+    pub rotational_damping_ratio: f64,
+    /// Rotational impedance stiffness (N·m/rad).
+    pub impedance_rotational_stiffness: f64,
+    /// Rotational impedance damping (N·m·s/rad).
+    pub impedance_rotational_damping: f64,
+    /// The tool directions controlled: auto | translation | pose.
+    pub axes: AxesSetting,
     /// Where Cartesian admittance and impedance act: tool | contact.
     pub interaction: InteractionSetting,
 }
@@ -331,6 +365,12 @@ impl Default for ControllerSection {
             impedance_stiffness: 300.0,
             impedance_damping: 30.0,
             collision_force_n: 40.0,
+            rotational_inertia: 0.05,
+            rotational_stiffness: 5.0,
+            rotational_damping_ratio: 1.0,
+            impedance_rotational_stiffness: 20.0,
+            impedance_rotational_damping: 2.0,
+            axes: AxesSetting(CartesianAxes::Auto),
             interaction: InteractionSetting(InteractionPoint::Tool),
         }
     }
@@ -838,6 +878,23 @@ impl ControllerSection {
             (self.damping_ratio, "controller.damping_ratio", 0.3, 5.0, "in 0.3..=5"),
             (self.impedance_stiffness, "controller.impedance_stiffness", 0.0, 5000.0, "in 0..=5000"),
             (self.impedance_damping, "controller.impedance_damping", 0.0, 500.0, "in 0..=500"),
+            (self.rotational_inertia, "controller.rotational_inertia", 0.01, 100.0, "in 0.01..=100"),
+            (self.rotational_stiffness, "controller.rotational_stiffness", 0.0, 10_000.0, "in 0..=10000"),
+            (self.rotational_damping_ratio, "controller.rotational_damping_ratio", 0.3, 5.0, "in 0.3..=5"),
+            (
+                self.impedance_rotational_stiffness,
+                "controller.impedance_rotational_stiffness",
+                0.0,
+                500.0,
+                "in 0..=500",
+            ),
+            (
+                self.impedance_rotational_damping,
+                "controller.impedance_rotational_damping",
+                0.0,
+                50.0,
+                "in 0..=50",
+            ),
         ] {
             check(v.is_finite() && (lo..=hi).contains(&v), key, v, range)?;
         }

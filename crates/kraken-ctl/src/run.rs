@@ -10,7 +10,7 @@ use kraken_control::admittance::AxisParams;
 use kraken_control::contact::LocatorConfig;
 use kraken_control::cycle::ImpedanceParams;
 use kraken_control::{
-    Command, Controller, ControllerConfig, CycleSample, Fault, InteractionPoint, Mode, Phase,
+    CartesianAxes, Command, Controller, ControllerConfig, CycleSample, Fault, InteractionPoint, Mode, Phase,
 };
 use kraken_dynamics::geometry::Geometry;
 use kraken_dynamics::urdf::{UrdfOptions, geometry_from_urdf_file};
@@ -225,11 +225,25 @@ pub(crate) fn controller_config<const N: usize>(
     let axis = AxisParams { mass: c.mass, stiffness: c.stiffness, damping_ratio: c.damping_ratio };
     cc.cartesian = axis;
     cc.joint = axis;
-    cc.impedance = ImpedanceParams {
-        stiffness: [c.impedance_stiffness; 3],
-        damping: [c.impedance_damping; 3],
-        joint_damping: cc.impedance.joint_damping,
+    cc.rotational = AxisParams {
+        mass: c.rotational_inertia,
+        stiffness: c.rotational_stiffness,
+        damping_ratio: c.rotational_damping_ratio,
     };
+    cc.impedance = ImpedanceParams::uniform(
+        c.impedance_stiffness,
+        c.impedance_damping,
+        c.impedance_rotational_stiffness,
+        c.impedance_rotational_damping,
+        cc.impedance.joint_damping,
+    );
+    if c.axes.0 == CartesianAxes::Pose && chain.dof() < 6 {
+        bail!(
+            "controller.axes = \"pose\": the tool's orientation needs 6 joints or more, and this arm has {}",
+            chain.dof()
+        );
+    }
+    cc.cartesian_axes = c.axes.0;
     cc.collision_force_n = c.collision_force_n;
     cc.interaction = c.interaction.0;
     cc.sensor_in_base = cfg.sensor.sensor_in_base();

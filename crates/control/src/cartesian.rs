@@ -1,0 +1,120 @@
+//! The Cartesian task of the admittance and the impedance: which directions of the tool
+//! they control, the orientation error on SO(3), and the damped least-squares step from a
+//! task-space error to the joints.
+//!
+//! Orientation errors are rotation vectors in the base frame: `log(R_a R_bᵀ)`, the rotation
+//! (axis times angle, rad) that takes frame `b` to frame `a`. The admittance's rotational
+//! offset `θ` puts the target at `exp(θ) R_trajectory`; the impedance's moment is
+//! `K_r log(R_d Rᵀ) + D_r (w_d - w)`. Both use the same error, so an admittance and an
+//! impedance with the same stiffness hold the same orientation under the same moment.
+
+use core::str::FromStr;
+use kraken_dynamics::{JointVector, Vec3};
+use nalgebra::{Rotation3, SMatrix, SVector};
+
+/// The directions of the tool the Cartesian admittance and impedance control.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CartesianAxes {
+    /// Orientation too when the arm has at least 6 joints, else translation only (the lab
+    /// arm's 2 joints move its tool on a sphere's patch, and cannot hold an orientation).
+    #[default]
+    Auto,
+    /// The tool's position only: the orientation goes where the joints take it.
+    Translation,
+    /// Position and orientation (needs 6 joints or more).
+    Pose,
+}
+
+impl CartesianAxes {
+    /// What `Auto` means for an arm of `dof` joints.
+    pub fn resolve(self, dof: usize) -> Self {
+        match self {
+            Self::Auto if dof >= 6 => Self::Pose,
+            Self::Auto => Self::Translation,
+            other => other,
+        }
+    }
+
+    /// The name users write: `auto`, `translation`, `pose`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Translation => "translation",
+            Self::Pose => "pose",
+        }
+    }
+}
+
+/// A name that is not `auto`, `translation` or `pose`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UnknownAxes;
+
+impl core::fmt::Display for UnknownAxes {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("unknown Cartesian axes (auto, translation or pose)")
+    }
+}
+
+impl core::error::Error for UnknownAxes {}
+
+impl FromStr for CartesianAxes {
+    type Err = UnknownAxes;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        [Self::Auto, Self::Translation, Self::Pose]
+            .into_iter()
+            .find(|a| a.name().eq_ignore_ascii_case(s.trim()))
+            .ok_or(UnknownAxes)
+    }
+}
+
+/// The rotation vector `log(a bᵀ)` (base frame, rad): the rotation that takes `b` to `a`.
+pub fn orientation_error(a: &Rotation3<f64>, b: &Rotation3<f64>) -> Vec3 {
+    (a * b.inverse()).scaled_axis()
+}
+
+/// Damping (squared, in the task's units squared) that keeps the least-squares step finite
+/// near a singularity.
+pub const DLS_DAMPING: f64 = 1e-4;
+
+/// The damped least-squares joint step for task error `e` through Jacobian `j`:
+/// `Jᵀ (J Jᵀ + λ² I)⁻¹ e`, zero when the system cannot be solved.
+pub fn dls<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>, e: &SVector<f64, R>) -> JointVector<N> {
+    let jjt = j * j.transpose() + SMatrix::<f64, R, R>::identity() * DLS_DAMPING;
+    jjt.cholesky().map_or(JointVector::zeros(), |c| j.transpose() * c.solve(e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_error_takes_one_frame_to_the_other() {
+        let b = Rotation3::from_euler_angles(0.3, -0.2, 1.1);
+        let turn = Vec3::new(0.01, -0.02, 0.015);
+        let a = Rotation3::new(turn) * b;
+        assert!((orientation_error(&a, &b) - turn).norm() < 1e-12);
+        assert!((orientation_error(&b, &a) + turn).norm() < 1e-12);
+        assert!(orientation_error(&a, &a).norm() < 1e-15);
+    }
+
+    #[test]
+    fn auto_axes_follow_the_joint_count_and_names_round_trip() {
+        assert_eq!(CartesianAxes::Auto.resolve(2), CartesianAxes::Translation);
+        assert_eq!(CartesianAxes::Auto.resolve(7), CartesianAxes::Pose);
+        assert_eq!(CartesianAxes::Translation.resolve(7), CartesianAxes::Translation);
+        for a in [CartesianAxes::Auto, CartesianAxes::Translation, CartesianAxes::Pose] {
+            assert_eq!(a.name().parse::<CartesianAxes>(), Ok(a));
+        }
+        assert_eq!("wrist".parse::<CartesianAxes>(), Err(UnknownAxes));
+    }
+
+    #[test]
+    fn a_reachable_error_is_solved_to_first_order() {
+        // A full-rank 3 x 3 Jacobian: J dq = e up to the damping.
+        let j = SMatrix::<f64, 3, 3>::new(0.3, 0.0, 0.1, 0.0, 0.25, 0.0, 0.05, 0.0, 0.2);
+        let e = SVector::<f64, 3>::new(1e-3, -2e-3, 5e-4);
+        let dq = dls(&j, &e);
+        assert!((j * dq - e).norm() < 5e-3 * e.norm(), "{}", j * dq - e);
+    }
+}

@@ -1,0 +1,195 @@
+//! The 7-joint arm's Cartesian laws on its pose: closed around the simulated arm (the JR3's
+//! noise through its filter, friction, drives sized to the joints), a push at the tool
+//! moves it by `F / K` with its orientation held, a pure moment turns it by `M / K_r` with
+//! its position held, in admittance and in impedance.
+
+use core::cell::RefCell;
+use kraken_control::admittance::AxisParams;
+use kraken_control::cycle::ImpedanceParams;
+use kraken_control::{CartesianAxes, Command, Controller, ControllerConfig, Mode, Phase};
+use kraken_dynamics::{JointVector, Pose, Vec3, models};
+use kraken_hal::drive::DriveModel;
+use kraken_hal::sim::world::ScriptedForce;
+use kraken_hal::sim::{SensorModel, SimArm, SimConfig};
+use kraken_hal::{FilterStage, ForceTorqueSensor};
+
+const DT: f64 = 0.002;
+/// A pose away from the singularities and the limits.
+const Q0: [f64; 7] = [0.1, 0.6, -0.2, 1.2, 0.3, -0.5, 0.2];
+const K: f64 = 500.0;
+const K_ROT: f64 = 20.0;
+
+/// What one run measured: the tool's displacement (m) and rotation vector (rad) from just
+/// before the load, averaged over the last second, and the load's force and moment about
+/// the tool (base frame).
+struct Held {
+    moved: Vec3,
+    turned: Vec3,
+    force: Vec3,
+    moment: Vec3,
+}
+
+/// `forces` (link-7 points, base-frame forces) from 1 s after the start for 4 s, under
+/// `mode`.
+fn run(mode: Mode, friction: bool, forces: &[(Vec3, Vec3)]) -> Held {
+    let chain = models::kraken_7dof();
+    let mut sim_cfg = SimConfig::new(chain.clone());
+    // The 7-joint arm's weight needs a larger sensor at its base: four times the lab JR3's
+    // range and noise (as the contact survey).
+    sim_cfg.sensor = SensorModel {
+        noise_std: SensorModel::LAB.noise_std.map(|s| 4.0 * s),
+        full_scale: SensorModel::LAB.full_scale.map(|s| 4.0 * s),
+        ..SensorModel::LAB
+    };
+    sim_cfg.friction = friction;
+    sim_cfg.initial_q = Q0;
+    let drives: [DriveModel; 7] = core::array::from_fn(|j| {
+        let effort = chain.joints()[j].limits.effort;
+        DriveModel { amps_per_volt: effort / 2.7 / 10.0, max_torque: effort, ..DriveModel::SC610_FHA8C }
+    });
+    for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
+        m.drive = *d;
+    }
+    let tool_in_link = *chain.tool();
+    for (slot, (point, force)) in forces.iter().enumerate() {
+        sim_cfg.world.forces[slot] = Some(ScriptedForce {
+            link: 6,
+            point_link: *point,
+            force_base: *force,
+            start_s: 1.0,
+            hold_s: 60.0,
+            ramp_s: 0.2,
+        });
+    }
+    let mut cfg = ControllerConfig::<7>::lab();
+    cfg.drives = drives;
+    cfg.sensor_full_scale = sim_cfg.sensor.full_scale;
+    cfg.collision_force_n = 1e6;
+    cfg.cartesian = AxisParams { mass: 5.0, stiffness: K, damping_ratio: 1.0 };
+    cfg.rotational = AxisParams { mass: 0.2, stiffness: K_ROT, damping_ratio: 1.0 };
+    cfg.impedance = ImpedanceParams::uniform(K, 80.0, K_ROT, 2.0, 1.0);
+    let sim = RefCell::new(SimArm::new(sim_cfg));
+    let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
+    assert_eq!(ctrl.cartesian_axes(), CartesianAxes::Pose, "auto is the pose at 7 joints");
+    let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
+    sensor.set_filter(FilterStage::F1).unwrap();
+    let tool = |sim: &SimArm<7>| chain.tool_pose(sim.q());
+    let mut start = Pose::identity();
+    let (mut moved, mut turned, mut n) = (Vec3::zeros(), Vec3::zeros(), 0);
+    for k in 1..=3000_usize {
+        if k == 250 {
+            assert_eq!(ctrl.phase(), Phase::Ready, "{:?}", ctrl.supervisor().first());
+            ctrl.command(Command::Start { mode, trajectory: None }).unwrap();
+        }
+        ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        sim.borrow_mut().advance(DT);
+        if k == 495 {
+            start = tool(&sim.borrow());
+        }
+        if k > 2500 {
+            let now = tool(&sim.borrow());
+            moved += now.translation.vector - start.translation.vector;
+            turned += (now.rotation * start.rotation.inverse()).scaled_axis();
+            n += 1;
+        }
+    }
+    assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
+    // The load at the start pose, about the tool point.
+    let poses = chain.link_poses(&JointVector::from(Q0));
+    let tool_at = (poses[6] * tool_in_link).translation.vector;
+    let (mut force, mut moment) = (Vec3::zeros(), Vec3::zeros());
+    for (point, f) in forces {
+        let p = poses[6].transform_point(&(*point).into()).coords;
+        force += f;
+        moment += (p - tool_at).cross(f);
+    }
+    Held { moved: moved / n as f64, turned: turned / n as f64, force, moment }
+}
+
+/// The tool point and two points `d` either side of it along the tool's x axis (link-7
+/// coordinates).
+fn tool_points(d: f64) -> (Vec3, Vec3, Vec3) {
+    let tool = *models::kraken_7dof().tool();
+    let centre = tool.translation.vector;
+    let side = tool.rotation * Vec3::x() * d;
+    (centre, centre + side, centre - side)
+}
+
+fn check(label: &str, h: &Held) {
+    let expect_x = h.force / K;
+    let expect_r = h.moment / K_ROT;
+    println!(
+        "{label}: moved {:.2} mm (F/K {:.2} mm), turned {:.2} mrad (M/K_r {:.2} mrad); off: {:.2} mm, {:.3} mrad",
+        h.moved.norm() * 1e3,
+        expect_x.norm() * 1e3,
+        h.turned.norm() * 1e3,
+        expect_r.norm() * 1e3,
+        (h.moved - expect_x).norm() * 1e3,
+        (h.turned - expect_r).norm() * 1e3,
+    );
+}
+
+/// The position loop's own compliance at the tool, `J Kp⁻¹ Jᵀ` at the start pose, on the
+/// wrench `[F; M]` about the tool: the displacement and rotation by which the loop bends
+/// under the load the admittance yields to (the lab's gains hold the 7-joint arm's larger
+/// lever arms less stiffly).
+fn loop_compliance(force: &Vec3, moment: &Vec3) -> (Vec3, Vec3) {
+    let chain = models::kraken_7dof();
+    let j = chain.tool_jacobian(&JointVector::from(Q0));
+    let kp = ControllerConfig::<7>::lab().kp;
+    let tau = j.transpose() * nalgebra::Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z);
+    let dq = JointVector::<7>::from_fn(|i, _| tau[i] / kp[i]);
+    let d = j * dq;
+    (Vec3::new(d[0], d[1], d[2]), Vec3::new(d[3], d[4], d[5]))
+}
+
+/// A 10 N push at the tool. Impedance (no position loop; friction off, which it cannot
+/// overcome): 2 cm along the force within 5 %, the orientation held within 1 mrad.
+/// Admittance: the admittance's `F / K` in series with the position loop's own compliance
+/// (a second formulation of what the tool must do), within 5 % and 1 mrad.
+#[test]
+fn a_push_at_the_tool_moves_it_by_f_over_k_and_keeps_its_orientation() {
+    let (centre, _, _) = tool_points(0.0);
+    let push = [(centre, Vec3::new(0.0, 10.0, 0.0))];
+    let h = run(Mode::Impedance, false, &push);
+    check("impedance", &h);
+    let expect = h.force / K;
+    assert!((h.moved - expect).norm() < 0.05 * expect.norm(), "impedance: {} vs {expect}", h.moved);
+    assert!(h.turned.norm() < 1e-3, "impedance: turned {}", h.turned);
+
+    let h = run(Mode::CartesianAdmittance, true, &push);
+    check("admittance", &h);
+    let (bend, turn) = loop_compliance(&h.force, &h.moment);
+    let expect = h.force / K + bend;
+    println!(
+        "admittance: the loop bends {:.2} mm and {:.2} mrad; expected {:.2} mm, off {:.2} mm and {:.2} mrad",
+        bend.norm() * 1e3,
+        turn.norm() * 1e3,
+        expect.norm() * 1e3,
+        (h.moved - expect).norm() * 1e3,
+        (h.turned - turn).norm() * 1e3
+    );
+    assert!((h.moved - expect).norm() < 0.05 * expect.norm(), "admittance: {} vs {expect}", h.moved);
+    assert!((h.turned - turn).norm() < 1e-3, "admittance: turned {} vs the loop's {turn}", h.turned);
+}
+
+/// A pure moment at the tool (two opposite 5 N forces 5 cm either side of it, along the
+/// tool's x axis): a rotation of `M / K_r` within 5 %, the position held.
+#[test]
+fn a_moment_at_the_tool_turns_it_by_m_over_k_rot() {
+    let (_, a, b) = tool_points(0.05);
+    let f = Vec3::new(0.0, 0.0, 5.0);
+    for (mode, friction) in [(Mode::CartesianAdmittance, true), (Mode::Impedance, false)] {
+        let h = run(mode, friction, &[(a, f), (b, -f)]);
+        check(mode.name(), &h);
+        let expect = h.moment / K_ROT;
+        assert!(h.force.norm() < 1e-12);
+        assert!(
+            (h.turned - expect).norm() < 0.05 * expect.norm(),
+            "{}: {} vs {expect}",
+            mode.name(),
+            h.turned
+        );
+        assert!(h.moved.norm() < 2e-3, "{}: moved {}", mode.name(), h.moved);
+    }
+}
