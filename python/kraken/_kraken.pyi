@@ -12,6 +12,7 @@ ArrayLike: TypeAlias = npt.ArrayLike
 Mode: TypeAlias = Literal["position", "joint_admittance", "cartesian_admittance", "impedance"]
 Phase: TypeAlias = Literal["init", "tare", "ready", "running", "fault"]
 Interaction: TypeAlias = Literal["tool", "contact"]
+Axis: TypeAlias = Literal["translation", "x", "y", "z", "rx", "ry", "rz", "rotation"]
 
 __version__: str
 """The workspace version (the same as ``host-cli --version`` and ``kraken-ctl --version``)."""
@@ -269,11 +270,18 @@ class Controller:
         """Back to ready, holding the present position."""
     def move_to(self, q: ArrayLike, duration: float) -> None:
         """While running: a minimum-jerk move to ``q`` (rad) over ``duration`` s."""
-    def set_admittance(self, mass: float, stiffness: float, damping_ratio: float) -> None:
-        """New admittance parameters, approached at a bounded rate."""
-    def set_impedance(self, stiffness: float, damping: float) -> None:
-        """New impedance stiffness (N/m) and damping (N·s/m), approached at a bounded rate.
-        :class:`CommandRefused` outside 0..5000 N/m, 0..500 N·s/m or not finite."""
+    def set_admittance(
+        self, mass: float, stiffness: float, damping_ratio: float, *, axis: Axis = "translation"
+    ) -> None:
+        """New admittance parameters, approached at a bounded rate: on the tool's
+        translational axes (and the joint admittance) by default, or on ``axis`` (kg·m² and
+        N·m/rad about ``rx``, ``ry``, ``rz`` or all of ``rotation``; arms of 6 joints or
+        more, :class:`CommandRefused` otherwise)."""
+    def set_impedance(self, stiffness: float, damping: float, *, axis: Axis = "translation") -> None:
+        """New impedance stiffness (N/m) and damping (N·s/m), approached at a bounded rate;
+        on ``axis`` as :meth:`set_admittance` (N·m/rad and N·m·s/rad about).
+        :class:`CommandRefused` outside 0..5000 N/m, 0..500 N·s/m (0..500 N·m/rad,
+        0..50 N·m·s/rad) or not finite."""
     def set_interaction(self, point: Interaction) -> None:
         """Where Cartesian admittance and impedance act from now on: ``"tool"``, or
         ``"contact"`` (the arm yields where it is pushed, at the located point; a running

@@ -13,6 +13,7 @@ use crate::arrays::{mat2, vec1, vector};
 use crate::dynamics::Robot;
 use crate::errors::{CommandRefused, err};
 use kraken_control::admittance::AxisParams;
+use kraken_control::cartesian::AxisSelection;
 use kraken_control::contact::LocatorConfig;
 use kraken_control::{
     Command, Controller as Ctrl, ControllerConfig, CycleSample, InteractionPoint, Mode, Phase,
@@ -469,16 +470,22 @@ impl Controller {
         }))
     }
 
-    /// New admittance parameters (Cartesian and joint), approached at a bounded rate.
-    fn set_admittance(&mut self, mass: f64, stiffness: f64, damping_ratio: f64) -> PyResult<()> {
-        let p = AxisParams { mass, stiffness, damping_ratio };
-        with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_admittance", Command::SetAdmittance(p)))
+    /// New admittance parameters, approached at a bounded rate: on the translational axes
+    /// (and the joint admittance) by default, or `axis` one of `x` .. `rz`, `rotation`.
+    #[pyo3(signature = (mass, stiffness, damping_ratio, *, axis = "translation"))]
+    fn set_admittance(&mut self, mass: f64, stiffness: f64, damping_ratio: f64, axis: &str) -> PyResult<()> {
+        let params = AxisParams { mass, stiffness, damping_ratio };
+        let axes = axis_selection(axis)?;
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_admittance", admittance_command(axes, params)))
     }
 
-    /// New impedance stiffness (N/m) and damping (N·s/m) on every axis, approached at a
-    /// bounded rate (the gains of the impedance mode, live).
-    fn set_impedance(&mut self, stiffness: f64, damping: f64) -> PyResult<()> {
-        with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_impedance", Command::SetImpedance { stiffness, damping }))
+    /// New impedance stiffness and damping, approached at a bounded rate (the gains of the
+    /// impedance mode, live): N/m and N·s/m on the translational axes by default, or `axis`
+    /// one of `x` .. `rz`, `rotation` (N·m/rad and N·m·s/rad about).
+    #[pyo3(signature = (stiffness, damping, *, axis = "translation"))]
+    fn set_impedance(&mut self, stiffness: f64, damping: f64, axis: &str) -> PyResult<()> {
+        let axes = axis_selection(axis)?;
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_impedance", impedance_command(axes, stiffness, damping)))
     }
 
     /// Where Cartesian admittance and impedance act from now on: `"tool"` or `"contact"`.
@@ -566,6 +573,31 @@ impl Controller {
     fn __repr__(&self) -> String {
         format!("Controller(dof={}, phase={:?})", self.dof, self.phase())
     }
+}
+
+/// The admittance command for `axes`.
+fn admittance_command<const N: usize>(axes: AxisSelection, params: AxisParams) -> Command<N> {
+    match axes {
+        AxisSelection::Translation => Command::SetAdmittance(params),
+        AxisSelection::Rotation => Command::SetRotationalAdmittance(params),
+        AxisSelection::Axis(axis) => Command::SetAxisAdmittance { axis, params },
+    }
+}
+
+/// The impedance command for `axes`.
+fn impedance_command<const N: usize>(axes: AxisSelection, stiffness: f64, damping: f64) -> Command<N> {
+    match axes {
+        AxisSelection::Translation => Command::SetImpedance { stiffness, damping },
+        AxisSelection::Rotation => Command::SetRotationalImpedance { stiffness, damping },
+        AxisSelection::Axis(axis) => Command::SetAxisImpedance { axis, stiffness, damping },
+    }
+}
+
+/// `"translation"`, `"x"` .. `"rz"`, `"rotation"`.
+fn axis_selection(name: &str) -> PyResult<AxisSelection> {
+    name.parse::<AxisSelection>().map_err(|_| {
+        err(format!("unknown axis {name:?} (known: translation, x, y, z, rx, ry, rz, rotation)"))
+    })
 }
 
 /// `"tool"` or `"contact"`.

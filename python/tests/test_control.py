@@ -310,3 +310,20 @@ def test_a_push_on_the_elbow_yields_there_under_contact_admittance(lab: kraken.R
         loop.ctrl.set_interaction("elbow")
     with pytest.raises(kraken.KrakenError, match="unknown interaction point"):
         kraken.Controller(lab, interaction="wrist")
+
+
+def test_gains_are_set_per_axis_where_the_arm_controls_them(lab: kraken.Robot) -> None:
+    seven = kraken.Controller(kraken.Robot.builtin("kraken_7dof"))
+    seven.set_admittance(0.2, 8.0, 1.0, axis="rz")
+    seven.set_admittance(0.1, 4.0, 1.0, axis="rotation")
+    seven.set_admittance(2.0, 300.0, 0.9, axis="y")
+    seven.set_impedance(30.0, 3.0, axis="rx")
+    with pytest.raises(kraken.CommandRefused, match="outside the allowed range"):
+        seven.set_impedance(600.0, 3.0, axis="rotation")
+    # The lab arm's 2 joints hold its tool's position only.
+    two = kraken.Controller(lab)
+    two.set_admittance(0.5, 3.0, 1.0, axis="x")
+    with pytest.raises(kraken.CommandRefused, match=r"position only \(2 joints\)"):
+        two.set_admittance(0.1, 4.0, 1.0, axis="rotation")
+    with pytest.raises(kraken.KrakenError, match="unknown axis 'elbow'|unknown axis \"elbow\""):
+        two.set_impedance(10.0, 1.0, axis="elbow")

@@ -125,6 +125,16 @@ impl<const A: usize> Admittance<A> {
         Ok(())
     }
 
+    /// Ask for new parameters on axis `axis` only; reached smoothly.
+    ///
+    /// # Errors
+    /// As [`Admittance::set_target`], and [`ParamError::Setting`] for an axis past `A`.
+    pub fn set_axis_target(&mut self, axis: usize, params: AxisParams) -> Result<(), ParamError> {
+        validate(&params, &self.limits)?;
+        *self.target.get_mut(axis).ok_or(ParamError::Setting("axis"))? = params;
+        Ok(())
+    }
+
     /// The parameters in force (moving towards the target).
     pub fn params(&self) -> &[AxisParams; A] {
         &self.params

@@ -68,6 +68,108 @@ impl FromStr for CartesianAxes {
     }
 }
 
+/// One direction of the tool: along (`X`, `Y`, `Z`) or about (`Rx`, `Ry`, `Rz`) a base axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TaskAxis {
+    /// Along x.
+    X = 0,
+    /// Along y.
+    Y = 1,
+    /// Along z.
+    Z = 2,
+    /// About x.
+    Rx = 3,
+    /// About y.
+    Ry = 4,
+    /// About z.
+    Rz = 5,
+}
+
+impl TaskAxis {
+    /// All six, in index order.
+    pub const ALL: [TaskAxis; 6] = [Self::X, Self::Y, Self::Z, Self::Rx, Self::Ry, Self::Rz];
+
+    /// The index: 0..3 along x, y, z; 3..6 about them.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// About an axis (a rotational direction).
+    pub fn is_rotational(self) -> bool {
+        self.index() >= 3
+    }
+
+    /// `x`, `y`, `z`, `rx`, `ry`, `rz`.
+    pub fn name(self) -> &'static str {
+        ["x", "y", "z", "rx", "ry", "rz"][self.index()]
+    }
+}
+
+/// Which admittance or impedance axes a parameter change applies to: every translational
+/// one (today's scalar form; in the admittance, the joint admittance too), one task axis,
+/// or every rotational one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum AxisSelection {
+    /// x, y and z (and the joint admittance).
+    #[default]
+    Translation,
+    /// One axis.
+    Axis(TaskAxis),
+    /// About x, y and z.
+    Rotation,
+}
+
+impl AxisSelection {
+    /// The code an operator command carries: 0 translation, 1..=6 x, y, z, rx, ry, rz,
+    /// 7 rotation.
+    pub fn code(self) -> u32 {
+        match self {
+            Self::Translation => 0,
+            Self::Axis(a) => a.index() as u32 + 1,
+            Self::Rotation => 7,
+        }
+    }
+
+    /// The selection of a code.
+    pub fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(Self::Translation),
+            1..=6 => Some(Self::Axis(TaskAxis::ALL[code as usize - 1])),
+            7 => Some(Self::Rotation),
+            _ => None,
+        }
+    }
+
+    /// `translation`, `x` .. `rz`, `rotation`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Translation => "translation",
+            Self::Axis(a) => a.name(),
+            Self::Rotation => "rotation",
+        }
+    }
+
+    /// Any rotational axis in it.
+    pub fn is_rotational(self) -> bool {
+        match self {
+            Self::Translation => false,
+            Self::Axis(a) => a.is_rotational(),
+            Self::Rotation => true,
+        }
+    }
+}
+
+impl FromStr for AxisSelection {
+    type Err = UnknownAxes;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        (0..=7)
+            .filter_map(Self::from_code)
+            .find(|a| a.name().eq_ignore_ascii_case(s.trim()))
+            .ok_or(UnknownAxes)
+    }
+}
+
 /// The rotation vector `log(a bᵀ)` (base frame, rad): the rotation that takes `b` to `a`.
 pub fn orientation_error(a: &Rotation3<f64>, b: &Rotation3<f64>) -> Vec3 {
     (a * b.inverse()).scaled_axis()
@@ -107,6 +209,14 @@ mod tests {
             assert_eq!(a.name().parse::<CartesianAxes>(), Ok(a));
         }
         assert_eq!("wrist".parse::<CartesianAxes>(), Err(UnknownAxes));
+        for code in 0..=7 {
+            let a = AxisSelection::from_code(code).unwrap();
+            assert_eq!((a.code(), a.name().parse::<AxisSelection>()), (code, Ok(a)));
+        }
+        assert_eq!(AxisSelection::from_code(8), None);
+        assert!(
+            AxisSelection::Axis(TaskAxis::Ry).is_rotational() && !AxisSelection::Translation.is_rotational()
+        );
     }
 
     #[test]

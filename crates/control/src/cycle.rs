@@ -15,7 +15,7 @@
 //! fault's safe state is to hold the present position or to switch the drives off.
 
 use crate::admittance::{Admittance, AdmittanceLimits, AxisParams, ParamError};
-use crate::cartesian::{CartesianAxes, dls, orientation_error};
+use crate::cartesian::{CartesianAxes, TaskAxis, dls, orientation_error};
 use crate::contact::{Contact, ContactLocator, ContactState, LocatorConfig};
 use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
@@ -342,6 +342,24 @@ pub enum Command<const N: usize> {
     /// New rotational admittance parameters of the tool (inertia kg·m², N·m/rad, damping
     /// ratio; reached smoothly).
     SetRotationalAdmittance(AxisParams),
+    /// New admittance parameters on one task axis of the tool (kg or kg·m², N/m or
+    /// N·m/rad, damping ratio; reached smoothly).
+    SetAxisAdmittance {
+        /// The axis.
+        axis: TaskAxis,
+        /// Its parameters.
+        params: AxisParams,
+    },
+    /// New impedance stiffness and damping on one task axis (N/m and N·s/m along, N·m/rad
+    /// and N·m·s/rad about), reached smoothly.
+    SetAxisImpedance {
+        /// The axis.
+        axis: TaskAxis,
+        /// Stiffness.
+        stiffness: f64,
+        /// Damping.
+        damping: f64,
+    },
     /// New rotational impedance stiffness (N·m/rad) and damping (N·m·s/rad) about every
     /// axis, reached smoothly.
     SetRotationalImpedance {
@@ -393,6 +411,8 @@ pub enum CommandError {
     NoOperator,
     /// The law is to act at the contact, but the controller has no surface to locate it on.
     NoSurface,
+    /// A rotational gain for an arm that controls its tool's position only (its joints).
+    NoOrientation(usize),
 }
 
 impl core::error::Error for CommandError {
@@ -414,6 +434,10 @@ impl core::fmt::Display for CommandError {
                 write!(f, "set-point of joint {} is outside its limits or not finite", j + 1)
             }
             Self::Clear(e) => write!(f, "cannot clear: {e}"),
+            Self::NoOrientation(dof) => write!(
+                f,
+                "this arm controls its tool's position only ({dof} joints): it has no rotational axis to set"
+            ),
             Self::NoSurface => f.write_str(
                 "acting at the contact needs the arm's surface to locate it on (a built-in model's or the URDF's collisions)",
             ),
@@ -677,9 +701,17 @@ impl<const N: usize> Controller<N> {
         self.anchor
     }
 
-    /// The rotational admittance parameters asked for last.
+    /// The rotational admittance parameters asked for last (about x).
     pub fn rotational_target(&self) -> AxisParams {
         self.rotational.target()[0]
+    }
+
+    /// The admittance parameters asked for last on one task axis.
+    pub fn axis_target(&self, axis: TaskAxis) -> AxisParams {
+        match axis.index() {
+            i @ 0..3 => self.cartesian.target()[i],
+            i => self.rotational.target()[i - 3],
+        }
     }
 
     /// The tool directions the Cartesian laws control (`Auto` resolved for the chain).
@@ -702,6 +734,16 @@ impl<const N: usize> Controller<N> {
     /// # Errors
     /// [`CommandError`]; nothing changes then.
     pub fn command(&mut self, cmd: Command<N>) -> Result<(), CommandError> {
+        let rotational = match cmd {
+            Command::SetRotationalAdmittance(_) | Command::SetRotationalImpedance { .. } => true,
+            Command::SetAxisAdmittance { axis, .. } | Command::SetAxisImpedance { axis, .. } => {
+                axis.is_rotational()
+            }
+            _ => false,
+        };
+        if rotational && self.axes != CartesianAxes::Pose {
+            return Err(CommandError::NoOrientation(self.chain.dof()));
+        }
         match (cmd, self.phase) {
             (Command::Tare, Phase::Ready | Phase::Running(_)) => {
                 self.begin_tare();
@@ -769,6 +811,18 @@ impl<const N: usize> Controller<N> {
             (Command::SetRotationalAdmittance(p), _) => {
                 self.rotational.set_target(p).map_err(CommandError::Invalid)
             }
+            (Command::SetAxisAdmittance { axis, params }, _) => {
+                let (adm, i) = if axis.is_rotational() {
+                    (&mut self.rotational, axis.index() - 3)
+                } else {
+                    (&mut self.cartesian, axis.index())
+                };
+                adm.set_axis_target(i, params).map_err(CommandError::Invalid)
+            }
+            (Command::SetAxisImpedance { axis, stiffness, damping }, _) => self
+                .impedance
+                .set_axis_target(axis.index(), stiffness, damping)
+                .map_err(CommandError::Invalid),
             (Command::SetRotationalImpedance { stiffness, damping }, _) => {
                 self.impedance.set_rotational_target(stiffness, damping).map_err(CommandError::Invalid)
             }

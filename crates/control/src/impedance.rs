@@ -110,6 +110,23 @@ impl LiveImpedance {
         Ok(())
     }
 
+    /// Ask for stiffness and damping on one task axis (0..3 x, y, z in N/m and N·s/m; 3..6
+    /// about x, y, z in N·m/rad and N·m·s/rad); reached at the limits' rate.
+    ///
+    /// # Errors
+    /// As [`Self::set_target`], and [`ParamError::Setting`] for an axis past 5.
+    pub fn set_axis_target(&mut self, axis: usize, stiffness: f64, damping: f64) -> Result<(), ParamError> {
+        let mut t = self.target;
+        match axis {
+            0..3 => (t.stiffness[axis], t.damping[axis]) = (stiffness, damping),
+            3..6 => (t.rotational_stiffness[axis - 3], t.rotational_damping[axis - 3]) = (stiffness, damping),
+            _ => return Err(ParamError::Setting("axis")),
+        }
+        validate(&t, &self.limits)?;
+        self.target = t;
+        Ok(())
+    }
+
     /// The gains in force.
     pub fn params(&self) -> &ImpedanceParams {
         &self.params

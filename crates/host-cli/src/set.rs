@@ -1,8 +1,8 @@
-//! `host-cli set stiffness 3 | mass 0.5 | damping 0.9 | mode admittance | point q1 q2 ... |
-//! interaction contact`.
+//! `host-cli set stiffness 3 [--axis rz] | mass 0.5 | damping 0.9 | mode admittance |
+//! point q1 q2 ... | interaction contact`.
 
 use crate::common::{Context, ModeArg, send};
-use kraken_telemetry::ipc::{InteractionPoint, OperatorCommand};
+use kraken_telemetry::ipc::{AxisSelection, InteractionPoint, OperatorCommand};
 use std::process::ExitCode;
 
 /// What to set.
@@ -14,17 +14,25 @@ pub(crate) struct Args {
 
 #[derive(Debug, clap::Subcommand)]
 enum What {
-    /// Admittance stiffness (N/m; N·m/rad in joint admittance).
+    /// Admittance stiffness (N/m; N·m/rad about an axis and in joint admittance), or the
+    /// impedance's while impedance runs.
     Stiffness {
         /// Stiffness, >= 0.
         #[arg(allow_negative_numbers = true)]
         value: f64,
+        /// The tool axes it applies to: translation (x, y and z; the default), one of x, y,
+        /// z, rx, ry, rz, or rotation (rx, ry and rz; arms of 6 joints or more).
+        #[arg(long, default_value = "translation", value_parser = parse_axes)]
+        axis: AxisSelection,
     },
-    /// Admittance mass (kg; kg·m² in joint admittance).
+    /// Admittance mass (kg; kg·m² about an axis and in joint admittance).
     Mass {
         /// Mass, > 0.
         #[arg(allow_negative_numbers = true)]
         value: f64,
+        /// The tool axes it applies to (as for stiffness).
+        #[arg(long, default_value = "translation", value_parser = parse_axes)]
+        axis: AxisSelection,
     },
     /// Admittance damping ratio.
     #[command(alias = "damping-ratio")]
@@ -32,6 +40,9 @@ enum What {
         /// Damping ratio xi, >= 0 (1: critically damped).
         #[arg(allow_negative_numbers = true)]
         value: f64,
+        /// The tool axes it applies to (as for stiffness).
+        #[arg(long, default_value = "translation", value_parser = parse_axes)]
+        axis: AxisSelection,
     },
     /// Switch the running mode.
     Mode {
@@ -75,12 +86,17 @@ impl InteractionArg {
 /// Send the command.
 pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
     let cmd = match &args.what {
-        What::Stiffness { value } => OperatorCommand::set_stiffness(*value),
-        What::Mass { value } => OperatorCommand::set_mass(*value),
-        What::Damping { value } => OperatorCommand::set_damping_ratio(*value),
+        What::Stiffness { value, axis } => OperatorCommand::set_stiffness(*value).on_axes(*axis),
+        What::Mass { value, axis } => OperatorCommand::set_mass(*value).on_axes(*axis),
+        What::Damping { value, axis } => OperatorCommand::set_damping_ratio(*value).on_axes(*axis),
         What::Mode { mode } => OperatorCommand::set_mode(mode.code()),
         What::Point { q } => OperatorCommand::set_point(q),
         What::Interaction { at } => OperatorCommand::set_interaction(at.point()),
     };
     send(ctx, &cmd)
+}
+
+/// `translation`, `x` .. `rz`, `rotation`.
+fn parse_axes(s: &str) -> Result<AxisSelection, String> {
+    s.parse().map_err(|_| format!("{s:?}: one of translation, x, y, z, rx, ry, rz, rotation"))
 }

@@ -210,13 +210,22 @@ fn set_stiffness_prints_the_verdict() {
 fn every_command_arrives_as_typed() {
     let name = instance("commands");
     let (server, seen) = serve_in_background(&name);
-    let cases: [(&[&str], OperatorCommand); 10] = [
+    use kraken_telemetry::ipc::{AxisSelection, InteractionPoint};
+    let rz = AxisSelection::from_code(6).unwrap();
+    let cases: [(&[&str], OperatorCommand); 14] = [
         (&["set", "mass", "0.5"], OperatorCommand::set_mass(0.5)),
         (&["set", "damping", "0.9"], OperatorCommand::set_damping_ratio(0.9)),
         (&["set", "damping-ratio", "1"], OperatorCommand::set_damping_ratio(1.0)),
         (&["set", "mode", "admittance"], OperatorCommand::set_mode(2)),
         (&["set", "mode", "joint-admittance"], OperatorCommand::set_mode(1)),
         (&["set", "point", "0.1", "-0.2", "1.5"], OperatorCommand::set_point(&[0.1, -0.2, 1.5])),
+        (&["set", "stiffness", "8", "--axis", "rz"], OperatorCommand::set_stiffness(8.0).on_axes(rz)),
+        (
+            &["set", "mass", "0.2", "--axis", "rotation"],
+            OperatorCommand::set_mass(0.2).on_axes(AxisSelection::Rotation),
+        ),
+        (&["set", "interaction", "contact"], OperatorCommand::set_interaction(InteractionPoint::Contact)),
+        (&["set", "interaction", "tool"], OperatorCommand::set_interaction(InteractionPoint::Tool)),
         (&["start", "impedance"], OperatorCommand::start(3)),
         (&["start", "position"], OperatorCommand::start(0)),
         (&["stop"], OperatorCommand::stop()),
@@ -236,7 +245,7 @@ fn every_command_arrives_as_typed() {
         (Some(1), "refused: not allowed in phase running\n")
     );
     assert_eq!(seen.recv().unwrap(), OperatorCommand::tare());
-    assert_eq!(server.finish(), 11);
+    assert_eq!(server.finish(), 15);
 }
 
 #[test]

@@ -7,6 +7,7 @@ use crate::rt::{self, Histogram, Periodic, RtStatus};
 use crate::scenario::{Action, Scenario};
 use anyhow::{Context, Result, bail};
 use kraken_control::admittance::AxisParams;
+use kraken_control::cartesian::AxisSelection;
 use kraken_control::contact::LocatorConfig;
 use kraken_control::cycle::ImpedanceParams;
 use kraken_control::{
@@ -850,8 +851,6 @@ fn log_time_ns<const N: usize>(opts: &RunOptions, sample: &CycleSample<N>, t_sta
 /// mean nothing there and are refused with the reason.
 fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> CommandReply {
     let v = cmd.values;
-    let params = ctrl.cartesian_target();
-    let impedance = ctrl.phase() == Phase::Running(Mode::Impedance);
     let result = match cmd.kind() {
         Some(CommandKind::Start) => match Mode::from_code(cmd.mode) {
             Some(mode) => ctrl.command(Command::Start { mode, trajectory: None }),
@@ -876,27 +875,11 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
                 return CommandReply::refused_fmt(format_args!("unknown interaction point {}", cmd.mode));
             }
         },
-        Some(CommandKind::SetStiffness) if impedance => {
-            let now = ctrl.impedance_target();
-            let (k0, d0) = (now.stiffness[0], now.damping[0]);
-            let damping =
-                if k0 > 0.0 && v[0].is_finite() && v[0] >= 0.0 { d0 * (v[0] / k0).sqrt() } else { d0 };
-            ctrl.command(Command::SetImpedance { stiffness: v[0], damping })
-        }
-        Some(CommandKind::SetMass | CommandKind::SetDampingRatio) if impedance => {
-            // (At most REASON_CAPACITY bytes.)
-            return CommandReply::refused_fmt(format_args!(
-                "impedance has no virtual mass or damping ratio: its damping follows the stiffness"
-            ));
-        }
-        Some(CommandKind::SetStiffness) => {
-            ctrl.command(Command::SetAdmittance(AxisParams { stiffness: v[0], ..params }))
-        }
-        Some(CommandKind::SetMass) => {
-            ctrl.command(Command::SetAdmittance(AxisParams { mass: v[0], ..params }))
-        }
-        Some(CommandKind::SetDampingRatio) => {
-            ctrl.command(Command::SetAdmittance(AxisParams { damping_ratio: v[0], ..params }))
+        Some(kind @ (CommandKind::SetStiffness | CommandKind::SetMass | CommandKind::SetDampingRatio)) => {
+            match set_parameter(ctrl, kind, cmd.mode, v[0]) {
+                Ok(result) => result,
+                Err(reply) => return reply,
+            }
         }
         Some(CommandKind::SetPoint) => {
             // The mode field carries how many joint values were sent.
@@ -917,6 +900,58 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
         Ok(()) => CommandReply::accepted(),
         Err(e) => CommandReply::refused_fmt(format_args!("{e}")),
     }
+}
+
+/// `set stiffness | mass | damping` on the axes `axes` (an [`AxisSelection`] code): the
+/// admittance's, or while impedance runs the impedance's stiffness (its damping following as
+/// `sqrt(K)`); each composed on the target last asked for on that axis. An impedance mass
+/// or damping ratio is refused here, a rotational axis on an arm that controls its tool's
+/// position only by the controller.
+fn set_parameter<const N: usize>(
+    ctrl: &mut Controller<N>,
+    kind: CommandKind,
+    axes: u32,
+    value: f64,
+) -> Result<Result<(), kraken_control::CommandError>, CommandReply> {
+    let Some(axes) = AxisSelection::from_code(axes) else {
+        return Err(CommandReply::refused_fmt(format_args!("unknown axes {axes}")));
+    };
+    if ctrl.phase() == Phase::Running(Mode::Impedance) {
+        if kind != CommandKind::SetStiffness {
+            // (At most REASON_CAPACITY bytes.)
+            return Err(CommandReply::refused_fmt(format_args!(
+                "impedance has no virtual mass or damping ratio: its damping follows the stiffness"
+            )));
+        }
+        let now = ctrl.impedance_target();
+        let (k0, d0) = match axes {
+            AxisSelection::Translation => (now.stiffness[0], now.damping[0]),
+            AxisSelection::Rotation => (now.rotational_stiffness[0], now.rotational_damping[0]),
+            AxisSelection::Axis(a) if a.is_rotational() => {
+                (now.rotational_stiffness[a.index() - 3], now.rotational_damping[a.index() - 3])
+            }
+            AxisSelection::Axis(a) => (now.stiffness[a.index()], now.damping[a.index()]),
+        };
+        let damping =
+            if k0 > 0.0 && value.is_finite() && value >= 0.0 { d0 * (value / k0).sqrt() } else { d0 };
+        return Ok(ctrl.command(match axes {
+            AxisSelection::Translation => Command::SetImpedance { stiffness: value, damping },
+            AxisSelection::Rotation => Command::SetRotationalImpedance { stiffness: value, damping },
+            AxisSelection::Axis(axis) => Command::SetAxisImpedance { axis, stiffness: value, damping },
+        }));
+    }
+    let with = |p: AxisParams| match kind {
+        CommandKind::SetStiffness => AxisParams { stiffness: value, ..p },
+        CommandKind::SetMass => AxisParams { mass: value, ..p },
+        _ => AxisParams { damping_ratio: value, ..p },
+    };
+    Ok(ctrl.command(match axes {
+        AxisSelection::Translation => Command::SetAdmittance(with(ctrl.cartesian_target())),
+        AxisSelection::Rotation => Command::SetRotationalAdmittance(with(ctrl.rotational_target())),
+        AxisSelection::Axis(axis) => {
+            Command::SetAxisAdmittance { axis, params: with(ctrl.axis_target(axis)) }
+        }
+    }))
 }
 
 #[cfg(test)]
@@ -1069,6 +1104,47 @@ mod tests {
             }
         }
         assert_eq!(answered, phases.len() * commands.len());
+    }
+
+    /// `set stiffness | mass | damping --axis`: one axis of a 7-joint arm's tool changes and
+    /// the others keep theirs; the rotational ones together; each composes on the target;
+    /// the lab arm, which controls its tool's position only, refuses a rotational axis.
+    #[test]
+    fn parameters_are_set_per_axis() {
+        use kraken_control::cartesian::TaskAxis;
+        let mut cfg = ControllerConfig::<7>::lab();
+        cfg.drives = [kraken_hal::DriveModel::SC610_FHA8C; 7];
+        let mut ctrl = Controller::new(models::kraken_7dof(), cfg).unwrap();
+        let rz = AxisSelection::Axis(TaskAxis::Rz);
+        let reply = answer(&mut ctrl, &OperatorCommand::set_stiffness(8.0).on_axes(rz));
+        assert!(reply.is_accepted(), "{reply}");
+        let reply = answer(&mut ctrl, &OperatorCommand::set_mass(0.3).on_axes(rz));
+        assert!(reply.is_accepted(), "{reply}");
+        let before = cfg.rotational;
+        assert_eq!(ctrl.axis_target(TaskAxis::Rz), AxisParams { stiffness: 8.0, mass: 0.3, ..before });
+        assert_eq!(ctrl.axis_target(TaskAxis::Rx), before);
+        assert_eq!(ctrl.axis_target(TaskAxis::Y), cfg.cartesian);
+        let y = AxisSelection::Axis(TaskAxis::Y);
+        assert!(answer(&mut ctrl, &OperatorCommand::set_damping_ratio(0.8).on_axes(y)).is_accepted());
+        assert_eq!(ctrl.axis_target(TaskAxis::Y), AxisParams { damping_ratio: 0.8, ..cfg.cartesian });
+        assert_eq!(ctrl.axis_target(TaskAxis::X), cfg.cartesian);
+        assert!(
+            answer(&mut ctrl, &OperatorCommand::set_stiffness(2.0).on_axes(AxisSelection::Rotation))
+                .is_accepted()
+        );
+        assert!(TaskAxis::ALL[3..].iter().all(|&a| ctrl.axis_target(a).stiffness == 2.0));
+        // Out of range on one axis: refused, nothing changed.
+        let reply = answer(&mut ctrl, &OperatorCommand::set_stiffness(-1.0).on_axes(rz));
+        assert!(!reply.is_accepted() && reply.to_string().contains("stiffness"), "{reply}");
+        assert_eq!(ctrl.axis_target(TaskAxis::Rz).stiffness, 2.0);
+
+        let (_sim, mut lab) = ready();
+        let reply = answer(&mut lab, &OperatorCommand::set_stiffness(2.0).on_axes(rz));
+        assert!(!reply.is_accepted() && reply.to_string().contains("position only (2 joints)"), "{reply}");
+        let x = AxisSelection::Axis(TaskAxis::X);
+        assert!(answer(&mut lab, &OperatorCommand::set_stiffness(2.0).on_axes(x)).is_accepted());
+        let reply = answer(&mut lab, &OperatorCommand { mode: 9, ..OperatorCommand::set_stiffness(2.0) });
+        assert!(!reply.is_accepted() && reply.to_string().contains("unknown axes 9"), "{reply}");
     }
 
     /// `set interaction`: refused without a surface, with the reason; accepted with one, and

@@ -4,6 +4,7 @@ use super::names::mode_of;
 use core::fmt::{self, Write as _};
 use iceoryx2::prelude::ZeroCopySend;
 use kraken_control::InteractionPoint;
+use kraken_control::cartesian::AxisSelection;
 use kraken_dynamics::MAX_DOF;
 
 /// What an [`OperatorCommand`] asks for.
@@ -85,7 +86,9 @@ impl fmt::Display for CommandKind {
 /// `kind` is a [`CommandKind`] code. `mode` is the mode code for `Start` and `SetMode`
 /// (0 position, 1 joint admittance, 2 Cartesian admittance, 3 impedance), the number
 /// of joint values for `SetPoint`, the interaction point for `SetInteraction` (0 tool,
-/// 1 contact); `values[0]` is the parameter of `SetStiffness`,
+/// 1 contact), and for `SetStiffness`, `SetMass` and `SetDampingRatio` the axes they apply
+/// to (`kraken_control::cartesian::AxisSelection`: 0 the translational ones, today's
+/// scalar form; 1..=6 x, y, z, rx, ry, rz; 7 the rotational ones); `values[0]` is the parameter of `SetStiffness`,
 /// `SetMass` and `SetDampingRatio`. Unused fields are zero.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -130,6 +133,17 @@ impl OperatorCommand {
     /// Admittance stiffness `k` (N/m, N·m/rad in joint space).
     pub fn set_stiffness(k: f64) -> Self {
         Self::new(CommandKind::SetStiffness, 0, k)
+    }
+
+    /// [`Self::set_stiffness`], [`Self::set_mass`] or [`Self::set_damping_ratio`] (`kind`)
+    /// on `axes` only (N·m/rad and kg·m² about the rotational ones).
+    pub fn on_axes(self, axes: AxisSelection) -> Self {
+        Self { mode: axes.code(), ..self }
+    }
+
+    /// The axes a parameter change applies to (`None` for an unknown code).
+    pub fn axes(&self) -> Option<AxisSelection> {
+        AxisSelection::from_code(self.mode)
     }
 
     /// Admittance mass `m` (kg, kg·m² in joint space).
@@ -200,6 +214,11 @@ impl OperatorCommand {
                 InteractionPoint::from_code(self.mode)
                     .ok_or(InvalidCommand::UnknownInteraction(self.mode))?;
             }
+            CommandKind::SetStiffness | CommandKind::SetMass | CommandKind::SetDampingRatio
+                if self.axes().is_none() =>
+            {
+                return Err(InvalidCommand::UnknownAxes(self.mode));
+            }
             CommandKind::SetStiffness | CommandKind::SetDampingRatio if !v.is_finite() || v < 0.0 => {
                 return Err(InvalidCommand::Negative { what: kind.parameter(), value: v });
             }
@@ -241,6 +260,8 @@ pub enum InvalidCommand {
     UnknownMode(u32),
     /// Not an interaction point code (0 tool, 1 contact).
     UnknownInteraction(u32),
+    /// Not an axis selection code (0 translation, 1..=6 x..rz, 7 rotation).
+    UnknownAxes(u32),
     /// A parameter that must be a finite number >= 0.
     Negative {
         /// Which parameter.
@@ -273,6 +294,9 @@ impl fmt::Display for InvalidCommand {
                     f,
                     "unknown mode {m} (0 position, 1 joint admittance, 2 Cartesian admittance, 3 impedance)"
                 )
+            }
+            Self::UnknownAxes(a) => {
+                write!(f, "unknown axes {a} (0 translation, 1..=6 x, y, z, rx, ry, rz, 7 rotation)")
             }
             Self::UnknownInteraction(p) => write!(f, "unknown interaction point {p} (0 tool, 1 contact)"),
             Self::Negative { what, value } => write!(f, "{what} must be a finite number >= 0, not {value}"),
@@ -474,6 +498,11 @@ mod tests {
         assert_eq!(OperatorCommand::start(4).check(), Err(InvalidCommand::UnknownMode(4)));
         assert!(OperatorCommand::set_mode(3).check().is_ok());
         assert!(OperatorCommand::set_interaction(InteractionPoint::Tool).check().is_ok());
+        let rz = OperatorCommand::set_stiffness(5.0).on_axes(AxisSelection::Rotation);
+        assert_eq!((rz.check(), rz.axes(), rz.values()), (Ok(()), Some(AxisSelection::Rotation), &[5.0][..]));
+        assert_eq!(OperatorCommand::set_stiffness(1.0).axes(), Some(AxisSelection::Translation));
+        let bad = OperatorCommand { mode: 8, ..OperatorCommand::set_mass(1.0) };
+        assert_eq!(bad.check(), Err(InvalidCommand::UnknownAxes(8)));
         let unknown = OperatorCommand { mode: 2, ..OperatorCommand::set_interaction(InteractionPoint::Tool) };
         assert_eq!(unknown.check(), Err(InvalidCommand::UnknownInteraction(2)));
         assert_eq!(OperatorCommand::set_point(&[]).check(), Err(InvalidCommand::PointLength(0)));

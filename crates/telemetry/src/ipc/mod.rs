@@ -53,6 +53,8 @@ pub use command::{
 };
 /// The interaction point a [`CommandKind::SetInteraction`] carries (the controller's type).
 pub use kraken_control::InteractionPoint;
+/// The axes a parameter change applies to (the controller's type).
+pub use kraken_control::cartesian::AxisSelection;
 pub use names::{
     MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION, fault_names, mode_name,
     mode_of, parse_mode, phase_name,
