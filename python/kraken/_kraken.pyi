@@ -12,7 +12,7 @@ ArrayLike: TypeAlias = npt.ArrayLike
 Mode: TypeAlias = Literal["position", "joint_admittance", "cartesian_admittance", "impedance"]
 Phase: TypeAlias = Literal["init", "tare", "ready", "running", "fault"]
 Interaction: TypeAlias = Literal["tool", "contact"]
-Axis: TypeAlias = Literal["translation", "x", "y", "z", "rx", "ry", "rz", "rotation"]
+Axis: TypeAlias = Literal["translation", "x", "y", "z", "rx", "ry", "rz", "rotation", "null"]
 
 __version__: str
 """The workspace version (the same as ``host-cli --version`` and ``kraken-ctl --version``)."""
@@ -276,7 +276,8 @@ class Controller:
         """New admittance parameters, approached at a bounded rate: on the tool's
         translational axes (and the joint admittance) by default, or on ``axis`` (kg·m² and
         N·m/rad about ``rx``, ``ry``, ``rz`` or all of ``rotation``; arms of 6 joints or
-        more, :class:`CommandRefused` otherwise)."""
+        more, :class:`CommandRefused` otherwise), or the ``null`` space of an arm of more than
+        6 joints (per joint: kg·m², N·m/rad)."""
     def set_impedance(self, stiffness: float, damping: float, *, axis: Axis = "translation") -> None:
         """New impedance stiffness (N/m) and damping (N·s/m), approached at a bounded rate;
         on ``axis`` as :meth:`set_admittance` (N·m/rad and N·m·s/rad about).

@@ -485,6 +485,11 @@ impl Controller {
     #[pyo3(signature = (stiffness, damping, *, axis = "translation"))]
     fn set_impedance(&mut self, stiffness: f64, damping: f64, axis: &str) -> PyResult<()> {
         let axes = axis_selection(axis)?;
+        if axes == AxisSelection::Null {
+            return Err(err(
+                "impedance has no null-space task: set the null space with set_admittance(axis=\"null\")",
+            ));
+        }
         with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_impedance", impedance_command(axes, stiffness, damping)))
     }
 
@@ -581,6 +586,7 @@ fn admittance_command<const N: usize>(axes: AxisSelection, params: AxisParams) -
         AxisSelection::Translation => Command::SetAdmittance(params),
         AxisSelection::Rotation => Command::SetRotationalAdmittance(params),
         AxisSelection::Axis(axis) => Command::SetAxisAdmittance { axis, params },
+        AxisSelection::Null => Command::SetNullSpace(params),
     }
 }
 
@@ -590,6 +596,7 @@ fn impedance_command<const N: usize>(axes: AxisSelection, stiffness: f64, dampin
         AxisSelection::Translation => Command::SetImpedance { stiffness, damping },
         AxisSelection::Rotation => Command::SetRotationalImpedance { stiffness, damping },
         AxisSelection::Axis(axis) => Command::SetAxisImpedance { axis, stiffness, damping },
+        AxisSelection::Null => unreachable!("set_impedance refuses the null space"),
     }
 }
 

@@ -318,6 +318,9 @@ def test_gains_are_set_per_axis_where_the_arm_controls_them(lab: kraken.Robot) -
     seven.set_admittance(0.1, 4.0, 1.0, axis="rotation")
     seven.set_admittance(2.0, 300.0, 0.9, axis="y")
     seven.set_impedance(30.0, 3.0, axis="rx")
+    seven.set_admittance(0.5, 10.0, 1.0, axis="null")
+    with pytest.raises(kraken.KrakenError, match="impedance has no null-space task"):
+        seven.set_impedance(10.0, 1.0, axis="null")
     with pytest.raises(kraken.CommandRefused, match="outside the allowed range"):
         seven.set_impedance(600.0, 3.0, axis="rotation")
     # The lab arm's 2 joints hold its tool's position only.

@@ -117,16 +117,20 @@ pub enum AxisSelection {
     Axis(TaskAxis),
     /// About x, y and z.
     Rotation,
+    /// The null space of a redundant arm's tool pose (`ControllerConfig::null_space`, per
+    /// joint: kg·m², N·m/rad).
+    Null,
 }
 
 impl AxisSelection {
     /// The code an operator command carries: 0 translation, 1..=6 x, y, z, rx, ry, rz,
-    /// 7 rotation.
+    /// 7 rotation, 8 the null space.
     pub fn code(self) -> u32 {
         match self {
             Self::Translation => 0,
             Self::Axis(a) => a.index() as u32 + 1,
             Self::Rotation => 7,
+            Self::Null => 8,
         }
     }
 
@@ -136,6 +140,7 @@ impl AxisSelection {
             0 => Some(Self::Translation),
             1..=6 => Some(Self::Axis(TaskAxis::ALL[code as usize - 1])),
             7 => Some(Self::Rotation),
+            8 => Some(Self::Null),
             _ => None,
         }
     }
@@ -146,15 +151,16 @@ impl AxisSelection {
             Self::Translation => "translation",
             Self::Axis(a) => a.name(),
             Self::Rotation => "rotation",
+            Self::Null => "null",
         }
     }
 
-    /// Any rotational axis in it.
+    /// Any rotational axis in it, or the null space (which needs the tool's pose).
     pub fn is_rotational(self) -> bool {
         match self {
             Self::Translation => false,
             Self::Axis(a) => a.is_rotational(),
-            Self::Rotation => true,
+            Self::Rotation | Self::Null => true,
         }
     }
 }
@@ -163,7 +169,7 @@ impl FromStr for AxisSelection {
     type Err = UnknownAxes;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        (0..=7)
+        (0..=8)
             .filter_map(Self::from_code)
             .find(|a| a.name().eq_ignore_ascii_case(s.trim()))
             .ok_or(UnknownAxes)
@@ -171,8 +177,21 @@ impl FromStr for AxisSelection {
 }
 
 /// The rotation vector `log(a bᵀ)` (base frame, rad): the rotation that takes `b` to `a`.
+///
+/// Below a quarter turn from the angle's sine and cosine (`atan2`), exact for the small
+/// errors a controller meets even when rounding puts the trace a hair past 3 (where an
+/// `acos` of the trace is not a number); beyond, nalgebra's axis and angle.
 pub fn orientation_error(a: &Rotation3<f64>, b: &Rotation3<f64>) -> Vec3 {
-    (a * b.inverse()).scaled_axis()
+    let r = a * b.inverse();
+    let m = r.matrix();
+    // (R - Rᵀ) / 2 = sin(θ) [axis]x, trace = 1 + 2 cos(θ).
+    let sin_axis = Vec3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]) * 0.5;
+    let cos = (m.trace() - 1.0) / 2.0;
+    if cos <= 0.0 {
+        return r.scaled_axis();
+    }
+    let sin = sin_axis.norm();
+    if sin == 0.0 { Vec3::zeros() } else { sin_axis * (libm::atan2(sin, cos) / sin) }
 }
 
 /// Damping (squared, in the task's units squared) that keeps the least-squares step finite
@@ -198,6 +217,16 @@ mod tests {
         assert!((orientation_error(&a, &b) - turn).norm() < 1e-12);
         assert!((orientation_error(&b, &a) + turn).norm() < 1e-12);
         assert!(orientation_error(&a, &a).norm() < 1e-15);
+        // Large turns, up to just short of a half turn, against nalgebra's axis and angle.
+        for angle in [0.5, 1.5, 2.5, 3.1] {
+            let turn = Vec3::new(0.3, -0.5, 0.8).normalize() * angle;
+            let a = Rotation3::new(turn) * b;
+            assert!((orientation_error(&a, &b) - turn).norm() < 1e-9, "{angle}");
+        }
+        // A product of rotations whose trace rounds past 3: finite, and zero.
+        let c = Rotation3::from_matrix_unchecked(b.matrix() * 1.000_000_000_000_001);
+        let e = orientation_error(&c, &b);
+        assert!(e.iter().all(|v| v.is_finite()) && e.norm() < 1e-12, "{e}");
     }
 
     #[test]
@@ -209,11 +238,11 @@ mod tests {
             assert_eq!(a.name().parse::<CartesianAxes>(), Ok(a));
         }
         assert_eq!("wrist".parse::<CartesianAxes>(), Err(UnknownAxes));
-        for code in 0..=7 {
+        for code in 0..=8 {
             let a = AxisSelection::from_code(code).unwrap();
             assert_eq!((a.code(), a.name().parse::<AxisSelection>()), (code, Ok(a)));
         }
-        assert_eq!(AxisSelection::from_code(8), None);
+        assert_eq!(AxisSelection::from_code(9), None);
         assert!(
             AxisSelection::Axis(TaskAxis::Ry).is_rotational() && !AxisSelection::Translation.is_rotational()
         );

@@ -22,6 +22,10 @@ use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
 use crate::impedance::LiveImpedance;
 pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
 use crate::interaction::{Anchor, DISTAL_RETURN_S, InteractionPoint, REANCHOR_M};
+
+/// Time constant (s) with which the command follows the null space's reference within the
+/// null space (a posture far from the start is approached, not jumped to).
+pub const NULL_RETURN_S: f64 = 0.05;
 use crate::safety::{ClearRefused, Fault, FaultSet, Heartbeat, StopCategory, Supervisor};
 use crate::stop::{Stop, StopConfig, StopOutput};
 use crate::trajectory::{Setpoint, Trajectory};
@@ -199,6 +203,14 @@ pub struct ControllerConfig<const N: usize> {
     /// The tool directions Cartesian admittance and impedance control: `Auto` (the
     /// default) is the pose for 6 joints or more, the position for fewer.
     pub cartesian_axes: CartesianAxes,
+    /// The null space of the tool's pose, on an arm of more than 6 joints under Cartesian
+    /// admittance at the tool: a joint-space admittance per joint (inertia kg·m², stiffness
+    /// N·m/rad toward the posture, damping ratio) driven by the joint torques of a push
+    /// located before the last link projected into the null space, so an arm pushed at the
+    /// elbow yields there while the tool holds.
+    pub null_space: AxisParams,
+    /// The posture the null space returns to (rad); `None`: the trajectory's own joints.
+    pub posture: Option<[f64; N]>,
     /// Joint admittance per joint.
     pub joint: AxisParams,
     /// Allowed admittance parameters and their rate of change.
@@ -280,6 +292,8 @@ impl<const N: usize> ControllerConfig<N> {
             cartesian: axis,
             rotational: AxisParams { mass: 0.05, stiffness: 5.0, damping_ratio: 1.0 },
             cartesian_axes: CartesianAxes::Auto,
+            null_space: AxisParams { mass: 0.5, stiffness: 20.0, damping_ratio: 1.0 },
+            posture: None,
             joint: axis,
             admittance_limits: AdmittanceLimits::DEFAULT,
             contact_joint_torques: true,
@@ -360,6 +374,9 @@ pub enum Command<const N: usize> {
         /// Damping.
         damping: f64,
     },
+    /// New null-space admittance parameters (inertia kg·m², stiffness N·m/rad, damping
+    /// ratio) on every joint, reached smoothly.
+    SetNullSpace(AxisParams),
     /// New rotational impedance stiffness (N·m/rad) and damping (N·m·s/rad) about every
     /// axis, reached smoothly.
     SetRotationalImpedance {
@@ -522,6 +539,8 @@ pub struct Controller<const N: usize> {
     cartesian: Admittance<3>,
     /// The tool's rotational admittance (used where the axes are the pose).
     rotational: Admittance<3>,
+    /// The null space's joint-space admittance (a redundant arm's pose).
+    null: Admittance<N>,
     /// The tool directions the Cartesian laws control (resolved for the chain).
     axes: CartesianAxes,
     joint: Admittance<N>,
@@ -622,6 +641,7 @@ impl<const N: usize> Controller<N> {
             external: ExternalWrenchEstimator::new(cfg.sensor_in_base),
             cartesian: Admittance::new(cfg.cartesian, cfg.admittance_limits)?,
             rotational: Admittance::new(cfg.rotational, cfg.admittance_limits)?,
+            null: Admittance::new(cfg.null_space, cfg.admittance_limits)?,
             axes: cfg.cartesian_axes.resolve(chain.dof()),
             joint: Admittance::new(cfg.joint, cfg.admittance_limits)?,
             impedance: LiveImpedance::new(cfg.impedance, cfg.impedance_limits)?,
@@ -706,6 +726,11 @@ impl<const N: usize> Controller<N> {
         self.rotational.target()[0]
     }
 
+    /// The null space's admittance parameters asked for last.
+    pub fn null_space_target(&self) -> AxisParams {
+        self.null.target()[0]
+    }
+
     /// The admittance parameters asked for last on one task axis.
     pub fn axis_target(&self, axis: TaskAxis) -> AxisParams {
         match axis.index() {
@@ -735,7 +760,9 @@ impl<const N: usize> Controller<N> {
     /// [`CommandError`]; nothing changes then.
     pub fn command(&mut self, cmd: Command<N>) -> Result<(), CommandError> {
         let rotational = match cmd {
-            Command::SetRotationalAdmittance(_) | Command::SetRotationalImpedance { .. } => true,
+            Command::SetRotationalAdmittance(_)
+            | Command::SetRotationalImpedance { .. }
+            | Command::SetNullSpace(_) => true,
             Command::SetAxisAdmittance { axis, .. } | Command::SetAxisImpedance { axis, .. } => {
                 axis.is_rotational()
             }
@@ -762,6 +789,7 @@ impl<const N: usize> Controller<N> {
                 self.run_start_s = self.time_s;
                 self.cartesian.reset();
                 self.rotational.reset();
+                self.null.reset();
                 self.joint.reset();
                 let sp = self.trajectory.at(0.0);
                 self.q_cmd = JointVector::from(sp.q);
@@ -811,6 +839,7 @@ impl<const N: usize> Controller<N> {
             (Command::SetRotationalAdmittance(p), _) => {
                 self.rotational.set_target(p).map_err(CommandError::Invalid)
             }
+            (Command::SetNullSpace(p), _) => self.null.set_target(p).map_err(CommandError::Invalid),
             (Command::SetAxisAdmittance { axis, params }, _) => {
                 let (adm, i) = if axis.is_rotational() {
                     (&mut self.rotational, axis.index() - 3)
@@ -977,9 +1006,10 @@ impl<const N: usize> Controller<N> {
         // joints, computed once for the estimate and the mode.
         let tool = self.chain.tool_kinematics(&q);
         let est = self.estimate_external(&reading, &q, &tool);
-        let (contact, wrench) = self.locate_contact(&q, &est);
+        let seen = self.locate_contact(&q, &est);
+        let contact = seen.contact;
         self.collision_reflex(&est, &contact);
-        let torque = self.control_law(&q, &qd, &tool, &est, &Interaction { contact, wrench });
+        let torque = self.control_law(&q, &qd, &tool, &est, &seen);
         let volts = self.volts_for(&torque);
         let volts = self.command_drives(drives, volts);
         self.last_torque = JointVector::from_fn(|j, _| {
@@ -1008,22 +1038,19 @@ impl<const N: usize> Controller<N> {
 
     /// The contact of this cycle's external wrench (and joint torques, when configured),
     /// low-passed; none before the tare, in a fault, and without a surface.
-    fn locate_contact(&mut self, q: &JointVector<N>, est: &ExternalEstimate<N>) -> (Contact, Wrench) {
+    fn locate_contact(&mut self, q: &JointVector<N>, est: &ExternalEstimate<N>) -> Interaction {
         let w = self.contact_filter.update(&core::array::from_fn(|k| est.wrench_base[k]));
-        (self.locate_filtered(q, est, &w), Wrench::from(w))
-    }
-
-    fn locate_filtered(&mut self, q: &JointVector<N>, est: &ExternalEstimate<N>, w: &[f64; 6]) -> Contact {
         let live = matches!(self.phase, Phase::Ready | Phase::Running(_));
         let tau = (live && self.cfg.contact_joint_torques).then(|| {
             let t = est.model_torque - self.last_torque;
             JointVector::from(self.contact_torque_filter.update(&core::array::from_fn(|j| t[j])))
         });
-        match &self.locator {
-            Some(locator) if live => locator.locate(&self.chain, q, &Wrench::from(*w), tau.as_ref()),
+        let contact = match &self.locator {
+            Some(locator) if live => locator.locate(&self.chain, q, &Wrench::from(w), tau.as_ref()),
             Some(_) => Contact::none(ContactState::NoForce, Vec3::zeros(), f64::NAN),
             None => Contact::none(ContactState::NoSurface, Vec3::zeros(), f64::NAN),
-        }
+        };
+        Interaction { contact, wrench: Wrench::from(w) }
     }
 
     /// Lateness above half a period, more than `max_late_cycles` in a row, is an overrun.
@@ -1404,6 +1431,13 @@ impl<const N: usize> Controller<N> {
     ) -> ([f64; 3], [f64; 3]) {
         let contact = &seen.contact;
         match self.interaction {
+            // A redundant arm holds its tool against a push located before its last link:
+            // the null space yields to it (`null_space`).
+            InteractionPoint::Tool
+                if self.redundant() && contact.is_located() && contact.link + 1 < self.chain.dof() =>
+            {
+                ([0.0; 3], [0.0; 3])
+            }
             InteractionPoint::Tool if self.axes == CartesianAxes::Pose => {
                 let f = Vec3::new(seen.wrench[0], seen.wrench[1], seen.wrench[2]);
                 let m = Vec3::new(seen.wrench[3], seen.wrench[4], seen.wrench[5]) - tool.position().cross(&f);
@@ -1486,6 +1520,24 @@ impl<const N: usize> Controller<N> {
                     (dls(&jv, &(target - here)), dls(&jv, &xd_target))
                 };
                 self.q_cmd += step;
+                if self.pose_at_anchor() && self.redundant() {
+                    // The null space: its admittance yields to the external joint torques the
+                    // tool's task does not take, about the posture; the command moves there
+                    // within the null space of the tool's Jacobian (the tool holds).
+                    let j = &commanded.jacobian;
+                    let jjt =
+                        j * j.transpose() + nalgebra::Matrix6::identity() * crate::cartesian::DLS_DAMPING;
+                    if let Some(c) = jjt.cholesky() {
+                        let null = nalgebra::SMatrix::<f64, N, N>::identity() - j.transpose() * c.solve(j);
+                        let tau = null * self.proximal_push_torques(q, contact);
+                        let (z, zd, _) = self.null.step(&core::array::from_fn(|i| tau[i]), dt);
+                        let posture = self.cfg.posture.unwrap_or(sp.q);
+                        let reference = JointVector::from_fn(|i, _| posture[i] + z[i]);
+                        let back = 1.0 - libm::exp(-dt / NULL_RETURN_S);
+                        self.q_cmd += null * (reference - self.q_cmd) * back;
+                        qd_cmd += null * JointVector::from(zd);
+                    }
+                }
                 // The joints past the anchor's link do not move it: back to the trajectory.
                 let back = 1.0 - libm::exp(-dt / DISTAL_RETURN_S);
                 for j in link + 1..self.chain.dof() {
@@ -1532,6 +1584,25 @@ impl<const N: usize> Controller<N> {
                 tau + self.soft_limit_push(q, qd)
             }
         }
+    }
+
+    /// The joint torques of a push located before the last link, `J_cᵀ F` at the located
+    /// point from the base sensor's force (which joint friction does not hide, unlike the
+    /// motor torques); zero otherwise.
+    fn proximal_push_torques(&self, q: &JointVector<N>, contact: &Contact) -> JointVector<N> {
+        if !(contact.is_located() && contact.link + 1 < self.chain.dof()) {
+            return JointVector::zeros();
+        }
+        let point =
+            self.chain.link_poses(q)[contact.link].inverse_transform_point(&contact.point.into()).coords;
+        self.chain
+            .point_jacobian(q, contact.link, &point)
+            .map_or(JointVector::zeros(), |j| j.fixed_rows::<3>(0).transpose() * contact.force)
+    }
+
+    /// More joints than the tool's pose needs: a null space to use.
+    fn redundant(&self) -> bool {
+        self.axes == CartesianAxes::Pose && self.chain.dof() > 6
     }
 
     /// The law controls the anchor's orientation too: the axes are the pose and the anchor

@@ -5,6 +5,7 @@
 
 use core::cell::RefCell;
 use kraken_control::admittance::AxisParams;
+use kraken_control::contact::LocatorConfig;
 use kraken_control::cycle::ImpedanceParams;
 use kraken_control::{CartesianAxes, Command, Controller, ControllerConfig, Mode, Phase};
 use kraken_dynamics::{JointVector, Pose, Vec3, models};
@@ -32,6 +33,18 @@ struct Held {
 /// `forces` (link-7 points, base-frame forces) from 1 s after the start for 4 s, under
 /// `mode`.
 fn run(mode: Mode, friction: bool, forces: &[(Vec3, Vec3)]) -> Held {
+    run_on(mode, friction, 6, forces, ControllerConfig::<7>::lab().null_space.stiffness).0
+}
+
+/// [`run`] with the forces on `link` and the null space's stiffness `k_null`; also the
+/// elbow's (frame 4's origin) displacement and the controller.
+fn run_on(
+    mode: Mode,
+    friction: bool,
+    link: usize,
+    forces: &[(Vec3, Vec3)],
+    k_null: f64,
+) -> (Held, Vec3, Controller<7>) {
     let chain = models::kraken_7dof();
     let mut sim_cfg = SimConfig::new(chain.clone());
     // The 7-joint arm's weight needs a larger sensor at its base: four times the lab JR3's
@@ -53,7 +66,7 @@ fn run(mode: Mode, friction: bool, forces: &[(Vec3, Vec3)]) -> Held {
     let tool_in_link = *chain.tool();
     for (slot, (point, force)) in forces.iter().enumerate() {
         sim_cfg.world.forces[slot] = Some(ScriptedForce {
-            link: 6,
+            link,
             point_link: *point,
             force_base: *force,
             start_s: 1.0,
@@ -68,14 +81,18 @@ fn run(mode: Mode, friction: bool, forces: &[(Vec3, Vec3)]) -> Held {
     cfg.cartesian = AxisParams { mass: 5.0, stiffness: K, damping_ratio: 1.0 };
     cfg.rotational = AxisParams { mass: 0.2, stiffness: K_ROT, damping_ratio: 1.0 };
     cfg.impedance = ImpedanceParams::uniform(K, 80.0, K_ROT, 2.0, 1.0);
+    cfg.null_space.stiffness = k_null;
     let sim = RefCell::new(SimArm::new(sim_cfg));
     let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
+    ctrl.set_surface(models::kraken_7dof_geometry(), LocatorConfig::DEFAULT).unwrap();
     assert_eq!(ctrl.cartesian_axes(), CartesianAxes::Pose, "auto is the pose at 7 joints");
     let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
     sensor.set_filter(FilterStage::F1).unwrap();
     let tool = |sim: &SimArm<7>| chain.tool_pose(sim.q());
+    let elbow = |sim: &SimArm<7>| chain.link_poses(sim.q())[3].translation.vector;
     let mut start = Pose::identity();
-    let (mut moved, mut turned, mut n) = (Vec3::zeros(), Vec3::zeros(), 0);
+    let mut elbow_start = Vec3::zeros();
+    let (mut moved, mut turned, mut elbow_moved, mut n) = (Vec3::zeros(), Vec3::zeros(), Vec3::zeros(), 0);
     for k in 1..=3000_usize {
         if k == 250 {
             assert_eq!(ctrl.phase(), Phase::Ready, "{:?}", ctrl.supervisor().first());
@@ -85,11 +102,13 @@ fn run(mode: Mode, friction: bool, forces: &[(Vec3, Vec3)]) -> Held {
         sim.borrow_mut().advance(DT);
         if k == 495 {
             start = tool(&sim.borrow());
+            elbow_start = elbow(&sim.borrow());
         }
         if k > 2500 {
             let now = tool(&sim.borrow());
             moved += now.translation.vector - start.translation.vector;
             turned += (now.rotation * start.rotation.inverse()).scaled_axis();
+            elbow_moved += elbow(&sim.borrow()) - elbow_start;
             n += 1;
         }
     }
@@ -99,11 +118,12 @@ fn run(mode: Mode, friction: bool, forces: &[(Vec3, Vec3)]) -> Held {
     let tool_at = (poses[6] * tool_in_link).translation.vector;
     let (mut force, mut moment) = (Vec3::zeros(), Vec3::zeros());
     for (point, f) in forces {
-        let p = poses[6].transform_point(&(*point).into()).coords;
+        let p = poses[link].transform_point(&(*point).into()).coords;
         force += f;
         moment += (p - tool_at).cross(f);
     }
-    Held { moved: moved / n as f64, turned: turned / n as f64, force, moment }
+    let held = Held { moved: moved / n as f64, turned: turned / n as f64, force, moment };
+    (held, elbow_moved / n as f64, ctrl)
 }
 
 /// The tool point and two points `d` either side of it along the tool's x axis (link-7
@@ -192,4 +212,53 @@ fn a_moment_at_the_tool_turns_it_by_m_over_k_rot() {
         );
         assert!(h.moved.norm() < 2e-3, "{}: moved {}", mode.name(), h.moved);
     }
+}
+
+/// A 5 N push on the upper arm next to the elbow, across the plane of shoulder, elbow and
+/// wrist: located before the last link, so the tool holds (it moves less than 2 mm: the
+/// position loop's own bending) while the elbow swings aside in the null space, as the
+/// linear model says (`N Jcᵀ F / K_null` through the elbow's Jacobian, within 25 %), by half
+/// as much for a null space twice as stiff.
+#[test]
+fn a_push_at_the_elbow_moves_the_elbow_in_the_null_space_and_the_tool_holds() {
+    let chain = models::kraken_7dof();
+    let q0 = JointVector::from(Q0);
+    let poses = chain.link_poses(&q0);
+    let (shoulder, elbow, wrist) =
+        (poses[1].translation.vector, poses[3].translation.vector, poses[5].translation.vector);
+    let across = (elbow - shoulder).cross(&(wrist - shoulder)).normalize();
+    // On the upper arm's tube (radius 45 mm), 8 cm before the elbow, pushed across.
+    let on_axis = elbow + (shoulder - elbow).normalize() * 0.08;
+    let point = on_axis + across * 0.045;
+    let point_link = poses[2].inverse_transform_point(&point.into()).coords;
+    let force = -across * 5.0;
+    // The linear model: the push's joint torques, projected into the tool's null space.
+    let j = chain.tool_jacobian(&q0);
+    let jjt = j * j.transpose() + nalgebra::Matrix6::identity() * kraken_control::cartesian::DLS_DAMPING;
+    let null = nalgebra::SMatrix::<f64, 7, 7>::identity() - j.transpose() * jjt.cholesky().unwrap().solve(&j);
+    let tau = chain.point_jacobian(&q0, 2, &point_link).unwrap().fixed_rows::<3>(0).transpose() * force;
+    let j_elbow = chain.point_jacobian(&q0, 3, &Vec3::zeros()).unwrap().fixed_rows::<3>(0).clone_owned();
+    let mut swings = Vec::new();
+    for k_null in [5.0, 10.0] {
+        let (h, elbow_moved, ctrl) =
+            run_on(Mode::CartesianAdmittance, true, 2, &[(point_link, force)], k_null);
+        let swing = elbow_moved.dot(&-across);
+        let predicted = (j_elbow * (null * tau) / k_null).dot(&-across);
+        println!(
+            "null space {k_null} N·m/rad: the elbow swings {:.1} mm along the push (linear model {:.1} mm), the tool moves {:.2} mm and turns {:.2} mrad",
+            swing * 1e3,
+            predicted * 1e3,
+            h.moved.norm() * 1e3,
+            h.turned.norm() * 1e3
+        );
+        assert!(h.moved.norm() < 2e-3, "{k_null}: the tool moved {}", h.moved);
+        assert!(
+            (swing / predicted - 1.0).abs() < 0.25,
+            "{k_null}: the elbow swung {swing} m, model {predicted}"
+        );
+        assert!(ctrl.supervisor().latched().is_empty());
+        swings.push(swing);
+    }
+    let ratio = swings[0] / swings[1];
+    assert!((ratio - 2.0).abs() < 0.3, "twice the stiffness, {ratio} times less swing");
 }

@@ -21,7 +21,8 @@ enum What {
         #[arg(allow_negative_numbers = true)]
         value: f64,
         /// The tool axes it applies to: translation (x, y and z; the default), one of x, y,
-        /// z, rx, ry, rz, or rotation (rx, ry and rz; arms of 6 joints or more).
+        /// z, rx, ry, rz, rotation (rx, ry and rz; arms of 6 joints or more), or null (the
+        /// null space of an arm of more than 6 joints, per joint).
         #[arg(long, default_value = "translation", value_parser = parse_axes)]
         axis: AxisSelection,
     },
@@ -98,5 +99,5 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
 
 /// `translation`, `x` .. `rz`, `rotation`.
 fn parse_axes(s: &str) -> Result<AxisSelection, String> {
-    s.parse().map_err(|_| format!("{s:?}: one of translation, x, y, z, rx, ry, rz, rotation"))
+    s.parse().map_err(|_| format!("{s:?}: one of translation, x, y, z, rx, ry, rz, rotation, null"))
 }

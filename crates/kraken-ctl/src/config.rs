@@ -21,6 +21,9 @@
 //! rotational_damping_ratio = 1.0
 //! impedance_rotational_stiffness = 20.0 # N·m/rad
 //! impedance_rotational_damping = 2.0    # N·m·s/rad
+//! null_inertia = 0.5            # the null space of an arm of more than 6 joints, per
+//! null_stiffness = 20.0         # joint (kg·m², N·m/rad toward the trajectory's posture):
+//! null_damping_ratio = 1.0      # a push located before the last link moves it there
 //! axes = "auto"                 # the tool directions controlled: auto (the pose with 6
 //!                               # joints or more, else the position) | translation | pose
 //! interaction = "tool"          # where Cartesian admittance and impedance act: tool |
@@ -347,6 +350,12 @@ pub struct ControllerSection {
     pub impedance_rotational_stiffness: f64,
     /// Rotational impedance damping (N·m·s/rad).
     pub impedance_rotational_damping: f64,
+    /// Null-space admittance inertia per joint (kg·m²).
+    pub null_inertia: f64,
+    /// Null-space admittance stiffness per joint (N·m/rad).
+    pub null_stiffness: f64,
+    /// Null-space admittance damping ratio.
+    pub null_damping_ratio: f64,
     /// The tool directions controlled: auto | translation | pose.
     pub axes: AxesSetting,
     /// Where Cartesian admittance and impedance act: tool | contact.
@@ -370,6 +379,9 @@ impl Default for ControllerSection {
             rotational_damping_ratio: 1.0,
             impedance_rotational_stiffness: 20.0,
             impedance_rotational_damping: 2.0,
+            null_inertia: 0.5,
+            null_stiffness: 20.0,
+            null_damping_ratio: 1.0,
             axes: AxesSetting(CartesianAxes::Auto),
             interaction: InteractionSetting(InteractionPoint::Tool),
         }
@@ -895,6 +907,9 @@ impl ControllerSection {
                 50.0,
                 "in 0..=50",
             ),
+            (self.null_inertia, "controller.null_inertia", 0.01, 100.0, "in 0.01..=100"),
+            (self.null_stiffness, "controller.null_stiffness", 0.0, 10_000.0, "in 0..=10000"),
+            (self.null_damping_ratio, "controller.null_damping_ratio", 0.3, 5.0, "in 0.3..=5"),
         ] {
             check(v.is_finite() && (lo..=hi).contains(&v), key, v, range)?;
         }

@@ -245,6 +245,8 @@ pub(crate) fn controller_config<const N: usize>(
         );
     }
     cc.cartesian_axes = c.axes.0;
+    cc.null_space =
+        AxisParams { mass: c.null_inertia, stiffness: c.null_stiffness, damping_ratio: c.null_damping_ratio };
     cc.collision_force_n = c.collision_force_n;
     cc.interaction = c.interaction.0;
     cc.sensor_in_base = cfg.sensor.sensor_in_base();
@@ -925,6 +927,11 @@ fn set_parameter<const N: usize>(
         }
         let now = ctrl.impedance_target();
         let (k0, d0) = match axes {
+            AxisSelection::Null => {
+                return Err(CommandReply::refused_fmt(format_args!(
+                    "impedance has no null-space task: set the null space in Cartesian admittance"
+                )));
+            }
             AxisSelection::Translation => (now.stiffness[0], now.damping[0]),
             AxisSelection::Rotation => (now.rotational_stiffness[0], now.rotational_damping[0]),
             AxisSelection::Axis(a) if a.is_rotational() => {
@@ -938,6 +945,7 @@ fn set_parameter<const N: usize>(
             AxisSelection::Translation => Command::SetImpedance { stiffness: value, damping },
             AxisSelection::Rotation => Command::SetRotationalImpedance { stiffness: value, damping },
             AxisSelection::Axis(axis) => Command::SetAxisImpedance { axis, stiffness: value, damping },
+            AxisSelection::Null => unreachable!("refused above"),
         }));
     }
     let with = |p: AxisParams| match kind {
@@ -951,6 +959,7 @@ fn set_parameter<const N: usize>(
         AxisSelection::Axis(axis) => {
             Command::SetAxisAdmittance { axis, params: with(ctrl.axis_target(axis)) }
         }
+        AxisSelection::Null => Command::SetNullSpace(with(ctrl.null_space_target())),
     }))
 }
 
@@ -1133,6 +1142,11 @@ mod tests {
                 .is_accepted()
         );
         assert!(TaskAxis::ALL[3..].iter().all(|&a| ctrl.axis_target(a).stiffness == 2.0));
+        assert!(
+            answer(&mut ctrl, &OperatorCommand::set_stiffness(12.0).on_axes(AxisSelection::Null))
+                .is_accepted()
+        );
+        assert_eq!(ctrl.null_space_target(), AxisParams { stiffness: 12.0, ..cfg.null_space });
         // Out of range on one axis: refused, nothing changed.
         let reply = answer(&mut ctrl, &OperatorCommand::set_stiffness(-1.0).on_axes(rz));
         assert!(!reply.is_accepted() && reply.to_string().contains("stiffness"), "{reply}");
@@ -1145,6 +1159,8 @@ mod tests {
         assert!(answer(&mut lab, &OperatorCommand::set_stiffness(2.0).on_axes(x)).is_accepted());
         let reply = answer(&mut lab, &OperatorCommand { mode: 9, ..OperatorCommand::set_stiffness(2.0) });
         assert!(!reply.is_accepted() && reply.to_string().contains("unknown axes 9"), "{reply}");
+        let reply = answer(&mut lab, &OperatorCommand::set_stiffness(2.0).on_axes(AxisSelection::Null));
+        assert!(!reply.is_accepted() && reply.to_string().contains("position only"), "{reply}");
     }
 
     /// `set interaction`: refused without a surface, with the reason; accepted with one, and
@@ -1168,6 +1184,16 @@ mod tests {
         let cfg = crate::config::Config::parse("[controller]\ninteraction = \"contact\"").unwrap();
         let chain = models::lab_2dof();
         assert_eq!(controller_config::<2>(&cfg, &chain).unwrap().interaction, InteractionPoint::Contact);
+        let cfg =
+            crate::config::Config::parse("[controller]\nnull_stiffness = 7.5\nrotational_stiffness = 9.0")
+                .unwrap();
+        let cc = controller_config::<2>(&cfg, &chain).unwrap();
+        assert_eq!((cc.null_space.stiffness, cc.rotational.stiffness), (7.5, 9.0));
+        let e = config_err("[controller]\nnull_stiffness = -1.0");
+        assert!(e.contains("controller.null_stiffness = -1: must be in 0..=10000"), "{e}");
+        let pose = crate::config::Config::parse("[controller]\naxes = \"pose\"").unwrap();
+        let e = controller_config::<2>(&pose, &chain).unwrap_err().to_string();
+        assert!(e.contains("6 joints or more"), "{e}");
         let e = config_err("[controller]\ninteraction = \"elbow\"");
         assert!(e.contains("controller.interaction = \"elbow\": must be \"tool\" or \"contact\""), "{e}");
     }

@@ -88,7 +88,7 @@ impl fmt::Display for CommandKind {
 /// of joint values for `SetPoint`, the interaction point for `SetInteraction` (0 tool,
 /// 1 contact), and for `SetStiffness`, `SetMass` and `SetDampingRatio` the axes they apply
 /// to (`kraken_control::cartesian::AxisSelection`: 0 the translational ones, today's
-/// scalar form; 1..=6 x, y, z, rx, ry, rz; 7 the rotational ones); `values[0]` is the parameter of `SetStiffness`,
+/// scalar form; 1..=6 x, y, z, rx, ry, rz; 7 the rotational ones; 8 the null space); `values[0]` is the parameter of `SetStiffness`,
 /// `SetMass` and `SetDampingRatio`. Unused fields are zero.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -260,7 +260,7 @@ pub enum InvalidCommand {
     UnknownMode(u32),
     /// Not an interaction point code (0 tool, 1 contact).
     UnknownInteraction(u32),
-    /// Not an axis selection code (0 translation, 1..=6 x..rz, 7 rotation).
+    /// Not an axis selection code (0 translation, 1..=6 x..rz, 7 rotation, 8 null).
     UnknownAxes(u32),
     /// A parameter that must be a finite number >= 0.
     Negative {
@@ -296,7 +296,7 @@ impl fmt::Display for InvalidCommand {
                 )
             }
             Self::UnknownAxes(a) => {
-                write!(f, "unknown axes {a} (0 translation, 1..=6 x, y, z, rx, ry, rz, 7 rotation)")
+                write!(f, "unknown axes {a} (0 translation, 1..=6 x, y, z, rx, ry, rz, 7 rotation, 8 null)")
             }
             Self::UnknownInteraction(p) => write!(f, "unknown interaction point {p} (0 tool, 1 contact)"),
             Self::Negative { what, value } => write!(f, "{what} must be a finite number >= 0, not {value}"),
@@ -501,8 +501,8 @@ mod tests {
         let rz = OperatorCommand::set_stiffness(5.0).on_axes(AxisSelection::Rotation);
         assert_eq!((rz.check(), rz.axes(), rz.values()), (Ok(()), Some(AxisSelection::Rotation), &[5.0][..]));
         assert_eq!(OperatorCommand::set_stiffness(1.0).axes(), Some(AxisSelection::Translation));
-        let bad = OperatorCommand { mode: 8, ..OperatorCommand::set_mass(1.0) };
-        assert_eq!(bad.check(), Err(InvalidCommand::UnknownAxes(8)));
+        let bad = OperatorCommand { mode: 9, ..OperatorCommand::set_mass(1.0) };
+        assert_eq!(bad.check(), Err(InvalidCommand::UnknownAxes(9)));
         let unknown = OperatorCommand { mode: 2, ..OperatorCommand::set_interaction(InteractionPoint::Tool) };
         assert_eq!(unknown.check(), Err(InvalidCommand::UnknownInteraction(2)));
         assert_eq!(OperatorCommand::set_point(&[]).check(), Err(InvalidCommand::PointLength(0)));
