@@ -2,7 +2,8 @@
 //! admittance or impedance, PD, safety, drive commands) at 2 and 7 joints, against fixture
 //! devices that answer at once, so only the cycle's own work is timed. Each mode twice: without
 //! a surface (the baseline), and `_located`: with the model's surface, a steady 5 N push on
-//! the last link located every cycle, and the law acting at the contact.
+//! the last link located every cycle, and the law acting at the contact. On the 7-joint arm
+//! the Cartesian laws act on the tool's pose (6 rows, and the null space in admittance).
 //!
 //! Run: `cargo bench -p kraken-control --bench cycle`.
 
@@ -123,14 +124,18 @@ fn bench_cycle<const N: usize>(
     let z = JointVector::<N>::zeros();
     let w = chain.base_wrench(&JointVector::from(q), &z, &z, &BaseMotion::EARTH);
     let push = push_on_last_link(&chain, &geometry, &JointVector::from(q));
-    for (mode, name) in
-        [(Mode::CartesianAdmittance, "cycle_cartesian_admittance"), (Mode::Impedance, "cycle_impedance")]
-    {
+    for (mode, name) in [
+        (Mode::Position, "cycle_position"),
+        (Mode::JointAdmittance, "cycle_joint_admittance"),
+        (Mode::CartesianAdmittance, "cycle_cartesian_admittance"),
+        (Mode::Impedance, "cycle_impedance"),
+    ] {
         for located in [false, true] {
             let mut cfg = ControllerConfig::<N>::lab();
             cfg.collision_force_n = 1e9;
             // Stiff enough that the push moves the command by a millimetre (the encoders stay).
             cfg.cartesian.stiffness = 5000.0;
+            cfg.joint.stiffness = 5000.0;
             let mut ctrl = Controller::new(chain.clone(), cfg).expect("lab config is valid");
             let mut reading: [f64; 6] = core::array::from_fn(|k| -w[k]);
             if located {
