@@ -111,13 +111,8 @@ impl<const N: usize> Chain<N> {
         link: usize,
         point_in_link: &Vec3,
     ) -> Result<Jacobian<N>, DynamicsError> {
-        if link >= self.dof() {
-            return Err(DynamicsError::NoSuchLink { link, dof: self.dof() });
-        }
-        let poses = self.link_pose_parts(q);
-        let (r, p) = &poses[link];
-        let point = p + r * point_in_link;
-        Ok(self.jacobian_at(&poses, link, &point))
+        let frame = Pose::translation(point_in_link.x, point_in_link.y, point_in_link.z);
+        self.frame_kinematics(q, link, &frame).map(|k| k.jacobian)
     }
 
     /// Jacobian of the tool-frame origin (see [`Chain::point_jacobian`]); zero for a
