@@ -201,8 +201,39 @@ pub const DLS_DAMPING: f64 = 1e-4;
 /// The damped least-squares joint step for task error `e` through Jacobian `j`:
 /// `Jᵀ (J Jᵀ + λ² I)⁻¹ e`, zero when the system cannot be solved.
 pub fn dls<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>, e: &SVector<f64, R>) -> JointVector<N> {
-    let jjt = j * j.transpose() + SMatrix::<f64, R, R>::identity() * DLS_DAMPING;
+    dls_damped(j, e, DLS_DAMPING)
+}
+
+/// [`dls`] with the damping `lambda2` (λ²).
+pub fn dls_damped<const R: usize, const N: usize>(
+    j: &SMatrix<f64, R, N>,
+    e: &SVector<f64, R>,
+    lambda2: f64,
+) -> JointVector<N> {
+    let jjt = j * j.transpose() + SMatrix::<f64, R, R>::identity() * lambda2;
     jjt.cholesky().map_or(JointVector::zeros(), |c| j.transpose() * c.solve(e))
+}
+
+/// The manipulability `sqrt(det(J Jᵀ))` (Yoshikawa) of a task Jacobian with at least as
+/// many joints as rows: the product of its singular values, zero at a singularity.
+pub fn manipulability<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>) -> f64 {
+    let jjt = j * j.transpose() + SMatrix::<f64, R, R>::identity() * 1e-300;
+    jjt.cholesky().map_or(0.0, |c| c.l_dirty().diagonal().iter().product())
+}
+
+/// Manipulability of the tool's pose below which the step's damping grows (the 7-joint
+/// arm has 0.06 in its usual poses, 0.01 with the elbow 0.2 rad from straight).
+pub const MANIPULABILITY_THRESHOLD: f64 = 0.01;
+
+/// The damping at a singularity (λ, m and rad): the step's gain in a lost direction stays
+/// under `1 / (2 λ)` = 5.
+pub const SINGULAR_DAMPING: f64 = 0.1;
+
+/// The damping λ² for manipulability `w`: [`DLS_DAMPING`] away from singularities, growing
+/// as `(1 - w / w0)²` to [`SINGULAR_DAMPING`]² at one (Nakamura and Hanafusa).
+pub fn singular_damping(w: f64) -> f64 {
+    let share = (1.0 - w / MANIPULABILITY_THRESHOLD).max(0.0);
+    DLS_DAMPING + SINGULAR_DAMPING * SINGULAR_DAMPING * share * share
 }
 
 #[cfg(test)]
@@ -246,6 +277,18 @@ mod tests {
         assert!(
             AxisSelection::Axis(TaskAxis::Ry).is_rotational() && !AxisSelection::Translation.is_rotational()
         );
+    }
+
+    #[test]
+    fn manipulability_is_the_product_of_the_singular_values_and_the_damping_grows_at_zero() {
+        let j = SMatrix::<f64, 2, 3>::new(0.3, 0.0, 0.1, 0.0, 0.25, 0.05);
+        let s = j.svd(false, false).singular_values;
+        assert!((manipulability(&j) - s[0] * s[1]).abs() < 1e-12);
+        let singular = SMatrix::<f64, 2, 3>::new(0.3, 0.0, 0.1, 0.6, 0.0, 0.2);
+        assert!(manipulability(&singular) < 1e-9);
+        assert_eq!(singular_damping(1.0), DLS_DAMPING);
+        assert!((singular_damping(0.0) - DLS_DAMPING - SINGULAR_DAMPING.powi(2)).abs() < 1e-15);
+        assert!(singular_damping(0.5 * MANIPULABILITY_THRESHOLD) < singular_damping(0.0));
     }
 
     #[test]

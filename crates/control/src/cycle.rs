@@ -15,7 +15,9 @@
 //! fault's safe state is to hold the present position or to switch the drives off.
 
 use crate::admittance::{Admittance, AdmittanceLimits, AxisParams, ParamError};
-use crate::cartesian::{CartesianAxes, TaskAxis, dls, orientation_error};
+use crate::cartesian::{
+    CartesianAxes, TaskAxis, dls, dls_damped, manipulability, orientation_error, singular_damping,
+};
 use crate::contact::{Contact, ContactLocator, ContactState, LocatorConfig};
 use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
@@ -573,6 +575,9 @@ pub struct Controller<const N: usize> {
     interaction: InteractionPoint,
     /// The point they act at in this run (the tool until a contact is located).
     anchor: Anchor,
+    /// The trajectory's joints in the last Cartesian-admittance cycle (its motion since is
+    /// fed into the command).
+    traj_q_prev: JointVector<N>,
     torque_filter: LowPass<N>,
     last_q: Option<[f64; N]>,
     /// Sum of the unexplained base wrench (base frame) over the tare so far.
@@ -637,6 +642,7 @@ impl<const N: usize> Controller<N> {
             last_torque: JointVector::zeros(),
             interaction: cfg.interaction,
             anchor: Anchor::tool(&chain),
+            traj_q_prev: JointVector::zeros(),
             torque_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             external: ExternalWrenchEstimator::new(cfg.sensor_in_base),
             cartesian: Admittance::new(cfg.cartesian, cfg.admittance_limits)?,
@@ -792,6 +798,7 @@ impl<const N: usize> Controller<N> {
                 self.null.reset();
                 self.joint.reset();
                 let sp = self.trajectory.at(0.0);
+                self.traj_q_prev = JointVector::from(sp.q);
                 self.q_cmd = JointVector::from(sp.q);
                 self.qd_cmd = JointVector::from(sp.qd);
                 self.qdd_cmd = JointVector::from(sp.qdd);
@@ -1493,6 +1500,11 @@ impl<const N: usize> Controller<N> {
                 // damped least-squares step per cycle.
                 let traj = at(&self.chain, &JointVector::from(sp.q));
                 let traj_qd = JointVector::from(sp.qd);
+                // The trajectory's own joint motion goes into the command as it is (near a
+                // singularity a least-squares step could not rebuild it from the tool's
+                // motion); the step below corrects what the admittance adds.
+                self.q_cmd += JointVector::from(sp.q) - self.traj_q_prev;
+                self.traj_q_prev = JointVector::from(sp.q);
                 let commanded = at(&self.chain, &self.q_cmd);
                 let (here, jv) = (commanded.position(), commanded.linear_jacobian());
                 if moved {
@@ -1504,21 +1516,26 @@ impl<const N: usize> Controller<N> {
                 let (force, moment) = self.anchor_wrench(tool, est, seen);
                 let (x, xd, _) = self.cartesian.step(&force, dt);
                 let target = traj.position() + Vec3::from(x);
-                let xd_target = traj.linear_jacobian() * traj_qd + Vec3::from(xd);
-                let (step, mut qd_cmd) = if self.pose_at_anchor() {
+                // The rates: the trajectory's joints, plus the admittance's own.
+                let (step, adm_qd) = if self.pose_at_anchor() {
                     let (th, thd, _) = self.rotational.step(&moment, dt);
                     let r_target = Rotation3::new(Vec3::from(th)) * traj.pose.rotation;
                     let e_r = orientation_error(&r_target, &commanded.pose.rotation);
-                    let w_target = traj.angular_jacobian() * traj_qd + Vec3::from(thd);
                     let e = SVector::<f64, 6>::from_fn(
                         |i, _| if i < 3 { target[i] - here[i] } else { e_r[i - 3] },
                     );
-                    let v =
-                        SVector::<f64, 6>::from_fn(|i, _| if i < 3 { xd_target[i] } else { w_target[i - 3] });
-                    (dls(&commanded.jacobian, &e), dls(&commanded.jacobian, &v))
+                    let v = SVector::<f64, 6>::from_fn(|i, _| if i < 3 { xd[i] } else { thd[i - 3] });
+                    // Near a singularity the step is damped more (its gain in the lost
+                    // direction bounded), so noise there does not throw the joints about.
+                    let lambda2 = singular_damping(manipulability(&commanded.jacobian));
+                    (
+                        dls_damped(&commanded.jacobian, &e, lambda2),
+                        dls_damped(&commanded.jacobian, &v, lambda2),
+                    )
                 } else {
-                    (dls(&jv, &(target - here)), dls(&jv, &xd_target))
+                    (dls(&jv, &(target - here)), dls(&jv, &Vec3::from(xd)))
                 };
+                let mut qd_cmd = traj_qd + adm_qd;
                 self.q_cmd += step;
                 if self.pose_at_anchor() && self.redundant() {
                     // The null space: its admittance yields to the external joint torques the

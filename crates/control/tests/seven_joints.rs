@@ -262,3 +262,79 @@ fn a_push_at_the_elbow_moves_the_elbow_in_the_null_space_and_the_tool_holds() {
     let ratio = swings[0] / swings[1];
     assert!((ratio - 2.0).abs() < 0.3, "twice the stiffness, {ratio} times less swing");
 }
+
+/// Through the stretched-elbow singularity (joint 4 at zero: the tool's Jacobian loses a
+/// direction, its least singular value 0, where joint 6 at zero alone costs this arm
+/// nothing, its seventh joint making up) under Cartesian admittance on the tool's pose, the
+/// sensor's noise driving the admittance: a move of joint 4 from 0.4 to -0.4 rad and back,
+/// no fault, every joint within its speed limit, and no jump in the command. (With the
+/// least-squares step's damping fixed at its usual 1e-4, the noise in the lost direction
+/// threw joint 4 past its speed limit at the singularity; the damping now grows with the
+/// manipulability's fall, and the trajectory's own joint motion is fed forward.)
+#[test]
+fn the_arm_moves_through_the_elbow_singularity() {
+    let chain = models::kraken_7dof();
+    let mut sim_cfg = SimConfig::new(chain.clone());
+    sim_cfg.sensor = SensorModel {
+        noise_std: SensorModel::LAB.noise_std.map(|s| 4.0 * s),
+        full_scale: SensorModel::LAB.full_scale.map(|s| 4.0 * s),
+        ..SensorModel::LAB
+    };
+    let mut q0 = Q0;
+    q0[3] = 0.4;
+    sim_cfg.initial_q = q0;
+    let drives: [DriveModel; 7] = core::array::from_fn(|j| {
+        let effort = chain.joints()[j].limits.effort;
+        DriveModel { amps_per_volt: effort / 2.7 / 10.0, max_torque: effort, ..DriveModel::SC610_FHA8C }
+    });
+    for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
+        m.drive = *d;
+    }
+    let mut cfg = ControllerConfig::<7>::lab();
+    cfg.drives = drives;
+    cfg.sensor_full_scale = sim_cfg.sensor.full_scale;
+    cfg.cartesian = AxisParams { mass: 5.0, stiffness: K, damping_ratio: 1.0 };
+    cfg.rotational = AxisParams { mass: 0.2, stiffness: K_ROT, damping_ratio: 1.0 };
+    let sim = RefCell::new(SimArm::new(sim_cfg));
+    let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
+    let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
+    sensor.set_filter(FilterStage::F1).unwrap();
+    let mut through = q0;
+    through[3] = -0.4;
+    let (mut fastest, mut biggest_step, mut crossed) = (0.0_f64, 0.0_f64, false);
+    let mut last_cmd = None::<[f64; 7]>;
+    for k in 1..=6000_usize {
+        if k == 250 {
+            ctrl.command(Command::Start { mode: Mode::CartesianAdmittance, trajectory: None }).unwrap();
+        }
+        if k == 300 || k == 2300 {
+            let to = if k == 300 { through } else { q0 };
+            let duration_s = ctrl.move_duration(&to).1.max(2.0);
+            let moved = ctrl.command(Command::MoveTo { q: to, duration_s });
+            assert!(moved.is_ok(), "{moved:?} {:?}", ctrl.supervisor().first());
+        }
+        let s = ctrl.step(&mut sensor, &mut enc, &mut drives, 0);
+        sim.borrow_mut().advance(DT);
+        if k > 250 {
+            for j in 0..7 {
+                fastest = fastest.max(s.qd[j].abs() / chain.joints()[j].limits.velocity);
+            }
+            if let Some(prev) = last_cmd {
+                biggest_step =
+                    biggest_step.max((0..7).map(|j| (s.q_cmd[j] - prev[j]).abs()).fold(0.0, f64::max));
+            }
+            last_cmd = Some(s.q_cmd);
+            crossed |= s.q[3].abs() < 0.01;
+        }
+    }
+    println!(
+        "through the elbow singularity: fastest joint at {:.0} % of its limit, largest command step {:.2} mrad",
+        fastest * 100.0,
+        biggest_step * 1e3
+    );
+    assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
+    assert!(crossed, "joint 4 passed zero");
+    // The move asks for 80 % of the joint's speed limit at its peak; the law adds a little.
+    assert!(fastest < 0.95, "a joint reached {fastest} of its speed limit");
+    assert!(biggest_step < 5e-3, "a command step of {biggest_step} rad");
+}
