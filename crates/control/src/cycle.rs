@@ -1473,6 +1473,9 @@ impl<const N: usize> Controller<N> {
         let moved =
             matches!(mode, Mode::CartesianAdmittance | Mode::Impedance) && self.update_anchor(q, contact);
         let (link, frame) = (self.anchor.link, self.anchor.frame());
+        // The anchor is on a link of the chain (the tool's, or a located contact's, checked
+        // against the chain by `set_surface`); only a chain without joints has none, and
+        // then, as `tool_kinematics`, the frame itself with no Jacobian.
         let at = |chain: &Chain<N>, q: &JointVector<N>| {
             chain
                 .frame_kinematics(q, link, &frame)

@@ -66,7 +66,7 @@ fn survey<const N: usize>(
         // arm; the same scaling to the 7-joint arm's larger joints).
         let drives: [DriveModel; N] = core::array::from_fn(|j| {
             let effort = chain.joints()[j].limits.effort;
-            DriveModel { amps_per_volt: effort / 2.7 / 10.0, max_torque: effort, ..DriveModel::SC610_FHA8C }
+            DriveModel::SC610_FHA8C.sized_for(effort)
         });
         for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
             m.drive = *d;

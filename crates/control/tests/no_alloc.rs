@@ -114,7 +114,7 @@ fn the_7_joint_pose_laws_allocate_nothing() {
     // Drives sized to each joint's torque (the lab's SC-610 scaled).
     let sized: [DriveModel; 7] = core::array::from_fn(|j| {
         let effort = chain.joints()[j].limits.effort;
-        DriveModel { amps_per_volt: effort / 2.7 / 10.0, max_torque: effort, ..DriveModel::SC610_FHA8C }
+        DriveModel::SC610_FHA8C.sized_for(effort)
     });
     for (m, d) in cfg.motors.iter_mut().zip(&sized) {
         m.drive = *d;

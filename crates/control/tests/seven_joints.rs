@@ -30,6 +30,32 @@ struct Held {
     moment: Vec3,
 }
 
+/// The simulated 7-joint arm at `q0` and its controller's settings: a sensor with four
+/// times the lab JR3's range and noise (the arm's weight needs it; as the contact survey),
+/// drives sized to each joint's torque, the tool's admittance and impedance at `K`, `K_ROT`.
+fn rig(q0: [f64; 7]) -> (SimConfig<7>, ControllerConfig<7>) {
+    let chain = models::kraken_7dof();
+    let mut sim_cfg = SimConfig::new(chain.clone());
+    sim_cfg.sensor = SensorModel {
+        noise_std: SensorModel::LAB.noise_std.map(|s| 4.0 * s),
+        full_scale: SensorModel::LAB.full_scale.map(|s| 4.0 * s),
+        ..SensorModel::LAB
+    };
+    sim_cfg.initial_q = q0;
+    let drives: [DriveModel; 7] =
+        core::array::from_fn(|j| DriveModel::SC610_FHA8C.sized_for(chain.joints()[j].limits.effort));
+    for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
+        m.drive = *d;
+    }
+    let mut cfg = ControllerConfig::<7>::lab();
+    cfg.drives = drives;
+    cfg.sensor_full_scale = sim_cfg.sensor.full_scale;
+    cfg.cartesian = AxisParams { mass: 5.0, stiffness: K, damping_ratio: 1.0 };
+    cfg.rotational = AxisParams { mass: 0.2, stiffness: K_ROT, damping_ratio: 1.0 };
+    cfg.impedance = ImpedanceParams::uniform(K, 80.0, K_ROT, 2.0, 1.0);
+    (sim_cfg, cfg)
+}
+
 /// `forces` (link-7 points, base-frame forces) from 1 s after the start for 4 s, under
 /// `mode`.
 fn run(mode: Mode, friction: bool, forces: &[(Vec3, Vec3)]) -> Held {
@@ -46,23 +72,8 @@ fn run_on(
     k_null: f64,
 ) -> (Held, Vec3, Controller<7>) {
     let chain = models::kraken_7dof();
-    let mut sim_cfg = SimConfig::new(chain.clone());
-    // The 7-joint arm's weight needs a larger sensor at its base: four times the lab JR3's
-    // range and noise (as the contact survey).
-    sim_cfg.sensor = SensorModel {
-        noise_std: SensorModel::LAB.noise_std.map(|s| 4.0 * s),
-        full_scale: SensorModel::LAB.full_scale.map(|s| 4.0 * s),
-        ..SensorModel::LAB
-    };
+    let (mut sim_cfg, mut cfg) = rig(Q0);
     sim_cfg.friction = friction;
-    sim_cfg.initial_q = Q0;
-    let drives: [DriveModel; 7] = core::array::from_fn(|j| {
-        let effort = chain.joints()[j].limits.effort;
-        DriveModel { amps_per_volt: effort / 2.7 / 10.0, max_torque: effort, ..DriveModel::SC610_FHA8C }
-    });
-    for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
-        m.drive = *d;
-    }
     let tool_in_link = *chain.tool();
     for (slot, (point, force)) in forces.iter().enumerate() {
         sim_cfg.world.forces[slot] = Some(ScriptedForce {
@@ -74,13 +85,7 @@ fn run_on(
             ramp_s: 0.2,
         });
     }
-    let mut cfg = ControllerConfig::<7>::lab();
-    cfg.drives = drives;
-    cfg.sensor_full_scale = sim_cfg.sensor.full_scale;
     cfg.collision_force_n = 1e6;
-    cfg.cartesian = AxisParams { mass: 5.0, stiffness: K, damping_ratio: 1.0 };
-    cfg.rotational = AxisParams { mass: 0.2, stiffness: K_ROT, damping_ratio: 1.0 };
-    cfg.impedance = ImpedanceParams::uniform(K, 80.0, K_ROT, 2.0, 1.0);
     cfg.null_space.stiffness = k_null;
     let sim = RefCell::new(SimArm::new(sim_cfg));
     let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
@@ -274,27 +279,9 @@ fn a_push_at_the_elbow_moves_the_elbow_in_the_null_space_and_the_tool_holds() {
 #[test]
 fn the_arm_moves_through_the_elbow_singularity() {
     let chain = models::kraken_7dof();
-    let mut sim_cfg = SimConfig::new(chain.clone());
-    sim_cfg.sensor = SensorModel {
-        noise_std: SensorModel::LAB.noise_std.map(|s| 4.0 * s),
-        full_scale: SensorModel::LAB.full_scale.map(|s| 4.0 * s),
-        ..SensorModel::LAB
-    };
     let mut q0 = Q0;
     q0[3] = 0.4;
-    sim_cfg.initial_q = q0;
-    let drives: [DriveModel; 7] = core::array::from_fn(|j| {
-        let effort = chain.joints()[j].limits.effort;
-        DriveModel { amps_per_volt: effort / 2.7 / 10.0, max_torque: effort, ..DriveModel::SC610_FHA8C }
-    });
-    for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
-        m.drive = *d;
-    }
-    let mut cfg = ControllerConfig::<7>::lab();
-    cfg.drives = drives;
-    cfg.sensor_full_scale = sim_cfg.sensor.full_scale;
-    cfg.cartesian = AxisParams { mass: 5.0, stiffness: K, damping_ratio: 1.0 };
-    cfg.rotational = AxisParams { mass: 0.2, stiffness: K_ROT, damping_ratio: 1.0 };
+    let (sim_cfg, cfg) = rig(q0);
     let sim = RefCell::new(SimArm::new(sim_cfg));
     let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
     let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);

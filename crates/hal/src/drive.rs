@@ -53,6 +53,13 @@ impl DriveModel {
         volt_limit: 10.0,
     };
 
+    /// This amplifier's scaling for a joint whose peak torque is `max_torque` (N·m): full
+    /// command gives that torque, as [`Self::SC610_FHA8C`] gives the FHA-8C's (a larger
+    /// joint of the 7-joint arm with a drive sized to it).
+    pub const fn sized_for(self, max_torque: f64) -> Self {
+        Self { amps_per_volt: max_torque / self.torque_constant / self.volt_limit, max_torque, ..self }
+    }
+
     /// Output torque (N·m) per volt of command.
     pub fn torque_per_volt(&self) -> f64 {
         self.torque_constant * self.amps_per_volt
@@ -203,6 +210,15 @@ impl<const N: usize, T: MotorDrives<N> + ?Sized> MotorDrives<N> for &mut T {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_drive_sized_for_a_joint_gives_its_peak_torque_at_full_command() {
+        let d = DriveModel::SC610_FHA8C.sized_for(120.0);
+        assert!((d.torque_for_volts(d.volt_limit) - 120.0).abs() < 1e-12);
+        assert!((d.volts_for_torque(60.0) - 5.0).abs() < 1e-12);
+        // The lab's own drive is the FHA-8C's peak.
+        assert_eq!(DriveModel::SC610_FHA8C.sized_for(44.8), DriveModel::SC610_FHA8C);
+    }
 
     #[test]
     fn clamp_volts_refuses_non_finite_values_naming_the_first_joint() {
