@@ -209,7 +209,13 @@ def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
                               "warnings": (N,) uint32 (bit 0: the log writer failed),
                               "wake_late_ns", "compute_ns", "period_ns", "overruns": (N,) uint32,
                               "unexplained": (N,), "tool_force": (N, 3), "volts": (N, n),
-                              "acceleration": (N, n)},
+                              "acceleration": (N, n), "contact_state": (N,) uint32,
+                              "contact_link": (N,) int32, "contact_point": (N, 3),
+                              "contact_force": (N, 3), "manipulability": (N,) (NaN in
+                              logs written before the field), "gripper_width": (N,) m,
+                              "gripper_force": (N,) N, "gripper_state": (N,) uint8 (0 none,
+                              1 released, 2 moving, 3 gripping, 4 holding, 5 unreadable;
+                              NaN, NaN, 0 in logs written before them)},
         }
 
     Wrenches are ``[Fx, Fy, Fz, Mx, My, Mz]``. A file that is not a Kraken MCAP log, or
@@ -249,6 +255,7 @@ class Controller:
         tare_settle_cycles: int = 50,
         counts_per_rev: float = 800000.0,
         interaction: Interaction = "tool",
+        force_feedforward: float = 0.0,
     ) -> None:
         """Period ``dt`` (s); PD gains ``kp`` (N·m/rad, default 1500) and ``kd`` (N·m·s/rad,
         default 10), scalar or per joint; admittance ``mass`` (kg), ``stiffness`` (N/m),
@@ -256,7 +263,10 @@ class Controller:
         tare discards ``tare_settle_cycles`` readings, then averages ``tare_cycles``. The
         cycle locates contacts on the robot's surface when it has one (``sample["contact_*"]``);
         ``interaction`` says where Cartesian admittance and impedance act: ``"tool"``, or
-        ``"contact"`` (the located point; needs the surface)."""
+        ``"contact"`` (the located point; needs the surface). ``force_feedforward`` (0..=1)
+        is the share of the load the admittance yields to that is fed forward to the motors
+        as ``-J^T W``: at 1 the tool moves by the admittance's ``F / K`` alone, at 0 (the
+        thesis' law) the position loop's own compliance ``J Kp^-1 J^T F`` adds to it."""
     def step(self, time: float, q: ArrayLike, measured_wrench: ArrayLike) -> ArrayF64:
         """One cycle. ``time`` (s) must increase; a call later than ``dt`` after its slot
         counts as a late cycle. ``q`` (rad, (n,)); ``measured_wrench`` (6,): the wrench the
@@ -283,6 +293,16 @@ class Controller:
         on ``axis`` as :meth:`set_admittance` (N·m/rad and N·m·s/rad about).
         :class:`CommandRefused` outside 0..5000 N/m, 0..500 N·s/m (0..500 N·m/rad,
         0..50 N·m·s/rad) or not finite."""
+    def set_payload(self, mass: float, *, com: ArrayLike | None = None, radius: float = 0.0) -> None:
+        """What the gripper holds from now on: ``mass`` (kg) centred at ``com`` (tool frame,
+        m, default the tool point), a solid sphere of ``radius`` (m; 0 a point mass). The
+        model's last link carries it, so the estimator does not read its weight as an
+        external force: set it when the object is lifted, ``set_payload(0.0)`` when it is put
+        down. :class:`CommandRefused` for a negative mass, more than the arm's rating (5 kg),
+        a centre more than 0.5 m from the tool point, or a radius outside 0..=0.3 m."""
+    @property
+    def payload(self) -> tuple[float, ArrayF64, float]:
+        """What the model carries besides its links: ``(mass, com, radius)``."""
     def set_interaction(self, point: Interaction) -> None:
         """Where Cartesian admittance and impedance act from now on: ``"tool"``, or
         ``"contact"`` (the arm yields where it is pushed, at the located point; a running
@@ -327,7 +347,10 @@ class Controller:
         ``volts``, ``wrench_raw``, ``wrench_ext`` (estimated external wrench, base frame),
         ``tool_force``, ``unexplained``, ``sensor_counter``, ``phase``, ``faults``, ``stop``
         (the stop category carried out in the fault phase, 0, 1 or 2; ``None`` otherwise),
-        ``soft_limited`` (the joints, from 0, held at a soft limit this cycle)."""
+        ``soft_limited`` (the joints, from 0, held at a soft limit this cycle),
+        ``manipulability`` (of the tool's controlled directions at the measured joints: the
+        product of their Jacobian's singular values, 0 at a singularity), ``contact_state``,
+        ``contact_link``, ``contact_point``, ``contact_force`` (``None`` when not located)."""
 
 class SimArm:
     """The project's simulated arm (``kraken-hal`` sim): rigid-body plant, motors and
@@ -366,6 +389,10 @@ class SimArm:
     ) -> None:
         """Push ``link`` (default the last) at ``point`` (link frame, m) with ``force``
         (base frame, N) from now for ``duration`` s (default forever). At most 4 at once."""
+    def set_payload(self, mass: float, *, com: ArrayLike | None = None, radius: float = 0.0) -> None:
+        """The simulated arm picks up an object (in place of any it held): ``mass`` (kg)
+        centred at ``com`` (tool frame, m), a solid sphere of ``radius`` (m); its weight
+        loads the joints and the base sensor from now on. ``set_payload(0.0)`` puts it down."""
     def clear_pushes(self) -> None:
         """Remove every push."""
     def set_state(self, q: ArrayLike, qd: ArrayLike) -> None:

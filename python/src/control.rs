@@ -16,7 +16,7 @@ use kraken_control::admittance::AxisParams;
 use kraken_control::cartesian::AxisSelection;
 use kraken_control::contact::LocatorConfig;
 use kraken_control::{
-    Command, Controller as Ctrl, ControllerConfig, CycleSample, InteractionPoint, Mode, Phase,
+    Command, Controller as Ctrl, ControllerConfig, CycleSample, InteractionPoint, Mode, Payload, Phase,
 };
 use kraken_dynamics::{Chain, HostChain, JointVector, Vec3};
 use kraken_hal::sim::filter::JR3_RATE_HZ;
@@ -227,6 +227,7 @@ struct Settings {
     tare_settle_cycles: u32,
     counts_per_rev: f64,
     interaction: InteractionPoint,
+    force_feedforward: f64,
 }
 
 fn new_ctrl<const N: usize>(robot: &Robot, s: &Settings) -> PyResult<CtrlState<N>> {
@@ -243,6 +244,7 @@ fn new_ctrl<const N: usize>(robot: &Robot, s: &Settings) -> PyResult<CtrlState<N
     cfg.tare_settle_cycles = s.tare_settle_cycles;
     cfg.base = robot.base;
     cfg.interaction = s.interaction;
+    cfg.force_feedforward = s.force_feedforward;
     let drives = cfg.drives;
     let mut ctrl = Ctrl::new(chain, cfg).map_err(|e| err(format!("admittance parameters: {e}")))?;
     // The robot's surface (built-in or the URDF's collisions): the cycle locates contacts.
@@ -319,6 +321,7 @@ impl<const N: usize> CtrlState<N> {
             faults,
             stop,
             soft_limited,
+            manipulability,
             contact,
         } = s;
         let d = PyDict::new(py);
@@ -333,6 +336,7 @@ impl<const N: usize> CtrlState<N> {
         d.set_item("wrench_ext", vec1(py, wrench_ext))?;
         d.set_item("tool_force", vec1(py, tool_force))?;
         d.set_item("unexplained", unexplained)?;
+        d.set_item("manipulability", manipulability)?;
         d.set_item("sensor_counter", sensor_counter)?;
         d.set_item("phase", phase.name())?;
         d.set_item("faults", faults.iter().map(|f| f.name()).collect::<Vec<_>>())?;
@@ -374,7 +378,8 @@ impl Controller {
     #[pyo3(signature = (
         robot, *, dt = 0.002, kp = None, kd = None, gravity_compensation = true, mass = 0.5,
         stiffness = 3.0, damping_ratio = 1.0, collision_force = 40.0, tare_cycles = 100,
-        tare_settle_cycles = 50, counts_per_rev = 800_000.0, interaction = "tool"
+        tare_settle_cycles = 50, counts_per_rev = 800_000.0, interaction = "tool",
+        force_feedforward = 0.0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -391,6 +396,7 @@ impl Controller {
         tare_settle_cycles: u32,
         counts_per_rev: f64,
         interaction: &str,
+        force_feedforward: f64,
     ) -> PyResult<Self> {
         let n = robot.chain.dof();
         if !(dt.is_finite() && dt > 0.0) {
@@ -398,6 +404,11 @@ impl Controller {
         }
         if !(counts_per_rev.is_finite() && counts_per_rev > 0.0) {
             return Err(err(format!("counts_per_rev is {counts_per_rev}: it must be positive")));
+        }
+        if !(0.0..=1.0).contains(&force_feedforward) {
+            return Err(err(format!(
+                "force_feedforward is {force_feedforward}: it must be a share in 0..=1"
+            )));
         }
         if !(collision_force.is_finite() && collision_force > 0.0) {
             return Err(err(format!("collision_force is {collision_force}: it must be positive")));
@@ -421,6 +432,7 @@ impl Controller {
             tare_settle_cycles,
             counts_per_rev,
             interaction: interaction_point(interaction)?,
+            force_feedforward,
         };
         let inner = make_dof!(AnyCtrl, n, new_ctrl(robot, &s));
         Ok(Self { inner, dof: n })
@@ -487,10 +499,25 @@ impl Controller {
         let axes = axis_selection(axis)?;
         if axes == AxisSelection::Null {
             return Err(err(
-                "impedance has no null-space task: set the null space with set_admittance(axis=\"null\")",
+                "the null space's spring is the same in impedance and admittance: set it with set_admittance(axis=\"null\")",
             ));
         }
         with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_impedance", impedance_command(axes, stiffness, damping)))
+    }
+
+    /// What the gripper holds from now on, for the model the estimator subtracts: `mass`
+    /// (kg) with its centre at `com` (tool frame, m), a solid sphere of `radius` (m).
+    #[pyo3(signature = (mass, *, com = None, radius = 0.0))]
+    fn set_payload(&mut self, mass: f64, com: Option<&Bound<'_, PyAny>>, radius: f64) -> PyResult<()> {
+        let p = payload(mass, com, radius)?;
+        with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_payload", Command::SetPayload(p)))
+    }
+
+    /// What the model's last link carries besides: `(mass, com, radius)`.
+    #[getter]
+    fn payload<'py>(&self, py: Python<'py>) -> (f64, Bound<'py, numpy::PyArray1<f64>>, f64) {
+        let p = with_dof!(AnyCtrl, &self.inner, c => c.ctrl.payload());
+        (p.mass_kg, vec1(py, &p.com_tool_m), p.radius_m)
     }
 
     /// Where Cartesian admittance and impedance act from now on: `"tool"` or `"contact"`.
@@ -605,6 +632,15 @@ fn axis_selection(name: &str) -> PyResult<AxisSelection> {
     name.parse::<AxisSelection>().map_err(|_| {
         err(format!("unknown axis {name:?} (known: translation, x, y, z, rx, ry, rz, rotation)"))
     })
+}
+
+/// A payload from Python's arguments (the controller checks its ranges).
+fn payload(mass: f64, com: Option<&Bound<'_, PyAny>>, radius: f64) -> PyResult<Payload> {
+    let c = match com {
+        Some(c) => vector("com", c, 3)?,
+        None => vec![0.0; 3],
+    };
+    Ok(Payload { mass_kg: mass, com_tool_m: [c[0], c[1], c[2]], radius_m: radius })
 }
 
 /// `"tool"` or `"contact"`.
@@ -839,6 +875,20 @@ impl SimArm {
             return Err(err("duration and ramp must be non-negative"));
         }
         with_dof!(AnySim, &mut self.inner, s => s.push(link, Vec3::new(p[0], p[1], p[2]), Vec3::new(f[0], f[1], f[2]), duration, ramp))
+    }
+
+    /// The simulated arm picks up an object (it replaces any held): `mass` (kg) centred at
+    /// `com` (tool frame, m), a solid sphere of `radius` (m); its weight loads the joints
+    /// and the base sensor from now on. `set_payload(0.0)` puts it down.
+    #[pyo3(signature = (mass, *, com = None, radius = 0.0))]
+    fn set_payload(&mut self, mass: f64, com: Option<&Bound<'_, PyAny>>, radius: f64) -> PyResult<()> {
+        let p = payload(mass, com, radius)?;
+        p.check(f64::INFINITY).map_err(|e| err(format!("{e}")))?;
+        with_dof!(AnySim, &mut self.inner, s => {
+            let mut arm = s.cell().borrow_mut();
+            let inertia = p.inertia_in_link(arm.config().chain.tool());
+            arm.set_payload(inertia).map_err(|e| err(format!("simulated payload: {e}")))
+        })
     }
 
     /// Remove every push.

@@ -135,6 +135,10 @@ pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyD
     d.set_item("contact_point", mat2(py, c.len(), 3, point)?)?;
     let force: Vec<f64> = c.iter().flat_map(|m| m.contact_force).collect();
     d.set_item("contact_force", mat2(py, c.len(), 3, force)?)?;
+    d.set_item("manipulability", PyArray1::from_iter(py, c.iter().map(|m| m.manipulability)))?;
+    d.set_item("gripper_width", PyArray1::from_iter(py, c.iter().map(|m| m.gripper_width)))?;
+    d.set_item("gripper_force", PyArray1::from_iter(py, c.iter().map(|m| m.gripper_force)))?;
+    d.set_item("gripper_state", PyArray1::from_iter(py, c.iter().map(|m| m.gripper_state)))?;
     out.set_item(TOPIC_CYCLE, d)?;
     Ok(out)
 }

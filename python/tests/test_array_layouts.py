@@ -206,6 +206,23 @@ def sim_call(x: dict[str, Any]):
     return (*a, sim.q, sim.qd, sim.read_wrench())
 
 
+def payload_inputs(rng: np.random.Generator, exact: bool) -> dict[str, np.ndarray]:
+    del rng
+    # Whole metres are past a payload's reach (0.5 m): the integer layout holds it at the tool.
+    return {"com": np.zeros(3) if exact else np.array([0.03, -0.01, 0.05])}
+
+
+def payload_call(x: dict[str, Any]):
+    """The simulated arm picks up 0.5 kg centred at ``com`` and the controller is told:
+    the wrench the sensor reads and the model's payload (its centre as given)."""
+    sim = kraken.SimArm(LAB, q0=[0.0, 1.5], noise=False)
+    sim.set_payload(0.5, com=x["com"], radius=0.02)
+    ctrl = kraken.Controller(LAB)
+    ctrl.set_payload(0.5, com=x["com"], radius=0.02)
+    sim.step(0.01)
+    return sim.read_wrench(), ctrl.payload[1]
+
+
 def contact_inputs(rng: np.random.Generator, exact: bool) -> dict[str, np.ndarray]:
     """Pushes on the lab arm: wrenches of a force at a point (whole newtons and points on an
     eighth-of-a-metre grid when exact, so the wrench is exact too), with joint torques."""
@@ -286,6 +303,7 @@ CASES: list[Case] = [
         sim_inputs,
         sim_call,
     ),
+    Case("payload", ["SimArm.set_payload", "Controller.set_payload"], payload_inputs, payload_call),
 ]
 
 

@@ -319,7 +319,7 @@ def test_gains_are_set_per_axis_where_the_arm_controls_them(lab: kraken.Robot) -
     seven.set_admittance(2.0, 300.0, 0.9, axis="y")
     seven.set_impedance(30.0, 3.0, axis="rx")
     seven.set_admittance(0.5, 10.0, 1.0, axis="null")
-    with pytest.raises(kraken.KrakenError, match="impedance has no null-space task"):
+    with pytest.raises(kraken.KrakenError, match="the null space's spring is the same in impedance"):
         seven.set_impedance(10.0, 1.0, axis="null")
     with pytest.raises(kraken.CommandRefused, match="outside the allowed range"):
         seven.set_impedance(600.0, 3.0, axis="rotation")
@@ -330,3 +330,74 @@ def test_gains_are_set_per_axis_where_the_arm_controls_them(lab: kraken.Robot) -
         two.set_admittance(0.1, 4.0, 1.0, axis="rotation")
     with pytest.raises(kraken.KrakenError, match="unknown axis 'elbow'|unknown axis \"elbow\""):
         two.set_impedance(10.0, 1.0, axis="elbow")
+
+
+def test_force_feedforward_removes_the_position_loops_own_compliance(lab: kraken.Robot) -> None:
+    """A soft position loop (Kp 20 N·m/rad) bends under the push the admittance yields to:
+    the tool moves by F / K plus J Kp^-1 J^T F (a second formulation, from the Jacobian).
+    With the load fed forward to the motors it moves by F / K alone."""
+    stiffness, kp, push = 30.0, 20.0, np.array([0.0, 0.3, 0.0])
+    j = lab.jacobian(HORIZONTAL)[:3]
+    bend = j @ j.T @ push / kp
+    assert bend[1] > 0.1 * push[1] / stiffness  # the loop's share is large enough to see
+    for share, expect in [(0.0, push / stiffness + bend), (1.0, push / stiffness)]:
+        loop = Loop(lab, HORIZONTAL, kp=kp, stiffness=stiffness, force_feedforward=share)
+        loop.sim = kraken.SimArm(lab, q0=HORIZONTAL, seed=5, friction=False)
+        loop.run(0.5)
+        loop.ctrl.start("cartesian_admittance")
+        loop.run(0.5)
+        before = loop.tool()
+        loop.sim.push(push)
+        loop.run(4.0)
+        moved = loop.tool() - before
+        assert loop.ctrl.faults == [], loop.ctrl.first_fault
+        assert moved[1] == pytest.approx(expect[1], rel=0.05), (share, moved, expect)
+    with pytest.raises(kraken.KrakenError, match="force_feedforward is 1.5"):
+        kraken.Controller(lab, force_feedforward=1.5)
+
+
+def test_the_sample_carries_the_manipulability(lab: kraken.Robot) -> None:
+    """The lab arm's tool position: the product of the singular values of its linear
+    Jacobian (numpy's SVD, a second formulation) at the measured joints; zero stretched."""
+    for q0 in (HORIZONTAL, [0.4, 0.8], [0.0, 0.0]):
+        loop = Loop(lab, q0)
+        loop.run(0.1)
+        s = loop.ctrl.sample
+        expect = np.prod(np.linalg.svd(lab.jacobian(s["q"])[:3], compute_uv=False))
+        assert s["manipulability"] == pytest.approx(expect, rel=1e-9, abs=1e-12), q0
+    assert s["manipulability"] < 1e-6
+
+
+def test_a_payload_the_model_carries_is_not_felt(lab: kraken.Robot) -> None:
+    """The simulated arm picks up 0.2 kg at the tool: untold, the estimate reads its weight
+    (-m g along z); told with ``set_payload`` (``com`` as a Fortran-ordered float32 array, any
+    array numpy users pass), it reads nothing; impossible payloads are refused."""
+    weight = 0.2 * 9.80665
+
+    def felt(tell: bool) -> float:
+        loop = Loop(lab, HORIZONTAL)
+        loop.run(0.5)
+        loop.ctrl.start("position")
+        loop.run(0.5)
+        before = loop.ctrl.sample["tool_force"][2]
+        com = np.asfortranarray(np.array([[0.02, 0.0, 0.0]], dtype=np.float32))[0]
+        loop.sim.set_payload(0.2, com=com, radius=0.02)
+        if tell:
+            loop.ctrl.set_payload(0.2, com=com, radius=0.02)
+            mass, c, r = loop.ctrl.payload
+            assert mass == 0.2 and r == 0.02 and c == pytest.approx([0.02, 0.0, 0.0])
+        forces = []
+        loop.run(1.0, lambda: forces.append(loop.ctrl.sample["tool_force"][2]))
+        return float(np.mean(forces[-250:])) - before
+
+    assert felt(False) == pytest.approx(-weight, rel=0.05)
+    assert abs(felt(True)) < 0.02
+    ctrl = kraken.Controller(lab)
+    for bad, match in [(-1.0, "negative"), (50.0, "rated"), (float("nan"), "finite")]:
+        with pytest.raises(kraken.CommandRefused, match=match):
+            ctrl.set_payload(bad)
+    with pytest.raises(kraken.CommandRefused, match="tool point"):
+        ctrl.set_payload(1.0, com=[0.0, 0.0, 3.0])
+    with pytest.raises(kraken.KrakenError, match="com"):
+        ctrl.set_payload(1.0, com=[0.0, 0.0])
+    assert ctrl.payload[0] == 0.0

@@ -49,6 +49,10 @@ def expected(k: int) -> dict:
         "soft_limited": 0b10 if 400 <= k < 500 else 0,
         "warnings": 1 if k >= 950 else 0,
         "unexplained": (k % 100) / 100.0,
+        "manipulability": 0.05 + (k % 50) / 1000.0,
+        "gripper_width": 0.08 - (k % 80) / 2000.0,
+        "gripper_force": float(k % 40),
+        "gripper_state": k % 6,
         "wake_late_ns": 1000 + k % 50,
         "compute_ns": 20_000 + 3 * k,
         "period_ns": 1_999_997 + k % 7,
@@ -209,6 +213,10 @@ def test_every_field_of_every_topic(log_path: Path) -> None:
                     "contact_link",
                     "contact_point",
                     "contact_force",
+                    "manipulability",
+                    "gripper_width",
+                    "gripper_force",
+                    "gripper_state",
                 ):
                     assert getattr(msg, field) == e[field], (k, field)
                 assert msg.acceleration == e["qdd"]

@@ -53,7 +53,16 @@ def check_against_formulas(log: dict, count: int) -> None:
     assert np.array_equal(c["tool_force"], [x["tool_force"] for x in e])
     assert np.array_equal(c["volts"], [x["volts"] for x in e])
     assert np.array_equal(c["acceleration"], [x["qdd"] for x in e])
-    for field in ("contact_state", "contact_link", "contact_point", "contact_force"):
+    for field in (
+        "contact_state",
+        "contact_link",
+        "contact_point",
+        "contact_force",
+        "manipulability",
+        "gripper_width",
+        "gripper_force",
+        "gripper_state",
+    ):
         assert np.array_equal(c[field], [x[field] for x in e]), field
 
 
@@ -120,4 +129,4 @@ def test_every_sample_field_is_where_sample_fields_says(sample_log: Path) -> Non
             formula = key if f["name"] == "timing" else f["name"]
             assert np.array_equal(log[topic][key], [x[formula] for x in e]), (f["name"], topic, key)
             checked.add(f["name"])
-    assert names - checked == {"dof", "reserved"}
+    assert names - checked == {"dof"}

@@ -136,6 +136,8 @@ fn bench_cycle<const N: usize>(
             // Stiff enough that the push moves the command by a millimetre (the encoders stay).
             cfg.cartesian.stiffness = 5000.0;
             cfg.joint.stiffness = 5000.0;
+            // The whole law: the load fed forward too (its Jacobians at the measured joints).
+            cfg.force_feedforward = 1.0;
             let mut ctrl = Controller::new(chain.clone(), cfg).expect("lab config is valid");
             let mut reading: [f64; 6] = core::array::from_fn(|k| -w[k]);
             if located {
@@ -173,7 +175,69 @@ fn bench_cycle<const N: usize>(
     }
 }
 
+/// An IMU that reads a base at rest, a new sample every call.
+struct Imu(u32);
+impl ErrorType for Imu {
+    type Error = ErrorKind;
+}
+impl kraken_hal::BaseMotionSensor for Imu {
+    fn read_motion(&mut self) -> Result<kraken_hal::ImuSample, ErrorKind> {
+        self.0 = self.0.wrapping_add(1);
+        Ok(kraken_hal::ImuSample {
+            specific_force: [0.0, 0.0, kraken_dynamics::GRAVITY_EARTH],
+            angular_rate: [0.0; 3],
+            gravity: [0.0, 0.0, -kraken_dynamics::GRAVITY_EARTH],
+            water_velocity: Some([0.1, 0.0, 0.0]),
+            counter: self.0,
+        })
+    }
+}
+
+/// The 7-joint Cartesian admittance in air on a fixed base against the same arm in sea
+/// water on the moving-base cycle (its model with buoyancy, added mass and drag, the base's
+/// motion from the IMU), in one run.
+fn bench_water(c: &mut Criterion) {
+    let q = [0.1, 0.6, -0.2, 1.2, 0.3, -0.5, 0.2];
+    for wet in [false, true] {
+        let mut chain = models::kraken_7dof();
+        if wet {
+            chain.submerge(kraken_dynamics::Water::SEA, &models::kraken_7dof_geometry()).unwrap();
+        }
+        let scales = [EncoderScale::FHA8C_100; 7];
+        let counts: [i64; 7] = core::array::from_fn(|i| scales[i].counts(q[i]));
+        let z = JointVector::<7>::zeros();
+        let w = chain.base_wrench(&JointVector::from(q), &z, &z, &BaseMotion::EARTH);
+        let mut cfg = ControllerConfig::<7>::lab();
+        cfg.collision_force_n = 1e9;
+        cfg.cartesian.stiffness = 5000.0;
+        cfg.force_feedforward = 1.0;
+        let mut ctrl = Controller::new(chain, cfg).expect("lab config is valid");
+        let mut sensor = Sensor { reading: core::array::from_fn(|k| -w[k]), counter: 0 };
+        let mut enc = Enc { counts, scales, k: 0 };
+        let mut drives = Drives(false);
+        let mut imu = Imu(0);
+        let mut step = |ctrl: &mut Controller<7>| {
+            if wet {
+                ctrl.step_on_moving_base(&mut sensor, &mut enc, &mut drives, &mut imu, 0)
+            } else {
+                ctrl.step(&mut sensor, &mut enc, &mut drives, 0)
+            }
+        };
+        for _ in 0..300 {
+            step(&mut ctrl);
+        }
+        assert_eq!(ctrl.phase(), Phase::Ready, "{:?}", ctrl.supervisor().first());
+        ctrl.command(Command::Start { mode: Mode::CartesianAdmittance, trajectory: None }).unwrap();
+        let label = if wet { "kraken_7dof_sea_moving_base" } else { "kraken_7dof_air_fixed_base" };
+        c.bench_with_input(BenchmarkId::new("cycle_cartesian_admittance_water", label), &(), |b, ()| {
+            b.iter(|| black_box(step(&mut ctrl)))
+        });
+        assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
+    }
+}
+
 fn benches(c: &mut Criterion) {
+    bench_water(c);
     bench_cycle(c, "lab_2dof", models::lab_2dof(), models::lab_2dof_geometry(), [0.0, 1.5]);
     bench_cycle(
         c,

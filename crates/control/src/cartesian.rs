@@ -9,7 +9,7 @@
 //! impedance with the same stiffness hold the same orientation under the same moment.
 
 use core::str::FromStr;
-use kraken_dynamics::{JointVector, Vec3};
+use kraken_dynamics::{JointVector, ToolKinematics, Vec3};
 use nalgebra::{Rotation3, SMatrix, SVector};
 
 /// The directions of the tool the Cartesian admittance and impedance control.
@@ -221,6 +221,26 @@ pub fn manipulability<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>) ->
     jjt.cholesky().map_or(0.0, |c| c.l_dirty().diagonal().iter().product())
 }
 
+/// The manipulability of the tool's directions `axes` controls (the pose, or the
+/// position: `Auto` resolved by the caller counts as the position): the product of the
+/// singular values of their Jacobian, `sqrt(det(J Jᵀ))`, or `sqrt(det(Jᵀ J))` for an arm of
+/// fewer joints than directions (the lab arm's 2 joints move its tool in a plane: the area
+/// its joints' unit rates sweep, `l1 l2 |sin q2|`-like).
+pub fn task_manipulability<const N: usize>(tool: &ToolKinematics<N>, axes: CartesianAxes) -> f64 {
+    fn of<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>) -> f64 {
+        if N >= R {
+            manipulability(j)
+        } else {
+            let jtj = j.transpose() * j + SMatrix::<f64, N, N>::identity() * 1e-300;
+            jtj.cholesky().map_or(0.0, |c| c.l_dirty().diagonal().iter().product())
+        }
+    }
+    match axes {
+        CartesianAxes::Pose => of(&tool.jacobian),
+        CartesianAxes::Translation | CartesianAxes::Auto => of(&tool.linear_jacobian()),
+    }
+}
+
 /// Manipulability of the tool's pose below which the step's damping grows (the 7-joint
 /// arm has 0.06 in its usual poses, 0.01 with the elbow 0.2 rad from straight).
 pub const MANIPULABILITY_THRESHOLD: f64 = 0.01;
@@ -289,6 +309,30 @@ mod tests {
         assert_eq!(singular_damping(1.0), DLS_DAMPING);
         assert!((singular_damping(0.0) - DLS_DAMPING - SINGULAR_DAMPING.powi(2)).abs() < 1e-15);
         assert!(singular_damping(0.5 * MANIPULABILITY_THRESHOLD) < singular_damping(0.0));
+    }
+
+    /// The lab arm (2 joints, its tool's position): the product of the linear Jacobian's two
+    /// singular values, `l1 l2 |sin q2|` for its planar pair of links (checked against an
+    /// SVD, and against the closed form's ratio between two elbow angles); zero stretched.
+    /// The 7-joint arm's pose: its 6 x 7 Jacobian's six singular values.
+    #[test]
+    fn task_manipulability_is_the_product_of_the_controlled_singular_values() {
+        let lab = kraken_dynamics::models::lab_2dof();
+        let at = |q: [f64; 2]| {
+            task_manipulability(&lab.tool_kinematics(&JointVector::from(q)), CartesianAxes::Auto)
+        };
+        let q = [0.3, 1.0];
+        let s =
+            lab.tool_kinematics(&JointVector::from(q)).linear_jacobian().svd(false, false).singular_values;
+        assert!((at(q) - s[0] * s[1]).abs() < 1e-12 && at(q) > 1e-3, "{}", at(q));
+        let ratio = at([0.3, 0.5]) / at([0.3, 1.0]);
+        assert!((ratio - 0.5f64.sin() / 1.0f64.sin()).abs() < 1e-9, "{ratio}");
+        assert!(at([0.3, 0.0]) < 1e-9);
+        let arm = kraken_dynamics::models::kraken_7dof();
+        let q = JointVector::<7>::from([0.1, 0.6, -0.2, 1.2, 0.3, -0.5, 0.2]);
+        let tool = arm.tool_kinematics(&q);
+        let s = tool.jacobian.svd(false, false).singular_values;
+        assert!((task_manipulability(&tool, CartesianAxes::Pose) - s.iter().product::<f64>()).abs() < 1e-12);
     }
 
     #[test]

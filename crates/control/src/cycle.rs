@@ -24,15 +24,23 @@ use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
 use crate::impedance::LiveImpedance;
 pub use crate::impedance::{ImpedanceLimits, ImpedanceParams};
 use crate::interaction::{Anchor, DISTAL_RETURN_S, InteractionPoint, REANCHOR_M};
+use crate::payload::{Payload, PayloadError};
 
 /// Time constant (s) with which the command follows the null space's reference within the
 /// null space (a posture far from the start is approached, not jumped to).
 pub const NULL_RETURN_S: f64 = 0.05;
+
+/// Weight of a joint held at the edge of its limit zone in the null-space step, against 1
+/// for the others ([`ControllerConfig::null_limit_zone_rad`]): it keeps its edge to within
+/// about 1 % of what the posture asks of it.
+pub const LIMIT_WEIGHT: f64 = 100.0;
+use crate::base_motion::{BaseMotionConfig, BaseMotionFilter};
 use crate::safety::{ClearRefused, Fault, FaultSet, Heartbeat, StopCategory, Supervisor};
 use crate::stop::{Stop, StopConfig, StopOutput};
 use crate::trajectory::{Setpoint, Trajectory};
 use kraken_dynamics::geometry::{Geometry, GeometryError};
 use kraken_dynamics::{BaseMotion, Chain, Jacobian, JointVector, Pose, ToolKinematics, Vec3, Wrench};
+use kraken_hal::imu::{BaseMotionSensor, ImuSample};
 use kraken_hal::lowpass::TwoPole;
 use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, ForceTorqueSensor, MotorDrives};
 use nalgebra::{Rotation3, SVector};
@@ -195,8 +203,11 @@ pub struct ControllerConfig<const N: usize> {
     pub force_filter_hz: f64,
     /// Pose of the F/T sensor in the base frame.
     pub sensor_in_base: Pose,
-    /// Gravity and base motion the model assumes.
+    /// Gravity and base motion the model assumes on a fixed base ([`Controller::step`]);
+    /// on a moving base ([`Controller::step_on_moving_base`]) the IMU's estimate replaces it.
     pub base: BaseMotion,
+    /// What an IMU sample on a moving base must satisfy.
+    pub imu: BaseMotionConfig,
     /// Cartesian admittance per translational axis (kg, N/m, damping ratio).
     pub cartesian: AxisParams,
     /// Cartesian admittance per rotational axis (kg·m², N·m/rad, damping ratio), where the
@@ -213,8 +224,20 @@ pub struct ControllerConfig<const N: usize> {
     pub null_space: AxisParams,
     /// The posture the null space returns to (rad); `None`: the trajectory's own joints.
     pub posture: Option<[f64; N]>,
+    /// Joint-limit avoidance in the null space (rad): its reference keeps every joint this
+    /// far inside its soft limits (at most to the middle of a narrow joint), so where the tool's task leaves a joint free the null
+    /// space moves it out of this zone (and a push there stops at its edge) before the
+    /// soft limit's clamp is needed; 0 turns it off.
+    pub null_limit_zone_rad: f64,
     /// Joint admittance per joint.
     pub joint: AxisParams,
+    /// Share (0 to 1) of the load the admittance yields to that is fed forward to the
+    /// motors as `-Jᵀ W` (joint admittance: its external joint torques), so the position
+    /// loop does not bend under it: at 1 the tool moves by the admittance's `F / K` alone,
+    /// at 0 (the thesis' law, the default) by that plus the loop's own compliance
+    /// `J Kp⁻¹ Jᵀ F`, which a light lab arm makes negligible and the 7-joint arm's lever
+    /// arms do not (3 mm and 6 mrad on 2 cm under 10 N with the lab's gains).
+    pub force_feedforward: f64,
     /// Allowed admittance parameters and their rate of change.
     pub admittance_limits: AdmittanceLimits,
     /// Locate contacts with the external joint torques too (the model's joint torques less
@@ -232,6 +255,9 @@ pub struct ControllerConfig<const N: usize> {
     pub impedance_limits: ImpedanceLimits,
     /// External tool force that trips the collision reflex (N).
     pub collision_force_n: f64,
+    /// Heaviest payload [`Command::SetPayload`] accepts (kg): what the arm is rated to
+    /// hold (the 7-joint model's limits assume 5 kg at full reach).
+    pub max_payload_kg: f64,
     /// Largest encoder step in one period (rad) before it is a jump.
     pub max_encoder_step_rad: f64,
     /// Cycles later than half a period, in a row, before it is an overrun fault.
@@ -291,18 +317,22 @@ impl<const N: usize> ControllerConfig<N> {
             force_filter_hz: 8.0,
             sensor_in_base: Pose::identity(),
             base: BaseMotion::EARTH,
+            imu: BaseMotionConfig::ROV,
             cartesian: axis,
             rotational: AxisParams { mass: 0.05, stiffness: 5.0, damping_ratio: 1.0 },
             cartesian_axes: CartesianAxes::Auto,
             null_space: AxisParams { mass: 0.5, stiffness: 20.0, damping_ratio: 1.0 },
             posture: None,
+            null_limit_zone_rad: 0.2,
             joint: axis,
+            force_feedforward: 0.0,
             admittance_limits: AdmittanceLimits::DEFAULT,
             contact_joint_torques: true,
             interaction: InteractionPoint::Tool,
             impedance: ImpedanceParams::uniform(300.0, 30.0, 20.0, 2.0, 1.0),
             impedance_limits: ImpedanceLimits::DEFAULT,
             collision_force_n: 40.0,
+            max_payload_kg: 5.0,
             max_encoder_step_rad: 0.05,
             max_late_cycles: 5,
             max_stall_periods: 10,
@@ -406,6 +436,10 @@ pub enum Command<const N: usize> {
     /// The operator station is there (accepted in every phase; see
     /// [`ControllerConfig::heartbeat`]).
     Heartbeat,
+    /// What the gripper holds from now on ([`crate::payload`]; any phase): the model's last
+    /// link carries it, so the estimator does not read its weight as an external force.
+    /// [`Payload::NONE`] when it is put down.
+    SetPayload(Payload),
 }
 
 /// Why a command was refused (nothing changed).
@@ -432,6 +466,8 @@ pub enum CommandError {
     NoSurface,
     /// A rotational gain for an arm that controls its tool's position only (its joints).
     NoOrientation(usize),
+    /// A payload the arm cannot hold, or not a physical one.
+    Payload(PayloadError),
 }
 
 impl core::error::Error for CommandError {
@@ -439,6 +475,7 @@ impl core::error::Error for CommandError {
         match self {
             Self::Invalid(e) => Some(e),
             Self::Clear(e) => Some(e),
+            Self::Payload(e) => Some(e),
             _ => None,
         }
     }
@@ -453,6 +490,7 @@ impl core::fmt::Display for CommandError {
                 write!(f, "set-point of joint {} is outside its limits or not finite", j + 1)
             }
             Self::Clear(e) => write!(f, "cannot clear: {e}"),
+            Self::Payload(e) => write!(f, "{e}"),
             Self::NoOrientation(dof) => write!(
                 f,
                 "this arm controls its tool's position only ({dof} joints): it has no rotational axis to set"
@@ -507,6 +545,10 @@ pub struct CycleSample<const N: usize> {
     pub stop: Option<StopCategory>,
     /// Joints held at a soft limit this cycle, bit `j` for joint `j`.
     pub soft_limited: u32,
+    /// The manipulability of the tool's controlled directions at the measured joints
+    /// ([`crate::cartesian::task_manipulability`]): zero at a singularity (m³ and rad³ for
+    /// the pose; m², m³ for the position of an arm of 2, 3 or more joints).
+    pub manipulability: f64,
     /// Where the arm is touched ([`Controller::set_surface`]): located from the external
     /// wrench low-passed like the tool force, in ready and running.
     pub contact: Contact,
@@ -562,6 +604,10 @@ pub struct Controller<const N: usize> {
     /// must use the arm's actual motion (a commanded acceleration turns the inertia
     /// compensation into positive feedback when the virtual mass is below the arm's).
     model_estimator: JointEstimator<N>,
+    /// The base's motion the model uses this cycle: the configured one, or the IMU's.
+    base: BaseMotion,
+    /// The IMU's samples to the base's motion (on a moving base).
+    base_filter: BaseMotionFilter,
     /// Low-pass of the tool force and joint torques fed to the admittance and the reflex.
     force_filter: LowPass<3>,
     /// The external wrench for the contact locator, low-passed like the tool force.
@@ -601,6 +647,10 @@ pub struct Controller<const N: usize> {
     /// A mode started under the heartbeat's watch and not yet stopped or cleared: its loss
     /// is a fault.
     operator_armed: bool,
+    /// The model's last link as configured, before any payload.
+    unloaded_last: kraken_dynamics::RigidInertia,
+    /// What the model's last link carries besides.
+    payload: Payload,
 }
 
 impl<const N: usize> Controller<N> {
@@ -627,6 +677,25 @@ impl<const N: usize> Controller<N> {
         if cfg.cartesian_axes.resolve(chain.dof()) == CartesianAxes::Pose && chain.dof() < 6 {
             return Err(ParamError::Setting("cartesian_axes (the tool's pose needs 6 joints or more)"));
         }
+        if let Some(posture) = cfg.posture
+            && !chain
+                .joints()
+                .iter()
+                .zip(posture)
+                .all(|(j, q)| (j.limits.lower + m..=j.limits.upper - m).contains(&q))
+        {
+            return Err(ParamError::Setting("posture (every joint within its soft limits)"));
+        }
+        let zone = cfg.null_limit_zone_rad;
+        if !(zone.is_finite() && zone >= 0.0) {
+            return Err(ParamError::Setting("null_limit_zone_rad (0 or more)"));
+        }
+        if !(cfg.max_payload_kg.is_finite() && cfg.max_payload_kg >= 0.0) {
+            return Err(ParamError::Setting("max_payload_kg (0 or more)"));
+        }
+        if !(0.0..=1.0).contains(&cfg.force_feedforward) {
+            return Err(ParamError::Setting("force_feedforward (a share, 0 to 1)"));
+        }
         if let Some(h) = cfg.heartbeat
             && !(h.timeout_s.is_finite() && h.timeout_s > 0.0)
         {
@@ -635,6 +704,8 @@ impl<const N: usize> Controller<N> {
         Ok(Self {
             estimator: JointEstimator::new(cfg.dt_s, cfg.estimator_bandwidth_hz),
             model_estimator: JointEstimator::new(cfg.dt_s, cfg.model_bandwidth_hz),
+            base: cfg.base,
+            base_filter: BaseMotionFilter::new(cfg.imu, cfg.dt_s, cfg.model_bandwidth_hz),
             force_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             contact_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             locator: None,
@@ -673,6 +744,8 @@ impl<const N: usize> Controller<N> {
             soft_limited: 0,
             last_heartbeat_s: None,
             operator_armed: false,
+            unloaded_last: chain.links().last().map_or(kraken_dynamics::RigidInertia::ZERO, |l| l.inertia),
+            payload: Payload::NONE,
             chain,
             cfg,
         })
@@ -692,6 +765,13 @@ impl<const N: usize> Controller<N> {
     /// The phase.
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// True once a tare has completed since the start (a clear then returns to ready). A
+    /// tare may complete in the very cycle a fault trips: the phase then goes from tare to
+    /// fault, and the bias it found stands.
+    pub fn tared(&self) -> bool {
+        self.tared
     }
 
     /// The supervisor (latched faults and the first of them).
@@ -778,6 +858,7 @@ impl<const N: usize> Controller<N> {
             return Err(CommandError::NoOrientation(self.chain.dof()));
         }
         match (cmd, self.phase) {
+            (Command::SetPayload(p), _) => self.set_payload(p),
             (Command::Tare, Phase::Ready | Phase::Running(_)) => {
                 self.begin_tare();
                 Ok(())
@@ -897,6 +978,25 @@ impl<const N: usize> Controller<N> {
     }
 
     /// A heartbeat younger than the configured timeout (false without a heartbeat setting).
+    /// The payload the model carries now.
+    pub fn payload(&self) -> Payload {
+        self.payload
+    }
+
+    /// Carry `p` on the model's last link from now on, checked first.
+    fn set_payload(&mut self, p: Payload) -> Result<(), CommandError> {
+        p.check(self.cfg.max_payload_kg).map_err(CommandError::Payload)?;
+        let Some(last) = self.chain.dof().checked_sub(1) else {
+            return Err(CommandError::NotAllowed(self.phase));
+        };
+        let held = self.unloaded_last.combined(&p.inertia_in_link(self.chain.tool()));
+        self.chain
+            .set_link_inertia(last, held)
+            .map_err(|_| CommandError::Payload(PayloadError::NotFinite))?;
+        self.payload = p;
+        Ok(())
+    }
+
     fn operator_present(&self) -> bool {
         match (self.cfg.heartbeat, self.last_heartbeat_s) {
             (Some(h), Some(t)) => self.time_s - t <= h.timeout_s,
@@ -982,8 +1082,9 @@ impl<const N: usize> Controller<N> {
         self.stop.as_ref().filter(|_| self.phase == Phase::Fault).map(Stop::category)
     }
 
-    /// One cycle: read, estimate, supervise, control, command. `late_us` is how late the
-    /// runtime woke for this cycle (a simulator may inject lateness).
+    /// One cycle on a fixed base (the configured [`ControllerConfig::base`]): read,
+    /// estimate, supervise, control, command. `late_us` is how late the runtime woke for
+    /// this cycle (a simulator may inject lateness).
     pub fn step<S, E, D>(
         &mut self,
         sensor: &mut S,
@@ -996,10 +1097,58 @@ impl<const N: usize> Controller<N> {
         E: Encoders<N>,
         D: MotorDrives<N>,
     {
+        self.step_with(sensor, encoders, drives, None, late_us)
+    }
+
+    /// One cycle on a moving base (an ROV): as [`Controller::step`], with the base's motion
+    /// and gravity from `imu` in the model the cycle subtracts. An IMU that fails, stops or
+    /// reads an impossible motion trips [`Fault::BaseMotionLost`] (a stop 2: force sensing
+    /// is lost, the position loop holds on the last good estimate).
+    pub fn step_on_moving_base<S, E, D, I>(
+        &mut self,
+        sensor: &mut S,
+        encoders: &mut E,
+        drives: &mut D,
+        imu: &mut I,
+        late_us: u32,
+    ) -> CycleSample<N>
+    where
+        S: ForceTorqueSensor,
+        E: Encoders<N>,
+        D: MotorDrives<N>,
+        I: BaseMotionSensor,
+    {
+        let mut read = || imu.read_motion().map_err(|e| e.kind());
+        self.step_with(sensor, encoders, drives, Some(&mut read), late_us)
+    }
+
+    /// The base's motion from the IMU's sample, if the base moves.
+    fn read_base(&mut self, imu: Option<&mut dyn FnMut() -> Result<ImuSample, ErrorKind>>) {
+        let Some(read) = imu else { return };
+        match self.base_filter.update(read()) {
+            Ok(m) => self.base = m,
+            Err(e) => self.trip_caused(Fault::BaseMotionLost, None, Some(e.kind())),
+        }
+    }
+
+    fn step_with<S, E, D>(
+        &mut self,
+        sensor: &mut S,
+        encoders: &mut E,
+        drives: &mut D,
+        imu: Option<&mut dyn FnMut() -> Result<ImuSample, ErrorKind>>,
+        late_us: u32,
+    ) -> CycleSample<N>
+    where
+        S: ForceTorqueSensor,
+        E: Encoders<N>,
+        D: MotorDrives<N>,
+    {
         self.time_s += self.cfg.dt_s;
         self.soft_limited = 0;
         self.supervisor.begin_cycle();
         self.supervise_timing(late_us);
+        self.read_base(imu);
         let measured = self.read_joints(encoders);
         let st = self.estimator.state();
         let (q, qd) = (JointVector::from(st.q), JointVector::from(st.qd));
@@ -1039,6 +1188,7 @@ impl<const N: usize> Controller<N> {
             faults: self.supervisor.latched(),
             stop: self.stop_category(),
             soft_limited: self.soft_limited,
+            manipulability: crate::cartesian::task_manipulability(&tool, self.axes),
             contact,
         }
     }
@@ -1245,7 +1395,7 @@ impl<const N: usize> Controller<N> {
             &JointVector::from(m.qd),
             &JointVector::from(m.qdd),
             &reading.wrench,
-            &self.cfg.base,
+            &self.base,
         );
         for (s, r) in self.tare_sum.iter_mut().zip(unexplained.iter()) {
             *s += r;
@@ -1278,8 +1428,7 @@ impl<const N: usize> Controller<N> {
         }
         let m = self.model_estimator.state();
         let (mqd, mqdd) = (JointVector::from(m.qd), JointVector::from(m.qdd));
-        let mut e =
-            self.external.estimate(&self.chain, q, &mqd, &mqdd, tool, &reading.wrench, &self.cfg.base);
+        let mut e = self.external.estimate(&self.chain, q, &mqd, &mqdd, tool, &reading.wrench, &self.base);
         let f = self.force_filter.update(&[e.tool_force.x, e.tool_force.y, e.tool_force.z]);
         e.tool_force = Vec3::from(f);
         e.tau_ext = JointVector::from(self.torque_filter.update(&core::array::from_fn(|j| e.tau_ext[j])));
@@ -1395,7 +1544,7 @@ impl<const N: usize> Controller<N> {
     /// PD with gravity compensation: `tau = Kp (q_d - q) + Kd (qd_d - qd) + g(q)`.
     fn pd(&self, sp: &Setpoint<N>, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
         let mut tau = if self.cfg.gravity_compensation {
-            self.chain.gravity_torques(q, &self.cfg.base.gravity)
+            self.chain.gravity_torques(q, &self.base.gravity)
         } else {
             JointVector::zeros()
         };
@@ -1494,7 +1643,7 @@ impl<const N: usize> Controller<N> {
                 self.q_cmd = JointVector::from_fn(|j, _| sp.q[j] + x[j]);
                 self.qd_cmd = JointVector::from_fn(|j, _| sp.qd[j] + xd[j]);
                 self.qdd_cmd = JointVector::from_fn(|j, _| sp.qdd[j] + xdd[j]);
-                self.track_within_soft_limits(q, qd)
+                self.track_within_soft_limits(q, qd) - est.tau_ext * self.cfg.force_feedforward
             }
             Mode::CartesianAdmittance => {
                 // The anchor's target: where the trajectory puts it plus the admittance
@@ -1552,9 +1701,37 @@ impl<const N: usize> Controller<N> {
                         let tau = null * self.proximal_push_torques(q, contact);
                         let (z, zd, _) = self.null.step(&core::array::from_fn(|i| tau[i]), dt);
                         let posture = self.cfg.posture.unwrap_or(sp.q);
-                        let reference = JointVector::from_fn(|i, _| posture[i] + z[i]);
+                        // Joint-limit avoidance: the reference stays out of each joint's
+                        // zone inside its soft limits (at most half the soft range: the
+                        // middle of a narrow joint), and a joint held at the zone's edge
+                        // weighs LIMIT_WEIGHT times the others in the null-space step (the
+                        // weighted least-squares motion in the null space toward the
+                        // reference; with equal weights the projection): the others give way.
+                        let mut weight = JointVector::<N>::from_element(1.0);
+                        let reference = JointVector::from_fn(|i, _| {
+                            let (lower, upper) = self.soft_bounds(i);
+                            let zone = self.cfg.null_limit_zone_rad.min(0.5 * (upper - lower));
+                            let wanted = posture[i] + z[i];
+                            let r = wanted.clamp(lower + zone, upper - zone);
+                            if r != wanted {
+                                weight[i] = LIMIT_WEIGHT;
+                            }
+                            r
+                        });
                         let back = 1.0 - libm::exp(-dt / NULL_RETURN_S);
-                        self.q_cmd += null * (reference - self.q_cmd) * back;
+                        let e = reference - self.q_cmd;
+                        let step = if weight.iter().all(|&w| w == 1.0) {
+                            null * e
+                        } else {
+                            // min (e - s)ᵀ W (e - s) with J s = 0: s = (I - W⁻¹Jᵀ(J W⁻¹ Jᵀ)⁻¹ J) e,
+                            // damped as the projector.
+                            let w_inv =
+                                nalgebra::SMatrix::<f64, N, N>::from_diagonal(&weight.map(|w| 1.0 / w));
+                            let jw = w_inv * j.transpose();
+                            let a = j * jw + nalgebra::Matrix6::identity() * crate::cartesian::DLS_DAMPING;
+                            a.cholesky().map_or(null * e, |c| e - jw * c.solve(&(j * e)))
+                        };
+                        self.q_cmd += step * back;
                         qd_cmd += null * JointVector::from(zd);
                     }
                 }
@@ -1567,7 +1744,15 @@ impl<const N: usize> Controller<N> {
                 self.qdd_cmd = (qd_cmd - self.qd_cmd) / dt;
                 self.qd_cmd = qd_cmd;
                 // The clamp acts on the integrated command itself: no wind-up past the limit.
-                self.track_within_soft_limits(q, qd)
+                let tau = self.track_within_soft_limits(q, qd);
+                if self.cfg.force_feedforward > 0.0 {
+                    let here =
+                        if self.anchor == Anchor::tool(&self.chain) { *tool } else { at(&self.chain, q) };
+                    let load = self.yielded_torques(&here, &force, &moment, q, contact);
+                    tau - load * self.cfg.force_feedforward
+                } else {
+                    tau
+                }
             }
             Mode::Impedance => {
                 // tau = g(q) + Jvᵀ (K (x_d - x) + D (xd_d - xd)) - D_joint qd at the anchor,
@@ -1595,15 +1780,58 @@ impl<const N: usize> Controller<N> {
                         p.rotational_stiffness[i] * e_r[i] + p.rotational_damping[i] * w_err[i]
                     });
                     tau += jw.transpose() * m;
+                    if self.redundant() {
+                        tau += self.null_space_impedance(&here, q, qd, &sp.q, contact, dt);
+                    }
                 }
                 // The joints past the anchor's link: the position loop holds their trajectory.
                 for j in link + 1..self.chain.dof() {
                     tau[j] += self.cfg.kp[j] * (sp.q[j] - q[j]) + self.cfg.kd[j] * (sp.qd[j] - qd[j]);
                 }
-                tau += self.chain.gravity_torques(q, &self.cfg.base.gravity);
+                tau += self.chain.gravity_torques(q, &self.base.gravity);
                 tau + self.soft_limit_push(q, qd)
             }
         }
+    }
+
+    /// Impedance's null space on a redundant arm: a joint-space spring and damper toward
+    /// the posture (each joint's kept out of its limit zone), `N (K (q_p - q) - D qd)` with
+    /// the null-space admittance's stiffness and damping per joint and the kinematic
+    /// projector `N = I - J⁺J` of the tool's Jacobian at the measured joints (symmetric, so
+    /// the same in torque space; not dynamically consistent: a little of it reaches the
+    /// tool, which the tool's own stiffness takes). With the load fed forward
+    /// ([`ControllerConfig::force_feedforward`]) the share of a push located before the last
+    /// link that the tool's task would feel, `(I - N) J_cᵀ F`, is cancelled: the tool holds
+    /// and the null space alone yields to it.
+    fn null_space_impedance(
+        &mut self,
+        here: &ToolKinematics<N>,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        trajectory_q: &[f64; N],
+        contact: &Contact,
+        dt: f64,
+    ) -> JointVector<N> {
+        // The gains ramp as in admittance (its state stays at rest: no force drives it).
+        self.null.step(&[0.0; N], dt);
+        let p = *self.null.params();
+        let j = &here.jacobian;
+        let jjt = j * j.transpose() + nalgebra::Matrix6::identity() * crate::cartesian::DLS_DAMPING;
+        let Some(c) = jjt.cholesky() else { return JointVector::zeros() };
+        let null = nalgebra::SMatrix::<f64, N, N>::identity() - j.transpose() * c.solve(j);
+        let posture = self.cfg.posture.unwrap_or(*trajectory_q);
+        let spring = JointVector::from_fn(|i, _| {
+            let (lower, upper) = self.soft_bounds(i);
+            let zone = self.cfg.null_limit_zone_rad.min(0.5 * (upper - lower));
+            let target = posture[i].clamp(lower + zone, upper - zone);
+            p[i].stiffness * (target - q[i]) - p[i].damping() * qd[i]
+        });
+        let mut tau = null * spring;
+        if self.cfg.force_feedforward > 0.0 {
+            let push = self.proximal_push_torques(q, contact);
+            tau -= (push - null * push) * self.cfg.force_feedforward;
+        }
+        tau
     }
 
     /// The joint torques of a push located before the last link, `J_cᵀ F` at the located
@@ -1618,6 +1846,28 @@ impl<const N: usize> Controller<N> {
         self.chain
             .point_jacobian(q, contact.link, &point)
             .map_or(JointVector::zeros(), |j| j.fixed_rows::<3>(0).transpose() * contact.force)
+    }
+
+    /// The joint torques of the load the Cartesian admittance yields to: its `force` and
+    /// `moment` at the anchor (`here`, at the measured joints) through the anchor's
+    /// Jacobian, plus, on a redundant arm, the push located before the last link that the
+    /// null space yields to.
+    fn yielded_torques(
+        &self,
+        here: &ToolKinematics<N>,
+        force: &[f64; 3],
+        moment: &[f64; 3],
+        q: &JointVector<N>,
+        contact: &Contact,
+    ) -> JointVector<N> {
+        let mut tau = here.linear_jacobian().transpose() * Vec3::from(*force);
+        if self.pose_at_anchor() {
+            tau += here.angular_jacobian().transpose() * Vec3::from(*moment);
+            if self.redundant() {
+                tau += self.proximal_push_torques(q, contact);
+            }
+        }
+        tau
     }
 
     /// More joints than the tool's pose needs: a null space to use.
@@ -1718,5 +1968,28 @@ mod tests {
         let names: [&str; 5] = core::array::from_fn(|i| phases[i].name());
         assert_eq!(names, ["init", "tare", "ready", "running", "fault"]);
         assert_eq!(Phase::name_of_code(9), "unknown");
+    }
+
+    /// A share fed forward outside 0..=1 (or NaN) and a posture past a soft limit are
+    /// refused by name; the edges are accepted.
+    #[test]
+    fn feedforward_share_and_posture_are_checked() {
+        let chain = kraken_dynamics::models::lab_2dof();
+        let with = |ff: f64, posture: Option<[f64; 2]>| {
+            let cfg = ControllerConfig { force_feedforward: ff, posture, ..ControllerConfig::<2>::lab() };
+            Controller::new(chain.clone(), cfg).map(|_| ())
+        };
+        assert_eq!(with(0.0, None), Ok(()));
+        assert_eq!(with(1.0, Some([0.0, 1.0])), Ok(()));
+        for ff in [-0.1, 1.01, f64::NAN] {
+            assert_eq!(with(ff, None), Err(ParamError::Setting("force_feedforward (a share, 0 to 1)")));
+        }
+        let upper = chain.joints()[1].limits.upper;
+        for bad in [upper, upper - 0.01, f64::NAN] {
+            assert_eq!(
+                with(0.0, Some([0.0, bad])),
+                Err(ParamError::Setting("posture (every joint within its soft limits)"))
+            );
+        }
     }
 }

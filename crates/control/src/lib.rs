@@ -4,13 +4,16 @@
 #![no_std]
 
 pub mod admittance;
+pub mod base_motion;
 pub mod cartesian;
 pub mod contact;
 pub mod cycle;
 pub mod estimate;
 pub mod external;
+pub mod gripper;
 pub mod impedance;
 pub mod interaction;
+pub mod payload;
 pub mod safety;
 pub mod stop;
 pub mod trajectory;
@@ -18,6 +21,7 @@ pub mod trajectory;
 pub use cartesian::CartesianAxes;
 pub use cycle::{Command, CommandError, Controller, ControllerConfig, CycleSample, Mode, Phase, UnknownMode};
 pub use interaction::InteractionPoint;
+pub use payload::Payload;
 pub use safety::{ClearRefused, Fault, FaultSet, StopCategory, Supervisor};
 pub use stop::StopConfig;
 

@@ -45,11 +45,14 @@ pub enum Fault {
     /// The operator station's heartbeat stopped while a mode ran (only when a heartbeat is
     /// required: [`Heartbeat`]).
     OperatorLost = 16,
+    /// The IMU on a moving base failed, stopped, or read a motion no ROV makes (NaN,
+    /// gravity of the wrong magnitude): the model no longer knows the base's motion.
+    BaseMotionLost = 17,
 }
 
 impl Fault {
     /// Every fault, in bit order.
-    pub const ALL: [Fault; 17] = [
+    pub const ALL: [Fault; 18] = [
         Self::PositionLimit,
         Self::VelocityLimit,
         Self::TorqueLimit,
@@ -67,6 +70,7 @@ impl Fault {
         Self::SensorImplausible,
         Self::EStop,
         Self::OperatorLost,
+        Self::BaseMotionLost,
     ];
 
     /// The stop this fault calls for.
@@ -101,6 +105,7 @@ impl Fault {
             | Self::SensorSaturated
             | Self::SensorFault
             | Self::SensorImplausible
+            | Self::BaseMotionLost
             | Self::Collision => StopCategory::Stop2,
         }
     }
@@ -134,6 +139,9 @@ impl Fault {
             Self::OperatorLost => {
                 "no operator heartbeat for `heartbeat_timeout_s` while a mode runs (`heartbeat = \"required\"` only)"
             }
+            Self::BaseMotionLost => {
+                "on a moving base, the IMU fails, its counter stops, or it reads NaN, gravity off 9.81 m/s² by more than `gravity_tolerance` or a motion beyond the limits of `ControllerConfig::imu` (kraken-ctl `[base]`; in init too)"
+            }
             Self::FollowingError => {
                 "a joint is more than `max_following_error_rad` from its command while the position loop runs (not in impedance, not at stop 0)"
             }
@@ -162,6 +170,7 @@ impl Fault {
             Self::FollowingError => "every joint is within the following-error bound of its command",
             Self::EStop => "the E-stop is released",
             Self::OperatorLost => "a heartbeat arrived within the timeout",
+            Self::BaseMotionLost => "the IMU gives a plausible sample",
         }
     }
 
@@ -185,6 +194,7 @@ impl Fault {
             Self::SensorImplausible => "sensor implausible",
             Self::EStop => "emergency stop",
             Self::OperatorLost => "operator lost",
+            Self::BaseMotionLost => "base motion lost",
         }
     }
 }

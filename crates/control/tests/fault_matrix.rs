@@ -9,10 +9,10 @@ use core::cell::{Cell, RefCell};
 use kraken_control::safety::Heartbeat;
 use kraken_control::{Command, Controller, ControllerConfig, Fault, Mode, Phase, StopCategory};
 use kraken_dynamics::{Chain, JointLimits, JointVector, models};
-use kraken_hal::sim::{SimArm, SimConfig, SimDrives, SimEncoders, SimSensor};
+use kraken_hal::sim::{ImuModel, SimArm, SimConfig, SimDrives, SimEncoders, SimImu, SimSensor};
 use kraken_hal::{
-    AxisMask, EncoderScale, Encoders, ErrorKind, ErrorType, FilterStage, ForceTorqueSensor, JointMask,
-    MotorDrives, StopInput, WrenchSample,
+    AxisMask, BaseMotionSensor, EncoderScale, Encoders, ErrorKind, ErrorType, FilterStage, ForceTorqueSensor,
+    ImuSample, JointMask, MotorDrives, StopInput, WrenchSample,
 };
 
 const DT: f64 = 0.002;
@@ -56,6 +56,8 @@ enum Inject {
     EStop,
     /// The operator station stops sending its heartbeat.
     OperatorSilent,
+    /// The base's IMU fails with this kind.
+    ImuError(ErrorKind),
 }
 
 struct Bench {
@@ -67,6 +69,19 @@ struct Bench {
 struct Enc<'a>(SimEncoders<'a, 2>, &'a Bench);
 struct Sensor<'a>(SimSensor<'a, 2>, &'a Bench);
 struct Drives<'a>(SimDrives<'a, 2>, &'a Bench);
+struct Imu<'a>(SimImu<'a, 2>, &'a Bench);
+
+impl ErrorType for Imu<'_> {
+    type Error = ErrorKind;
+}
+impl BaseMotionSensor for Imu<'_> {
+    fn read_motion(&mut self) -> Result<ImuSample, ErrorKind> {
+        if let Inject::ImuError(kind) = self.1.inject.get() {
+            return Err(kind);
+        }
+        self.0.read_motion().map_err(|e| kraken_hal::Error::kind(&e))
+    }
+}
 
 impl ErrorType for Enc<'_> {
     type Error = ErrorKind;
@@ -181,6 +196,7 @@ fn injection(f: Fault) -> Inject {
         Fault::FollowingError => Inject::DriveReversed,
         Fault::EStop => Inject::EStop,
         Fault::OperatorLost => Inject::OperatorSilent,
+        Fault::BaseMotionLost => Inject::ImuError(ErrorKind::Disconnected),
     }
 }
 
@@ -305,7 +321,9 @@ impl Arm {
         }
         let (s, e, d) = SimArm::handles(&self.sim);
         let (mut sensor, mut enc, mut drives) = (Sensor(s, bench), Enc(e, bench), Drives(d, bench));
-        self.ctrl.step(&mut sensor, &mut enc, &mut drives, late);
+        // The ROV's IMU on the lab's fixed base: the moving-base cycle, reading a base at rest.
+        let mut imu = Imu(SimArm::imu(&self.sim, ImuModel::MEMS), bench);
+        self.ctrl.step_on_moving_base(&mut sensor, &mut enc, &mut drives, &mut imu, late);
         self.sim.borrow_mut().advance(DT);
     }
 
@@ -501,7 +519,9 @@ proptest::proptest! {
         let mut arm = Arm::new();
         let (mut tared, mut cleared) = (false, true);
         let observe = |arm: &Arm, tared: &mut bool, cleared: &mut bool, last: Phase| {
-            if last == Phase::Tare && arm.ctrl.phase() == Phase::Ready {
+            // A tare completes from tare to ready, or in the very cycle a fault trips (from
+            // tare to fault, `Controller::tared` then saying so).
+            if last == Phase::Tare && (arm.ctrl.phase() == Phase::Ready || arm.ctrl.tared()) {
                 *tared = true;
             }
             if !arm.ctrl.supervisor().latched().is_empty() {

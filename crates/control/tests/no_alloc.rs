@@ -153,3 +153,52 @@ fn the_7_joint_pose_laws_allocate_nothing() {
     assert!(ctrl.supervisor().latched().is_empty(), "{:?}", ctrl.supervisor().first());
     assert_eq!(ctrl.cartesian_axes(), kraken_control::CartesianAxes::Pose);
 }
+
+/// The 7-joint arm in sea water on a heaving, rolling ROV, its model with the water and the
+/// IMU's base motion (the moving-base cycle), allocates nothing either.
+#[test]
+fn the_7_joint_arm_under_water_on_a_moving_base_allocates_nothing() {
+    assert_counting();
+    let mut chain = models::kraken_7dof();
+    chain.submerge(kraken_dynamics::Water::SEA, &models::kraken_7dof_geometry()).unwrap();
+    let mut cfg = SimConfig::new(chain.clone());
+    cfg.initial_q = [0.1, 0.6, -0.2, 1.2, 0.3, -0.5, 0.2];
+    cfg.world.base = Some(kraken_hal::sim::world::BaseProfile {
+        heave_m: 0.2,
+        heave_hz: 0.2,
+        roll_rad: 0.087,
+        roll_hz: 0.1,
+    });
+    cfg.world.current = Vec3::new(0.2, 0.0, 0.0);
+    let sized: [DriveModel; 7] =
+        core::array::from_fn(|j| DriveModel::SC610_FHA8C.sized_for(chain.joints()[j].limits.effort));
+    for (m, d) in cfg.motors.iter_mut().zip(&sized) {
+        m.drive = *d;
+    }
+    let sim = RefCell::new(SimArm::new(cfg));
+    let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
+    let mut ctrl_cfg = ControllerConfig::<7>::lab();
+    ctrl_cfg.drives = sized;
+    ctrl_cfg.collision_force_n = 1e6;
+    ctrl_cfg.cartesian =
+        kraken_control::admittance::AxisParams { mass: 5.0, stiffness: 500.0, damping_ratio: 1.0 };
+    let mut ctrl = Controller::new(chain, ctrl_cfg).unwrap();
+    let start = allocations();
+    let mut run = |ctrl: &mut Controller<7>, seconds: f64| {
+        for _ in 0..(seconds / 0.002) as usize {
+            let mut imu = SimArm::imu(&sim, kraken_hal::sim::ImuModel::MEMS_DVL);
+            std::hint::black_box(ctrl.step_on_moving_base(&mut sensor, &mut enc, &mut drives, &mut imu, 0));
+            sim.borrow_mut().advance(0.002);
+        }
+    };
+    run(&mut ctrl, 0.5);
+    for mode in [Mode::CartesianAdmittance, Mode::Impedance, Mode::Position] {
+        let started = ctrl.command(Command::Start { mode, trajectory: None });
+        assert!(started.is_ok(), "{mode:?}: {started:?}, {:?}", ctrl.supervisor().first());
+        run(&mut ctrl, 0.5);
+        assert!(ctrl.supervisor().latched().is_empty(), "{mode:?}: {:?}", ctrl.supervisor().first());
+        ctrl.command(Command::Stop).unwrap();
+        run(&mut ctrl, 0.1);
+    }
+    assert_eq!(allocations() - start, 0, "the cycle allocated");
+}

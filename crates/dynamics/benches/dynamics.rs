@@ -36,6 +36,7 @@ fn bench_chain<const N: usize, const P: usize>(c: &mut Criterion, label: &str, c
         angular_velocity: Vec3::new(0.01, -0.02, 0.03),
         angular_acceleration: Vec3::new(0.1, 0.0, -0.1),
         linear_acceleration: Vec3::new(0.2, 0.1, 0.0),
+        water_velocity: Vec3::zeros(),
     };
     let mut group = c.benchmark_group("dynamics");
     let mut k = 0usize;

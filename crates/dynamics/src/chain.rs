@@ -1,5 +1,6 @@
 //! The serial chain: joints, links, the tool, and the per-joint data the recursions use.
 
+use crate::hydro::{HydroError, LinkHydro, Water};
 use crate::inertia::{PARAMS_PER_LINK, SpatialInertia};
 use crate::name::{Name, NameTooLong};
 use crate::spatial::{Motion, Xform, skew};
@@ -392,6 +393,10 @@ pub struct Chain<const N: usize> {
     tool: Pose,
     base_name: Name,
     tool_name: Name,
+    /// The water the arm is in; `None` in air (every link's hydrodynamics ignored).
+    water: Option<Water>,
+    /// Per link: buoyancy, added mass, drag (used only in water).
+    hydro: [LinkHydro; N],
 }
 
 const EMPTY_JOINT: Joint = Joint {
@@ -434,6 +439,8 @@ impl<const N: usize> Chain<N> {
             tool: Pose::identity(),
             base_name: Name::EMPTY,
             tool_name: Name::EMPTY,
+            water: None,
+            hydro: [LinkHydro::NONE; N],
         }
     }
 
@@ -626,6 +633,65 @@ impl<const N: usize> Chain<N> {
     #[inline]
     pub(crate) fn cache(&self) -> &[JointCache] {
         &self.cache[..self.dof]
+    }
+
+    /// Put the arm in `water` (or, with `None`, take it out): from now on every algorithm
+    /// includes each link's [`LinkHydro`] ([`Chain::set_link_hydro`], none by default).
+    ///
+    /// # Errors
+    /// [`HydroError::BadDensity`] for a density that is not positive and finite; nothing
+    /// changes then.
+    pub fn set_water(&mut self, water: Option<Water>) -> Result<(), HydroError> {
+        if let Some(w) = &water
+            && !(w.density.is_finite() && w.density > 0.0)
+        {
+            return Err(HydroError::BadDensity);
+        }
+        self.water = water;
+        Ok(())
+    }
+
+    /// The water the arm is in, `None` in air.
+    pub fn water(&self) -> Option<&Water> {
+        self.water.as_ref()
+    }
+
+    /// Replace a link's hydrodynamics (see [`crate::hydro`]).
+    ///
+    /// # Errors
+    /// [`HydroError::NoSuchLink`], or what [`LinkHydro::check`] finds; nothing changes then.
+    pub fn set_link_hydro(&mut self, link: usize, hydro: LinkHydro) -> Result<(), HydroError> {
+        if link >= self.dof {
+            return Err(HydroError::NoSuchLink { link, dof: self.dof });
+        }
+        hydro.check()?;
+        self.hydro[link] = hydro;
+        Ok(())
+    }
+
+    /// The density and each link's hydrodynamics when the arm is in water.
+    #[inline]
+    pub(crate) fn wet(&self) -> Option<(f64, &[LinkHydro])> {
+        self.water.map(|w| (w.density, &self.hydro[..self.dof]))
+    }
+
+    /// Each link's hydrodynamics (`dof` entries), whether or not the arm is in water.
+    pub fn link_hydro(&self) -> &[LinkHydro] {
+        &self.hydro[..self.dof]
+    }
+
+    /// The arm in `water` with each link's hydrodynamics from its surface
+    /// ([`LinkHydro::from_geometry`] at the water's density).
+    ///
+    /// # Errors
+    /// As [`Chain::set_water`] and [`Chain::set_link_hydro`].
+    pub fn submerge(&mut self, water: Water, geometry: &crate::geometry::Geometry) -> Result<(), HydroError> {
+        self.set_water(Some(water))?;
+        let hydro = LinkHydro::from_geometry::<N>(geometry, water.density);
+        for (i, h) in hydro.iter().enumerate().take(self.dof) {
+            self.set_link_hydro(i, *h)?;
+        }
+        Ok(())
     }
 }
 

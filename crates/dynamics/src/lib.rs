@@ -9,6 +9,7 @@ mod chain;
 mod consistency;
 mod dh;
 pub mod geometry;
+pub mod hydro;
 mod inertia;
 mod kinematics;
 
@@ -32,6 +33,7 @@ pub mod urdf;
 pub use chain::{Chain, Friction, Joint, JointKind, JointLimits, LimitError, Link, ModelError};
 pub use consistency::{ConsistencyReport, LinkConsistency, Violation};
 pub use dh::{DhJoint, DhRow};
+pub use hydro::{HYDRO_PARAMS_PER_LINK, HydroError, LinkHydro, Water};
 pub use inertia::{PARAMS_PER_LINK, RigidInertia};
 pub use kinematics::ToolKinematics;
 pub use name::{Name, NameTooLong};

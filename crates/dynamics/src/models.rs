@@ -90,17 +90,30 @@ pub fn lab_2dof() -> Chain<2> {
     chain
 }
 
-/// The 7-joint arm's links: the housing of the next joint's motor (a cylinder on the next
-/// joint's axis, z of this link's frame, at its origin) plus a structural tube from this
-/// joint to the next. Masses in air, from electric ROV arms of this size (10-20 kg):
-/// (motor kg, motor radius m, motor length m, tube kg, tube radius m).
+/// The 7-joint arm's links: the housing of the next joint (a cylinder on the next joint's
+/// axis, z of this link's frame, at its origin) plus a structural tube from this joint to
+/// the next. (housing kg, housing radius m, housing length m, tube kg, tube radius m).
+///
+/// The thesis (§1.3): the Kraken arm's motors "will be all in a waterproof box, under the
+/// ROV", so no motor rides on a link. A joint's housing holds the output stage of its
+/// transmission (bearings, the final gear or pulley, the shaft seal), about 45 % of what a
+/// link-mounted motor and gear of its torque class weigh; the tubes carry the transmission
+/// shafts to the joints past them (0.3 kg more each than a bare tube). Totals in air: 9.4 kg
+/// with the 1.2 kg gripper, against 14 kg for the same arm with its motors on the links.
+/// Two consequences, both assumed as the lab arm has them: the motors' rotor inertias still
+/// reach the joints through the transmissions (the simulated drives' reflected inertia,
+/// `kraken-hal`'s `MotorModel::rotor_inertia`), and the transmissions' reactions are taken
+/// by the joint-1 stage's housing on the base sensor's top plate, so the sensor reads the
+/// arm's wrench as with motors on the links (a transmission crossing the sensor's bore to a
+/// box below it would take joint 1's torque past the sensor's Mz: its model would add the
+/// drive's torque back).
 const KRAKEN_7DOF_BUILD: [(f64, f64, f64, f64, f64); 7] = [
-    (2.5, 0.070, 0.14, 0.5, 0.05),  // shoulder yaw: column and shoulder-pitch motor
-    (2.0, 0.065, 0.13, 0.0, 0.0),   // shoulder pitch: upper-arm roll motor
-    (2.0, 0.060, 0.12, 1.0, 0.045), // upper arm: elbow motor
-    (1.5, 0.055, 0.11, 0.0, 0.0),   // elbow: forearm roll motor
-    (1.2, 0.050, 0.10, 0.8, 0.04),  // forearm: wrist pitch motor
-    (0.9, 0.045, 0.09, 0.0, 0.0),   // wrist pitch: wrist roll motor
+    (1.1, 0.070, 0.14, 0.8, 0.05),  // shoulder yaw: column and shoulder-pitch stage
+    (0.9, 0.065, 0.13, 0.0, 0.0),   // shoulder pitch: upper-arm roll stage
+    (0.9, 0.060, 0.12, 1.3, 0.045), // upper arm: elbow stage
+    (0.7, 0.055, 0.11, 0.0, 0.0),   // elbow: forearm roll stage
+    (0.6, 0.050, 0.10, 1.0, 0.04),  // forearm: wrist pitch stage
+    (0.5, 0.045, 0.09, 0.0, 0.0),   // wrist pitch: wrist roll stage
     (0.0, 0.0, 0.0, 0.4, 0.04),     // wrist roll: flange (gripper added below)
 ];
 
@@ -133,14 +146,14 @@ pub fn kraken_7dof() -> Chain<7> {
     ];
     let mut links = [RigidInertia::ZERO; 7];
     for (i, (row, &(mm, mr, ml, tm, tr))) in rows.iter().zip(&KRAKEN_7DOF_BUILD).enumerate() {
-        let motor = RigidInertia::solid_cylinder(mm, mr, ml, 2, Vec3::zeros());
+        let housing = RigidInertia::solid_cylinder(mm, mr, ml, 2, Vec3::zeros());
         // The tube runs along z of the moved joint frame from 0 to d; the link frame sits
         // at its end (joint_to_link), so move it into link coordinates.
         let post = row.standard_joint(i).joint_to_link;
         let d = post.translation.vector.norm();
         let tube = RigidInertia::solid_cylinder(tm, tr, d, 2, Vec3::new(0.0, 0.0, d / 2.0))
             .transformed(&post.inverse());
-        links[i] = if tm > 0.0 { motor.combined(&tube) } else { motor };
+        links[i] = if tm > 0.0 { housing.combined(&tube) } else { housing };
     }
     // The gripper: 1.2 kg, a cylinder of radius 50 mm over the 0.15 m to the tool frame.
     let gripper = RigidInertia::solid_cylinder(1.2, 0.05, 0.15, 2, Vec3::new(0.0, 0.0, 0.075));
@@ -190,7 +203,7 @@ pub fn lab_2dof_geometry() -> Geometry {
 }
 
 /// The 7-joint arm's surface, from the same build table as [`kraken_7dof`]'s inertia:
-/// each link's motor housing (a cylinder on the next joint's axis at the link frame's
+/// each link's joint housing (a cylinder on the next joint's axis at the link frame's
 /// origin), its structural tube (a cylinder from this joint to the next), and on the last
 /// link the gripper (a cylinder of radius 50 mm over the 0.15 m to the tool frame).
 pub fn kraken_7dof_geometry() -> Geometry {
@@ -238,6 +251,11 @@ impl<const N: usize> Chain<N> {
         out.set_tool(*self.tool());
         let (b, t) = self.frame_names();
         out.set_frame_names(b, t);
+        // The source chain holds checked values: they pass again.
+        for (i, h) in self.link_hydro().iter().enumerate() {
+            let _ = out.set_link_hydro(i, *h);
+        }
+        let _ = out.set_water(self.water().copied());
         Ok(out)
     }
 }

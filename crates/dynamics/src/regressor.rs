@@ -174,3 +174,108 @@ impl<const N: usize> Chain<N> {
 fn joint_row(s: &crate::spatial::Motion) -> SMatrix<f64, 1, 6> {
     SMatrix::<f64, 1, 6>::new(s.lin.x, s.lin.y, s.lin.z, s.ang.x, s.ang.y, s.ang.z)
 }
+
+/// 6 x 25 regressor of one link's water force about its origin in its own coordinates,
+/// columns as [`crate::HYDRO_PARAMS_PER_LINK`]: buoyancy `[rho V, rho V c_b]` (only
+/// gravity moves them), then the 21 added-mass entries.
+type HydroBlock = SMatrix<f64, 6, { crate::HYDRO_PARAMS_PER_LINK }>;
+
+impl<const N: usize> Chain<N> {
+    /// Each link's water regressor in base coordinates about the base origin, and the
+    /// joint twists: the hydrodynamic share of the base wrench is
+    /// `sum_i blocks[i] psi_i` (drag excluded, see [`crate::hydro`]).
+    fn hydro_blocks(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base: &BaseMotion,
+    ) -> ([HydroBlock; N], [crate::spatial::Motion; N]) {
+        use crate::spatial::Motion;
+        let motion = self.outward(q, qd, qdd, base);
+        let poses = self.poses_from_motion(&motion);
+        let mut blocks = [HydroBlock::zeros(); N];
+        for i in 0..self.dof() {
+            let m = &motion[i];
+            let (r, p): &(Mat3, Vec3) = &poses[i];
+            let g = r.tr_mul(&base.gravity);
+            let u = r.tr_mul(&base.water_velocity);
+            let mut local = HydroBlock::zeros();
+            // The force the link needs: buoyancy's [rho V g; (rho V c_b) x g].
+            local.fixed_view_mut::<3, 1>(0, 0).copy_from(&g);
+            local.fixed_view_mut::<3, 3>(3, 1).copy_from(&(-skew(&g)));
+            // Added mass: E a_r + v_r x* E v_r for each basis matrix E.
+            let vr = Motion { ang: m.v.ang, lin: m.v.lin - u };
+            let ar = Motion { ang: m.a.ang, lin: m.a.lin + g + m.v.ang.cross(&u) };
+            for k in 0..crate::hydro::ADDED_MASS_PARAMS {
+                let e = crate::hydro::added_mass_basis(k);
+                let f = crate::hydro::apply(&e, &ar).add(&vr.cross_force(&crate::hydro::apply(&e, &vr)));
+                local.fixed_view_mut::<3, 1>(0, 4 + k).copy_from(&f.lin);
+                local.fixed_view_mut::<3, 1>(3, 4 + k).copy_from(&f.ang);
+            }
+            let f = r * local.fixed_rows::<3>(0);
+            let n = r * local.fixed_rows::<3>(3) + skew(p) * f;
+            blocks[i].fixed_rows_mut::<3>(0).copy_from(&f);
+            blocks[i].fixed_rows_mut::<3>(3).copy_from(&n);
+        }
+        (blocks, self.joint_twists_in_base(&poses))
+    }
+
+    /// Base-wrench regressor of the water (6 x P, `P = 25 N`): the buoyancy and added-mass
+    /// share of the base wrench an arm in water adds to [`Chain::base_regressor`]'s is
+    /// `Y_h psi` with `psi` from [`Chain::hydro_parameters`] (columns per link as
+    /// [`crate::HYDRO_PARAMS_PER_LINK`]). Drag is not in it. Whether the chain is in
+    /// water does not matter: the columns are the same.
+    pub fn hydro_base_regressor<const P: usize>(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base: &BaseMotion,
+    ) -> SMatrix<f64, 6, P> {
+        const { assert!(P == crate::HYDRO_PARAMS_PER_LINK * N, "P must be 25 * N") };
+        let (blocks, _) = self.hydro_blocks(q, qd, qdd, base);
+        let mut y = SMatrix::<f64, 6, P>::zeros();
+        for (i, b) in blocks.iter().enumerate().take(self.dof()) {
+            y.fixed_view_mut::<6, { crate::HYDRO_PARAMS_PER_LINK }>(0, crate::HYDRO_PARAMS_PER_LINK * i)
+                .copy_from(b);
+        }
+        y
+    }
+
+    /// Joint-torque regressor of the water (N x P, `P = 25 N`), the counterpart of
+    /// [`Chain::joint_regressor`]: row `j` sees links `i >= j`.
+    pub fn hydro_joint_regressor<const P: usize>(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base: &BaseMotion,
+    ) -> SMatrix<f64, N, P> {
+        const { assert!(P == crate::HYDRO_PARAMS_PER_LINK * N, "P must be 25 * N") };
+        let (blocks, twists) = self.hydro_blocks(q, qd, qdd, base);
+        let mut y = SMatrix::<f64, N, P>::zeros();
+        for j in 0..self.dof() {
+            let s = joint_row(&twists[j]);
+            for i in j..self.dof() {
+                y.fixed_view_mut::<1, { crate::HYDRO_PARAMS_PER_LINK }>(j, crate::HYDRO_PARAMS_PER_LINK * i)
+                    .copy_from(&(s * blocks[i]));
+            }
+        }
+        y
+    }
+
+    /// The water parameters `psi` (`P = 25 N`, per link [`crate::LinkHydro::parameters`]
+    /// at the chain's water density; zero in air).
+    pub fn hydro_parameters<const P: usize>(&self) -> SVector<f64, P> {
+        const { assert!(P == crate::HYDRO_PARAMS_PER_LINK * N, "P must be 25 * N") };
+        let mut out = SVector::<f64, P>::zeros();
+        if let Some(w) = self.water() {
+            for (i, h) in self.link_hydro().iter().enumerate() {
+                out.fixed_rows_mut::<{ crate::HYDRO_PARAMS_PER_LINK }>(crate::HYDRO_PARAMS_PER_LINK * i)
+                    .copy_from(&h.parameters(w.density));
+            }
+        }
+        out
+    }
+}

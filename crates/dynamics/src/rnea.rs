@@ -26,6 +26,10 @@ pub struct BaseMotion {
     pub angular_acceleration: Vec3,
     /// Acceleration of the base origin (m/s²), gravity not included.
     pub linear_acceleration: Vec3,
+    /// Velocity of the water relative to the base origin (m/s): a current minus the base's
+    /// own velocity through the water. Only an arm in water feels it (drag, added mass);
+    /// zero in still water on a base at rest.
+    pub water_velocity: Vec3,
 }
 
 impl BaseMotion {
@@ -42,6 +46,7 @@ impl BaseMotion {
             angular_velocity: Vec3::new(0.0, 0.0, 0.0),
             angular_acceleration: Vec3::new(0.0, 0.0, 0.0),
             linear_acceleration: Vec3::new(0.0, 0.0, 0.0),
+            water_velocity: Vec3::new(0.0, 0.0, 0.0),
         }
     }
 
@@ -154,7 +159,9 @@ impl<const N: usize> Chain<N> {
     /// coordinates about its origin (`[F; M]`, see [`crate::point_wrench`]).
     ///
     /// Returns the joint torques and the wrench the base exerts on the arm (base frame,
-    /// about the base origin). At rest it is `+m_total g` upward: `[0, 0, m g, ...]`.
+    /// about the base origin). At rest it is `+m_total g` upward: `[0, 0, m g, ...]`;
+    /// in water ([`Chain::set_water`]) less the buoyancy, and with the added mass and the
+    /// drag of each link ([`crate::hydro`]).
     pub fn inverse_dynamics(
         &self,
         q: &JointVector<N>,
@@ -174,6 +181,16 @@ impl<const N: usize> Chain<N> {
             f[i] = c.inertia.apply(&m.a).add(&m.v.cross_force(&iv));
             if let Some(ext) = f_ext {
                 f[i] = f[i].sub(&Force::from_wrench(&ext[i]));
+            }
+        }
+        if let Some((density, hydro)) = self.wet() {
+            // Gravity and the water's velocity are uniform: they only rotate link to link.
+            let (mut g, mut u) = (base.gravity, base.water_velocity);
+            for (i, h) in hydro.iter().enumerate() {
+                let m = &motion[i];
+                g = m.x.e * g;
+                u = m.x.e * u;
+                f[i] = f[i].add(&h.force(density, &m.v, &m.a, &g, &u));
             }
         }
         // Inward pass: tau_i = S_iᵀ f_i, f_(i-1) += X_iᵀ f_i.
@@ -241,7 +258,7 @@ impl<const N: usize> Chain<N> {
 
     /// Joint-space mass matrix `M(q)` (N x N, symmetric positive definite in its
     /// `dof x dof` block, zero outside it) by the composite-rigid-body algorithm
-    /// (Featherstone table 6.2).
+    /// (Featherstone table 6.2); in water plus the links' added mass.
     pub fn mass_matrix(&self, q: &JointVector<N>) -> SMatrix<f64, N, N> {
         let cache = self.cache();
         let n = self.dof();
@@ -256,19 +273,45 @@ impl<const N: usize> Chain<N> {
             ic[i - 1] = ic[i - 1].add(&child);
         }
         let mut m = SMatrix::<f64, N, N>::zeros();
+        if let Some((_, hydro)) = self.wet() {
+            self.add_added_mass(&x, hydro, &mut m);
+        }
         for i in 0..n {
             let mut f = ic[i].apply(&cache[i].s);
-            m[(i, i)] = cache[i].s.dot(&f);
+            m[(i, i)] += cache[i].s.dot(&f);
             let mut j = i;
             while j > 0 {
                 f = x[j].force_to_parent(&f);
                 j -= 1;
                 let mji = cache[j].s.dot(&f);
-                m[(j, i)] = mji;
-                m[(i, j)] = mji;
+                m[(j, i)] += mji;
+                m[(i, j)] += mji;
             }
         }
         m
+    }
+
+    /// Adds the water's share of the mass matrix, `sum_i J_iᵀ M_A,i J_i` with `J_i` link
+    /// `i`'s body Jacobian in its coordinates (one column per joint `j <= i`, the joint's
+    /// motion subspace carried out to link `i`).
+    fn add_added_mass(&self, x: &[Xform; N], hydro: &[crate::hydro::LinkHydro], m: &mut SMatrix<f64, N, N>) {
+        let cache = self.cache();
+        let mut cols = [Motion::ZERO; N];
+        for (i, h) in hydro.iter().enumerate() {
+            for c in cols.iter_mut().take(i) {
+                *c = x[i].motion(c);
+            }
+            cols[i] = cache[i].s;
+            for j in 0..=i {
+                let f = crate::hydro::apply(&h.added_mass, &cols[j]);
+                for k in 0..j {
+                    let v = cols[k].dot(&f);
+                    m[(k, j)] += v;
+                    m[(j, k)] += v;
+                }
+                m[(j, j)] += cols[j].dot(&f);
+            }
+        }
     }
 
     /// Forward dynamics: joint accelerations `qdd = M⁻¹ (tau - b(q, qd) + sum J_iᵀ f_ext_i)`
@@ -298,26 +341,46 @@ impl<const N: usize> Chain<N> {
     }
 
     /// Kinetic energy `1/2 sum v_iᵀ I_i v_i` (J) of the links, velocities relative to the
-    /// base frame's instantaneous rest frame plus the base's own rotation.
+    /// base frame's instantaneous rest frame plus the base's own rotation; in water, plus
+    /// the water's `1/2 sum v_rᵀ M_A v_r` on the velocities relative to the water.
     pub fn kinetic_energy(&self, q: &JointVector<N>, qd: &JointVector<N>, base: &BaseMotion) -> f64 {
         let z = JointVector::<N>::zeros();
         let motion = self.outward(q, qd, &z, base);
-        self.cache().iter().zip(&motion).map(|(c, m)| 0.5 * m.v.dot(&c.inertia.apply(&m.v))).sum()
+        let rigid: f64 =
+            self.cache().iter().zip(&motion).map(|(c, m)| 0.5 * m.v.dot(&c.inertia.apply(&m.v))).sum();
+        let Some((_, hydro)) = self.wet() else { return rigid };
+        let mut u = base.water_velocity;
+        let mut water = 0.0;
+        for (h, m) in hydro.iter().zip(&motion) {
+            u = m.x.e * u;
+            water += h.kinetic_energy(&Motion { ang: m.v.ang, lin: m.v.lin - u });
+        }
+        rigid + water
     }
 
     /// Potential energy `-sum m_i g . c_i` (J) of the links in a uniform field `gravity`
-    /// (base frame), zero at the base origin.
+    /// (base frame), zero at the base origin; in water, plus buoyancy's
+    /// `sum rho V_i g . c_b,i`.
     pub fn potential_energy(&self, q: &JointVector<N>, gravity: &Vec3) -> f64 {
         let poses = self.link_pose_parts(q);
-        self.links()
+        let rigid: f64 = self
+            .links()
             .iter()
             .zip(&poses)
             .map(|(l, (r, p))| -l.inertia.mass * gravity.dot(&(p + r * l.inertia.com)))
-            .sum()
+            .sum();
+        let Some((density, hydro)) = self.wet() else { return rigid };
+        let lift: f64 = hydro
+            .iter()
+            .zip(&poses)
+            .map(|(h, (r, p))| density * h.volume * gravity.dot(&(p + r * h.centre)))
+            .sum();
+        rigid + lift
     }
 
     /// Spatial momentum of the arm about the base origin in base coordinates,
-    /// `[p; L]` (linear momentum N·s, angular momentum N·m·s), for a base at rest.
+    /// `[p; L]` (linear momentum N·s, angular momentum N·m·s), for a base at rest: the
+    /// links' own (the water's is not included).
     pub fn momentum(&self, q: &JointVector<N>, qd: &JointVector<N>) -> Wrench {
         let z = JointVector::<N>::zeros();
         let motion = self.outward(q, qd, &z, &BaseMotion::ZERO);

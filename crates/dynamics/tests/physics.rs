@@ -238,7 +238,7 @@ proptest! {
         let [q, qd, qdd] = rng.state::<4>(dof);
         let (w, wd, a) = (rng.uniform(-1.0, 1.0), rng.uniform(-2.0, 2.0), rng.vec3(3.0));
         let g = rng.vec3(10.0);
-        let base = BaseMotion { gravity: g, angular_velocity: u * w, angular_acceleration: u * wd, linear_acceleration: a };
+        let base = BaseMotion { gravity: g, angular_velocity: u * w, angular_acceleration: u * wd, linear_acceleration: a, water_velocity: Vec3::zeros() };
         let moving = arm.inverse_dynamics(&q, &qd, &qdd, &base, None);
         let (mut vq, mut vqd, mut vqdd) = (SVector::<f64, 8>::zeros(), SVector::<f64, 8>::zeros(), SVector::<f64, 8>::zeros());
         vqd[3] = w;

@@ -6,6 +6,8 @@
 //! - [`identification`] and [`layout`]: `RESULT.json` (`kraken-identification/1`) that
 //!   `host-cli identify` writes and `kraken-ctl` and Python load as a model;
 //! - [`limits`]: the check of a trajectory against an arm's joint limits;
+//! - [`hydro`]: the hydrodynamics sidecar (`kraken-hydro/1`, TOML) that replaces a chain's
+//!   per-link water parameters by link name (`docs/hydro-format.md`);
 //! - [`durable`]: how they are written (atomically, synced).
 //!
 //! Serde and the model only: no logs, no linear algebra, so the target binary links this
@@ -13,6 +15,7 @@
 
 pub mod durable;
 pub mod excitation;
+pub mod hydro;
 pub mod identification;
 pub mod layout;
 pub mod limits;

@@ -1,6 +1,7 @@
 //! How the 500 Hz cycle meets the world: capability traits for the base force/torque
-//! sensor ([`ForceTorqueSensor`]), the joint encoders ([`Encoders`]) and the motor drives
-//! ([`MotorDrives`]), in the embedded-hal manner (a driver error per device, mapped to a
+//! sensor ([`ForceTorqueSensor`]), the joint encoders ([`Encoders`]), the motor drives
+//! ([`MotorDrives`]), the gripper ([`GripperMotor`]) and the ROV's IMU at the base
+//! ([`BaseMotionSensor`]), in the embedded-hal manner (a driver error per device, mapped to a
 //! shared [`ErrorKind`]; plain arrays at the boundary; no allocation; no call blocks for
 //! longer than one period).
 //!
@@ -15,6 +16,8 @@ pub mod drive;
 pub mod encoder;
 pub mod error;
 pub mod ft;
+pub mod gripper;
+pub mod imu;
 pub mod lowpass;
 pub mod mmio;
 
@@ -25,6 +28,8 @@ pub use ft::{
     AxisMask, FilterStage, ForceTorqueSensor, SensorStatus, StaleCounter, StaleWatch, StatusFlags,
     WrenchSample,
 };
+pub use gripper::GripperMotor;
+pub use imu::{BaseMotionSensor, ImuSample};
 pub use mmio::Mmio;
 pub mod jr3;
 pub mod q8;

@@ -5,9 +5,9 @@
 
 use approx::assert_relative_eq;
 use core::cell::RefCell;
-use kraken_dynamics::{BaseMotion, GRAVITY_EARTH, JointVector, Vec3, models};
+use kraken_dynamics::{BaseMotion, GRAVITY_EARTH, JointVector, Vec3, Water, models};
 use kraken_hal::sim::filter::{JR3_RATE_HZ, Jr3Cascade};
-use kraken_hal::sim::world::{Cable, LinkHydro, Obstacle, ScriptedForce, Water};
+use kraken_hal::sim::world::{Cable, Obstacle, ScriptedForce};
 use kraken_hal::sim::{Fault, FaultEvent, SimArm, SimConfig};
 use kraken_hal::{Encoders, Error, ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives, StopInput};
 
@@ -60,6 +60,51 @@ fn frictionless_undriven_arm_conserves_energy() {
     println!("relative energy drift: lab_2dof over 10 s {lab:.2e}, kraken_7dof over 10 s {k7:.2e}");
     assert!(lab < 1e-8, "lab drift {lab}");
     assert!(k7 < 1e-8, "7dof drift {k7}");
+
+    // In ideal fluid (buoyancy and added mass, no drag) the energy with the water's kinetic
+    // and buoyancy's potential share is conserved too; with drag it falls.
+    fn in_water<const N: usize>(
+        mut chain: kraken_dynamics::Chain<N>,
+        geometry: &kraken_dynamics::geometry::Geometry,
+        drag: bool,
+    ) -> kraken_dynamics::Chain<N> {
+        chain.submerge(Water::SEA, geometry).unwrap();
+        for i in 0..chain.dof() {
+            let mut h = chain.link_hydro()[i];
+            if !drag {
+                h.drag = [None; kraken_dynamics::hydro::MAX_DRAG_STRIPS];
+            }
+            chain.set_link_hydro(i, h).unwrap();
+        }
+        chain
+    }
+    let lab_geometry = models::lab_2dof_geometry();
+    let k7_geometry = models::kraken_7dof_geometry();
+    let wet_lab = drift(in_water(models::lab_2dof(), &lab_geometry, false), [0.3, 1.2], [1.0, -2.0], 10.0);
+    let wet_k7 = drift(
+        in_water(models::kraken_7dof(), &k7_geometry, false),
+        [0.1, 0.8, -0.3, 1.0, 0.4, -0.6, 0.2],
+        [0.5, 0.0, 0.3, -0.2, 0.1, 0.4, -0.3],
+        10.0,
+    );
+    println!("in ideal fluid: lab_2dof {wet_lab:.2e}, kraken_7dof {wet_k7:.2e}");
+    assert!(wet_lab < 1e-8, "lab drift in water {wet_lab}");
+    assert!(wet_k7 < 1e-8, "7dof drift in water {wet_k7}");
+    let mut cfg = SimConfig::new(in_water(models::lab_2dof(), &lab_geometry, true));
+    cfg.friction = false;
+    cfg.brakes = false;
+    cfg.initial_q = [0.3, 1.2];
+    let mut sim = SimArm::new(cfg);
+    sim.set_state(&JointVector::<2>::from([0.3, 1.2]), &JointVector::<2>::from([1.0, -2.0]));
+    let mut last = sim.mechanical_energy();
+    let first = last;
+    for _ in 0..100 {
+        sim.advance(0.05);
+        let e = sim.mechanical_energy();
+        assert!(e <= last + 1e-9, "drag gave energy: {last} -> {e}");
+        last = e;
+    }
+    assert!(last < first - 0.01, "drag took nothing: {first} -> {last}");
 }
 
 #[test]
@@ -240,15 +285,16 @@ fn cable_tension_loads_the_sensor_depending_on_the_pose() {
 
 #[test]
 fn buoyancy_lightens_the_arm_on_the_sensor() {
-    let mut cfg = held(quiet(SimConfig::new(models::lab_2dof())));
-    let h = LinkHydro { volume_m3: 2e-4, centre_link: Vec3::zeros(), drag_area_m2: 0.01, added_mass_kg: 0.3 };
-    cfg.world.water = Some(Water { density: 1025.0, links: [h; 2] });
-    let mut sim = SimArm::new(cfg);
+    let mut chain = models::lab_2dof();
+    chain.submerge(Water::FRESH, &models::lab_2dof_geometry()).unwrap();
+    let volume: f64 = chain.link_hydro().iter().map(|h| h.volume).sum();
+    let mut sim = SimArm::new(held(quiet(SimConfig::new(chain))));
     sim.advance(0.01);
     let mass = sim.config().chain.total_mass();
-    let expected = (mass - 2.0 * 1025.0 * 2e-4) * GRAVITY_EARTH;
-    // At rest added mass weighs nothing: only buoyancy changes the load.
+    let expected = (mass - 1000.0 * volume) * GRAVITY_EARTH;
+    // At rest added mass and drag weigh nothing: only buoyancy changes the load.
     assert_relative_eq!(sim.true_base_wrench()[2], expected, epsilon = 1e-6);
+    assert!(volume > 5e-4, "{volume}");
 }
 
 #[test]

@@ -404,6 +404,10 @@ struct Cycle<'a> {
     contact_link: i32,
     contact_point: [f64; 3],
     contact_force: [f64; 3],
+    manipulability: f64,
+    gripper_width: f64,
+    gripper_force: f64,
+    gripper_state: u8,
 }
 
 impl<'a> Cycle<'a> {
@@ -414,8 +418,8 @@ impl<'a> Cycle<'a> {
         let TelemetrySample {
             time_ns,
             cycle,
-            dof: _,      // the length of the joint arrays
-            reserved: _, // padding
+            dof: _, // the length of the joint arrays
+            gripper_state,
             phase,
             mode,
             stop,
@@ -433,6 +437,9 @@ impl<'a> Cycle<'a> {
             volts,
             tool_force,
             unexplained,
+            manipulability,
+            gripper_width,
+            gripper_force,
             contact_state,
             contact_link,
             contact_point,
@@ -464,6 +471,10 @@ impl<'a> Cycle<'a> {
             contact_link: *contact_link,
             contact_point: *contact_point,
             contact_force: *contact_force,
+            manipulability: *manipulability,
+            gripper_width: *gripper_width,
+            gripper_force: *gripper_force,
+            gripper_state: *gripper_state,
         }
     }
 }
@@ -737,6 +748,10 @@ fn cycle_schema() -> serde_json::Value {
             "contact_link": int("link touched, 0-based; -1 when not located"),
             "contact_point": numbers("base frame, m; zero when not located"),
             "contact_force": numbers("base frame, N; zero when not located"),
+            "manipulability": { "type": ["number", "null"], "description": "of the tool's controlled directions; 0 at a singularity" },
+            "gripper_width": { "type": ["number", "null"], "description": "the gripper's opening, m; 0 without one" },
+            "gripper_force": { "type": ["number", "null"], "description": "grip force from the motor current, N" },
+            "gripper_state": int("0 none, 1 released, 2 moving to an opening, 3 gripping, 4 holding, 5 unreadable"),
         }
     })
 }

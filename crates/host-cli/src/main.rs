@@ -1,6 +1,6 @@
 //! `host-cli`: the operator's command line for a running kraken-ctl. It watches the live
 //! telemetry (`monitor`), records it (`record`), relays it to Foxglove (`foxglove`) and sends operator commands (`set`, `start`, `stop`, `tare`,
-//! `clear`, `heartbeat`), each answered `accepted` or `refused: <reason>`; off line it designs excitations
+//! `clear`, `gripper`, `heartbeat`), each answered `accepted` or `refused: <reason>`; off line it designs excitations
 //! (`excite`), identifies the model from logs (`identify`), checks it (`validate`) and
 //! calibrates the force/torque sensor's mounting from static poses (`calibrate`). This file only wires the
 //! command line to one module per subcommand.
@@ -19,6 +19,7 @@ mod clear;
 mod common;
 mod excite;
 mod foxglove;
+mod gripper;
 mod heartbeat;
 mod identify;
 mod monitor;
@@ -67,6 +68,8 @@ enum Command {
     Tare,
     /// Clear latched faults.
     Clear,
+    /// The gripper: open to an opening, grip with a force, release.
+    Gripper(gripper::Args),
     /// Send the operator station's heartbeat until stopped (for `[operator] heartbeat = "required"`).
     Heartbeat(heartbeat::Args),
     /// Identify the arm's dynamic model from logged runs (writes RESULT.json).
@@ -91,6 +94,7 @@ fn main() -> ExitCode {
         Command::Stop => stop::run(&ctx),
         Command::Tare => tare::run(&ctx),
         Command::Clear => clear::run(&ctx),
+        Command::Gripper(args) => gripper::run(&ctx, &args),
         Command::Heartbeat(args) => heartbeat::run(&ctx, &args),
         Command::Identify(args) => identify::identify(&args),
         Command::Validate(args) => identify::validate(&args),

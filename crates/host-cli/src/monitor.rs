@@ -151,7 +151,25 @@ fn write_table(t: &mut String, instance: &str, s: &TelemetrySample, stats: &Stat
         s.tool_force[1],
         s.tool_force[2],
         s.unexplained * 100.0
-    )
+    )?;
+    // The gripper, when the arm has one.
+    if s.gripper_state != 0 {
+        let state = match s.gripper_state {
+            1 => "released",
+            2 => "moving",
+            3 => "gripping",
+            4 => "holding",
+            5 => "opening unreadable",
+            _ => "unknown state",
+        };
+        writeln!(
+            t,
+            "gripper          {state}   opening {:.1} mm   grip {:.1} N",
+            s.gripper_width * 1e3,
+            s.gripper_force
+        )?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -187,6 +205,11 @@ mod tests {
         let t = render("arm", &running, &Stats { stale: None, ..stats });
         assert!(t.contains("phase running   mode Cartesian admittance"), "{t}");
         assert!(!t.contains("no telemetry"), "{t}");
+        assert!(!t.contains("gripper"), "no gripper, no line: {t}");
+        let gripping =
+            TelemetrySample { gripper_state: 4, gripper_width: 0.0385, gripper_force: 30.0, ..running };
+        let t = render("arm", &gripping, &Stats { stale: None, ..stats });
+        assert!(t.contains("gripper          holding   opening 38.5 mm   grip 30.0 N"), "{t}");
     }
 
     #[test]

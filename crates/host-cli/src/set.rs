@@ -1,5 +1,5 @@
 //! `host-cli set stiffness 3 [--axis rz] | mass 0.5 | damping 0.9 | mode admittance |
-//! point q1 q2 ... | interaction contact`.
+//! point q1 q2 ... | interaction contact | payload 0.3 [--com x y z] [--radius r]`.
 
 use crate::common::{Context, ModeArg, send};
 use kraken_telemetry::ipc::{AxisSelection, InteractionPoint, OperatorCommand};
@@ -64,6 +64,19 @@ enum What {
         #[arg(value_enum)]
         at: InteractionArg,
     },
+    /// What the gripper holds, for the model the estimator subtracts (0: nothing): set it
+    /// when the object is lifted, so its weight is not felt as an external force.
+    Payload {
+        /// Mass (kg), >= 0.
+        #[arg(allow_negative_numbers = true)]
+        mass: f64,
+        /// Its centre of mass in the tool frame (m).
+        #[arg(long, num_args = 3, value_names = ["X", "Y", "Z"], allow_negative_numbers = true, default_values_t = [0.0, 0.0, 0.0])]
+        com: Vec<f64>,
+        /// The radius of the solid sphere it is taken for (m; 0: a point mass).
+        #[arg(long, default_value_t = 0.0)]
+        radius: f64,
+    },
 }
 
 /// `tool` or `contact`.
@@ -93,6 +106,9 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
         What::Mode { mode } => OperatorCommand::set_mode(mode.code()),
         What::Point { q } => OperatorCommand::set_point(q),
         What::Interaction { at } => OperatorCommand::set_interaction(at.point()),
+        What::Payload { mass, com, radius } => {
+            OperatorCommand::set_payload(*mass, [com[0], com[1], com[2]], *radius)
+        }
     };
     send(ctx, &cmd)
 }

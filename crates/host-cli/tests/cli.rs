@@ -212,7 +212,7 @@ fn every_command_arrives_as_typed() {
     let (server, seen) = serve_in_background(&name);
     use kraken_telemetry::ipc::{AxisSelection, InteractionPoint};
     let rz = AxisSelection::from_code(6).unwrap();
-    let cases: [(&[&str], OperatorCommand); 14] = [
+    let cases: [(&[&str], OperatorCommand); 19] = [
         (&["set", "mass", "0.5"], OperatorCommand::set_mass(0.5)),
         (&["set", "damping", "0.9"], OperatorCommand::set_damping_ratio(0.9)),
         (&["set", "damping-ratio", "1"], OperatorCommand::set_damping_ratio(1.0)),
@@ -226,11 +226,20 @@ fn every_command_arrives_as_typed() {
         ),
         (&["set", "interaction", "contact"], OperatorCommand::set_interaction(InteractionPoint::Contact)),
         (&["set", "interaction", "tool"], OperatorCommand::set_interaction(InteractionPoint::Tool)),
+        (
+            &["set", "payload", "0.3", "--com", "0.04", "0", "-0.01", "--radius", "0.03"],
+            OperatorCommand::set_payload(0.3, [0.04, 0.0, -0.01], 0.03),
+        ),
+        (&["set", "payload", "0"], OperatorCommand::set_payload(0.0, [0.0; 3], 0.0)),
+        (&["gripper", "open", "0.08"], OperatorCommand::gripper(0, 0.08)),
+        (&["gripper", "grip", "30"], OperatorCommand::gripper(1, 30.0)),
+        (&["gripper", "release"], OperatorCommand::gripper(2, 0.0)),
         (&["start", "impedance"], OperatorCommand::start(3)),
         (&["start", "position"], OperatorCommand::start(0)),
         (&["stop"], OperatorCommand::stop()),
         (&["clear"], OperatorCommand::clear_faults()),
     ];
+    let cases_len = cases.len();
     for (args, expected) in cases {
         let mut argv = args.to_vec();
         argv.extend(["--instance", &name, "--timeout", "10"]);
@@ -245,7 +254,7 @@ fn every_command_arrives_as_typed() {
         (Some(1), "refused: not allowed in phase running\n")
     );
     assert_eq!(seen.recv().unwrap(), OperatorCommand::tare());
-    assert_eq!(server.finish(), 15);
+    assert_eq!(server.finish(), cases_len + 1);
 }
 
 #[test]

@@ -28,6 +28,13 @@
 //!                               # joints or more, else the position) | translation | pose
 //! interaction = "tool"          # where Cartesian admittance and impedance act: tool |
 //!                               # contact (the located contact point; needs the surface)
+//! force_feedforward = 0.0       # share (0..=1) of the load the admittance yields to fed
+//!                               # forward to the motors as -Jᵀ W: at 1 the tool moves by
+//!                               # F / K alone, at 0 (the thesis) the position loop bends too
+//! # posture = [0.0, 0.6, 0.0, 1.2, 0.0, -0.5, 0.0] # the null space's posture (rad, one per
+//!                               # joint, within the soft limits); absent: the trajectory's
+//! null_limit_zone_rad = 0.2     # the null space keeps each joint this far inside its soft
+//!                               # limits where the tool's task leaves it free (0: off)
 //!
 //! [safety]                    # docs/FAULTS.md: every fault, its stop and its escalation
 //! stop1_decel_rad_s2 = 2.0      # stop 1: deceleration of the fastest joint
@@ -50,13 +57,36 @@
 //! heartbeat_loss_stop = 2       # required: the stop on its loss, 0, 1 or 2 (hold)
 //!
 //! [scenario]
-//! kind = "default"              # default | hold | excitation | poses
+//! kind = "default"              # default | hold | excitation | poses | script
 //! push_n = [0.0, 0.15, 0.0]     # the virtual push at the tool (sim), base frame
 //! trajectory = "excite.toml"    # excitation only: a `host-cli excite` file (path from the
 //!                               # working directory, like log.path)
 //! poses = [[0.0, 1.57], [1.2, 1.0]] # poses only: joint angles (rad) to move to and hold
 //!                               # still, in order (for `host-cli calibrate`)
 //! hold_s = 4.0                  # poses only: seconds at rest in each pose
+//! # script only: the timeline, one action per step, `at_s` seconds after the tare (in
+//! # order); examples/kraken_7dof.toml is one:
+//! # [[scenario.steps]]
+//! # at_s = 0.0
+//! # start = "position"          # or: stop = true | tare = true | end = true
+//! # [[scenario.steps]]
+//! # at_s = 0.5
+//! # move_to = [0.0, 0.6]        # rad, while running; duration_s = 4.0 (default: as fast
+//! #                             # as the joints allow, at least 1 s)
+//! # [[scenario.steps]]
+//! # at_s = 6.0
+//! # push_n = [0.0, 10.0, 0.0]   # sim: a push (base frame, N) for hold_s seconds, ramped
+//! # hold_s = 4.0                # in and out in 0.3 s; at the tool, or on link (0-based,
+//! # link = 3                    # as contact_link) at point_m (m, that link's frame)
+//! # point_m = [0.0, 0.0, 0.1]
+//! # [[scenario.steps]]
+//! # at_s = 12.0
+//! # set = "stiffness"           # stiffness | mass | damping_ratio, as host-cli set
+//! # value = 1000.0
+//! # axis = "translation"        # as host-cli set --axis (default translation)
+//! # (and interaction = "tool" | "contact", as host-cli set interaction; gripper = "open"
+//! # with value = the opening (m) | "grip" with value = the force (N) | "release", as
+//! # host-cli gripper)
 //!
 //! [sensor]                      # the JR3 at the base
 //! filter = "F2"                 # JR3 filter stage F0..F6 read by the controller: F0 raw
@@ -96,6 +126,12 @@
 //! sensor_rpy = [0.0, 0.0, 0.0]
 //! encoder_sign = 1.0            # the simulated encoders' true sign (one or one per joint)
 //! encoder_offset_rad = 0.0      # the true angle at zero counts (one or one per joint)
+//!
+//! [gripper]                     # a gripper axis outside the arm chain (host-cli gripper)
+//! kind = "none"                 # none | sim (the simulated ROV gripper: 100 mm, 100 N)
+//! open_m = 0.08                 # the fingers' opening at the start (m)
+//! object_width_m = 0.04         # sim: an object between the fingers from the start
+//! object_stiffness_n_m = 20000.0 # sim: its stiffness when squeezed
 //!
 //! [log]
 //! path = "run.mcap"             # default kraken-YYYYmmdd-HHMMSS.mcap (start, UTC); an
@@ -137,6 +173,12 @@ pub struct Config {
     pub hal: HalConfig,
     /// The simulated arm.
     pub sim: SimSection,
+    /// The gripper.
+    pub gripper: GripperSection,
+    /// The water the arm is in.
+    pub water: WaterSection,
+    /// The base: fixed, or an ROV whose IMU the cycle reads.
+    pub base: BaseSection,
     /// The MCAP log.
     pub log: LogConfig,
     /// The real-time loop.
@@ -240,7 +282,187 @@ named_enum!(
     Excitation => "excitation",
     /// Tare, then hold each of `poses` for `hold_s` (for `host-cli calibrate`).
     Poses => "poses",
+    /// Tare, then the timeline of `[[scenario.steps]]`.
+    Script => "script",
 });
+
+named_enum!(
+    /// `[[scenario.steps]] set`: which admittance (or, in impedance, stiffness) setting.
+    SetParameter, "scenario.steps.set", {
+    /// Stiffness (N/m, N·m/rad).
+    Stiffness => "stiffness",
+    /// Virtual mass or inertia (kg, kg·m²).
+    Mass => "mass",
+    /// Damping ratio.
+    DampingRatio => "damping_ratio",
+});
+
+named_enum!(
+    /// `[[scenario.steps]] gripper`: what the gripper does (`value`: the opening m, the
+    /// grip force N).
+    GripperAction, "scenario.steps.gripper", {
+    /// Move the fingers to the opening `value` (m).
+    Open => "open",
+    /// Grip with the force `value` (N).
+    Grip => "grip",
+    /// No current.
+    Release => "release",
+});
+
+/// One step of a `kind = "script"` scenario: when (`at_s`, seconds after the tare is done)
+/// and exactly one action. The keys that go with an action are refused with another.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptStep {
+    /// Seconds after the arm is tared and ready; the steps in order.
+    pub at_s: f64,
+    /// Start this mode (from ready).
+    pub start: Option<ModeSetting>,
+    /// Stop the mode (back to ready, holding).
+    #[serde(default)]
+    pub stop: bool,
+    /// Tare again.
+    #[serde(default)]
+    pub tare: bool,
+    /// End the run.
+    #[serde(default)]
+    pub end: bool,
+    /// A minimum-jerk move of the joints to these angles (rad), while running.
+    pub move_to: Option<Vec<f64>>,
+    /// The move's duration (s); absent: as fast as the joints' limits allow, at least 1 s.
+    pub duration_s: Option<f64>,
+    /// Push the simulated arm with this force (base frame, N), ramped in and out in 0.3 s.
+    pub push_n: Option<[f64; 3]>,
+    /// The link pushed, 0-based as `contact_link` (link `i` moves with joint `i`); absent:
+    /// the tool.
+    pub link: Option<usize>,
+    /// The point pushed, in the link's frame (m); with `link` only (default its origin).
+    pub point_m: Option<[f64; 3]>,
+    /// How long the push holds at full strength (s).
+    pub hold_s: Option<f64>,
+    /// Set an admittance parameter (in impedance: the stiffness), as `host-cli set`.
+    pub set: Option<SetParameter>,
+    /// The value `set` sets.
+    pub value: Option<f64>,
+    /// The axes `set` acts on, as `host-cli set --axis` (default `translation`).
+    pub axis: Option<String>,
+    /// Where Cartesian admittance and impedance act from now on: tool | contact.
+    pub interaction: Option<InteractionSetting>,
+    /// The gripper: open (to `value` m) | grip (with `value` N) | release.
+    pub gripper: Option<GripperAction>,
+}
+
+impl ScriptStep {
+    /// The names of the actions this step has.
+    fn actions(&self) -> Vec<&'static str> {
+        let mut out = Vec::new();
+        for (on, name) in [
+            (self.start.is_some(), "start"),
+            (self.stop, "stop"),
+            (self.tare, "tare"),
+            (self.end, "end"),
+            (self.move_to.is_some(), "move_to"),
+            (self.push_n.is_some(), "push_n"),
+            (self.set.is_some(), "set"),
+            (self.interaction.is_some(), "interaction"),
+            (self.gripper.is_some(), "gripper"),
+        ] {
+            if on {
+                out.push(name);
+            }
+        }
+        out
+    }
+
+    /// One action, its own keys only, every number in range; `k` is its place (from 1).
+    fn validate(&self, k: usize) -> Result<()> {
+        let key = |name: &str| format!("scenario.steps[{k}].{name}");
+        check(self.at_s.is_finite() && self.at_s >= 0.0, &key("at_s"), self.at_s, ">= 0 s")?;
+        let actions = self.actions();
+        let [action] = actions.as_slice() else {
+            bail!(
+                "scenario.steps[{k}]: one action per step (start, stop, tare, end, move_to, push_n, set, interaction or gripper), not {actions:?}"
+            );
+        };
+        for (present, name, with) in [
+            (self.duration_s.is_some(), "duration_s", "move_to"),
+            (self.link.is_some(), "link", "push_n"),
+            (self.point_m.is_some(), "point_m", "push_n"),
+            (self.hold_s.is_some(), "hold_s", "push_n"),
+            (self.value.is_some() && self.gripper.is_none(), "value", "set"),
+            (self.axis.is_some(), "axis", "set"),
+        ] {
+            if present && *action != with {
+                bail!("{}: only with {with}, not {action}", key(name));
+            }
+        }
+        if let Some(q) = &self.move_to {
+            check(
+                !q.is_empty() && q.iter().all(|v| v.is_finite()),
+                &key("move_to"),
+                format!("{q:?}"),
+                "finite joint angles (rad)",
+            )?;
+        }
+        if let Some(d) = self.duration_s {
+            check(d.is_finite() && (0.1..=600.0).contains(&d), &key("duration_s"), d, "in 0.1..=600 s")?;
+        }
+        if let Some(f) = self.push_n {
+            check(
+                f.iter().all(|v| v.is_finite() && v.abs() <= 100.0),
+                &key("push_n"),
+                format!("{f:?}"),
+                "finite, within 100 N",
+            )?;
+            let hold = self.hold_s.unwrap_or(f64::NAN);
+            check(
+                hold.is_finite() && (0.0..=600.0).contains(&hold),
+                &key("hold_s"),
+                hold,
+                "given, in 0..=600 s",
+            )?;
+        }
+        if self.point_m.is_some() && self.link.is_none() {
+            bail!("{}: the point of a link, with link (the tool's push needs neither)", key("point_m"));
+        }
+        if let Some(p) = self.point_m {
+            check(
+                p.iter().all(|v| v.is_finite() && v.abs() <= 10.0),
+                &key("point_m"),
+                format!("{p:?}"),
+                "finite, within 10 m",
+            )?;
+        }
+        if self.set.is_some() {
+            let v = self.value.unwrap_or(f64::NAN);
+            check(v.is_finite(), &key("value"), v, "given, finite (the controller checks its range)")?;
+        }
+        match self.gripper {
+            Some(GripperAction::Open | GripperAction::Grip) => {
+                let v = self.value.unwrap_or(f64::NAN);
+                check(
+                    v.is_finite() && v >= 0.0,
+                    &key("value"),
+                    v,
+                    "given: the opening (m) or grip force (N)",
+                )?;
+            }
+            Some(GripperAction::Release) if self.value.is_some() => {
+                bail!("{}: a release takes no value", key("value"));
+            }
+            _ => {}
+        }
+        if let Some(a) = &self.axis {
+            a.parse::<kraken_control::cartesian::AxisSelection>().map_err(|_| {
+                anyhow::anyhow!(
+                    "{} = {a:?}: must be translation, x, y, z, rx, ry, rz, rotation or null",
+                    key("axis")
+                )
+            })?;
+        }
+        Ok(())
+    }
+}
 
 named_enum!(
     /// `[hal] backend`.
@@ -360,6 +582,12 @@ pub struct ControllerSection {
     pub axes: AxesSetting,
     /// Where Cartesian admittance and impedance act: tool | contact.
     pub interaction: InteractionSetting,
+    /// Share (0 to 1) of the load the admittance yields to fed forward to the motors.
+    pub force_feedforward: f64,
+    /// The null space's posture (rad, one per joint); absent: the trajectory's joints.
+    pub posture: Option<Vec<f64>>,
+    /// Joint-limit avoidance zone of the null space inside the soft limits (rad).
+    pub null_limit_zone_rad: f64,
 }
 
 impl Default for ControllerSection {
@@ -384,6 +612,9 @@ impl Default for ControllerSection {
             null_damping_ratio: 1.0,
             axes: AxesSetting(CartesianAxes::Auto),
             interaction: InteractionSetting(InteractionPoint::Tool),
+            force_feedforward: 0.0,
+            posture: None,
+            null_limit_zone_rad: 0.2,
         }
     }
 }
@@ -546,6 +777,8 @@ pub struct ScenarioConfig {
     pub poses: Option<Vec<Vec<f64>>>,
     /// Time at rest in each pose (s, `kind = "poses"`).
     pub hold_s: f64,
+    /// The timeline (`kind = "script"`).
+    pub steps: Vec<ScriptStep>,
 }
 
 impl Default for ScenarioConfig {
@@ -556,6 +789,7 @@ impl Default for ScenarioConfig {
             trajectory: None,
             poses: None,
             hold_s: 4.0,
+            steps: Vec::new(),
         }
     }
 }
@@ -718,6 +952,18 @@ pub struct SimSection {
     pub encoder_sign: PerJoint,
     /// The simulated encoders' true angle at zero counts (rad).
     pub encoder_offset_rad: PerJoint,
+    /// The ROV's heave amplitude along the base's z (m).
+    pub heave_m: f64,
+    /// Heave frequency (Hz).
+    pub heave_hz: f64,
+    /// The ROV's roll amplitude about the base's x (degrees).
+    pub roll_deg: f64,
+    /// Roll frequency (Hz).
+    pub roll_hz: f64,
+    /// A constant current in the world frame (m/s), felt by an arm in water.
+    pub current_m_s: [f64; 3],
+    /// The simulated IMU of `base.kind = "imu"`.
+    pub imu: SimImuKind,
 }
 
 impl Default for SimSection {
@@ -730,7 +976,249 @@ impl Default for SimSection {
             sensor_rpy: [0.0; 3],
             encoder_sign: PerJoint::All(1.0),
             encoder_offset_rad: PerJoint::All(0.0),
+            heave_m: 0.0,
+            heave_hz: 0.2,
+            roll_deg: 0.0,
+            roll_hz: 0.1,
+            current_m_s: [0.0; 3],
+            imu: SimImuKind::MemsDvl,
         }
+    }
+}
+
+impl SimSection {
+    /// The ROV's motion, if it moves.
+    pub fn base_profile(&self) -> Option<kraken_hal::sim::world::BaseProfile> {
+        (self.heave_m > 0.0 || self.roll_deg > 0.0).then(|| kraken_hal::sim::world::BaseProfile {
+            heave_m: self.heave_m,
+            heave_hz: self.heave_hz,
+            roll_rad: self.roll_deg.to_radians(),
+            roll_hz: self.roll_hz,
+        })
+    }
+
+    fn validate_motion(&self) -> Result<()> {
+        for (v, key, hi, range) in [
+            (self.heave_m, "sim.heave_m", 2.0, "in 0..=2 m"),
+            (self.heave_hz, "sim.heave_hz", 2.0, "in 0..=2 Hz"),
+            (self.roll_deg, "sim.roll_deg", 30.0, "in 0..=30 degrees"),
+            (self.roll_hz, "sim.roll_hz", 2.0, "in 0..=2 Hz"),
+        ] {
+            check(v.is_finite() && (0.0..=hi).contains(&v), key, v, range)?;
+        }
+        check_debug(
+            self.current_m_s.iter().all(|c| c.is_finite() && c.abs() <= 3.0),
+            "sim.current_m_s",
+            self.current_m_s,
+            "each within 3 m/s",
+        )
+    }
+}
+
+named_enum!(
+    /// `[sim] imu`: the simulated IMU's errors (`kraken_hal::sim::ImuModel`).
+    SimImuKind, "sim.imu", {
+    /// A MEMS AHRS: noise, bias, attitude error, no velocity through the water.
+    Mems => "mems",
+    /// The MEMS IMU in the ROV's INS aided by a DVL: also the velocity through the water.
+    MemsDvl => "mems-dvl",
+    /// Perfect, with the water's velocity.
+    Ideal => "ideal",
+});
+
+impl SimImuKind {
+    /// The simulated IMU.
+    pub fn model(self, seed: u64) -> kraken_hal::sim::ImuModel {
+        use kraken_hal::sim::ImuModel;
+        let m = match self {
+            Self::Mems => ImuModel::MEMS,
+            Self::MemsDvl => ImuModel::MEMS_DVL,
+            Self::Ideal => ImuModel::IDEAL,
+        };
+        ImuModel { seed: seed ^ 0x1A2B, ..m }
+    }
+}
+
+named_enum!(
+    /// `[water] medium`.
+    Medium, "water.medium", {
+    /// In air: no hydrodynamics.
+    Air => "air",
+    /// Fresh water (1000 kg/m³): a lab tank.
+    Fresh => "fresh",
+    /// Sea water (1025 kg/m³).
+    Sea => "sea",
+});
+
+/// `[water]`: the arm under water. The simulated arm is in it; the controller's model
+/// holds its buoyancy, added mass and drag unless `in_model = false`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct WaterSection {
+    /// Air, fresh or sea water.
+    pub medium: Medium,
+    /// The density instead of the medium's (kg/m³).
+    pub density: Option<f64>,
+    /// A sidecar TOML (`kraken-hydro/1`, docs/hydro-format.md) whose entries, keyed by
+    /// link name, replace the hydrodynamics derived from the model's surface.
+    pub hydro: Option<PathBuf>,
+    /// The controller's model includes the water (off: to see what it costs not to).
+    pub in_model: bool,
+}
+
+impl Default for WaterSection {
+    fn default() -> Self {
+        Self { medium: Medium::Air, density: None, hydro: None, in_model: true }
+    }
+}
+
+impl WaterSection {
+    /// The water, `None` in air.
+    pub fn water(&self) -> Option<kraken_dynamics::Water> {
+        let density = match self.medium {
+            Medium::Air => return None,
+            Medium::Fresh => kraken_dynamics::hydro::FRESH_WATER_DENSITY,
+            Medium::Sea => kraken_dynamics::hydro::SEA_WATER_DENSITY,
+        };
+        Some(kraken_dynamics::Water { density: self.density.unwrap_or(density) })
+    }
+
+    fn validate(&self) -> Result<()> {
+        if let Some(d) = self.density {
+            check(d.is_finite() && (900.0..=1100.0).contains(&d), "water.density", d, "in 900..=1100 kg/m³")?;
+        }
+        if self.medium == Medium::Air && (self.density.is_some() || self.hydro.is_some()) {
+            bail!("water.density / water.hydro: the arm is in air; set water.medium = \"fresh\" or \"sea\"");
+        }
+        Ok(())
+    }
+}
+
+named_enum!(
+    /// `[base] kind`.
+    BaseKind, "base.kind", {
+    /// A fixed base (the lab; an ROV sitting on the seabed).
+    Fixed => "fixed",
+    /// An ROV that moves: the cycle reads its IMU and subtracts the base's motion.
+    Imu => "imu",
+});
+
+/// `[base]`: the arm's base, and what an IMU sample must satisfy
+/// (`kraken_control::base_motion::BaseMotionConfig`).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaseSection {
+    /// Fixed, or read from the IMU.
+    pub kind: BaseKind,
+    /// Reads in a row that may find the IMU's counter unchanged.
+    pub stale_reads: u32,
+    /// Largest departure of the IMU's gravity from 9.81 m/s² (m/s²).
+    pub gravity_tolerance: f64,
+    /// Largest specific force (m/s²).
+    pub max_specific_force: f64,
+    /// Largest angular rate (rad/s).
+    pub max_angular_rate: f64,
+}
+
+impl Default for BaseSection {
+    fn default() -> Self {
+        let c = kraken_control::base_motion::BaseMotionConfig::ROV;
+        Self {
+            kind: BaseKind::Fixed,
+            stale_reads: c.stale_reads,
+            gravity_tolerance: c.gravity_tolerance,
+            max_specific_force: c.max_specific_force,
+            max_angular_rate: c.max_angular_rate,
+        }
+    }
+}
+
+impl BaseSection {
+    /// The IMU's limits for the controller.
+    pub fn imu_config(&self) -> kraken_control::base_motion::BaseMotionConfig {
+        kraken_control::base_motion::BaseMotionConfig {
+            stale_reads: self.stale_reads,
+            gravity_tolerance: self.gravity_tolerance,
+            max_specific_force: self.max_specific_force,
+            max_angular_rate: self.max_angular_rate,
+        }
+    }
+
+    fn validate(&self, backend: Backend) -> Result<()> {
+        check(self.stale_reads <= 100, "base.stale_reads", self.stale_reads, "in 0..=100")?;
+        for (v, key, lo, hi, range) in [
+            (self.gravity_tolerance, "base.gravity_tolerance", 0.05, 5.0, "in 0.05..=5 m/s²"),
+            (self.max_specific_force, "base.max_specific_force", 10.0, 200.0, "in 10..=200 m/s²"),
+            (self.max_angular_rate, "base.max_angular_rate", 0.1, 20.0, "in 0.1..=20 rad/s"),
+        ] {
+            check(v.is_finite() && (lo..=hi).contains(&v), key, v, range)?;
+        }
+        if self.kind == BaseKind::Imu && backend != Backend::Sim {
+            bail!(
+                "base.kind = \"imu\": this build has no IMU driver for the hardware backend yet; only the simulated arm's IMU (hal.backend = \"sim\")"
+            );
+        }
+        Ok(())
+    }
+}
+
+named_enum!(
+    /// `[gripper] kind`.
+    GripperKind, "gripper.kind", {
+    /// No gripper.
+    None => "none",
+    /// The simulated ROV gripper (simulated arm only).
+    Sim => "sim",
+});
+
+/// `[gripper]`: a gripper axis outside the arm chain, stepped with each cycle.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct GripperSection {
+    /// Which gripper.
+    pub kind: GripperKind,
+    /// The fingers' opening at the start (m).
+    pub open_m: f64,
+    /// Simulated: an object between the fingers from the start, this wide (m).
+    pub object_width_m: Option<f64>,
+    /// Simulated: its stiffness when squeezed (N/m).
+    pub object_stiffness_n_m: f64,
+}
+
+impl Default for GripperSection {
+    fn default() -> Self {
+        Self { kind: GripperKind::None, open_m: 0.08, object_width_m: None, object_stiffness_n_m: 20_000.0 }
+    }
+}
+
+impl GripperSection {
+    /// Within the simulated gripper's stroke; an object only for a simulated one.
+    fn validate(&self, backend: Backend) -> Result<()> {
+        let stroke = kraken_hal::sim::SimGripperConfig::ROV.max_width_m;
+        check(
+            self.open_m.is_finite() && (0.0..=stroke).contains(&self.open_m),
+            "gripper.open_m",
+            self.open_m,
+            "within the stroke, 0..=0.1 m",
+        )?;
+        if let Some(w) = self.object_width_m {
+            check(w.is_finite() && w > 0.0 && w < self.open_m, "gripper.object_width_m", w, "in 0..open_m")?;
+        }
+        check(
+            self.object_stiffness_n_m.is_finite() && (1.0..=1e6).contains(&self.object_stiffness_n_m),
+            "gripper.object_stiffness_n_m",
+            self.object_stiffness_n_m,
+            "in 1..=1e6 N/m",
+        )?;
+        if self.kind == GripperKind::Sim && backend != Backend::Sim {
+            bail!(
+                "gripper.kind = \"sim\": the simulated gripper goes with the simulated arm (hal.backend = \"sim\")"
+            );
+        }
+        if self.kind == GripperKind::None && self.object_width_m.is_some() {
+            bail!("gripper.object_width_m: an object for the simulated gripper, with kind = \"sim\"");
+        }
+        Ok(())
     }
 }
 
@@ -822,6 +1310,10 @@ impl Config {
         self.safety.validate()?;
         self.operator.validate(self.rt.rate_hz)?;
         self.scenario.validate()?;
+        self.gripper.validate(self.hal.backend)?;
+        self.water.validate()?;
+        self.base.validate(self.hal.backend)?;
+        self.sim.validate_motion()?;
         self.validate_sensor_and_encoders()?;
         if self.hal.backend == Backend::Jr3Q8 && self.hal.q8_pci.is_none() {
             bail!("hal.q8_pci: the PCI address of the Q8 card is needed with backend = \"jr3-q8\"");
@@ -910,6 +1402,8 @@ impl ControllerSection {
             (self.null_inertia, "controller.null_inertia", 0.01, 100.0, "in 0.01..=100"),
             (self.null_stiffness, "controller.null_stiffness", 0.0, 10_000.0, "in 0..=10000"),
             (self.null_damping_ratio, "controller.null_damping_ratio", 0.3, 5.0, "in 0.3..=5"),
+            (self.force_feedforward, "controller.force_feedforward", 0.0, 1.0, "in 0..=1"),
+            (self.null_limit_zone_rad, "controller.null_limit_zone_rad", 0.0, 1.0, "in 0..=1"),
         ] {
             check(v.is_finite() && (lo..=hi).contains(&v), key, v, range)?;
         }
@@ -946,6 +1440,16 @@ impl ScenarioConfig {
             format!("{:?}", self.push_n),
             "finite, within 100 N",
         )?;
+        match (self.kind, self.steps.is_empty()) {
+            (ScenarioKind::Script, true) => {
+                bail!("scenario.steps: kind = \"script\" needs [[scenario.steps]], at least one")
+            }
+            (ScenarioKind::Script, false) => self.validate_steps()?,
+            (kind, false) => {
+                bail!("scenario.steps: only used with kind = \"script\", not {:?}", kind.name())
+            }
+            (_, true) => {}
+        }
         match (self.kind, &self.poses) {
             (ScenarioKind::Poses, None) => {
                 bail!("scenario.poses: kind = \"poses\" needs a list of joint angle lists")
@@ -956,6 +1460,24 @@ impl ScenarioConfig {
             }
             (_, None) => Ok(()),
         }
+    }
+
+    /// Each step on its own, and their times in order.
+    fn validate_steps(&self) -> Result<()> {
+        check(self.steps.len() <= 10_000, "scenario.steps", self.steps.len(), "at most 10000 steps")?;
+        let mut last = 0.0;
+        for (i, step) in self.steps.iter().enumerate() {
+            step.validate(i + 1)?;
+            if step.at_s < last {
+                bail!(
+                    "scenario.steps[{}].at_s = {}: before the step above it ({last} s); the steps go in time order",
+                    i + 1,
+                    step.at_s
+                );
+            }
+            last = step.at_s;
+        }
+        Ok(())
     }
 
     /// `poses` and `hold_s` of a poses run.
@@ -1158,6 +1680,76 @@ mod tests {
         assert!(e.contains("encoders.sign: 3 values for a 2-joint arm"), "{e}");
         let c = Config::parse("[encoders]\nzero_counts = [1, 2, 3]\nhome_rad = 0.0").unwrap();
         assert!(format!("{:#}", c.encoders.scales(2).unwrap_err()).contains("encoders.zero_counts"));
+    }
+
+    /// A script: every step one action with its own keys, in time order, its numbers in
+    /// range, each refusal naming the step and key; the shipped example parses.
+    #[test]
+    fn script_scenario_is_checked() {
+        let head = "[scenario]\nkind = \"script\"\n";
+        let step = |body: &str| format!("{head}[[scenario.steps]]\n{body}\n");
+        let ok =
+            Config::parse(&step("at_s = 1.0\nset = \"stiffness\"\nvalue = 50.0\naxis = \"null\"")).unwrap();
+        assert_eq!(ok.scenario.steps[0].set, Some(SetParameter::Stiffness));
+        for (body, expect) in [
+            ("at_s = 0.0", "one action per step"),
+            ("at_s = 0.0\nstop = true\ntare = true", "not [\"stop\", \"tare\"]"),
+            ("at_s = -1.0\nstop = true", "scenario.steps[1].at_s = -1"),
+            ("at_s = 0.0\nstop = true\nvalue = 3.0", "scenario.steps[1].value: only with set, not stop"),
+            ("at_s = 0.0\npush_n = [0.0, 1.0, 0.0]", "scenario.steps[1].hold_s"),
+            ("at_s = 0.0\npush_n = [0.0, 1e3, 0.0]\nhold_s = 1.0", "within 100 N"),
+            ("at_s = 0.0\npush_n = [0.0, 1.0, 0.0]\nhold_s = 1.0\npoint_m = [0.0, 0.0, 0.1]", "with link"),
+            ("at_s = 0.0\nset = \"stiffness\"", "scenario.steps[1].value"),
+            ("at_s = 0.0\nset = \"stiffness\"\nvalue = 1.0\naxis = \"elbow\"", "axis = \"elbow\""),
+            ("at_s = 0.0\nset = \"spring\"\nvalue = 1.0", "scenario.steps.set = \"spring\""),
+            ("at_s = 0.0\nmove_to = [0.0, nan]", "scenario.steps[1].move_to"),
+            ("at_s = 0.0\nstart = \"position\"\nduration_s = 2.0", "duration_s: only with move_to"),
+            ("at_s = 0.0\nstart = \"dance\"", "dance"),
+            ("at_s = 0.0\nstop = true\nwhen = 3", "when"),
+        ] {
+            let e = err(&step(body));
+            assert!(e.contains(expect), "{body:?}: {e}");
+        }
+        let e =
+            err(&format!("{}[[scenario.steps]]\nat_s = 1.0\nend = true\n", step("at_s = 2.0\nstop = true")));
+        assert!(e.contains("scenario.steps[2].at_s = 1: before the step above it"), "{e}");
+        assert!(err(head).contains("needs [[scenario.steps]]"));
+        assert!(
+            err("[[scenario.steps]]\nat_s = 0.0\nstop = true").contains("only used with kind = \"script\"")
+        );
+        let example = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/kraken_7dof.toml");
+        let shipped = Config::parse(&std::fs::read_to_string(example).unwrap()).unwrap();
+        assert_eq!(shipped.scenario.kind, ScenarioKind::Script);
+    }
+
+    /// `[gripper]`: its opening within the stroke, an object narrower than it and only for
+    /// the simulated gripper, which goes with the simulated arm; a script's gripper step
+    /// takes its value.
+    #[test]
+    fn gripper_section_is_checked() {
+        let ok = Config::parse("[gripper]\nkind = \"sim\"\nobject_width_m = 0.03").unwrap();
+        assert_eq!((ok.gripper.kind, ok.gripper.object_width_m), (GripperKind::Sim, Some(0.03)));
+        for (text, expect) in [
+            ("[gripper]\nkind = \"sim\"\nopen_m = 0.5", "gripper.open_m = 0.5"),
+            ("[gripper]\nkind = \"sim\"\nobject_width_m = 0.09", "gripper.object_width_m = 0.09"),
+            ("[gripper]\nobject_width_m = 0.03", "with kind = \"sim\""),
+            ("[gripper]\nkind = \"hydraulic\"", "gripper.kind = \"hydraulic\""),
+            (
+                "[gripper]\nkind = \"sim\"\n[hal]\nbackend = \"jr3-q8\"\nq8_pci = \"0000:04:00.0\"",
+                "goes with the simulated arm",
+            ),
+            (
+                "[scenario]\nkind = \"script\"\n[[scenario.steps]]\nat_s = 0.0\ngripper = \"grip\"",
+                "scenario.steps[1].value",
+            ),
+            (
+                "[scenario]\nkind = \"script\"\n[[scenario.steps]]\nat_s = 0.0\ngripper = \"release\"\nvalue = 1.0",
+                "a release takes no value",
+            ),
+        ] {
+            let e = err(text);
+            assert!(e.contains(expect), "{text:?}: {e}");
+        }
     }
 
     #[test]

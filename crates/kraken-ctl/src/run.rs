@@ -1,7 +1,7 @@
 //! Wiring: the model, the devices (simulated arm or JR3 + Q8), the controller, telemetry,
 //! operator commands and the log, around the periodic loop.
 
-use crate::config::{Backend, Config, PerJoint, ScenarioKind, pose_of};
+use crate::config::{Backend, BaseKind, Config, GripperKind, PerJoint, ScenarioKind, pose_of};
 use crate::lock;
 use crate::rt::{self, Histogram, Periodic, RtStatus};
 use crate::scenario::{Action, Scenario};
@@ -10,18 +10,26 @@ use kraken_control::admittance::AxisParams;
 use kraken_control::cartesian::AxisSelection;
 use kraken_control::contact::LocatorConfig;
 use kraken_control::cycle::ImpedanceParams;
+use kraken_control::gripper::{GripperConfig, GripperGoal, GripperLaw};
 use kraken_control::{
-    CartesianAxes, Command, Controller, ControllerConfig, CycleSample, Fault, InteractionPoint, Mode, Phase,
+    CartesianAxes, Command, Controller, ControllerConfig, CycleSample, Fault, InteractionPoint, Mode,
+    Payload, Phase,
 };
 use kraken_dynamics::geometry::Geometry;
 use kraken_dynamics::urdf::{UrdfOptions, geometry_from_urdf_file};
-use kraken_dynamics::{Chain, HostChain, JointLimits, Vec3, models};
+use kraken_dynamics::{Chain, HostChain, JointLimits, Vec3, Water, models};
 use kraken_formats::excitation::ExcitationFile;
+use kraken_formats::hydro::HydroFile;
 use kraken_formats::identification::IdentificationResult;
 use kraken_hal::sim::world::ScriptedForce;
+use kraken_hal::sim::{GripObject, SimGripper, SimGripperConfig};
 use kraken_hal::sim::{SimArm, SimConfig};
-use kraken_hal::{EncoderScale, Encoders, FilterStage, ForceTorqueSensor, MotorDrives};
-use kraken_telemetry::ipc::{CommandKind, CommandReply, LoopLink, OperatorCommand, Relay};
+use kraken_hal::{
+    BaseMotionSensor, DriveModel, EncoderScale, Encoders, FilterStage, ForceTorqueSensor, MotorDrives,
+};
+use kraken_telemetry::ipc::{
+    CommandKind, CommandReply, GRIPPER_GRIP, GRIPPER_OPEN, GRIPPER_RELEASE, LoopLink, OperatorCommand, Relay,
+};
 use kraken_telemetry::log::{LogMeta, LogProducer, LogWriter};
 use kraken_telemetry::{CycleTiming, TelemetrySample};
 use std::cell::RefCell;
@@ -180,12 +188,52 @@ fn contact_surface(cfg: &Config) -> Option<Geometry> {
 /// # Errors
 /// Anything that stops it before or while it runs; the drives are stopped first.
 pub(crate) fn run(cfg: &Config, opts: &RunOptions) -> Result<Summary> {
-    let (name, chain) = load_model(cfg)?;
-    let (model, identified) = controller_model(cfg, &chain)?;
+    let (name, mut chain) = load_model(cfg)?;
+    let (mut model, identified) = controller_model(cfg, &chain)?;
+    let surface = contact_surface(cfg);
+    if let Some(water) = cfg.water.water() {
+        submerge(cfg, &mut chain, water, surface.as_ref())?;
+        if cfg.water.in_model {
+            submerge(cfg, &mut model, water, surface.as_ref())?;
+        }
+    }
     kraken_control::dispatch_control_dof!(chain.dof(),
-        N => run_n::<N>(cfg, opts, &name, identified.as_deref(), chain.resized::<N>()?, model.resized::<N>()?),
+        N => run_n::<N>(cfg, opts, &name, identified.as_deref(), chain.resized::<N>()?, model.resized::<N>()?, surface),
         d => bail!("model {name}: {d} joints; this build runs arms of 1 to {} joints", kraken_control::MAX_CONTROL_DOF)
     )
+}
+
+/// Put `chain` in `water`: each link's buoyancy, added mass and drag from the arm's
+/// surface (strip theory, `kraken_dynamics::hydro`), then the entries of `water.hydro`.
+///
+/// # Errors
+/// An unreadable or impossible sidecar file, naming the link and key.
+fn submerge(cfg: &Config, chain: &mut HostChain, water: Water, surface: Option<&Geometry>) -> Result<()> {
+    match surface {
+        Some(g) => chain.submerge(water, g).context("water: the hydrodynamics of the model's surface")?,
+        None => {
+            chain.set_water(Some(water)).context("water.density")?;
+            if cfg.water.hydro.is_none() {
+                eprintln!(
+                    "kraken-ctl: water: the model has no surface, so no link has buoyancy, added mass or drag; give them in water.hydro"
+                );
+            }
+        }
+    }
+    if let Some(path) = &cfg.water.hydro {
+        let file = HydroFile::load(path).with_context(|| format!("water.hydro {}", path.display()))?;
+        if let Some(d) = file.density
+            && (d - water.density).abs() > 0.01 * water.density
+        {
+            eprintln!(
+                "kraken-ctl: water.hydro {} gives its values for {d} kg/m³, the arm is in {} kg/m³: its added mass is used as given",
+                path.display(),
+                water.density
+            );
+        }
+        file.apply(chain).with_context(|| format!("water.hydro {}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// The controller's model: `chain` with the identified parameters of `model.parameters`
@@ -249,6 +297,24 @@ pub(crate) fn controller_config<const N: usize>(
         AxisParams { mass: c.null_inertia, stiffness: c.null_stiffness, damping_ratio: c.null_damping_ratio };
     cc.collision_force_n = c.collision_force_n;
     cc.interaction = c.interaction.0;
+    cc.force_feedforward = c.force_feedforward;
+    cc.null_limit_zone_rad = c.null_limit_zone_rad;
+    if let Some(posture) = &c.posture {
+        if posture.len() != chain.dof() {
+            bail!("controller.posture: {} angles for an arm of {} joints", posture.len(), chain.dof());
+        }
+        for (j, (&q, joint)) in posture.iter().zip(chain.joints()).enumerate() {
+            let m = cfg.safety.soft_limit_margin_rad;
+            let (lower, upper) = (joint.limits.lower + m, joint.limits.upper - m);
+            if !(q.is_finite() && (lower..=upper).contains(&q)) {
+                bail!(
+                    "controller.posture: joint {} at {q} rad, outside its soft limits {lower:.3}..={upper:.3} rad",
+                    j + 1
+                );
+            }
+        }
+        cc.posture = Some(core::array::from_fn(|j| posture[j]));
+    }
     cc.sensor_in_base = cfg.sensor.sensor_in_base();
     let s = &cfg.safety;
     cc.stop.decel_rad_s2 = s.stop1_decel_rad_s2;
@@ -278,6 +344,7 @@ pub(crate) fn controller_config<const N: usize>(
         );
     }
     cc.heartbeat = cfg.operator.heartbeat();
+    cc.imu = cfg.base.imu_config();
     Ok(cc)
 }
 
@@ -309,6 +376,16 @@ fn lock_dir(cfg: &Config) -> PathBuf {
     lock::lock_dir(cfg.hal.lock_dir.as_deref())
 }
 
+/// The simulated arm's drives: the SC-610's scaling sized to each joint's torque limit
+/// (unchanged for the lab arm's FHA-8C, whose limit is its 44.8 N·m; a joint without a
+/// positive finite limit keeps the SC-610's).
+fn sim_drives<const N: usize>(chain: &Chain<N>) -> [DriveModel; N] {
+    core::array::from_fn(|j| match chain.joints().get(j).map(|joint| joint.limits.effort) {
+        Some(e) if e.is_finite() && e > 0.0 => DriveModel::SC610_FHA8C.sized_for(e),
+        _ => DriveModel::SC610_FHA8C,
+    })
+}
+
 /// The JR3 driver's configuration: the filter stage of `sensor.filter`.
 fn jr3_config(stage: FilterStage) -> kraken_hal::jr3::Jr3Config {
     kraken_hal::jr3::Jr3Config { filter: stage, ..kraken_hal::jr3::Jr3Config::default() }
@@ -321,8 +398,16 @@ fn run_n<const N: usize>(
     identified: Option<&str>,
     chain: Chain<N>,
     model: Chain<N>,
+    surface: Option<Geometry>,
 ) -> Result<Summary> {
-    let ctrl_cfg = controller_config(cfg, &model)?;
+    let mut ctrl_cfg = controller_config(cfg, &model)?;
+    // The simulated arm's drives give each joint its own peak torque (the lab arm's are
+    // the SC-610 on the FHA-8C as they are); the controller knows them as they are. A real
+    // card's amplifiers are what they are: the SC-610's scaling.
+    let drives = sim_drives(&chain);
+    if cfg.hal.backend == Backend::Sim {
+        ctrl_cfg.drives = drives;
+    }
     let scales = encoder_scales::<N>(cfg, model.dof())?;
     let stage = cfg.sensor.filter_stage();
     // What the run says it is: the model, and where its parameters came from.
@@ -337,9 +422,10 @@ fn run_n<const N: usize>(
         ScenarioKind::Excitation => excitation_scenario(cfg, &soft_limited(cfg, &chain)?)?,
         ScenarioKind::Poses => poses_scenario(cfg, &soft_limited(cfg, &chain)?)?,
         ScenarioKind::Default => Scenario::default_run(mode, push, chain.joints()[0].limits.velocity),
+        ScenarioKind::Script => script_scenario(cfg, &soft_limited(cfg, &chain)?)?,
     };
     let mut ctrl = Controller::new(model, ctrl_cfg).context("controller configuration")?;
-    match contact_surface(cfg) {
+    match surface {
         Some(surface) => {
             ctrl.set_surface(surface, LocatorConfig::DEFAULT).context("the model's collision surface")?
         }
@@ -355,6 +441,9 @@ fn run_n<const N: usize>(
             let _lock = lock::take(&lock_dir(cfg), &format!("sim-{instance}"), "telemetry.instance")?;
             let truth = sim_encoder_truth::<N>(cfg, chain.dof())?;
             let mut sim_cfg = SimConfig::new(chain);
+            for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
+                m.drive = *d;
+            }
             sim_cfg.seed = cfg.sim.seed;
             sim_cfg.friction = cfg.sim.friction;
             if !cfg.sim.noise {
@@ -364,19 +453,26 @@ fn run_n<const N: usize>(
             sim_cfg.sensor.sensor_in_base = pose_of(cfg.sim.sensor_xyz, cfg.sim.sensor_rpy);
             sim_cfg.encoders = truth;
             sim_cfg.watchdog_timeout_s = watchdog_s(cfg);
+            sim_cfg.world.base = cfg.sim.base_profile();
+            sim_cfg.world.current = Vec3::from(cfg.sim.current_m_s);
             let sim = RefCell::new(SimArm::new(sim_cfg));
+            let mut imu =
+                (cfg.base.kind == BaseKind::Imu).then(|| SimArm::imu(&sim, cfg.sim.imu.model(cfg.sim.seed)));
             let (mut s, e, mut d) = SimArm::handles(&sim);
             // The simulated hardware counts as it really is; kraken-ctl reads the counts
             // with its own calibration, as on the real arm.
             let mut e = e.with_scales(scales);
             s.set_filter(stage).with_context(|| format!("sensor.filter {}", stage.name()))?;
             let what = format!(
-                "{label} on the simulated arm, {} at {} Hz, JR3 {}",
+                "{label} on the simulated arm, {} at {} Hz, JR3 {}{}",
                 mode_label(cfg),
                 cfg.rt.rate_hz,
-                stage.name()
+                stage.name(),
+                surroundings(cfg)
             );
-            run_loop(cfg, opts, what, ctrl, scenario, &mut s, &mut e, &mut d, Some(&sim))
+            let gripper = GripperStation::from_config(cfg)?;
+            let devices = Devices { sensor: &mut s, encoders: &mut e, drives: &mut d, imu: imu.as_mut() };
+            run_loop(cfg, opts, what, ctrl, scenario, devices, Some(&sim), gripper)
         }
         Backend::Jr3Q8 => {
             if opts.as_fast_as_possible {
@@ -463,12 +559,93 @@ fn poses_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result<Scen
     Ok(Scenario::poses(out, cfg.scenario.hold_s, lower, upper))
 }
 
+/// The `kind = "script"` timeline for the arm `soft` (its joints' soft limits): each step
+/// checked against the arm (a move's joint count and its soft limits, a pushed link), then
+/// turned into the action it names.
+fn script_scenario<const N: usize>(cfg: &Config, soft: &Chain<N>) -> Result<Scenario<N>> {
+    use crate::config::SetParameter;
+    let mut steps = Vec::with_capacity(cfg.scenario.steps.len());
+    for (i, step) in cfg.scenario.steps.iter().enumerate() {
+        let key = |name: &str| format!("scenario.steps[{}].{name}", i + 1);
+        let action = if let Some(mode) = &step.start {
+            Action::Command(Command::Start { mode: mode.0, trajectory: None })
+        } else if step.stop {
+            Action::Command(Command::Stop)
+        } else if step.tare {
+            Action::Command(Command::Tare)
+        } else if step.end {
+            Action::End
+        } else if let Some(q) = &step.move_to {
+            if q.len() != soft.dof() {
+                bail!("{}: {} angles for an arm of {} joints", key("move_to"), q.len(), soft.dof());
+            }
+            for (j, joint) in soft.joints().iter().enumerate() {
+                let l = joint.limits;
+                if !(l.lower..=l.upper).contains(&q[j]) {
+                    bail!(
+                        "{}: joint {} at {} rad, outside its soft limits {:.3}..={:.3} rad",
+                        key("move_to"),
+                        j + 1,
+                        q[j],
+                        l.lower,
+                        l.upper
+                    );
+                }
+            }
+            match step.duration_s {
+                Some(duration_s) => {
+                    Action::Command(Command::MoveTo { q: core::array::from_fn(|j| q[j]), duration_s })
+                }
+                None => Action::Operator(OperatorCommand::set_point(q)),
+            }
+        } else if let Some(force) = step.push_n {
+            let on = match step.link {
+                Some(link) if link >= soft.dof() => {
+                    bail!("{}: link {link} of an arm whose links are 0..={}", key("link"), soft.dof() - 1)
+                }
+                Some(link) => Some((link, Vec3::from(step.point_m.unwrap_or([0.0; 3])))),
+                None => None,
+            };
+            Action::Push { force: Vec3::from(force), hold_s: step.hold_s.unwrap_or(0.0), on }
+        } else if let Some(param) = step.set {
+            let value = step.value.unwrap_or(f64::NAN);
+            let cmd = match param {
+                SetParameter::Stiffness => OperatorCommand::set_stiffness(value),
+                SetParameter::Mass => OperatorCommand::set_mass(value),
+                SetParameter::DampingRatio => OperatorCommand::set_damping_ratio(value),
+            };
+            let axes = match &step.axis {
+                Some(a) => {
+                    a.parse::<AxisSelection>().map_err(|_| anyhow::anyhow!("{}: {a:?}", key("axis")))?
+                }
+                None => AxisSelection::Translation,
+            };
+            Action::Operator(cmd.on_axes(axes))
+        } else if let Some(point) = &step.interaction {
+            Action::Operator(OperatorCommand::set_interaction(point.0))
+        } else if let Some(g) = step.gripper {
+            use crate::config::GripperAction;
+            let v = step.value.unwrap_or(0.0);
+            Action::Operator(match g {
+                GripperAction::Open => OperatorCommand::gripper(GRIPPER_OPEN, v),
+                GripperAction::Grip => OperatorCommand::gripper(GRIPPER_GRIP, v),
+                GripperAction::Release => OperatorCommand::gripper(GRIPPER_RELEASE, 0.0),
+            })
+        } else {
+            unreachable!("the configuration's check gives every step one action")
+        };
+        steps.push((step.at_s, action));
+    }
+    Ok(Scenario::script(steps))
+}
+
 /// The mode a run uses, for the summary: an excitation runs in position mode whatever
 /// `controller.mode` says.
 fn mode_label(cfg: &Config) -> String {
     match (cfg.scenario.kind, &cfg.scenario.trajectory) {
         (ScenarioKind::Excitation, Some(path)) => format!("position (excitation {})", path.display()),
         (ScenarioKind::Poses, _) => format!("position (static poses, {} s each)", cfg.scenario.hold_s),
+        (ScenarioKind::Script, _) => format!("a script of {} steps", cfg.scenario.steps.len()),
         _ => cfg.controller.mode.name(),
     }
 }
@@ -538,29 +715,74 @@ fn hardware<const N: usize>(
         cfg.rt.rate_hz,
         stage.name()
     );
-    run_loop::<N, _, _, _>(cfg, opts, what, ctrl, scenario, &mut jr3, &mut enc, &mut drives, None)
+    let devices =
+        Devices { sensor: &mut jr3, encoders: &mut enc, drives: &mut drives, imu: None::<&mut NoImu> };
+    run_loop::<N, _, _, _, _>(cfg, opts, what, ctrl, scenario, devices, None, None)
+}
+
+/// Where the arm is, for the run's description: nothing for a lab arm in air on a fixed
+/// base.
+fn surroundings(cfg: &Config) -> String {
+    let mut out = String::new();
+    if let Some(w) = cfg.water.water() {
+        let model = if cfg.water.in_model { "in the model" } else { "not in the model" };
+        out += &format!(", in {} water ({} kg/m³, {model})", cfg.water.medium.name(), w.density);
+    }
+    if let Some(b) = cfg.sim.base_profile() {
+        out += &format!(
+            ", on an ROV heaving ±{} m at {} Hz and rolling ±{}° at {} Hz",
+            b.heave_m, b.heave_hz, cfg.sim.roll_deg, b.roll_hz
+        );
+    }
+    if cfg.base.kind == BaseKind::Imu {
+        out += &format!(", base motion from its IMU ({})", cfg.sim.imu.name());
+    }
+    out
+}
+
+/// The devices one cycle reads and drives: the base sensor, the encoders, the drives, and
+/// the base's IMU when the base moves.
+struct Devices<'a, S, E, D, I> {
+    sensor: &'a mut S,
+    encoders: &'a mut E,
+    drives: &'a mut D,
+    imu: Option<&'a mut I>,
+}
+
+/// The IMU of a build that has none for its backend ([`BaseKind::Imu`] is refused there).
+struct NoImu;
+
+impl kraken_hal::ErrorType for NoImu {
+    type Error = kraken_hal::ErrorKind;
+}
+
+impl BaseMotionSensor for NoImu {
+    fn read_motion(&mut self) -> Result<kraken_hal::ImuSample, kraken_hal::ErrorKind> {
+        Err(kraken_hal::ErrorKind::NotReady)
+    }
 }
 
 /// The loop itself. Nothing in the per-cycle path allocates or waits: telemetry and
 /// commands go through lock-free rings to the relay thread (which owns the iceoryx2
 /// endpoints), the log sample through a lock-free ring to the writer thread.
 #[allow(clippy::too_many_arguments)]
-fn run_loop<const N: usize, S, E, D>(
+fn run_loop<const N: usize, S, E, D, I>(
     cfg: &Config,
     opts: &RunOptions,
     what: String,
     mut ctrl: Controller<N>,
     mut scenario: Scenario<N>,
-    sensor: &mut S,
-    encoders: &mut E,
-    drives: &mut D,
+    devices: Devices<'_, S, E, D, I>,
     sim: Option<&RefCell<SimArm<N>>>,
+    mut gripper: Option<GripperStation>,
 ) -> Result<Summary>
 where
     S: ForceTorqueSensor,
     E: Encoders<N>,
     D: MotorDrives<N>,
+    I: BaseMotionSensor,
 {
+    let Devices { sensor, encoders, drives, mut imu } = devices;
     let dt = 1.0 / cfg.rt.rate_hz;
     let mut outlets = Outlets::open(cfg, opts, &what, ctrl.chain())?;
     let duration = opts.duration_s.or(scenario.length_s().map(|l| l + 1.0)).unwrap_or(f64::INFINITY);
@@ -577,11 +799,23 @@ where
         let late_us = lateness_us(&wake, sim);
 
         // Scenario and operator commands, before the cycle uses them.
-        state.ended |=
-            run_due_actions(&mut scenario, &mut ctrl, sim, state.phase, state.summary.time_s, &state.hold_q);
-        state.summary.commands += outlets.link.poll_commands(|cmd| answer(&mut ctrl, cmd)) as u64;
+        state.ended |= run_due_actions(
+            &mut scenario,
+            &mut ctrl,
+            &mut gripper,
+            sim,
+            state.phase,
+            state.summary.time_s,
+            &state.hold_q,
+        );
+        state.summary.commands +=
+            outlets.link.poll_commands(|cmd| answer_all(&mut ctrl, &mut gripper, cmd)) as u64;
 
-        let sample = ctrl.step(sensor, encoders, drives, late_us);
+        let sample = match imu.as_deref_mut() {
+            Some(imu) => ctrl.step_on_moving_base(sensor, encoders, drives, imu, late_us),
+            None => ctrl.step(sensor, encoders, drives, late_us),
+        };
+        let held = gripper.as_mut().map(|g| g.step(dt));
         let compute_ns = rt::now_ns().saturating_sub(wake.now_ns);
         state.summary.compute.record(compute_ns);
         if let Some(s) = sim {
@@ -596,6 +830,9 @@ where
         // the arm goes on being controlled.
         if outlets.log.writer_failed() {
             t.warnings |= kraken_telemetry::WARN_LOG_FAILED;
+        }
+        if let Some((state, width, force)) = held {
+            (t.gripper_state, t.gripper_width, t.gripper_force) = (state, width, force);
         }
         outlets.link.publish(&t);
         outlets.log.push(&t);
@@ -692,6 +929,20 @@ fn describe(cmd: &OperatorCommand) -> String {
             format!("{kind} {mode}")
         }
         (CommandKind::SetPoint, q) => format!("{kind} {q:?}"),
+        (CommandKind::SetStiffness | CommandKind::SetMass | CommandKind::SetDampingRatio, [v]) => {
+            match cmd.axes() {
+                Some(AxisSelection::Translation) | None => format!("{kind} {v}"),
+                Some(axes) => format!("{kind} {v} --axis {}", axes.name()),
+            }
+        }
+        (CommandKind::Gripper, [v]) => match cmd.mode {
+            GRIPPER_OPEN => format!("gripper open {v} m"),
+            GRIPPER_GRIP => format!("gripper grip {v} N"),
+            _ => "gripper release".to_owned(),
+        },
+        (CommandKind::SetPayload, [m, x, y, z, r]) => {
+            format!("set payload {m} kg at [{x}, {y}, {z}] m, radius {r} m")
+        }
         (_, [v]) => format!("{kind} {v}"),
         _ => kind.name().to_owned(),
     }
@@ -788,9 +1039,11 @@ fn lateness_us<const N: usize>(wake: &rt::Wake, sim: Option<&RefCell<SimArm<N>>>
 }
 
 /// Carry out the scenario's actions due in `phase` at `time_s`; whether one ended the run.
+#[allow(clippy::too_many_arguments)] // the loop's parts the actions reach
 fn run_due_actions<const N: usize>(
     scenario: &mut Scenario<N>,
     ctrl: &mut Controller<N>,
+    gripper: &mut Option<GripperStation>,
     sim: Option<&RefCell<SimArm<N>>>,
     phase: Phase,
     time_s: f64,
@@ -804,9 +1057,16 @@ fn run_due_actions<const N: usize>(
                     eprintln!("kraken-ctl: scenario command {c:?} refused: {e}");
                 }
             }
-            Action::Push { force, hold_s } => {
+            Action::Operator(cmd) => {
+                let reply = answer_all(ctrl, gripper, &cmd);
+                if !reply.is_accepted() {
+                    let what = cmd.kind().map_or("command", CommandKind::name);
+                    eprintln!("kraken-ctl: scenario {what} at {time_s:.3} s refused: {}", reply.reason());
+                }
+            }
+            Action::Push { force, hold_s, on } => {
                 if let Some(s) = sim {
-                    push_tool(s, force, hold_s);
+                    push(s, force, hold_s, on);
                 }
             }
             Action::End => ended = true,
@@ -815,15 +1075,18 @@ fn run_due_actions<const N: usize>(
     ended
 }
 
-/// Push the simulated arm's tool with `force` (base frame, N) from now on, for `hold_s` at
-/// full strength.
-fn push_tool<const N: usize>(sim: &RefCell<SimArm<N>>, force: Vec3, hold_s: f64) {
+/// Push the simulated arm with `force` (base frame, N) from now on, for `hold_s` at full
+/// strength: on `on`'s link at its point (link frame), or at the tool. A push replaces the
+/// one before it.
+fn push<const N: usize>(sim: &RefCell<SimArm<N>>, force: Vec3, hold_s: f64, on: Option<(usize, Vec3)>) {
     let mut arm = sim.borrow_mut();
     let t = arm.time_s();
-    let link = arm.config().chain.dof() - 1;
-    let tool = arm.config().chain.tool().translation.vector;
+    let (link, point_link) = on.unwrap_or_else(|| {
+        let chain = &arm.config().chain;
+        (chain.dof() - 1, chain.tool().translation.vector)
+    });
     arm.world_mut().forces[0] =
-        Some(ScriptedForce { link, point_link: tool, force_base: force, start_s: t, hold_s, ramp_s: 0.3 });
+        Some(ScriptedForce { link, point_link, force_base: force, start_s: t, hold_s, ramp_s: 0.3 });
 }
 
 /// The cycle's timing for telemetry, each figure saturated to 32 bits.
@@ -841,6 +1104,77 @@ fn cycle_timing(wake: &rt::Wake, compute_ns: u64, overruns: u32) -> CycleTiming 
 /// identification from it) in time.
 fn log_time_ns<const N: usize>(opts: &RunOptions, sample: &CycleSample<N>, t_start_ns: u64) -> u64 {
     if opts.as_fast_as_possible { (sample.time_s * 1e9).round() as u64 } else { rt::now_ns() - t_start_ns }
+}
+
+/// The gripper kraken-ctl steps beside the arm (`[gripper] kind = "sim"`): its law and the
+/// simulated gripper, advanced one period per cycle.
+struct GripperStation {
+    law: GripperLaw,
+    device: SimGripper,
+}
+
+impl GripperStation {
+    /// The configured gripper, if any, open to `gripper.open_m` and holding that opening,
+    /// with `gripper.object_width_m`'s object between its fingers.
+    fn from_config(cfg: &Config) -> Result<Option<Self>> {
+        let g = &cfg.gripper;
+        if g.kind == GripperKind::None {
+            return Ok(None);
+        }
+        let mut device = SimGripper::new(SimGripperConfig::ROV, g.open_m);
+        device.place(
+            g.object_width_m.map(|w| GripObject { width_m: w, stiffness_n_m: g.object_stiffness_n_m }),
+        );
+        let mut law = GripperLaw::new(GripperConfig::ROV).map_err(|e| anyhow::anyhow!("gripper: {e}"))?;
+        law.command(GripperGoal::Width(g.open_m)).map_err(|e| anyhow::anyhow!("gripper.open_m: {e}"))?;
+        Ok(Some(Self { law, device }))
+    }
+
+    /// An operator's gripper command, checked by the law.
+    fn answer(&mut self, cmd: &OperatorCommand) -> CommandReply {
+        let v = cmd.values[0];
+        let goal = match cmd.mode {
+            GRIPPER_OPEN => GripperGoal::Width(v),
+            GRIPPER_GRIP => GripperGoal::Grip(v),
+            GRIPPER_RELEASE => GripperGoal::Release,
+            other => return CommandReply::refused_fmt(format_args!("unknown gripper action {other}")),
+        };
+        match self.law.command(goal) {
+            Ok(()) => CommandReply::accepted(),
+            Err(e) => CommandReply::refused_fmt(format_args!("{e}")),
+        }
+    }
+
+    /// One period: the law's step, then the simulated gripper's. Its state for telemetry
+    /// (`gripper_state`, opening m, grip force N).
+    fn step(&mut self, dt: f64) -> (u8, f64, f64) {
+        let status = self.law.step(&mut self.device, dt);
+        self.device.advance(dt);
+        match status {
+            Err(_) => (5, f64::NAN, 0.0),
+            Ok(s) => {
+                let state = match self.law.goal() {
+                    GripperGoal::Release => 1,
+                    GripperGoal::Width(_) => 2,
+                    GripperGoal::Grip(_) if s.holding => 4,
+                    GripperGoal::Grip(_) => 3,
+                };
+                (state, s.width_m, s.grip_force_n)
+            }
+        }
+    }
+}
+
+/// [`answer`], and the gripper's commands to the gripper when there is one.
+fn answer_all<const N: usize>(
+    ctrl: &mut Controller<N>,
+    gripper: &mut Option<GripperStation>,
+    cmd: &OperatorCommand,
+) -> CommandReply {
+    match (cmd.kind(), gripper) {
+        (Some(CommandKind::Gripper), Some(g)) => g.answer(cmd),
+        _ => answer(ctrl, cmd),
+    }
 }
 
 /// The verdict on an operator command: validated by the controller itself (ranges, finite
@@ -883,6 +1217,16 @@ fn answer<const N: usize>(ctrl: &mut Controller<N>, cmd: &OperatorCommand) -> Co
                 Err(reply) => return reply,
             }
         }
+        Some(CommandKind::Gripper) => {
+            return CommandReply::refused_fmt(format_args!(
+                "this arm has no gripper ([gripper] kind = \"sim\" on the simulated arm)"
+            ));
+        }
+        Some(CommandKind::SetPayload) => ctrl.command(Command::SetPayload(Payload {
+            mass_kg: v[0],
+            com_tool_m: [v[1], v[2], v[3]],
+            radius_m: v[4],
+        })),
         Some(CommandKind::SetPoint) => {
             // The mode field carries how many joint values were sent.
             if cmd.mode as usize != N {
@@ -927,10 +1271,11 @@ fn set_parameter<const N: usize>(
         }
         let now = ctrl.impedance_target();
         let (k0, d0) = match axes {
+            // The null space's spring is the null-space admittance's own (its damping
+            // follows at its damping ratio).
             AxisSelection::Null => {
-                return Err(CommandReply::refused_fmt(format_args!(
-                    "impedance has no null-space task: set the null space in Cartesian admittance"
-                )));
+                let params = AxisParams { stiffness: value, ..ctrl.null_space_target() };
+                return Ok(ctrl.command(Command::SetNullSpace(params)));
             }
             AxisSelection::Translation => (now.stiffness[0], now.damping[0]),
             AxisSelection::Rotation => (now.rotational_stiffness[0], now.rotational_damping[0]),
@@ -945,7 +1290,7 @@ fn set_parameter<const N: usize>(
             AxisSelection::Translation => Command::SetImpedance { stiffness: value, damping },
             AxisSelection::Rotation => Command::SetRotationalImpedance { stiffness: value, damping },
             AxisSelection::Axis(axis) => Command::SetAxisImpedance { axis, stiffness: value, damping },
-            AxisSelection::Null => unreachable!("refused above"),
+            AxisSelection::Null => unreachable!("answered above"),
         }));
     }
     let with = |p: AxisParams| match kind {
@@ -1196,6 +1541,164 @@ mod tests {
         assert!(e.contains("6 joints or more"), "{e}");
         let e = config_err("[controller]\ninteraction = \"elbow\"");
         assert!(e.contains("controller.interaction = \"elbow\": must be \"tool\" or \"contact\""), "{e}");
+    }
+
+    /// `controller.force_feedforward` and `controller.posture` reach the controller; a share
+    /// past 1, a posture of the wrong length or past a soft limit are named.
+    #[test]
+    fn feedforward_and_posture_reach_the_controller_and_bad_ones_are_named() {
+        let chain = models::lab_2dof();
+        let cfg = crate::config::Config::parse(
+            "[controller]\nforce_feedforward = 1.0\nposture = [0.1, 1.2]\nnull_limit_zone_rad = 0.3",
+        )
+        .unwrap();
+        let cc = controller_config::<2>(&cfg, &chain).unwrap();
+        assert_eq!((cc.force_feedforward, cc.posture, cc.null_limit_zone_rad), (1.0, Some([0.1, 1.2]), 0.3));
+        let e = config_err("[controller]\nnull_limit_zone_rad = -0.1");
+        assert!(e.contains("controller.null_limit_zone_rad = -0.1: must be in 0..=1"), "{e}");
+        let e = config_err("[controller]\nforce_feedforward = 1.5");
+        assert!(e.contains("controller.force_feedforward = 1.5: must be in 0..=1"), "{e}");
+        let short = crate::config::Config::parse("[controller]\nposture = [0.1]").unwrap();
+        let e = controller_config::<2>(&short, &chain).unwrap_err().to_string();
+        assert!(e.contains("controller.posture: 1 angles for an arm of 2 joints"), "{e}");
+        let past = crate::config::Config::parse("[controller]\nposture = [0.1, 9.0]").unwrap();
+        let e = controller_config::<2>(&past, &chain).unwrap_err().to_string();
+        assert!(e.contains("joint 2 at 9 rad, outside its soft limits"), "{e}");
+    }
+
+    /// `[water]`, `[base]` and the simulated ROV: the defaults are a lab arm in air on a
+    /// fixed base; a submerged run puts the plant and (unless told not to) the model in the
+    /// water, and impossible settings are named.
+    #[test]
+    fn water_and_base_settings_reach_the_run_and_bad_ones_are_named() {
+        let cfg = crate::config::Config::parse("").unwrap();
+        assert_eq!(cfg.water.water(), None);
+        assert_eq!(cfg.base.kind, BaseKind::Fixed);
+        assert_eq!(cfg.sim.base_profile(), None);
+        assert_eq!(surroundings(&cfg), "");
+        let wet = crate::config::Config::parse(
+            "[water]\nmedium = \"sea\"\ndensity = 1027.0\n[base]\nkind = \"imu\"\n[sim]\nheave_m = 0.2\nroll_deg = 5.0",
+        )
+        .unwrap();
+        assert_eq!(wet.water.water(), Some(Water { density: 1027.0 }));
+        let profile = wet.sim.base_profile().unwrap();
+        assert!((profile.roll_rad - 5f64.to_radians()).abs() < 1e-15 && profile.heave_m == 0.2);
+        let text = surroundings(&wet);
+        assert!(text.contains("in sea water (1027 kg/m³, in the model)") && text.contains("IMU"), "{text}");
+        let mut chain = models::builtin("lab_2dof").unwrap();
+        submerge(&wet, &mut chain, Water { density: 1027.0 }, Some(&models::lab_2dof_geometry())).unwrap();
+        assert!(chain.link_hydro().iter().all(|h| h.volume > 0.0));
+        for (text, key) in [
+            ("[water]\nmedium = \"oil\"", "water.medium"),
+            ("[water]\nmedium = \"sea\"\ndensity = 100.0", "water.density"),
+            ("[water]\ndensity = 1000.0", "the arm is in air"),
+            (
+                "[base]\nkind = \"imu\"\n[hal]\nbackend = \"jr3-q8\"\nq8_pci = \"0000:03:00.0\"",
+                "no IMU driver",
+            ),
+            ("[base]\ngravity_tolerance = 0.0", "base.gravity_tolerance"),
+            ("[sim]\nheave_m = -1.0", "sim.heave_m"),
+            ("[sim]\ncurrent_m_s = [0.0, 9.0, 0.0]", "sim.current_m_s"),
+            ("[sim]\nimu = \"laser\"", "sim.imu"),
+        ] {
+            let e = config_err(text);
+            assert!(e.contains(key), "{text}: {e}");
+        }
+        // A sidecar that does not exist is named with its key.
+        let missing = crate::config::Config::parse(
+            "[water]\nmedium = \"fresh\"\nhydro = \"/nonexistent/arm.hydro.toml\"",
+        )
+        .unwrap();
+        let mut chain = models::builtin("lab_2dof").unwrap();
+        let e = submerge(&missing, &mut chain, Water::FRESH, None).unwrap_err();
+        assert!(format!("{e:#}").contains("water.hydro /nonexistent/arm.hydro.toml"), "{e:#}");
+    }
+
+    /// The simulated drives: the lab arm's are the SC-610 on the FHA-8C exactly; the 7-joint
+    /// arm's give each joint its torque limit at full command.
+    #[test]
+    fn simulated_drives_give_each_joint_its_torque_limit() {
+        assert_eq!(sim_drives(&models::lab_2dof()), [DriveModel::SC610_FHA8C; 2]);
+        let seven = models::kraken_7dof();
+        for (d, j) in sim_drives(&seven).iter().zip(seven.joints()) {
+            assert!((d.torque_for_volts(d.volt_limit) - j.limits.effort).abs() < 1e-9);
+        }
+    }
+
+    /// The audit line of an accepted command says what it changed: the axes of a parameter,
+    /// the gripper's action, the payload.
+    #[test]
+    fn accepted_commands_are_described_in_full() {
+        assert_eq!(describe(&OperatorCommand::set_stiffness(3.0)), "set stiffness 3");
+        assert_eq!(
+            describe(&OperatorCommand::set_stiffness(200.0).on_axes(AxisSelection::Null)),
+            "set stiffness 200 --axis null"
+        );
+        assert_eq!(describe(&OperatorCommand::gripper(GRIPPER_GRIP, 30.0)), "gripper grip 30 N");
+        assert_eq!(describe(&OperatorCommand::gripper(GRIPPER_RELEASE, 0.0)), "gripper release");
+        assert_eq!(
+            describe(&OperatorCommand::set_payload(0.3, [0.05, 0.0, 0.0], 0.0)),
+            "set payload 0.3 kg at [0.05, 0, 0] m, radius 0 m"
+        );
+    }
+
+    /// `set payload` reaches the model; an impossible one is refused with its cause and the
+    /// one before kept.
+    #[test]
+    fn set_payload_reaches_the_model_and_an_impossible_one_is_refused() {
+        let (_sim, mut ctrl) = ready();
+        let bare = ctrl.chain().total_mass();
+        accepted(&mut ctrl, &OperatorCommand::set_payload(0.3, [0.04, 0.0, 0.0], 0.03));
+        assert_eq!(ctrl.payload(), Payload { mass_kg: 0.3, com_tool_m: [0.04, 0.0, 0.0], radius_m: 0.03 });
+        assert!((ctrl.chain().total_mass() - bare - 0.3).abs() < 1e-12);
+        let reply = answer(&mut ctrl, &OperatorCommand::set_payload(-0.3, [0.0; 3], 0.0));
+        assert!(!reply.is_accepted() && reply.to_string().contains("negative"), "{reply}");
+        let reply = answer(&mut ctrl, &OperatorCommand::set_payload(0.3, [0.0, 0.0, 30.0], 0.0));
+        assert!(!reply.is_accepted() && reply.to_string().contains("tool point"), "{reply}");
+        assert_eq!(ctrl.payload().mass_kg, 0.3);
+        accepted(&mut ctrl, &OperatorCommand::set_payload(0.0, [0.0; 3], 0.0));
+        assert!((ctrl.chain().total_mass() - bare).abs() < 1e-12);
+    }
+
+    /// A script's steps against the arm: a move of the wrong joint count or past a soft
+    /// limit and a link the arm lacks are named; a good script becomes its actions, a
+    /// set-point without a duration timed by the joints as `host-cli set-point` is.
+    #[test]
+    fn script_steps_are_checked_against_the_arm() {
+        let chain = models::lab_2dof();
+        let script = |body: &str| {
+            let cfg = crate::config::Config::parse(&format!(
+                "[scenario]\nkind = \"script\"\n[[scenario.steps]]\n{body}"
+            ))
+            .unwrap();
+            script_scenario::<2>(&cfg, &soft_limited(&cfg, &chain).unwrap()).map(|_| ())
+        };
+        for (body, expect) in [
+            ("at_s = 0.0\nmove_to = [0.1]", "scenario.steps[1].move_to: 1 angles for an arm of 2 joints"),
+            ("at_s = 0.0\nmove_to = [0.1, 9.0]", "joint 2 at 9 rad, outside its soft limits"),
+            (
+                "at_s = 0.0\npush_n = [0.0, 1.0, 0.0]\nhold_s = 1.0\nlink = 2",
+                "link 2 of an arm whose links are 0..=1",
+            ),
+        ] {
+            let e = script(body).unwrap_err().to_string();
+            assert!(e.contains(expect), "{body:?}: {e}");
+        }
+        assert!(
+            script("at_s = 0.0\npush_n = [0.0, 1.0, 0.0]\nhold_s = 1.0\nlink = 1\npoint_m = [0.1, 0.0, 0.0]")
+                .is_ok()
+        );
+        let cfg = crate::config::Config::parse(
+            "[scenario]\nkind = \"script\"\n[[scenario.steps]]\nat_s = 0.5\nmove_to = [0.1, 1.2]\n[[scenario.steps]]\nat_s = 3.0\nend = true",
+        )
+        .unwrap();
+        let mut s = script_scenario::<2>(&cfg, &chain).unwrap();
+        assert_eq!(s.length_s(), Some(3.0));
+        assert_eq!(s.next_due(Phase::Ready, 0.0, &[0.0; 2]), None);
+        assert_eq!(
+            s.next_due(Phase::Ready, 0.6, &[0.0; 2]),
+            Some(Action::Operator(OperatorCommand::set_point(&[0.1, 1.2])))
+        );
     }
 
     fn config_err(text: &str) -> String {

@@ -4,18 +4,24 @@
 use kraken_control::trajectory::{Bell, Fourier, Trajectory};
 use kraken_control::{Command, Mode, Phase};
 use kraken_dynamics::Vec3;
+use kraken_telemetry::ipc::OperatorCommand;
 
 /// One step of the timeline.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum Action<const N: usize> {
     /// Send a command to the controller.
     Command(Command<N>),
-    /// Push the simulated tool with this force (base frame, N) for this long (s).
+    /// Answer an operator command as one from `host-cli` would be (the same checks and
+    /// composition: a parameter change on one axis, a set-point timed by the joints).
+    Operator(OperatorCommand),
+    /// Push the simulated arm with this force (base frame, N) for this long (s).
     Push {
         /// Force.
         force: Vec3,
         /// Duration at full strength.
         hold_s: f64,
+        /// Where: the link (0-based) and the point in its frame; `None`, the tool.
+        on: Option<(usize, Vec3)>,
     },
     /// The run is over.
     End,
@@ -96,7 +102,7 @@ impl<const N: usize> Scenario<N> {
                 ),
                 (rest, Action::Command(Command::Stop)),
                 (rest + 0.2, Action::Command(Command::Start { mode, trajectory: None })),
-                (rest + 1.5, Action::Push { force: push, hold_s: 4.0 }),
+                (rest + 1.5, Action::Push { force: push, hold_s: 4.0, on: None }),
                 (rest + 10.0, Action::Command(Command::Stop)),
                 (rest + 10.5, Action::End),
             ],
@@ -106,6 +112,12 @@ impl<const N: usize> Scenario<N> {
             bound_s: None,
             poses: None,
         }
+    }
+
+    /// A timeline given step by step (`kind = "script"`), from the tare on; it ends at its
+    /// `End`, if it has one.
+    pub(crate) fn script(steps: Vec<(f64, Action<N>)>) -> Self {
+        Self { steps, next: 0, ready_at: None, excitation: None, bound_s: None, poses: None }
     }
 
     /// Tare, then run `mode` until stopped.

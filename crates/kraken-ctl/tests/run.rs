@@ -382,3 +382,211 @@ fn version_is_the_workspace_version() {
         format!("kraken-ctl {}", env!("CARGO_PKG_VERSION"))
     );
 }
+
+/// The shipped 7-joint scenario (`examples/kraken_7dof.toml`) as a user runs it: no fault;
+/// from its log and the model's kinematics, the tool yields `F / K` to the 10 N push (2 cm at
+/// 500 N/m, 1 cm at the 1000 N/m set live) within 5 % with its orientation held within
+/// 1 mrad; under the push on the upper arm the tool moves less than 2 mm while the joints
+/// swing in the null space, four times less after its stiffness is set four times higher;
+/// every push released, the tool back where it was.
+#[test]
+fn the_seven_joint_example_runs_its_scenario() {
+    use kraken_dynamics::{JointVector, Pose, models};
+    let dir = tempfile::tempdir().unwrap();
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/kraken_7dof.toml");
+    let text = std::fs::read_to_string(&example).unwrap();
+    // The example as shipped, with this test's own log, services and lock.
+    let cfg = dir.path().join("seven.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "{text}\n[telemetry]\ninstance = \"{}\"\n[log]\npath = \"{}\"\n[hal]\nlock_dir = \"{}\"\n",
+            instance("seven"),
+            dir.path().join("run.mcap").display(),
+            dir.path().display()
+        ),
+    )
+    .unwrap();
+    let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("faults: none"), "{stdout}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("refused"), "a scenario step was refused: {stderr}");
+    let log = read_log(&dir.path().join("run.mcap")).unwrap();
+    let chain = models::kraken_7dof();
+    // Time from the first running cycle (the scenario's 0: the position mode starts there).
+    let t0 = log.cycles.iter().find(|c| c.phase == 3).expect("it ran").stamp_ns;
+    let poses: Vec<(f64, Pose, Vec<f64>)> = log
+        .joint_states
+        .iter()
+        .map(|m| {
+            let q = JointVector::<7>::from_fn(|j, _| m.position[j]);
+            ((m.stamp_ns as f64 - t0 as f64) * 1e-9, chain.tool_pose(&q), m.position.clone())
+        })
+        .collect();
+    // The mean tool position, its rotation from `from`'s mean, and the mean joints over [a, b) s.
+    let mean = |a: f64, b: f64| {
+        let w: Vec<_> = poses.iter().filter(|(t, _, _)| (a..b).contains(t)).collect();
+        let n = w.len() as f64;
+        let p = w.iter().fold(kraken_dynamics::Vec3::zeros(), |s, (_, x, _)| s + x.translation.vector) / n;
+        let q: Vec<f64> = (0..7).map(|j| w.iter().map(|(_, _, q)| q[j]).sum::<f64>() / n).collect();
+        (p, w[w.len() / 2].1.rotation, q)
+    };
+    let (rest, r_rest, q_rest) = mean(4.6, 5.0);
+    let mut null_swings = Vec::new();
+    for (label, before, during, stiffness, tool_push) in [
+        ("10 N at the tool, 500 N/m", (4.6, 5.0), (8.0, 9.0), 500.0, true),
+        ("5 N on the upper arm, null space 5", (10.6, 11.0), (14.0, 15.0), 0.0, false),
+        ("10 N at the tool, 1000 N/m", (17.6, 18.0), (21.0, 22.0), 1000.0, true),
+        ("5 N on the upper arm, null space 20", (24.6, 25.0), (28.0, 29.0), 0.0, false),
+    ] {
+        let (p0, r0, q0) = mean(before.0, before.1);
+        let (p1, r1, q1) = mean(during.0, during.1);
+        let moved = p1 - p0;
+        let turned = (r1 * r0.inverse()).angle();
+        let swing = (0..7).map(|j| (q1[j] - q0[j]).powi(2)).sum::<f64>().sqrt();
+        println!(
+            "{label}: the tool moved {:.2} mm and turned {:.2} mrad; the joints {:.1} mrad",
+            moved.norm() * 1e3,
+            turned * 1e3,
+            swing * 1e3
+        );
+        assert!(turned < 1e-3, "{label}: the tool turned {turned} rad");
+        if tool_push {
+            let expect = 10.0 / stiffness;
+            assert!((moved.y / expect - 1.0).abs() < 0.05, "{label}: {} m for F/K {expect}", moved.y);
+            assert!(moved.x.abs().max(moved.z.abs()) < 0.05 * expect, "{label}: {moved}");
+        } else {
+            assert!(moved.norm() < 2e-3, "{label}: the tool moved {moved}");
+            null_swings.push(swing);
+        }
+        // Released, the tool is back (the admittance's spring) and so are the joints.
+        let after = during.1 + 2.0;
+        let (p2, _, _) = mean(after, after + 0.5);
+        assert!((p2 - rest).norm() < 1e-3, "{label}: released, the tool is {} m off", (p2 - rest).norm());
+    }
+    let ratio = null_swings[0] / null_swings[1];
+    assert!((ratio - 4.0).abs() < 0.6, "a null space four times as stiff swings {ratio} times less");
+    let (_, r_end, q_end) = mean(30.2, 30.9);
+    let turned = (r_end * r_rest.inverse()).angle();
+    println!("released: the tool {:.2} mrad from where it was", turned * 1e3);
+    assert!(turned < 1e-3, "released, the tool is turned {turned} rad");
+    assert!(
+        (0..7).all(|j| (q_end[j] - q_rest[j]).abs() < 5e-3),
+        "the posture is back: {q_end:?} vs {q_rest:?}"
+    );
+}
+
+/// A simulated gripper beside the arm, as a user configures it: a script grips the 40 mm
+/// object placed between its fingers with 30 N, then opens to 80 mm. Its log's cycle
+/// messages say so: holding at 38.5 mm (the object's 20 kN/m squeezed by 30 N) with 30 N
+/// within 5 %, then moving, at 80 mm.
+#[test]
+fn a_simulated_gripper_grips_and_opens_as_scripted() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = "[gripper]\nkind = \"sim\"\nopen_m = 0.06\nobject_width_m = 0.04\n\
+                 [scenario]\nkind = \"script\"\n\
+                 [[scenario.steps]]\nat_s = 0.0\nstart = \"position\"\n\
+                 [[scenario.steps]]\nat_s = 0.5\ngripper = \"grip\"\nvalue = 30.0\n\
+                 [[scenario.steps]]\nat_s = 2.5\ngripper = \"open\"\nvalue = 0.08\n\
+                 [[scenario.steps]]\nat_s = 4.0\nend = true\n";
+    let cfg = config(dir.path(), &instance("gripper"), extra);
+    let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(!stderr.contains("refused"), "{stderr}");
+    let log = read_log(&dir.path().join("run.mcap")).unwrap();
+    let t0 = log.cycles.iter().find(|c| c.phase == 3).expect("it ran").stamp_ns;
+    let at =
+        |s: f64| log.cycles.iter().find(|c| c.stamp_ns >= t0 + (s * 1e9) as u64).expect("the log reaches it");
+    let held = at(2.4);
+    println!(
+        "at 2.4 s: state {}, {:.2} mm, {:.2} N",
+        held.gripper_state,
+        held.gripper_width * 1e3,
+        held.gripper_force
+    );
+    assert_eq!(held.gripper_state, 4, "holding");
+    assert!((held.gripper_force / 30.0 - 1.0).abs() < 0.05);
+    assert!((held.gripper_width - 0.0385).abs() < 2e-4);
+    let opened = at(3.9);
+    assert_eq!(opened.gripper_state, 2);
+    assert!((opened.gripper_width - 0.08).abs() < 2e-4, "{}", opened.gripper_width);
+    // Before the grip it held its start opening.
+    assert!((at(0.4).gripper_width - 0.06).abs() < 2e-4);
+}
+
+/// The shipped underwater scenario (`examples/underwater_lab.toml`) as a user runs it: the
+/// lab arm in a tank on a heaving, rolling ROV. With the water and the IMU in the model the
+/// estimated external force while the arm holds stays near zero and the 4 N push moves the
+/// tool by F / K = 4 cm (within 10 %); the same run without them (`[water] in_model =
+/// false`, `[base] kind = "fixed"`) reads the water and the base's motion as a force many
+/// times larger.
+#[test]
+fn the_underwater_example_runs_its_scenario() {
+    use kraken_dynamics::{JointVector, models};
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/underwater_lab.toml");
+    let text = std::fs::read_to_string(&example).unwrap();
+    let run = |name: &str, extra: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = dir.path().join("water.toml");
+        let text = text
+            .replace("in_model = true ", extra.split('|').next().unwrap())
+            .replace("kind = \"imu\" ", extra.split('|').nth(1).unwrap());
+        std::fs::write(
+            &cfg,
+            format!(
+                "{text}\n[telemetry]\ninstance = \"{}\"\n[log]\npath = \"{}\"\n[hal]\nlock_dir = \"{}\"\n",
+                instance(name),
+                dir.path().join("run.mcap").display(),
+                dir.path().display()
+            ),
+        )
+        .unwrap();
+        let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+        (stdout, read_log(&dir.path().join("run.mcap")).unwrap())
+    };
+    let (stdout, log) = run("water", "in_model = true |kind = \"imu\" ");
+    assert!(stdout.contains("faults: none"), "{stdout}");
+    assert!(stdout.contains("in fresh water") && stdout.contains("IMU"), "the summary says where: {stdout}");
+    let (bare_out, bare) = run("water-bare", "in_model = false |kind = \"fixed\" ");
+    assert!(bare_out.contains("not in the model"), "{bare_out}");
+    // The estimated external tool force's RMS over [a, b) s of the scenario (its 0: the
+    // first running cycle).
+    let rms = |log: &kraken_telemetry::log::LogContents, a: f64, b: f64| {
+        let t0 = log.cycles.iter().find(|c| c.phase == 3).expect("it ran").stamp_ns;
+        let f: Vec<f64> = log
+            .cycles
+            .iter()
+            .filter(|c| (a..b).contains(&((c.stamp_ns as f64 - t0 as f64) * 1e-9)))
+            .map(|c| c.tool_force.iter().map(|x| x * x).sum::<f64>().sqrt())
+            .collect();
+        (f.iter().map(|x| x * x).sum::<f64>() / f.len() as f64).sqrt()
+    };
+    let (with, without) = (rms(&log, 1.0, 6.0), rms(&bare, 1.0, 6.0));
+    println!(
+        "holding on the moving base: external force RMS {with:.3} N with the model, {without:.3} N without"
+    );
+    assert!(with < 0.15, "{with}");
+    assert!(without > 5.0 * with, "{without} vs {with}");
+    // The push: the tool's mean y over the last 2 s of it, from its place before.
+    let chain = models::lab_2dof();
+    let t0 = log.cycles.iter().find(|c| c.phase == 3).unwrap().stamp_ns;
+    let tool_y = |a: f64, b: f64| {
+        let ys: Vec<f64> = log
+            .joint_states
+            .iter()
+            .filter(|m| (a..b).contains(&((m.stamp_ns as f64 - t0 as f64) * 1e-9)))
+            .map(|m| {
+                chain.tool_pose(&JointVector::<2>::new(m.position[0], m.position[1])).translation.vector.y
+            })
+            .collect();
+        ys.iter().sum::<f64>() / ys.len() as f64
+    };
+    let moved = tool_y(11.0, 13.0) - tool_y(7.0, 8.0);
+    println!("push 4 N at 100 N/m: the tool moved {moved:.4} m");
+    assert!((moved / 0.04 - 1.0).abs() < 0.1, "{moved}");
+}

@@ -36,6 +36,10 @@ fn sample(k: u64) -> TelemetrySample {
         soft_limited: if (400..500).contains(&k) { 0b10 } else { 0 },
         warnings: u32::from(k >= 950),
         unexplained: (k % 100) as f64 / 100.0,
+        manipulability: 0.05 + (k % 50) as f64 / 1000.0,
+        gripper_width: 0.08 - (k % 80) as f64 / 2000.0,
+        gripper_force: (k % 40) as f64,
+        gripper_state: (k % 6) as u8,
         // Touched on link 2 from cycle 600 on (located), before that no force.
         contact_state: if k < 600 { 1 } else { 0 },
         contact_link: if k < 600 { -1 } else { 1 },

@@ -96,8 +96,9 @@ telemetry_sample! {
     /// The stop carried out in the fault phase: 0, 1 or 2 (IEC 60204-1 stop category);
     /// 255 when none.
     stop: u8 = 255, unit "", single, log [TOPIC_CYCLE."stop"];
-    /// Padding (zero).
-    reserved: [u8; 1] = [0; 1], unit "", single, log [];
+    /// The gripper: 0 none, 1 released, 2 moving to an opening, 3 gripping, 4 holding
+    /// (stopped on something at its force), 5 its opening unreadable.
+    gripper_state: u8 = 0, unit "", single, log [TOPIC_CYCLE."gripper_state"];
     /// Latched faults, bit `kraken_control::Fault as u8`.
     faults: u32 = 0, unit "", single, log [TOPIC_CYCLE."faults"];
     /// Sensor sample counter.
@@ -133,6 +134,12 @@ telemetry_sample! {
     tool_force: [f64; 3] = [0.0; 3], unit "N", single, log [TOPIC_CYCLE."tool_force"];
     /// Share of the external wrench a tool force cannot explain (0..1).
     unexplained: f64 = 0.0, unit "", single, log [TOPIC_CYCLE."unexplained"];
+    /// The manipulability of the tool's controlled directions (zero at a singularity).
+    manipulability: f64 = 0.0, unit "", single, log [TOPIC_CYCLE."manipulability"];
+    /// The gripper's opening (m); 0 without a gripper.
+    gripper_width: f64 = 0.0, unit "m", single, log [TOPIC_CYCLE."gripper_width"];
+    /// The gripper's grip force from its motor current (N), positive squeezing.
+    gripper_force: f64 = 0.0, unit "N", single, log [TOPIC_CYCLE."gripper_force"];
     /// The contact point, base frame (m); zero when not located.
     contact_point: [f64; 3] = [0.0; 3], unit "m", single, log [TOPIC_CYCLE."contact_point"];
     /// The force at the contact point, base frame (N); zero when not located.
@@ -179,6 +186,7 @@ impl TelemetrySample {
             faults,
             stop,
             soft_limited,
+            manipulability,
             contact,
         } = *s;
         let located = contact.is_located();
@@ -194,7 +202,7 @@ impl TelemetrySample {
             phase: phase.code(),
             mode,
             stop: stop.map_or(255, |c| c.number()),
-            reserved: [0; 1],
+            gripper_state: 0,
             faults: faults.0,
             sensor_counter: u32::from(sensor_counter),
             soft_limited,
@@ -211,6 +219,9 @@ impl TelemetrySample {
             wrench_ext,
             tool_force,
             unexplained,
+            manipulability,
+            gripper_width: 0.0,
+            gripper_force: 0.0,
             contact_point: v3(contact.point),
             contact_force: v3(contact.force),
             timing,

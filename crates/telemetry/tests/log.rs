@@ -54,6 +54,10 @@ fn samples(n: usize, seed: u64) -> Vec<TelemetrySample> {
                 faults: rng.next() as u32,
                 sensor_counter: (k % 65536) as u32,
                 unexplained: rng.f64(),
+                manipulability: rng.f64(),
+                gripper_width: rng.f64(),
+                gripper_force: rng.f64(),
+                gripper_state: (rng.next() % 6) as u8,
                 timing: CycleTiming {
                     wake_late_ns: rng.next() as u32,
                     compute_ns: rng.next() as u32,
@@ -166,6 +170,11 @@ fn every_field_of_thousands_of_samples_round_trips() {
         );
         assert_eq!(c.timing(), s.timing);
         assert_eq!(c.unexplained, s.unexplained);
+        assert_eq!(c.manipulability, s.manipulability);
+        assert_eq!(
+            (c.gripper_width, c.gripper_force, c.gripper_state),
+            (s.gripper_width, s.gripper_force, s.gripper_state)
+        );
         assert_eq!(c.tool_force, s.tool_force);
         assert_eq!(c.volts, s.volts[..DOF]);
         assert_eq!(c.acceleration, s.qdd[..DOF]);
@@ -586,12 +595,26 @@ fn cycle_messages_without_the_contact_fields_still_read() {
         contact_link: 1,
         contact_point: [0.1, 0.2, 0.3],
         contact_force: [4.0, 5.0, 6.0],
+        manipulability: 0.0625,
+        gripper_width: 0.0385,
+        gripper_force: 30.0,
+        gripper_state: 4,
     };
     let mut buf = Vec::new();
     msg.to_cdr(&mut buf);
     assert_eq!(CycleMsg::from_cdr(&buf).unwrap(), msg);
-    // The old layout: the same bytes without the 56 of the contact fields.
-    buf.truncate(buf.len() - 56);
+    // The layout before the gripper: the same bytes without its 17; NaN, NaN, 0 for them.
+    let buf = buf[..buf.len() - 17].to_vec();
+    let before = CycleMsg::from_cdr(&buf).unwrap();
+    assert!(before.gripper_width.is_nan() && before.gripper_force.is_nan() && before.gripper_state == 0);
+    let gripped = CycleMsg { gripper_width: 0.0385, gripper_force: 30.0, gripper_state: 4, ..before.clone() };
+    assert_eq!(gripped, msg);
+    let mut buf = buf;
+    // Before the manipulability: without its 8; NaN for it.
+    let before = CycleMsg::from_cdr(&buf[..buf.len() - 8]).unwrap();
+    assert!(before.manipulability.is_nan());
+    // The old layout: without the 56 of the contact fields too.
+    buf.truncate(buf.len() - 64);
     let old = CycleMsg::from_cdr(&buf).unwrap();
     assert_eq!((old.contact_state, old.contact_link), (4, -1));
     assert_eq!((old.contact_point, old.contact_force), ([0.0; 3], [0.0; 3]));

@@ -70,6 +70,7 @@ impl Rng {
             angular_velocity: self.vec3(1.0),
             angular_acceleration: self.vec3(2.0),
             linear_acceleration: self.vec3(3.0),
+            water_velocity: self.vec3(0.5),
         }
     }
 }

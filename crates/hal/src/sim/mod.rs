@@ -1,8 +1,10 @@
 //! The simulated arm: the same traits as the JR3 and Q8, backed by the real dynamics, so the
 //! control cycle cannot tell them apart. The embedded default.
 //!
-//! One [`SimArm`] holds the plant, the motors and drives, the JR3 model and the world. The
-//! cycle sees it through three handles ([`SimSensor`], [`SimEncoders`], [`SimDrives`]) that
+//! One [`SimArm`] holds the plant, the motors and drives, the JR3 model and the world (in
+//! water when its chain is: the plant integrates the model's own hydrodynamics). The
+//! cycle sees it through three handles ([`SimSensor`], [`SimEncoders`], [`SimDrives`]), and
+//! on a moving base a fourth ([`SimImu`], [`SimArm::imu`]), that
 //! share it through a `RefCell` (no allocation), exactly as the Q8's encoders and DACs share
 //! one card. Time moves only when the runtime calls [`SimArm::advance`]: in real time after
 //! each deadline, or as fast as possible.
@@ -22,7 +24,9 @@
 mod error;
 mod faults;
 pub mod filter;
+pub mod gripper;
 mod handles;
+mod imu;
 mod models;
 mod plant;
 pub mod rng;
@@ -30,6 +34,8 @@ pub mod world;
 
 pub use error::SimError;
 pub use faults::{Fault, FaultEvent, MAX_FAULTS};
+pub use gripper::{GripObject, SimGripper, SimGripperConfig};
 pub use handles::{SimDrives, SimEncoders, SimSensor};
+pub use imu::{ImuModel, SimImu};
 pub use models::{MotorModel, SensorModel, SimConfig};
 pub use plant::SimArm;

@@ -90,7 +90,7 @@ pub struct SimConfig<const N: usize> {
     /// Reads without a new sample before the sensor reports stale.
     pub stale_reads: u32,
     /// The world.
-    pub world: World<N>,
+    pub world: World,
     /// Scripted faults.
     pub faults: [Option<FaultEvent>; MAX_FAULTS],
     /// Seed of the sensor noise.

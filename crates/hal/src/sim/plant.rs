@@ -9,17 +9,13 @@ use super::rng::Rng;
 use super::world::World;
 use crate::drive::{JointMask, clamp_volts};
 use crate::ft::{AxisMask, FilterStage, SensorStatus, StaleWatch, WrenchSample};
-use kraken_dynamics::{
-    BaseMotion, Chain, JointVector, Link, RigidInertia, Vec3, Wrench, point_wrench, wrench_to_frame,
-};
+use kraken_dynamics::{BaseMotion, JointVector, RigidInertia, Vec3, Wrench, point_wrench, wrench_to_frame};
 use nalgebra::SMatrix;
 
 /// The simulated arm (see the [module docs](super)).
 #[derive(Clone, Debug)]
 pub struct SimArm<const N: usize> {
     cfg: SimConfig<N>,
-    /// The plant's inertia: the chain, plus added mass under water.
-    wet: Chain<N>,
     t_s: f64,
     q: JointVector<N>,
     qd: JointVector<N>,
@@ -48,27 +44,21 @@ pub struct SimArm<const N: usize> {
     filter: FilterStage,
     /// Reads that found the sample counter unchanged.
     stale: StaleWatch,
+    /// The last link as configured, before any payload.
+    unloaded_last: RigidInertia,
 }
 
 impl<const N: usize> SimArm<N> {
     /// A simulator at rest at `cfg.initial_q`, drives disabled (brakes applied if the arm has
     /// them), sensor on F2.
     pub fn new(cfg: SimConfig<N>) -> Self {
-        let mut wet = cfg.chain.clone();
-        if let Some(water) = &cfg.world.water {
-            for (i, h) in water.links.iter().enumerate().take(cfg.chain.dof()) {
-                let added = RigidInertia::new(h.added_mass_kg, h.centre_link, nalgebra::Matrix3::zeros());
-                let Link { inertia, .. } = cfg.chain.links()[i];
-                // Finite inputs combine to finite values; the chain already holds them.
-                let _ = wet.set_link_inertia(i, inertia.combined(&added));
-            }
-        }
+        let unloaded_last = cfg.chain.links().last().map_or(RigidInertia::ZERO, |l| l.inertia);
         let mut q = JointVector::<N>::zeros();
         for (i, v) in cfg.initial_q.iter().enumerate() {
             q[i] = *v;
         }
         let mut arm = Self {
-            wet,
+            unloaded_last,
             t_s: 0.0,
             q,
             qd: JointVector::zeros(),
@@ -100,13 +90,26 @@ impl<const N: usize> SimArm<N> {
         arm
     }
 
+    /// The arm picks up `payload` (its inertia in the last link's frame) from now on, in
+    /// place of any it held: its weight and inertia load the joints and the base sensor as
+    /// the links' own do. [`RigidInertia::ZERO`] puts it down. (A chain without joints
+    /// has no link to hold it: nothing changes.)
+    ///
+    /// # Errors
+    /// [`SimError::NotFinite`] for a payload that is not finite; nothing changes then.
+    pub fn set_payload(&mut self, payload: RigidInertia) -> Result<(), SimError> {
+        let Some(last) = self.cfg.chain.dof().checked_sub(1) else { return Ok(()) };
+        let loaded = self.unloaded_last.combined(&payload);
+        self.cfg.chain.set_link_inertia(last, loaded).map_err(|_| SimError::NotFinite)
+    }
+
     /// The configuration.
     pub fn config(&self) -> &SimConfig<N> {
         &self.cfg
     }
 
     /// The world, to script it while running (a push that starts now, an obstacle moved).
-    pub fn world_mut(&mut self) -> &mut World<N> {
+    pub fn world_mut(&mut self) -> &mut World {
         &mut self.cfg.world
     }
 
@@ -185,7 +188,8 @@ impl<const N: usize> SimArm<N> {
         self.qd = *qd;
     }
 
-    /// Kinetic plus potential energy of links and rotors (J), for a fixed base.
+    /// Kinetic plus potential energy of links and rotors (J), for a fixed base; in water
+    /// with the added mass's kinetic energy (still water) and buoyancy's potential.
     pub fn mechanical_energy(&self) -> f64 {
         let g = self.cfg.world.base_motion(self.t_s).gravity;
         let rotors: f64 = self
@@ -195,7 +199,7 @@ impl<const N: usize> SimArm<N> {
             .enumerate()
             .map(|(i, m)| 0.5 * m.rotor_inertia * self.qd[i] * self.qd[i])
             .sum();
-        self.wet.kinetic_energy(&self.q, &self.qd, &BaseMotion::ZERO)
+        self.cfg.chain.kinetic_energy(&self.q, &self.qd, &BaseMotion::ZERO)
             + rotors
             + self.cfg.chain.potential_energy(&self.q, &g)
     }
@@ -292,14 +296,14 @@ impl<const N: usize> SimArm<N> {
     fn accelerations(&self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
         let base = self.cfg.world.base_motion(self.t_s);
         let zero = JointVector::<N>::zeros();
-        let bias = self.wet.inverse_dynamics(q, qd, &zero, &base, Some(&self.ext)).torque;
-        let mut m: SMatrix<f64, N, N> = self.wet.mass_matrix(q);
+        let bias = self.cfg.chain.inverse_dynamics(q, qd, &zero, &base, Some(&self.ext)).torque;
+        let mut m: SMatrix<f64, N, N> = self.cfg.chain.mass_matrix(q);
         for i in 0..N {
-            m[(i, i)] += if i < self.wet.dof() { self.cfg.motors[i].rotor_inertia } else { 1.0 };
+            m[(i, i)] += if i < self.cfg.chain.dof() { self.cfg.motors[i].rotor_inertia } else { 1.0 };
         }
         // The current loop delivers `torque`; the back-EMF limits it at the present speed.
         let applied = JointVector::<N>::from_fn(|i, _| {
-            if i < self.wet.dof() { self.cfg.motors[i].available(self.torque[i], qd[i]) } else { 0.0 }
+            if i < self.cfg.chain.dof() { self.cfg.motors[i].available(self.torque[i], qd[i]) } else { 0.0 }
         });
         let rhs = applied - self.friction(qd) - bias;
         match nalgebra::Cholesky::new(m) {
@@ -318,7 +322,7 @@ impl<const N: usize> SimArm<N> {
             self.torque = JointVector::zeros();
             return;
         }
-        for i in 0..self.wet.dof() {
+        for i in 0..self.cfg.chain.dof() {
             let m = &self.cfg.motors[i];
             let target = m.drive.torque_for_volts(self.volts[i]);
             let alpha = 1.0 - libm::exp(-dt / m.time_constant_s.max(1e-9));
@@ -331,7 +335,6 @@ impl<const N: usize> SimArm<N> {
         let t = self.t_s;
         let chain = &self.cfg.chain;
         let world = &self.cfg.world;
-        let base = world.base_motion(t);
         let poses = chain.link_poses(&self.q);
         let mut ext = [Wrench::zeros(); N];
         let mut push = |link: usize, point: &Vec3, force_base: &Vec3| {
@@ -362,16 +365,6 @@ impl<const N: usize> SimArm<N> {
         if let Some(c) = &world.cable {
             push(c.link, &c.point_link, &c.force(&position(c.link, &c.point_link)));
         }
-        if let Some(w) = &world.water {
-            for (i, h) in w.links.iter().enumerate().take(chain.dof()) {
-                // Buoyancy, and cancel the weight of the added mass (gravity is folded into
-                // the base acceleration for every kilogram of the wet chain).
-                let lift = -base.gravity * (w.density * h.volume_m3 + h.added_mass_kg);
-                let v = velocity(i, &h.centre_link);
-                let drag = -v * (0.5 * w.density * h.drag_area_m2 * v.norm());
-                push(i, &h.centre_link, &(lift + drag));
-            }
-        }
         self.ext = ext;
     }
 
@@ -379,7 +372,7 @@ impl<const N: usize> SimArm<N> {
     /// frame, plus bias.
     fn ideal_reading(&mut self) -> [f64; 6] {
         let base = self.cfg.world.base_motion(self.t_s);
-        let id = self.wet.inverse_dynamics(&self.q, &self.qd, &self.qdd, &base, Some(&self.ext));
+        let id = self.cfg.chain.inverse_dynamics(&self.q, &self.qd, &self.qdd, &base, Some(&self.ext));
         self.true_base_wrench = id.base_wrench;
         let load = wrench_to_frame(&(-id.base_wrench), &self.cfg.sensor.sensor_in_base);
         core::array::from_fn(|k| load[k] + self.cfg.sensor.bias[k])

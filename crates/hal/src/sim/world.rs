@@ -1,5 +1,5 @@
 //! What the simulated arm meets: scripted pushes, spring-damper obstacles, the cable that
-//! spoiled the thesis' identification, water, and a moving ROV base.
+//! spoiled the thesis' identification, a current, and a moving ROV base.
 
 use kraken_dynamics::{BaseMotion, GRAVITY_EARTH, Vec3};
 
@@ -102,29 +102,6 @@ impl Cable {
     }
 }
 
-/// Water around one link.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct LinkHydro {
-    /// Displaced volume (m³): buoyancy `rho V g` upward at the centre of buoyancy.
-    pub volume_m3: f64,
-    /// Centre of buoyancy in the link frame (m); drag and added mass act there too.
-    pub centre_link: Vec3,
-    /// Quadratic drag `-1/2 rho CdA |v| v` on the centre's velocity (m²).
-    pub drag_area_m2: f64,
-    /// Added mass (kg), isotropic, at the centre: inertia that the fluid adds without weight.
-    pub added_mass_kg: f64,
-}
-
-/// Underwater effects, per link. Modelled simply: buoyancy, isotropic added mass and
-/// quadratic drag at one centre per link, still water.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Water<const N: usize> {
-    /// Water density (kg/m³), 1025 for sea water.
-    pub density: f64,
-    /// Per link.
-    pub links: [LinkHydro; N],
-}
-
 /// A sinusoidal heave and roll of the ROV base, and the gravity it sees.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BaseProfile {
@@ -141,14 +118,16 @@ pub struct BaseProfile {
 impl BaseProfile {
     /// Base motion and gravity in base coordinates at time `t`: heave
     /// `z = A sin(w t)`, roll `phi = B sin(w t)`; gravity `(0, 0, -g)` in the world
-    /// seen from the rolled base.
-    pub fn at(&self, t: f64) -> BaseMotion {
+    /// seen from the rolled base; the water (a `current` in the world, m/s) relative to
+    /// the heaving base.
+    pub fn at(&self, t: f64, current: &Vec3) -> BaseMotion {
         let tau = core::f64::consts::TAU;
         let (wh, wr) = (tau * self.heave_hz, tau * self.roll_hz);
         let phi = self.roll_rad * libm::sin(wr * t);
         let phid = self.roll_rad * wr * libm::cos(wr * t);
         let phidd = -self.roll_rad * wr * wr * libm::sin(wr * t);
         let heave_acc_world = Vec3::new(0.0, 0.0, -self.heave_m * wh * wh * libm::sin(wh * t));
+        let heave_vel_world = Vec3::new(0.0, 0.0, self.heave_m * wh * libm::cos(wh * t));
         // World to base coordinates: the base is rolled by phi about x.
         let (s, c) = (libm::sin(phi), libm::cos(phi));
         let to_base = |v: Vec3| Vec3::new(v.x, c * v.y + s * v.z, -s * v.y + c * v.z);
@@ -157,42 +136,48 @@ impl BaseProfile {
             angular_velocity: Vec3::new(phid, 0.0, 0.0),
             angular_acceleration: Vec3::new(phidd, 0.0, 0.0),
             linear_acceleration: to_base(heave_acc_world),
+            water_velocity: to_base(current - heave_vel_world),
         }
     }
 }
 
-/// Everything outside the arm.
+/// Everything outside the arm. The water is the arm's own model's
+/// ([`Chain::set_water`](kraken_dynamics::Chain::set_water) on the simulated chain): the
+/// plant integrates the same buoyancy, added mass and drag the controller's model holds.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct World<const N: usize> {
+pub struct World {
     /// Scripted forces.
     pub forces: [Option<ScriptedForce>; MAX_ITEMS],
     /// Obstacles.
     pub obstacles: [Option<Obstacle>; MAX_ITEMS],
     /// A cable, if any.
     pub cable: Option<Cable>,
-    /// Water, if the arm is submerged.
-    pub water: Option<Water<N>>,
     /// Base motion, if the base moves; else at rest under `(0, 0, -g)`.
     pub base: Option<BaseProfile>,
+    /// A constant current in the world frame (m/s), felt by an arm in water.
+    pub current: Vec3,
 }
 
-impl<const N: usize> World<N> {
+impl World {
     /// Nothing: a lab arm in air on a fixed base.
-    pub const EMPTY: World<N> = World {
+    pub const EMPTY: World = World {
         forces: [None; MAX_ITEMS],
         obstacles: [None; MAX_ITEMS],
         cable: None,
-        water: None,
         base: None,
+        current: Vec3::new(0.0, 0.0, 0.0),
     };
 
-    /// The base motion and gravity at time `t`.
+    /// The base motion, gravity and the water's velocity at time `t`.
     pub fn base_motion(&self, t: f64) -> BaseMotion {
-        self.base.map_or(BaseMotion::EARTH, |b| b.at(t))
+        match &self.base {
+            Some(b) => b.at(t, &self.current),
+            None => BaseMotion { water_velocity: self.current, ..BaseMotion::EARTH },
+        }
     }
 }
 
-impl<const N: usize> Default for World<N> {
+impl Default for World {
     fn default() -> Self {
         Self::EMPTY
     }

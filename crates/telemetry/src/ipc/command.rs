@@ -34,11 +34,17 @@ pub enum CommandKind {
     /// Where the Cartesian admittance and the impedance act (`mode`: 0 the tool, 1 the
     /// located contact; `kraken_control::InteractionPoint`).
     SetInteraction = 11,
+    /// What the gripper holds (`values[0]` mass kg, `values[1..4]` its centre in the tool
+    /// frame m, `values[4]` its radius m; `kraken_control::Payload`; all zero: nothing).
+    SetPayload = 12,
+    /// The gripper (`mode`: 0 move the fingers to the opening `values[0]` m, 1 grip with the
+    /// force `values[0]` N, 2 release).
+    Gripper = 13,
 }
 
 impl CommandKind {
     /// Every kind, in code order.
-    pub const ALL: [CommandKind; 11] = [
+    pub const ALL: [CommandKind; 13] = [
         Self::Start,
         Self::Stop,
         Self::Tare,
@@ -50,6 +56,8 @@ impl CommandKind {
         Self::SetMode,
         Self::Heartbeat,
         Self::SetInteraction,
+        Self::SetPayload,
+        Self::Gripper,
     ];
 
     /// The kind of a code.
@@ -71,6 +79,8 @@ impl CommandKind {
             Self::SetMode => "set mode",
             Self::Heartbeat => "heartbeat",
             Self::SetInteraction => "set interaction",
+            Self::SetPayload => "set payload",
+            Self::Gripper => "gripper",
         }
     }
 }
@@ -80,6 +90,13 @@ impl fmt::Display for CommandKind {
         f.write_str(self.name())
     }
 }
+
+/// [`CommandKind::Gripper`]: move the fingers to an opening (m).
+pub const GRIPPER_OPEN: u32 = 0;
+/// [`CommandKind::Gripper`]: grip with a force (N).
+pub const GRIPPER_GRIP: u32 = 1;
+/// [`CommandKind::Gripper`]: no current.
+pub const GRIPPER_RELEASE: u32 = 2;
 
 /// A request from the operator, as it crosses shared memory.
 ///
@@ -180,6 +197,22 @@ impl OperatorCommand {
         Self::new(CommandKind::SetInteraction, point as u32, 0.0)
     }
 
+    /// The gripper holds `mass_kg` with its centre at `com_tool_m` (tool frame), a sphere of
+    /// `radius_m`; [`OperatorCommand::set_payload`]`(0.0, [0.0; 3], 0.0)` for nothing.
+    pub fn set_payload(mass_kg: f64, com_tool_m: [f64; 3], radius_m: f64) -> Self {
+        let mut values = [0.0; MAX_DOF];
+        values[0] = mass_kg;
+        values[1..4].copy_from_slice(&com_tool_m);
+        values[4] = radius_m;
+        Self { kind: CommandKind::SetPayload as u32, mode: 0, values }
+    }
+
+    /// The gripper: [`GRIPPER_OPEN`] to the opening `value` (m), [`GRIPPER_GRIP`] with the
+    /// force `value` (N), [`GRIPPER_RELEASE`].
+    pub fn gripper(action: u32, value: f64) -> Self {
+        Self::new(CommandKind::Gripper, action, value)
+    }
+
     /// The kind; `None` for an unknown code.
     pub fn kind(&self) -> Option<CommandKind> {
         CommandKind::from_code(self.kind)
@@ -193,6 +226,8 @@ impl OperatorCommand {
                 &self.values[..1]
             }
             Some(CommandKind::SetPoint) => &self.values[..(self.mode as usize).min(MAX_DOF)],
+            Some(CommandKind::SetPayload) => &self.values[..5],
+            Some(CommandKind::Gripper) => &self.values[..1],
             _ => &[],
         }
     }
@@ -224,6 +259,22 @@ impl OperatorCommand {
             }
             CommandKind::SetMass if !v.is_finite() || v <= 0.0 => {
                 return Err(InvalidCommand::NotPositive { what: kind.parameter(), value: v });
+            }
+            CommandKind::Gripper => {
+                if self.mode > GRIPPER_RELEASE {
+                    return Err(InvalidCommand::UnknownGripperAction(self.mode));
+                }
+                if !v.is_finite() || v < 0.0 {
+                    return Err(InvalidCommand::Negative { what: "gripper opening or force", value: v });
+                }
+            }
+            CommandKind::SetPayload => {
+                if self.values[..5].iter().any(|x| !x.is_finite()) {
+                    return Err(InvalidCommand::PayloadNotFinite);
+                }
+                if v < 0.0 {
+                    return Err(InvalidCommand::Negative { what: "payload mass", value: v });
+                }
             }
             CommandKind::SetPoint => {
                 let n = self.mode as usize;
@@ -260,6 +311,10 @@ pub enum InvalidCommand {
     UnknownMode(u32),
     /// Not an interaction point code (0 tool, 1 contact).
     UnknownInteraction(u32),
+    /// A payload's mass, centre or radius is not a finite number.
+    PayloadNotFinite,
+    /// Not a gripper action (0 open, 1 grip, 2 release).
+    UnknownGripperAction(u32),
     /// Not an axis selection code (0 translation, 1..=6 x..rz, 7 rotation, 8 null).
     UnknownAxes(u32),
     /// A parameter that must be a finite number >= 0.
@@ -299,6 +354,12 @@ impl fmt::Display for InvalidCommand {
                 write!(f, "unknown axes {a} (0 translation, 1..=6 x, y, z, rx, ry, rz, 7 rotation, 8 null)")
             }
             Self::UnknownInteraction(p) => write!(f, "unknown interaction point {p} (0 tool, 1 contact)"),
+            Self::UnknownGripperAction(a) => {
+                write!(f, "unknown gripper action {a} (0 open, 1 grip, 2 release)")
+            }
+            Self::PayloadNotFinite => {
+                f.write_str("payload: its mass, centre and radius must be finite numbers")
+            }
             Self::Negative { what, value } => write!(f, "{what} must be a finite number >= 0, not {value}"),
             Self::NotPositive { what, value } => write!(f, "{what} must be a finite number > 0, not {value}"),
             Self::PointLength(n) => write!(f, "a set-point needs 1 to {MAX_DOF} joint values, not {n}"),
@@ -484,7 +545,26 @@ mod tests {
         assert_eq!(OperatorCommand::heartbeat().kind(), Some(CommandKind::Heartbeat));
         let i = OperatorCommand::set_interaction(InteractionPoint::Contact);
         assert_eq!((i.kind(), i.mode, i.values()), (Some(CommandKind::SetInteraction), 1, &[][..]));
-        assert_eq!(CommandKind::from_code(12), None);
+        let g = OperatorCommand::set_payload(0.3, [0.04, 0.0, 0.01], 0.03);
+        assert_eq!(
+            (g.kind(), g.values()),
+            (Some(CommandKind::SetPayload), &[0.3, 0.04, 0.0, 0.01, 0.03][..])
+        );
+        assert!(g.check().is_ok() && OperatorCommand::set_payload(0.0, [0.0; 3], 0.0).check().is_ok());
+        assert_eq!(
+            OperatorCommand::set_payload(-1.0, [0.0; 3], 0.0).check(),
+            Err(InvalidCommand::Negative { what: "payload mass", value: -1.0 })
+        );
+        assert_eq!(
+            OperatorCommand::set_payload(1.0, [0.0, f64::NAN, 0.0], 0.0).check(),
+            Err(InvalidCommand::PayloadNotFinite)
+        );
+        let grip = OperatorCommand::gripper(GRIPPER_GRIP, 30.0);
+        assert_eq!((grip.kind(), grip.mode, grip.values()), (Some(CommandKind::Gripper), 1, &[30.0][..]));
+        assert!(grip.check().is_ok());
+        assert_eq!(OperatorCommand::gripper(3, 1.0).check(), Err(InvalidCommand::UnknownGripperAction(3)));
+        assert!(OperatorCommand::gripper(GRIPPER_OPEN, f64::NAN).check().is_err());
+        assert_eq!(CommandKind::from_code(14), None);
     }
 
     #[test]

@@ -48,8 +48,8 @@ mod service;
 mod telemetry;
 
 pub use command::{
-    CLIENT_NAME_CAPACITY, CommandKind, CommandReply, CommandRequest, InvalidCommand, OperatorCommand,
-    REASON_CAPACITY, monotonic_ns,
+    CLIENT_NAME_CAPACITY, CommandKind, CommandReply, CommandRequest, GRIPPER_GRIP, GRIPPER_OPEN,
+    GRIPPER_RELEASE, InvalidCommand, OperatorCommand, REASON_CAPACITY, monotonic_ns,
 };
 /// The interaction point a [`CommandKind::SetInteraction`] carries (the controller's type).
 pub use kraken_control::InteractionPoint;

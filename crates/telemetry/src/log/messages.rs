@@ -192,6 +192,15 @@ pub struct CycleMsg {
     pub contact_point: [f64; 3],
     /// The force at the contact point, base frame (N); zero when not located.
     pub contact_force: [f64; 3],
+    /// The manipulability of the tool's controlled directions; NaN for logs written before
+    /// the field.
+    pub manipulability: f64,
+    /// The gripper's opening (m); NaN for logs written before the gripper fields.
+    pub gripper_width: f64,
+    /// The gripper's grip force (N); NaN for logs written before the gripper fields.
+    pub gripper_force: f64,
+    /// The gripper's state (0 none .. 5 unreadable); 0 for logs written before.
+    pub gripper_state: u8,
 }
 
 impl CycleMsg {
@@ -213,8 +222,8 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     let crate::TelemetrySample {
         time_ns,
         cycle,
-        dof: _,      // the length of the joint arrays
-        reserved: _, // padding
+        dof: _, // the length of the joint arrays
+        gripper_state,
         phase,
         mode,
         stop,
@@ -232,6 +241,9 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
         volts,
         tool_force,
         unexplained,
+        manipulability,
+        gripper_width,
+        gripper_force,
         contact_state,
         contact_link,
         contact_point,
@@ -260,6 +272,10 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     w.i32(*contact_link);
     w.f64_array(contact_point);
     w.f64_array(contact_force);
+    w.f64(*manipulability);
+    w.f64(*gripper_width);
+    w.f64(*gripper_force);
+    w.u8(*gripper_state);
 }
 
 impl CycleMsg {
@@ -297,6 +313,10 @@ impl CycleMsg {
             contact_link,
             contact_point,
             contact_force,
+            manipulability,
+            gripper_width,
+            gripper_force,
+            gripper_state,
         } = self;
         let mut w = CdrWriter::new(buf);
         write_header(&mut w, *stamp_ns, frame_id);
@@ -317,6 +337,10 @@ impl CycleMsg {
         w.i32(*contact_link);
         w.f64_array(contact_point);
         w.f64_array(contact_force);
+        w.f64(*manipulability);
+        w.f64(*gripper_width);
+        w.f64(*gripper_force);
+        w.u8(*gripper_state);
     }
 }
 
@@ -346,13 +370,26 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         contact_link: -1,
         contact_point: [0.0; 3],
         contact_force: [0.0; 3],
+        manipulability: f64::NAN,
+        gripper_width: f64::NAN,
+        gripper_force: f64::NAN,
+        gripper_state: 0,
     };
-    // The contact fields came later: a log written before them ends here.
+    // The contact fields came later, the manipulability after them: a log written before
+    // them ends here.
     if !r.at_end() {
         msg.contact_state = r.u32("contact_state")?;
         msg.contact_link = r.i32("contact_link")?;
         msg.contact_point = r.f64_array("contact_point")?;
         msg.contact_force = r.f64_array("contact_force")?;
+    }
+    if !r.at_end() {
+        msg.manipulability = r.f64("manipulability")?;
+    }
+    if !r.at_end() {
+        msg.gripper_width = r.f64("gripper_width")?;
+        msg.gripper_force = r.f64("gripper_force")?;
+        msg.gripper_state = r.u8("gripper_state")?;
     }
     Ok(msg)
 }

@@ -291,6 +291,20 @@ int32 contact_link
 # The contact point and the force there, base frame (m, N); zero when not located.
 float64[3] contact_point
 float64[3] contact_force
+
+# The manipulability of the tool's controlled directions at the measured joints (the
+# product of their Jacobian's singular values; zero at a singularity). NaN in logs written
+# before this field, which end before it.
+float64 manipulability
+
+# The gripper (a gripper axis outside the arm chain): its opening (m; 0 without one), its
+# grip force from the motor current (N, positive squeezing), and its state: 0 none,
+# 1 released, 2 moving to an opening, 3 gripping, 4 holding (stopped on something at its
+# force), 5 its opening unreadable. Logs written before these fields end before them
+# (NaN, NaN, 0).
+float64 gripper_width
+float64 gripper_force
+uint8 gripper_state
 ";
 
 fn full_text(top: &str, deps: &[(&str, &str)]) -> String {
