@@ -50,6 +50,23 @@ pub(crate) struct IdentifyArgs {
     /// convention, a wrong model or an external load is then the likely cause).
     #[arg(long)]
     allow_unphysical: bool,
+    /// Logs of the arm in water (a tank test): fit each link's buoyancy (displaced mass and
+    /// its first moment) and the sensor offset, the rest of the model known, and write a
+    /// `kraken-hydro/1` sidecar (docs/hydro-format.md) to --out instead of RESULT.json.
+    /// What a fixed base cannot tell apart is named and kept (docs/underwater.md).
+    #[arg(long)]
+    water: bool,
+    /// With --water: the water's density (kg/m³; 1000 fresh, 1025 sea).
+    #[arg(long, requires = "water", default_value_t = kraken_dynamics::hydro::FRESH_WATER_DENSITY)]
+    density: f64,
+    /// With --water: the arm's rigid parameters from an identification in air (RESULT.json);
+    /// default: the model's own.
+    #[arg(long, requires = "water")]
+    parameters: Option<PathBuf>,
+    /// With --water: the hydrodynamics before the fit, over the model surface's defaults (a
+    /// `kraken-hydro/1` sidecar).
+    #[arg(long, requires = "water")]
+    hydro: Option<PathBuf>,
     /// The logs (MCAP, ros2 profile, CDR); several are fitted together.
     #[arg(required = true)]
     logs: Vec<PathBuf>,
@@ -96,6 +113,9 @@ fn spinner(what: &str) -> indicatif::ProgressBar {
 }
 
 pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
+    if args.water {
+        return identify_water(args);
+    }
     let chain = args.model.load()?;
     let options = FitOptions {
         topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
@@ -138,6 +158,84 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
     }
     result.save(&args.out)?;
     outln!("wrote {}", args.out.display())?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `host-cli identify --water`: the buoyancy fit, written as a hydrodynamics sidecar.
+fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
+    use kraken_dynamics::Water;
+    use kraken_formats::hydro::{HydroFile, LinkEntry};
+    use kraken_identify::water::{WaterOptions, identify_water};
+    let mut chain = args.model.load()?;
+    if let Some(path) = &args.parameters {
+        let result = IdentificationResult::load(path)?;
+        chain = result.apply_to(&chain, path).with_context(|| format!("--parameters {}", path.display()))?;
+    }
+    let density = args.density;
+    anyhow::ensure!(
+        density.is_finite() && (900.0..=1100.0).contains(&density),
+        "--density {density}: in 900..=1100 kg/m³"
+    );
+    let surface = match kraken_dynamics::models::builtin_geometry(&args.model.name) {
+        Ok(g) => Some(g),
+        Err(_) => kraken_dynamics::urdf::geometry_from_urdf_file(
+            std::path::Path::new(&args.model.name),
+            kraken_dynamics::urdf::UrdfOptions { tip_link: None },
+        )
+        .ok()
+        .map(|u| u.geometry),
+    };
+    let water = Water { density };
+    match &surface {
+        Some(g) => chain.submerge(water, g).context("the hydrodynamics of the model's surface")?,
+        None => chain.set_water(Some(water)).context("--density")?,
+    }
+    if let Some(path) = &args.hydro {
+        let file = HydroFile::load(path).with_context(|| format!("--hydro {}", path.display()))?;
+        file.apply(&mut chain).with_context(|| format!("--hydro {}", path.display()))?;
+    }
+    let options = WaterOptions {
+        topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
+        cutoff_hz: args.cutoff.unwrap_or(WaterOptions::default().cutoff_hz),
+        ..WaterOptions::default()
+    };
+    let fit = identify_water(&chain, &args.logs, &options).context("buoyancy fit failed; nothing written")?;
+    outln!(
+        "buoyancy of {} links from {} samples at {} kg/m³: rank {} of {}, condition number {:.1}",
+        chain.dof(),
+        fit.samples,
+        density,
+        fit.rank,
+        kraken_identify::water::BUOYANCY_PER_LINK * chain.dof(),
+        fit.condition
+    )?;
+    outln!("{:<14} {:>12} {:>12} {:>12}  identifiable as", "name", "value", "std", "model")?;
+    for e in &fit.estimates {
+        let (std, what) = match (&e.std, &e.combination) {
+            (Some(s), Some((text, v))) => (format!("{s:.3e}"), format!("{text} = {v:.6}")),
+            (Some(s), None) => (format!("{s:.3e}"), String::new()),
+            (None, _) => ("-".into(), "not from these logs: the model's value kept".into()),
+        };
+        outln!("{:<14} {:>12.6} {:>12} {:>12.6}  {what}", e.name, e.value, std, e.prior)?;
+    }
+    outln!(
+        "residual RMS Fx..Mz: {}",
+        fit.residual_rms.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" ")
+    )?;
+    let mut file = HydroFile { density: Some(density), ..HydroFile::default() };
+    for (i, link) in chain.links().iter().enumerate() {
+        let h = fit.link_hydro(&chain, i);
+        let entry = LinkEntry {
+            volume_m3: Some(h.volume),
+            centre_m: Some([h.centre.x, h.centre.y, h.centre.z]),
+            ..LinkEntry::default()
+        };
+        file.links.insert(link.name.as_str().to_owned(), entry);
+    }
+    let text = toml::to_string(&file).context("the sidecar file")?;
+    kraken_formats::durable::write_atomically(&args.out, text.as_bytes())
+        .map_err(|(path, e)| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    outln!("wrote {} (kraken-ctl: [water] hydro = \"{}\")", args.out.display(), args.out.display())?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -36,6 +36,7 @@ pub mod signal;
 pub mod source;
 pub mod structure;
 pub mod validate;
+pub mod water;
 
 pub use estimate::{FitOptions, Recording, identify_logs, identify_samples};
 pub use result::IdentificationResult;
