@@ -58,11 +58,7 @@ impl<const N: usize> Chain<N> {
             let a = m.a.lin + m.v.ang.cross(&m.v.lin);
             let local = link_block(&m.v.ang, &m.a.ang, &a);
             let (r, p): &(Mat3, Vec3) = &poses[i];
-            // Force rows rotate; moment rows rotate and gain p x F (force transmission, eq. 2.12).
-            let f = r * local.fixed_rows::<3>(0);
-            let n = r * local.fixed_rows::<3>(3) + skew(p) * f;
-            blocks[i].fixed_rows_mut::<3>(0).copy_from(&f);
-            blocks[i].fixed_rows_mut::<3>(3).copy_from(&n);
+            blocks[i] = to_base(&local, r, p);
         }
         (blocks, self.joint_twists_in_base(&poses))
     }
@@ -78,12 +74,7 @@ impl<const N: usize> Chain<N> {
         base: &BaseMotion,
     ) -> SMatrix<f64, 6, P> {
         const { assert!(P == PARAMS_PER_LINK * N, "P must be 10 * N") };
-        let (blocks, _) = self.base_blocks(q, qd, qdd, base);
-        let mut y = SMatrix::<f64, 6, P>::zeros();
-        for (i, b) in blocks.iter().enumerate().take(self.dof()) {
-            y.fixed_view_mut::<6, PARAMS_PER_LINK>(0, PARAMS_PER_LINK * i).copy_from(b);
-        }
-        y
+        self.stack_base(&self.base_blocks(q, qd, qdd, base).0)
     }
 
     /// Joint-torque regressor `Y` (N x P, `P = 10 N`; thesis eq. 2.22): the RNEA torques
@@ -97,11 +88,32 @@ impl<const N: usize> Chain<N> {
     ) -> SMatrix<f64, N, P> {
         const { assert!(P == PARAMS_PER_LINK * N, "P must be 10 * N") };
         let (blocks, twists) = self.base_blocks(q, qd, qdd, base);
+        self.stack_joints(&blocks, &twists)
+    }
+
+    /// Each link's `6 x K` block side by side: the base-wrench rows over `P = K N` columns.
+    fn stack_base<const K: usize, const P: usize>(
+        &self,
+        blocks: &[SMatrix<f64, 6, K>; N],
+    ) -> SMatrix<f64, 6, P> {
+        let mut y = SMatrix::<f64, 6, P>::zeros();
+        for (i, b) in blocks.iter().enumerate().take(self.dof()) {
+            y.fixed_view_mut::<6, K>(0, K * i).copy_from(b);
+        }
+        y
+    }
+
+    /// Row `j`: the projection of links `i >= j`'s blocks on joint `j`'s twist.
+    fn stack_joints<const K: usize, const P: usize>(
+        &self,
+        blocks: &[SMatrix<f64, 6, K>; N],
+        twists: &[crate::spatial::Motion; N],
+    ) -> SMatrix<f64, N, P> {
         let mut y = SMatrix::<f64, N, P>::zeros();
         for j in 0..self.dof() {
             let s = joint_row(&twists[j]);
             for i in j..self.dof() {
-                y.fixed_view_mut::<1, PARAMS_PER_LINK>(j, PARAMS_PER_LINK * i).copy_from(&(s * blocks[i]));
+                y.fixed_view_mut::<1, K>(j, K * i).copy_from(&(s * blocks[i]));
             }
         }
         y
@@ -168,6 +180,19 @@ impl<const N: usize> Chain<N> {
     }
 }
 
+/// A link's regressor block moved from its coordinates about its origin to base
+/// coordinates about the base origin: force rows rotate, moment rows rotate and gain
+/// `p x F` (force transmission, thesis eq. 2.12).
+#[inline]
+fn to_base<const K: usize>(local: &SMatrix<f64, 6, K>, r: &Mat3, p: &Vec3) -> SMatrix<f64, 6, K> {
+    let f = r * local.fixed_rows::<3>(0);
+    let n = r * local.fixed_rows::<3>(3) + skew(p) * f;
+    let mut out = SMatrix::<f64, 6, K>::zeros();
+    out.fixed_rows_mut::<3>(0).copy_from(&f);
+    out.fixed_rows_mut::<3>(3).copy_from(&n);
+    out
+}
+
 /// The joint torque of a base-frame wrench `[F; M]` is `S · [M; F]` with the joint twist
 /// `S = (w, v)`: as a row over `[F; M]`, `[vᵀ, wᵀ]`.
 #[inline]
@@ -213,10 +238,7 @@ impl<const N: usize> Chain<N> {
                 local.fixed_view_mut::<3, 1>(0, 4 + k).copy_from(&f.lin);
                 local.fixed_view_mut::<3, 1>(3, 4 + k).copy_from(&f.ang);
             }
-            let f = r * local.fixed_rows::<3>(0);
-            let n = r * local.fixed_rows::<3>(3) + skew(p) * f;
-            blocks[i].fixed_rows_mut::<3>(0).copy_from(&f);
-            blocks[i].fixed_rows_mut::<3>(3).copy_from(&n);
+            blocks[i] = to_base(&local, r, p);
         }
         (blocks, self.joint_twists_in_base(&poses))
     }
@@ -234,13 +256,7 @@ impl<const N: usize> Chain<N> {
         base: &BaseMotion,
     ) -> SMatrix<f64, 6, P> {
         const { assert!(P == crate::HYDRO_PARAMS_PER_LINK * N, "P must be 25 * N") };
-        let (blocks, _) = self.hydro_blocks(q, qd, qdd, base);
-        let mut y = SMatrix::<f64, 6, P>::zeros();
-        for (i, b) in blocks.iter().enumerate().take(self.dof()) {
-            y.fixed_view_mut::<6, { crate::HYDRO_PARAMS_PER_LINK }>(0, crate::HYDRO_PARAMS_PER_LINK * i)
-                .copy_from(b);
-        }
-        y
+        self.stack_base(&self.hydro_blocks(q, qd, qdd, base).0)
     }
 
     /// Joint-torque regressor of the water (N x P, `P = 25 N`), the counterpart of
@@ -254,15 +270,7 @@ impl<const N: usize> Chain<N> {
     ) -> SMatrix<f64, N, P> {
         const { assert!(P == crate::HYDRO_PARAMS_PER_LINK * N, "P must be 25 * N") };
         let (blocks, twists) = self.hydro_blocks(q, qd, qdd, base);
-        let mut y = SMatrix::<f64, N, P>::zeros();
-        for j in 0..self.dof() {
-            let s = joint_row(&twists[j]);
-            for i in j..self.dof() {
-                y.fixed_view_mut::<1, { crate::HYDRO_PARAMS_PER_LINK }>(j, crate::HYDRO_PARAMS_PER_LINK * i)
-                    .copy_from(&(s * blocks[i]));
-            }
-        }
-        y
+        self.stack_joints(&blocks, &twists)
     }
 
     /// The water parameters `psi` (`P = 25 N`, per link [`crate::LinkHydro::parameters`]
