@@ -82,6 +82,21 @@ class Robot:
     def base_regressor(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
         """Base-wrench regressor, ``base_wrench == base_regressor @ parameters()``:
         (6, 10n) or (N, 6, 10n)."""
+    def submerged(self, density: float, hydro: str | PathLike[str] | None = None) -> Robot:
+        """The same robot in water of ``density`` (kg/m³; 1000 fresh, 1025 sea): each link's
+        buoyancy, added mass and drag from its surface (strip theory), then the entries of the
+        ``kraken-hydro/1`` sidecar file ``hydro``. Every dynamics method of the result
+        includes them. Raises :class:`KrakenError` for an impossible density or file."""
+    @property
+    def water_density(self) -> float | None:
+        """The water's density (kg/m³), ``None`` in air."""
+    def hydro_parameters(self) -> ArrayF64:
+        """Water parameters per link ``[rho V, rho V c_b (3), added-mass upper triangle (21)]``:
+        (25n,); zero in air."""
+    def hydro_base_regressor(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
+        """Water regressor of the base wrench: in water, ``base_wrench`` less the same robot's
+        in air is ``hydro_base_regressor @ hydro_parameters()`` plus the drag: (6, 25n) or
+        (N, 6, 25n)."""
     def mass_matrix(self, q: ArrayLike) -> ArrayF64:
         """Joint-space mass matrix: (n, n) or (N, n, n)."""
     def gravity(self, q: ArrayLike) -> ArrayF64:

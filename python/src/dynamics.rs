@@ -11,7 +11,8 @@ use kraken_control::contact::{Contact, ContactLocator, LocatorConfig};
 use kraken_dynamics::geometry::Geometry;
 use kraken_dynamics::urdf::{UrdfError, UrdfOptions, geometry_from_urdf_file, geometry_from_urdf_str};
 use kraken_dynamics::{
-    BaseMotion, GRAVITY_EARTH, HostChain, JointVector, MAX_DOF, PARAMS_PER_LINK, Vec3, models,
+    BaseMotion, GRAVITY_EARTH, HYDRO_PARAMS_PER_LINK, HostChain, JointVector, MAX_DOF, PARAMS_PER_LINK, Vec3,
+    models,
 };
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
@@ -20,6 +21,7 @@ use std::path::PathBuf;
 type V = JointVector<MAX_DOF>;
 /// Columns of the host chain's regressors.
 const P: usize = PARAMS_PER_LINK * MAX_DOF;
+const H: usize = HYDRO_PARAMS_PER_LINK * MAX_DOF;
 /// Batches smaller than this run on the calling thread.
 const PARALLEL_MIN_STATES: usize = 2048;
 
@@ -301,6 +303,55 @@ impl Robot {
         let p = PARAMS_PER_LINK * self.chain.dof();
         self.kernel(vec![6, p]).run(py, [("q", q), ("qd", qd), ("qdd", qdd)], |c, b, [q, qd, qdd], o| {
             write_block(&c.base_regressor::<P>(q, qd, qdd, b), 6, p, o);
+        })
+    }
+
+    /// The same robot in water of `density` (kg/m³; 1000 fresh, 1025 sea): each link's
+    /// buoyancy, added mass and drag from its surface (strip theory, docs/underwater.md),
+    /// then the entries of the `kraken-hydro/1` sidecar file `hydro`. Every dynamics method
+    /// of the result includes them (`rnea`, `base_wrench`, `mass_matrix`, ...).
+    #[pyo3(signature = (density, hydro=None))]
+    fn submerged(&self, density: f64, hydro: Option<PathBuf>) -> PyResult<Self> {
+        let mut chain = self.chain.clone();
+        let water = kraken_dynamics::Water { density };
+        match &self.surface {
+            Ok(g) => chain.submerge(water, g),
+            Err(_) => chain.set_water(Some(water)),
+        }
+        .map_err(|e| err(format!("density {density}: {e}")))?;
+        if let Some(path) = &hydro {
+            let file = kraken_formats::hydro::HydroFile::load(path).map_err(|e| err(e.to_string()))?;
+            file.apply(&mut chain).map_err(|e| err(format!("{}: {e}", path.display())))?;
+        }
+        Ok(Self { chain, base: self.base, surface: self.surface.clone() })
+    }
+
+    /// The water's density (kg/m³), `None` in air.
+    #[getter]
+    fn water_density(&self) -> Option<f64> {
+        self.chain.water().map(|w| w.density)
+    }
+
+    /// The water parameters per link `[rho V, rho V c_b (3), the added mass's upper
+    /// triangle (21)]` (kg, kg·m, ...): shape (25 n,); zero in air.
+    fn hydro_parameters<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        let psi = self.chain.hydro_parameters::<H>();
+        vec1(py, &psi.as_slice()[..HYDRO_PARAMS_PER_LINK * self.chain.dof()])
+    }
+
+    /// Water regressor of the base wrench: in water, `base_wrench` less the same robot's in
+    /// air is `hydro_base_regressor @ hydro_parameters()` plus the drag (not linear in any
+    /// parameter): shape (6, 25 n) or (N, 6, 25 n).
+    fn hydro_base_regressor<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        qdd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let p = HYDRO_PARAMS_PER_LINK * self.chain.dof();
+        self.kernel(vec![6, p]).run(py, [("q", q), ("qd", qd), ("qdd", qdd)], |c, b, [q, qd, qdd], o| {
+            write_block(&c.hydro_base_regressor::<H>(q, qd, qdd, b), 6, p, o);
         })
     }
 

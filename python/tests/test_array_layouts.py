@@ -256,7 +256,7 @@ def robot_cases() -> list[Case]:
     for robot, label in ((LAB, "lab"), (ARM7, "7dof")):
         for count in (None, 5):
             tag = f"{label}-{'one' if count is None else 'stack'}"
-            for method in ("rnea", "base_wrench", "regressor", "base_regressor"):
+            for method in ("rnea", "base_wrench", "regressor", "base_regressor", "hydro_base_regressor"):
                 cases.append(
                     Case(
                         f"Robot.{method}-{tag}",
