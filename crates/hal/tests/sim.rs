@@ -581,3 +581,46 @@ fn the_estop_input_follows_the_button_and_the_injected_fault() {
     assert_eq!(drives.stop_input().unwrap_err().kind(), ErrorKind::Busy);
     drop(held);
 }
+
+/// The simulated IMU reads the world's base motion: an ideal one exactly (specific force
+/// `a - g`, the rate, gravity, the water's velocity through the heave), a MEMS one within its
+/// noise and bias; a sample is a function of simulated time (two reads agree, the counter
+/// advances at its rate).
+#[test]
+fn the_simulated_imu_reads_the_rovs_motion() {
+    use kraken_hal::BaseMotionSensor;
+    use kraken_hal::sim::ImuModel;
+    use kraken_hal::sim::world::BaseProfile;
+    use std::cell::RefCell;
+    let mut cfg = quiet(SimConfig::new(models::lab_2dof()));
+    cfg.world.base = Some(BaseProfile { heave_m: 0.2, heave_hz: 0.2, roll_rad: 0.087, roll_hz: 0.1 });
+    cfg.world.current = Vec3::new(0.3, 0.0, 0.0);
+    let cell = RefCell::new(SimArm::new(cfg));
+    cell.borrow_mut().advance(0.1005);
+    let truth = { cell.borrow().config().world.base_motion(0.1) };
+    let a = SimArm::imu(&cell, ImuModel::IDEAL).read_motion().unwrap();
+    let sf = truth.linear_acceleration - truth.gravity;
+    for k in 0..3 {
+        assert!((a.specific_force[k] - sf[k]).abs() < 1e-12);
+        assert!((a.angular_rate[k] - truth.angular_velocity[k]).abs() < 1e-12);
+        assert!((a.gravity[k] - truth.gravity[k]).abs() < 1e-12);
+        assert!((a.water_velocity.unwrap()[k] - truth.water_velocity[k]).abs() < 1e-12);
+    }
+    // The heaving base moves through the current: the water's velocity relative to it.
+    assert!(
+        truth.water_velocity.z.abs() > 0.05 && truth.water_velocity.x > 0.29,
+        "{:?}",
+        truth.water_velocity
+    );
+    assert_eq!(a.counter, 100);
+    let mut mems = SimArm::imu(&cell, ImuModel::MEMS);
+    let (b, c) = (mems.read_motion().unwrap(), mems.read_motion().unwrap());
+    assert_eq!(b, c, "two reads of one sample agree");
+    assert!(b.water_velocity.is_none(), "a MEMS AHRS knows no velocity");
+    for k in 0..3 {
+        assert!((b.specific_force[k] - sf[k]).abs() < 0.02 + 6.0 * 0.01, "{k}");
+        assert!((b.specific_force[k] - sf[k]).abs() > 0.0);
+    }
+    cell.borrow_mut().advance(0.001);
+    assert_eq!(mems.read_motion().unwrap().counter, 101);
+}
