@@ -115,4 +115,10 @@ fn a_bad_water_fit_is_refused_naming_the_flag() {
         .arg(&out)
         .arg("a.mcap"));
     assert!(!ok && err.contains("--water"), "{err}");
+    // Settings of the rigid fit that the water fit has no use for are refused, not ignored.
+    let (ok, _, err) = run(host_cli()
+        .args(["identify", "--model", "lab_2dof", "--water", "--torques", "--out"])
+        .arg(&out)
+        .arg("a.mcap"));
+    assert!(!ok && err.contains("--torques"), "{err}");
 }

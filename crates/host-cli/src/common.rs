@@ -122,7 +122,7 @@ pub(crate) struct ModelArgs {
     pub(crate) name: String,
     /// URDF link that is the tool (URDF models only); default: the chain's leaf link (a flange, `tool0`: fixed links included) when it is unique, else the last moving link.
     #[arg(long)]
-    tip_link: Option<String>,
+    pub(crate) tip_link: Option<String>,
 }
 
 impl ModelArgs {

@@ -54,7 +54,7 @@ pub(crate) struct IdentifyArgs {
     /// its first moment) and the sensor offset, the rest of the model known, and write a
     /// `kraken-hydro/1` sidecar (docs/hydro-format.md) to --out instead of RESULT.json.
     /// What a fixed base cannot tell apart is named and kept (docs/underwater.md).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["torques", "no_torques", "no_offset", "allow_unphysical"])]
     water: bool,
     /// With --water: the water's density (kg/m³; 1000 fresh, 1025 sea).
     #[arg(long, requires = "water", default_value_t = kraken_dynamics::hydro::FRESH_WATER_DENSITY)]
@@ -178,12 +178,19 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
     );
     let surface = match kraken_dynamics::models::builtin_geometry(&args.model.name) {
         Ok(g) => Some(g),
-        Err(_) => kraken_dynamics::urdf::geometry_from_urdf_file(
-            std::path::Path::new(&args.model.name),
-            kraken_dynamics::urdf::UrdfOptions { tip_link: None },
-        )
-        .ok()
-        .map(|u| u.geometry),
+        Err(_) => {
+            let opts = kraken_dynamics::urdf::UrdfOptions { tip_link: args.model.tip_link.as_deref() };
+            match kraken_dynamics::urdf::geometry_from_urdf_file(std::path::Path::new(&args.model.name), opts)
+            {
+                Ok(u) => Some(u.geometry),
+                Err(e) => {
+                    eprintln!(
+                        "host-cli: the model's surface: {e}; its links start without buoyancy, added mass or drag"
+                    );
+                    None
+                }
+            }
+        }
     };
     let water = Water { density };
     match &surface {
@@ -197,6 +204,7 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
     let options = WaterOptions {
         topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
         cutoff_hz: args.cutoff.unwrap_or(WaterOptions::default().cutoff_hz),
+        max_condition: args.max_condition,
         ..WaterOptions::default()
     };
     let fit = identify_water(&chain, &args.logs, &options).context("buoyancy fit failed; nothing written")?;

@@ -46,6 +46,8 @@ pub struct WaterOptions {
     /// Columns whose share of the largest (unit-norm columns, after the offset) is below
     /// this are not identifiable.
     pub rank_tolerance: f64,
+    /// Largest condition number of the identified columns (unit norm) accepted.
+    pub max_condition: f64,
 }
 
 impl Default for WaterOptions {
@@ -55,6 +57,7 @@ impl Default for WaterOptions {
             cutoff_hz: 4.0,
             gravity: [0.0, 0.0, -kraken_dynamics::GRAVITY_EARTH],
             rank_tolerance: 1e-3,
+            max_condition: 1e5,
         }
     }
 }
@@ -108,86 +111,83 @@ impl WaterFit {
     }
 }
 
-/// Buffers one segment, then filters it and folds its rows into the least squares.
+/// Streams each segment through the zero-phase filter (bounded memory, as the rigid fit's
+/// pipeline) and folds each filtered sample's rows into the least squares.
 struct Sink<'a> {
-    known: HostChain,
+    rows: Rows,
     options: &'a WaterOptions,
-    dof: usize,
     acc: Accumulator,
-    rate_hz: f64,
-    held: Vec<(f64, Vec<f64>)>,
-    samples: u64,
+    filter: Option<BlockFilter>,
+    row: Vec<f64>,
     error: Option<IdentifyError>,
 }
 
-impl Sink<'_> {
-    fn fold(&mut self) -> Result<(), IdentifyError> {
-        let held = std::mem::take(&mut self.held);
-        if held.is_empty() {
-            return Ok(());
-        }
-        let f =
-            ZeroPhaseLowPass::new(self.options.cutoff_hz, self.rate_hz).map_err(IdentifyError::Setting)?;
-        let mut filter = BlockFilter::new(f, self.dof, 6);
-        let n = self.dof;
+/// One filtered sample to its rows: the model without buoyancy explains part of the
+/// reading, the buoyancy columns and the offset the rest.
+struct Rows {
+    known: HostChain,
+    base: BaseMotion,
+    rows: Vec<f64>,
+    samples: u64,
+}
+
+impl Rows {
+    fn fold(&mut self, s: &crate::signal::Filtered<'_>, acc: &mut Accumulator) {
+        let n = self.known.dof();
         let p = 6 + BUOYANCY_PER_LINK * n;
-        let g = self.options.gravity;
-        let base = BaseMotion::fixed(Vec3::new(g[0], g[1], g[2]));
-        let (known, acc, samples) = (&self.known, &mut self.acc, &mut self.samples);
-        let mut rows = vec![0.0; 6 * p];
+        let v = |x: &[f64]| JointVector::<MAX_DOF>::from_fn(|i, _| x.get(i).copied().unwrap_or(0.0));
+        let (q, qd, qdd) = (v(s.q), v(s.qd), v(s.qdd));
+        // The reading the model explains without buoyancy (the load on the sensor is minus
+        // the base's wrench).
+        let w = self.known.base_wrench(&q, &qd, &qdd, &self.base);
+        let y = self.known.hydro_base_regressor::<H>(&q, &qd, &qdd, &self.base);
         let mut measured = [0.0; 6];
-        let mut emit = |s: crate::signal::Filtered<'_>| {
-            let v = |x: &[f64]| JointVector::<MAX_DOF>::from_fn(|i, _| x.get(i).copied().unwrap_or(0.0));
-            let (q, qd, qdd) = (v(s.q), v(s.qd), v(s.qdd));
-            // The reading the model explains without buoyancy: the load on the sensor.
-            let w = known.base_wrench(&q, &qd, &qdd, &base);
-            let y = known.hydro_base_regressor::<{ kraken_dynamics::HYDRO_PARAMS_PER_LINK * MAX_DOF }>(
-                &q, &qd, &qdd, &base,
-            );
-            rows.fill(0.0);
-            for c in 0..6 {
-                let row = &mut rows[c * p..(c + 1) * p];
-                row[c] = 1.0;
-                for i in 0..n {
-                    for k in 0..BUOYANCY_PER_LINK {
-                        row[6 + BUOYANCY_PER_LINK * i + k] =
-                            -y[(c, kraken_dynamics::HYDRO_PARAMS_PER_LINK * i + k)];
-                    }
+        self.rows.fill(0.0);
+        for c in 0..6 {
+            let row = &mut self.rows[c * p..(c + 1) * p];
+            row[c] = 1.0;
+            for i in 0..n {
+                for k in 0..BUOYANCY_PER_LINK {
+                    row[6 + BUOYANCY_PER_LINK * i + k] =
+                        -y[(c, kraken_dynamics::HYDRO_PARAMS_PER_LINK * i + k)];
                 }
-                measured[c] = s.other[c] + w[c];
             }
-            acc.push(&rows, &measured);
-            *samples += 1;
-        };
-        for (t, values) in &held {
-            filter.push(*t, values, &mut emit);
+            measured[c] = s.other[c] + w[c];
         }
-        filter.finish(&mut emit);
-        Ok(())
+        acc.push(&self.rows, &measured);
+        self.samples += 1;
     }
 }
 
 impl SampleSink for Sink<'_> {
     fn begin_segment(&mut self, rate_hz: f64) {
-        self.rate_hz = rate_hz;
+        match ZeroPhaseLowPass::new(self.options.cutoff_hz, rate_hz) {
+            Ok(f) => self.filter = Some(BlockFilter::new(f, self.rows.known.dof(), 6)),
+            Err(e) => {
+                self.error.get_or_insert(IdentifyError::Setting(e));
+            }
+        }
     }
 
     fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], _effort: &[f64]) {
-        if self.error.is_none() {
-            let mut row = q.to_vec();
-            row.extend_from_slice(wrench);
-            self.held.push((t, row));
-        }
+        let Some(filter) = self.filter.as_mut() else { return };
+        self.row.clear();
+        self.row.extend_from_slice(q);
+        self.row.extend_from_slice(wrench);
+        let (rows, acc) = (&mut self.rows, &mut self.acc);
+        filter.push(t, &self.row, &mut |f| rows.fold(&f, acc));
     }
 
     fn end_segment(&mut self) {
-        if self.error.is_none()
-            && let Err(e) = self.fold()
-        {
-            self.error = Some(e);
+        if let Some(mut filter) = self.filter.take() {
+            let (rows, acc) = (&mut self.rows, &mut self.acc);
+            filter.finish(&mut |f| rows.fold(&f, acc));
         }
     }
 }
+
+/// Columns of the host chain's water regressor.
+const H: usize = kraken_dynamics::HYDRO_PARAMS_PER_LINK * MAX_DOF;
 
 /// Fit each link's buoyancy and the sensor offset from logs of `chain` in water (its rigid
 /// parameters, added mass and drag known; see the module docs).
@@ -212,9 +212,13 @@ pub fn identify_water(
         && options.cutoff_hz > 0.0
         && options.rank_tolerance > 0.0
         && options.rank_tolerance < 1.0
+        && options.max_condition.is_finite()
+        && options.max_condition > 1.0
         && options.gravity.iter().all(|v| v.is_finite());
     if !settings_ok {
-        return Err(IdentifyError::Setting("cut-off, rank tolerance or gravity out of range".into()));
+        return Err(IdentifyError::Setting(
+            "cut-off, rank tolerance, condition limit or gravity out of range".into(),
+        ));
     }
     // The model without buoyancy: what the fit's columns add back.
     let mut known = chain.clone();
@@ -224,37 +228,34 @@ pub fn identify_water(
     }
     let p = 6 + BUOYANCY_PER_LINK * n;
     let names = crate::joint_names(chain);
-    let mut sink = Sink {
+    let g = options.gravity;
+    let rows = Rows {
         known,
-        options,
-        dof: n,
-        acc: Accumulator::new(6, p),
-        rate_hz: 0.0,
-        held: Vec::new(),
+        base: BaseMotion::fixed(Vec3::new(g[0], g[1], g[2])),
+        rows: vec![0.0; 6 * p],
         samples: 0,
-        error: None,
     };
+    let mut sink =
+        Sink { rows, options, acc: Accumulator::new(6, p), filter: None, row: Vec::new(), error: None };
     for path in logs {
         read_samples(path, &options.topics, &names, Some(false), &mut sink)?;
         if let Some(e) = sink.error.take() {
             return Err(e);
         }
     }
-    let samples = sink.samples;
+    let samples = sink.rows.samples;
     if samples < 10 * p as u64 {
         return Err(IdentifyError::TooShort { samples: samples as usize, unknowns: p, needed: 10 * p });
     }
     let reduced = sink.acc.finish();
     let (r, z, _) = reduced.combine(&[1.0; 6]);
+    // The model's values: no offset, each link's buoyancy.
+    let psi = chain.hydro_parameters::<H>();
     let prior: Vec<f64> = (0..p)
         .map(|k| {
-            if k < 6 {
-                0.0
-            } else {
-                chain.hydro_parameters::<{ kraken_dynamics::HYDRO_PARAMS_PER_LINK * MAX_DOF }>()
-                    [kraken_dynamics::HYDRO_PARAMS_PER_LINK * ((k - 6) / BUOYANCY_PER_LINK)
-                        + (k - 6) % BUOYANCY_PER_LINK]
-            }
+            let (link, j) =
+                (k.saturating_sub(6) / BUOYANCY_PER_LINK, k.saturating_sub(6) % BUOYANCY_PER_LINK);
+            if k < 6 { 0.0 } else { psi[kraken_dynamics::HYDRO_PARAMS_PER_LINK * link + j] }
         })
         .collect();
     // Which buoyancy columns the data see beyond the offset: a pivoted QR of the block
@@ -321,6 +322,14 @@ pub fn identify_water(
     let sv = unit.singular_values().unwrap_or_default();
     let (hi, lo) = sv.iter().fold((0.0_f64, f64::INFINITY), |(h, l), &v| (h.max(v), l.min(v)));
     let condition = if lo > 0.0 { hi / lo } else { f64::INFINITY };
+    if condition > options.max_condition {
+        return Err(IdentifyError::NotExciting {
+            rank,
+            expected: BUOYANCY_PER_LINK * n,
+            condition,
+            poorly_excited: "the buoyancy columns the data see".into(),
+        });
+    }
     let axis = ["x", "y", "z"];
     let name = |k: usize| {
         if k < 6 {
