@@ -230,7 +230,11 @@ def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
                               logs written before the field), "gripper_width": (N,) m,
                               "gripper_force": (N,) N, "gripper_state": (N,) uint8 (0 none,
                               1 released, 2 moving, 3 gripping, 4 holding, 5 unreadable;
-                              NaN, NaN, 0 in logs written before them)},
+                              NaN, NaN, 0 in logs written before them),
+                              "base_gravity", "base_angular_velocity",
+                              "base_angular_acceleration", "base_linear_acceleration",
+                              "water_velocity": (N, 3) base frame (the base motion the model
+                              used; NaN in logs written before these fields)},
         }
 
     Wrenches are ``[Fx, Fy, Fz, Mx, My, Mz]``. A file that is not a Kraken MCAP log, or
@@ -365,7 +369,11 @@ class Controller:
         ``soft_limited`` (the joints, from 0, held at a soft limit this cycle),
         ``manipulability`` (of the tool's controlled directions at the measured joints: the
         product of their Jacobian's singular values, 0 at a singularity), ``contact_state``,
-        ``contact_link``, ``contact_point``, ``contact_force`` (``None`` when not located)."""
+        ``contact_link``, ``contact_point``, ``contact_force`` (``None`` when not located),
+        and the base motion the model used, base frame: ``base_gravity`` (m/s²),
+        ``base_angular_velocity`` (rad/s), ``base_angular_acceleration`` (rad/s²),
+        ``base_linear_acceleration`` (m/s², gravity not included), ``water_velocity`` (m/s,
+        of the water relative to the base)."""
 
 class SimArm:
     """The project's simulated arm (``kraken-hal`` sim): rigid-body plant, motors and

@@ -323,6 +323,7 @@ impl<const N: usize> CtrlState<N> {
             soft_limited,
             manipulability,
             contact,
+            base,
         } = s;
         let d = PyDict::new(py);
         d.set_item("time", time_s)?;
@@ -348,6 +349,13 @@ impl<const N: usize> CtrlState<N> {
         d.set_item("contact_link", located.then_some(contact.link))?;
         d.set_item("contact_point", located.then(|| vec1(py, contact.point.as_slice())))?;
         d.set_item("contact_force", located.then(|| vec1(py, contact.force.as_slice())))?;
+        // The base motion the model used (base frame): gravity, angular velocity and
+        // acceleration, linear acceleration, water velocity.
+        d.set_item("base_gravity", vec1(py, base.gravity.as_slice()))?;
+        d.set_item("base_angular_velocity", vec1(py, base.angular_velocity.as_slice()))?;
+        d.set_item("base_angular_acceleration", vec1(py, base.angular_acceleration.as_slice()))?;
+        d.set_item("base_linear_acceleration", vec1(py, base.linear_acceleration.as_slice()))?;
+        d.set_item("water_velocity", vec1(py, base.water_velocity.as_slice()))?;
         Ok(Some(d))
     }
 }

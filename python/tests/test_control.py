@@ -368,6 +368,16 @@ def test_the_sample_carries_the_manipulability(lab: kraken.Robot) -> None:
     assert s["manipulability"] < 1e-6
 
 
+def test_the_sample_carries_the_base_motion_the_model_used(lab: kraken.Robot) -> None:
+    """On a fixed base: the robot's gravity, the base at rest, still water."""
+    loop = Loop(lab, HORIZONTAL)
+    loop.run(0.05)
+    s = loop.ctrl.sample
+    assert np.array_equal(s["base_gravity"], [0.0, 0.0, -9.80665])
+    for key in ("base_angular_velocity", "base_angular_acceleration", "base_linear_acceleration", "water_velocity"):
+        assert s[key].shape == (3,) and not s[key].any(), key
+
+
 def test_a_payload_the_model_carries_is_not_felt(lab: kraken.Robot) -> None:
     """The simulated arm picks up 0.2 kg at the tool: untold, the estimate reads its weight
     (-m g along z); told with ``set_payload`` (``com`` as a Fortran-ordered float32 array, any

@@ -9,6 +9,7 @@ import json
 import os
 import random
 import signal
+import struct
 import subprocess
 import time
 from pathlib import Path
@@ -45,7 +46,9 @@ def independent_cycles(path: Path) -> list[int]:
             for _schema, channel, _message, decoded in reader.iter_decoded_messages(log_time_order=False):
                 if channel.topic == "/kraken/cycle":
                     cycles.append(decoded.cycle)
-        except McapError:  # the cut: the open chunk (its length still the placeholder)
+        # The cut: the open chunk (its length still the placeholder), or the file ends
+        # inside a record's header, which the package reports as a short `struct` read.
+        except (McapError, struct.error, EOFError):
             pass
     return cycles
 

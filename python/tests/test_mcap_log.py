@@ -70,6 +70,11 @@ def expected(k: int) -> dict:
         "contact_link": -1 if k < 600 else 1,
         "contact_point": [0.0, 0.0, 0.0] if k < 600 else [0.2, -0.001 * kf, 0.3],
         "contact_force": [0.0, 0.0, 0.0] if k < 600 else [0.0, 0.01 * kf, -5.0],
+        "base_gravity": [0.0, -0.001 * kf, -9.8],
+        "base_angular_velocity": [0.0005 * kf, 0.0, 0.0],
+        "base_angular_acceleration": [0.01, -0.0001 * kf, 0.0],
+        "base_linear_acceleration": [0.0, 0.0, 0.3 - 0.0002 * kf],
+        "water_velocity": [0.5, 0.0, -0.0001 * kf],
     }
 
 
@@ -217,6 +222,11 @@ def test_every_field_of_every_topic(log_path: Path) -> None:
                     "gripper_width",
                     "gripper_force",
                     "gripper_state",
+                    "base_gravity",
+                    "base_angular_velocity",
+                    "base_angular_acceleration",
+                    "base_linear_acceleration",
+                    "water_velocity",
                 ):
                     assert getattr(msg, field) == e[field], (k, field)
                 assert msg.acceleration == e["qdd"]

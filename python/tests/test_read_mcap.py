@@ -62,6 +62,11 @@ def check_against_formulas(log: dict, count: int) -> None:
         "gripper_width",
         "gripper_force",
         "gripper_state",
+        "base_gravity",
+        "base_angular_velocity",
+        "base_angular_acceleration",
+        "base_linear_acceleration",
+        "water_velocity",
     ):
         assert np.array_equal(c[field], [x[field] for x in e]), field
 

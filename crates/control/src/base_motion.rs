@@ -149,7 +149,8 @@ impl BaseMotionFilter {
                 self.specific_force[k] = [sf[k]; 2];
                 self.gravity[k] = [g[k]; 2];
             }
-            self.tracker.reset(&self.angle);
+            // The base may already turn: the tracker starts at its rate, not at rest.
+            self.tracker.reset_moving(&self.angle, &[w.x, w.y, w.z]);
             self.last_rate = w;
         }
         // The trapezoid: exact on a rate that changes linearly, so the tracker is too.
@@ -204,6 +205,25 @@ mod tests {
         assert!((last.linear_acceleration - Vec3::new(0.5, 0.0, 0.0)).norm() < 1e-9, "{last:?}");
         assert!((last.angular_acceleration.z - 0.2).abs() < 1e-6, "{last:?}");
         assert!((last.angular_velocity.z - 0.2 * 1999.0 * 0.002).abs() < 1e-6, "{last:?}");
+    }
+
+    /// A base that already rolls when the filter starts (an ROV under way): no start-up
+    /// transient (it read 200 times the roll's peak), the angular acceleration within 3 % of
+    /// the peak from the first sample (the tracker's lag on the changing acceleration).
+    #[test]
+    fn starts_on_a_base_already_rolling() {
+        let mut f = BaseMotionFilter::new(BaseMotionConfig::ROV, 0.002, 20.0);
+        let (amp, w) = (5f64.to_radians(), core::f64::consts::TAU * 0.1);
+        let g = [0.0, 0.0, -GRAVITY_EARTH];
+        let up = [0.0, 0.0, GRAVITY_EARTH];
+        let peak = amp * w * w;
+        for k in 0..500u32 {
+            // phi = amp sin(w t) from t = 0: the rate is largest, the acceleration zero.
+            let t = f64::from(k) * 0.002;
+            let m = f.update(Ok(sample(k + 1, up, [amp * w * libm::cos(w * t), 0.0, 0.0], g))).unwrap();
+            let want = -amp * w * w * libm::sin(w * t);
+            assert!((m.angular_acceleration.x - want).abs() < 0.03 * peak, "{k}: {m:?} vs {want}");
+        }
     }
 
     /// NaN, a stopped counter, lost attitude and an impossible rate are refused, and the

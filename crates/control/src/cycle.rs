@@ -552,6 +552,10 @@ pub struct CycleSample<const N: usize> {
     /// Where the arm is touched ([`Controller::set_surface`]): located from the external
     /// wrench low-passed like the tool force, in ready and running.
     pub contact: Contact,
+    /// The base's motion and gravity in the model the cycle subtracted: the configured
+    /// gravity on a fixed base, the IMU's estimate on a moving one
+    /// ([`Controller::step_on_moving_base`]; the last good estimate after it was lost).
+    pub base: BaseMotion,
 }
 
 /// What the cycle saw of the arm's surroundings, for the law: the located contact and the
@@ -1190,6 +1194,7 @@ impl<const N: usize> Controller<N> {
             soft_limited: self.soft_limited,
             manipulability: crate::cartesian::task_manipulability(&tool, self.axes),
             contact,
+            base: self.base,
         }
     }
 

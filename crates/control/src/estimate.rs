@@ -50,8 +50,14 @@ impl<const N: usize> JointEstimator<N> {
 
     /// Start (or restart) at rest at `q`.
     pub fn reset(&mut self, q: &[f64; N]) {
+        self.reset_moving(q, &[0.0; N]);
+    }
+
+    /// Start (or restart) at `q` moving at `qd` (what is already moving when tracking
+    /// starts, so the tracker does not read its own catching up as acceleration).
+    pub fn reset_moving(&mut self, q: &[f64; N], qd: &[f64; N]) {
         self.q = *q;
-        self.qd = [0.0; N];
+        self.qd = *qd;
         self.qdd = [0.0; N];
         self.started = true;
     }

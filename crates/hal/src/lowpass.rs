@@ -17,6 +17,12 @@ impl TwoPole {
         Self { a: libm::exp(-wp * dt_s) }
     }
 
+    /// The filter's delay at low frequency (samples): each pole `y += (1 - a)(x - y)` delays
+    /// a slow signal by `a / (1 - a)` samples, and there are two.
+    pub fn delay_samples(&self) -> f64 {
+        2.0 * self.a / (1.0 - self.a)
+    }
+
     /// Feed `x` through one channel's `state`; returns the output.
     #[inline]
     pub fn update(&self, state: &mut [f64; 2], x: f64) -> f64 {

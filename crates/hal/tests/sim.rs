@@ -170,6 +170,24 @@ fn jr3_stages_have_their_cutoffs_and_delays() {
     assert_relative_eq!(FilterStage::F6.cutoff_hz(), 500.0 / 1024.0);
 }
 
+/// A ramp through the cascade comes out late by the stage's group delay, exactly: what
+/// an identification shifts the wrench by. F2 lags 1.81 ms, about one 500 Hz cycle.
+#[test]
+fn a_ramp_lags_each_stage_by_its_group_delay() {
+    for stage in FilterStage::ALL.into_iter().take(4) {
+        let mut c = Jr3Cascade::new([0.0; 6]);
+        let n = 8000;
+        for i in 0..=n {
+            c.push(&[i as f64 / JR3_RATE_HZ; 6]);
+        }
+        let lag = n as f64 / JR3_RATE_HZ - c.output(stage)[0];
+        assert_relative_eq!(lag, Jr3Cascade::group_delay_s(stage), epsilon = 1e-9);
+    }
+    assert_eq!(Jr3Cascade::group_delay_s(FilterStage::F0), 0.0);
+    let f2 = Jr3Cascade::group_delay_s(FilterStage::F2);
+    assert!((1.7e-3..1.9e-3).contains(&f2), "{f2}");
+}
+
 fn libm_sin(x: f64) -> f64 {
     x.sin()
 }

@@ -4,8 +4,7 @@
 use anyhow::Context as _;
 use kraken_telemetry::TelemetrySample;
 use kraken_telemetry::ipc::{
-    CommandClient, MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION,
-    OperatorCommand,
+    MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION, OperatorCommand,
 };
 use kraken_telemetry::ipc::{TelemetrySubscriber, telemetry_service_name};
 use std::path::Path;
@@ -31,6 +30,112 @@ pub(crate) struct Context {
     pub(crate) instance: String,
     /// How long to wait for kraken-ctl.
     pub(crate) timeout: Duration,
+    /// A bridge's Zenoh endpoint to send commands through instead of shared memory.
+    pub(crate) remote: Option<String>,
+    /// `user:password` file to log in to Zenoh with.
+    pub(crate) credentials: Option<std::path::PathBuf>,
+    /// The ROS 2 domain id the Zenoh keys start with.
+    pub(crate) domain: u32,
+}
+
+/// kraken-ctl's telemetry: its shared memory on this host, or a bridge's topics over Zenoh.
+pub(crate) enum Telemetry {
+    /// On the same host.
+    Local(TelemetrySubscriber),
+    /// Across the tether (`--remote`).
+    Remote(Box<crate::remote::RemoteTelemetry>),
+}
+
+impl Telemetry {
+    /// Subscribe as `ctx` says: `--remote`'s bridge, else kraken-ctl's shared memory with a
+    /// queue of `buffer` samples.
+    ///
+    /// # Errors
+    /// kraken-ctl's service, or the bridge, cannot be reached.
+    pub(crate) fn open(ctx: &Context, buffer: usize) -> Result<Self> {
+        Ok(match &ctx.remote {
+            Some(endpoint) => Self::Remote(Box::new(crate::remote::RemoteTelemetry::connect(
+                endpoint,
+                ctx.credentials.as_deref(),
+                ctx.domain,
+            )?)),
+            None => Self::Local(
+                TelemetrySubscriber::with_buffer(&ctx.instance, buffer)
+                    .context("cannot subscribe to kraken-ctl")?,
+            ),
+        })
+    }
+
+    /// The newest sample, dropping older ones.
+    ///
+    /// # Errors
+    /// A broken subscriber.
+    pub(crate) fn latest(&mut self) -> Result<Option<TelemetrySample>> {
+        match self {
+            Self::Local(s) => Ok(s.latest()?),
+            Self::Remote(r) => Ok(r.latest()),
+        }
+    }
+
+    /// Hand every sample that has arrived to `f`, oldest first; how many.
+    ///
+    /// # Errors
+    /// A broken subscriber.
+    pub(crate) fn receive_all(&mut self, f: impl FnMut(&TelemetrySample)) -> Result<usize> {
+        match self {
+            Self::Local(s) => Ok(s.receive_all(f)?),
+            Self::Remote(r) => Ok(r.receive_all(f)),
+        }
+    }
+
+    /// Samples received so far.
+    pub(crate) fn received(&self) -> u64 {
+        match self {
+            Self::Local(s) => s.received(),
+            Self::Remote(r) => r.received,
+        }
+    }
+
+    /// Cycles missing between the samples received.
+    pub(crate) fn lost(&self) -> u64 {
+        match self {
+            Self::Local(s) => s.lost(),
+            Self::Remote(r) => r.lost,
+        }
+    }
+
+    /// Joint names the stream carries (over Zenoh, the joint states' names), if any.
+    pub(crate) fn joint_names(&self) -> &[String] {
+        match self {
+            Self::Local(_) => &[],
+            Self::Remote(r) => &r.joint_names,
+        }
+    }
+
+    /// What was lost on the way that the cycle numbers do not show (over Zenoh: cycles
+    /// given up incomplete, messages that did not decode).
+    pub(crate) fn losses(&self) -> Option<(u64, u64)> {
+        match self {
+            Self::Local(_) => None,
+            Self::Remote(r) => Some((r.incomplete, r.undecodable)),
+        }
+    }
+
+    /// Over Zenoh, per topic, what its messages show of the link (count, loss, latency).
+    pub(crate) fn link_report(&self) -> Vec<String> {
+        match self {
+            Self::Local(_) => Vec::new(),
+            Self::Remote(r) => r.link_report(),
+        }
+    }
+
+    /// Where it comes from, for messages.
+    pub(crate) fn source(&self, ctx: &Context) -> String {
+        match (self, &ctx.remote) {
+            (Self::Remote(_), Some(endpoint)) => format!("kraken-ctl '{}' via {endpoint}", ctx.instance),
+            _ => format!("kraken-ctl '{}'", ctx.instance),
+        }
+    }
 }
 
 /// A positive number of seconds.
@@ -45,11 +150,8 @@ pub(crate) fn parse_seconds(s: &str) -> Result<Duration, String> {
 
 /// Send `cmd`, print `accepted` or `refused: <reason>`, exit 0 or 1.
 pub(crate) fn send(ctx: &Context, cmd: &OperatorCommand) -> anyhow::Result<ExitCode> {
-    // A stop goes on its own path, which a flood of other commands cannot fill.
-    let mut client = CommandClient::create_for(&ctx.instance, cmd)
-        .context("cannot reach kraken-ctl")?
-        .named(&client_name());
-    let reply = client.send(cmd, ctx.timeout)?;
+    // On this host a stop goes on its own path, which a flood of other commands cannot fill.
+    let reply = crate::remote::Commander::for_command(ctx, cmd)?.send(cmd, ctx.timeout)?;
     outln!("{reply}")?;
     Ok(if reply.is_accepted() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
@@ -187,7 +289,7 @@ pub(crate) fn stop_on_signals() -> Result<Arc<AtomicBool>> {
 /// No sample within the timeout, naming the service and the instance; a broken subscriber.
 pub(crate) fn first_sample(
     ctx: &Context,
-    sub: &mut TelemetrySubscriber,
+    sub: &mut Telemetry,
     stop: Option<&AtomicBool>,
 ) -> Result<Option<TelemetrySample>> {
     let waited = std::time::Instant::now();
@@ -199,6 +301,13 @@ pub(crate) fn first_sample(
             return Ok(None);
         }
         if waited.elapsed() >= ctx.timeout {
+            if let Some(endpoint) = &ctx.remote {
+                bail!(
+                    "no telemetry from the bridge at {endpoint} within {:.1} s: is `host-cli bridge` running there beside kraken-ctl, on --domain {}?",
+                    ctx.timeout.as_secs_f64(),
+                    ctx.domain
+                );
+            }
             bail!(
                 "no telemetry on '{}' within {:.1} s: is kraken-ctl running with --instance {}?",
                 telemetry_service_name(&ctx.instance),
@@ -208,4 +317,29 @@ pub(crate) fn first_sample(
         }
         std::thread::sleep(Duration::from_millis(1));
     }
+}
+
+/// What a live subscriber's log or bridge names besides the samples: the joints (`joints`
+/// as given, or `joint1`, `joint2`, ... for the `dof` the first sample has) and the frames.
+///
+/// # Errors
+/// `--joints` with another count than the arm's joints.
+pub(crate) fn live_meta(
+    joints: &[String],
+    dof: usize,
+    model: String,
+) -> anyhow::Result<kraken_telemetry::log::LogMeta> {
+    let joint_names = if joints.is_empty() {
+        (1..=dof).map(|i| format!("joint{i}")).collect()
+    } else if joints.len() == dof {
+        joints.to_vec()
+    } else {
+        anyhow::bail!("--joints: {} names for a {dof}-joint arm", joints.len());
+    };
+    Ok(kraken_telemetry::log::LogMeta {
+        joint_names,
+        base_frame: BASE_FRAME.into(),
+        sensor_frame: SENSOR_FRAME.into(),
+        model,
+    })
 }

@@ -53,7 +53,7 @@
 use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
 use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 use anyhow::{Context as _, Result, bail};
-use kraken_telemetry::ipc::{TelemetrySubscriber, fault_names, mode_name, phase_name};
+use kraken_telemetry::ipc::{fault_names, mode_name, phase_name};
 use kraken_telemetry::log::{
     CONTACT_ARROW_HEAD_DIAMETER_M, CONTACT_ARROW_HEAD_LENGTH_M, CONTACT_ARROW_RGBA,
     CONTACT_ARROW_SHAFT_DIAMETER_M, CONTACT_MARKER_ID, CONTACT_MARKER_NS, CYCLE_TYPE, ContactMarker,
@@ -96,7 +96,7 @@ fn parse_rate(s: &str) -> Result<f64, String> {
 /// Serve until Ctrl-C / SIGTERM.
 pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     let stop = crate::common::stop_on_signals()?;
-    let mut sub = TelemetrySubscriber::create(&ctx.instance).context("cannot subscribe to kraken-ctl")?;
+    let mut sub = crate::common::Telemetry::open(ctx, kraken_telemetry::ipc::SUBSCRIBER_BUFFER)?;
     let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
         return Ok(ExitCode::SUCCESS);
     };
@@ -408,6 +408,11 @@ struct Cycle<'a> {
     gripper_width: f64,
     gripper_force: f64,
     gripper_state: u8,
+    base_gravity: [f64; 3],
+    base_angular_velocity: [f64; 3],
+    base_angular_acceleration: [f64; 3],
+    base_linear_acceleration: [f64; 3],
+    water_velocity: [f64; 3],
 }
 
 impl<'a> Cycle<'a> {
@@ -444,6 +449,11 @@ impl<'a> Cycle<'a> {
             contact_link,
             contact_point,
             contact_force,
+            base_gravity,
+            base_angular_velocity,
+            base_angular_acceleration,
+            base_linear_acceleration,
+            water_velocity,
             timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns },
         } = s;
         Self {
@@ -475,6 +485,11 @@ impl<'a> Cycle<'a> {
             gripper_width: *gripper_width,
             gripper_force: *gripper_force,
             gripper_state: *gripper_state,
+            base_gravity: *base_gravity,
+            base_angular_velocity: *base_angular_velocity,
+            base_angular_acceleration: *base_angular_acceleration,
+            base_linear_acceleration: *base_linear_acceleration,
+            water_velocity: *water_velocity,
         }
     }
 }
@@ -752,6 +767,11 @@ fn cycle_schema() -> serde_json::Value {
             "gripper_width": { "type": ["number", "null"], "description": "the gripper's opening, m; 0 without one" },
             "gripper_force": { "type": ["number", "null"], "description": "grip force from the motor current, N" },
             "gripper_state": int("0 none, 1 released, 2 moving to an opening, 3 gripping, 4 holding, 5 unreadable"),
+            "base_gravity": numbers("gravity the model used, base frame, m/s²"),
+            "base_angular_velocity": numbers("the base's angular velocity the model used, base frame, rad/s"),
+            "base_angular_acceleration": numbers("the base's angular acceleration, base frame, rad/s²"),
+            "base_linear_acceleration": numbers("the base origin's acceleration without gravity, base frame, m/s²"),
+            "water_velocity": numbers("the water's velocity relative to the base, base frame, m/s"),
         }
     })
 }

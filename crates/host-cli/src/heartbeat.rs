@@ -3,9 +3,9 @@
 //! sends it at a fixed rate until stopped (Ctrl-C, SIGTERM) or `--count` beats, and keeps
 //! trying through a kraken-ctl restart, saying when the link is lost and when it is back.
 
-use crate::common::{Context, client_name, stop_on_signals};
-use anyhow::{Context as _, bail};
-use kraken_telemetry::ipc::{CommandClient, OperatorCommand};
+use crate::common::{Context, stop_on_signals};
+use anyhow::bail;
+use kraken_telemetry::ipc::OperatorCommand;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -27,13 +27,18 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
         bail!("--rate-hz {}: must be between 0.1 and 100 beats per second", args.rate_hz);
     }
     let period = Duration::from_secs_f64(1.0 / args.rate_hz);
-    // A reply slower than one period is a lost beat: the next one is due.
-    let wait = period.min(ctx.timeout);
+    // A reply slower than one period is a lost beat: the next one is due. Across the
+    // tether a round trip may take longer than a period: wait up to half a second there.
+    let wait = if ctx.remote.is_some() {
+        period.max(Duration::from_millis(500)).min(ctx.timeout)
+    } else {
+        period.min(ctx.timeout)
+    };
     let stop = stop_on_signals()?;
     let beat = OperatorCommand::heartbeat();
-    let mut client = CommandClient::create_for(&ctx.instance, &beat)
-        .context("cannot reach kraken-ctl")?
-        .named(&client_name());
+    // Over the tether with --remote: link loss is then a lost heartbeat, and the controller's
+    // configured stop follows.
+    let mut client = crate::remote::Commander::for_command(ctx, &beat)?;
     let (mut sent, mut linked) = (0u64, None);
     let start = Instant::now();
     while !stop.load(Ordering::Relaxed) && args.count.is_none_or(|n| sent < n) {

@@ -67,6 +67,11 @@ pub(crate) struct IdentifyArgs {
     /// `kraken-hydro/1` sidecar).
     #[arg(long, requires = "water")]
     hydro: Option<PathBuf>,
+    /// With --water: how late the sensor's wrench is against the encoders (ms), the group
+    /// delay of its low-pass stage: each wrench is taken as of its stamp minus this. A JR3
+    /// read at F2 as the simulator models it: 1.81 (docs/underwater.md).
+    #[arg(long, requires = "water", default_value_t = 0.0)]
+    sensor_delay: f64,
     /// The logs (MCAP, ros2 profile, CDR); several are fitted together.
     #[arg(required = true)]
     logs: Vec<PathBuf>,
@@ -205,6 +210,7 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
         topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
         cutoff_hz: args.cutoff.unwrap_or(WaterOptions::default().cutoff_hz),
         max_condition: args.max_condition,
+        sensor_delay_s: args.sensor_delay * 1e-3,
         ..WaterOptions::default()
     };
     let fit = identify_water(&chain, &args.logs, &options).context("buoyancy fit failed; nothing written")?;
@@ -217,6 +223,12 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
         kraken_identify::water::BUOYANCY_PER_LINK * chain.dof(),
         fit.condition
     )?;
+    let base = if fit.base_motion_samples == 0 {
+        "a fixed base (no base motion in the logs)".to_owned()
+    } else {
+        format!("the logged base motion ({} of {} samples read)", fit.base_motion_samples, fit.samples_read)
+    };
+    outln!("on {base}; the wrench taken {:.3} ms early", args.sensor_delay)?;
     outln!("{:<14} {:>12} {:>12} {:>12}  identifiable as", "name", "value", "std", "model")?;
     for e in &fit.estimates {
         let (std, what) = match (&e.std, &e.combination) {

@@ -14,6 +14,7 @@ macro_rules! outln {
     }};
 }
 
+mod bridge;
 mod calibrate;
 mod clear;
 mod common;
@@ -25,6 +26,7 @@ mod identify;
 mod monitor;
 mod plot;
 mod record;
+mod remote;
 mod set;
 mod start;
 mod stop;
@@ -46,6 +48,17 @@ struct Cli {
     /// Seconds to wait for kraken-ctl to publish or answer.
     #[arg(long, global = true, default_value = "2", value_parser = common::parse_seconds)]
     timeout: Duration,
+    /// Send commands through the `host-cli bridge` at this Zenoh endpoint (`tcp/rov:7447`)
+    /// instead of shared memory on this host.
+    #[arg(long, global = true, value_name = "ENDPOINT")]
+    remote: Option<String>,
+    /// A file with one `user:password` line (mode 600): the Zenoh login, for --remote and
+    /// for a bridge that connects to a router.
+    #[arg(long, global = true, value_name = "FILE")]
+    credentials: Option<std::path::PathBuf>,
+    /// The ROS 2 domain id the Zenoh keys start with (bridge and --remote).
+    #[arg(long, global = true, default_value_t = 0)]
+    domain: u32,
     #[command(subcommand)]
     command: Command,
 }
@@ -58,6 +71,8 @@ enum Command {
     Record(record::Args),
     /// Serve the live telemetry to Foxglove over WebSocket.
     Foxglove(foxglove::Args),
+    /// Publish the live telemetry over Zenoh (rmw_zenoh keys, CDR), for a computer topside.
+    Bridge(bridge::Args),
     /// Set an admittance parameter, the mode or the joint set-point.
     Set(set::Args),
     /// Start a mode from ready.
@@ -82,13 +97,45 @@ enum Command {
     Calibrate(calibrate::CalibrateArgs),
 }
 
+impl Command {
+    /// Does `--remote` apply to it (it watches kraken-ctl or commands it)?
+    fn works_remotely(&self) -> bool {
+        matches!(
+            self,
+            Self::Monitor(_)
+                | Self::Record(_)
+                | Self::Foxglove(_)
+                | Self::Set(_)
+                | Self::Start(_)
+                | Self::Stop
+                | Self::Tare
+                | Self::Clear
+                | Self::Gripper(_)
+                | Self::Heartbeat(_)
+        )
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let ctx = Context { instance: cli.instance, timeout: cli.timeout };
+    let ctx = Context {
+        instance: cli.instance,
+        timeout: cli.timeout,
+        remote: cli.remote,
+        credentials: cli.credentials,
+        domain: cli.domain,
+    };
+    if ctx.remote.is_some() && !cli.command.works_remotely() {
+        eprintln!(
+            "host-cli: --remote applies to the live subcommands (monitor, record, foxglove and the commands); this one runs on its own files or beside kraken-ctl (docs/tether.md)"
+        );
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Monitor(args) => monitor::run(&ctx, &args),
         Command::Record(args) => record::run(&ctx, &args),
         Command::Foxglove(args) => foxglove::run(&ctx, &args),
+        Command::Bridge(args) => bridge::run(&ctx, &args),
         Command::Set(args) => set::run(&ctx, &args),
         Command::Start(args) => start::run(&ctx, &args),
         Command::Stop => stop::run(&ctx),

@@ -2,7 +2,7 @@
 
 use crate::common::Context;
 use kraken_telemetry::TelemetrySample;
-use kraken_telemetry::ipc::{TelemetrySubscriber, fault_names, mode_name, phase_name};
+use kraken_telemetry::ipc::{fault_names, mode_name, phase_name};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::process::ExitCode;
@@ -42,7 +42,7 @@ pub(crate) struct Stats {
 /// Watch the telemetry until interrupted (or once).
 pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
     let period = Duration::from_secs_f64(1.0 / args.rate);
-    let mut sub = TelemetrySubscriber::create(&ctx.instance)?;
+    let mut sub = crate::common::Telemetry::open(ctx, kraken_telemetry::ipc::SUBSCRIBER_BUFFER)?;
     let Some(mut latest) = crate::common::first_sample(ctx, &mut sub, None)? else {
         return Ok(ExitCode::SUCCESS);
     };

@@ -1,10 +1,9 @@
 //! `host-cli record OUT.mcap`: a separate process recording the live telemetry of a running
 //! kraken-ctl into the same MCAP format kraken-ctl writes itself.
 
-use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
+use crate::common::{Context, Telemetry};
 use anyhow::{Context as _, Result, bail};
-use kraken_telemetry::ipc::TelemetrySubscriber;
-use kraken_telemetry::log::{LogMeta, LogWriter};
+use kraken_telemetry::log::LogWriter;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
@@ -27,25 +26,17 @@ pub(crate) struct Args {
 pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     let stop = crate::common::stop_on_signals()?;
     // A deep queue: the recorder drains it every few milliseconds and must lose nothing.
-    let mut sub =
-        TelemetrySubscriber::with_buffer(&ctx.instance, 512).context("cannot subscribe to kraken-ctl")?;
+    let mut sub = Telemetry::open(ctx, 512)?;
     let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
-        bail!("interrupted before kraken-ctl '{}' published anything; nothing recorded", ctx.instance);
+        bail!("interrupted before {} published anything; nothing recorded", sub.source(ctx));
     };
-    let dof = first.joints();
-    let joint_names = if args.joints.is_empty() {
-        (1..=dof).map(|i| format!("joint{i}")).collect()
-    } else if args.joints.len() == dof {
-        args.joints.clone()
-    } else {
-        bail!("--joints: {} names for a {dof}-joint arm", args.joints.len());
-    };
-    let meta = LogMeta {
-        joint_names,
-        base_frame: BASE_FRAME.into(),
-        sensor_frame: SENSOR_FRAME.into(),
-        model: format!("recorded by host-cli from instance {}", ctx.instance),
-    };
+    // Over Zenoh the joint states name the joints as kraken-ctl's bridge was told to.
+    let joints = if args.joints.is_empty() { sub.joint_names().to_vec() } else { args.joints.clone() };
+    let meta = crate::common::live_meta(
+        &joints,
+        first.joints(),
+        format!("recorded by host-cli from {}", sub.source(ctx)),
+    )?;
     let (writer, mut producer) = LogWriter::create(&args.out, meta, 16_384)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     producer.push(&first);
@@ -61,7 +52,7 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
         if n > 0 {
             quiet_since = Instant::now();
         } else if quiet_since.elapsed() > ctx.timeout.max(Duration::from_secs(1)) {
-            eprintln!("host-cli: kraken-ctl stopped publishing; closing the log");
+            eprintln!("host-cli: {} stopped publishing; closing the log", sub.source(ctx));
             break;
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -75,5 +66,13 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
         gaps,
         dropped
     )?;
+    if let Some((incomplete, undecodable)) = sub.losses() {
+        outln!(
+            "over Zenoh: {incomplete} cycles incomplete (a topic decimated by the bridge's --rate, or lost), {undecodable} messages undecodable"
+        )?;
+    }
+    for line in sub.link_report() {
+        outln!("  {line}")?;
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -14,7 +14,9 @@ use crate::result::{
 };
 use crate::rows::{RowModel, row_model};
 use crate::signal::{BlockFilter, Filtered, ZeroPhaseLowPass, choose_cutoff};
-use crate::source::{SampleSink, SourceStats, Topics, median_spacing, read_samples, sample_row};
+use crate::source::{
+    BASE_MOTION_LEN, SampleSink, SourceStats, Topics, median_spacing, read_samples, sample_row,
+};
 use crate::structure::BaseStructure;
 
 /// Settings of a fit.
@@ -172,16 +174,38 @@ struct Sink<'a, 'b> {
     p: &'a mut Pipeline<'b>,
     error: Option<IdentifyError>,
     row: Vec<f64>,
+    /// The largest departure from a fixed base the log's base motion shows: gravity off the
+    /// fit's (m/s²), angular velocity (rad/s), angular acceleration (rad/s²), linear
+    /// acceleration (m/s²).
+    moved: [f64; 4],
+    /// The fit's gravity (base frame).
+    gravity: [f64; 3],
 }
 
+/// A log whose base departs from a fixed one by more than these (gravity off by 0.3°,
+/// 0.3°/s, 1 % of g) was recorded on a moving base.
+const FIXED_BASE_TOLERANCE: [f64; 4] = [0.05, 0.005, 0.05, 0.1];
+
 impl<'a, 'b> Sink<'a, 'b> {
-    fn new(p: &'a mut Pipeline<'b>) -> Self {
-        Self { p, error: None, row: Vec::new() }
+    fn new(p: &'a mut Pipeline<'b>, gravity: [f64; 3]) -> Self {
+        Self { p, error: None, row: Vec::new(), moved: [0.0; 4], gravity }
     }
 
-    /// The first error the pipeline met, if any.
-    fn result(self) -> Result<(), IdentifyError> {
-        self.error.map_or(Ok(()), Err)
+    /// The first error the pipeline met, if any; a log on a moving base is refused (the
+    /// rows assume a fixed base).
+    fn result(self, path: &std::path::Path) -> Result<(), IdentifyError> {
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        let [g, w, a, l] = self.moved;
+        if self.moved.iter().zip(FIXED_BASE_TOLERANCE).any(|(m, t)| *m > t) {
+            let what = format!(
+                "gravity up to {g:.3} m/s² off the fit's, angular velocity up to {w:.4} rad/s, angular \
+                 acceleration up to {a:.4} rad/s², linear acceleration up to {l:.3} m/s²"
+            );
+            return Err(IdentifyError::MovingBase { path: path.to_owned(), what });
+        }
+        Ok(())
     }
 }
 
@@ -213,6 +237,20 @@ impl SampleSink for Sink<'_, '_> {
         let row = std::mem::take(&mut self.row);
         self.p.feed(t, &row);
         self.row = row;
+    }
+
+    fn wants_base_motion(&self) -> bool {
+        true
+    }
+
+    fn base_motion(&mut self, base: &[f64; BASE_MOTION_LEN]) {
+        let g = self.gravity;
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let off = [base[0] - g[0], base[1] - g[1], base[2] - g[2]];
+        let now = [norm(&off), norm(&base[3..6]), norm(&base[6..9]), norm(&base[9..12])];
+        for (m, v) in self.moved.iter_mut().zip(now) {
+            *m = m.max(v);
+        }
     }
 
     fn end_segment(&mut self) {
@@ -264,9 +302,9 @@ pub fn identify_logs(
     let mut pipeline = Pipeline::new(chain, channels, options, progress)?;
     let mut stats = Vec::new();
     for path in logs {
-        let mut sink = Sink::new(&mut pipeline);
+        let mut sink = Sink::new(&mut pipeline, options.gravity);
         let s = read_samples(path, &options.topics, &joint_names, Some(use_efforts), &mut sink)?;
-        sink.result()?;
+        sink.result(path)?;
         stats.push(s);
     }
     finish(chain, model_name, pipeline, options, stats)
@@ -304,11 +342,11 @@ pub fn identify_samples(
     let mut pipeline = Pipeline::new(chain, channels, options, &mut progress)?;
     let h = recording.step()?;
     recording.check_values(chain.dof(), torques)?;
-    let mut sink = Sink::new(&mut pipeline);
+    let mut sink = Sink::new(&mut pipeline, options.gravity);
     sink.begin_segment(1.0 / h);
     recording.resample(h, chain.dof(), torques, &mut sink);
     sink.end_segment();
-    sink.result()?;
+    sink.result(std::path::Path::new(ARRAYS))?;
     let len = recording.t.len();
     let stats = SourceStats {
         path: PathBuf::from(ARRAYS),

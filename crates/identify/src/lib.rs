@@ -104,6 +104,18 @@ pub enum IdentifyError {
         /// What is wrong.
         reason: String,
     },
+    /// A log of an arm on a moving base (its `/kraken/cycle` says the base turned or
+    /// accelerated) given to a fit that assumes a fixed one.
+    #[error(
+        "{path} was recorded on a moving base ({what}); the rigid fit assumes a fixed base under its gravity. \
+         Identify the rigid parameters from logs on a fixed base, and the buoyancy from this log with --water"
+    )]
+    MovingBase {
+        /// The log.
+        path: PathBuf,
+        /// How far from a fixed base it went (the largest of each motion).
+        what: String,
+    },
     /// Too few samples for the number of unknowns.
     #[error(
         "too little data: {samples} usable samples for {unknowns} base parameters (need at least {needed})"

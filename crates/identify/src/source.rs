@@ -7,7 +7,8 @@ use std::collections::VecDeque;
 use std::path::Path;
 
 use kraken_telemetry::log::{
-    JointStateMsg, LogStream, StreamMessage, TOPIC_BASE_WRENCH, TOPIC_JOINT_STATES, WrenchMsg,
+    CycleMsg, JointStateMsg, LogError, LogStream, StreamMessage, TOPIC_BASE_WRENCH, TOPIC_CYCLE,
+    TOPIC_JOINT_STATES, WrenchMsg,
 };
 use serde::{Deserialize, Serialize};
 
@@ -40,6 +41,41 @@ pub trait SampleSink {
     fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], effort: &[f64]);
     /// The current segment ends.
     fn end_segment(&mut self);
+    /// Whether the sink uses the base's motion (a log of an arm on a moving base, an ROV):
+    /// then a log whose `/kraken/cycle` carries it gives [`SampleSink::base_motion`] before
+    /// every [`SampleSink::sample`]; a log without it (a fixed base, an older log) does not.
+    fn wants_base_motion(&self) -> bool {
+        false
+    }
+    /// The base's motion the controller's model used at the next sample's time,
+    /// [`BASE_MOTION_LEN`] values in the base frame: gravity, angular velocity, angular
+    /// acceleration, linear acceleration (without gravity), the water's velocity.
+    fn base_motion(&mut self, _base: &[f64; BASE_MOTION_LEN]) {}
+    /// How late the sensor's wrench is against the joint states (s): the group delay of the
+    /// sensor's own low-pass filter (the JR3's stage). Each wrench is taken as of its stamp
+    /// minus this.
+    fn sensor_delay_s(&self) -> f64 {
+        0.0
+    }
+}
+
+/// Values of the base's motion per sample ([`SampleSink::base_motion`]).
+pub const BASE_MOTION_LEN: usize = 15;
+
+/// The base motion of a cycle message, `None` when it has none (a log written before the
+/// fields).
+fn base_of(msg: &CycleMsg) -> Option<[f64; BASE_MOTION_LEN]> {
+    let parts = [
+        msg.base_gravity,
+        msg.base_angular_velocity,
+        msg.base_angular_acceleration,
+        msg.base_linear_acceleration,
+        msg.water_velocity,
+    ];
+    if parts.iter().flatten().all(|v| v.is_nan()) {
+        return None;
+    }
+    Some(core::array::from_fn(|k| parts[k / 3][k % 3]))
 }
 
 /// One sample as the filters take it: `q`, then the wrench, then `effort` (empty when not
@@ -157,6 +193,9 @@ struct Aligner {
     width: usize,
     joints: Series<JV>,
     wrenches: Series<6>,
+    /// The base's motion, when the log has it and the sink wants it: a third stream that
+    /// must bracket every grid time too.
+    bases: Option<Series<BASE_MOTION_LEN>>,
     /// (joint-state period, wrench period), once the first messages have set them.
     periods: Option<(f64, f64)>,
     /// Next grid time of the open segment.
@@ -167,12 +206,13 @@ struct Aligner {
 }
 
 impl Aligner {
-    fn new(dof: usize) -> Self {
+    fn new(dof: usize, with_base: bool) -> Self {
         Self {
             dof,
             width: dof,
             joints: Series::new(),
             wrenches: Series::new(),
+            bases: with_base.then(Series::new),
             periods: None,
             next_t: None,
             in_segment: false,
@@ -195,6 +235,11 @@ impl Aligner {
         self.wrenches.push(t, v)
     }
 
+    /// A base motion; `false` when it is out of order (and dropped).
+    fn push_base(&mut self, t: f64, v: [f64; BASE_MOTION_LEN]) -> bool {
+        self.bases.as_mut().is_some_and(|b| b.push(t, v))
+    }
+
     /// The periods, once enough of both streams has arrived to tell them.
     fn periods(&mut self) -> Option<(f64, f64)> {
         if self.periods.is_none() {
@@ -215,8 +260,10 @@ impl Aligner {
     fn emit(&mut self, sink: &mut dyn SampleSink) {
         let Some((pj, pw)) = self.periods() else { return };
         while let Some(t) = self.next_bracketed_time() {
+            // The base motion comes with the cycle, at the joint states' rate.
             let gap = self.joints.gap_around(t, GAP_PERIODS * pj)
-                || self.wrenches.gap_around(t, GAP_PERIODS * pw.max(pj));
+                || self.wrenches.gap_around(t, GAP_PERIODS * pw.max(pj))
+                || self.bases.as_ref().is_some_and(|b| b.gap_around(t, GAP_PERIODS * pj));
             if gap {
                 self.end_segment(sink);
                 if !self.restart_after(t) {
@@ -231,15 +278,19 @@ impl Aligner {
     /// The next grid time, when both streams reach it.
     fn next_bracketed_time(&self) -> Option<f64> {
         let (j_last, w_last) = (self.joints.last_t()?, self.wrenches.last_t()?);
+        let (b_first, b_last) = match &self.bases {
+            Some(b) => (b.first_t()?, b.last_t()?),
+            None => (f64::NEG_INFINITY, f64::INFINITY),
+        };
         let t = match self.next_t {
             Some(t) => t,
             None => {
-                // A segment starts at the first joint state both streams cover.
-                let start = self.joints.first_t()?.max(self.wrenches.first_t()?);
+                // A segment starts at the first joint state all streams cover.
+                let start = self.joints.first_t()?.max(self.wrenches.first_t()?).max(b_first);
                 self.joints.buf.iter().find(|s| s.t >= start)?.t
             }
         };
-        (t <= j_last && t <= w_last).then_some(t)
+        (t <= j_last && t <= w_last && t <= b_last).then_some(t)
     }
 
     /// Drop everything before the gap at `t` and restart after it; `false` when a stream has
@@ -249,8 +300,14 @@ impl Aligner {
         self.wrenches.drop_before(t, 1);
         self.joints.buf.pop_front();
         self.wrenches.buf.pop_front();
+        if let Some(b) = self.bases.as_mut() {
+            b.drop_before(t, 1);
+            b.buf.pop_front();
+        }
         self.next_t = None;
-        !self.joints.buf.is_empty() && !self.wrenches.buf.is_empty()
+        !self.joints.buf.is_empty()
+            && !self.wrenches.buf.is_empty()
+            && self.bases.as_ref().is_none_or(|b| !b.buf.is_empty())
     }
 
     /// The sample at grid time `t` (opening a segment if none is open), then step the grid.
@@ -263,6 +320,11 @@ impl Aligner {
         let (mut jv, mut w) = ([0.0; JV], [0.0; 6]);
         self.joints.interpolate(t, &mut jv[..self.width]);
         self.wrenches.interpolate(t, &mut w);
+        if let Some(b) = &self.bases {
+            let mut base = [0.0; BASE_MOTION_LEN];
+            b.interpolate(t, &mut base);
+            sink.base_motion(&base);
+        }
         sink.sample(t, &jv[..self.dof], &w, &jv[self.dof..self.width]);
         self.samples += 1;
         // Keep only what brackets the next grid time.
@@ -270,6 +332,9 @@ impl Aligner {
         self.next_t = Some(next);
         self.joints.drop_before(next, 2);
         self.wrenches.drop_before(next, 2);
+        if let Some(b) = self.bases.as_mut() {
+            b.drop_before(next, 2);
+        }
     }
 
     fn end_segment(&mut self, sink: &mut dyn SampleSink) {
@@ -396,6 +461,28 @@ impl<'a> Decoder<'a> {
         if self.efforts { 2 * self.joint_names.len() } else { self.joint_names.len() }
     }
 
+    /// The base motion of cycle message `index` at `t`: finite, or an error naming the value.
+    fn base(&self, msg: &CycleMsg, index: usize, t: f64) -> Result<[f64; BASE_MOTION_LEN], IdentifyError> {
+        const NAMES: [&str; 5] = [
+            "base_gravity",
+            "base_angular_velocity",
+            "base_angular_acceleration",
+            "base_linear_acceleration",
+            "water_velocity",
+        ];
+        let bad = |k: usize, v: f64| {
+            let what = format!("{}[{}] is {v}", NAMES[k / 3], k % 3);
+            self.bad(TOPIC_CYCLE, index, t, what)
+        };
+        let Some(v) = base_of(msg) else {
+            return Err(bad(0, f64::NAN));
+        };
+        match v.iter().position(|x| !x.is_finite()) {
+            Some(k) => Err(bad(k, v[k])),
+            None => Ok(v),
+        }
+    }
+
     /// Wrench `index` at `t`, checked finite.
     fn wrench(&self, msg: &WrenchMsg, index: usize, t: f64) -> Result<[f64; 6], IdentifyError> {
         let v = msg.as_array();
@@ -423,10 +510,17 @@ pub fn read_samples(
     use_efforts: Option<bool>,
     sink: &mut dyn SampleSink,
 ) -> Result<SourceStats, IdentifyError> {
-    let mut stream = LogStream::open(path, &[&topics.joint_states, &topics.base_wrench])?;
+    let with_base = sink.wants_base_motion() && probe_base_motion(path)?;
+    let delay = sink.sensor_delay_s();
+    let mut wanted = vec![topics.joint_states.as_str(), topics.base_wrench.as_str()];
+    if with_base {
+        wanted.push(TOPIC_CYCLE);
+    }
+    let mut stream = LogStream::open(path, &wanted)?;
     let mut stats = SourceStats { path: path.to_owned(), ..SourceStats::default() };
     let mut decoder = Decoder::new(path, topics, joint_names, use_efforts);
-    let mut aligner = Aligner::new(joint_names.len());
+    let mut aligner = Aligner::new(joint_names.len(), with_base);
+    let mut cycles = 0;
     while let Some(message) = stream.next().transpose()? {
         let in_order = match message {
             StreamMessage::JointState { msg, .. } => {
@@ -440,7 +534,13 @@ pub fn read_samples(
                 let index = stats.wrenches;
                 stats.wrenches += 1;
                 let t = decoder.time(msg.stamp_ns);
-                aligner.push_wrench(t, decoder.wrench(&msg, index, t)?)
+                aligner.push_wrench(t - delay, decoder.wrench(&msg, index, t)?)
+            }
+            StreamMessage::Cycle { msg, .. } => {
+                let index = cycles;
+                cycles += 1;
+                let t = decoder.time(msg.stamp_ns);
+                aligner.push_base(t, decoder.base(&msg, index, t)?)
             }
         };
         if in_order {
@@ -469,6 +569,24 @@ fn check_complete(stream: &LogStream, stats: &SourceStats, topics: &Topics) -> R
         return Err(IdentifyError::EmptyTopic { path: path.clone(), topic: topics.base_wrench.clone() });
     }
     Ok(())
+}
+
+/// Whether a log carries the base's motion: its first `/kraken/cycle` message has the base
+/// motion fields (a log written before them, or without the topic, does not).
+///
+/// # Errors
+/// The log unreadable.
+pub fn probe_base_motion(path: &Path) -> Result<bool, IdentifyError> {
+    let stream = match LogStream::open(path, &[TOPIC_CYCLE]) {
+        Err(LogError::MissingTopic { .. }) => return Ok(false),
+        s => s?,
+    };
+    for m in stream {
+        if let StreamMessage::Cycle { msg, .. } = m? {
+            return Ok(base_of(&msg).is_some());
+        }
+    }
+    Ok(false)
 }
 
 /// Whether the first joint state of a log carries efforts.

@@ -29,7 +29,7 @@ use kraken_dynamics::{BaseMotion, HostChain, JointVector, LinkHydro, MAX_DOF, Ve
 use crate::IdentifyError;
 use crate::accumulate::Accumulator;
 use crate::signal::{BlockFilter, ZeroPhaseLowPass};
-use crate::source::{SampleSink, Topics, read_samples};
+use crate::source::{BASE_MOTION_LEN, SampleSink, Topics, read_samples};
 
 /// Buoyancy unknowns per link: `[rho V, rho V c_bx, rho V c_by, rho V c_bz]`.
 pub const BUOYANCY_PER_LINK: usize = 4;
@@ -48,6 +48,11 @@ pub struct WaterOptions {
     pub rank_tolerance: f64,
     /// Largest condition number of the identified columns (unit norm) accepted.
     pub max_condition: f64,
+    /// How late the sensor's wrench is against the joint states (s): its low-pass stage's
+    /// group delay (the simulated JR3 at F2:
+    /// `kraken_hal::sim::filter::Jr3Cascade::group_delay_s`, 1.81 ms). Unmodelled, it
+    /// biases what the arm's motion excites by about `2 pi f delay` (2 % at 2 ms, 1.5 Hz).
+    pub sensor_delay_s: f64,
 }
 
 impl Default for WaterOptions {
@@ -58,6 +63,7 @@ impl Default for WaterOptions {
             gravity: [0.0, 0.0, -kraken_dynamics::GRAVITY_EARTH],
             rank_tolerance: 1e-3,
             max_condition: 1e5,
+            sensor_delay_s: 0.0,
         }
     }
 }
@@ -94,6 +100,11 @@ pub struct WaterFit {
     pub residual_rms: [f64; 6],
     /// The water density the volumes are given at (the model's).
     pub density: f64,
+    /// Uniform samples read from the logs (before the filter's edges are dropped).
+    pub samples_read: u64,
+    /// Of those, the samples whose base motion came from the log (`/kraken/cycle`, an arm
+    /// on a moving base); the others are on a fixed base under [`WaterOptions::gravity`].
+    pub base_motion_samples: u64,
 }
 
 impl WaterFit {
@@ -119,28 +130,48 @@ struct Sink<'a> {
     acc: Accumulator,
     filter: Option<BlockFilter>,
     row: Vec<f64>,
+    /// The base motion of the next sample: the log's ([`SampleSink::base_motion`]), or the
+    /// fixed base's when the log has none.
+    base: [f64; BASE_MOTION_LEN],
+    /// Samples read, and those that had the log's base motion.
+    read: u64,
+    moving: u64,
+    moving_next: bool,
     error: Option<IdentifyError>,
+}
+
+/// The base motion of a fixed base under `gravity`, as [`SampleSink::base_motion`] gives it.
+fn fixed_base(gravity: [f64; 3]) -> [f64; BASE_MOTION_LEN] {
+    core::array::from_fn(|k| if k < 3 { gravity[k] } else { 0.0 })
 }
 
 /// One filtered sample to its rows: the model without buoyancy explains part of the
 /// reading, the buoyancy columns and the offset the rest.
 struct Rows {
     known: HostChain,
-    base: BaseMotion,
     rows: Vec<f64>,
     samples: u64,
 }
 
 impl Rows {
+    /// `s.other` holds the wrench, then the base motion (filtered like it).
     fn fold(&mut self, s: &crate::signal::Filtered<'_>, acc: &mut Accumulator) {
         let n = self.known.dof();
         let p = 6 + BUOYANCY_PER_LINK * n;
         let v = |x: &[f64]| JointVector::<MAX_DOF>::from_fn(|i, _| x.get(i).copied().unwrap_or(0.0));
         let (q, qd, qdd) = (v(s.q), v(s.qd), v(s.qdd));
+        let b = |k: usize| Vec3::new(s.other[6 + 3 * k], s.other[7 + 3 * k], s.other[8 + 3 * k]);
+        let base = BaseMotion {
+            gravity: b(0),
+            angular_velocity: b(1),
+            angular_acceleration: b(2),
+            linear_acceleration: b(3),
+            water_velocity: b(4),
+        };
         // The reading the model explains without buoyancy (the load on the sensor is minus
         // the base's wrench).
-        let w = self.known.base_wrench(&q, &qd, &qdd, &self.base);
-        let y = self.known.hydro_base_regressor::<H>(&q, &qd, &qdd, &self.base);
+        let w = self.known.base_wrench(&q, &qd, &qdd, &base);
+        let y = self.known.hydro_base_regressor::<H>(&q, &qd, &qdd, &base);
         let mut measured = [0.0; 6];
         self.rows.fill(0.0);
         for c in 0..6 {
@@ -161,19 +192,37 @@ impl Rows {
 
 impl SampleSink for Sink<'_> {
     fn begin_segment(&mut self, rate_hz: f64) {
+        // A fixed base until the log says otherwise.
+        self.base = fixed_base(self.options.gravity);
         match ZeroPhaseLowPass::new(self.options.cutoff_hz, rate_hz) {
-            Ok(f) => self.filter = Some(BlockFilter::new(f, self.rows.known.dof(), 6)),
+            Ok(f) => self.filter = Some(BlockFilter::new(f, self.rows.known.dof(), 6 + BASE_MOTION_LEN)),
             Err(e) => {
                 self.error.get_or_insert(IdentifyError::Setting(e));
             }
         }
     }
 
+    fn wants_base_motion(&self) -> bool {
+        true
+    }
+
+    fn sensor_delay_s(&self) -> f64 {
+        self.options.sensor_delay_s
+    }
+
+    fn base_motion(&mut self, base: &[f64; BASE_MOTION_LEN]) {
+        self.base = *base;
+        self.moving_next = true;
+    }
+
     fn sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], _effort: &[f64]) {
         let Some(filter) = self.filter.as_mut() else { return };
+        self.read += 1;
+        self.moving += u64::from(std::mem::take(&mut self.moving_next));
         self.row.clear();
         self.row.extend_from_slice(q);
         self.row.extend_from_slice(wrench);
+        self.row.extend_from_slice(&self.base);
         let (rows, acc) = (&mut self.rows, &mut self.acc);
         filter.push(t, &self.row, &mut |f| rows.fold(&f, acc));
     }
@@ -214,10 +263,12 @@ pub fn identify_water(
         && options.rank_tolerance < 1.0
         && options.max_condition.is_finite()
         && options.max_condition > 1.0
-        && options.gravity.iter().all(|v| v.is_finite());
+        && options.gravity.iter().all(|v| v.is_finite())
+        && (0.0..=0.1).contains(&options.sensor_delay_s);
     if !settings_ok {
         return Err(IdentifyError::Setting(
-            "cut-off, rank tolerance, condition limit or gravity out of range".into(),
+            "cut-off, rank tolerance, condition limit, gravity or sensor delay (0..=100 ms) out of range"
+                .into(),
         ));
     }
     // The model without buoyancy: what the fit's columns add back.
@@ -228,15 +279,19 @@ pub fn identify_water(
     }
     let p = 6 + BUOYANCY_PER_LINK * n;
     let names = crate::joint_names(chain);
-    let g = options.gravity;
-    let rows = Rows {
-        known,
-        base: BaseMotion::fixed(Vec3::new(g[0], g[1], g[2])),
-        rows: vec![0.0; 6 * p],
-        samples: 0,
+    let rows = Rows { known, rows: vec![0.0; 6 * p], samples: 0 };
+    let mut sink = Sink {
+        rows,
+        options,
+        acc: Accumulator::new(6, p),
+        filter: None,
+        row: Vec::new(),
+        base: fixed_base(options.gravity),
+        read: 0,
+        moving: 0,
+        moving_next: false,
+        error: None,
     };
-    let mut sink =
-        Sink { rows, options, acc: Accumulator::new(6, p), filter: None, row: Vec::new(), error: None };
     for path in logs {
         read_samples(path, &options.topics, &names, Some(false), &mut sink)?;
         if let Some(e) = sink.error.take() {
@@ -374,7 +429,16 @@ pub fn identify_water(
             Estimate { name: name(k), value: value[k], std, prior: prior[k], combination: combination(k) }
         })
         .collect();
-    Ok(WaterFit { estimates, rank, condition, samples, residual_rms, density: water.density })
+    Ok(WaterFit {
+        estimates,
+        rank,
+        condition,
+        samples,
+        residual_rms,
+        density: water.density,
+        samples_read: sink.read,
+        base_motion_samples: sink.moving,
+    })
 }
 
 /// The inverse of a small symmetric positive definite matrix (Gauss-Jordan with partial

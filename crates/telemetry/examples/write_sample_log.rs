@@ -45,6 +45,12 @@ fn sample(k: u64) -> TelemetrySample {
         contact_link: if k < 600 { -1 } else { 1 },
         contact_point: if k < 600 { [0.0; 3] } else { [0.2, -0.001 * kf, 0.3] },
         contact_force: if k < 600 { [0.0; 3] } else { [0.0, 0.01 * kf, -5.0] },
+        // A base rolling slowly, heaving, in a current.
+        base_gravity: [0.0, -0.001 * kf, -9.8],
+        base_angular_velocity: [0.0005 * kf, 0.0, 0.0],
+        base_angular_acceleration: [0.01, -0.0001 * kf, 0.0],
+        base_linear_acceleration: [0.0, 0.0, 0.3 - 0.0002 * kf],
+        water_velocity: [0.5, 0.0, -0.0001 * kf],
         timing: CycleTiming {
             wake_late_ns: (1000 + k % 50) as u32,
             compute_ns: (20_000 + 3 * k) as u32,

@@ -10,6 +10,8 @@ pub use sample::{CycleTiming, LogPlace, SAMPLE_FIELDS, SampleField, TelemetrySam
 
 pub mod log;
 
+pub mod ros2;
+
 pub mod ipc;
 
 pub use ipc::{

@@ -144,6 +144,20 @@ telemetry_sample! {
     contact_point: [f64; 3] = [0.0; 3], unit "m", single, log [TOPIC_CYCLE."contact_point"];
     /// The force at the contact point, base frame (N); zero when not located.
     contact_force: [f64; 3] = [0.0; 3], unit "N", single, log [TOPIC_CYCLE."contact_force"];
+    /// Gravity in the base frame the model used (m/s²): the configured gravity on a fixed
+    /// base, the IMU's estimate on a moving one.
+    base_gravity: [f64; 3] = [0.0; 3], unit "m/s²", single, log [TOPIC_CYCLE."base_gravity"];
+    /// The base's angular velocity the model used, base frame (rad/s).
+    base_angular_velocity: [f64; 3] = [0.0; 3], unit "rad/s", single,
+        log [TOPIC_CYCLE."base_angular_velocity"];
+    /// The base's angular acceleration the model used, base frame (rad/s²).
+    base_angular_acceleration: [f64; 3] = [0.0; 3], unit "rad/s²", single,
+        log [TOPIC_CYCLE."base_angular_acceleration"];
+    /// The base origin's acceleration the model used, base frame, gravity not included (m/s²).
+    base_linear_acceleration: [f64; 3] = [0.0; 3], unit "m/s²", single,
+        log [TOPIC_CYCLE."base_linear_acceleration"];
+    /// The water's velocity relative to the base origin the model used, base frame (m/s).
+    water_velocity: [f64; 3] = [0.0; 3], unit "m/s", single, log [TOPIC_CYCLE."water_velocity"];
     /// Loop timing.
     timing: CycleTiming = CycleTiming::default(), unit "ns", single, log [TOPIC_CYCLE."wake_late_ns",
         TOPIC_CYCLE."compute_ns", TOPIC_CYCLE."period_ns", TOPIC_CYCLE."overruns"];
@@ -188,6 +202,7 @@ impl TelemetrySample {
             soft_limited,
             manipulability,
             contact,
+            base,
         } = *s;
         let located = contact.is_located();
         let v3 = |v: kraken_dynamics::Vec3| if located { [v.x, v.y, v.z] } else { [0.0; 3] };
@@ -224,6 +239,11 @@ impl TelemetrySample {
             gripper_force: 0.0,
             contact_point: v3(contact.point),
             contact_force: v3(contact.force),
+            base_gravity: base.gravity.into(),
+            base_angular_velocity: base.angular_velocity.into(),
+            base_angular_acceleration: base.angular_acceleration.into(),
+            base_linear_acceleration: base.linear_acceleration.into(),
+            water_velocity: base.water_velocity.into(),
             timing,
         }
     }
@@ -291,6 +311,15 @@ mod tests {
             t.push_str(&format!("| `{}` | {unit} | {joints} | {places} |\n", f.name));
         }
         t
+    }
+
+    #[test]
+    fn the_format_document_names_every_fault_bit() {
+        let bits: Vec<String> =
+            kraken_control::Fault::ALL.iter().map(|f| format!("{} {}", *f as u8, f.name())).collect();
+        let line = format!("Fault bits (`kraken_control::Fault`): {}.", bits.join(", "));
+        let doc = include_str!("../../../docs/telemetry-format.md");
+        assert!(doc.contains(&line), "docs/telemetry-format.md must hold the fault bits:\n{line}");
     }
 
     #[test]

@@ -56,6 +56,11 @@ fn sample(cycle: u64) -> TelemetrySample {
         contact_link: 3 + cycle as i32,
         contact_point: core::array::from_fn(|i| 0.125 * i as f64 + c),
         contact_force: core::array::from_fn(|i| 10.5 + i as f64 - c),
+        base_gravity: [0.5, -0.25, -9.75 - c],
+        base_angular_velocity: core::array::from_fn(|i| 0.01 * i as f64 + c),
+        base_angular_acceleration: core::array::from_fn(|i| -0.02 * i as f64 + c),
+        base_linear_acceleration: core::array::from_fn(|i| 0.3 * i as f64 - c),
+        water_velocity: core::array::from_fn(|i| 0.5 - 0.1 * i as f64 + c),
         timing: CycleTiming { wake_late_ns: 11, compute_ns: 12, period_ns: 2_000_013, overruns: 14 },
     }
 }

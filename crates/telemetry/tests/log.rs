@@ -58,6 +58,11 @@ fn samples(n: usize, seed: u64) -> Vec<TelemetrySample> {
                 gripper_width: rng.f64(),
                 gripper_force: rng.f64(),
                 gripper_state: (rng.next() % 6) as u8,
+                base_gravity: [rng.f64(), rng.f64(), rng.f64()],
+                base_angular_velocity: [rng.f64(), rng.f64(), rng.f64()],
+                base_angular_acceleration: [rng.f64(), rng.f64(), rng.f64()],
+                base_linear_acceleration: [rng.f64(), rng.f64(), rng.f64()],
+                water_velocity: [rng.f64(), rng.f64(), rng.f64()],
                 timing: CycleTiming {
                     wake_late_ns: rng.next() as u32,
                     compute_ns: rng.next() as u32,
@@ -176,6 +181,22 @@ fn every_field_of_thousands_of_samples_round_trips() {
             (s.gripper_width, s.gripper_force, s.gripper_state)
         );
         assert_eq!(c.tool_force, s.tool_force);
+        assert_eq!(
+            [
+                c.base_gravity,
+                c.base_angular_velocity,
+                c.base_angular_acceleration,
+                c.base_linear_acceleration,
+                c.water_velocity
+            ],
+            [
+                s.base_gravity,
+                s.base_angular_velocity,
+                s.base_angular_acceleration,
+                s.base_linear_acceleration,
+                s.water_velocity
+            ]
+        );
         assert_eq!(c.volts, s.volts[..DOF]);
         assert_eq!(c.acceleration, s.qdd[..DOF]);
     }
@@ -599,16 +620,48 @@ fn cycle_messages_without_the_contact_fields_still_read() {
         gripper_width: 0.0385,
         gripper_force: 30.0,
         gripper_state: 4,
+        base_gravity: [0.8, 0.1, -9.7],
+        base_angular_velocity: [0.05, -0.02, 0.0],
+        base_angular_acceleration: [0.1, 0.0, -0.1],
+        base_linear_acceleration: [0.0, 0.0, 0.3],
+        water_velocity: [0.5, 0.0, -0.1],
     };
     let mut buf = Vec::new();
     msg.to_cdr(&mut buf);
     assert_eq!(CycleMsg::from_cdr(&buf).unwrap(), msg);
+    // The layout before the base motion: without its 120 (and the padding that aligned
+    // them after the gripper's state, 4); NaN for them.
+    buf.truncate(buf.len() - 120);
+    while buf.last() == Some(&0) {
+        buf.pop();
+    }
+    let fixed = CycleMsg::from_cdr(&buf).unwrap();
+    assert!(fixed.base_gravity.iter().chain(&fixed.water_velocity).all(|v| v.is_nan()));
+    let CycleMsg {
+        base_gravity,
+        base_angular_velocity,
+        base_angular_acceleration,
+        base_linear_acceleration,
+        water_velocity,
+        ..
+    } = msg.clone();
+    let moving = CycleMsg {
+        base_gravity,
+        base_angular_velocity,
+        base_angular_acceleration,
+        base_linear_acceleration,
+        water_velocity,
+        ..fixed.clone()
+    };
+    assert_eq!(moving, msg);
+    let msg = fixed;
     // The layout before the gripper: the same bytes without its 17; NaN, NaN, 0 for them.
     let buf = buf[..buf.len() - 17].to_vec();
     let before = CycleMsg::from_cdr(&buf).unwrap();
     assert!(before.gripper_width.is_nan() && before.gripper_force.is_nan() && before.gripper_state == 0);
     let gripped = CycleMsg { gripper_width: 0.0385, gripper_force: 30.0, gripper_state: 4, ..before.clone() };
-    assert_eq!(gripped, msg);
+    // (Compared as text: the base motion is NaN in both.)
+    assert_eq!(format!("{gripped:?}"), format!("{msg:?}"));
     let mut buf = buf;
     // Before the manipulability: without its 8; NaN for it.
     let before = CycleMsg::from_cdr(&buf[..buf.len() - 8]).unwrap();

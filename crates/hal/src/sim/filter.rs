@@ -34,6 +34,17 @@ impl Jr3Cascade {
         Self { stages, state, raw: initial }
     }
 
+    /// The delay of a stage's output on a slow signal (s): the group delay at low
+    /// frequency of the stages up to it, what an identification shifts the wrench by
+    /// (`host-cli identify --sensor-delay`); zero for F0. F2: 1.81 ms.
+    pub fn group_delay_s(stage: FilterStage) -> f64 {
+        let dt = 1.0 / JR3_RATE_HZ;
+        FilterStage::ALL[1..=stage.index()]
+            .iter()
+            .map(|s| TwoPole::new(s.cutoff_hz(), dt).delay_samples() * dt)
+            .sum()
+    }
+
     /// Feed one 8 kHz sample.
     pub fn push(&mut self, x: &[f64; 6]) {
         self.raw = *x;

@@ -226,8 +226,13 @@ impl CommandClient {
     /// The name the controller reports as the sender (at most
     /// [`super::CLIENT_NAME_CAPACITY`] bytes are carried).
     pub fn named(mut self, name: &str) -> Self {
-        name.clone_into(&mut self.name);
+        self.set_name(name);
         self
+    }
+
+    /// Name the sender of the next requests (a relay sends for many clients).
+    pub fn set_name(&mut self, name: &str) {
+        name.clone_into(&mut self.name);
     }
 
     /// Check `cmd` ([`OperatorCommand::check`]), send it and wait up to `timeout` for the

@@ -31,6 +31,60 @@ fn read_header(r: &mut CdrReader<'_>) -> Result<(u64, String), CdrError> {
     Ok((join_ns(sec, nanosec), frame_id))
 }
 
+/// The names a sample's messages carry besides its values.
+pub(crate) struct Frames<'a> {
+    /// The joints in use, in order.
+    pub joint_names: &'a [String],
+    /// Frame of the external wrench, the tool force and the cycle.
+    pub base_frame: &'a str,
+    /// Frame of the raw sensor reading.
+    pub sensor_frame: &'a str,
+}
+
+/// A sample's six messages, CDR-encoded into `buf` one after the other and each handed to
+/// `put` with its index in [`SAMPLE_TOPICS`](super::SAMPLE_TOPICS).
+pub(crate) fn encode_sample_into<E>(
+    s: &crate::TelemetrySample,
+    f: &Frames<'_>,
+    buf: &mut Vec<u8>,
+    mut put: impl FnMut(usize, &[u8]) -> Result<(), E>,
+) -> Result<(), E> {
+    let (n, t) = (s.joints().min(f.joint_names.len()), s.time_ns);
+    let names = &f.joint_names[..n];
+    encode_joint_state(buf, t, names, &s.q[..n], &s.qd[..n], &s.torque_cmd[..n]);
+    put(0, buf)?;
+    encode_joint_state(buf, t, names, &s.q_cmd[..n], &[], &s.torque_cmd[..n]);
+    put(1, buf)?;
+    encode_wrench(buf, t, f.sensor_frame, &s.wrench_raw);
+    put(2, buf)?;
+    encode_wrench(buf, t, f.base_frame, &s.wrench_ext);
+    put(3, buf)?;
+    encode_cycle(buf, s, f.base_frame);
+    put(4, buf)?;
+    encode_contact_marker(buf, s, f.base_frame);
+    put(5, buf)
+}
+
+/// A sample as the log's six messages (`SAMPLE_TOPICS` order: the five sample topics, then
+/// the contact marker), CDR-encoded exactly as a log stores them, each handed to `put` with
+/// its topic's index: what a bridge publishes. `meta` names the joints and frames.
+///
+/// # Errors
+/// The first error `put` returns (the messages after it are not encoded).
+pub fn encode_sample<E>(
+    s: &crate::TelemetrySample,
+    meta: &super::LogMeta,
+    buf: &mut Vec<u8>,
+    put: impl FnMut(usize, &[u8]) -> Result<(), E>,
+) -> Result<(), E> {
+    let frames = Frames {
+        joint_names: &meta.joint_names,
+        base_frame: &meta.base_frame,
+        sensor_frame: &meta.sensor_frame,
+    };
+    encode_sample_into(s, &frames, buf, put)
+}
+
 /// One `sensor_msgs/msg/JointState` (frame id empty, as joint states have no frame).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct JointStateMsg {
@@ -201,6 +255,17 @@ pub struct CycleMsg {
     pub gripper_force: f64,
     /// The gripper's state (0 none .. 5 unreadable); 0 for logs written before.
     pub gripper_state: u8,
+    /// Gravity in the base frame the model used (m/s²); NaN for logs written before the
+    /// base motion fields, as the four below.
+    pub base_gravity: [f64; 3],
+    /// The base's angular velocity, base frame (rad/s).
+    pub base_angular_velocity: [f64; 3],
+    /// The base's angular acceleration, base frame (rad/s²).
+    pub base_angular_acceleration: [f64; 3],
+    /// The base origin's acceleration without gravity, base frame (m/s²).
+    pub base_linear_acceleration: [f64; 3],
+    /// The water's velocity relative to the base origin, base frame (m/s).
+    pub water_velocity: [f64; 3],
 }
 
 impl CycleMsg {
@@ -248,6 +313,11 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
         contact_link,
         contact_point,
         contact_force,
+        base_gravity,
+        base_angular_velocity,
+        base_angular_acceleration,
+        base_linear_acceleration,
+        water_velocity,
         timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns },
     } = s;
     let mut w = CdrWriter::new(buf);
@@ -276,6 +346,15 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     w.f64(*gripper_width);
     w.f64(*gripper_force);
     w.u8(*gripper_state);
+    for v in [
+        base_gravity,
+        base_angular_velocity,
+        base_angular_acceleration,
+        base_linear_acceleration,
+        water_velocity,
+    ] {
+        w.f64_array(v);
+    }
 }
 
 impl CycleMsg {
@@ -317,6 +396,11 @@ impl CycleMsg {
             gripper_width,
             gripper_force,
             gripper_state,
+            base_gravity,
+            base_angular_velocity,
+            base_angular_acceleration,
+            base_linear_acceleration,
+            water_velocity,
         } = self;
         let mut w = CdrWriter::new(buf);
         write_header(&mut w, *stamp_ns, frame_id);
@@ -341,6 +425,15 @@ impl CycleMsg {
         w.f64(*gripper_width);
         w.f64(*gripper_force);
         w.u8(*gripper_state);
+        for v in [
+            base_gravity,
+            base_angular_velocity,
+            base_angular_acceleration,
+            base_linear_acceleration,
+            water_velocity,
+        ] {
+            w.f64_array(v);
+        }
     }
 }
 
@@ -374,6 +467,11 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         gripper_width: f64::NAN,
         gripper_force: f64::NAN,
         gripper_state: 0,
+        base_gravity: [f64::NAN; 3],
+        base_angular_velocity: [f64::NAN; 3],
+        base_angular_acceleration: [f64::NAN; 3],
+        base_linear_acceleration: [f64::NAN; 3],
+        water_velocity: [f64::NAN; 3],
     };
     // The contact fields came later, the manipulability after them: a log written before
     // them ends here.
@@ -390,6 +488,13 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         msg.gripper_width = r.f64("gripper_width")?;
         msg.gripper_force = r.f64("gripper_force")?;
         msg.gripper_state = r.u8("gripper_state")?;
+    }
+    if !r.at_end() {
+        msg.base_gravity = r.f64_array("base_gravity")?;
+        msg.base_angular_velocity = r.f64_array("base_angular_velocity")?;
+        msg.base_angular_acceleration = r.f64_array("base_angular_acceleration")?;
+        msg.base_linear_acceleration = r.f64_array("base_linear_acceleration")?;
+        msg.water_velocity = r.f64_array("water_velocity")?;
     }
     Ok(msg)
 }

@@ -76,55 +76,79 @@ impl LogContents {
         let n = self.shortest_topic();
         let mut out = Vec::with_capacity(n);
         for i in 0..n {
-            let (js, jc, c) = (&self.joint_states[i], &self.joint_commands[i], &self.cycles[i]);
-            let (raw, ext) = (&self.base_wrench[i], &self.external_wrench[i]);
-            let t = c.stamp_ns;
-            if [js.stamp_ns, jc.stamp_ns, raw.stamp_ns, ext.stamp_ns].iter().any(|&s| s != t) {
+            let Some(s) = sample_from(
+                &self.joint_states[i],
+                &self.joint_commands[i],
+                &self.base_wrench[i],
+                &self.external_wrench[i],
+                &self.cycles[i],
+            ) else {
                 break;
-            }
-            let dof = js.position.len().min(MAX_DOF);
-            let pad = |v: &[f64]| -> [f64; MAX_DOF] {
-                core::array::from_fn(|j| if j < dof { v.get(j).copied().unwrap_or(0.0) } else { 0.0 })
             };
-            out.push(TelemetrySample {
-                time_ns: t,
-                cycle: c.cycle,
-                dof: dof as u32,
-                phase: c.phase,
-                mode: c.mode,
-                stop: c.stop,
-                gripper_state: c.gripper_state,
-                faults: c.faults,
-                sensor_counter: c.sensor_counter,
-                soft_limited: c.soft_limited,
-                warnings: c.warnings,
-                q: pad(&js.position),
-                qd: pad(&js.velocity),
-                qdd: pad(&c.acceleration),
-                q_cmd: pad(&jc.position),
-                torque_cmd: pad(&js.effort),
-                volts: pad(&c.volts),
-                wrench_raw: raw.as_array(),
-                wrench_ext: ext.as_array(),
-                tool_force: c.tool_force,
-                unexplained: c.unexplained,
-                manipulability: c.manipulability,
-                gripper_width: c.gripper_width,
-                gripper_force: c.gripper_force,
-                contact_state: c.contact_state,
-                contact_link: c.contact_link,
-                contact_point: c.contact_point,
-                contact_force: c.contact_force,
-                timing: CycleTiming {
-                    wake_late_ns: c.wake_late_ns,
-                    compute_ns: c.compute_ns,
-                    period_ns: c.period_ns,
-                    overruns: c.overruns,
-                },
-            });
+            out.push(s);
         }
         out
     }
+}
+
+/// The telemetry sample one cycle's five messages were encoded from (a log's, or a live
+/// stream's over Zenoh); `None` when their stamps differ (they are not one cycle's).
+pub fn sample_from(
+    js: &JointStateMsg,
+    jc: &JointStateMsg,
+    raw: &WrenchMsg,
+    ext: &WrenchMsg,
+    c: &CycleMsg,
+) -> Option<TelemetrySample> {
+    let t = c.stamp_ns;
+    if [js.stamp_ns, jc.stamp_ns, raw.stamp_ns, ext.stamp_ns].iter().any(|&s| s != t) {
+        return None;
+    }
+    let dof = js.position.len().min(MAX_DOF);
+    let pad = |v: &[f64]| -> [f64; MAX_DOF] {
+        core::array::from_fn(|j| if j < dof { v.get(j).copied().unwrap_or(0.0) } else { 0.0 })
+    };
+    Some(TelemetrySample {
+        time_ns: t,
+        cycle: c.cycle,
+        dof: dof as u32,
+        phase: c.phase,
+        mode: c.mode,
+        stop: c.stop,
+        gripper_state: c.gripper_state,
+        faults: c.faults,
+        sensor_counter: c.sensor_counter,
+        soft_limited: c.soft_limited,
+        warnings: c.warnings,
+        q: pad(&js.position),
+        qd: pad(&js.velocity),
+        qdd: pad(&c.acceleration),
+        q_cmd: pad(&jc.position),
+        torque_cmd: pad(&js.effort),
+        volts: pad(&c.volts),
+        wrench_raw: raw.as_array(),
+        wrench_ext: ext.as_array(),
+        tool_force: c.tool_force,
+        unexplained: c.unexplained,
+        manipulability: c.manipulability,
+        gripper_width: c.gripper_width,
+        gripper_force: c.gripper_force,
+        contact_state: c.contact_state,
+        contact_link: c.contact_link,
+        contact_point: c.contact_point,
+        contact_force: c.contact_force,
+        base_gravity: c.base_gravity,
+        base_angular_velocity: c.base_angular_velocity,
+        base_angular_acceleration: c.base_angular_acceleration,
+        base_linear_acceleration: c.base_linear_acceleration,
+        water_velocity: c.water_velocity,
+        timing: CycleTiming {
+            wake_late_ns: c.wake_late_ns,
+            compute_ns: c.compute_ns,
+            period_ns: c.period_ns,
+            overruns: c.overruns,
+        },
+    })
 }
 
 /// Largest file [`read_log`] reads (bytes): it holds the whole file and every message in

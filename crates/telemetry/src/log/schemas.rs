@@ -305,6 +305,17 @@ float64 manipulability
 float64 gripper_width
 float64 gripper_force
 uint8 gripper_state
+
+# The base's motion in the model the cycle subtracted, base frame: gravity (m/s^2), the
+# base's angular velocity (rad/s) and angular acceleration (rad/s^2), its origin's
+# acceleration without gravity (m/s^2), and the water's velocity relative to it (m/s).
+# On a fixed base the configured gravity and zeros; on a moving base (an ROV) the IMU's
+# estimate. Logs written before these fields end before them (NaN).
+float64[3] base_gravity
+float64[3] base_angular_velocity
+float64[3] base_angular_acceleration
+float64[3] base_linear_acceleration
+float64[3] water_velocity
 ";
 
 fn full_text(top: &str, deps: &[(&str, &str)]) -> String {
@@ -368,6 +379,11 @@ pub(crate) const TOPICS: [(&str, &str); 5] = [
 /// sample too): drawings derived from the sample topics, which the reader neither requires
 /// nor reads (logs written before them read the same).
 pub(crate) const VIEW_TOPICS: [(&str, &str); 1] = [(TOPIC_CONTACT, MARKER_TYPE)];
+
+/// Every topic a sample becomes, with its type: the five sample topics, then the contact
+/// marker (the order [`encode_sample`](super::encode_sample) hands them in).
+pub const SAMPLE_TOPICS: [(&str, &str); 6] =
+    [TOPICS[0], TOPICS[1], TOPICS[2], TOPICS[3], TOPICS[4], VIEW_TOPICS[0]];
 
 /// Messages the writer writes per sample: one on each sample and view topic.
 pub(crate) const MESSAGES_PER_SAMPLE: usize = TOPICS.len() + VIEW_TOPICS.len();

@@ -14,10 +14,12 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata};
 
-use super::messages::{decode_joint_state, decode_wrench, encode_joint_state, encode_wrench};
+use super::messages::{
+    CycleMsg, decode_cycle, decode_joint_state, decode_wrench, encode_joint_state, encode_wrench,
+};
 use super::records::{ChannelInfo, Event, MAX_CHANNELS, Stop, Walk, lengths_fit, op, top_level};
 use super::schemas::{
-    JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
+    CYCLE_TYPE, JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
     SCHEMA_ENCODING, WRENCH_STAMPED_TYPE, schema_text,
 };
 use super::{JointStateMsg, LogError, LogMeta, WrenchMsg};
@@ -39,6 +41,13 @@ pub enum StreamMessage {
         /// The message.
         msg: WrenchMsg,
     },
+    /// A `kraken_msgs/msg/Cycle` on topic `topic`.
+    Cycle {
+        /// Index of the topic in [`LogStream::open`]'s list.
+        topic: usize,
+        /// The message.
+        msg: Box<CycleMsg>,
+    },
 }
 
 /// Streams the messages of chosen topics of an MCAP log in file order, in bounded memory.
@@ -52,7 +61,7 @@ pub struct LogStream {
     topics: Vec<String>,
     /// Per channel id: the index of its topic and whether it is a joint state, or `None` for
     /// a channel not asked for.
-    channels: HashMap<u16, Option<(usize, bool)>>,
+    channels: HashMap<u16, Option<(usize, Kind)>>,
     counts: Vec<usize>,
     truncation: Option<String>,
     metadata: BTreeMap<String, String>,
@@ -74,7 +83,7 @@ impl LogStream {
     /// # Errors
     /// [`LogError::Io`], [`LogError::NotMcap`], [`LogError::MissingTopic`] (summary says the
     /// topic is absent), [`LogError::WrongSchema`] (a topic is neither `JointState` nor
-    /// `WrenchStamped` in `ros2msg`/`cdr`).
+    /// `WrenchStamped` or `kraken_msgs/msg/Cycle` in `ros2msg`/`cdr`).
     pub fn open(path: &Path, topics: &[&str]) -> Result<Self, LogError> {
         let io = |source| LogError::Io { path: path.to_owned(), source };
         let file = File::open(path).map_err(io)?;
@@ -136,19 +145,32 @@ impl LogStream {
     }
 }
 
-/// The topic index (into `topics`) of `channel` and whether it is a joint state, `None` for a
-/// channel not asked for.
+/// The message types the stream decodes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    JointState,
+    Wrench,
+    Cycle,
+}
+
+/// The topic index (into `topics`) of `channel` and its type, `None` for a channel not
+/// asked for.
 fn classify(
     path: &Path,
     topics: &[String],
     channel: &ChannelInfo,
-) -> Result<Option<(usize, bool)>, LogError> {
+) -> Result<Option<(usize, Kind)>, LogError> {
     let Some(topic) = topics.iter().position(|t| *t == channel.topic) else {
         return Ok(None);
     };
     let name = channel.schema_name.as_str();
     check_type(path, &channel.topic, name, &channel.schema_encoding, &channel.message_encoding)?;
-    Ok(Some((topic, name == JOINT_STATE_TYPE)))
+    let kind = match name {
+        JOINT_STATE_TYPE => Kind::JointState,
+        CYCLE_TYPE => Kind::Cycle,
+        _ => Kind::Wrench,
+    };
+    Ok(Some((topic, kind)))
 }
 
 impl Iterator for LogStream {
@@ -167,7 +189,7 @@ impl Iterator for LogStream {
                         k
                     }
                 };
-                let Some((topic, is_joint_state)) = kind else { return Ok(None) };
+                let Some((topic, kind)) = kind else { return Ok(None) };
                 let index = counts[topic];
                 counts[topic] += 1;
                 let bad = |reason: String| LogError::BadMessage {
@@ -176,15 +198,16 @@ impl Iterator for LogStream {
                     index,
                     reason,
                 };
-                if is_joint_state {
-                    decode_joint_state(data)
-                        .map(|msg| Some(StreamMessage::JointState { topic, msg }))
-                        .map_err(|e| bad(e.to_string()))
-                } else {
-                    decode_wrench(data)
-                        .map(|msg| Some(StreamMessage::Wrench { topic, msg }))
-                        .map_err(|e| bad(e.to_string()))
-                }
+                let message = match kind {
+                    Kind::JointState => {
+                        decode_joint_state(data).map(|msg| StreamMessage::JointState { topic, msg })
+                    }
+                    Kind::Wrench => decode_wrench(data).map(|msg| StreamMessage::Wrench { topic, msg }),
+                    Kind::Cycle => {
+                        decode_cycle(data).map(|msg| StreamMessage::Cycle { topic, msg: Box::new(msg) })
+                    }
+                };
+                message.map(Some).map_err(|e| bad(e.to_string()))
             });
             match step {
                 None => *done = true,
@@ -220,7 +243,7 @@ fn check_type(
     encoding: &str,
     message_encoding: &str,
 ) -> Result<(), LogError> {
-    let known = schema == JOINT_STATE_TYPE || schema == WRENCH_STAMPED_TYPE;
+    let known = schema == JOINT_STATE_TYPE || schema == WRENCH_STAMPED_TYPE || schema == CYCLE_TYPE;
     if known && encoding == SCHEMA_ENCODING && message_encoding == MESSAGE_ENCODING {
         return Ok(());
     }
@@ -229,7 +252,7 @@ fn check_type(
         topic: topic.to_owned(),
         found: format!("{schema} ({encoding}), {message_encoding}"),
         expected: format!(
-            "{JOINT_STATE_TYPE} or {WRENCH_STAMPED_TYPE} ({SCHEMA_ENCODING}), {MESSAGE_ENCODING}"
+            "{JOINT_STATE_TYPE}, {WRENCH_STAMPED_TYPE} or {CYCLE_TYPE} ({SCHEMA_ENCODING}), {MESSAGE_ENCODING}"
         ),
     })
 }

@@ -12,7 +12,7 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use kraken_dynamics::MAX_DOF;
 use mcap::records::{MessageHeader, Metadata};
 
-use super::messages::{encode_contact_marker, encode_cycle, encode_joint_state, encode_wrench};
+use super::messages::{Frames, encode_sample_into};
 use super::schemas::{
     GAPS_METADATA_NAME, MESSAGE_ENCODING, MESSAGES_PER_SAMPLE, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE,
     QOS_KEY, SCHEMA_ENCODING, TOPICS, VIEW_TOPICS, schema_text,
@@ -360,29 +360,21 @@ impl Sink {
         let n = s.joints();
         let t = s.time_ns;
         let Self { mcap, buf, names, meta, channels, sequence, path, .. } = self;
-        let names = &names[..n];
-        let mut put = |topic: usize, buf: &Vec<u8>| {
+        let frames = Frames {
+            joint_names: &names[..n],
+            base_frame: &meta.base_frame,
+            sensor_frame: &meta.sensor_frame,
+        };
+        encode_sample_into(s, &frames, buf, |topic, bytes| {
             let header = MessageHeader {
                 channel_id: channels[topic],
                 sequence: *sequence,
                 log_time: t,
                 publish_time: t,
             };
-            mcap.write_to_known_channel(&header, buf)
+            mcap.write_to_known_channel(&header, bytes)
                 .map_err(|source| LogError::Mcap { path: path.clone(), source })
-        };
-        encode_joint_state(buf, t, names, &s.q[..n], &s.qd[..n], &s.torque_cmd[..n]);
-        put(0, buf)?;
-        encode_joint_state(buf, t, names, &s.q_cmd[..n], &[], &s.torque_cmd[..n]);
-        put(1, buf)?;
-        encode_wrench(buf, t, &meta.sensor_frame, &s.wrench_raw);
-        put(2, buf)?;
-        encode_wrench(buf, t, &meta.base_frame, &s.wrench_ext);
-        put(3, buf)?;
-        encode_cycle(buf, s, &meta.base_frame);
-        put(4, buf)?;
-        encode_contact_marker(buf, s, &meta.base_frame);
-        put(TOPICS.len(), buf)?;
+        })?;
         self.sequence = self.sequence.wrapping_add(1);
         self.messages += MESSAGES_PER_SAMPLE as u64;
         self.samples += 1;

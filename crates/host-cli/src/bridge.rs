@@ -1,0 +1,202 @@
+//! `host-cli bridge`: a running kraken-ctl's telemetry over Zenoh, for a topside computer
+//! at the end of the tether (docs/tether.md).
+//!
+//! It is one more iceoryx2 subscriber beside kraken-ctl (the 500 Hz loop does not know it
+//! exists): each sample becomes the log's six messages, CDR-encoded exactly as the MCAP log
+//! stores them, published under the key rmw_zenoh gives the topic
+//! (`<domain>/<topic>/<DDS type>/<RIHS01 hash>`, `kraken_telemetry::ros2`), each topic at
+//! its own rate (`--rate /kraken/cycle=100`; by default every sample).
+
+use crate::common::{Context, Telemetry};
+use crate::remote::{Access, command_key, serve_commands, zenoh_config};
+use anyhow::{Result, anyhow, bail};
+use kraken_telemetry::log::{SAMPLE_TOPICS, encode_sample};
+use kraken_telemetry::ros2;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// `bridge` options.
+#[derive(Debug, clap::Args)]
+pub(crate) struct Args {
+    /// Zenoh endpoints to listen on (a topside client connects here).
+    #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+    listen: Vec<String>,
+    /// Zenoh endpoints to connect to (a router, or the topside computer).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// A topic's rate, `TOPIC=HZ` (repeatable; e.g. `/kraken/cycle=100` for a display):
+    /// at most one message per `1/HZ` of controller time; default every sample.
+    #[arg(long = "rate", value_parser = parse_rate)]
+    rates: Vec<(String, f64)>,
+    /// Stop after this many seconds (default: until Ctrl-C).
+    #[arg(long, value_parser = crate::common::parse_seconds)]
+    duration: Option<Duration>,
+    /// Joint names, comma separated (default: joint1, joint2, ...).
+    #[arg(long, value_delimiter = ',')]
+    joints: Vec<String>,
+    /// Zenoh's user/password dictionary (`user:password` per line, mode 600): every link
+    /// that comes in must log in as one of its users.
+    #[arg(long, value_name = "FILE")]
+    users: Option<std::path::PathBuf>,
+    /// The user of --users whose operator commands the bridge passes to kraken-ctl; no one
+    /// else's reach it. Without it the bridge serves telemetry only.
+    #[arg(long, value_name = "USER", requires = "users")]
+    operator: Option<String>,
+}
+
+/// `TOPIC=HZ`, a topic of the log and a positive finite rate.
+fn parse_rate(s: &str) -> Result<(String, f64), String> {
+    let (topic, hz) = s.split_once('=').ok_or_else(|| format!("{s:?}: expected TOPIC=HZ"))?;
+    if !SAMPLE_TOPICS.iter().any(|(t, _)| *t == topic) {
+        let known: Vec<&str> = SAMPLE_TOPICS.iter().map(|(t, _)| *t).collect();
+        return Err(format!("{topic:?} is not a topic of the telemetry ({})", known.join(", ")));
+    }
+    match hz.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok((topic.to_owned(), v)),
+        _ => Err(format!("{hz:?}: the rate must be a positive number of Hz")),
+    }
+}
+
+/// Bridge until the duration ends, Ctrl-C, or kraken-ctl stops publishing.
+pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
+    let stop = crate::common::stop_on_signals()?;
+    let access = Access {
+        users: args.users.clone(),
+        operator: args.operator.clone(),
+        credentials: ctx.credentials.clone(),
+    };
+    let session = zenoh::open(zenoh_config("peer", &args.listen, &args.connect, &access)?)
+        .wait()
+        .map_err(|e| anyhow!("cannot open the Zenoh session on {:?}: {e}", args.listen))?;
+    // Commands are served on their own thread: a verdict kraken-ctl takes a while to give
+    // does not hold up the telemetry.
+    let commands = match &args.operator {
+        Some(_) => Some(serve_commands(&session, &ctx.instance, Arc::clone(&stop))?),
+        None => None,
+    };
+    // The ROS 2 graph: the bridge is node `kraken_bridge`, one publisher per topic, each
+    // announced by its liveliness token (as rmw_zenoh announces its own).
+    let node = ros2::Node {
+        domain_id: ctx.domain,
+        zid: session.zid().to_string(),
+        id: 0,
+        namespace: "/".into(),
+        name: "kraken_bridge".into(),
+    };
+    let mut tokens = vec![declare_token(&session, ros2::node_token(&node))?];
+    let mut publishers = Vec::new();
+    let mut gids = Vec::new();
+    let mut periods = Vec::new();
+    for (entity, (topic, ty)) in (1..).zip(SAMPLE_TOPICS) {
+        let key = ros2::topic_key(ctx.domain, topic, ty)?;
+        let publisher = session
+            .declare_publisher(key.clone())
+            .wait()
+            .map_err(|e| anyhow!("cannot publish {key}: {e}"))?;
+        publishers.push(publisher);
+        let token = ros2::publisher_token(&node, entity, topic, ty)?;
+        gids.push(ros2::publisher_gid(&token));
+        tokens.push(declare_token(&session, token)?);
+        let hz = args.rates.iter().rev().find(|(t, _)| t == topic).map(|(_, hz)| *hz);
+        periods.push(hz.map_or(0, |hz| (1e9 / hz) as u64));
+    }
+    let mut sub = Telemetry::open(ctx, 512)?;
+    let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
+        bail!("interrupted before kraken-ctl '{}' published anything; nothing bridged", ctx.instance);
+    };
+    let meta = crate::common::live_meta(&args.joints, first.joints(), String::new())?;
+    outln!(
+        "bridging kraken-ctl '{}' to Zenoh (listening on {}), domain {}; {}",
+        ctx.instance,
+        args.listen.join(", "),
+        ctx.domain,
+        match (&args.operator, &args.users) {
+            (Some(op), _) => format!("commands from {op} on {}", command_key(&ctx.instance)),
+            (None, Some(_)) => "telemetry only, to logged-in users (no --operator)".to_owned(),
+            (None, None) => "telemetry only (no --users, no --operator)".to_owned(),
+        }
+    )?;
+    let mut buf = Vec::new();
+    // Each topic's next due stamp: it advances by the period (not from the last sent
+    // stamp, which the loop's jitter would stretch), so the average rate is the one asked.
+    let mut next_due: Vec<Option<u64>> = vec![None; SAMPLE_TOPICS.len()];
+    // Each publisher's count of messages, rmw_zenoh's sequence number (from 1).
+    let mut sequence = [0i64; SAMPLE_TOPICS.len()];
+    let (mut samples, mut sent, mut failed) = (0u64, 0u64, 0u64);
+    let mut publish = |s: &kraken_telemetry::TelemetrySample| {
+        samples += 1;
+        // A failed put is counted (and reported at the end), not an error that stops the rest.
+        let Ok(()) = encode_sample(s, &meta, &mut buf, |i, bytes| -> Result<(), std::convert::Infallible> {
+            let t = s.time_ns;
+            if next_due[i].is_none_or(|due| t >= due) {
+                // After a pause (no samples for a while) the schedule restarts from now.
+                let due = next_due[i].map_or(t, |d| d + periods[i]);
+                next_due[i] = Some(if due <= t { t + periods[i] } else { due });
+                sequence[i] += 1;
+                let attachment = ros2::Attachment {
+                    sequence_number: sequence[i],
+                    source_timestamp_ns: unix_time_ns(),
+                    source_gid: gids[i],
+                };
+                match publishers[i].put(bytes.to_vec()).attachment(attachment.encode().to_vec()).wait() {
+                    Ok(()) => sent += 1,
+                    Err(_) => failed += 1,
+                }
+            }
+            Ok(())
+        });
+    };
+    publish(&first);
+    let start = Instant::now();
+    let mut quiet_since = Instant::now();
+    while !stop.load(Ordering::Relaxed) && args.duration.is_none_or(|d| start.elapsed() < d) {
+        let n = sub.receive_all(&mut publish)?;
+        if n > 0 {
+            quiet_since = Instant::now();
+        } else if quiet_since.elapsed() > ctx.timeout.max(Duration::from_secs(1)) {
+            eprintln!("host-cli: kraken-ctl stopped publishing; the bridge ends");
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop(publishers);
+    drop(tokens);
+    stop.store(true, Ordering::Relaxed);
+    let answered =
+        commands.map(|t| t.join().map_err(|_| anyhow!("the command thread panicked"))).transpose()?;
+    session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
+    outln!("bridged {samples} samples: {sent} messages published, {failed} failed")?;
+    if let Some((served, repeats)) = answered {
+        outln!("answered {served} command requests ({repeats} repeats answered without sending again)")?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Announce `key` on the ROS 2 graph while the token lives.
+fn declare_token(session: &zenoh::Session, key: String) -> Result<zenoh::liveliness::LivelinessToken> {
+    session.liveliness().declare_token(&key).wait().map_err(|e| anyhow!("cannot declare {key}: {e}"))
+}
+
+/// Now on the system clock, ns since the UNIX epoch (what rmw_zenoh stamps a sample with).
+pub(crate) fn unix_time_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_name_a_topic_and_a_positive_rate() {
+        assert_eq!(parse_rate("/kraken/cycle=100"), Ok(("/kraken/cycle".into(), 100.0)));
+        assert!(parse_rate("/nope=1").unwrap_err().contains("not a topic"));
+        assert!(parse_rate("/joint_states=0").unwrap_err().contains("positive"));
+        assert!(parse_rate("/joint_states=NaN").unwrap_err().contains("positive"));
+        assert!(parse_rate("/joint_states").unwrap_err().contains("TOPIC=HZ"));
+    }
+}
