@@ -142,7 +142,9 @@ def test_a_python_client_decodes_the_bridged_telemetry_as_logged(programs, tmp_p
         # rmw_zenoh's attachment, read with zenoh's own deserializer: the sequence number,
         # the send time (ns since the epoch, this host's clock) and a 16-byte gid.
         assert attachment is not None, f"{topic}: no attachment (rmw_zenoh drops such a sample)"
-        seq, sent_ns, gid = zenoh.ext.z_deserialize(tuple[zenoh.ext.Int64, zenoh.ext.Int64, bytes], attachment)
+        seq, sent_ns, gid = zenoh.ext.z_deserialize(
+            tuple[zenoh.ext.Int64, zenoh.ext.Int64, bytes], zenoh.ZBytes(attachment)
+        )
         assert len(gid) == 16 and abs(time.time_ns() - sent_ns) < 60e9, (topic, sent_ns, gid)
         sequence.setdefault(topic, []).append(seq)
         decoded = decoders.decoder_for("cdr", schema)(payload)
