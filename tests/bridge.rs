@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{host_cli, kill, live_config, run_logging};
+use common::{host_cli, kill, live_config, run_logging, secret};
 use kraken_telemetry::log::{CycleMsg, JointStateMsg, SAMPLE_TOPICS, WrenchMsg, read_log};
 use kraken_telemetry::ros2::topic_key;
 use std::collections::BTreeMap;
@@ -118,15 +118,6 @@ fn a_topside_client_decodes_every_topic_at_its_rate() {
         String::from_utf8_lossy(&out.stderr)
     );
     kill(ctl);
-}
-
-/// A file only its owner may read.
-fn secret(dir: &std::path::Path, name: &str, text: &str) -> std::path::PathBuf {
-    use std::os::unix::fs::PermissionsExt as _;
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
-    p
 }
 
 /// A topside Zenoh client of the bridge at `endpoint`, logged in as `user`.

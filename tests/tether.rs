@@ -14,7 +14,7 @@
 
 mod common;
 
-use common::host_cli;
+use common::{host_cli, secret};
 use std::collections::VecDeque;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::path::Path;
@@ -253,15 +253,6 @@ fn host_cli_path() -> std::path::PathBuf {
 /// Run `cmd` to its end: success, stdout, stderr.
 fn run(mut cmd: Command) -> (bool, String, String) {
     common::run(&mut cmd)
-}
-
-/// A file only its owner may read.
-fn secret(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
-    use std::os::unix::fs::PermissionsExt as _;
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
-    p
 }
 
 /// A topic's line in record's link report: messages, lost, latency median and p99 (ms).

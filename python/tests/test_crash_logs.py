@@ -29,7 +29,7 @@ REPO = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def kraken_ctl() -> Path:
     cargo = find_cargo()
-    subprocess.run([cargo, "build", "-q", "--locked", "-p", "kraken-ctl"], cwd=REPO, check=True)
+    subprocess.run([cargo, "build", "-q", "--locked", "--workspace", "--tests"], cwd=REPO, check=True)
     meta = subprocess.run(
         [cargo, "metadata", "-q", "--format-version", "1", "--no-deps"], cwd=REPO, check=True, capture_output=True
     )

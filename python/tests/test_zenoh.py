@@ -33,7 +33,7 @@ REPO = Path(__file__).resolve().parents[2]
 def programs() -> tuple[Path, Path]:
     cargo = find_cargo()
     subprocess.run(
-        [cargo, "build", "-q", "--locked", "-p", "kraken-ctl", "-p", "kraken-host-cli"], cwd=REPO, check=True
+        [cargo, "build", "-q", "--locked", "--workspace", "--tests"], cwd=REPO, check=True
     )
     meta = subprocess.run(
         [cargo, "metadata", "-q", "--format-version", "1", "--no-deps"], cwd=REPO, check=True, capture_output=True

@@ -22,7 +22,10 @@ fn binaries() -> &'static Path {
         };
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let status = Command::new(cargo)
-            .args(["build", "--locked", "--profile", &profile, "-p", "kraken-ctl", "-p", "kraken-host-cli"])
+            // The whole workspace's tests, as `cargo test --workspace` builds them: the same
+            // features everywhere, so the binaries `cargo test` built are these (a `-p`
+            // build resolves other features and builds half the dependencies again).
+            .args(["build", "--locked", "--profile", &profile, "--workspace", "--tests"])
             .current_dir(env!("CARGO_MANIFEST_DIR"))
             .status()
             .expect("cargo runs");
@@ -123,4 +126,15 @@ pub(crate) fn wait_for(path: &Path, bytes: u64) {
 pub(crate) fn kill(mut child: Child) {
     child.kill().unwrap();
     child.wait().unwrap();
+}
+
+/// A secret file in `dir` (a login, a user dictionary): only its owner may read it, as
+/// host-cli demands.
+#[allow(dead_code)] // only the tests across the tether log in
+pub(crate) fn secret(dir: &Path, name: &str, text: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt as _;
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("the test's directory is writable");
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).expect("a file of ours");
+    p
 }
