@@ -508,7 +508,8 @@ impl TopicLink {
         };
         match self.last {
             Some(last) if a.sequence_number <= last => self.reordered += 1,
-            Some(last) => self.lost += (a.sequence_number - last - 1) as u64,
+            // Saturating: the numbers come off the wire, any i64 may arrive.
+            Some(last) => self.lost += a.sequence_number.saturating_sub(last).saturating_sub(1) as u64,
             None => {}
         }
         self.last = Some(self.last.map_or(a.sequence_number, |l| l.max(a.sequence_number)));
@@ -802,6 +803,11 @@ mod tests {
         }
         link.arrived(None, 0);
         link.arrived(Some(b"junk"), 0);
+        // Extreme numbers off the wire count, they do not overflow.
+        let mut wild = TopicLink::default();
+        wild.arrived(Some(&at(i64::MIN, i64::MAX)), i64::MIN);
+        wild.arrived(Some(&at(i64::MAX, i64::MIN)), i64::MAX);
+        assert_eq!((wild.received, wild.lost, wild.latency.early), (2, (i64::MAX - 1) as u64, 1));
         assert_eq!((link.received, link.lost, link.reordered, link.unattached), (7, 2, 1, 2));
         assert_eq!(link.latency.quantile_ms(0.5).map(|v| (v * 10.0).round()), Some(20.0));
         let line = link.report("/joint_states");
