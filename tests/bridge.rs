@@ -101,11 +101,23 @@ fn a_topside_client_decodes_every_topic_at_its_rate() {
         assert!(s.windows(2).all(|w| w[1] > w[0]), "{topic}: stamps do not rise");
     }
     assert!(rate("/kraken/contact") < 12.0, "{}", rate("/kraken/contact"));
-    // The decimated cycle topic: every tenth cycle on average (50 of 500 Hz, the loop's
-    // stamps jitter around their 2 ms), none twice, none skipped by more than a cycle.
+    // The decimated cycle topic follows a grid of 20 ms of sample time: each relayed stamp
+    // is the first at or after its tick, so stamp - j * 20 ms stays within one input gap
+    // (the loop's stamps jitter, on a loaded machine by more than a cycle, so the count
+    // of cycles between relayed ones may be 8 or 12); none twice, every tenth on average.
+    let cycle_stamps = &stamps["/kraken/cycle"];
+    let offsets: Vec<i128> =
+        cycle_stamps.iter().enumerate().map(|(j, &t)| i128::from(t) - j as i128 * 20_000_000).collect();
+    let spread = offsets.iter().max().unwrap() - offsets.iter().min().unwrap();
+    let full = &stamps["/joint_states"];
+    let gap = full.windows(2).map(|w| w[1] - w[0]).max().unwrap();
+    assert!(
+        spread < i128::from(gap),
+        "relayed stamps off the 20 ms grid by {spread} ns (input gaps up to {gap} ns)"
+    );
     let steps: Vec<u64> = cycles.windows(2).map(|w| w[1] - w[0]).collect();
     let mean = steps.iter().sum::<u64>() as f64 / steps.len() as f64;
-    assert!((mean - 10.0).abs() < 0.2 && steps.iter().all(|d| (9..=11).contains(d)), "{mean}: {steps:?}");
+    assert!((mean - 10.0).abs() < 0.2 && steps.iter().all(|&d| d >= 1), "{mean}: {steps:?}");
 
     drop(sub);
     session.close().wait().unwrap();

@@ -19,6 +19,7 @@ use crate::cartesian::{
     CartesianAxes, TaskAxis, dls, dls_damped, manipulability, orientation_error, singular_damping,
 };
 use crate::contact::{Contact, ContactLocator, ContactState, LocatorConfig};
+use crate::delay::SensorFilterReplica;
 use crate::estimate::JointEstimator;
 use crate::external::{ExternalEstimate, ExternalWrenchEstimator};
 use crate::impedance::LiveImpedance;
@@ -42,7 +43,7 @@ use kraken_dynamics::geometry::{Geometry, GeometryError};
 use kraken_dynamics::{BaseMotion, Chain, Jacobian, JointVector, Pose, ToolKinematics, Vec3, Wrench};
 use kraken_hal::imu::{BaseMotionSensor, ImuSample};
 use kraken_hal::lowpass::TwoPole;
-use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, ForceTorqueSensor, MotorDrives};
+use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives};
 use nalgebra::{Rotation3, SVector};
 
 /// What the running arm does.
@@ -191,6 +192,16 @@ pub struct ControllerConfig<const N: usize> {
     pub kd: [f64; N],
     /// Add the model's gravity torques to the PD output.
     pub gravity_compensation: bool,
+    /// Delay-consistent estimation: the model's predicted base wrench through a replica of
+    /// the JR3 stages up to this one (the stage the sensor is read at) before it is
+    /// compared with the reading ([`crate::delay`]); `None`, compared as it is.
+    pub sensor_filter_replica: Option<FilterStage>,
+    /// Add the model's inertial and friction torques along the reference to the PD output
+    /// (computed torque feed-forward, `M(q) qdd_d + C(q, qd_d) qd_d` with the water's added
+    /// mass and drag, plus the joints' friction `fv qd_d + fc sign(qd_d)`): the PD then
+    /// corrects only what the model misses. Not under admittance (its reference moves with
+    /// the estimated force's noise). Off in the thesis.
+    pub inertia_feedforward: bool,
     /// Drive model per joint (torque to volts).
     pub drives: [DriveModel; N],
     /// Bandwidth of the joint estimator of the PD loop (Hz).
@@ -311,6 +322,8 @@ impl<const N: usize> ControllerConfig<N> {
             kp: [1500.0; N],
             kd: [10.0; N],
             gravity_compensation: true,
+            inertia_feedforward: false,
+            sensor_filter_replica: None,
             drives: [DriveModel::SC610_FHA8C; N],
             estimator_bandwidth_hz: 80.0,
             model_bandwidth_hz: 80.0,
@@ -584,6 +597,8 @@ pub struct Controller<const N: usize> {
     cfg: ControllerConfig<N>,
     estimator: JointEstimator<N>,
     external: ExternalWrenchEstimator,
+    /// The JR3 stages the model's wrench goes through, for a delay-consistent estimate.
+    replica: Option<SensorFilterReplica>,
     cartesian: Admittance<3>,
     /// The tool's rotational admittance (used where the axes are the pose).
     rotational: Admittance<3>,
@@ -720,6 +735,7 @@ impl<const N: usize> Controller<N> {
             traj_q_prev: JointVector::zeros(),
             torque_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             external: ExternalWrenchEstimator::new(cfg.sensor_in_base),
+            replica: cfg.sensor_filter_replica.map(|stage| SensorFilterReplica::new(stage, cfg.dt_s)),
             cartesian: Admittance::new(cfg.cartesian, cfg.admittance_limits)?,
             rotational: Admittance::new(cfg.rotational, cfg.admittance_limits)?,
             null: Admittance::new(cfg.null_space, cfg.admittance_limits)?,
@@ -1423,6 +1439,9 @@ impl<const N: usize> Controller<N> {
         tool: &ToolKinematics<N>,
     ) -> ExternalEstimate<N> {
         if !(reading.usable && matches!(self.phase, Phase::Ready | Phase::Running(_))) {
+            if let Some(r) = &mut self.replica {
+                r.unprime();
+            }
             return ExternalEstimate {
                 wrench_base: Wrench::zeros(),
                 tool_force: Vec3::zeros(),
@@ -1433,7 +1452,12 @@ impl<const N: usize> Controller<N> {
         }
         let m = self.model_estimator.state();
         let (mqd, mqdd) = (JointVector::from(m.qd), JointVector::from(m.qdd));
-        let mut e = self.external.estimate(&self.chain, q, &mqd, &mqdd, tool, &reading.wrench, &self.base);
+        let model = self.chain.inverse_dynamics(q, &mqd, &mqdd, &self.base, None);
+        let seen = match &mut self.replica {
+            Some(r) => r.filter(&model.base_wrench),
+            None => model.base_wrench,
+        };
+        let mut e = self.external.compare(&seen, &model.torque, tool, &reading.wrench);
         let f = self.force_filter.update(&[e.tool_force.x, e.tool_force.y, e.tool_force.z]);
         e.tool_force = Vec3::from(f);
         e.tau_ext = JointVector::from(self.torque_filter.update(&core::array::from_fn(|j| e.tau_ext[j])));
@@ -1546,13 +1570,26 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// PD with gravity compensation: `tau = Kp (q_d - q) + Kd (qd_d - qd) + g(q)`.
+    /// PD with gravity compensation: `tau = Kp (q_d - q) + Kd (qd_d - qd) + g(q)`, plus,
+    /// with [`ControllerConfig::inertia_feedforward`], the model's inertial torques along
+    /// the reference (the RNEA at `q`, `qd_d`, `qdd_d` without gravity) and its friction
+    /// at `qd_d`.
     fn pd(&self, sp: &Setpoint<N>, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
         let mut tau = if self.cfg.gravity_compensation {
             self.chain.gravity_torques(q, &self.base.gravity)
         } else {
             JointVector::zeros()
         };
+        // Not under admittance: its reference's acceleration carries the estimated force's
+        // noise, which M(q) qdd_d would hand straight to the motors.
+        let admittance =
+            matches!(self.phase, Phase::Running(Mode::JointAdmittance | Mode::CartesianAdmittance));
+        if self.cfg.inertia_feedforward && !admittance {
+            let weightless = BaseMotion::fixed(Vec3::zeros());
+            let qd_d = JointVector::from(sp.qd);
+            tau += self.chain.rnea(q, &qd_d, &JointVector::from(sp.qdd), &weightless);
+            tau += self.chain.friction_torques(&qd_d);
+        }
         for j in 0..self.chain.dof() {
             tau[j] += self.cfg.kp[j] * (sp.q[j] - q[j]) + self.cfg.kd[j] * (sp.qd[j] - qd[j]);
         }

@@ -105,10 +105,23 @@ impl ExternalWrenchEstimator {
         base: &BaseMotion,
     ) -> ExternalEstimate<N> {
         let model = chain.inverse_dynamics(q, qd, qdd, base, None);
-        let w = model.base_wrench - (self.measured_base_wrench(reading_sensor) - self.bias_base);
+        self.compare(&model.base_wrench, &model.torque, tool, reading_sensor)
+    }
+
+    /// The external wrench from the model's base wrench `model_wrench` (as the sensor
+    /// would read it: through [`crate::delay::SensorFilterReplica`] for a delay-consistent
+    /// estimate, else the model's own) and its joint torques `model_torque`.
+    pub fn compare<const N: usize>(
+        &self,
+        model_wrench: &Wrench,
+        model_torque: &JointVector<N>,
+        tool: &ToolKinematics<N>,
+        reading_sensor: &[f64; 6],
+    ) -> ExternalEstimate<N> {
+        let w = model_wrench - (self.measured_base_wrench(reading_sensor) - self.bias_base);
         let (tool_force, unexplained) = tool_force(&w, &tool.position(), self.floor_n);
         let tau_ext = tool.linear_jacobian().transpose() * tool_force;
-        ExternalEstimate { wrench_base: w, tool_force, tau_ext, unexplained, model_torque: model.torque }
+        ExternalEstimate { wrench_base: w, tool_force, tau_ext, unexplained, model_torque: *model_torque }
     }
 }
 

@@ -8,6 +8,7 @@ pub mod base_motion;
 pub mod cartesian;
 pub mod contact;
 pub mod cycle;
+pub mod delay;
 pub mod estimate;
 pub mod external;
 pub mod gripper;

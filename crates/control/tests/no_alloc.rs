@@ -155,7 +155,8 @@ fn the_7_joint_pose_laws_allocate_nothing() {
 }
 
 /// The 7-joint arm in sea water on a heaving, rolling ROV, its model with the water and the
-/// IMU's base motion (the moving-base cycle), allocates nothing either.
+/// IMU's base motion (the moving-base cycle), allocates nothing either; nor do the
+/// delay-consistent estimate (the JR3 cascade replica) and the computed-torque feed-forward.
 #[test]
 fn the_7_joint_arm_under_water_on_a_moving_base_allocates_nothing() {
     assert_counting();
@@ -182,6 +183,8 @@ fn the_7_joint_arm_under_water_on_a_moving_base_allocates_nothing() {
     ctrl_cfg.collision_force_n = 1e6;
     ctrl_cfg.cartesian =
         kraken_control::admittance::AxisParams { mass: 5.0, stiffness: 500.0, damping_ratio: 1.0 };
+    ctrl_cfg.sensor_filter_replica = Some(kraken_hal::FilterStage::F2);
+    ctrl_cfg.inertia_feedforward = true;
     let mut ctrl = Controller::new(chain, ctrl_cfg).unwrap();
     let start = allocations();
     let mut run = |ctrl: &mut Controller<7>, seconds: f64| {

@@ -21,6 +21,8 @@ struct Rig<const N: usize = 2> {
     ctrl: Controller<N>,
     /// Lateness (us) handed to the next cycle only: one stall.
     stall_us: u32,
+    /// The JR3 filter stage read.
+    stage: FilterStage,
 }
 
 impl<const N: usize> Rig<N> {
@@ -30,13 +32,14 @@ impl<const N: usize> Rig<N> {
             sim: RefCell::new(SimArm::new(sim_cfg)),
             ctrl: Controller::new(chain, cfg).unwrap(),
             stall_us: 0,
+            stage: FilterStage::F1,
         }
     }
 
     /// Run for `seconds`, calling `each` after every cycle.
     fn run(&mut self, seconds: f64, mut each: impl FnMut(&CycleSample<N>, &SimArm<N>)) {
         let (mut sensor, mut enc, mut drives) = SimArm::handles(&self.sim);
-        sensor.set_filter(FilterStage::F1).unwrap();
+        sensor.set_filter(self.stage).unwrap();
         for _ in 0..(seconds / DT).round() as usize {
             let late = self
                 .sim
@@ -174,6 +177,86 @@ fn free_motion_leaves_the_external_force_near_zero() {
     println!("bell move: raw horizontal force swings {swing:.2} N, estimated external force RMS {rms:.3} N");
     assert!(swing > 2.0, "the arm's inertia shows in the raw sensor: {swing}");
     assert!(rms < 0.1 * swing, "the model removes it: rms {rms}");
+}
+
+/// Delay-consistent estimation: at F4 (34 ms group delay) the reading lags the arm's
+/// motion, and the model's wrench subtracted as it is leaves that lag as a spurious force
+/// along the bell move; through the replica of the cascade both sides lag alike. The same
+/// arm, trajectory and noise, with and without.
+#[test]
+fn the_delay_consistent_estimate_removes_a_slow_stages_lag() {
+    let rms_of = |replica: bool| {
+        let mut cfg = ControllerConfig::lab();
+        cfg.sensor_filter_replica = replica.then_some(FilterStage::F4);
+        cfg.tare_settle_cycles = 100;
+        let mut rig = Rig::new(lab_sim(), cfg);
+        rig.stage = FilterStage::F4;
+        rig.ready();
+        let traj = Trajectory::Bell(Bell {
+            base: HORIZONTAL,
+            amplitude: [core::f64::consts::FRAC_PI_2, 0.0],
+            a_s: 1.0,
+            b: 4,
+            c_s: 2.0,
+        });
+        rig.ctrl.command(Command::Start { mode: Mode::Position, trajectory: Some(traj) }).unwrap();
+        let (mut sq, mut n) = (0.0, 0);
+        rig.run(5.0, |s, _| {
+            sq += s.tool_force.iter().map(|f| f * f).sum::<f64>();
+            n += 1;
+        });
+        assert!(rig.ctrl.supervisor().latched().is_empty(), "{:?}", rig.ctrl.supervisor().first());
+        libm::sqrt(sq / n as f64)
+    };
+    let (plain, matched) = (rms_of(false), rms_of(true));
+    println!("F4, bell move: estimated force rms {plain:.4} N as it is, {matched:.4} N delay-consistent");
+    assert!(matched < plain / 4.0, "{matched} vs {plain}");
+}
+
+/// Computed-torque feed-forward: with the model's inertia, Coriolis and friction along the
+/// reference added, the PD corrects only what the model misses (the sensor noise, the
+/// encoders' quantisation): on a fast Fourier trajectory the tracking error falls by an
+/// order of magnitude against gravity compensation alone (the model is the plant's own).
+#[test]
+fn computed_torque_feedforward_leaves_the_pd_little_to_correct() {
+    let rms_of = |feedforward: bool| {
+        let mut cfg = ControllerConfig::lab();
+        cfg.inertia_feedforward = feedforward;
+        let mut rig = Rig::new(lab_sim(), cfg);
+        rig.ready();
+        let mut f = kraken_control::trajectory::Fourier::<2> {
+            q0: HORIZONTAL,
+            a: [[0.0; kraken_control::trajectory::MAX_HARMONICS]; 2],
+            b: [[0.0; kraken_control::trajectory::MAX_HARMONICS]; 2],
+            harmonics: 3,
+            omega_f: core::f64::consts::TAU * 0.2,
+        };
+        // Sine terms only: q(0) = q0 where the arm holds; it starts moving at once.
+        f.b[0][..3].copy_from_slice(&[0.3, 0.2, 0.1]);
+        f.b[1][..3].copy_from_slice(&[0.2, -0.1, 0.05]);
+        rig.ctrl
+            .command(Command::Start { mode: Mode::Position, trajectory: Some(Trajectory::Fourier(f)) })
+            .unwrap();
+        // From 0.5 s on: the sine terms start the trajectory at speed, a step the loop
+        // catches up with first.
+        let (mut sq, mut n, mut k) = (0.0, 0, 0);
+        rig.run(5.0, |s, _| {
+            k += 1;
+            if k > 250 {
+                sq += (0..2).map(|j| (s.q_cmd[j] - s.q[j]).powi(2)).sum::<f64>();
+                n += 1;
+            }
+        });
+        assert!(rig.ctrl.supervisor().latched().is_empty(), "{:?}", rig.ctrl.supervisor().first());
+        libm::sqrt(sq / n as f64)
+    };
+    let (pd, ff) = (rms_of(false), rms_of(true));
+    println!(
+        "Fourier trajectory: tracking error rms {:.3} mrad PD + gravity, {:.3} mrad with feed-forward",
+        1e3 * pd,
+        1e3 * ff
+    );
+    assert!(ff < pd / 5.0, "{ff} vs {pd}");
 }
 
 /// Each injected fault trips its named fault and takes the arm to that fault's safe state.

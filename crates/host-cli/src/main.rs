@@ -2,7 +2,8 @@
 //! telemetry (`monitor`), records it (`record`), relays it to Foxglove (`foxglove`) and sends operator commands (`set`, `start`, `stop`, `tare`,
 //! `clear`, `gripper`, `heartbeat`), each answered `accepted` or `refused: <reason>`; off line it designs excitations
 //! (`excite`), identifies the model from logs (`identify`), checks it (`validate`) and
-//! calibrates the force/torque sensor's mounting from static poses (`calibrate`). This file only wires the
+//! calibrates the force/torque sensor's mounting from static poses (`calibrate`), and re-runs
+//! the thesis' experiments as figures (`report`). This file only wires the
 //! command line to one module per subcommand.
 
 /// `println!` that hands a write error back (`?`) instead of panicking: `host-cli ... | head`
@@ -27,6 +28,7 @@ mod monitor;
 mod plot;
 mod record;
 mod remote;
+mod report;
 mod set;
 mod start;
 mod stop;
@@ -95,6 +97,8 @@ enum Command {
     Validate(identify::ValidateArgs),
     /// Estimate the force/torque sensor's mounting rotation and bias from static poses in a log.
     Calibrate(calibrate::CalibrateArgs),
+    /// Re-run the thesis' experiments on the simulated arm: figures and a page (docs/report).
+    Report(report::Args),
 }
 
 impl Command {
@@ -147,6 +151,7 @@ fn main() -> ExitCode {
         Command::Validate(args) => identify::validate(&args),
         Command::Excite(args) => excite::excite(&args),
         Command::Calibrate(args) => calibrate::calibrate(&args),
+        Command::Report(args) => report::run(&args),
     };
     result.unwrap_or_else(|e| {
         if common::is_broken_pipe(&e) {

@@ -12,6 +12,9 @@
 //! mode = "cartesian-admittance" # position | joint-admittance | cartesian-admittance | impedance
 //! kp = 1500.0                   # N·m/rad, every joint (or a list, one per joint)
 //! kd = 10.0
+//! feedforward = "gravity"       # what the model adds to the PD: none (the thesis) |
+//!                               # gravity | inverse-dynamics (gravity, and the inertial
+//!                               # and friction torques along the reference: computed torque)
 //! mass = 0.5                    # admittance
 //! stiffness = 3.0
 //! damping_ratio = 1.0
@@ -69,6 +72,8 @@
 //! # [[scenario.steps]]
 //! # at_s = 0.0
 //! # start = "position"          # or: stop = true | tare = true | end = true
+//! # trajectory = "bell"         # with start: the thesis' bell move on joint 1 from here
+//! #                             # (absent: hold where it is)
 //! # [[scenario.steps]]
 //! # at_s = 0.5
 //! # move_to = [0.0, 0.6]        # rad, while running; duration_s = 4.0 (default: as fast
@@ -92,6 +97,10 @@
 //! filter = "F2"                 # JR3 filter stage F0..F6 read by the controller: F0 raw
 //!                               # 8 kHz, then low passes at 500, 125, 31.25, 7.81, 1.95,
 //!                               # 0.49 Hz, delay about 1 / cut-off (docs/sensor.md: why F2)
+//! delay_consistent = "auto"     # the model's predicted wrench through the same stages
+//!                               # before it is subtracted from the reading: on | off |
+//!                               # auto (on from F3, where it wins; docs/sensor.md), or
+//!                               # true | false
 //! mounting_xyz = [0.0, 0.0, 0.0] # sensor frame origin in the base frame (m)
 //! mounting_rpy = [0.0, 0.0, 0.0] # sensor frame orientation in the base frame (rad), URDF
 //!                               # rpy: R = Rz(yaw) Ry(pitch) Rx(roll), sensor to base;
@@ -126,6 +135,16 @@
 //! sensor_rpy = [0.0, 0.0, 0.0]
 //! encoder_sign = 1.0            # the simulated encoders' true sign (one or one per joint)
 //! encoder_offset_rad = 0.0      # the true angle at zero counts (one or one per joint)
+//! # The thesis' spring-like obstacle (Fig. 4.19-4.22), up to 4: a plane through point_m
+//! # (base frame, m) with its normal into free space; a point of the arm that enters it is
+//! # pushed back by stiffness x depth (N/m) plus damping x speed into it (N·s/m, never
+//! # pulling). The point: link (0-based; default the last) at link_point_m (that link's
+//! # frame; default the tool's origin on the last link, else the link's origin).
+//! # [[sim.obstacles]]
+//! # point_m = [0.0, 0.55, 0.0]
+//! # normal = [0.0, -1.0, 0.0]
+//! # stiffness_n_m = 6.0
+//! # damping_n_s_m = 0.5
 //!
 //! [gripper]                     # a gripper axis outside the arm chain (host-cli gripper)
 //! kind = "none"                 # none | sim (the simulated ROV gripper: 100 mm, 100 N)
@@ -271,6 +290,75 @@ macro_rules! named_enum {
     };
 }
 
+/// `[sensor] delay_consistent`: whether the model's wrench goes through the stages:
+/// `"auto"`, `"on"`, `"off"`, or `true` / `false` for on / off.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DelayConsistent {
+    /// From F3 on: where the stage's delay is longer than the model estimator's own lag.
+    Auto,
+    /// Always.
+    On,
+    /// Never (the model's wrench subtracted as it is).
+    Off,
+}
+
+impl<'de> Deserialize<'de> for DelayConsistent {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Given {
+            Flag(bool),
+            Name(String),
+        }
+        match Given::deserialize(d) {
+            Ok(Given::Flag(true)) => Ok(Self::On),
+            Ok(Given::Flag(false)) => Ok(Self::Off),
+            Ok(Given::Name(n)) if n == "auto" => Ok(Self::Auto),
+            Ok(Given::Name(n)) if n == "on" => Ok(Self::On),
+            Ok(Given::Name(n)) if n == "off" => Ok(Self::Off),
+            Ok(Given::Name(n)) => Err(serde::de::Error::custom(format!(
+                "sensor.delay_consistent = {n:?}: must be \"auto\", \"on\", \"off\", true or false"
+            ))),
+            Err(_) => Err(serde::de::Error::custom(
+                "sensor.delay_consistent: must be \"auto\", \"on\", \"off\", true or false",
+            )),
+        }
+    }
+}
+
+impl SensorSection {
+    /// Whether the estimate is delay-consistent at the configured stage.
+    pub fn delay_consistent(&self) -> bool {
+        match self.delay_consistent {
+            DelayConsistent::On => true,
+            DelayConsistent::Off => false,
+            DelayConsistent::Auto => self.filter_stage() >= FilterStage::F3,
+        }
+    }
+
+    /// Cycles the tare waits, at a loop period of `dt_s`, for the stage to settle after the
+    /// arm comes to rest: 1.5 / cut-off (its step is within 0.1 % by about 0.95 / cut-off),
+    /// at least 50 (F1-F3 settle within a few ms; F6 needs 3 s).
+    pub fn tare_settle_cycles(&self, dt_s: f64) -> u32 {
+        let stage = self.filter_stage();
+        if stage == FilterStage::F0 {
+            return 50;
+        }
+        ((1.5 / stage.cutoff_hz() / dt_s).ceil() as u32).max(50)
+    }
+}
+
+named_enum!(
+    /// `[controller] feedforward`: what the model adds to the joints' PD.
+    Feedforward, "controller.feedforward", {
+    /// The PD alone (the thesis' lab).
+    None => "none",
+    /// The model's gravity torques.
+    Gravity => "gravity",
+    /// Gravity and the model's inertial and friction torques along the reference.
+    InverseDynamics => "inverse-dynamics",
+});
+
 named_enum!(
     /// `[scenario] kind`.
     ScenarioKind, "scenario.kind", {
@@ -298,6 +386,13 @@ named_enum!(
 });
 
 named_enum!(
+    /// `[[scenario.steps]] trajectory`: what a started mode follows.
+    StepTrajectory, "scenario.steps.trajectory", {
+    /// The thesis' bell move on joint 1 (eq. 4.2), from where the arm is.
+    Bell => "bell",
+});
+
+named_enum!(
     /// `[[scenario.steps]] gripper`: what the gripper does (`value`: the opening m, the
     /// grip force N).
     GripperAction, "scenario.steps.gripper", {
@@ -318,6 +413,9 @@ pub struct ScriptStep {
     pub at_s: f64,
     /// Start this mode (from ready).
     pub start: Option<ModeSetting>,
+    /// With `start`: the trajectory the mode follows; `"bell"`, the thesis' bell move on
+    /// joint 1 from where the arm is (eq. 4.2); absent, holding where it is.
+    pub trajectory: Option<StepTrajectory>,
     /// Stop the mode (back to ready, holding).
     #[serde(default)]
     pub stop: bool,
@@ -389,6 +487,7 @@ impl ScriptStep {
             (self.link.is_some(), "link", "push_n"),
             (self.point_m.is_some(), "point_m", "push_n"),
             (self.hold_s.is_some(), "hold_s", "push_n"),
+            (self.trajectory.is_some(), "trajectory", "start"),
             (self.value.is_some() && self.gripper.is_none(), "value", "set"),
             (self.axis.is_some(), "axis", "set"),
         ] {
@@ -550,6 +649,8 @@ pub struct ControllerSection {
     pub kp: PerJoint,
     /// PD derivative gain (N·m·s/rad).
     pub kd: PerJoint,
+    /// What the model adds to the PD.
+    pub feedforward: Feedforward,
     /// Admittance mass.
     pub mass: f64,
     /// Admittance stiffness.
@@ -596,6 +697,7 @@ impl Default for ControllerSection {
             mode: ModeSetting(Mode::CartesianAdmittance),
             kp: PerJoint::All(1500.0),
             kd: PerJoint::All(10.0),
+            feedforward: Feedforward::Gravity,
             mass: 0.5,
             stiffness: 3.0,
             damping_ratio: 1.0,
@@ -804,11 +906,19 @@ pub struct SensorSection {
     pub mounting_xyz: [f64; 3],
     /// Sensor frame orientation in the base frame, URDF roll-pitch-yaw (rad).
     pub mounting_rpy: [f64; 3],
+    /// Delay-consistent estimation: the model's wrench through the same stages as the
+    /// reading before the two are compared.
+    pub delay_consistent: DelayConsistent,
 }
 
 impl Default for SensorSection {
     fn default() -> Self {
-        Self { filter: FilterSetting(FilterStage::F2), mounting_xyz: [0.0; 3], mounting_rpy: [0.0; 3] }
+        Self {
+            filter: FilterSetting(FilterStage::F2),
+            mounting_xyz: [0.0; 3],
+            mounting_rpy: [0.0; 3],
+            delay_consistent: DelayConsistent::Auto,
+        }
     }
 }
 
@@ -964,6 +1074,88 @@ pub struct SimSection {
     pub current_m_s: [f64; 3],
     /// The simulated IMU of `base.kind = "imu"`.
     pub imu: SimImuKind,
+    /// Spring-like plane obstacles (at most [`kraken_hal::sim::world::MAX_ITEMS`]).
+    pub obstacles: Vec<ObstacleSection>,
+}
+
+/// `[[sim.obstacles]]`: a plane that pushes back on one point of the arm.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSection {
+    /// A point of the surface (base frame, m).
+    pub point_m: [f64; 3],
+    /// The surface's normal, into free space (base frame; normalised, not zero).
+    pub normal: [f64; 3],
+    /// Stiffness (N/m).
+    pub stiffness_n_m: f64,
+    /// Damping while in contact (N·s/m).
+    #[serde(default = "default_obstacle_damping")]
+    pub damping_n_s_m: f64,
+    /// The link whose point meets the surface (0-based; default the last).
+    #[serde(default)]
+    pub link: Option<usize>,
+    /// That point in the link's frame (m); default the tool's origin on the last link.
+    #[serde(default)]
+    pub link_point_m: Option<[f64; 3]>,
+}
+
+fn default_obstacle_damping() -> f64 {
+    0.5
+}
+
+impl ObstacleSection {
+    fn validate(&self, k: usize) -> Result<()> {
+        let key = |f: &str| format!("sim.obstacles[{k}].{f}");
+        let finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && x.abs() <= 100.0);
+        check_debug(finite(&self.point_m), &key("point_m"), self.point_m, "finite, within 100 m")?;
+        let n = nalgebra::Vector3::from(self.normal).norm();
+        check_debug(
+            finite(&self.normal) && n > 1e-6,
+            &key("normal"),
+            self.normal,
+            "a finite direction, not zero",
+        )?;
+        check(
+            self.stiffness_n_m.is_finite() && self.stiffness_n_m > 0.0 && self.stiffness_n_m <= 1e7,
+            &key("stiffness_n_m"),
+            self.stiffness_n_m,
+            "in (0, 1e7] N/m",
+        )?;
+        check(
+            self.damping_n_s_m.is_finite() && (0.0..=1e5).contains(&self.damping_n_s_m),
+            &key("damping_n_s_m"),
+            self.damping_n_s_m,
+            "in 0..=1e5 N·s/m",
+        )?;
+        if let Some(p) = &self.link_point_m {
+            check_debug(finite(p), &key("link_point_m"), p, "finite, within 100 m")?;
+        }
+        Ok(())
+    }
+
+    /// The simulated obstacle on an arm whose last link is `last` and whose tool sits at
+    /// `tool_point` on it; a link beyond the arm is refused.
+    pub fn obstacle(
+        &self,
+        k: usize,
+        last: usize,
+        tool_point: [f64; 3],
+    ) -> Result<kraken_hal::sim::world::Obstacle> {
+        let link = self.link.unwrap_or(last);
+        if link > last {
+            bail!("sim.obstacles[{k}].link = {link}: the arm's links are 0..={last}");
+        }
+        let point = self.link_point_m.unwrap_or(if link == last { tool_point } else { [0.0; 3] });
+        let normal = nalgebra::Vector3::from(self.normal).normalize();
+        Ok(kraken_hal::sim::world::Obstacle {
+            link,
+            point_link: point.into(),
+            normal_base: normal,
+            offset_m: normal.dot(&nalgebra::Vector3::from(self.point_m)),
+            stiffness: self.stiffness_n_m,
+            damping: self.damping_n_s_m,
+        })
+    }
 }
 
 impl Default for SimSection {
@@ -982,6 +1174,7 @@ impl Default for SimSection {
             roll_hz: 0.1,
             current_m_s: [0.0; 3],
             imu: SimImuKind::MemsDvl,
+            obstacles: Vec::new(),
         }
     }
 }
@@ -998,6 +1191,13 @@ impl SimSection {
     }
 
     fn validate_motion(&self) -> Result<()> {
+        let most = kraken_hal::sim::world::MAX_ITEMS;
+        if self.obstacles.len() > most {
+            bail!("sim.obstacles: {} given, the simulator holds at most {most}", self.obstacles.len());
+        }
+        for (k, o) in self.obstacles.iter().enumerate() {
+            o.validate(k)?;
+        }
         for (v, key, hi, range) in [
             (self.heave_m, "sim.heave_m", 2.0, "in 0..=2 m"),
             (self.heave_hz, "sim.heave_hz", 2.0, "in 0..=2 Hz"),
@@ -1604,6 +1804,58 @@ mod tests {
         }
         assert!(err("[sensor]\nfilter = \"F9\"").contains("sensor.filter"));
         assert!(err("[sensor]\nfiltre = \"F3\"").contains("filtre"));
+    }
+
+    /// The delay-consistent estimate is on from F3 by default (where it wins), forced by
+    /// "on" or "off"; the tare waits 1.5 / cut-off for the stage to settle.
+    #[test]
+    fn delay_consistency_and_the_tare_follow_the_stage() {
+        let at = |stage: &str, dc: &str| {
+            let c = Config::parse(&format!("[sensor]\nfilter = \"{stage}\"\n{dc}")).unwrap();
+            (c.sensor.delay_consistent(), c.sensor.tare_settle_cycles(0.002))
+        };
+        assert_eq!(at("F2", ""), (false, 50));
+        assert_eq!(at("F3", ""), (true, 50));
+        assert_eq!(at("F4", ""), (true, 96));
+        assert_eq!(at("F6", "delay_consistent = \"off\""), (false, 1536));
+        assert_eq!(at("F0", "delay_consistent = \"on\""), (true, 50));
+        assert_eq!(at("F4", "delay_consistent = false"), (false, 96));
+        assert_eq!(at("F1", "delay_consistent = true"), (true, 50));
+        assert!(err("[sensor]\ndelay_consistent = 1").contains("sensor.delay_consistent"));
+        assert!(err("[sensor]\ndelay_consistent = \"maybe\"").contains("\"auto\""));
+    }
+
+    /// The feed-forward by name; obstacles checked key by key, at most four.
+    #[test]
+    fn feedforward_and_obstacles_are_checked() {
+        assert_eq!(Config::parse("").unwrap().controller.feedforward, Feedforward::Gravity);
+        let c = Config::parse("[controller]\nfeedforward = \"inverse-dynamics\"").unwrap();
+        assert_eq!(c.controller.feedforward, Feedforward::InverseDynamics);
+        assert!(err("[controller]\nfeedforward = \"all\"").contains("controller.feedforward"));
+        let wall =
+            "[[sim.obstacles]]\npoint_m = [0.0, 0.5, 0.0]\nnormal = [0.0, -2.0, 0.0]\nstiffness_n_m = 10.0\n";
+        let c = Config::parse(wall).unwrap();
+        let o = c.sim.obstacles[0].obstacle(0, 1, [0.0; 3]).unwrap();
+        assert_eq!((o.link, o.stiffness, o.damping), (1, 10.0, 0.5));
+        assert!((o.normal_base - nalgebra::Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12);
+        assert!((o.offset_m + 0.5).abs() < 1e-12, "the plane through point_m: {}", o.offset_m);
+        assert!(c.sim.obstacles[0].obstacle(0, 0, [0.0; 3]).is_ok());
+        let beyond = Config::parse(&format!("{wall}link = 5\n")).unwrap();
+        assert!(
+            format!("{:#}", beyond.sim.obstacles[0].obstacle(0, 1, [0.0; 3]).unwrap_err())
+                .contains("link = 5")
+        );
+        for (bad, key) in [
+            ("normal = [0.0, 0.0, 0.0]", "normal = [0.0, -2.0, 0.0]"),
+            ("stiffness_n_m = -1.0", "stiffness_n_m = 10.0"),
+            ("point_m = [0.0, nan, 0.0]", "point_m = [0.0, 0.5, 0.0]"),
+        ] {
+            let e = err(&wall.replace(key, bad));
+            let field = bad.split(' ').next().unwrap();
+            assert!(e.contains(&format!("sim.obstacles[0].{field}")), "{bad}: {e}");
+        }
+        assert!(err(&wall.repeat(5)).contains("at most 4"));
+        assert!(err(&format!("{wall}depth = 1.0\n")).contains("depth"));
     }
 
     /// Every stage by its name, lower case too; anything else refused naming the key, the

@@ -1,7 +1,7 @@
 //! Wiring: the model, the devices (simulated arm or JR3 + Q8), the controller, telemetry,
 //! operator commands and the log, around the periodic loop.
 
-use crate::config::{Backend, BaseKind, Config, GripperKind, PerJoint, ScenarioKind, pose_of};
+use crate::config::{Backend, BaseKind, Config, Feedforward, GripperKind, PerJoint, ScenarioKind, pose_of};
 use crate::lock;
 use crate::rt::{self, Histogram, Periodic, RtStatus};
 use crate::scenario::{Action, Scenario};
@@ -11,6 +11,7 @@ use kraken_control::cartesian::AxisSelection;
 use kraken_control::contact::LocatorConfig;
 use kraken_control::cycle::ImpedanceParams;
 use kraken_control::gripper::{GripperConfig, GripperGoal, GripperLaw};
+use kraken_control::trajectory::Trajectory;
 use kraken_control::{
     CartesianAxes, Command, Controller, ControllerConfig, CycleSample, Fault, InteractionPoint, Mode,
     Payload, Phase,
@@ -271,6 +272,10 @@ pub(crate) fn controller_config<const N: usize>(
     let kd = c.kd.resolve(chain.dof(), "controller.kd")?;
     cc.kp = core::array::from_fn(|i| kp[i]);
     cc.kd = core::array::from_fn(|i| kd[i]);
+    cc.gravity_compensation = c.feedforward != Feedforward::None;
+    cc.inertia_feedforward = c.feedforward == Feedforward::InverseDynamics;
+    cc.sensor_filter_replica = cfg.sensor.delay_consistent().then(|| cfg.sensor.filter_stage());
+    cc.tare_settle_cycles = cfg.sensor.tare_settle_cycles(cc.dt_s);
     let axis = AxisParams { mass: c.mass, stiffness: c.stiffness, damping_ratio: c.damping_ratio };
     cc.cartesian = axis;
     cc.joint = axis;
@@ -440,6 +445,8 @@ fn run_n<const N: usize>(
             let instance = &cfg.telemetry.instance;
             let _lock = lock::take(&lock_dir(cfg), &format!("sim-{instance}"), "telemetry.instance")?;
             let truth = sim_encoder_truth::<N>(cfg, chain.dof())?;
+            let (last_link, tool_point): (usize, [f64; 3]) =
+                (chain.dof().saturating_sub(1), chain.tool().translation.vector.into());
             let mut sim_cfg = SimConfig::new(chain);
             for (m, d) in sim_cfg.motors.iter_mut().zip(&drives) {
                 m.drive = *d;
@@ -455,6 +462,9 @@ fn run_n<const N: usize>(
             sim_cfg.watchdog_timeout_s = watchdog_s(cfg);
             sim_cfg.world.base = cfg.sim.base_profile();
             sim_cfg.world.current = Vec3::from(cfg.sim.current_m_s);
+            for (k, o) in cfg.sim.obstacles.iter().enumerate() {
+                sim_cfg.world.obstacles[k] = Some(o.obstacle(k, last_link, tool_point)?);
+            }
             let sim = RefCell::new(SimArm::new(sim_cfg));
             let mut imu =
                 (cfg.base.kind == BaseKind::Imu).then(|| SimArm::imu(&sim, cfg.sim.imu.model(cfg.sim.seed)));
@@ -568,7 +578,12 @@ fn script_scenario<const N: usize>(cfg: &Config, soft: &Chain<N>) -> Result<Scen
     for (i, step) in cfg.scenario.steps.iter().enumerate() {
         let key = |name: &str| format!("scenario.steps[{}].{name}", i + 1);
         let action = if let Some(mode) = &step.start {
-            Action::Command(Command::Start { mode: mode.0, trajectory: None })
+            let trajectory = step.trajectory.map(|t| match t {
+                crate::config::StepTrajectory::Bell => {
+                    Trajectory::Bell(crate::scenario::thesis_bell::<N>(soft.joints()[0].limits.velocity))
+                }
+            });
+            Action::Command(Command::Start { mode: mode.0, trajectory })
         } else if step.stop {
             Action::Command(Command::Stop)
         } else if step.tare {
@@ -1693,7 +1708,7 @@ mod tests {
         )
         .unwrap();
         let mut s = script_scenario::<2>(&cfg, &chain).unwrap();
-        assert_eq!(s.length_s(), Some(3.0));
+        assert_eq!(s.length_s(), Some(3.0 + 10.0), "the end, and time for the tare");
         assert_eq!(s.next_due(Phase::Ready, 0.0, &[0.0; 2]), None);
         assert_eq!(
             s.next_due(Phase::Ready, 0.6, &[0.0; 2]),

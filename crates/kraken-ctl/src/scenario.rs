@@ -58,7 +58,7 @@ fn move_time(distance: f64) -> f64 {
 /// the lab arm (6.3 rad/s, the FHA-8C's 60 rpm). A slower joint (the 7-joint arm's shoulder)
 /// gets the same width and centre with the steepness `b` lowered until it does: the peak
 /// speed of `1 / (1 + u^(2b))` is close to `b / 2` per unit of `u`.
-fn thesis_bell<const N: usize>(joint1_speed: f64) -> Bell<N> {
+pub(crate) fn thesis_bell<const N: usize>(joint1_speed: f64) -> Bell<N> {
     let mut bell = Bell::thesis([0.0; N]);
     while bell.b > 1 && peak_speed(&bell) > 0.8 * joint1_speed {
         bell.b -= 1;
@@ -206,9 +206,13 @@ impl<const N: usize> Scenario<N> {
         ]
     }
 
-    /// Seconds from the start of the run to its end (at most), if the timeline ends.
+    /// Seconds from the start of the run to its end (at most), if the timeline ends: the
+    /// timeline counts from the tare's end, so the tare's time is allowed for (a slow JR3
+    /// stage makes the tare wait: 3 s at F6).
     pub(crate) fn length_s(&self) -> Option<f64> {
-        self.bound_s.or_else(|| self.steps.iter().find(|(_, a)| matches!(a, Action::End)).map(|(t, _)| *t))
+        self.bound_s.or_else(|| {
+            self.steps.iter().find(|(_, a)| matches!(a, Action::End)).map(|(t, _)| t + TARE_ALLOWANCE_S)
+        })
     }
 
     /// The next action due at controller time `t`, if any (call until `None`; no
