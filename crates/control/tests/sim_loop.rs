@@ -147,20 +147,25 @@ fn admittance_step_has_the_commanded_dynamics() {
     }
 }
 
+/// A quicker bell than the thesis' on joint 1 (out by pi/2 and back within 4 s), link 2
+/// horizontal.
+fn quick_bell() -> Trajectory<2> {
+    Trajectory::Bell(Bell {
+        base: HORIZONTAL,
+        amplitude: [core::f64::consts::FRAC_PI_2, 0.0],
+        a_s: 1.0,
+        b: 4,
+        c_s: 2.0,
+    })
+}
+
 /// Free motion along the thesis' bell move: the raw sensor swings with the arm's inertia,
 /// the estimated external force stays near zero.
 #[test]
 fn free_motion_leaves_the_external_force_near_zero() {
     let mut rig = Rig::new(lab_sim(), ControllerConfig::lab());
     rig.ready();
-    let traj = Trajectory::Bell(Bell {
-        base: HORIZONTAL,
-        amplitude: [core::f64::consts::FRAC_PI_2, 0.0],
-        a_s: 1.0,
-        b: 4,
-        c_s: 2.0,
-    });
-    rig.ctrl.command(Command::Start { mode: Mode::Position, trajectory: Some(traj) }).unwrap();
+    rig.ctrl.command(Command::Start { mode: Mode::Position, trajectory: Some(quick_bell()) }).unwrap();
     let (mut raw_lo, mut raw_hi) = ([f64::MAX; 2], [f64::MIN; 2]);
     let (mut sq, mut n) = (0.0, 0);
     rig.run(6.0, |s, _| {
@@ -192,14 +197,7 @@ fn the_delay_consistent_estimate_removes_a_slow_stages_lag() {
         let mut rig = Rig::new(lab_sim(), cfg);
         rig.stage = FilterStage::F4;
         rig.ready();
-        let traj = Trajectory::Bell(Bell {
-            base: HORIZONTAL,
-            amplitude: [core::f64::consts::FRAC_PI_2, 0.0],
-            a_s: 1.0,
-            b: 4,
-            c_s: 2.0,
-        });
-        rig.ctrl.command(Command::Start { mode: Mode::Position, trajectory: Some(traj) }).unwrap();
+        rig.ctrl.command(Command::Start { mode: Mode::Position, trajectory: Some(quick_bell()) }).unwrap();
         let (mut sq, mut n) = (0.0, 0);
         rig.run(5.0, |s, _| {
             sq += s.tool_force.iter().map(|f| f * f).sum::<f64>();

@@ -125,6 +125,18 @@ pub(crate) struct Panel {
     pub lines: Vec<Line>,
 }
 
+impl Panel {
+    /// A panel titled `title` with these axis labels (units in brackets).
+    pub(crate) fn new(title: &str, x_label: &str, y_label: &str, lines: Vec<Line>) -> Self {
+        Self { title: title.to_owned(), x_label: x_label.to_owned(), y_label: y_label.to_owned(), lines }
+    }
+
+    /// A panel over time in seconds.
+    pub(crate) fn over_time(title: &str, y_label: &str, lines: Vec<Line>) -> Self {
+        Self::new(title, "t [s]", y_label, lines)
+    }
+}
+
 /// Draw `panels` into the PNG `path` in a grid of `columns`, 800 x 360 px per panel, under
 /// `title`; each panel's ranges fit its curves.
 ///

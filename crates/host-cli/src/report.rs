@@ -479,30 +479,10 @@ fn pd_tracking(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> {
         &out.join(name),
         "PD tracking of the thesis' Fourier trajectory (joint 1; link 2 horizontal)",
         &[
-            Panel {
-                title: "joint 1: reference and measured".into(),
-                x_label: "t [s]".into(),
-                y_label: "q1 [rad]".into(),
-                lines: track,
-            },
-            Panel {
-                title: "zoom on the highest peak".into(),
-                x_label: "t [s]".into(),
-                y_label: "q1 [rad]".into(),
-                lines: zoom,
-            },
-            Panel {
-                title: "joint 1 error q_ref - q".into(),
-                x_label: "t [s]".into(),
-                y_label: "e1 [mrad]".into(),
-                lines: err1,
-            },
-            Panel {
-                title: "joint 2 error q_ref - q (held horizontal)".into(),
-                x_label: "t [s]".into(),
-                y_label: "e2 [mrad]".into(),
-                lines: err2,
-            },
+            Panel::over_time("joint 1: reference and measured", "q1 [rad]", track),
+            Panel::over_time("zoom on the highest peak", "q1 [rad]", zoom),
+            Panel::over_time("joint 1 error q_ref - q", "e1 [mrad]", err1),
+            Panel::over_time("joint 2 error q_ref - q (held horizontal)", "e2 [mrad]", err2),
         ],
         2,
     )?;
@@ -673,26 +653,15 @@ fn joint_admittance(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<
         }
     }
     let mut panels = vec![
-        Panel {
-            title: "joint 1 displacement from the reference".into(),
-            x_label: "t [s]".into(),
-            y_label: "q1 - q_ref [rad]".into(),
-            lines: disp,
-        },
-        Panel {
-            title: "external torque about joint 1".into(),
-            x_label: "t [s]".into(),
-            y_label: "tau_ext [N·m]".into(),
-            lines: force,
-        },
+        Panel::over_time("joint 1 displacement from the reference", "q1 - q_ref [rad]", disp),
+        Panel::over_time("external torque about joint 1", "tau_ext [N·m]", force),
     ];
     if !xi_panel.is_empty() {
-        panels.push(Panel {
-            title: "damping ratio, K=1 M=0.5: xi = 1 against 0.707".into(),
-            x_label: "t [s]".into(),
-            y_label: "q1 - q_ref [rad]".into(),
-            lines: xi_panel,
-        });
+        panels.push(Panel::over_time(
+            "damping ratio, K=1 M=0.5: xi = 1 against 0.707",
+            "q1 - q_ref [rad]",
+            xi_panel,
+        ));
     }
     let adm_key = format!(
         "settled within {:.1} % of tau/K{}",
@@ -726,25 +695,62 @@ fn joint_admittance(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<
     Ok(())
 }
 
-/// The equilibrium of a joint-1 admittance `K (q - q_ref) = tau_wall(q)` against the
-/// obstacle `wall` (a plane through `point` with `normal` into free space, `k_w` N/m on the
-/// tool), joint 2 at `q2`: `(q, tau)` by bisection between the contact and the reference.
+/// A plane obstacle of a log's configuration, its first `[[sim.obstacles]]`: a point of
+/// its surface, its normal into free space, its stiffness (N/m).
+struct Wall {
+    point: Vec3,
+    normal: Vec3,
+    stiffness: f64,
+}
+
+impl Wall {
+    fn of(config: &toml::Table) -> Result<Self> {
+        let wall = config
+            .get("sim")
+            .and_then(|s| s.get("obstacles"))
+            .and_then(|o| o.as_array())
+            .and_then(|a| a.first())
+            .and_then(|o| o.as_table())
+            .ok_or_else(|| anyhow!("the scenario has no [[sim.obstacles]]"))?;
+        Ok(Self {
+            point: vec3(wall.get("point_m")).ok_or_else(|| anyhow!("sim.obstacles.point_m"))?,
+            normal: vec3(wall.get("normal")).ok_or_else(|| anyhow!("sim.obstacles.normal"))?.normalize(),
+            stiffness: wall
+                .get("stiffness_n_m")
+                .and_then(num)
+                .ok_or_else(|| anyhow!("sim.obstacles.stiffness_n_m"))?,
+        })
+    }
+
+    /// The torque about joint 1 of the wall's push on the tool, joint 2 at `q2`.
+    fn torque(&self, q: f64, q2: f64) -> f64 {
+        let depth = self.normal.dot(&(self.point - tool([q, q2]))).max(0.0);
+        torque_z([q, q2], &(self.normal * (self.stiffness * depth)))
+    }
+
+    /// Joint 1 where the tool meets the surface, between `free` (outside) and `inside`.
+    fn contact(&self, free: f64, inside: f64, q2: f64) -> f64 {
+        let (mut lo, mut hi) = (free, inside);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if self.normal.dot(&(self.point - tool([mid, q2]))) > 0.0 { hi = mid } else { lo = mid }
+        }
+        hi
+    }
+}
+
+/// The controller's spring and the wall in series: joint 1 where `spring(q) + wall(q) +
+/// bias = 0` (the spring's torque about joint 1 towards the reference `q_ref`, the wall's,
+/// and a constant such as a friction torque), by bisection between the free side and the
+/// reference: `(q, the wall's torque)`.
 fn series_equilibrium(
     q_ref: f64,
     q2: f64,
-    k: f64,
-    point: &Vec3,
-    normal: &Vec3,
-    k_w: f64,
+    spring: impl Fn(f64) -> f64,
+    wall: &Wall,
+    bias: f64,
 ) -> Option<(f64, f64)> {
-    let n = normal.normalize();
-    let wall = |q: f64| {
-        let p = tool([q, q2]);
-        let depth = n.dot(&(point - p)).max(0.0);
-        torque_z([q, q2], &(n * (k_w * depth)))
-    };
-    let f = |q: f64| k * (q - q_ref) - wall(q);
-    // From the free side (f < 0 before contact, the reference beyond it) to the reference.
+    let f = |q: f64| spring(q) + wall.torque(q, q2) + bias;
     let (mut lo, mut hi) = (q_ref - 1.5, q_ref);
     if f(lo).signum() == f(hi).signum() {
         return None;
@@ -754,7 +760,7 @@ fn series_equilibrium(
         if f(mid).signum() == f(lo).signum() { lo = mid } else { hi = mid }
     }
     let q = 0.5 * (lo + hi);
-    Some((q, wall(q)))
+    Some((q, wall.torque(q, q2)))
 }
 
 /// Fig. 4.19-4.22: the bell move into a spring-like obstacle under joint admittance.
@@ -777,23 +783,12 @@ fn obstacle(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> {
         let q0 = s[0].q_cmd[0];
         // The bell is flat within 1e-3 of its top for a few seconds around its centre.
         let plateau: Vec<usize> = (0..s.len()).filter(|&i| (t[i] - 15.0).abs() < 1.0).collect();
-        let wall = r
-            .config
-            .get("sim")
-            .and_then(|s| s.get("obstacles"))
-            .and_then(|o| o.as_array())
-            .and_then(|a| a.first())
-            .and_then(|o| o.as_table())
-            .ok_or_else(|| anyhow!("obstacle_bell.toml has no [[sim.obstacles]]"))?;
-        let point = vec3(wall.get("point_m")).ok_or_else(|| anyhow!("sim.obstacles.point_m"))?;
-        let normal = vec3(wall.get("normal")).ok_or_else(|| anyhow!("sim.obstacles.normal"))?;
-        let k_w =
-            wall.get("stiffness_n_m").and_then(num).ok_or_else(|| anyhow!("sim.obstacles.stiffness_n_m"))?;
+        let wall = Wall::of(&r.config)?;
         let q_ref = q0 + core::f64::consts::FRAC_PI_2;
         let q2 = s[0].q[1];
         let measured_tau = mean(plateau.iter().map(|&i| s[i].wrench_ext[5]));
         let measured_q = mean(plateau.iter().map(|&i| s[i].q[0]));
-        let (pq, ptau) = series_equilibrium(q_ref, q2, *k, &point, &normal, k_w)
+        let (pq, ptau) = series_equilibrium(q_ref, q2, |q| k * (q_ref - q), &wall, 0.0)
             .ok_or_else(|| anyhow!("the obstacle does not meet the bell's reference"))?;
         worst = worst.max((measured_tau / ptau - 1.0).abs());
         let _ = writeln!(
@@ -814,15 +809,8 @@ fn obstacle(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> {
             tau.push(Line::reference(format!("K={k}: spring in series"), vec![(13.0, ptau), (17.0, ptau)]));
         }
         if k_idx == 0 {
-            // Where the tool meets the surface, on joint 1.
-            let mut lo = q0;
-            let mut hi = q_ref;
-            let inside = |q: f64| normal.normalize().dot(&(point - tool([q, q2]))) > 0.0;
-            for _ in 0..60 {
-                let mid = 0.5 * (lo + hi);
-                if inside(mid) { hi = mid } else { lo = mid }
-            }
-            pos.push(Line::reference("the obstacle's surface", vec![(11.0, hi), (19.0, hi)]));
+            let surface = wall.contact(q0, q_ref, q2);
+            pos.push(Line::reference("the obstacle's surface", vec![(11.0, surface), (19.0, surface)]));
         }
     }
     let obs_key = format!(
@@ -834,18 +822,12 @@ fn obstacle(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> {
         &out.join(name),
         "The bell move into a spring-like obstacle under joint admittance",
         &[
-            Panel {
-                title: "joint 1".into(),
-                x_label: "t [s]".into(),
-                y_label: "q1 [rad]".into(),
-                lines: pos,
-            },
-            Panel {
-                title: "contact torque about joint 1 (estimated from the base sensor)".into(),
-                x_label: "t [s]".into(),
-                y_label: "tau_ext [N·m]".into(),
-                lines: tau,
-            },
+            Panel::over_time("joint 1", "q1 [rad]", pos),
+            Panel::over_time(
+                "contact torque about joint 1 (estimated from the base sensor)",
+                "tau_ext [N·m]",
+                tau,
+            ),
         ],
         1,
     )?;
@@ -951,21 +933,67 @@ fn impedance(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> {
             )
         });
     }
+    // The bell move into the stiff obstacle under impedance: the impedance spring (at the
+    // tool, towards the bell's top) and the obstacle in series, anywhere within joint 1's
+    // Coulomb friction of that balance.
+    let k_imp = 300.0;
+    let r =
+        runner.run("impedance_obstacle.toml", "impedance_obstacle", "impedance into the obstacle", &[])?;
+    let (s, t0) = r.running(0)?;
+    let wall = Wall::of(&r.config)?;
+    let t: Vec<f64> = s.iter().map(|x| secs(x) - t0).collect();
+    let (q0, q2) = (s[0].q_cmd[0], s[0].q[1]);
+    let q_ref = q0 + core::f64::consts::FRAC_PI_2;
+    let spring = |q: f64| torque_z([q, q2], &((tool([q_ref, q2]) - tool([q, q2])) * k_imp));
+    let fc = chain.joints()[0].friction.coulomb;
+    let solve = |bias: f64| {
+        series_equilibrium(q_ref, q2, spring, &wall, bias)
+            .map(|(_, tau)| tau)
+            .ok_or_else(|| anyhow!("the obstacle does not meet the bell's reference"))
+    };
+    let (ptau, lo, hi) = (solve(0.0)?, solve(fc)?, solve(-fc)?);
+    let (lo, hi) = (lo.min(hi), lo.max(hi));
+    let plateau = || (0..s.len()).filter(|&i| (t[i] - 15.0).abs() < 1.0);
+    let measured = mean(plateau().map(|i| s[i].wrench_ext[5]));
+    let _ = write!(
+        table,
+        "\nThe bell move into the obstacle (`examples/report/impedance_obstacle.toml`, the obstacle \
+         {:.0} N/m): the contact torque about joint 1 at the bell's top, the springs in series, and \
+         the band joint 1's Coulomb friction ({fc} N·m) leaves around that balance.\n\n\
+         | run | contact torque | springs in series | band from | band to |\n|---|---|---|---|---|\n\
+         | into the obstacle, K={k_imp} N/m | {measured:.3} N·m | {ptau:.3} N·m | {lo:.3} N·m | {hi:.3} N·m |\n",
+        wall.stiffness
+    );
+    let contact = vec![
+        Line::run(
+            0,
+            "estimated from the base sensor",
+            thin(t.iter().copied().zip(s.iter().map(|x| x.wrench_ext[5])).collect(), 3000),
+        ),
+        Line::reference("springs in series", vec![(13.0, ptau), (17.0, ptau)]),
+        Line::reference(
+            "within the friction",
+            vec![(13.0, lo), (17.0, lo), (17.0, hi), (13.0, hi), (13.0, lo)],
+        ),
+    ];
     let imp_key = format!(
-        "stable; the deflection at {} N/m short of F/K by {}, within the drives' friction",
+        "stable; the deflection at {} N/m short of F/K by {}, within the drives' friction; into the \
+         obstacle {measured:.2} N·m against {ptau:.2} N·m for the springs in series (friction band {lo:.2} to {hi:.2})",
         stiffness.iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", "),
         imp.join(", ")
     );
     let name = "impedance.png";
     figure(
         &out.join(name),
-        "Cartesian impedance: a push at the tool",
-        &[Panel {
-            title: "tool displacement along the push".into(),
-            x_label: "t [s]".into(),
-            y_label: "d [mm]".into(),
-            lines,
-        }],
+        "Cartesian impedance: a push, and the bell into a stiff obstacle",
+        &[
+            Panel::over_time("tool displacement along the push", "d [mm]", lines),
+            Panel::over_time(
+                "the bell into the obstacle: contact torque about joint 1",
+                "tau_ext [N·m]",
+                contact,
+            ),
+        ],
         1,
     )?;
     page.sections.push(Section {
@@ -973,7 +1001,8 @@ fn impedance(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> {
         figure: name.into(),
         thesis: "The thesis' impedance controller did not work: it was never shown stable on the arm.".into(),
         body: format!(
-            "`examples/report/impedance_push.toml`; variation `controller.impedance_stiffness`. \
+            "`examples/report/impedance_push.toml`; variation `controller.impedance_stiffness`; and \
+             `examples/report/impedance_obstacle.toml`, the obstacle experiment under impedance. \
              Why the thesis' version failed and this one holds: its law took the commanded motion \
              for the measured one and had no model of the drives (torque to volts), so the torque \
              it asked for was not the torque the joints got; here the law closes on the measured \
@@ -1044,23 +1073,13 @@ fn filter_study(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> 
         plain.push((k as f64, free[0].0.log10()));
         matched.push((k as f64, free[1].0.log10()));
         let m_min = lightest_stable(runner, stage)?;
-        masses.push(format!(
-            "{stage} {}{:.2}",
-            if m_min.1 {
-                "<="
-            } else if m_min.2 {
-                ">"
-            } else {
-                ""
-            },
-            m_min.0
-        ));
-        if !m_min.2 {
-            lightest.push((k as f64, m_min.0.log10()));
+        masses.push(format!("{stage} {m_min}"));
+        if let Lightest::At(m) = m_min {
+            lightest.push((k as f64, m.log10()));
         }
         let _ = writeln!(
             table,
-            "| {stage} | {} | {:.1} % | {:.2} s | {:.4} N | {:.4} N | {:.3} N | {:.3} N | {}{:.3} kg·m² |",
+            "| {stage} | {} | {:.1} % | {:.2} s | {:.4} N | {:.4} N | {:.3} N | {:.3} N | {m_min} kg·m² |",
             CUTOFF[k],
             100.0 * overshoot,
             settle,
@@ -1068,14 +1087,6 @@ fn filter_study(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> 
             free[1].0,
             free[0].1,
             free[1].1,
-            if m_min.1 {
-                "<= "
-            } else if m_min.2 {
-                "unstable at "
-            } else {
-                ""
-            },
-            m_min.0
         );
     }
     let filter_key = format!(
@@ -1088,27 +1099,22 @@ fn filter_study(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> 
         &out.join(name),
         "JR3 filter stages F0-F6 in the loop",
         &[
-            Panel {
-                title: "joint admittance step, K=3 M=0.5".into(),
-                x_label: "t [s]".into(),
-                y_label: "q1 - q_ref [rad]".into(),
-                lines: steps,
-            },
-            Panel {
-                title: "free motion (the bell move): estimated force rms".into(),
-                x_label: "stage k (Fk)".into(),
-                y_label: "log10 of |F| rms [N]".into(),
-                lines: vec![
+            Panel::over_time("joint admittance step, K=3 M=0.5", "q1 - q_ref [rad]", steps),
+            Panel::new(
+                "free motion (the bell move): estimated force rms",
+                "stage k (Fk)",
+                "log10 of |F| rms [N]",
+                vec![
                     Line::run(0, "model subtracted as it is", plain),
                     Line::run(1, "delay-consistent", matched),
                 ],
-            },
-            Panel {
-                title: "smallest virtual mass stable at K = 3".into(),
-                x_label: "stage k (Fk)".into(),
-                y_label: "log10 of M [kg·m²]".into(),
-                lines: vec![Line::run(2, "bisection on kraken-ctl runs", lightest)],
-            },
+            ),
+            Panel::new(
+                "smallest virtual mass stable at K = 3",
+                "stage k (Fk)",
+                "log10 of M [kg·m²]",
+                vec![Line::run(2, "bisection on kraken-ctl runs", lightest)],
+            ),
         ],
         1,
     )?;
@@ -1137,12 +1143,32 @@ fn filter_study(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> 
     Ok(())
 }
 
+/// The lightest stable virtual mass of a stage (kg·m²).
+#[derive(Clone, Copy, Debug)]
+enum Lightest {
+    /// Even the configuration's floor is stable.
+    Floor(f64),
+    /// Found by bisection.
+    At(f64),
+    /// Not even the heaviest tried is.
+    Above(f64),
+}
+
+impl std::fmt::Display for Lightest {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Floor(m) => write!(f, "<= {m:.3}"),
+            Self::At(m) => write!(f, "{m:.3}"),
+            Self::Above(m) => write!(f, "unstable at {m:.3}"),
+        }
+    }
+}
+
 /// The smallest `controller.mass` (kg·m²) for which the bell move into the stiff obstacle
 /// of `contact_stability.toml` under joint admittance at K = 3 through `stage` is stable
 /// (no fault, and no oscillation over the bell's top: joint 1 within 20 mrad of its
-/// least-squares parabola over 15.5-17.5 s), by bisection on a log scale in [0.01, 50]: `(M, floor, above)`, `floor`
-/// when even 0.01 is, `above` when not even 50 is.
-fn lightest_stable(runner: &mut Runner, stage: &str) -> Result<(f64, bool, bool)> {
+/// least-squares parabola over 15.5-17.5 s), by bisection on a log scale in [0.01, 50].
+fn lightest_stable(runner: &mut Runner, stage: &str) -> Result<Lightest> {
     let stable = |runner: &mut Runner, m: f64| -> Result<bool> {
         let overrides = [
             ("sensor.filter", toml::Value::String(stage.to_owned())),
@@ -1162,15 +1188,15 @@ fn lightest_stable(runner: &mut Runner, stage: &str) -> Result<(f64, bool, bool)
     };
     let (mut lo, mut hi) = (0.01f64, 50.0f64);
     if stable(runner, lo)? {
-        return Ok((lo, true, false));
+        return Ok(Lightest::Floor(lo));
     }
     if !stable(runner, hi)? {
-        return Ok((hi, false, true));
+        return Ok(Lightest::Above(hi));
     }
     let iterations = if runner.quick { 1 } else { 8 };
     for _ in 0..iterations {
         let mid = (lo * hi).sqrt();
         if stable(runner, mid)? { hi = mid } else { lo = mid }
     }
-    Ok((hi, false, false))
+    Ok(Lightest::At(hi))
 }
