@@ -160,6 +160,9 @@
 //! rate_hz = 500.0
 //! realtime = true               # try SCHED_FIFO + mlockall, warn and go on if refused
 //! cpu = 1                       # optional pinning
+//! wake = "sleep"                # sleep | hybrid: sleep until spin_us before each deadline,
+//! spin_us = 450.0               # then spin on the clock (on time, spin_us of CPU per period;
+//!                               # docs/realtime.md)
 //! ```
 
 use anyhow::{Context, Result, bail};
@@ -1458,13 +1461,35 @@ pub struct LoopConfig {
     pub priority: i32,
     /// CPU to pin the loop to.
     pub cpu: Option<usize>,
+    /// How the loop waits for its deadline.
+    pub wake: WakeKind,
+    /// Hybrid wake: how long before the deadline the loop stops sleeping and spins (us).
+    pub spin_us: f64,
 }
 
 impl Default for LoopConfig {
     fn default() -> Self {
-        Self { rate_hz: 500.0, realtime: true, priority: 50, cpu: None }
+        Self {
+            rate_hz: 500.0,
+            realtime: true,
+            priority: 50,
+            cpu: None,
+            wake: WakeKind::Sleep,
+            spin_us: 450.0,
+        }
     }
 }
+
+named_enum!(
+    /// `[loop] wake`: how the loop waits for each deadline.
+    WakeKind, "loop.wake", {
+    /// Sleep until the deadline (clock_nanosleep): no CPU while waiting, the host's
+    /// wake-up latency in the tail.
+    Sleep => "sleep",
+    /// Sleep until `spin_us` before the deadline, then spin on the clock: on time, at the
+    /// CPU cost of the spin (`spin_us` per period).
+    Hybrid => "hybrid",
+});
 
 /// `[telemetry]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -1732,7 +1757,19 @@ impl LoopConfig {
             self.rate_hz,
             "in 10..=4000",
         )?;
-        check((1..=99).contains(&self.priority), "loop.priority", self.priority, "in 1..=99")
+        check((1..=99).contains(&self.priority), "loop.priority", self.priority, "in 1..=99")?;
+        let period_us = 1e6 / self.rate_hz;
+        check(
+            self.spin_us.is_finite() && self.spin_us > 0.0 && self.spin_us < period_us,
+            "loop.spin_us",
+            self.spin_us,
+            &format!("more than 0 and less than the period ({period_us:.0} us)"),
+        )
+    }
+
+    /// The spin window of a hybrid wake, `None` when the loop sleeps.
+    pub fn spin(&self) -> Option<std::time::Duration> {
+        (self.wake == WakeKind::Hybrid).then(|| std::time::Duration::from_secs_f64(self.spin_us * 1e-6))
     }
 }
 
@@ -1804,6 +1841,23 @@ mod tests {
         }
         assert!(err("[sensor]\nfilter = \"F9\"").contains("sensor.filter"));
         assert!(err("[sensor]\nfiltre = \"F3\"").contains("filtre"));
+    }
+
+    /// The wake mode by name; the spin window within the period.
+    #[test]
+    fn the_wake_mode_and_its_spin_are_checked() {
+        let c = Config::parse("").unwrap();
+        assert_eq!((c.rt.wake, c.rt.spin()), (WakeKind::Sleep, None));
+        let c = Config::parse("[loop]\nwake = \"hybrid\"\nspin_us = 300.0").unwrap();
+        assert_eq!(c.rt.spin(), Some(std::time::Duration::from_micros(300)));
+        assert!(err("[loop]\nwake = \"spin\"").contains("loop.wake"));
+        for bad in ["0.0", "-5.0", "2000.0", "nan"] {
+            assert!(
+                err(&format!("[loop]\nwake = \"hybrid\"\nspin_us = {bad}")).contains("loop.spin_us"),
+                "{bad}"
+            );
+        }
+        assert!(err("[loop]\nrate_hz = 1000.0\nspin_us = 1500.0").contains("less than the period (1000 us)"));
     }
 
     /// The delay-consistent estimate is on from F3 by default (where it wins), forced by

@@ -12,12 +12,19 @@ pub(crate) fn now_ns() -> u64 {
 }
 
 /// A periodic timer with absolute deadlines: no drift, missed periods skipped and counted.
+///
+/// It sleeps until each deadline, or (hybrid, [`Periodic::with_spin`]) until `spin` before
+/// it and then spins on the clock: a sleeping thread wakes when the kernel (in a virtual
+/// machine, the hypervisor) gets round to it, hundreds of microseconds late at the tail; a
+/// spinning one is already running at the deadline, at the price of the spin's CPU time.
 #[derive(Debug)]
 pub(crate) struct Periodic {
     period_ns: u64,
     next_ns: u64,
     last_wake_ns: u64,
     overruns: u32,
+    spin_ns: Option<u64>,
+    spun_ns: u64,
 }
 
 /// What one wake-up was like.
@@ -38,16 +45,45 @@ impl Periodic {
     pub(crate) fn new(period: Duration) -> Self {
         let period_ns = period.as_nanos() as u64;
         let now = now_ns();
-        Self { period_ns, next_ns: now + period_ns, last_wake_ns: now, overruns: 0 }
+        Self {
+            period_ns,
+            next_ns: now + period_ns,
+            last_wake_ns: now,
+            overruns: 0,
+            spin_ns: None,
+            spun_ns: 0,
+        }
     }
 
-    /// Sleep until the next deadline (returns at once when already past it).
+    /// Hybrid wake: sleep until `spin` before each deadline, then spin on the clock.
+    pub(crate) fn with_spin(mut self, spin: Duration) -> Self {
+        self.spin_ns = Some((spin.as_nanos() as u64).min(self.period_ns));
+        self
+    }
+
+    /// Wait for the next deadline (returns at once when already past it); never returns
+    /// before it when spinning.
     pub(crate) fn wait(&mut self) -> Wake {
-        let deadline =
-            TimeSpec::new((self.next_ns / 1_000_000_000) as i64, (self.next_ns % 1_000_000_000) as i64);
-        // EINTR (a signal) just ends the sleep early; the lateness check below is what counts.
-        let _ = clock_nanosleep(ClockId::CLOCK_MONOTONIC, ClockNanosleepFlags::TIMER_ABSTIME, &deadline);
+        let deadline = self.next_ns;
+        match self.spin_ns {
+            None => sleep_until(deadline),
+            Some(spin) => {
+                sleep_until(deadline.saturating_sub(spin));
+                let from = now_ns();
+                let mut now = from;
+                while now < deadline {
+                    std::hint::spin_loop();
+                    now = now_ns();
+                }
+                self.spun_ns += now - from;
+            }
+        }
         self.advance(now_ns())
+    }
+
+    /// CPU time spent spinning so far (ns).
+    pub(crate) fn spun_ns(&self) -> u64 {
+        self.spun_ns
     }
 
     /// Account for a wake-up at `now` without sleeping (for as-fast-as-possible runs).
@@ -68,6 +104,13 @@ impl Periodic {
     pub(crate) fn overruns(&self) -> u32 {
         self.overruns
     }
+}
+
+/// Sleep until the monotonic time `deadline_ns` (at once when it has passed). EINTR (a
+/// signal) just ends the sleep early; the caller's lateness check is what counts.
+fn sleep_until(deadline_ns: u64) {
+    let t = TimeSpec::new((deadline_ns / 1_000_000_000) as i64, (deadline_ns % 1_000_000_000) as i64);
+    let _ = clock_nanosleep(ClockId::CLOCK_MONOTONIC, ClockNanosleepFlags::TIMER_ABSTIME, &t);
 }
 
 /// Microsecond histogram up to 100 ms, fixed size (no allocation once made).
@@ -215,6 +258,28 @@ mod tests {
         assert_eq!(h.max_ns(), 999_500);
         h.record(200_000_000);
         assert_eq!(h.count(), 1001);
+    }
+
+    /// Hybrid wake: every wait ends at or after its deadline (the spin reads the clock
+    /// until it has passed), the deadlines stay on their grid, and the spin's time is
+    /// counted.
+    #[test]
+    fn a_hybrid_wait_never_wakes_early_and_counts_its_spin() {
+        let period = Duration::from_millis(2);
+        let mut p = Periodic::new(period).with_spin(Duration::from_micros(300));
+        let mut deadline = p.next_ns;
+        for _ in 0..20 {
+            let w = p.wait();
+            assert!(w.now_ns >= deadline, "woke {} ns early", deadline - w.now_ns);
+            let next = deadline + (w.skipped + 1) * 2_000_000;
+            assert_eq!(p.next_ns, next, "the deadlines stay on their grid");
+            deadline = next;
+        }
+        assert!(p.spun_ns() > 0, "it spun");
+        assert!(p.spun_ns() <= 20 * 2_000_000, "at most the periods: {}", p.spun_ns());
+        // A spin window longer than the period is the period: the timer never sleeps.
+        let p = Periodic::new(period).with_spin(Duration::from_millis(5));
+        assert_eq!(p.spin_ns, Some(2_000_000));
     }
 
     #[test]

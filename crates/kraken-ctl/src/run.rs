@@ -89,6 +89,8 @@ pub(crate) struct Summary {
     pub dead_nodes_cleaned: u64,
     /// Operator commands answered.
     pub commands: u64,
+    /// Hybrid wake: the spin window, and the share of a core the spinning took.
+    pub spin: Option<(Duration, f64)>,
 }
 
 impl std::fmt::Display for Summary {
@@ -104,6 +106,14 @@ impl std::fmt::Display for Summary {
             writeln!(f, "wake-up lateness: not measured (no deadlines as fast as possible)")?;
         } else {
             writeln!(f, "wake-up lateness: {}", self.jitter.summary())?;
+        }
+        if let Some((spin, share)) = self.spin {
+            writeln!(
+                f,
+                "wake: hybrid, spinning the last {} us before each deadline: {:.1} % of a core",
+                spin.as_micros(),
+                100.0 * share
+            )?;
         }
         writeln!(f, "cycle compute:    {}", self.compute.summary())?;
         writeln!(
@@ -805,6 +815,9 @@ where
         LoopState::<N>::new(Summary { what, rt: realtime_setup(cfg, opts), ..Summary::default() });
 
     let mut timer = Periodic::new(Duration::from_secs_f64(dt));
+    if let Some(spin) = cfg.rt.spin() {
+        timer = timer.with_spin(spin);
+    }
     let t_start = rt::now_ns();
     while !state.ended && !opts.stop.load(Ordering::Relaxed) && state.summary.time_s < duration {
         let wake = next_wake(&mut timer, opts.as_fast_as_possible);
@@ -854,6 +867,10 @@ where
     }
     drives.safe_stop();
     let mut summary = state.finish(&ctrl, timer.overruns());
+    if let Some(spin) = cfg.rt.spin().filter(|_| !opts.as_fast_as_possible) {
+        let elapsed = rt::now_ns().saturating_sub(t_start).max(1);
+        summary.spin = Some((spin, timer.spun_ns() as f64 / elapsed as f64));
+    }
     outlets.finish(&mut summary);
     Ok(summary)
 }

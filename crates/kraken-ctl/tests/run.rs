@@ -61,6 +61,32 @@ fn the_default_scenario_runs_and_its_log_reads_back() {
     assert!(t.windows(2).all(|w| w[1] > w[0]));
 }
 
+/// Hybrid wake in real time: the run goes as with sleep, and the summary states the
+/// spin's share of a core, about spin / period (300 us of 2 ms: 15 %), never more than all.
+#[test]
+fn a_hybrid_wake_runs_and_reports_its_spin() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), &instance("hybrid"), "[scenario]\nkind = \"hold\"\n");
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("[loop]\n", "[loop]\nwake = \"hybrid\"\nspin_us = 300.0\n");
+    std::fs::write(&cfg, text).unwrap();
+    let out = kraken_ctl().arg("--config").arg(&cfg).args(["--duration", "1"]).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("faults: none"),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let share: f64 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("wake: hybrid, spinning the last 300 us before each deadline: "))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no spin line in {stdout}"));
+    assert!(share > 0.0 && share <= 100.0, "{share} %");
+}
+
 #[test]
 fn a_bad_config_is_refused_before_anything_moves() {
     let dir = tempfile::tempdir().unwrap();
