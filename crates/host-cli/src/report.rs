@@ -14,7 +14,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
 use anyhow::{Context, Result, anyhow, bail};
+use kraken_control::trajectory::Bell;
 use kraken_dynamics::{JointVector, Vec3, models};
+use kraken_hal::FilterStage;
 use kraken_telemetry::TelemetrySample;
 
 use crate::plot::{Line, Panel, figure};
@@ -546,18 +548,19 @@ fn push_of(config: &toml::Table) -> Result<(f64, f64, Vec3)> {
     Ok((t_push - t_start, hold, f))
 }
 
-/// The sim's push profile (a linear ramp of 0.3 s in and out, `kraken_hal::sim::world`).
+/// The strength (0..=1) at `x` s after its start of a push held `hold` s, as the simulator
+/// applies a scripted push.
 fn push_profile(x: f64, hold: f64) -> f64 {
-    let r = 0.3;
-    if x < 0.0 || x > 2.0 * r + hold {
-        0.0
-    } else if x < r {
-        x / r
-    } else if x > r + hold {
-        (2.0 * r + hold - x) / r
-    } else {
-        1.0
-    }
+    use kraken_hal::sim::world::{PUSH_RAMP_S, ScriptedForce};
+    let push = ScriptedForce {
+        link: 0,
+        point_link: Vec3::zeros(),
+        force_base: Vec3::zeros(),
+        start_s: 0.0,
+        hold_s: hold,
+        ramp_s: PUSH_RAMP_S,
+    };
+    push.profile(x)
 }
 
 /// Step metrics of `x` (after `from`) against its settled value `target`: overshoot
@@ -869,11 +872,10 @@ fn oscillation(points: &[(f64, f64)]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The thesis' bell (eq. 4.2: a = 3, b = 16, c = 15 s, pi/2) on joint 1 from `q0` at the
-/// time of `x` since `t0`.
+/// The thesis' bell (eq. 4.2, [`Bell::thesis`]) on joint 1 from `q0` at the time of `x`
+/// since `t0`.
 fn bell(q0: f64, x: &TelemetrySample, t0: f64) -> f64 {
-    let u = ((secs(x) - t0 - 15.0) / 3.0).abs();
-    q0 + core::f64::consts::FRAC_PI_2 / (1.0 + u.powi(32))
+    Bell::<2>::thesis([q0, 0.0]).at(secs(x) - t0).q[0]
 }
 
 /// The impedance controller the thesis could not make work: the same push, stable.
@@ -1021,9 +1023,6 @@ fn impedance(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> {
 /// admittance step (K = 3, M = 0.5), the estimated force in free motion with and without
 /// the delay-consistent estimate, and the smallest virtual mass that stays stable at K = 3.
 fn filter_study(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> {
-    const STAGES: [&str; 7] = ["F0", "F1", "F2", "F3", "F4", "F5", "F6"];
-    const CUTOFF: [&str; 7] =
-        ["8 kHz (raw)", "500 Hz", "125 Hz", "31.25 Hz", "7.81 Hz", "1.95 Hz", "0.49 Hz"];
     let stages: Vec<usize> = if runner.quick { vec![2] } else { (0..7).collect() };
     let mut table = String::from(
         "| stage | cut-off | step overshoot | 2 % settling | free-motion force rms | rms, delay-consistent | peak | peak, delay-consistent | smallest stable M at K = 3 |\n\
@@ -1032,7 +1031,7 @@ fn filter_study(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> 
     let (mut steps, mut plain, mut matched, mut lightest) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut gains, mut masses) = (Vec::new(), Vec::new());
     for (i, &k) in stages.iter().enumerate() {
-        let stage = STAGES[k];
+        let stage = FilterStage::ALL[k].name();
         let filter = ("sensor.filter", toml::Value::String(stage.to_owned()));
         let r = runner.run(
             "joint_admittance.toml",
@@ -1080,7 +1079,7 @@ fn filter_study(runner: &mut Runner, out: &Path, page: &mut Page) -> Result<()> 
         let _ = writeln!(
             table,
             "| {stage} | {} | {:.1} % | {:.2} s | {:.4} N | {:.4} N | {:.3} N | {:.3} N | {m_min} kg·m² |",
-            CUTOFF[k],
+            cutoff(FilterStage::ALL[k]),
             100.0 * overshoot,
             settle,
             free[0].0,
@@ -1161,6 +1160,14 @@ impl std::fmt::Display for Lightest {
             Self::At(m) => write!(f, "{m:.3}"),
             Self::Above(m) => write!(f, "unstable at {m:.3}"),
         }
+    }
+}
+
+/// A stage's cut-off as the table shows it.
+fn cutoff(stage: FilterStage) -> String {
+    match stage {
+        FilterStage::F0 => "8 kHz (raw)".to_owned(),
+        s => format!("{:.2} Hz", s.cutoff_hz()),
     }
 }
 

@@ -1117,8 +1117,14 @@ fn push<const N: usize>(sim: &RefCell<SimArm<N>>, force: Vec3, hold_s: f64, on: 
         let chain = &arm.config().chain;
         (chain.dof() - 1, chain.tool().translation.vector)
     });
-    arm.world_mut().forces[0] =
-        Some(ScriptedForce { link, point_link, force_base: force, start_s: t, hold_s, ramp_s: 0.3 });
+    arm.world_mut().forces[0] = Some(ScriptedForce {
+        link,
+        point_link,
+        force_base: force,
+        start_s: t,
+        hold_s,
+        ramp_s: kraken_hal::sim::world::PUSH_RAMP_S,
+    });
 }
 
 /// The cycle's timing for telemetry, each figure saturated to 32 bits.

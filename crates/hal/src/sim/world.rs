@@ -6,6 +6,9 @@ use kraken_dynamics::{BaseMotion, GRAVITY_EARTH, Vec3};
 /// How many items of each kind a world holds (fixed, so the simulator needs no allocation).
 pub const MAX_ITEMS: usize = 4;
 
+/// The ramp in and out of a push as kraken-ctl's scenarios script it (s).
+pub const PUSH_RAMP_S: f64 = 0.3;
+
 /// A force scripted in time at a point of a link (the thesis' "virtual force").
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScriptedForce {
