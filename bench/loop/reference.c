@@ -1,9 +1,11 @@
 /* The bare reference loop of bench/loop_latency.sh: 500 Hz on CLOCK_MONOTONIC with
  * absolute deadlines, as kraken-ctl's, doing no work; it sleeps until each deadline
  * ("sleep") or until SPIN_US before it and then spins on the clock ("hybrid"). It prints
- * the wake-up lateness quantiles in the form kraken-ctl's summary uses.
+ * the wake-up lateness quantiles in the form kraken-ctl's summary uses. With
+ * DMA_LATENCY=1 in the environment it holds /dev/cpu_dma_latency at 0 while it runs, as
+ * cyclictest and kraken-ctl ([loop] cpu_dma_latency) do.
  *
- *   reference sleep|hybrid SECONDS [SPIN_US]
+ *   [DMA_LATENCY=1] reference sleep|hybrid SECONDS [SPIN_US]
  */
 #define _GNU_SOURCE
 #include <sched.h>
@@ -12,8 +14,10 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
+#include <fcntl.h>
 #include <sys/prctl.h>
 #include <time.h>
+#include <unistd.h>
 
 static uint64_t now_ns(void) {
     struct timespec t;
@@ -45,6 +49,16 @@ int main(int argc, char **argv) {
     if (!late || n == 0) return 1;
     mlockall(MCL_CURRENT | MCL_FUTURE);
     prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0);
+    int dma = -1; /* held open until exit */
+    const char *want_dma = getenv("DMA_LATENCY");
+    if (want_dma && !strcmp(want_dma, "1")) {
+        int32_t zero = 0;
+        dma = open("/dev/cpu_dma_latency", O_WRONLY);
+        if (dma < 0 || write(dma, &zero, sizeof zero) != sizeof zero) {
+            fprintf(stderr, "reference: /dev/cpu_dma_latency not held\n");
+            dma = -1;
+        }
+    }
     struct sched_param p = {.sched_priority = 50};
     int fifo = sched_setscheduler(0, SCHED_FIFO, &p) == 0;
     uint64_t next = now_ns() + period, spun = 0, start = now_ns();
@@ -66,8 +80,8 @@ int main(int argc, char **argv) {
     qsort(late, n, sizeof *late, cmp);
     /* Quantiles as kraken-ctl's histogram gives them: the upper edge of a 1 us bucket. */
 #define EDGE(x) ((unsigned long long)((x) / 1000 + 1))
-    printf("reference %s at %s: p50 %llu us, p99 %llu us, p99.9 %llu us, max %.1f us (%zu samples)", argv[1],
-           fifo ? "SCHED_FIFO" : "normal priority", EDGE(late[n / 2]), EDGE(late[(size_t)(n * 0.99)]),
+    printf("reference %s%s at %s: p50 %llu us, p99 %llu us, p99.9 %llu us, max %.1f us (%zu samples)", argv[1],
+           dma >= 0 ? " (cpu_dma_latency 0)" : "", fifo ? "SCHED_FIFO" : "normal priority", EDGE(late[n / 2]), EDGE(late[(size_t)(n * 0.99)]),
            EDGE(late[(size_t)(n * 0.999)]), late[n - 1] / 1e3, n);
     if (hybrid) printf("; spin %.1f %% of a core", 100.0 * (double)spun / elapsed);
     printf("\n");

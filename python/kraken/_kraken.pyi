@@ -222,7 +222,9 @@ def read_mcap(path: str | PathLike[str]) -> dict[str, Any]:
                               "faults": (N,) uint32, "sensor_counter",
                               "soft_limited": (N,) uint32 (bit j: joint j at a soft limit),
                               "warnings": (N,) uint32 (bit 0: the log writer failed),
-                              "wake_late_ns", "compute_ns", "period_ns", "overruns": (N,) uint32,
+                              "wake_late_ns", "compute_ns", "period_ns", "overruns",
+                              "spin_ns": (N,) uint32 (spin_ns: the hybrid wake's spin
+                              before the deadline, 0 sleeping or in older logs),
                               "unexplained": (N,), "tool_force": (N, 3), "volts": (N, n),
                               "acceleration": (N, n), "contact_state": (N,) uint32,
                               "contact_link": (N,) int32, "contact_point": (N, 3),

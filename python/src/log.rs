@@ -121,6 +121,7 @@ pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyD
     d.set_item("compute_ns", PyArray1::from_iter(py, c.iter().map(|m| m.compute_ns)))?;
     d.set_item("period_ns", PyArray1::from_iter(py, c.iter().map(|m| m.period_ns)))?;
     d.set_item("overruns", PyArray1::from_iter(py, c.iter().map(|m| m.overruns)))?;
+    d.set_item("spin_ns", PyArray1::from_iter(py, c.iter().map(|m| m.spin_ns)))?;
     d.set_item("unexplained", PyArray1::from_iter(py, c.iter().map(|m| m.unexplained)))?;
     let tool: Vec<f64> = c.iter().flat_map(|m| m.tool_force).collect();
     d.set_item("tool_force", mat2(py, c.len(), 3, tool)?)?;

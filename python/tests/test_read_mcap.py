@@ -47,7 +47,7 @@ def check_against_formulas(log: dict, count: int) -> None:
     assert np.array_equal(ew["wrench"], [x["wrench_ext"] for x in e])
     c = log["/kraken/cycle"]
     assert np.array_equal(c["cycle"], np.arange(count))
-    for field in ("phase", "mode", "stop", "faults", "sensor_counter", "soft_limited", "warnings", "wake_late_ns", "compute_ns", "period_ns", "overruns"):
+    for field in ("phase", "mode", "stop", "faults", "sensor_counter", "soft_limited", "warnings", "wake_late_ns", "compute_ns", "period_ns", "overruns", "spin_ns"):
         assert np.array_equal(c[field], [x[field] for x in e]), field
     assert np.array_equal(c["unexplained"], [x["unexplained"] for x in e])
     assert np.array_equal(c["tool_force"], [x["tool_force"] for x in e])

@@ -396,6 +396,7 @@ struct Cycle<'a> {
     compute_ns: u32,
     period_ns: u32,
     overruns: u32,
+    spin_ns: u32,
     unexplained: f64,
     tool_force: [f64; 3],
     volts: &'a [f64],
@@ -454,7 +455,7 @@ impl<'a> Cycle<'a> {
             base_angular_acceleration,
             base_linear_acceleration,
             water_velocity,
-            timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns },
+            timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns, spin_ns },
         } = s;
         Self {
             header: Header::new(*time_ns, BASE_FRAME),
@@ -473,6 +474,7 @@ impl<'a> Cycle<'a> {
             compute_ns: *compute_ns,
             period_ns: *period_ns,
             overruns: *overruns,
+            spin_ns: *spin_ns,
             unexplained: *unexplained,
             tool_force: *tool_force,
             volts: &volts[..n],
@@ -755,6 +757,7 @@ fn cycle_schema() -> serde_json::Value {
             "compute_ns": int("ns"),
             "period_ns": int("ns"),
             "overruns": int("overruns so far"),
+            "spin_ns": int("ns the hybrid wake spun before the deadline (0 sleeping)"),
             "unexplained": { "type": ["number", "null"], "description": "0..1" },
             "tool_force": numbers("base frame, N"),
             "volts": numbers("drive commands, V"),

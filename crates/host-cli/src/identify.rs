@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use clap::Args as ClapArgs;
 use kraken_identify::source::Topics;
 use kraken_identify::validate::{ValidateOptions, validate_logs};
-use kraken_identify::{FitOptions, IdentificationResult, identify_logs};
+use kraken_identify::{FitOptions, IdentificationResult, StageTimes, identify_logs_timed};
 
 use crate::common::ModelArgs;
 
@@ -72,6 +72,10 @@ pub(crate) struct IdentifyArgs {
     /// read at F2 as the simulator models it: 1.81 (docs/underwater.md).
     #[arg(long, requires = "water", default_value_t = 0.0)]
     sensor_delay: f64,
+    /// Print the time each stage took (read, align, filter, queue, regress, hand-off, QR,
+    /// solve) on stderr; the clocks themselves cost a few percent.
+    #[arg(long, conflicts_with = "water")]
+    timings: bool,
     /// The logs (MCAP, ros2 profile, CDR); several are fitted together.
     #[arg(required = true)]
     logs: Vec<PathBuf>,
@@ -138,9 +142,19 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
         ..FitOptions::default()
     };
     let bar = spinner("identifying");
-    let result = identify_logs(&chain, &args.model.name, &args.logs, &options, &mut |n| bar.set_position(n));
+    let progress = &mut |n| bar.set_position(n);
+    let result = if args.timings {
+        identify_logs_timed(&chain, &args.model.name, &args.logs, &options, progress)
+            .map(|(r, times)| (r, Some(times)))
+    } else {
+        kraken_identify::identify_logs(&chain, &args.model.name, &args.logs, &options, progress)
+            .map(|r| (r, None))
+    };
     bar.finish_and_clear();
-    let result = result.context("identification failed; no result written")?;
+    let (result, times) = result.context("identification failed; no result written")?;
+    if let Some(times) = times {
+        eprintln!("{}", describe_times(&times));
+    }
     print_result(&result)?;
     for log in &result.fit.logs {
         if log.segments > 1 {
@@ -164,6 +178,24 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
     result.save(&args.out)?;
     outln!("wrote {}", args.out.display())?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// One line: each stage's time (the reader's thread, then the QR worker's) and the wall time.
+fn describe_times(t: &StageTimes) -> String {
+    let s = |d: std::time::Duration| format!("{:.3} s", d.as_secs_f64());
+    format!(
+        "time per stage: read {}, align {}, filter {}, queue {} (reading thread); regress {}, \
+         hand-off {} (rows thread); QR {} (QR thread); solve {}; total {} (wall)",
+        s(t.read),
+        s(t.align),
+        s(t.filter),
+        s(t.queue),
+        s(t.regress),
+        s(t.hand_off),
+        s(t.qr),
+        s(t.solve),
+        s(t.total)
+    )
 }
 
 /// `host-cli identify --water`: the buoyancy fit, written as a hydrodynamics sidecar.

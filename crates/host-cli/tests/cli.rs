@@ -54,7 +54,13 @@ fn known_sample(cycle: u64) -> TelemetrySample {
         faults: (1 << 2) | (1 << 12),
         sensor_counter: 4242,
         unexplained: 0.125,
-        timing: CycleTiming { wake_late_ns: 12_300, compute_ns: 85_000, period_ns: 2_000_000, overruns: 3 },
+        timing: CycleTiming {
+            wake_late_ns: 12_300,
+            compute_ns: 85_000,
+            period_ns: 2_000_000,
+            overruns: 3,
+            spin_ns: 0,
+        },
         ..Default::default()
     };
     s.q[..2].copy_from_slice(&[0.1234, -1.5]);

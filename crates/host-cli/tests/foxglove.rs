@@ -37,7 +37,13 @@ fn sample(t0_ns: u64, cycle: u64) -> TelemetrySample {
         faults: (1 << 6) | (1 << 11),
         sensor_counter: 77,
         unexplained: 0.25,
-        timing: CycleTiming { wake_late_ns: 12_000, compute_ns: 85_000, period_ns: 2_000_000, overruns: 4 },
+        timing: CycleTiming {
+            wake_late_ns: 12_000,
+            compute_ns: 85_000,
+            period_ns: 2_000_000,
+            overruns: 4,
+            spin_ns: 0,
+        },
         ..Default::default()
     };
     s.q[..2].copy_from_slice(&[cycle as f64 / 1024.0, -1.5]);

@@ -23,26 +23,83 @@ use faer::{Mat, Par};
 
 /// Rows per channel gathered before a reduction.
 pub const BLOCK_ROWS: usize = 1024;
+/// Blocks beside the one being filled: the rows come in bursts (a filter block at a time),
+/// so the worker is given several blocks' slack to keep busy between them.
+const SPARE_BLOCKS: usize = 4;
 const _: () = assert!(BLOCK_ROWS.is_multiple_of(TILE));
 
 /// Rows interleaved in one tile of a [`Block`] (one cache line of `f64`).
 const TILE: usize = 8;
 
 /// A full or partial block of `rows` samples, `[row | y]` of every channel, in tiles of
-/// [`TILE`] samples: value `j` of channel `c` of sample `r` is at
-/// `((r / TILE) channels (p + 1) + c (p + 1) + j) TILE + r % TILE`. Both sides then touch
-/// memory in order: the caller writes a sample into consecutive cache lines, the worker
-/// copies each line into a column of a factor matrix.
+/// [`TILE`] samples: with channel `c` holding `w_c` values (its columns and `y`) from offset
+/// `o_c = w_0 + .. + w_(c-1)`, value `j` of channel `c` of sample `r` is at
+/// `((r / TILE) W + o_c + j) TILE + r % TILE`, `W` the sum of the widths. Both sides then
+/// touch memory in order: the caller writes a sample into consecutive cache lines, the
+/// worker copies each line into a column of a factor matrix.
 struct Block {
     data: Vec<f64>,
     rows: usize,
+}
+
+/// Which of the `p` unknowns each channel's rows can hold: the others are zero in every
+/// row of that channel (structurally: a force channel of the base wrench has no inertia
+/// column, a joint torque none of the links before it), so its factor leaves them out and
+/// its QR works on fewer columns.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ChannelColumns {
+    p: usize,
+    columns: Vec<Vec<usize>>,
+}
+
+impl ChannelColumns {
+    /// Every channel sees every unknown.
+    pub fn all(channels: usize, p: usize) -> Self {
+        Self { p, columns: vec![(0..p).collect(); channels] }
+    }
+
+    /// `columns[c]`: the unknowns channel `c` sees, each below `p`; sorted and deduplicated.
+    pub fn new(p: usize, mut columns: Vec<Vec<usize>>) -> Self {
+        for cols in &mut columns {
+            cols.retain(|&j| j < p);
+            cols.sort_unstable();
+            cols.dedup();
+        }
+        Self { p, columns }
+    }
+
+    /// The columns channel `c` sees.
+    pub fn of(&self, c: usize) -> &[usize] {
+        &self.columns[c]
+    }
+
+    /// Values one sample of channel `c` puts in a block: its columns and `y`.
+    fn width(&self, c: usize) -> usize {
+        self.columns[c].len() + 1
+    }
+
+    /// Where each channel's values start in a tile line, and the line's width.
+    fn offsets(&self) -> (Vec<usize>, usize) {
+        let mut at = 0;
+        let offsets = (0..self.columns.len())
+            .map(|c| {
+                let o = at;
+                at += self.width(c);
+                o
+            })
+            .collect();
+        (offsets, at)
+    }
 }
 
 /// Streaming QR of every channel's rows and right-hand side.
 #[derive(Debug)]
 pub struct Accumulator {
     p: usize,
-    channels: usize,
+    columns: ChannelColumns,
+    /// Where each channel's values start in a sample's tile line, and the line's width.
+    offsets: Vec<usize>,
+    line: usize,
     /// The block being filled.
     filling: Vec<f64>,
     fill: usize,
@@ -54,45 +111,64 @@ pub struct Accumulator {
     /// Full blocks to the worker; emptied buffers back.
     to_worker: Option<SyncSender<Block>>,
     free: Receiver<Vec<f64>>,
-    worker: Option<JoinHandle<Vec<Mat<f64>>>>,
+    worker: Option<JoinHandle<(Vec<Mat<f64>>, std::time::Duration)>>,
 }
 
-/// The worker's state: per channel the `(p + 1 + BLOCK_ROWS) x (p + 1)` matrix whose top
-/// `p + 1` rows hold the factor, and the QR's scratch.
+/// The worker's state: per channel the `(w_c + BLOCK_ROWS) x w_c` matrix whose top `w_c`
+/// rows hold the factor, and the QR's scratch.
 struct Factors {
-    p1: usize,
+    columns: ChannelColumns,
+    offsets: Vec<usize>,
+    line: usize,
     work: Vec<Mat<f64>>,
-    /// Householder block size of the in-place QR.
-    block: usize,
+    /// Householder block size of each channel's in-place QR.
+    blocks: Vec<usize>,
     householder: Mat<f64>,
     scratch: MemBuffer,
+    /// Time spent reducing.
+    busy: std::time::Duration,
 }
 
 impl Factors {
-    fn new(channels: usize, p1: usize) -> Self {
+    fn new(columns: ChannelColumns) -> Self {
         let params = Default::default();
-        let block = recommended_block_size::<f64>(p1 + BLOCK_ROWS, p1);
-        let req = qr_in_place_scratch::<f64>(p1 + BLOCK_ROWS, p1, block, Par::Seq, params);
+        let channels = columns.columns.len();
+        let widths: Vec<usize> = (0..channels).map(|c| columns.width(c)).collect();
+        let blocks: Vec<usize> =
+            widths.iter().map(|&w| recommended_block_size::<f64>(w + BLOCK_ROWS, w)).collect();
+        let req = widths
+            .iter()
+            .zip(&blocks)
+            .map(|(&w, &b)| qr_in_place_scratch::<f64>(w + BLOCK_ROWS, w, b, Par::Seq, params))
+            .reduce(|a, b| a.or(b))
+            .unwrap_or_else(faer::dyn_stack::StackReq::empty);
+        let (offsets, line) = columns.offsets();
+        let widest = widths.iter().copied().max().unwrap_or(1);
+        let block = blocks.iter().copied().max().unwrap_or(1);
         Self {
-            p1,
-            work: vec![Mat::zeros(p1 + BLOCK_ROWS, p1); channels],
-            block,
-            householder: Mat::zeros(block, p1),
+            work: widths.iter().map(|&w| Mat::zeros(w + BLOCK_ROWS, w)).collect(),
+            columns,
+            offsets,
+            line,
+            blocks,
+            householder: Mat::zeros(block, widest),
             scratch: MemBuffer::new(req),
+            busy: std::time::Duration::ZERO,
         }
     }
 
     /// `R_c <- R of [R_c; block_c]` for every channel.
     fn reduce(&mut self, block: &Block) {
-        let (p1, channels) = (self.p1, self.work.len());
-        let width = channels * p1;
+        let started = std::time::Instant::now();
+        let line = self.line;
         for t in 0..block.rows.div_ceil(TILE) {
             let n = TILE.min(block.rows - t * TILE);
-            let tile = &block.data[t * width * TILE..(t + 1) * width * TILE];
-            for (work, values) in self.work.iter_mut().zip(tile.chunks_exact(p1 * TILE)) {
-                for (j, line) in values.chunks_exact(TILE).enumerate() {
+            let tile = &block.data[t * line * TILE..(t + 1) * line * TILE];
+            for (work, &o) in self.work.iter_mut().zip(&self.offsets) {
+                let w = work.ncols();
+                for (j, line) in tile[o * TILE..(o + w) * TILE].chunks_exact(TILE).enumerate() {
                     let col = work.col_mut(j).try_as_col_major_mut().expect("a Mat's columns are contiguous");
-                    let dst = &mut col.as_slice_mut()[p1 + t * TILE..p1 + t * TILE + n];
+                    let dst = &mut col.as_slice_mut()[w + t * TILE..w + t * TILE + n];
                     if let (Ok(dst), Ok(src)) =
                         (<&mut [f64; TILE]>::try_from(&mut *dst), <&[f64; TILE]>::try_from(line))
                     {
@@ -103,45 +179,80 @@ impl Factors {
                 }
             }
         }
-        for work in &mut self.work {
-            let stacked = work.as_mut().subrows_mut(0, p1 + block.rows);
+        for (work, &hb) in self.work.iter_mut().zip(&self.blocks) {
+            let w = work.ncols();
+            let stacked = work.as_mut().subrows_mut(0, w + block.rows);
             qr_in_place(
                 stacked,
-                self.householder.as_mut().subrows_mut(0, self.block),
+                self.householder.as_mut().submatrix_mut(0, 0, hb, w),
                 Par::Seq,
                 MemStack::new(&mut self.scratch),
                 Default::default(),
             );
             // The Householder vectors below the diagonal are not part of R.
-            for j in 0..p1 {
-                for i in j + 1..p1 {
+            for j in 0..w {
+                for i in j + 1..w {
                     work[(i, j)] = 0.0;
                 }
             }
         }
+        self.busy += started.elapsed();
     }
 
-    fn into_factors(self) -> Vec<Mat<f64>> {
-        let p1 = self.p1;
-        self.work.into_iter().map(|w| w.as_ref().subrows(0, p1).to_owned()).collect()
+    /// Each channel's factor in the columns of all `p` unknowns and `y` (`(p + 1)²`, upper
+    /// triangular: a channel's `j`-th column lands at its unknown's index, never left of
+    /// `j`), and the time spent reducing.
+    fn into_factors(self) -> (Vec<Mat<f64>>, std::time::Duration) {
+        let p = self.columns.p;
+        let factors = self
+            .work
+            .iter()
+            .enumerate()
+            .map(|(c, work)| {
+                let cols = self.columns.of(c);
+                let w = cols.len() + 1;
+                let mut full = Mat::<f64>::zeros(p + 1, p + 1);
+                for i in 0..w {
+                    for (j, &to) in cols.iter().chain(std::iter::once(&p)).enumerate() {
+                        full[(i, to)] = work[(i, j)];
+                    }
+                }
+                full
+            })
+            .collect();
+        (factors, self.busy)
     }
 }
 
 impl Accumulator {
-    /// For `channels` channels and `p` base parameters. Starts the worker thread.
+    /// For `channels` channels and `p` base parameters, every channel seeing every one.
+    /// Starts the worker thread.
     ///
     /// # Panics
     /// If the operating system cannot start a thread.
     pub fn new(channels: usize, p: usize) -> Self {
-        let p1 = p + 1;
-        let size = BLOCK_ROWS * channels * p1;
-        let (to_worker, blocks) = sync_channel::<Block>(1);
-        let (give_back, free) = sync_channel::<Vec<f64>>(2);
-        give_back.send(vec![0.0; size]).expect("the receiver is here");
+        Self::with_columns(ChannelColumns::all(channels, p))
+    }
+
+    /// For channels that each see only `columns.of(c)` of the unknowns: [`Accumulator::push`]
+    /// still takes full rows, and the others' entries must be zero (they are left out).
+    ///
+    /// # Panics
+    /// If the operating system cannot start a thread.
+    pub fn with_columns(columns: ChannelColumns) -> Self {
+        let channels = columns.columns.len();
+        let (offsets, line) = columns.offsets();
+        let size = BLOCK_ROWS * line;
+        let (to_worker, blocks) = sync_channel::<Block>(SPARE_BLOCKS);
+        let (give_back, free) = sync_channel::<Vec<f64>>(SPARE_BLOCKS + 1);
+        for _ in 0..SPARE_BLOCKS {
+            give_back.send(vec![0.0; size]).expect("the receiver is here");
+        }
+        let worker_columns = columns.clone();
         let worker = std::thread::Builder::new()
             .name("identify-qr".into())
             .spawn(move || {
-                let mut factors = Factors::new(channels, p1);
+                let mut factors = Factors::new(worker_columns);
                 for block in blocks {
                     factors.reduce(&block);
                     // The caller has stopped (finished or dropped): nothing to give back to.
@@ -153,8 +264,10 @@ impl Accumulator {
             })
             .expect("a thread for the QR updates");
         Self {
-            p,
-            channels,
+            p: columns.p,
+            columns,
+            offsets,
+            line,
             filling: vec![0.0; size],
             fill: 0,
             rows: 0,
@@ -168,7 +281,7 @@ impl Accumulator {
 
     /// Channels.
     pub fn channels(&self) -> usize {
-        self.channels
+        self.mean.len()
     }
 
     /// Unknowns.
@@ -184,14 +297,22 @@ impl Accumulator {
     /// Add one sample: `rows` holds a row of `p` base-regressor entries per channel,
     /// `measured` one value per channel.
     pub fn push(&mut self, rows: &[f64], measured: &[f64]) {
-        let (p, p1, r) = (self.p, self.p + 1, self.fill);
-        let tile = &mut self.filling[(r / TILE) * self.channels * p1 * TILE..][..self.channels * p1 * TILE];
+        let (p, r) = (self.p, self.fill);
+        let tile = &mut self.filling[(r / TILE) * self.line * TILE..][..self.line * TILE];
         for (c, y) in measured.iter().enumerate() {
-            let at = c * p1 * TILE + r % TILE;
-            for (j, v) in rows[c * p..(c + 1) * p].iter().enumerate() {
-                tile[at + j * TILE] = *v;
+            let at = self.offsets[c] * TILE + r % TILE;
+            let row = &rows[c * p..(c + 1) * p];
+            let cols = self.columns.of(c);
+            if cols.len() == p {
+                for (j, v) in row.iter().enumerate() {
+                    tile[at + j * TILE] = *v;
+                }
+            } else {
+                for (j, &k) in cols.iter().enumerate() {
+                    tile[at + j * TILE] = row[k];
+                }
             }
-            tile[at + p * TILE] = *y;
+            tile[at + cols.len() * TILE] = *y;
         }
         self.rows += 1;
         let n = self.rows as f64;
@@ -237,8 +358,8 @@ impl Accumulator {
     pub fn finish(mut self) -> Reduced {
         self.hand_over();
         self.to_worker = None;
-        let factors = match self.worker.take().map(JoinHandle::join) {
-            Some(Ok(factors)) => factors,
+        let (factors, qr_time) = match self.worker.take().map(JoinHandle::join) {
+            Some(Ok(done)) => done,
             Some(Err(panic)) => std::panic::resume_unwind(panic),
             None => unreachable!("finish runs once"),
         };
@@ -249,6 +370,7 @@ impl Accumulator {
             std: self.m2.iter().map(|m| (m / n).sqrt()).collect(),
             mean: std::mem::take(&mut self.mean),
             factors,
+            qr_time,
         }
     }
 }
@@ -273,6 +395,8 @@ pub struct Reduced {
     pub std: Vec<f64>,
     /// Per channel `[R_c z_c; 0 rho_c]`.
     pub factors: Vec<Mat<f64>>,
+    /// Time the worker thread spent in the QR updates.
+    pub qr_time: std::time::Duration,
 }
 
 /// A weighted solution.
@@ -367,6 +491,52 @@ mod tests {
             }
             let got = red.channel_residual(c, &sol.beta);
             assert!((got - ss).abs() < 1e-9 * ss.max(1e-12), "channel {c}: {got} vs {ss}");
+        }
+    }
+
+    /// Channels that see only some unknowns (zeros elsewhere in their rows): their factors
+    /// on those columns alone give the same solution, residuals and combined factor as the
+    /// factors on every column.
+    #[test]
+    fn channels_on_their_own_columns_equal_all_columns() {
+        let (p, n) = (7, 2 * BLOCK_ROWS + TILE + 3);
+        let columns = vec![vec![0, 2, 3], (0..p).collect(), vec![1, 4, 5, 6], vec![6]];
+        let channels = columns.len();
+        let mut rng = Rng::new(11);
+        let truth: Vec<f64> = (0..p).map(|_| rng.range(-2.0, 2.0)).collect();
+        let mut sparse = Accumulator::with_columns(ChannelColumns::new(p, columns.clone()));
+        let mut dense = Accumulator::new(channels, p);
+        let mut rows = vec![0.0; channels * p];
+        let mut meas = vec![0.0; channels];
+        for _ in 0..n {
+            rows.fill(0.0);
+            for (c, cols) in columns.iter().enumerate() {
+                for &k in cols {
+                    rows[c * p + k] = rng.range(-1.0, 1.0) * (k + 1) as f64;
+                }
+                let clean: f64 = (0..p).map(|k| rows[c * p + k] * truth[k]).sum();
+                meas[c] = clean + 0.01 * rng.range(-1.0, 1.0);
+            }
+            sparse.push(&rows, &meas);
+            dense.push(&rows, &meas);
+        }
+        let (sparse, dense) = (sparse.finish(), dense.finish());
+        let weights = [1.0, 0.5, 2.0, 3.0];
+        let (a, b) = (sparse.solve(&weights), dense.solve(&weights));
+        for k in 0..p {
+            assert!((a.beta[k] - b.beta[k]).abs() < 1e-12 * b.beta[k].abs().max(1.0), "{k}: {a:?} vs {b:?}");
+        }
+        assert!((a.residual - b.residual).abs() < 1e-9 * b.residual);
+        for c in 0..channels {
+            let (x, y) = (sparse.channel_residual(c, &b.beta), dense.channel_residual(c, &b.beta));
+            assert!((x - y).abs() < 1e-9 * y, "channel {c}: {x} vs {y}");
+        }
+        // The same combined factor up to the signs of its rows.
+        for i in 0..p {
+            for j in 0..p {
+                let (x, y) = (a.r[(i, j)].abs(), b.r[(i, j)].abs());
+                assert!((x - y).abs() < 1e-9 * (1.0 + y), "R[{i}][{j}]: {x} vs {y}");
+            }
         }
     }
 

@@ -2,17 +2,19 @@
 //! rows -> streaming QR -> weighted least squares with standard deviations.
 
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 use faer::Mat;
 use kraken_dynamics::{BaseMotion, HostChain};
 
 use crate::IdentifyError;
-use crate::accumulate::{Accumulator, Reduced, Solution};
+use crate::accumulate::{Reduced, Solution};
 use crate::layout::{Channels, Layout};
 use crate::result::{
     BaseParameter, ChannelFit, FilterSettings, FitStatistics, IdentificationResult, OffsetReport,
 };
-use crate::rows::{RowModel, row_model};
+use crate::rows::row_model;
+use crate::rowstage::{RowStage, RowsDone};
 use crate::signal::{BlockFilter, Filtered, ZeroPhaseLowPass, choose_cutoff};
 use crate::source::{
     BASE_MOTION_LEN, SampleSink, SourceStats, Topics, median_spacing, read_samples, sample_row,
@@ -61,90 +63,116 @@ impl Default for FitOptions {
 /// was chosen).
 pub const DEFAULT_COULOMB_BAND_RAD_S: f64 = 0.01;
 
+/// Where an identification's time went ([`identify_logs_timed`]). Three threads overlap:
+/// the caller's reads, aligns, filters and queues the samples; the rows thread computes
+/// their regressor rows and hands them to the QR thread. The total is the wall time, less
+/// than the sum when the threads run side by side.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Reading the MCAP files: chunks decompressed, messages decoded from CDR and checked.
+    pub read: Duration,
+    /// Joint states and wrenches interpolated onto one uniform grid.
+    pub align: Duration,
+    /// The zero-phase low-pass and the differences (and choosing the cut-off).
+    pub filter: Duration,
+    /// Filtered samples handed to the rows thread (copies, and waiting for it when it is
+    /// behind).
+    pub queue: Duration,
+    /// The base-regressor rows of every sample (and, with joint torques, their second
+    /// filter pass), on the rows thread.
+    pub regress: Duration,
+    /// Rows copied into the QR thread's blocks, and waiting for it when it is behind, on
+    /// the rows thread.
+    pub hand_off: Duration,
+    /// The QR updates, on the QR thread.
+    pub qr: Duration,
+    /// Weighting, solving and the statistics after the last sample.
+    pub solve: Duration,
+    /// Wall time of the whole identification.
+    pub total: Duration,
+}
+
+/// The stage clocks of a timed run.
+#[derive(Debug, Default)]
+struct Clocks {
+    on: bool,
+    /// In the sink's `sample` (filter and everything after it), in `consume` (the hand-over
+    /// to the rows thread).
+    sink: Duration,
+    consume: Duration,
+    read: Duration,
+    /// Aligning including the time in the sink.
+    align_and_sink: Duration,
+}
+
+impl Clocks {
+    fn start(&self) -> Option<Instant> {
+        self.on.then(Instant::now)
+    }
+}
+
+/// Add the time since `started` (a timed run's) to `to`.
+fn lap(to: &mut Duration, started: Option<Instant>) {
+    if let Some(t) = started {
+        *to += t.elapsed();
+    }
+}
+
 /// Seconds of data the automatic cut-off looks at.
 const CUTOFF_WINDOW_S: f64 = 30.0;
 
 struct Pipeline<'a> {
-    model: Box<dyn RowModel>,
+    dof: usize,
     structure: BaseStructure,
     layout: Layout,
     channels: Channels,
     cutoff_hz: Option<f64>,
-    acc: Accumulator,
     filter: Option<BlockFilter>,
-    /// With joint-torque rows: the rows and measurements through the filter once more
-    /// (parallel filtering). The Coulomb column is a sign of the filtered rate, sharp at a
-    /// reversal, while the measured torque was filtered after the arm's friction switched;
-    /// filtering the rows too puts both in the same band (see docs/identification.md).
-    post: Option<BlockFilter>,
-    pair: Vec<f64>,
+    /// The rows thread (and behind it the QR thread).
+    rows: RowStage,
     /// Samples of the first segment kept until the cut-off is chosen.
     held: Vec<(f64, Vec<f64>)>,
     rate_hz: f64,
     rates: Vec<f64>,
-    full: Vec<f64>,
-    base: Vec<f64>,
-    measured: Vec<f64>,
     progress: &'a mut dyn FnMut(u64),
-    emitted: u64,
+    /// Filtered samples handed to the rows thread.
+    consumed: u64,
     unused_edges: u64,
+    clocks: Clocks,
 }
 
 impl Pipeline<'_> {
     fn width(&self) -> usize {
-        let n = self.model.dof();
+        let n = self.dof;
         n + 6 + if self.channels.torques { n } else { 0 }
     }
 
     fn start_filter(&mut self) -> Result<(), IdentifyError> {
         let cutoff = self.cutoff_hz.expect("chosen before the filter starts");
         let f = ZeroPhaseLowPass::new(cutoff, self.rate_hz).map_err(IdentifyError::Setting)?;
-        let n = self.model.dof();
-        if self.channels.torques {
+        let n = self.dof;
+        // With joint torques, the rows and measurements through the filter once more
+        // (parallel filtering). The Coulomb column is a sign of the filtered rate, sharp at
+        // a reversal, while the measured torque was filtered after the arm's friction
+        // switched; filtering the rows too puts both in the same band (see
+        // docs/identification.md).
+        let post = self.channels.torques.then(|| {
             let count = self.channels.count(n);
-            self.post = Some(BlockFilter::new(f.clone(), 0, count * self.structure.rank() + count));
-        }
+            BlockFilter::new(f.clone(), 0, count * self.structure.rank() + count)
+        });
+        self.rows.start_segment(post);
         self.filter = Some(BlockFilter::new(f, n, self.width() - n));
         Ok(())
     }
 
+    /// A filtered sample to the rows thread.
     fn consume(&mut self, s: Filtered<'_>) {
-        let (layout, channels) = (self.layout, self.channels);
-        self.model.rows(&layout, channels, s.q, s.qd, s.qdd, &mut self.full);
-        let (cols, p) = (layout.len(), self.structure.rank());
-        let count = channels.count(self.model.dof());
-        for c in 0..count {
-            self.structure.select(&self.full[c * cols..(c + 1) * cols], &mut self.base[c * p..(c + 1) * p]);
-        }
-        let Some(mut post) = self.post.take() else {
-            self.measured[..count].copy_from_slice(&s.other[..count]);
-            let (base, measured) = (std::mem::take(&mut self.base), std::mem::take(&mut self.measured));
-            self.accumulate(&base, &measured);
-            (self.base, self.measured) = (base, measured);
-            return;
-        };
-        let mut pair = std::mem::take(&mut self.pair);
-        pair.clear();
-        pair.extend_from_slice(&self.base[..count * p]);
-        pair.extend_from_slice(&s.other[..count]);
-        post.push(s.t, &pair, &mut |f| self.accumulate_filtered(f.other));
-        self.pair = pair;
-        self.post = Some(post);
-    }
-
-    /// `both` from the second pass: one sample's base rows, then its measurements.
-    fn accumulate_filtered(&mut self, both: &[f64]) {
-        let count = self.channels.count(self.model.dof());
-        let (rows, measured) = both.split_at(count * self.structure.rank());
-        self.accumulate(rows, measured);
-    }
-
-    /// One sample's base rows and measurements into the least squares.
-    fn accumulate(&mut self, rows: &[f64], measured: &[f64]) {
-        self.acc.push(rows, measured);
-        self.emitted += 1;
-        if self.emitted.is_multiple_of(4096) {
-            (self.progress)(self.emitted);
+        let started = self.clocks.start();
+        self.rows.push(&s);
+        lap(&mut self.clocks.consume, started);
+        self.consumed += 1;
+        if self.consumed.is_multiple_of(4096) {
+            (self.progress)(self.consumed);
         }
     }
 
@@ -156,7 +184,7 @@ impl Pipeline<'_> {
 
     fn release_held(&mut self) -> Result<(), IdentifyError> {
         if self.cutoff_hz.is_none() {
-            let n = self.model.dof();
+            let n = self.dof;
             let q: Vec<Vec<f64>> = (0..n).map(|j| self.held.iter().map(|(_, v)| v[j]).collect()).collect();
             self.cutoff_hz = Some(choose_cutoff(&q, self.rate_hz));
         }
@@ -209,6 +237,25 @@ impl<'a, 'b> Sink<'a, 'b> {
     }
 }
 
+impl Sink<'_, '_> {
+    /// One sample into the filter (held until the cut-off is chosen).
+    fn filtered_sample(&mut self, t: f64, q: &[f64], wrench: &[f64; 6], effort: &[f64]) {
+        sample_row(&mut self.row, q, wrench, if self.p.channels.torques { effort } else { &[] });
+        if self.p.filter.is_none() {
+            self.p.held.push((t, self.row.clone()));
+            if self.p.held.len() as f64 >= CUTOFF_WINDOW_S * self.p.rate_hz
+                && let Err(e) = self.p.release_held()
+            {
+                self.error.get_or_insert(e);
+            }
+            return;
+        }
+        let row = std::mem::take(&mut self.row);
+        self.p.feed(t, &row);
+        self.row = row;
+    }
+}
+
 impl SampleSink for Sink<'_, '_> {
     fn begin_segment(&mut self, rate_hz: f64) {
         self.p.rate_hz = rate_hz;
@@ -224,19 +271,18 @@ impl SampleSink for Sink<'_, '_> {
         if self.error.is_some() {
             return;
         }
-        sample_row(&mut self.row, q, wrench, if self.p.channels.torques { effort } else { &[] });
-        if self.p.filter.is_none() {
-            self.p.held.push((t, self.row.clone()));
-            if self.p.held.len() as f64 >= CUTOFF_WINDOW_S * self.p.rate_hz
-                && let Err(e) = self.p.release_held()
-            {
-                self.error.get_or_insert(e);
-            }
-            return;
-        }
-        let row = std::mem::take(&mut self.row);
-        self.p.feed(t, &row);
-        self.row = row;
+        let started = self.p.clocks.start();
+        self.filtered_sample(t, q, wrench, effort);
+        lap(&mut self.p.clocks.sink, started);
+    }
+
+    fn timed(&self) -> bool {
+        self.p.clocks.on
+    }
+
+    fn source_time(&mut self, read: Duration, align_and_sink: Duration) {
+        self.p.clocks.read += read;
+        self.p.clocks.align_and_sink += align_and_sink;
     }
 
     fn wants_base_motion(&self) -> bool {
@@ -257,6 +303,15 @@ impl SampleSink for Sink<'_, '_> {
         if self.error.is_some() {
             return;
         }
+        let started = self.p.clocks.start();
+        self.flush_segment();
+        lap(&mut self.p.clocks.sink, started);
+    }
+}
+
+impl Sink<'_, '_> {
+    /// The rest of the segment through the filters.
+    fn flush_segment(&mut self) {
         if self.p.filter.is_none()
             && !self.p.held.is_empty()
             && let Err(e) = self.p.release_held()
@@ -268,10 +323,7 @@ impl SampleSink for Sink<'_, '_> {
             filter.finish(&mut |s| self.p.consume(s));
             self.p.unused_edges += 2 * filter.margin() as u64;
         }
-        if let Some(mut post) = self.p.post.take() {
-            post.finish(&mut |f| self.p.accumulate_filtered(f.other));
-            self.p.unused_edges += 2 * post.margin() as u64;
-        }
+        self.p.rows.end_segment();
     }
 }
 
@@ -289,6 +341,33 @@ pub fn identify_logs(
     options: &FitOptions,
     progress: &mut dyn FnMut(u64),
 ) -> Result<IdentificationResult, IdentifyError> {
+    identify(chain, model_name, logs, options, progress, false).map(|(result, _)| result)
+}
+
+/// [`identify_logs`], timing each stage ([`StageTimes`]; the clocks add about two reads
+/// of the clock per message and three per sample).
+///
+/// # Errors
+/// As [`identify_logs`].
+pub fn identify_logs_timed(
+    chain: &HostChain,
+    model_name: &str,
+    logs: &[PathBuf],
+    options: &FitOptions,
+    progress: &mut dyn FnMut(u64),
+) -> Result<(IdentificationResult, StageTimes), IdentifyError> {
+    identify(chain, model_name, logs, options, progress, true)
+}
+
+fn identify(
+    chain: &HostChain,
+    model_name: &str,
+    logs: &[PathBuf],
+    options: &FitOptions,
+    progress: &mut dyn FnMut(u64),
+    timed: bool,
+) -> Result<(IdentificationResult, StageTimes), IdentifyError> {
+    let started = Instant::now();
     if logs.is_empty() {
         return Err(IdentifyError::Setting("no log given".into()));
     }
@@ -299,7 +378,7 @@ pub fn identify_logs(
         None => crate::source::probe_efforts(&logs[0], &options.topics)?,
     };
     let channels = Channels { wrench: true, torques: use_efforts };
-    let mut pipeline = Pipeline::new(chain, channels, options, progress)?;
+    let mut pipeline = Pipeline::new(chain, channels, options, progress, timed)?;
     let mut stats = Vec::new();
     for path in logs {
         let mut sink = Sink::new(&mut pipeline, options.gravity);
@@ -307,7 +386,17 @@ pub fn identify_logs(
         sink.result(path)?;
         stats.push(s);
     }
-    finish(chain, model_name, pipeline, options, stats)
+    let c = std::mem::take(&mut pipeline.clocks);
+    let mut times = StageTimes {
+        read: c.read,
+        align: c.align_and_sink.saturating_sub(c.sink),
+        filter: c.sink.saturating_sub(c.consume),
+        queue: c.consume,
+        ..StageTimes::default()
+    };
+    let result = finish(chain, model_name, pipeline, options, stats, &mut times)?;
+    times.total = started.elapsed();
+    Ok((result, times))
 }
 
 /// Arrays of one recording for [`identify_samples`]: uniform or not, one row per sample.
@@ -339,7 +428,7 @@ pub fn identify_samples(
     recording.check_shapes(torques)?;
     let channels = Channels { wrench: true, torques };
     let mut progress = |_| {};
-    let mut pipeline = Pipeline::new(chain, channels, options, &mut progress)?;
+    let mut pipeline = Pipeline::new(chain, channels, options, &mut progress, false)?;
     let h = recording.step()?;
     recording.check_values(chain.dof(), torques)?;
     let mut sink = Sink::new(&mut pipeline, options.gravity);
@@ -359,7 +448,7 @@ pub fn identify_samples(
         out_of_order: 0,
         efforts: torques,
     };
-    finish(chain, model_name, pipeline, options, vec![stats])
+    finish(chain, model_name, pipeline, options, vec![stats], &mut StageTimes::default())
 }
 
 /// What errors and stats name a [`Recording`] by.
@@ -451,6 +540,7 @@ impl<'a> Pipeline<'a> {
         channels: Channels,
         options: &FitOptions,
         progress: &'a mut dyn FnMut(u64),
+        timed: bool,
     ) -> Result<Self, IdentifyError> {
         let g = options.gravity;
         if !g.iter().all(|v| v.is_finite()) {
@@ -479,27 +569,25 @@ impl<'a> Pipeline<'a> {
         let limits: Vec<(f64, f64)> =
             chain.joints().iter().map(|j| (j.limits.lower, j.limits.upper)).collect();
         let structure = BaseStructure::analyse(&*model, layout, channels, &limits, 1)?;
-        let p = structure.rank();
-        let count = channels.count(n);
+        // Each channel's QR on the base parameters it can hold (a force channel none of the
+        // inertias): the same factors, about half the work on the base wrench.
+        let columns = structure.channel_columns(&*model, &limits, 2);
+        let rows = RowStage::start(model, layout, channels, structure.clone(), columns, timed);
         Ok(Self {
-            model,
+            dof: n,
             layout,
             channels,
             cutoff_hz: options.cutoff_hz,
-            acc: Accumulator::new(count, p),
+            rows,
             filter: None,
-            post: None,
-            pair: Vec::new(),
             held: Vec::new(),
             rate_hz: 0.0,
             rates: Vec::new(),
-            full: vec![0.0; count * layout.len()],
-            base: vec![0.0; count * p],
-            measured: vec![0.0; count],
             structure,
             progress,
-            emitted: 0,
+            consumed: 0,
             unused_edges: 0,
+            clocks: Clocks { on: timed, ..Clocks::default() },
         })
     }
 }
@@ -512,19 +600,26 @@ fn singular_values(m: &Mat<f64>) -> Vec<f64> {
 }
 
 /// The result of the accumulated rows: the weighted fit, checked for excitation, with the
-/// parameters' standard deviations and the per-channel statistics.
+/// parameters' standard deviations and the per-channel statistics; the QR worker's time and
+/// the solve's into `times`.
 fn finish(
     chain: &HostChain,
     model_name: &str,
     pipeline: Pipeline<'_>,
     options: &FitOptions,
     logs: Vec<SourceStats>,
+    times: &mut StageTimes,
 ) -> Result<IdentificationResult, IdentifyError> {
-    let Pipeline { structure, layout, channels, cutoff_hz, acc, emitted, unused_edges, rates, .. } = pipeline;
+    let Pipeline { structure, layout, channels, cutoff_hz, rows, unused_edges, rates, .. } = pipeline;
+    let RowsDone { acc, emitted, unused_edges: post_edges, regress, hand_off } = rows.finish();
+    (times.regress, times.hand_off) = (regress, hand_off);
+    let unused_edges = unused_edges + post_edges;
     let p = structure.rank();
     let count = acc.channels();
     check_enough_samples(emitted, p, count)?;
     let reduced: Reduced = acc.finish();
+    times.qr = reduced.qr_time;
+    let solving = Instant::now();
     let (weights, solution) = weighted_solution(&reduced, count);
     let excitation = Excitation::of(&solution.r, reduced.rows as f64, count);
     excitation.check(&solution.beta, options.max_condition, &structure)?;
@@ -533,7 +628,7 @@ fn finish(
     let names = layout.names();
     let prior = layout.prior(chain);
     let theta = structure.full_from_base(&solution.beta, &prior);
-    Ok(IdentificationResult {
+    let result = IdentificationResult {
         format: crate::result::FORMAT.into(),
         model: model_name.to_owned(),
         dof: chain.dof(),
@@ -564,7 +659,9 @@ fn finish(
             channels: channel_fits(&reduced, &solution.beta, &weights, &channels.names(chain.dof())),
             logs,
         },
-    })
+    };
+    times.solve = solving.elapsed();
+    Ok(result)
 }
 
 /// Enough samples for `p` unknowns over `count` channels: ten rows per unknown, and at

@@ -32,13 +32,14 @@ pub mod excite;
 pub mod physical;
 pub mod result;
 pub mod rows;
+mod rowstage;
 pub mod signal;
 pub mod source;
 pub mod structure;
 pub mod validate;
 pub mod water;
 
-pub use estimate::{FitOptions, Recording, identify_logs, identify_samples};
+pub use estimate::{FitOptions, Recording, StageTimes, identify_logs, identify_logs_timed, identify_samples};
 pub use result::IdentificationResult;
 
 /// The unknowns' layout: `kraken-formats`' (RESULT.json stores it).

@@ -25,6 +25,22 @@ pub trait RowModel: Send + Sync {
     /// If `out` is shorter than `channels.count(dof) * layout.len()` or a state slice is
     /// shorter than `dof`.
     fn rows(&self, layout: &Layout, channels: Channels, q: &[f64], qd: &[f64], qdd: &[f64], out: &mut [f64]);
+    /// The base wrench's six rows at one state, only the columns `columns` of `layout`
+    /// (the base parameters' leading columns, [`crate::structure::BaseStructure::select`]):
+    /// row `c` of `columns.len()` values at `out[c * columns.len()..]`, what [`RowModel::rows`]
+    /// and the selection give, without the full rows in between.
+    ///
+    /// # Panics
+    /// As [`RowModel::rows`]; if `layout` has motor columns (no wrench row has them).
+    fn wrench_base_rows(
+        &self,
+        layout: &Layout,
+        columns: &[usize],
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        out: &mut [f64],
+    );
 }
 
 struct Sized<const N: usize> {
@@ -91,6 +107,29 @@ macro_rules! sized_rows {
                             o[layout.offset_start() + c] = 1.0;
                         }
                         row += 1;
+                    }
+                }
+            }
+
+            fn wrench_base_rows(
+                &self,
+                layout: &Layout,
+                columns: &[usize],
+                q: &[f64],
+                qd: &[f64],
+                qdd: &[f64],
+                out: &mut [f64],
+            ) {
+                assert!(!layout.motor, "the wrench rows have no motor columns");
+                let (q, qd, qdd) = (vector::<$n>(q), vector::<$n>(qd), vector::<$n>(qdd));
+                let y = self.chain.base_regressor::<$p>(&q, &qd, &qdd, &self.base);
+                let (p, offset) = (columns.len(), layout.offset.then(|| layout.offset_start()));
+                for c in 0..6 {
+                    for (o, &k) in out[c * p..(c + 1) * p].iter_mut().zip(columns) {
+                        *o = match offset {
+                            Some(start) if k >= start => f64::from(u8::from(k - start == c)),
+                            _ => -y[(c, k)],
+                        };
                     }
                 }
             }
@@ -161,6 +200,30 @@ mod tests {
         model.rows(&layout, Channels { wrench: true, torques: false }, &q, &qd, &qdd, &mut only);
         for (a, b) in only.iter().zip(&out[..6 * layout.len()]) {
             assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    /// The wrench rows of some columns are those columns of the full rows, bit for bit.
+    #[test]
+    fn wrench_base_rows_are_the_selected_full_rows() {
+        let chain = models::builtin("kraken_7dof").unwrap();
+        let layout = Layout { dof: 7, motor: false, offset: true };
+        let model = row_model(&chain, BaseMotion::EARTH);
+        let columns: Vec<usize> = (0..layout.len()).filter(|k| k % 3 != 1).collect();
+        let (q, qd, qdd) =
+            ([0.3, -0.5, 0.7, 1.1, -0.2, 0.4, 0.9], [0.5, -0.3, 0.2, 0.8, -1.0, 0.1, 0.4], [1.0; 7]);
+        let mut full = vec![0.0; 6 * layout.len()];
+        model.rows(&layout, Channels { wrench: true, torques: false }, &q, &qd, &qdd, &mut full);
+        let mut some = vec![f64::NAN; 6 * columns.len()];
+        model.wrench_base_rows(&layout, &columns, &q, &qd, &qdd, &mut some);
+        for c in 0..6 {
+            for (i, &k) in columns.iter().enumerate() {
+                assert_eq!(
+                    some[c * columns.len() + i].to_bits(),
+                    full[c * layout.len() + k].to_bits(),
+                    "row {c} col {k}"
+                );
+            }
         }
     }
 }

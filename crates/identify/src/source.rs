@@ -5,6 +5,7 @@
 
 use std::collections::VecDeque;
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use kraken_telemetry::log::{
     CycleMsg, JointStateMsg, LogError, LogStream, StreamMessage, TOPIC_BASE_WRENCH, TOPIC_CYCLE,
@@ -57,6 +58,14 @@ pub trait SampleSink {
     fn sensor_delay_s(&self) -> f64 {
         0.0
     }
+    /// Whether to time the reading ([`SampleSink::source_time`]): two clock reads per
+    /// message, so only when asked.
+    fn timed(&self) -> bool {
+        false
+    }
+    /// With [`SampleSink::timed`], at the end of each log: the time spent reading and
+    /// decoding its messages, and the time aligning them including the time in the sink.
+    fn source_time(&mut self, _read: Duration, _align_and_sink: Duration) {}
 }
 
 /// Values of the base's motion per sample ([`SampleSink::base_motion`]).
@@ -521,7 +530,11 @@ pub fn read_samples(
     let mut decoder = Decoder::new(path, topics, joint_names, use_efforts);
     let mut aligner = Aligner::new(joint_names.len(), with_base);
     let mut cycles = 0;
-    while let Some(message) = stream.next().transpose()? {
+    let timed = sink.timed();
+    let (mut read, mut align) = (Duration::ZERO, Duration::ZERO);
+    loop {
+        let started = timed.then(Instant::now);
+        let Some(message) = stream.next().transpose()? else { break };
         let in_order = match message {
             StreamMessage::JointState { msg, .. } => {
                 let index = stats.joint_states;
@@ -543,13 +556,23 @@ pub fn read_samples(
                 aligner.push_base(t, decoder.base(&msg, index, t)?)
             }
         };
+        let decoded = timed.then(Instant::now);
         if in_order {
             aligner.emit(sink);
         } else {
             stats.out_of_order += 1;
         }
+        if let (Some(started), Some(decoded)) = (started, decoded) {
+            read += decoded - started;
+            align += decoded.elapsed();
+        }
     }
+    let ending = timed.then(Instant::now);
     aligner.end_segment(sink);
+    if let Some(ending) = ending {
+        align += ending.elapsed();
+        sink.source_time(read, align);
+    }
     aligner.report(&mut stats);
     stats.efforts = decoder.efforts;
     check_complete(&stream, &stats, topics)?;

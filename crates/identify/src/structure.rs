@@ -13,6 +13,7 @@ use faer::Par;
 use serde::{Deserialize, Serialize};
 
 use crate::IdentifyError;
+use crate::accumulate::ChannelColumns;
 use crate::layout::{Channels, Layout};
 use crate::rows::RowModel;
 
@@ -62,6 +63,22 @@ impl Rng {
     }
 }
 
+/// A random state: positions within `limits` (and +-pi), rates up to 2 rad/s,
+/// accelerations up to 10 rad/s².
+fn random_state(rng: &mut Rng, dof: usize, limits: &[(f64, f64)]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut q = vec![0.0; dof];
+    let mut qd = vec![0.0; dof];
+    let mut qdd = vec![0.0; dof];
+    for j in 0..dof {
+        let (lo, hi) = limits.get(j).copied().unwrap_or((-3.0, 3.0));
+        let (lo, hi) = (lo.max(-std::f64::consts::PI), hi.min(std::f64::consts::PI));
+        q[j] = rng.range(lo, hi);
+        qd[j] = rng.range(-2.0, 2.0);
+        qdd[j] = rng.range(-10.0, 10.0);
+    }
+    (q, qd, qdd)
+}
+
 impl BaseStructure {
     /// Find the base parameters of `model` from rows at `samples` random states (positions
     /// within `limits`, rates up to 2 rad/s, accelerations up to 10 rad/s²).
@@ -82,16 +99,7 @@ impl BaseStructure {
         let mut y = Mat::<f64>::zeros(samples * per, cols);
         let mut buf = vec![0.0; per * cols];
         for s in 0..samples {
-            let mut q = vec![0.0; dof];
-            let mut qd = vec![0.0; dof];
-            let mut qdd = vec![0.0; dof];
-            for j in 0..dof {
-                let (lo, hi) = limits.get(j).copied().unwrap_or((-3.0, 3.0));
-                let (lo, hi) = (lo.max(-std::f64::consts::PI), hi.min(std::f64::consts::PI));
-                q[j] = rng.range(lo, hi);
-                qd[j] = rng.range(-2.0, 2.0);
-                qdd[j] = rng.range(-10.0, 10.0);
-            }
+            let (q, qd, qdd) = random_state(&mut rng, dof, limits);
             model.rows(&layout, channels, &q, &qd, &qdd, &mut buf);
             for r in 0..per {
                 for c in 0..cols {
@@ -100,6 +108,28 @@ impl BaseStructure {
             }
         }
         Self::from_rows(y.as_ref(), layout, channels)
+    }
+
+    /// Which base parameters each channel's rows hold (the others are exactly zero at every
+    /// state: structure, like a force channel's inertia columns), from rows at `samples`
+    /// random states drawn as [`BaseStructure::analyse`] draws them.
+    pub fn channel_columns(&self, model: &dyn RowModel, limits: &[(f64, f64)], seed: u64) -> ChannelColumns {
+        let (dof, cols) = (model.dof(), self.layout.len());
+        let per = self.channels.count(dof);
+        let mut seen = vec![vec![false; self.rank()]; per];
+        let mut rng = Rng::new(seed);
+        let mut buf = vec![0.0; per * cols];
+        for _ in 0..(3 * cols / per.max(1)).max(40) {
+            let (q, qd, qdd) = random_state(&mut rng, dof, limits);
+            model.rows(&self.layout, self.channels, &q, &qd, &qdd, &mut buf);
+            for (c, row) in buf.chunks_exact(cols).enumerate() {
+                for (k, &col) in self.independent.iter().enumerate() {
+                    seen[c][k] |= row[col] != 0.0;
+                }
+            }
+        }
+        let columns = seen.iter().map(|s| (0..s.len()).filter(|&k| s[k]).collect()).collect();
+        ChannelColumns::new(self.rank(), columns)
     }
 
     /// The structure of an explicit stacked regressor (rows = samples x channels).
@@ -318,6 +348,47 @@ mod tests {
                 let again = s.base_values(&rebuilt);
                 for (a, b) in again.iter().zip(&beta) {
                     assert!((a - b).abs() < 1e-9);
+                }
+            }
+        }
+    }
+
+    /// A force channel of the base wrench sees at most the base parameters led by a mass or
+    /// a first moment (`m, mcx, mcy, mcz`: 4 of every 10 per link) and its own offset, a
+    /// moment channel at most every base parameter but the other offsets; and each channel's
+    /// rows are zero outside its columns at fresh random states too.
+    #[test]
+    fn force_channels_hold_no_inertia() {
+        let chain = models::builtin("kraken_7dof").unwrap();
+        let model = row_model(&chain, BaseMotion::EARTH);
+        let channels = Channels { wrench: true, torques: false };
+        let layout = Layout { dof: 7, motor: false, offset: true };
+        let s = BaseStructure::analyse(&*model, layout, channels, &limits(&chain), 1).unwrap();
+        let cols = s.channel_columns(&*model, &limits(&chain), 2);
+        let offset = layout.offset_start();
+        for c in 0..6 {
+            let expected: Vec<usize> = (0..s.rank())
+                .filter(|&k| match s.independent[k].checked_sub(offset) {
+                    Some(o) => o == c,
+                    None => c >= 3 || s.independent[k] % kraken_dynamics::PARAMS_PER_LINK < 4,
+                })
+                .collect();
+            // At most those: a first moment can miss a channel too (link 1's horizontal one
+            // never reaches Fz).
+            assert!(cols.of(c).iter().all(|k| expected.contains(k)), "channel {c}: {:?}", cols.of(c));
+            assert!(cols.of(c).len() + 2 >= expected.len(), "channel {c}: {:?}", cols.of(c));
+        }
+        assert!(cols.of(0).len() * 2 < s.rank(), "{} of {}", cols.of(0).len(), s.rank());
+        let mut rng = Rng::new(5);
+        let mut rows = vec![0.0; 6 * layout.len()];
+        let mut sel = vec![0.0; s.rank()];
+        for _ in 0..50 {
+            let (q, qd, qdd) = random_state(&mut rng, 7, &limits(&chain));
+            model.rows(&layout, channels, &q, &qd, &qdd, &mut rows);
+            for (c, r) in rows.chunks(layout.len()).enumerate() {
+                s.select(r, &mut sel);
+                for (k, v) in sel.iter().enumerate() {
+                    assert!(cols.of(c).contains(&k) || *v == 0.0, "channel {c} column {k}: {v}");
                 }
             }
         }

@@ -159,10 +159,13 @@
 //! [loop]
 //! rate_hz = 500.0
 //! realtime = true               # try SCHED_FIFO + mlockall, warn and go on if refused
-//! cpu = 1                       # optional pinning
+//! cpu = 1                       # optional pinning; the log writer and relay threads then
+//!                               # run on the other CPUs
+//! cpu_dma_latency = true        # hold /dev/cpu_dma_latency at 0 while real time (no deep
+//!                               # idle states; as cyclictest does)
 //! wake = "sleep"                # sleep | hybrid: sleep until spin_us before each deadline,
 //! spin_us = 450.0               # then spin on the clock (on time, spin_us of CPU per period;
-//!                               # docs/realtime.md)
+//!                               # docs/realtime.md); kraken-ctl without --config: hybrid
 //! ```
 
 use anyhow::{Context, Result, bail};
@@ -1459,8 +1462,10 @@ pub struct LoopConfig {
     pub realtime: bool,
     /// SCHED_FIFO priority.
     pub priority: i32,
-    /// CPU to pin the loop to.
+    /// CPU to pin the loop to (the log writer and relay threads are kept off it).
     pub cpu: Option<usize>,
+    /// Hold `/dev/cpu_dma_latency` at 0 while running in real time.
+    pub cpu_dma_latency: bool,
     /// How the loop waits for its deadline.
     pub wake: WakeKind,
     /// Hybrid wake: how long before the deadline the loop stops sleeping and spins (us).
@@ -1474,6 +1479,7 @@ impl Default for LoopConfig {
             realtime: true,
             priority: 50,
             cpu: None,
+            cpu_dma_latency: true,
             wake: WakeKind::Sleep,
             spin_us: 450.0,
         }
@@ -1506,6 +1512,16 @@ impl Default for TelemetryConfig {
 }
 
 impl Config {
+    /// The embedded default, `kraken-ctl` without `--config`: [`Config::default`] on the
+    /// simulated arm, waking hybrid at the default `spin_us` (450 us). On this project's
+    /// 2-core VM that is what wakes the loop within 20 us at the 99.9th percentile (1 us
+    /// measured, sleep: 114 us) for 21 % of a core (docs/realtime.md). A configuration file
+    /// keeps `wake = "sleep"` unless it says otherwise: on a PREEMPT_RT target with an
+    /// isolated CPU sleeping is usually on time, and the spin's CPU is the file's choice.
+    pub fn embedded() -> Self {
+        Self { rt: LoopConfig { wake: WakeKind::Hybrid, ..LoopConfig::default() }, ..Self::default() }
+    }
+
     /// Read and check a file.
     ///
     /// # Errors
@@ -1848,6 +1864,11 @@ mod tests {
     fn the_wake_mode_and_its_spin_are_checked() {
         let c = Config::parse("").unwrap();
         assert_eq!((c.rt.wake, c.rt.spin()), (WakeKind::Sleep, None));
+        // The embedded default wakes hybrid at 450 us, and is valid.
+        let e = Config::embedded();
+        assert_eq!(e.rt.spin(), Some(std::time::Duration::from_micros(450)));
+        assert!(e.validate().is_ok());
+        assert_eq!(Config { rt: LoopConfig::default(), ..e }, Config::default());
         let c = Config::parse("[loop]\nwake = \"hybrid\"\nspin_us = 300.0").unwrap();
         assert_eq!(c.rt.spin(), Some(std::time::Duration::from_micros(300)));
         assert!(err("[loop]\nwake = \"spin\"").contains("loop.wake"));

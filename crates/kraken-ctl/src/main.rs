@@ -69,7 +69,7 @@ fn real_main() -> Result<()> {
     let args = Args::parse();
     let cfg = match &args.config {
         Some(path) => config::Config::load(path)?,
-        None => config::Config::default(),
+        None => config::Config::embedded(),
     };
     if let Some(d) = args.duration
         && !(d.is_finite() && d > 0.0)

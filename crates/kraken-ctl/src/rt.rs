@@ -38,6 +38,8 @@ pub(crate) struct Wake {
     pub period_ns: u64,
     /// Whole periods skipped because the loop fell behind.
     pub skipped: u64,
+    /// CPU time spun on the clock before this deadline (ns; 0 sleeping).
+    pub spun_ns: u64,
 }
 
 impl Periodic {
@@ -65,8 +67,11 @@ impl Periodic {
     /// before it when spinning.
     pub(crate) fn wait(&mut self) -> Wake {
         let deadline = self.next_ns;
-        match self.spin_ns {
-            None => sleep_until(deadline),
+        let spun = match self.spin_ns {
+            None => {
+                sleep_until(deadline);
+                0
+            }
             Some(spin) => {
                 sleep_until(deadline.saturating_sub(spin));
                 let from = now_ns();
@@ -75,10 +80,11 @@ impl Periodic {
                     std::hint::spin_loop();
                     now = now_ns();
                 }
-                self.spun_ns += now - from;
+                now - from
             }
-        }
-        self.advance(now_ns())
+        };
+        self.spun_ns += spun;
+        Wake { spun_ns: spun, ..self.advance(now_ns()) }
     }
 
     /// CPU time spent spinning so far (ns).
@@ -93,8 +99,13 @@ impl Periodic {
         if skipped > 0 {
             self.overruns += 1;
         }
-        let wake =
-            Wake { now_ns: now, late_ns: late, period_ns: now.saturating_sub(self.last_wake_ns), skipped };
+        let wake = Wake {
+            now_ns: now,
+            late_ns: late,
+            period_ns: now.saturating_sub(self.last_wake_ns),
+            skipped,
+            spun_ns: 0,
+        };
         self.next_ns += (skipped + 1) * self.period_ns;
         self.last_wake_ns = now;
         wake
@@ -189,17 +200,97 @@ pub(crate) struct RtStatus {
     pub locked: bool,
     /// Pinned to a CPU.
     pub pinned: Option<usize>,
+    /// The CPUs the log writer and relay threads were left to (the loop's kept off them).
+    pub helpers_on: Option<Vec<usize>>,
+    /// `/dev/cpu_dma_latency` held at 0.
+    pub dma_latency_held: bool,
+    /// The kernel is PREEMPT_RT.
+    pub preempt_rt: bool,
     /// Why something was refused.
     pub warnings: Vec<String>,
 }
 
-/// Ask for SCHED_FIFO at `priority`, `mlockall`, and pinning; each refusal becomes a
-/// warning and the loop runs at normal priority.
-pub(crate) fn setup_realtime(priority: i32, cpu: Option<usize>) -> RtStatus {
+impl RtStatus {
+    /// One line: what the loop got ("SCHED_FIFO 50, memory locked, loop on CPU 1, ...").
+    pub(crate) fn describe(&self) -> String {
+        let mut parts = vec![if self.fifo { "SCHED_FIFO" } else { "normal priority" }.to_owned()];
+        if self.locked {
+            parts.push("memory locked".into());
+        }
+        if let Some(c) = self.pinned {
+            parts.push(format!("loop on CPU {c}"));
+        }
+        if let Some(cpus) = &self.helpers_on {
+            let list: Vec<String> = cpus.iter().map(usize::to_string).collect();
+            parts.push(format!("log writer and relay on CPU {}", list.join(",")));
+        }
+        if self.dma_latency_held {
+            parts.push("cpu_dma_latency held at 0".into());
+        }
+        parts.push(if self.preempt_rt { "PREEMPT_RT kernel" } else { "kernel not PREEMPT_RT" }.into());
+        parts.join(", ")
+    }
+}
+
+/// `/dev/cpu_dma_latency` held at 0 us for as long as this lives (the kernel's PM QoS: no
+/// CPU enters an idle state whose exit takes longer, as cyclictest does while it measures).
+/// Closing the file (drop) releases it.
+#[derive(Debug)]
+pub(crate) struct DmaLatency(#[allow(dead_code)] std::fs::File);
+
+/// Open `/dev/cpu_dma_latency` and ask for 0 us.
+fn hold_cpu_dma_latency() -> std::io::Result<DmaLatency> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency")?;
+    f.write_all(&0i32.to_ne_bytes())?;
+    Ok(DmaLatency(f))
+}
+
+/// Whether the running kernel is PREEMPT_RT (`/sys/kernel/realtime` is 1 there; older
+/// patch sets only say so in `/proc/version`).
+pub(crate) fn kernel_is_preempt_rt() -> bool {
+    let flag = std::fs::read_to_string("/sys/kernel/realtime").is_ok_and(|s| s.trim() == "1");
+    flag || std::fs::read_to_string("/proc/version").is_ok_and(|v| v.contains("PREEMPT_RT"))
+}
+
+/// Keep threads the calling thread spawns from now on off `cpu`: its affinity becomes the
+/// CPUs it may use less `cpu` (threads inherit it). Called before the log writer and relay
+/// threads start, and followed by pinning the loop to `cpu`. Returns the CPUs left.
+///
+/// # Errors
+/// `cpu` is the only CPU allowed (the helpers then share it), or the kernel refused.
+pub(crate) fn keep_helpers_off(cpu: usize) -> Result<Vec<usize>, String> {
+    use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
+    use nix::unistd::Pid;
+    let allowed = sched_getaffinity(Pid::from_raw(0)).map_err(|e| format!("affinity unreadable ({e})"))?;
+    let mut others = CpuSet::new();
+    let mut left = Vec::new();
+    for c in (0..CpuSet::count()).filter(|&c| c != cpu && allowed.is_set(c).unwrap_or(false)) {
+        others.set(c).map_err(|e| format!("CPU {c}: {e}"))?;
+        left.push(c);
+    }
+    if left.is_empty() {
+        return Err(format!(
+            "CPU {cpu} is the only one allowed: the log writer and relay share it with the loop"
+        ));
+    }
+    sched_setaffinity(Pid::from_raw(0), &others)
+        .map_err(|e| format!("the log writer and relay not kept off CPU {cpu} ({e})"))?;
+    Ok(left)
+}
+
+/// Ask for SCHED_FIFO at `priority`, `mlockall`, pinning, and (`dma_latency`) the CPUs
+/// out of deep idle states; each refusal becomes a warning and the loop runs as it can.
+/// The returned guard holds the idle-state request until it is dropped.
+pub(crate) fn setup_realtime(
+    priority: i32,
+    cpu: Option<usize>,
+    dma_latency: bool,
+) -> (RtStatus, Option<DmaLatency>) {
     use nix::sched::{CpuSet, sched_setaffinity};
     use nix::sys::mman::{MlockAllFlags, mlockall};
     use nix::unistd::Pid;
-    let mut st = RtStatus::default();
+    let mut st = RtStatus { preempt_rt: kernel_is_preempt_rt(), ..RtStatus::default() };
     match mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
         Ok(()) => st.locked = true,
         Err(e) => st.warnings.push(format!("mlockall refused ({e}): pages may fault in the loop")),
@@ -224,7 +315,29 @@ pub(crate) fn setup_realtime(priority: i32, cpu: Option<usize>) -> RtStatus {
             Err(e) => st.warnings.push(format!("pinning to CPU {c} refused ({e})")),
         }
     }
-    st
+    let guard = if dma_latency {
+        match hold_cpu_dma_latency() {
+            Ok(g) => {
+                st.dma_latency_held = true;
+                Some(g)
+            }
+            Err(e) => {
+                st.warnings.push(format!(
+                    "/dev/cpu_dma_latency not held at 0 ({e}): idle states may add wake-up latency"
+                ));
+                None
+            }
+        }
+    } else {
+        None
+    };
+    if !st.preempt_rt {
+        st.warnings.push(
+            "the kernel is not PREEMPT_RT: wake-up latency is the kernel's best effort (docs/realtime.md)"
+                .into(),
+        );
+    }
+    (st, guard)
 }
 
 /// The calling thread's timer slack (ns).
@@ -246,6 +359,52 @@ fn set_fifo(priority: i32) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Threads started after `keep_helpers_off(c)` run anywhere the process may but on `c`
+    /// (where there are other CPUs to run on).
+    #[test]
+    fn helpers_started_after_keep_off_the_loop_cpu() {
+        use nix::sched::sched_getaffinity;
+        use nix::unistd::Pid;
+        std::thread::spawn(|| {
+            let allowed = sched_getaffinity(Pid::from_raw(0)).unwrap();
+            let cpus: Vec<usize> =
+                (0..nix::sched::CpuSet::count()).filter(|&c| allowed.is_set(c).unwrap_or(false)).collect();
+            let loop_cpu = *cpus.last().unwrap();
+            match keep_helpers_off(loop_cpu) {
+                Ok(left) => {
+                    assert_eq!(left, cpus[..cpus.len() - 1]);
+                    let helper = std::thread::spawn(|| sched_getaffinity(Pid::from_raw(0)).unwrap());
+                    let mask = helper.join().unwrap();
+                    assert!(!mask.is_set(loop_cpu).unwrap());
+                    assert!(left.iter().all(|&c| mask.is_set(c).unwrap()));
+                }
+                Err(why) => assert!(cpus.len() == 1 && why.contains("only one"), "{why}"),
+            }
+        })
+        .join()
+        .unwrap();
+    }
+
+    /// The summary's line names what the loop got.
+    #[test]
+    fn the_status_line_names_what_was_granted() {
+        let st = RtStatus {
+            fifo: true,
+            locked: true,
+            pinned: Some(1),
+            helpers_on: Some(vec![0, 2]),
+            dma_latency_held: true,
+            preempt_rt: false,
+            warnings: vec![],
+        };
+        assert_eq!(
+            st.describe(),
+            "SCHED_FIFO, memory locked, loop on CPU 1, log writer and relay on CPU 0,2, \
+             cpu_dma_latency held at 0, kernel not PREEMPT_RT"
+        );
+        assert_eq!(RtStatus::default().describe(), "normal priority, kernel not PREEMPT_RT");
+    }
 
     #[test]
     fn quantiles_of_a_known_distribution() {

@@ -105,6 +105,7 @@ impl std::fmt::Display for Summary {
         if self.jitter.count() == 0 {
             writeln!(f, "wake-up lateness: not measured (no deadlines as fast as possible)")?;
         } else {
+            writeln!(f, "real time: {}", self.rt.describe())?;
             writeln!(f, "wake-up lateness: {}", self.jitter.summary())?;
         }
         if let Some((spin, share)) = self.spin {
@@ -809,10 +810,14 @@ where
 {
     let Devices { sensor, encoders, drives, mut imu } = devices;
     let dt = 1.0 / cfg.rt.rate_hz;
+    let realtime = cfg.rt.realtime && !opts.as_fast_as_possible;
+    // Before the log writer and relay threads start: they inherit the CPUs left to them.
+    let helpers = cfg.rt.cpu.filter(|_| realtime).map(rt::keep_helpers_off);
     let mut outlets = Outlets::open(cfg, opts, &what, ctrl.chain())?;
     let duration = opts.duration_s.or(scenario.length_s().map(|l| l + 1.0)).unwrap_or(f64::INFINITY);
-    let mut state =
-        LoopState::<N>::new(Summary { what, rt: realtime_setup(cfg, opts), ..Summary::default() });
+    // Held until the loop ends: the CPUs stay out of deep idle states.
+    let (rt_status, _dma_latency) = realtime_setup(cfg, realtime, helpers);
+    let mut state = LoopState::<N>::new(Summary { what, rt: rt_status, ..Summary::default() });
 
     let mut timer = Periodic::new(Duration::from_secs_f64(dt));
     if let Some(spin) = cfg.rt.spin() {
@@ -980,17 +985,28 @@ fn describe(cmd: &OperatorCommand) -> String {
     }
 }
 
-/// SCHED_FIFO and locked memory when `loop.realtime` asks for them and the run waits for
-/// the clock; a refusal is a warning, and the run goes on.
-fn realtime_setup(cfg: &Config, opts: &RunOptions) -> RtStatus {
-    if !cfg.rt.realtime || opts.as_fast_as_possible {
-        return RtStatus::default();
+/// SCHED_FIFO, locked memory, pinning and the idle-state request when `loop.realtime` asks
+/// for them and the run waits for the clock (`realtime`), with what `helpers` (keeping the
+/// log writer and relay off the loop's CPU) achieved; a refusal is a warning, and the run
+/// goes on.
+fn realtime_setup(
+    cfg: &Config,
+    realtime: bool,
+    helpers: Option<Result<Vec<usize>, String>>,
+) -> (RtStatus, Option<rt::DmaLatency>) {
+    if !realtime {
+        return (RtStatus { preempt_rt: rt::kernel_is_preempt_rt(), ..RtStatus::default() }, None);
     }
-    let status = rt::setup_realtime(cfg.rt.priority, cfg.rt.cpu);
+    let (mut status, guard) = rt::setup_realtime(cfg.rt.priority, cfg.rt.cpu, cfg.rt.cpu_dma_latency);
+    match helpers {
+        Some(Ok(cpus)) => status.helpers_on = Some(cpus),
+        Some(Err(why)) => status.warnings.push(why),
+        None => {}
+    }
     for w in &status.warnings {
         eprintln!("kraken-ctl: warning: {w}");
     }
-    status
+    (status, guard)
 }
 
 /// What the loop carries from one cycle to the next, and the summary it builds.
@@ -1057,7 +1073,7 @@ impl<const N: usize> LoopState<N> {
 fn next_wake(timer: &mut Periodic, as_fast_as_possible: bool) -> rt::Wake {
     if as_fast_as_possible {
         let now = rt::now_ns();
-        rt::Wake { now_ns: now, late_ns: 0, period_ns: 0, skipped: 0 }
+        rt::Wake { now_ns: now, late_ns: 0, period_ns: 0, skipped: 0, spun_ns: 0 }
     } else {
         timer.wait()
     }
@@ -1134,6 +1150,7 @@ fn cycle_timing(wake: &rt::Wake, compute_ns: u64, overruns: u32) -> CycleTiming 
         compute_ns: compute_ns.min(u64::from(u32::MAX)) as u32,
         period_ns: wake.period_ns.min(u64::from(u32::MAX)) as u32,
         overruns,
+        spin_ns: wake.spun_ns.min(u64::from(u32::MAX)) as u32,
     }
 }
 

@@ -56,6 +56,7 @@ fn sample(k: u64) -> TelemetrySample {
             compute_ns: (20_000 + 3 * k) as u32,
             period_ns: (1_999_997 + k % 7) as u32,
             overruns: (k / 400) as u32,
+            spin_ns: (100_000 + k % 3) as u32,
         },
         ..TelemetrySample::default()
     };

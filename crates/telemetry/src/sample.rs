@@ -18,6 +18,9 @@ pub struct CycleTiming {
     pub period_ns: u32,
     /// Overruns so far (cycles that missed their deadline).
     pub overruns: u32,
+    /// CPU time the hybrid wake spun on the clock before this cycle's deadline (0 when the
+    /// loop sleeps): over `period_ns`, the share of a core the spin costs.
+    pub spin_ns: u32,
 }
 
 /// Where a field of the sample goes in the log: a topic and the top-level field of its
@@ -160,7 +163,7 @@ telemetry_sample! {
     water_velocity: [f64; 3] = [0.0; 3], unit "m/s", single, log [TOPIC_CYCLE."water_velocity"];
     /// Loop timing.
     timing: CycleTiming = CycleTiming::default(), unit "ns", single, log [TOPIC_CYCLE."wake_late_ns",
-        TOPIC_CYCLE."compute_ns", TOPIC_CYCLE."period_ns", TOPIC_CYCLE."overruns"];
+        TOPIC_CYCLE."compute_ns", TOPIC_CYCLE."period_ns", TOPIC_CYCLE."overruns", TOPIC_CYCLE."spin_ns"];
 }
 
 /// [`TelemetrySample::warnings`] bit: the log writer stopped on an error (disk full, I/O

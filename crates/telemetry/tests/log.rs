@@ -68,6 +68,7 @@ fn samples(n: usize, seed: u64) -> Vec<TelemetrySample> {
                     compute_ns: rng.next() as u32,
                     period_ns: rng.next() as u32,
                     overruns: (k / 100) as u32,
+                    spin_ns: rng.next() as u32,
                 },
                 ..TelemetrySample::default()
             };
@@ -625,10 +626,17 @@ fn cycle_messages_without_the_contact_fields_still_read() {
         base_angular_acceleration: [0.1, 0.0, -0.1],
         base_linear_acceleration: [0.0, 0.0, 0.3],
         water_velocity: [0.5, 0.0, -0.1],
+        spin_ns: 123_456,
     };
     let mut buf = Vec::new();
     msg.to_cdr(&mut buf);
     assert_eq!(CycleMsg::from_cdr(&buf).unwrap(), msg);
+    // The layout before the spin: without its 4 bytes (the f64 arrays before it end on an
+    // 8-byte boundary, so no padding); 0 for it.
+    buf.truncate(buf.len() - 4);
+    let before_spin = CycleMsg::from_cdr(&buf).unwrap();
+    assert_eq!(before_spin, CycleMsg { spin_ns: 0, ..msg.clone() });
+    let msg = before_spin;
     // The layout before the base motion: without its 120 (and the padding that aligned
     // them after the gripper's state, 4); NaN for them.
     buf.truncate(buf.len() - 120);

@@ -229,6 +229,9 @@ pub struct CycleMsg {
     pub period_ns: u32,
     /// Overruns so far.
     pub overruns: u32,
+    /// CPU time the hybrid wake spun before this cycle's deadline (ns; 0 sleeping, or a log
+    /// written before the field).
+    pub spin_ns: u32,
     /// Share of the external wrench a tool force cannot explain (0..1).
     pub unexplained: f64,
     /// Estimated tool force, base frame (N).
@@ -276,6 +279,7 @@ impl CycleMsg {
             compute_ns: self.compute_ns,
             period_ns: self.period_ns,
             overruns: self.overruns,
+            spin_ns: self.spin_ns,
         }
     }
 }
@@ -318,7 +322,7 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
         base_angular_acceleration,
         base_linear_acceleration,
         water_velocity,
-        timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns },
+        timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns, spin_ns },
     } = s;
     let mut w = CdrWriter::new(buf);
     write_header(&mut w, *time_ns, frame_id);
@@ -355,6 +359,7 @@ pub(crate) fn encode_cycle(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_
     ] {
         w.f64_array(v);
     }
+    w.u32(*spin_ns);
 }
 
 impl CycleMsg {
@@ -401,6 +406,7 @@ impl CycleMsg {
             base_angular_acceleration,
             base_linear_acceleration,
             water_velocity,
+            spin_ns,
         } = self;
         let mut w = CdrWriter::new(buf);
         write_header(&mut w, *stamp_ns, frame_id);
@@ -434,6 +440,7 @@ impl CycleMsg {
         ] {
             w.f64_array(v);
         }
+        w.u32(*spin_ns);
     }
 }
 
@@ -472,6 +479,7 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         base_angular_acceleration: [f64::NAN; 3],
         base_linear_acceleration: [f64::NAN; 3],
         water_velocity: [f64::NAN; 3],
+        spin_ns: 0,
     };
     // The contact fields came later, the manipulability after them: a log written before
     // them ends here.
@@ -495,6 +503,9 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
         msg.base_angular_acceleration = r.f64_array("base_angular_acceleration")?;
         msg.base_linear_acceleration = r.f64_array("base_linear_acceleration")?;
         msg.water_velocity = r.f64_array("water_velocity")?;
+    }
+    if !r.at_end() {
+        msg.spin_ns = r.u32("spin_ns")?;
     }
     Ok(msg)
 }

@@ -147,6 +147,7 @@ pub fn sample_from(
             compute_ns: c.compute_ns,
             period_ns: c.period_ns,
             overruns: c.overruns,
+            spin_ns: c.spin_ns,
         },
     })
 }

@@ -316,6 +316,11 @@ float64[3] base_angular_velocity
 float64[3] base_angular_acceleration
 float64[3] base_linear_acceleration
 float64[3] water_velocity
+
+# CPU time the loop's hybrid wake spun on the clock before this cycle's deadline (ns; 0
+# when it sleeps): over period_ns, the share of a core the spin costs. Logs written before
+# this field end before it (0).
+uint32 spin_ns
 ";
 
 fn full_text(top: &str, deps: &[(&str, &str)]) -> String {
