@@ -3,6 +3,7 @@
 # table of the ratios ours / baseline:
 #
 #   bench/all.sh [LOOP_SECONDS]      # default 30 s per wake-up case; takes 20-30 min
+#   bench/all.sh --table             # the table again from the last run's outputs
 #
 #   kernel                  ours                               baseline
 #   dynamics                RNEA, base wrench (criterion)      Pinocchio 4.1 (pip `pin`, C++, same URDF)
@@ -20,12 +21,12 @@ loop_seconds=${1:-30}
 out="${TMPDIR:-/tmp}/kraken_bench_all"
 mkdir -p "$out"
 venv=target/pyenv
+step() { printf '\n==> %s\n' "$*" >&2; }
+if [ "$loop_seconds" != "--table" ]; then
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r python/requirements-test.txt \
   -r bench/identify/requirements.txt
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check ./python
-
-step() { printf '\n==> %s\n' "$*" >&2; }
 
 step "criterion: dynamics, cycle, identification core, telemetry, bridge"
 cargo bench -q --locked -p kraken-dynamics --bench dynamics -- '(rnea|base_wrench)/(lab_2dof|kraken_7dof)$' \
@@ -49,6 +50,7 @@ bench/identify/compare_numpy.sh 600 >"$out/identify.txt"
 step "loop wake-up: kraken-ctl against a bare C loop, $loop_seconds s per case"
 cargo build -q --release --locked -p kraken-ctl
 KRAKEN_CTL=target/release/kraken-ctl bench/loop_latency.sh "$loop_seconds" >"$out/loop.txt"
+fi
 
 step "table"
 "$venv/bin/python" - "$out" <<'PY'
@@ -93,12 +95,12 @@ for model in ("lab_2dof", "kraken_7dof"):
     for mode in ("position", "cartesian_admittance"):
         t = ns(f"cycle_{mode}", model)
         rows.append((f"cycle {mode}, {model}", t, "2 ms period", period_ns, "ns"))
-    # The whole law (estimation, admittance, inner loop, supervision) against the goal
-    # and against one Pinocchio RNEA of the same arm.
-    t = ns("cycle_cartesian_admittance", model)
-    rows.append((f"cycle cartesian_admittance, {model}", t, "goal (issue 20)", goals[model], "ns"))
-    rows.append((f"cycle cartesian_admittance, {model}", t, "Pinocchio RNEA",
-                 pin[("rnea", 2 if model == "lab_2dof" else 7)], "ns"))
+    # The position cycle (estimation, inner loop, supervision) against the goal of
+    # issue 20 (which measured it at 2.56 us for 7 joints), and the whole Cartesian law
+    # against one Pinocchio RNEA of the same arm.
+    rows.append((f"cycle position, {model}", ns("cycle_position", model), "goal (issue 20)", goals[model], "ns"))
+    rows.append((f"cycle cartesian_admittance, {model}", ns("cycle_cartesian_admittance", model),
+                 "Pinocchio RNEA", pin[("rnea", 2 if model == "lab_2dof" else 7)], "ns"))
 
 pub0 = ns("telemetry_publish", "no_subscriber")
 pub1 = ns("telemetry_publish", "1_full_subscriber")
