@@ -85,13 +85,16 @@ fn a_hybrid_wake_runs_and_reports_its_spin() {
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("no spin line in {stdout}"));
     assert!(share > 0.0 && share <= 100.0, "{share} %");
-    // Each cycle's spin is in its /kraken/cycle message: never more than the window (the
-    // sleep ends at the window's start at the earliest), and over the run the same share
-    // of the time as the summary's (both from the same clock readings, the summary over
-    // the wall time from the start, the log over the logged periods).
+    // Each cycle's spin is in its /kraken/cycle message: never more than the window and
+    // that wake-up's lateness (the sleep ends at the window's start at the earliest; a
+    // thread preempted while it spins wakes late by as much as it spun too long), and over
+    // the run the same share of the time as the summary's (both from the same clock
+    // readings, the summary over the wall time from the start, the log over the logged
+    // periods).
     let log = read_log(&dir.path().join("run.mcap")).unwrap();
     let cycles = &log.cycles[1..];
-    assert!(cycles.iter().all(|c| c.spin_ns <= 300_000 + 20_000), "a spin longer than its window");
+    let over = cycles.iter().find(|c| u64::from(c.spin_ns) > 300_000 + u64::from(c.wake_late_ns) + 20_000);
+    assert!(over.is_none(), "a spin longer than its window and its lateness: {over:?}");
     let spun: f64 = cycles.iter().map(|c| f64::from(c.spin_ns)).sum();
     let time: f64 = cycles.iter().map(|c| f64::from(c.period_ns)).sum();
     let logged = 100.0 * spun / time;
