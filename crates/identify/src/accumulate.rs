@@ -6,15 +6,17 @@
 //! the noise each one shows) and gives each channel's residual exactly:
 //! `|R_c [beta; -1]|²` is the sum of squared residuals of channel `c`.
 //!
-//! The reductions run on a worker thread, so that reading and filtering the log (the
-//! caller's thread) and the QR updates overlap: samples are gathered into one of two block
-//! buffers while the worker folds the other into the factors (double buffering; the caller
-//! waits only when the worker is a whole block behind). Each factor is updated in place
-//! (`qr_in_place` on a preallocated `(p + 1 + BLOCK_ROWS) x (p + 1)` matrix), so nothing is
-//! allocated per block.
+//! The reductions run on a worker thread, so that producing the rows (the caller's thread)
+//! and the QR updates overlap: samples are gathered into one block buffer while the worker
+//! folds earlier ones into the factors (`SPARE_BLOCKS` buffers in flight; the caller waits
+//! only when the worker is that many blocks behind). Each channel's factor holds only the
+//! columns its rows can contain ([`ChannelColumns`]) and is updated in place (`qr_in_place`
+//! on a preallocated `(w + BLOCK_ROWS) x w` matrix, `w` those columns and `y`), so nothing
+//! is allocated per block.
 
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
-use std::thread::JoinHandle;
+use std::sync::mpsc::{Receiver, sync_channel};
+
+use crate::feeder::Feeder;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::qr::no_pivoting::factor::{qr_in_place, qr_in_place_scratch, recommended_block_size};
@@ -109,9 +111,8 @@ pub struct Accumulator {
     mean: Vec<f64>,
     m2: Vec<f64>,
     /// Full blocks to the worker; emptied buffers back.
-    to_worker: Option<SyncSender<Block>>,
+    worker: Feeder<Block, (Vec<Mat<f64>>, std::time::Duration)>,
     free: Receiver<Vec<f64>>,
-    worker: Option<JoinHandle<(Vec<Mat<f64>>, std::time::Duration)>>,
 }
 
 /// The worker's state: per channel the `(w_c + BLOCK_ROWS) x w_c` matrix whose top `w_c`
@@ -243,26 +244,22 @@ impl Accumulator {
         let channels = columns.columns.len();
         let (offsets, line) = columns.offsets();
         let size = BLOCK_ROWS * line;
-        let (to_worker, blocks) = sync_channel::<Block>(SPARE_BLOCKS);
         let (give_back, free) = sync_channel::<Vec<f64>>(SPARE_BLOCKS + 1);
         for _ in 0..SPARE_BLOCKS {
             give_back.send(vec![0.0; size]).expect("the receiver is here");
         }
         let worker_columns = columns.clone();
-        let worker = std::thread::Builder::new()
-            .name("identify-qr".into())
-            .spawn(move || {
-                let mut factors = Factors::new(worker_columns);
-                for block in blocks {
-                    factors.reduce(&block);
-                    // The caller has stopped (finished or dropped): nothing to give back to.
-                    if give_back.send(block.data).is_err() {
-                        break;
-                    }
+        let worker = Feeder::spawn("identify-qr", SPARE_BLOCKS, move |blocks| {
+            let mut factors = Factors::new(worker_columns);
+            for block in blocks {
+                factors.reduce(&block);
+                // The caller has stopped (finished or dropped): nothing to give back to.
+                if give_back.send(block.data).is_err() {
+                    break;
                 }
-                factors.into_factors()
-            })
-            .expect("a thread for the QR updates");
+            }
+            factors.into_factors()
+        });
         Self {
             p: columns.p,
             columns,
@@ -273,9 +270,8 @@ impl Accumulator {
             rows: 0,
             mean: vec![0.0; channels],
             m2: vec![0.0; channels],
-            to_worker: Some(to_worker),
+            worker,
             free,
-            worker: Some(worker),
         }
     }
 
@@ -334,35 +330,18 @@ impl Accumulator {
         }
         let next = match self.free.recv() {
             Ok(buffer) => buffer,
-            Err(_) => self.worker_failed(),
+            Err(_) => self.worker.failed(),
         };
         let data = std::mem::replace(&mut self.filling, next);
         let block = Block { data, rows: self.fill };
         self.fill = 0;
-        let sent = self.to_worker.as_ref().map(|tx| tx.send(block));
-        if !matches!(sent, Some(Ok(()))) {
-            self.worker_failed();
-        }
-    }
-
-    /// The worker ended early: it can only have panicked; pass its panic on.
-    fn worker_failed(&mut self) -> ! {
-        self.to_worker = None;
-        match self.worker.take().map(JoinHandle::join) {
-            Some(Err(panic)) => std::panic::resume_unwind(panic),
-            _ => unreachable!("the QR worker stopped without panicking"),
-        }
+        self.worker.send(block);
     }
 
     /// Finish: the per-channel factors, measurement means and standard deviations.
     pub fn finish(mut self) -> Reduced {
         self.hand_over();
-        self.to_worker = None;
-        let (factors, qr_time) = match self.worker.take().map(JoinHandle::join) {
-            Some(Ok(done)) => done,
-            Some(Err(panic)) => std::panic::resume_unwind(panic),
-            None => unreachable!("finish runs once"),
-        };
+        let (factors, qr_time) = self.worker.finish();
         let n = self.rows.max(1) as f64;
         Reduced {
             p: self.p,
@@ -548,8 +527,8 @@ mod tests {
             let x = s as f64;
             acc.push(&[1.0, x, x * x, 2.0, -x, 0.5], &[x, -x]);
         }
-        let worker = acc.worker.take().unwrap();
-        drop(acc);
+        let worker = acc.worker.detach();
+        drop(acc.free);
         assert!(worker.join().is_ok());
     }
 }

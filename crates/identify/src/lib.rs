@@ -29,6 +29,7 @@ pub mod accumulate;
 pub mod calibrate;
 pub mod estimate;
 pub mod excite;
+mod feeder;
 pub mod physical;
 pub mod result;
 pub mod rows;

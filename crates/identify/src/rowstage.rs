@@ -8,10 +8,10 @@
 //! Batches go back to the reading thread once emptied, so nothing is allocated per batch.
 
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use crate::accumulate::{Accumulator, ChannelColumns};
+use crate::feeder::Feeder;
 use crate::layout::{Channels, Layout};
 use crate::rows::RowModel;
 use crate::signal::{BlockFilter, Filtered};
@@ -50,14 +50,22 @@ pub(crate) struct RowsDone {
     pub hand_off: Duration,
 }
 
+/// What the rows thread counts while it runs.
+#[derive(Default)]
+struct Tally {
+    emitted: u64,
+    unused_edges: u64,
+    regress: Duration,
+    hand_off: Duration,
+}
+
 /// The reading thread's end of the rows thread.
 pub(crate) struct RowStage {
     dof: usize,
     count: usize,
     batch: Vec<f64>,
-    to_worker: Option<SyncSender<Message>>,
+    worker: Feeder<Message, RowsDone>,
     free: Receiver<Vec<f64>>,
-    worker: Option<JoinHandle<RowsDone>>,
 }
 
 /// The rows thread's state.
@@ -71,7 +79,7 @@ struct Worker {
     full: Vec<f64>,
     base: Vec<f64>,
     pair: Vec<f64>,
-    done: RowsDone,
+    tally: Tally,
     timed: bool,
 }
 
@@ -92,7 +100,6 @@ impl RowStage {
         let (dof, p) = (model.dof(), structure.rank());
         let count = channels.count(dof);
         let width = 1 + 3 * dof + count;
-        let (to_worker, messages) = sync_channel::<Message>(IN_FLIGHT);
         let (give_back, free) = sync_channel::<Vec<f64>>(IN_FLIGHT + 2);
         for _ in 0..IN_FLIGHT + 1 {
             give_back.send(Vec::with_capacity(BATCH * width)).expect("the receiver is here");
@@ -107,27 +114,12 @@ impl RowStage {
             structure,
             acc: Accumulator::with_columns(columns),
             post: None,
-            done: RowsDone {
-                acc: Accumulator::new(0, 0),
-                emitted: 0,
-                unused_edges: 0,
-                regress: Duration::ZERO,
-                hand_off: Duration::ZERO,
-            },
+            tally: Tally::default(),
             timed,
         };
-        let worker = std::thread::Builder::new()
-            .name("identify-rows".into())
-            .spawn(move || worker.run(messages, give_back, width))
-            .expect("a thread for the regressor rows");
-        Self {
-            dof,
-            count,
-            batch: Vec::with_capacity(BATCH * width),
-            to_worker: Some(to_worker),
-            free,
-            worker: Some(worker),
-        }
+        let worker =
+            Feeder::spawn("identify-rows", IN_FLIGHT, move |messages| worker.run(messages, give_back, width));
+        Self { dof, count, batch: Vec::with_capacity(BATCH * width), worker, free }
     }
 
     /// One filtered sample.
@@ -157,12 +149,7 @@ impl RowStage {
     /// Wait for the rows thread to finish what it was given.
     pub(crate) fn finish(mut self) -> RowsDone {
         self.flush();
-        self.to_worker = None;
-        match self.worker.take().map(JoinHandle::join) {
-            Some(Ok(done)) => done,
-            Some(Err(panic)) => std::panic::resume_unwind(panic),
-            None => unreachable!("finish runs once"),
-        }
+        self.worker.finish()
     }
 
     fn flush(&mut self) {
@@ -171,26 +158,14 @@ impl RowStage {
         }
         let next = match self.free.recv() {
             Ok(buffer) => buffer,
-            Err(_) => self.worker_failed(),
+            Err(_) => self.worker.failed(),
         };
         let full = std::mem::replace(&mut self.batch, next);
         self.send(Message::Samples(full));
     }
 
     fn send(&mut self, message: Message) {
-        let sent = self.to_worker.as_ref().map(|tx| tx.send(message));
-        if !matches!(sent, Some(Ok(()))) {
-            self.worker_failed();
-        }
-    }
-
-    /// The rows thread ended early: it can only have panicked; pass its panic on.
-    fn worker_failed(&mut self) -> ! {
-        self.to_worker = None;
-        match self.worker.take().map(JoinHandle::join) {
-            Some(Err(panic)) => std::panic::resume_unwind(panic),
-            _ => unreachable!("the rows thread stopped without panicking"),
-        }
+        self.worker.send(message);
     }
 }
 
@@ -216,16 +191,15 @@ impl Worker {
                 Message::EndSegment => {
                     if let Some(mut post) = self.post.take() {
                         post.finish(&mut |f| {
-                            accumulate_filtered(&mut self.acc, &mut self.done, self.timed, f.other)
+                            accumulate_filtered(&mut self.acc, &mut self.tally, self.timed, f.other)
                         });
-                        self.done.unused_edges += 2 * post.margin() as u64;
+                        self.tally.unused_edges += 2 * post.margin() as u64;
                     }
                 }
             }
         }
-        let Worker { acc, mut done, .. } = self;
-        done.acc = acc;
-        done
+        let Worker { acc, tally: Tally { emitted, unused_edges, regress, hand_off }, .. } = self;
+        RowsDone { acc, emitted, unused_edges, regress, hand_off }
     }
 
     /// One filtered sample's base rows into the least squares (through the second pass
@@ -247,36 +221,36 @@ impl Worker {
         }
         let Some(post) = self.post.as_mut() else {
             if let Some(t0) = started {
-                self.done.regress += t0.elapsed();
+                self.tally.regress += t0.elapsed();
             }
-            push(&mut self.acc, &mut self.done, self.timed, &self.base, &other[..count]);
+            push(&mut self.acc, &mut self.tally, self.timed, &self.base, &other[..count]);
             return;
         };
         self.pair.clear();
         self.pair.extend_from_slice(&self.base[..count * p]);
         self.pair.extend_from_slice(&other[..count]);
-        let (acc, done, timed) = (&mut self.acc, &mut self.done, self.timed);
+        let (acc, tally, timed) = (&mut self.acc, &mut self.tally, self.timed);
         // The second pass's time is part of the rows' (the pushes inside it are not).
-        let before = done.hand_off;
-        post.push(t, &self.pair, &mut |f| accumulate_filtered(acc, done, timed, f.other));
+        let before = tally.hand_off;
+        post.push(t, &self.pair, &mut |f| accumulate_filtered(acc, tally, timed, f.other));
         if let Some(t0) = started {
-            done.regress += t0.elapsed().saturating_sub(done.hand_off - before);
+            tally.regress += t0.elapsed().saturating_sub(tally.hand_off - before);
         }
     }
 }
 
 /// `both` from the second pass: one sample's base rows, then its measurements.
-fn accumulate_filtered(acc: &mut Accumulator, done: &mut RowsDone, timed: bool, both: &[f64]) {
+fn accumulate_filtered(acc: &mut Accumulator, tally: &mut Tally, timed: bool, both: &[f64]) {
     let (rows, measured) = both.split_at(both.len() - acc.channels());
-    push(acc, done, timed, rows, measured);
+    push(acc, tally, timed, rows, measured);
 }
 
 /// One sample's base rows and measurements into the least squares.
-fn push(acc: &mut Accumulator, done: &mut RowsDone, timed: bool, rows: &[f64], measured: &[f64]) {
+fn push(acc: &mut Accumulator, tally: &mut Tally, timed: bool, rows: &[f64], measured: &[f64]) {
     let started = timed.then(Instant::now);
     acc.push(rows, measured);
     if let Some(t0) = started {
-        done.hand_off += t0.elapsed();
+        tally.hand_off += t0.elapsed();
     }
-    done.emitted += 1;
+    tally.emitted += 1;
 }
