@@ -7,6 +7,7 @@
 #
 #   kernel                  ours                               baseline
 #   dynamics                RNEA, base wrench (criterion)      Pinocchio 4.1 (pip `pin`, C++, same URDF)
+#                           joint + base regressor             the goal of issue 20
 #   cycle                   one controller cycle (criterion)   the 2 ms period; the issue's goals
 #   identification          host-cli identify, 10 min 7-joint  NumPy/SciPy pipeline (bench/identify)
 #   loop wake-up            kraken-ctl, sleep and hybrid        a bare C loop of each kind (bench/loop)
@@ -29,7 +30,8 @@ if [ "$loop_seconds" != "--table" ]; then
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check ./python
 
 step "criterion: dynamics, cycle, identification core, telemetry, bridge"
-cargo bench -q --locked -p kraken-dynamics --bench dynamics -- '(rnea|base_wrench)/(lab_2dof|kraken_7dof)$' \
+cargo bench -q --locked -p kraken-dynamics --bench dynamics -- \
+  '(rnea|base_wrench|joint_and_base_regressor)/(lab_2dof|kraken_7dof)$' \
   >"$out/dynamics.txt" 2>&1
 cargo bench -q --locked -p kraken-control --bench cycle -- \
   'cycle_(position|cartesian_admittance)/(lab_2dof|kraken_7dof)$' >"$out/cycle.txt" 2>&1
@@ -89,6 +91,11 @@ for kernel in ("rnea", "base_wrench"):
     for model, dof in (("lab_2dof", 2), ("kraken_7dof", 7)):
         rows.append((f"{kernel}, {model}", ns(f"dynamics/{kernel}", model), "Pinocchio", pin[(kernel, dof)], "ns"))
 
+# One pass for the joint and base regressors of a 7-joint sample (what identification with
+# joint torques computes per sample) against the goal of issue 20.
+rows.append(("joint + base regressor, kraken_7dof", ns("dynamics/joint_and_base_regressor", "kraken_7dof"),
+             "goal (issue 20)", 1500.0, "ns"))
+
 period_ns = 2e6
 goals = {"lab_2dof": 600.0, "kraken_7dof": 1500.0}
 for model in ("lab_2dof", "kraken_7dof"):
@@ -114,6 +121,8 @@ for line in open(out / "identify.txt"):
     if len(f) == 7 and f[0].isdigit():
         secs, samples, ours_s, numpy_s, ours_mb, numpy_mb = f[:6]
         rows.append((f"identify {int(secs) // 60} min 7-joint log", float(ours_s), "NumPy/SciPy", float(numpy_s), "s"))
+        if int(secs) == 600:
+            rows.append(("identify 10 min 7-joint log", float(ours_s), "goal (issue 20)", 1.0, "s"))
         rows.append((f"identify {int(secs) // 60} min, peak RSS", float(ours_mb), "NumPy/SciPy", float(numpy_mb), "MB"))
 
 lat = {}

@@ -2,8 +2,8 @@
 # The one command that runs every test of the project on a fresh machine:
 #   scripts/check.sh
 # It installs what it needs (the embedded target, rustfmt, clippy, a Python venv with the
-# test packages), then runs the gate: format, lints, Rust tests, docs, the no_std crates
-# built for the embedded target, and the Python tests.
+# test packages), then runs the gate: format, lints, the fuzz targets compiled, Rust tests,
+# docs, the no_std crates built for the embedded target, and the Python tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -25,6 +25,9 @@ cargo fmt --all --check
 
 step "cargo clippy --workspace --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets --locked -- -D warnings
+
+step "fuzz targets compile (cargo check of fuzz/; running them is scripts/fuzz.sh)"
+cargo check --manifest-path fuzz/Cargo.toml --bins --locked
 
 step "cargo test --workspace"
 cargo test --workspace --locked

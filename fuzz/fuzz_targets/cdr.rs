@@ -1,5 +1,7 @@
 //! The CDR decoders on any bytes: never a panic; a message that decodes encodes to bytes
-//! that decode to the same message (compared through a second encoding, NaN-safe).
+//! that decode to the same message (compared through a second encoding, NaN-safe); decoding
+//! into a message that held another one (buffers reused) gives the fresh decoding, and says
+//! whether the names changed.
 #![no_main]
 
 use kraken_telemetry::log::{CycleMsg, JointStateMsg, MAX_SEQUENCE_LEN, WrenchMsg};
@@ -25,5 +27,14 @@ fuzz_target!(|data: &[u8]| {
     round_trip(data, CycleMsg::from_cdr, CycleMsg::to_cdr);
     if let Ok(m) = JointStateMsg::from_cdr(data) {
         assert!(m.names.len() <= MAX_SEQUENCE_LEN && m.position.len() <= MAX_SEQUENCE_LEN);
+        // Into a message that holds whatever the first half decodes to.
+        let mut reused = JointStateMsg::from_cdr(&data[..data.len() / 2]).unwrap_or_default();
+        let held = reused.names.clone();
+        let changed = reused.read_cdr(data).expect("decodes fresh, so decodes into");
+        assert_eq!(changed, held != m.names);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        m.to_cdr(&mut a);
+        reused.to_cdr(&mut b);
+        assert_eq!(a, b);
     }
 });

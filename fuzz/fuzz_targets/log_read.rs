@@ -24,6 +24,8 @@ fuzz_target!(|data: &[u8]| {
             match m {
                 Ok(StreamMessage::JointState { msg, .. }) => states.push(msg),
                 Ok(StreamMessage::Wrench { msg, .. }) => wrenches.push(msg),
+                // Not asked for.
+                Ok(StreamMessage::Cycle { .. }) => unreachable!("no cycle topic was asked for"),
                 Err(_) => {
                     stream_ok = false;
                     break;

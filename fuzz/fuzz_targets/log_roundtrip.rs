@@ -184,6 +184,7 @@ fuzz_target!(|input: Input| {
         match m.expect("an intact log streams") {
             StreamMessage::JointState { msg, .. } => states.push(msg),
             StreamMessage::Wrench { msg, .. } => raw.push(msg),
+            StreamMessage::Cycle { .. } => unreachable!("no cycle topic was asked for"),
         }
     }
     assert_eq!(encoded(&states, JointStateMsg::to_cdr), encoded(&want_states, JointStateMsg::to_cdr));

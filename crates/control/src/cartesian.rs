@@ -217,8 +217,28 @@ pub fn dls_damped<const R: usize, const N: usize>(
 /// The manipulability `sqrt(det(J Jᵀ))` (Yoshikawa) of a task Jacobian with at least as
 /// many joints as rows: the product of its singular values, zero at a singularity.
 pub fn manipulability<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>) -> f64 {
-    let jjt = j * j.transpose() + SMatrix::<f64, R, R>::identity() * 1e-300;
-    jjt.cholesky().map_or(0.0, |c| c.l_dirty().diagonal().iter().product())
+    sqrt_det_gram(&(j * j.transpose()))
+}
+
+/// `sqrt(det(G))` of a Gram matrix (symmetric, positive semi-definite): the closed-form
+/// determinant up to 3 x 3 (the position's rows, the lab arm's joints), else the product of
+/// its Cholesky factor's diagonal; zero when it is singular.
+fn sqrt_det_gram<const R: usize>(g: &SMatrix<f64, R, R>) -> f64 {
+    let det = match R {
+        1 => Some(g[(0, 0)]),
+        2 => Some(g[(0, 0)] * g[(1, 1)] - g[(0, 1)] * g[(1, 0)]),
+        3 => Some(
+            g[(0, 0)] * (g[(1, 1)] * g[(2, 2)] - g[(1, 2)] * g[(2, 1)])
+                - g[(0, 1)] * (g[(1, 0)] * g[(2, 2)] - g[(1, 2)] * g[(2, 0)])
+                + g[(0, 2)] * (g[(1, 0)] * g[(2, 1)] - g[(1, 1)] * g[(2, 0)]),
+        ),
+        _ => None,
+    };
+    if let Some(det) = det {
+        return libm::sqrt(det.max(0.0));
+    }
+    let g = g + SMatrix::<f64, R, R>::identity() * 1e-300;
+    g.cholesky().map_or(0.0, |c| c.l_dirty().diagonal().iter().product())
 }
 
 /// The manipulability of the tool's directions `axes` controls (the pose, or the
@@ -228,12 +248,7 @@ pub fn manipulability<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>) ->
 /// its joints' unit rates sweep, `l1 l2 |sin q2|`-like).
 pub fn task_manipulability<const N: usize>(tool: &ToolKinematics<N>, axes: CartesianAxes) -> f64 {
     fn of<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>) -> f64 {
-        if N >= R {
-            manipulability(j)
-        } else {
-            let jtj = j.transpose() * j + SMatrix::<f64, N, N>::identity() * 1e-300;
-            jtj.cholesky().map_or(0.0, |c| c.l_dirty().diagonal().iter().product())
-        }
+        if N >= R { manipulability(j) } else { sqrt_det_gram(&(j.transpose() * j)) }
     }
     match axes {
         CartesianAxes::Pose => of(&tool.jacobian),

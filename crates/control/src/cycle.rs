@@ -40,7 +40,9 @@ use crate::safety::{ClearRefused, Fault, FaultSet, Heartbeat, StopCategory, Supe
 use crate::stop::{Stop, StopConfig, StopOutput};
 use crate::trajectory::{Setpoint, Trajectory};
 use kraken_dynamics::geometry::{Geometry, GeometryError};
-use kraken_dynamics::{BaseMotion, Chain, Jacobian, JointVector, Pose, ToolKinematics, Vec3, Wrench};
+use kraken_dynamics::{
+    BaseMotion, Chain, CycleKinematics, Jacobian, JointVector, Pose, ToolKinematics, Vec3, Wrench,
+};
 use kraken_hal::imu::{BaseMotionSensor, ImuSample};
 use kraken_hal::lowpass::TwoPole;
 use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives};
@@ -636,6 +638,10 @@ pub struct Controller<const N: usize> {
     contact_torque_filter: LowPass<N>,
     /// The torques the drives were commanded in the last cycle (N·m; zero while off).
     last_torque: JointVector<N>,
+    /// `g(q)` at this cycle's measured joints (buoyancy included in water), from its
+    /// kinematic workspace ([`Chain::cycle_kinematics`]): what the PD loop and the
+    /// impedance compensate.
+    gravity_q: JointVector<N>,
     /// Where the Cartesian admittance and the impedance act.
     interaction: InteractionPoint,
     /// The point they act at in this run (the tool until a contact is located).
@@ -730,6 +736,7 @@ impl<const N: usize> Controller<N> {
             locator: None,
             contact_torque_filter: LowPass::new(cfg.dt_s, cfg.force_filter_hz),
             last_torque: JointVector::zeros(),
+            gravity_q: JointVector::zeros(),
             interaction: cfg.interaction,
             anchor: Anchor::tool(&chain),
             traj_q_prev: JointVector::zeros(),
@@ -1178,10 +1185,12 @@ impl<const N: usize> Controller<N> {
         self.supervise_stop_input(drives);
         self.supervise_operator();
         self.advance_phase(measured.is_some(), &reading, &st.q, &qd);
-        // The kinematic workspace of the cycle: the tool's pose and Jacobian at the measured
-        // joints, computed once for the estimate and the mode.
-        let tool = self.chain.tool_kinematics(&q);
-        let est = self.estimate_external(&reading, &q, &tool);
+        // The kinematic workspace of the cycle: the tool's pose and Jacobian and the gravity
+        // torques at the measured joints, from one forward pass for the estimate and the mode.
+        let kin = self.chain.cycle_kinematics(&q, &self.base.gravity);
+        let tool = kin.tool;
+        self.gravity_q = kin.gravity_torques;
+        let est = self.estimate_external(&reading, &kin);
         let seen = self.locate_contact(&q, &est);
         let contact = seen.contact;
         self.collision_reflex(&est, &contact);
@@ -1435,8 +1444,7 @@ impl<const N: usize> Controller<N> {
     fn estimate_external(
         &mut self,
         reading: &SensorReading,
-        q: &JointVector<N>,
-        tool: &ToolKinematics<N>,
+        kin: &CycleKinematics<N>,
     ) -> ExternalEstimate<N> {
         if !(reading.usable && matches!(self.phase, Phase::Ready | Phase::Running(_))) {
             if let Some(r) = &mut self.replica {
@@ -1452,12 +1460,13 @@ impl<const N: usize> Controller<N> {
         }
         let m = self.model_estimator.state();
         let (mqd, mqdd) = (JointVector::from(m.qd), JointVector::from(m.qdd));
-        let model = self.chain.inverse_dynamics(q, &mqd, &mqdd, &self.base, None);
+        // At the measured joints, from the cycle's joint transforms.
+        let model = self.chain.inverse_dynamics_in(kin, &mqd, &mqdd, &self.base, None);
         let seen = match &mut self.replica {
             Some(r) => r.filter(&model.base_wrench),
             None => model.base_wrench,
         };
-        let mut e = self.external.compare(&seen, &model.torque, tool, &reading.wrench);
+        let mut e = self.external.compare(&seen, &model.torque, &kin.tool, &reading.wrench);
         let f = self.force_filter.update(&[e.tool_force.x, e.tool_force.y, e.tool_force.z]);
         e.tool_force = Vec3::from(f);
         e.tau_ext = JointVector::from(self.torque_filter.update(&core::array::from_fn(|j| e.tau_ext[j])));
@@ -1575,21 +1584,25 @@ impl<const N: usize> Controller<N> {
     /// the reference (the RNEA at `q`, `qd_d`, `qdd_d` without gravity) and its friction
     /// at `qd_d`.
     fn pd(&self, sp: &Setpoint<N>, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
-        let mut tau = if self.cfg.gravity_compensation {
-            self.chain.gravity_torques(q, &self.base.gravity)
-        } else {
-            JointVector::zeros()
-        };
         // Not under admittance: its reference's acceleration carries the estimated force's
         // noise, which M(q) qdd_d would hand straight to the motors.
         let admittance =
             matches!(self.phase, Phase::Running(Mode::JointAdmittance | Mode::CartesianAdmittance));
-        if self.cfg.inertia_feedforward && !admittance {
-            let weightless = BaseMotion::fixed(Vec3::zeros());
+        let gravity = if self.cfg.gravity_compensation { self.base.gravity } else { Vec3::zeros() };
+        let mut tau = if self.cfg.inertia_feedforward && !admittance {
+            // One RNEA for both: it is affine in the base's acceleration (gravity folded
+            // in), so with gravity at the reference's rates it is g(q) plus the weightless
+            // RNEA (in water too: buoyancy sees only gravity, added mass and drag only the
+            // motion).
             let qd_d = JointVector::from(sp.qd);
-            tau += self.chain.rnea(q, &qd_d, &JointVector::from(sp.qdd), &weightless);
-            tau += self.chain.friction_torques(&qd_d);
-        }
+            self.chain.rnea(q, &qd_d, &JointVector::from(sp.qdd), &BaseMotion::fixed(gravity))
+                + self.chain.friction_torques(&qd_d)
+        } else if self.cfg.gravity_compensation {
+            // `q` is the measured joints: this cycle's workspace has g(q).
+            self.gravity_q
+        } else {
+            JointVector::zeros()
+        };
         for j in 0..self.chain.dof() {
             tau[j] += self.cfg.kp[j] * (sp.q[j] - q[j]) + self.cfg.kd[j] * (sp.qd[j] - qd[j]);
         }
@@ -1830,7 +1843,7 @@ impl<const N: usize> Controller<N> {
                 for j in link + 1..self.chain.dof() {
                     tau[j] += self.cfg.kp[j] * (sp.q[j] - q[j]) + self.cfg.kd[j] * (sp.qd[j] - qd[j]);
                 }
-                tau += self.chain.gravity_torques(q, &self.base.gravity);
+                tau += self.gravity_q;
                 tau + self.soft_limit_push(q, qd)
             }
         }

@@ -9,7 +9,7 @@
 use kraken_dynamics::{
     BaseMotion, Chain, JointVector, Pose, ToolKinematics, Vec3, Wrench, point_wrench, wrench_to_frame,
 };
-use nalgebra::{Matrix3, Vector6};
+use nalgebra::Vector6;
 
 /// The estimate of one cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -131,10 +131,10 @@ impl ExternalWrenchEstimator {
 pub fn tool_force(w: &Wrench, p: &Vec3, floor_n: f64) -> (Vec3, f64) {
     let f = Vec3::new(w[0], w[1], w[2]);
     let m = Vec3::new(w[3], w[4], w[5]);
-    // skew(p)ᵀ m = m x p; skew(p)ᵀ skew(p) = |p|² 1 - p pᵀ.
-    let lhs = Matrix3::identity() * (1.0 + p.norm_squared()) - p * p.transpose();
+    // skew(p)ᵀ m = m x p; skew(p)ᵀ skew(p) = |p|² 1 - p pᵀ, so the matrix is a 1 - p pᵀ
+    // with a = 1 + |p|², whose inverse (Sherman-Morrison, a - |p|² = 1) is (1 + p pᵀ) / a.
     let rhs = f + m.cross(p);
-    let force = lhs.cholesky().map_or(f, |c| c.solve(&rhs));
+    let force = (rhs + p * p.dot(&rhs)) / (1.0 + p.norm_squared());
     let residual = w - point_wrench(p, &force);
     let norm = w.norm();
     let share = if norm > floor_n { (residual.norm() / norm).min(1.0) } else { 0.0 };
@@ -145,6 +145,29 @@ pub fn tool_force(w: &Wrench, p: &Vec3, floor_n: f64) -> (Vec3, f64) {
 mod tests {
     use super::*;
     use kraken_dynamics::models;
+
+    /// The closed form is the least-squares solution of `[1; skew(p)] F = w`, as an SVD
+    /// of that 6 x 3 system gives it, for any wrench (explained or not).
+    #[test]
+    fn the_tool_force_is_the_least_squares_force() {
+        let mut s = 0x5DEE_CE66_D1CE_4E5B_u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..200 {
+            let p = Vec3::new(next(), next(), next()) * 2.0;
+            let w = Wrench::from_fn(|_, _| 10.0 * next());
+            let (got, _) = tool_force(&w, &p, 0.0);
+            let mut a = nalgebra::SMatrix::<f64, 6, 3>::zeros();
+            a.fixed_view_mut::<3, 3>(0, 0).copy_from(&nalgebra::Matrix3::identity());
+            a.fixed_view_mut::<3, 3>(3, 0).copy_from(&p.cross_matrix());
+            let want = a.svd(true, true).solve(&w, 1e-12).unwrap();
+            assert!((got - want).norm() < 1e-10 * (1.0 + want.norm()), "{got} vs {want}");
+        }
+    }
 
     #[test]
     fn a_tool_force_is_recovered_exactly_and_explains_everything() {

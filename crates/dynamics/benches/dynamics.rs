@@ -29,7 +29,11 @@ fn states<const N: usize>(dof: usize) -> Vec<[JointVector<N>; 3]> {
         .collect()
 }
 
-fn bench_chain<const N: usize, const P: usize>(c: &mut Criterion, label: &str, chain: &Chain<N>) {
+fn bench_chain<const N: usize, const P: usize, const R: usize, const Q: usize>(
+    c: &mut Criterion,
+    label: &str,
+    chain: &Chain<N>,
+) {
     let st = states::<N>(chain.dof());
     let base = BaseMotion {
         gravity: Vec3::new(0.0, 0.0, -9.80665),
@@ -85,6 +89,19 @@ fn bench_chain<const N: usize, const P: usize>(c: &mut Criterion, label: &str, c
             chain.base_regressor::<P>(black_box(&s[0]), black_box(&s[1]), black_box(&s[2]), black_box(&base))
         })
     });
+    // One pass for both (what identification with torques computes per sample), friction
+    // columns included.
+    group.bench_function(BenchmarkId::new("joint_and_base_regressor", label), |b| {
+        b.iter(|| {
+            let s = &st[pick()];
+            chain.combined_regressor::<R, Q>(
+                black_box(&s[0]),
+                black_box(&s[1]),
+                black_box(&s[2]),
+                black_box(&base),
+            )
+        })
+    });
     group.bench_function(BenchmarkId::new("mass_matrix", label), |b| {
         b.iter(|| chain.mass_matrix(black_box(&st[pick()][0])))
     });
@@ -104,10 +121,10 @@ fn bench_chain<const N: usize, const P: usize>(c: &mut Criterion, label: &str, c
 }
 
 fn benches(c: &mut Criterion) {
-    bench_chain::<2, 20>(c, "lab_2dof", &models::lab_2dof());
-    bench_chain::<7, 70>(c, "kraken_7dof", &models::kraken_7dof());
+    bench_chain::<2, 20, 8, 24>(c, "lab_2dof", &models::lab_2dof());
+    bench_chain::<7, 70, 13, 84>(c, "kraken_7dof", &models::kraken_7dof());
     let host: HostChain = models::kraken_7dof().resized().expect("7 <= MAX_DOF");
-    bench_chain::<12, 120>(c, "kraken_7dof_host", &host);
+    bench_chain::<12, 120, 18, 144>(c, "kraken_7dof_host", &host);
 }
 
 criterion_group! {

@@ -35,18 +35,53 @@ impl<const N: usize> ToolKinematics<N> {
     }
 }
 
+/// What a control cycle needs of the model at its measured joints, from one forward pass
+/// ([`Chain::cycle_kinematics`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CycleKinematics<const N: usize> {
+    /// The tool's pose and Jacobian.
+    pub tool: ToolKinematics<N>,
+    /// `g(q)`: the joint torques that hold the arm still against gravity (and, in water,
+    /// its buoyancy), N·m.
+    pub gravity_torques: JointVector<N>,
+    /// Each joint's `(R, p)`, child in parent, for [`Chain::inverse_dynamics_in`].
+    joints: [(Mat3, Vec3); N],
+}
+
+impl<const N: usize> CycleKinematics<N> {
+    /// Joint `i`'s parent-to-child transform.
+    #[inline]
+    pub(crate) fn joint_xform(&self, i: usize) -> crate::spatial::Xform {
+        let (r, p) = &self.joints[i];
+        crate::spatial::Xform { e: r.transpose(), p: *p }
+    }
+}
+
 impl<const N: usize> Chain<N> {
     /// Rotation (link to base coordinates) and origin (m, base frame) of every link frame,
     /// `T_0i = T_01(q_1) ... T_(i-1)i(q_i)`; entries past `dof` are the identity.
     pub(crate) fn link_pose_parts(&self, q: &JointVector<N>) -> [(Mat3, Vec3); N] {
+        self.link_poses_from(&self.joint_pose_parts(q))
+    }
+
+    /// Each joint's `(R, p)`, child link in parent, at `q`; entries past `dof` the identity.
+    fn joint_pose_parts(&self, q: &JointVector<N>) -> [(Mat3, Vec3); N] {
+        let mut out = [(Mat3::identity(), Vec3::zeros()); N];
+        for (i, c) in self.cache().iter().enumerate() {
+            out[i] = c.pose_parts(q[i]);
+        }
+        out
+    }
+
+    /// The link poses in the base from the joints' `(R, p)`.
+    fn link_poses_from(&self, joints: &[(Mat3, Vec3); N]) -> [(Mat3, Vec3); N] {
         let mut out = [(Mat3::identity(), Vec3::zeros()); N];
         let mut r = Mat3::identity();
         let mut p = Vec3::zeros();
-        for (i, c) in self.cache().iter().enumerate() {
-            let (ri, pi) = c.pose_parts(q[i]);
+        for (o, (ri, pi)) in out.iter_mut().zip(joints).take(self.dof()) {
             p += r * pi;
             r *= ri;
-            out[i] = (r, p);
+            *o = (r, p);
         }
         out
     }
@@ -158,13 +193,58 @@ impl<const N: usize> Chain<N> {
     }
 
     fn jacobian_at(&self, poses: &[(Mat3, Vec3); N], link: usize, point: &Vec3) -> Jacobian<N> {
-        let twists = self.joint_twists_in_base(poses);
-        let mut jac = Jacobian::<N>::zeros();
-        for (j, t) in twists.iter().enumerate().take(link + 1) {
-            let v = t.lin + t.ang.cross(point);
-            jac.fixed_view_mut::<3, 1>(0, j).copy_from(&v);
-            jac.fixed_view_mut::<3, 1>(3, j).copy_from(&t.ang);
-        }
-        jac
+        jacobian_from_twists(&self.joint_twists_in_base(poses), link, point)
     }
+
+    /// The tool's pose and Jacobian and the gravity torques `g(q)`
+    /// ([`Chain::gravity_torques`], buoyancy included in water) from one forward pass: what
+    /// a control cycle needs at its measured joints, for about the cost of
+    /// [`Chain::tool_kinematics`] alone.
+    ///
+    /// `g(q)` is taken from the links' weights (less the water they displace) summed from
+    /// the tip inward: joint `j` holds the wrench `[-M_j g; -H_j x g]` about the base origin,
+    /// `M_j` and `H_j` the mass and first moment (base frame) of links `j..`, and its torque
+    /// is that wrench on its twist. At rest, drag and added mass exert nothing.
+    pub fn cycle_kinematics(&self, q: &JointVector<N>, gravity: &Vec3) -> CycleKinematics<N> {
+        let n = self.dof();
+        let joints = self.joint_pose_parts(q);
+        if n == 0 {
+            return CycleKinematics {
+                tool: ToolKinematics { pose: *self.tool(), jacobian: Jacobian::zeros() },
+                gravity_torques: JointVector::zeros(),
+                joints,
+            };
+        }
+        let poses = self.link_poses_from(&joints);
+        let twists = self.joint_twists_in_base(&poses);
+        let (r, p) = &poses[n - 1];
+        let pose =
+            Pose::from_parts(Translation3::from(*p), Rotation3::from_matrix_unchecked(*r)) * self.tool();
+        let jacobian = jacobian_from_twists(&twists, n - 1, &pose.translation.vector);
+        let density = self.wet().map_or(0.0, |(d, _)| d);
+        let (mut mass, mut moment) = (0.0, Vec3::zeros());
+        let mut gravity_torques = JointVector::<N>::zeros();
+        for j in (0..n).rev() {
+            let (link, hydro) = (&self.links()[j].inertia, &self.link_hydro()[j]);
+            let displaced = density * hydro.volume;
+            let (r, p) = &poses[j];
+            mass += link.mass - displaced;
+            moment += p * (link.mass - displaced) + r * (link.first_moment() - hydro.centre * displaced);
+            let (force, torque) = (-gravity * mass, -moment.cross(gravity));
+            gravity_torques[j] = twists[j].ang.dot(&torque) + twists[j].lin.dot(&force);
+        }
+        CycleKinematics { tool: ToolKinematics { pose, jacobian }, gravity_torques, joints }
+    }
+}
+
+/// The geometric Jacobian of `point` (base frame) on `link` from the joint twists in base
+/// coordinates: columns past `link` are zero.
+fn jacobian_from_twists<const N: usize>(twists: &[Motion; N], link: usize, point: &Vec3) -> Jacobian<N> {
+    let mut jac = Jacobian::<N>::zeros();
+    for (j, t) in twists.iter().enumerate().take(link + 1) {
+        let v = t.lin + t.ang.cross(point);
+        jac.fixed_view_mut::<3, 1>(0, j).copy_from(&v);
+        jac.fixed_view_mut::<3, 1>(3, j).copy_from(&t.ang);
+    }
+    jac
 }

@@ -35,9 +35,9 @@ pub use consistency::{ConsistencyReport, LinkConsistency, Violation};
 pub use dh::{DhJoint, DhRow};
 pub use hydro::{HYDRO_PARAMS_PER_LINK, HydroError, LinkHydro, Water};
 pub use inertia::{PARAMS_PER_LINK, RigidInertia};
-pub use kinematics::ToolKinematics;
+pub use kinematics::{CycleKinematics, ToolKinematics};
 pub use name::{Name, NameTooLong};
-pub use regressor::PARAMS_PER_LINK_WITH_FRICTION;
+pub use regressor::{LinkRegressor, PARAMS_PER_LINK_WITH_FRICTION};
 pub use rnea::{BaseMotion, DynamicsError, GRAVITY_EARTH, InverseDynamics};
 pub use spatial::{Wrench, point_wrench, wrench_to_frame};
 

@@ -13,16 +13,20 @@ use nalgebra::{SMatrix, SVector};
 /// Coulomb friction of the link's joint: `[phi_i, fv_i, fc_i]`.
 pub const PARAMS_PER_LINK_WITH_FRICTION: usize = PARAMS_PER_LINK + 2;
 
-/// 6 x 10 regressor of one link: rows `[F; M]`, columns the standard parameters.
-type LinkBlock = SMatrix<f64, 6, PARAMS_PER_LINK>;
+/// 6 x 10 regressor of one link: rows `[F; M]`, columns its standard parameters
+/// ([`RigidInertia::to_parameters`](crate::RigidInertia::to_parameters) order).
+pub type LinkRegressor = SMatrix<f64, 6, PARAMS_PER_LINK>;
+type LinkBlock = LinkRegressor;
 
 /// Regressor of one link's Newton-Euler wrench about its origin, in its own coordinates
 /// (thesis eq. 2.5): `[F; M] = A(w, w', a) phi` with `a` the classical acceleration of the
 /// origin with gravity folded in,
 /// `F = m a + (skew(w') + skew(w)²) h`,
 /// `M = [.w'] I + skew(w) [.w] I - skew(a) h`.
+///
+/// The textbook form, kept as the reference [`base_block`] is checked against.
+#[cfg(test)]
 #[allow(non_snake_case)]
-#[inline]
 fn link_block(w: &Vec3, wd: &Vec3, a: &Vec3) -> LinkBlock {
     let mut A = LinkBlock::zeros();
     A.fixed_view_mut::<3, 1>(0, 0).copy_from(a);
@@ -39,28 +43,102 @@ fn link_block(w: &Vec3, wd: &Vec3, a: &Vec3) -> LinkBlock {
     A
 }
 
+/// Column `k` of `[.b]` (eq. 2.8): `I b` for the unit inertia with only entry `k` of
+/// `(Ixx, Ixy, Ixz, Iyy, Iyz, Izz)` set (and its mirror).
+#[inline]
+fn dot_column(b: &Vec3, k: usize) -> Vec3 {
+    match k {
+        0 => Vec3::new(b.x, 0.0, 0.0),
+        1 => Vec3::new(b.y, b.x, 0.0),
+        2 => Vec3::new(b.z, 0.0, b.x),
+        3 => Vec3::new(0.0, b.y, 0.0),
+        4 => Vec3::new(0.0, b.z, b.y),
+        _ => Vec3::new(0.0, 0.0, b.z),
+    }
+}
+
+/// One link's regressor block in base coordinates about the base origin, from its motion
+/// in its own coordinates (`w`, `w'`, classical origin acceleration `a`) and its pose
+/// `(r, p)` in the base: `to_base(link_block(w, w', a), r, p)` computed without the
+/// block's zeros. Force rows: `[r a, r K, 0]` with `K = skew(w') + skew(w)²` (no inertia);
+/// moment rows: `[p x r a, skew(p) r K - skew(r a) r, r ([.w'] + skew(w) [.w])]`
+/// (`r skew(a) = skew(r a) r`: column `c` is `r a x r_c`).
+#[inline]
+fn base_block(w: &Vec3, wd: &Vec3, a: &Vec3, r: &Mat3, p: &Vec3) -> LinkBlock {
+    let ra = r * a;
+    // skew(w)² = w wᵀ - |w|² 1.
+    let k = skew(wd) + w * w.transpose() - Mat3::from_diagonal_element(w.norm_squared());
+    let rk = r * k;
+    let mut out = LinkBlock::zeros();
+    out.fixed_view_mut::<3, 1>(0, 0).copy_from(&ra);
+    out.fixed_view_mut::<3, 1>(3, 0).copy_from(&p.cross(&ra));
+    for c in 0..3 {
+        let f = rk.column(c).into_owned();
+        out.fixed_view_mut::<3, 1>(0, 1 + c).copy_from(&f);
+        out.fixed_view_mut::<3, 1>(3, 1 + c).copy_from(&(p.cross(&f) - ra.cross(&r.column(c))));
+    }
+    for k in 0..6 {
+        let d = dot_column(wd, k) + w.cross(&dot_column(w, k));
+        out.fixed_view_mut::<3, 1>(3, 4 + k).copy_from(&(r * d));
+    }
+    out
+}
+
+/// `S · B` for a joint twist `S = (w, v)` in base coordinates and a link's base block `B`
+/// (rows `[F; M]`): the joint torque's row over that link's parameters, `vᵀ F + wᵀ M`. The
+/// force rows' inertia columns are zero and skipped.
+#[inline]
+fn project(s: &crate::spatial::Motion, b: &LinkBlock) -> [f64; PARAMS_PER_LINK] {
+    let mut out = [0.0; PARAMS_PER_LINK];
+    for (k, o) in out.iter_mut().enumerate() {
+        let c = b.column(k);
+        let m = s.ang.x * c[3] + s.ang.y * c[4] + s.ang.z * c[5];
+        *o = if k < 4 { m + s.lin.x * c[0] + s.lin.y * c[1] + s.lin.z * c[2] } else { m };
+    }
+    out
+}
+
 impl<const N: usize> Chain<N> {
-    /// Each link's regressor moved to base coordinates about the base origin:
-    /// `W_b = sum_i blocks[i] phi_i`; and the joint twists in base coordinates.
-    fn base_blocks(
+    /// The base-wrench regressor link by link, for callers that need only some of its
+    /// columns: `visit(i, b)` gets link `i`'s 6 x 10 block of [`Chain::base_regressor`]
+    /// (columns `10 i ..`), in link order, without the full matrix being built.
+    #[inline]
+    pub fn base_regressor_each(
         &self,
         q: &JointVector<N>,
         qd: &JointVector<N>,
         qdd: &JointVector<N>,
         base: &BaseMotion,
-    ) -> ([LinkBlock; N], [crate::spatial::Motion; N]) {
-        let motion = self.outward(q, qd, qdd, base);
-        let poses = self.poses_from_motion(&motion);
-        let mut blocks = [LinkBlock::zeros(); N];
-        for i in 0..self.dof() {
-            let m = &motion[i];
+        mut visit: impl FnMut(usize, &LinkRegressor),
+    ) {
+        self.each_base_block(q, qd, qdd, base, |i, _, b| visit(i, b));
+    }
+
+    /// Each link's regressor in base coordinates about the base origin, handed to `visit`
+    /// with the link's index and its joint's twist in base coordinates (link order):
+    /// `W_b = sum_i blocks[i] phi_i`, `tau_j = S_j · sum_(i >= j) blocks[i] phi_i`.
+    #[inline]
+    fn each_base_block(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base: &BaseMotion,
+        mut visit: impl FnMut(usize, &crate::spatial::Motion, &LinkBlock),
+    ) {
+        let (mut r, mut p) = (Mat3::identity(), Vec3::zeros());
+        let cache = self.cache();
+        self.outward_each(q, qd, qdd, base, |i, m| {
+            p += r * m.x.p;
+            r *= m.x.e.transpose();
             // Spatial to classical acceleration of the origin: a_c = a + w x v.
             let a = m.a.lin + m.v.ang.cross(&m.v.lin);
-            let local = link_block(&m.v.ang, &m.a.ang, &a);
-            let (r, p): &(Mat3, Vec3) = &poses[i];
-            blocks[i] = to_base(&local, r, p);
-        }
-        (blocks, self.joint_twists_in_base(&poses))
+            let block = base_block(&m.v.ang, &m.a.ang, &a, &r, &p);
+            let s = &cache[i].s;
+            let ang = r * s.ang;
+            let twist = crate::spatial::Motion { ang, lin: r * s.lin + p.cross(&ang) };
+            visit(i, &twist, &block);
+        });
     }
 
     /// Base-wrench regressor `Y_b` (6 x P, `P = 10 N`; thesis eq. 2.17): the wrench the
@@ -74,7 +152,11 @@ impl<const N: usize> Chain<N> {
         base: &BaseMotion,
     ) -> SMatrix<f64, 6, P> {
         const { assert!(P == PARAMS_PER_LINK * N, "P must be 10 * N") };
-        self.stack_base(&self.base_blocks(q, qd, qdd, base).0)
+        let mut y = SMatrix::<f64, 6, P>::zeros();
+        self.each_base_block(q, qd, qdd, base, |i, _, b| {
+            y.fixed_view_mut::<6, PARAMS_PER_LINK>(0, PARAMS_PER_LINK * i).copy_from(b);
+        });
+        y
     }
 
     /// Joint-torque regressor `Y` (N x P, `P = 10 N`; thesis eq. 2.22): the RNEA torques
@@ -87,8 +169,17 @@ impl<const N: usize> Chain<N> {
         base: &BaseMotion,
     ) -> SMatrix<f64, N, P> {
         const { assert!(P == PARAMS_PER_LINK * N, "P must be 10 * N") };
-        let (blocks, twists) = self.base_blocks(q, qd, qdd, base);
-        self.stack_joints(&blocks, &twists)
+        let mut y = SMatrix::<f64, N, P>::zeros();
+        let mut twists = [crate::spatial::Motion::ZERO; N];
+        self.each_base_block(q, qd, qdd, base, |i, twist, b| {
+            twists[i] = *twist;
+            for (j, s) in twists.iter().enumerate().take(i + 1) {
+                for (k, v) in project(s, b).into_iter().enumerate() {
+                    y[(j, PARAMS_PER_LINK * i + k)] = v;
+                }
+            }
+        });
+        y
     }
 
     /// Each link's `6 x K` block side by side: the base-wrench rows over `P = K N` columns.
@@ -136,19 +227,19 @@ impl<const N: usize> Chain<N> {
             assert!(R == 6 + N, "R must be 6 + N");
             assert!(Q == PARAMS_PER_LINK_WITH_FRICTION * N, "Q must be 12 * N");
         };
-        let (blocks, twists) = self.base_blocks(q, qd, qdd, base);
         let mut y = SMatrix::<f64, R, Q>::zeros();
-        let n = self.dof();
-        for i in 0..n {
+        let mut twists = [crate::spatial::Motion::ZERO; N];
+        self.each_base_block(q, qd, qdd, base, |i, twist, b| {
             let col = PARAMS_PER_LINK_WITH_FRICTION * i;
-            y.fixed_view_mut::<6, PARAMS_PER_LINK>(0, col).copy_from(&blocks[i]);
-        }
-        for j in 0..n {
-            let s = joint_row(&twists[j]);
-            for i in j..n {
-                let col = PARAMS_PER_LINK_WITH_FRICTION * i;
-                y.fixed_view_mut::<1, PARAMS_PER_LINK>(6 + j, col).copy_from(&(s * blocks[i]));
+            y.fixed_view_mut::<6, PARAMS_PER_LINK>(0, col).copy_from(b);
+            twists[i] = *twist;
+            for (j, s) in twists.iter().enumerate().take(i + 1) {
+                for (k, v) in project(s, b).into_iter().enumerate() {
+                    y[(6 + j, col + k)] = v;
+                }
             }
+        });
+        for j in 0..self.dof() {
             let col = PARAMS_PER_LINK_WITH_FRICTION * j;
             y[(6 + j, col + PARAMS_PER_LINK)] = qd[j];
             y[(6 + j, col + PARAMS_PER_LINK + 1)] = self.joints()[j].friction.coulomb_sign(qd[j]);
@@ -285,5 +376,37 @@ impl<const N: usize> Chain<N> {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    /// The fused base-frame block equals the textbook one (local block, then moved to the
+    /// base), and the torque projection equals the twist row times the block.
+    #[test]
+    fn base_block_equals_the_local_block_moved_to_the_base() {
+        let mut s = 0x9E37_79B9_7F4A_7C15_u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
+        };
+        for _ in 0..100 {
+            let mut v = || Vec3::new(next(), next(), next());
+            let (w, wd, a, p, e) = (v(), v(), v(), v(), v());
+            let r = *Rotation3::from_euler_angles(e.x, e.y, e.z).matrix();
+            let fused = base_block(&w, &wd, &a, &r, &p);
+            let reference = to_base(&link_block(&w, &wd, &a), &r, &p);
+            assert!((fused - reference).abs().max() < 1e-13, "{fused} vs {reference}");
+            let twist = crate::spatial::Motion { ang: v(), lin: v() };
+            let row = joint_row(&twist) * reference;
+            for (k, x) in project(&twist, &fused).iter().enumerate() {
+                assert!((x - row[k]).abs() < 1e-13);
+            }
+        }
     }
 }

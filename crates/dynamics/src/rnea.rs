@@ -115,8 +115,44 @@ impl Default for Xform {
 }
 
 impl<const N: usize> Chain<N> {
-    /// Outward pass of the RNEA (Featherstone table 5.1), into `out[..dof]`:
+    /// Outward pass of the RNEA (Featherstone table 5.1), link by link into `visit`:
     /// `v_i = X_i v_(i-1) + S_i qd_i`, `a_i = X_i a_(i-1) + S_i qdd_i + v_i x S_i qd_i`.
+    #[inline]
+    pub(crate) fn outward_each(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base: &BaseMotion,
+        visit: impl FnMut(usize, &LinkMotion),
+    ) {
+        let cache = self.cache();
+        self.outward_with(|i| cache[i].xform(q[i]), qd, qdd, base, visit);
+    }
+
+    /// [`Chain::outward_each`] with joint `i`'s transform from `xform(i)` (evaluated
+    /// already, by a cycle's workspace).
+    #[inline]
+    pub(crate) fn outward_with(
+        &self,
+        xform: impl Fn(usize) -> Xform,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base: &BaseMotion,
+        mut visit: impl FnMut(usize, &LinkMotion),
+    ) {
+        let mut v = base.velocity();
+        let mut a = base.acceleration();
+        for (i, c) in self.cache().iter().enumerate() {
+            let x = xform(i);
+            let vj = c.s.scale(qd[i]);
+            v = x.motion(&v).add(&vj);
+            a = x.motion(&a).add(&c.s.scale(qdd[i])).add(&v.cross_motion(&vj));
+            visit(i, &LinkMotion { x, v, a });
+        }
+    }
+
+    /// [`Chain::outward_each`] into `out[..dof]`.
     #[inline]
     pub(crate) fn outward_into(
         &self,
@@ -126,15 +162,7 @@ impl<const N: usize> Chain<N> {
         base: &BaseMotion,
         out: &mut [LinkMotion; N],
     ) {
-        let mut v = base.velocity();
-        let mut a = base.acceleration();
-        for (i, (c, o)) in self.cache().iter().zip(out.iter_mut()).enumerate() {
-            let x = c.xform(q[i]);
-            let vj = c.s.scale(qd[i]);
-            v = x.motion(&v).add(&vj);
-            a = x.motion(&a).add(&c.s.scale(qdd[i])).add(&v.cross_motion(&vj));
-            *o = LinkMotion { x, v, a };
-        }
+        self.outward_each(q, qd, qdd, base, |i, m| out[i] = *m);
     }
 
     /// [`Chain::outward_into`] into a fresh array.
@@ -170,8 +198,33 @@ impl<const N: usize> Chain<N> {
         base: &BaseMotion,
         f_ext: Option<&[Wrench; N]>,
     ) -> InverseDynamics<N> {
+        let cache = self.cache();
+        self.inverse_dynamics_with(|i| cache[i].xform(q[i]), qd, qdd, base, f_ext)
+    }
+
+    /// [`Chain::inverse_dynamics`] at the joints a cycle's workspace was computed at
+    /// ([`Chain::cycle_kinematics`]), its joint transforms not evaluated again.
+    pub fn inverse_dynamics_in(
+        &self,
+        kin: &crate::CycleKinematics<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base: &BaseMotion,
+        f_ext: Option<&[Wrench; N]>,
+    ) -> InverseDynamics<N> {
+        self.inverse_dynamics_with(|i| kin.joint_xform(i), qd, qdd, base, f_ext)
+    }
+
+    fn inverse_dynamics_with(
+        &self,
+        xform: impl Fn(usize) -> Xform,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base: &BaseMotion,
+        f_ext: Option<&[Wrench; N]>,
+    ) -> InverseDynamics<N> {
         let mut motion = [LinkMotion::default(); N];
-        self.outward_into(q, qd, qdd, base, &mut motion);
+        self.outward_with(xform, qd, qdd, base, |i, m| motion[i] = *m);
         let cache = self.cache();
         // Net force on each link: f_i = I_i a_i + v_i x* I_i v_i - f_ext_i.
         let mut f = [Force::ZERO; N];

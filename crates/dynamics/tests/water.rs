@@ -62,6 +62,44 @@ fn wet_chain(rng: &mut Rng, dof: usize, drag: bool) -> Chain<N> {
 proptest! {
     #![proptest_config(cases())]
 
+    /// Gravity splits off the inverse dynamics on a fixed base, dry or wet (with drag):
+    /// `rnea(q, qd, qdd, g) = g(q) + rnea(q, qd, qdd, 0)`, as the controller's PD uses it
+    /// (one RNEA for gravity compensation and the inertial feedforward). Buoyancy sees
+    /// only gravity; added mass and drag only the motion.
+    #[test]
+    fn gravity_splits_off_the_inverse_dynamics(seed in any::<u64>(), dof in 1usize..=N, wet in any::<bool>()) {
+        let mut rng = Rng::new(seed);
+        let chain: Chain<N> = if wet { wet_chain(&mut rng, dof, true) } else { random_chain(&mut rng, dof) };
+        let [q, qd, qdd] = rng.state::<N>(dof);
+        let g = rng.vec3(10.0);
+        let both = chain.rnea(&q, &qd, &qdd, &BaseMotion::fixed(g));
+        let split = chain.gravity_torques(&q, &g) + chain.rnea(&q, &qd, &qdd, &BaseMotion::fixed(Vec3::zeros()));
+        prop_assert!(rel_err(both.as_slice(), split.as_slice()) < 1e-10, "{both} vs {split}");
+    }
+
+    /// The cycle's workspace: its tool kinematics are `tool_kinematics`' and its inverse
+    /// dynamics `inverse_dynamics`' bit for bit, and its gravity torques from the links' weights (less the water they displace) equal the
+    /// RNEA's at rest, dry or wet (drag and added mass on, which at rest exert nothing).
+    #[test]
+    fn cycle_kinematics_equal_the_tool_kinematics_and_the_rnea_at_rest(
+        seed in any::<u64>(), dof in 0usize..=N, wet in any::<bool>()
+    ) {
+        let mut rng = Rng::new(seed);
+        let chain: Chain<N> = if wet { wet_chain(&mut rng, dof, true) } else { random_chain(&mut rng, dof) };
+        let [q, qd, qdd] = rng.state::<N>(dof);
+        let g = rng.vec3(10.0);
+        let k = chain.cycle_kinematics(&q, &g);
+        prop_assert_eq!(k.tool, chain.tool_kinematics(&q));
+        // Its joint transforms serve the inverse dynamics at those joints, bit for bit.
+        let base = rng.base_motion();
+        prop_assert_eq!(
+            chain.inverse_dynamics_in(&k, &qd, &qdd, &base, None),
+            chain.inverse_dynamics(&q, &qd, &qdd, &base, None)
+        );
+        let rnea = chain.gravity_torques(&q, &g);
+        prop_assert!(rel_err(k.gravity_torques.as_slice(), rnea.as_slice()) < 1e-10, "{} vs {}", k.gravity_torques, rnea);
+    }
+
     /// Added mass of the point-like form (isotropic, no rotation) is a rigid point mass
     /// that has no weight: with gravity off, a wet chain equals the dry chain with that
     /// mass added to each link, on a moving base (Kirchhoff's force `M_A a + v x* M_A v`

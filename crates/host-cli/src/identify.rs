@@ -185,12 +185,13 @@ fn describe_times(t: &StageTimes) -> String {
     let s = |d: std::time::Duration| format!("{:.3} s", d.as_secs_f64());
     format!(
         "time per stage: read {}, align {}, filter {}, queue {} (reading thread); regress {}, \
-         hand-off {} (rows thread); QR {} (QR thread); solve {}; total {} (wall)",
+         QR {}, hand-off {} (rows thread); QR {} (QR thread); solve {}; total {} (wall)",
         s(t.read),
         s(t.align),
         s(t.filter),
         s(t.queue),
         s(t.regress),
+        s(t.qr_rows),
         s(t.hand_off),
         s(t.qr),
         s(t.solve),

@@ -30,6 +30,11 @@ pub const BLOCK_ROWS: usize = 1024;
 const SPARE_BLOCKS: usize = 4;
 const _: () = assert!(BLOCK_ROWS.is_multiple_of(TILE));
 
+/// The largest share of the QR work the caller's thread takes on itself (it also makes the
+/// rows: measured on the 7-joint base wrench, a rows thread with about 40 % of the QR is as
+/// busy as the worker with the rest).
+const CALLER_SHARE: f64 = 0.4;
+
 /// Rows interleaved in one tile of a [`Block`] (one cache line of `f64`).
 const TILE: usize = 8;
 
@@ -110,15 +115,21 @@ pub struct Accumulator {
     /// Per channel: mean and sum of squared deviations of the measurements (Welford).
     mean: Vec<f64>,
     m2: Vec<f64>,
+    /// The channels the caller's thread reduces itself ([`callers_channels`]), before each
+    /// block goes to the worker.
+    local: Factors,
     /// Full blocks to the worker; emptied buffers back.
-    worker: Feeder<Block, (Vec<Mat<f64>>, std::time::Duration)>,
+    worker: Feeder<Block, Done>,
     free: Receiver<Vec<f64>>,
 }
 
-/// The worker's state: per channel the `(w_c + BLOCK_ROWS) x w_c` matrix whose top `w_c`
-/// rows hold the factor, and the QR's scratch.
+/// The QR state of some of the channels (the worker's, or the caller's share): per channel
+/// the `(w_c + BLOCK_ROWS) x w_c` matrix whose top `w_c` rows hold the factor, and the QR's
+/// scratch.
 struct Factors {
     columns: ChannelColumns,
+    /// The channels reduced here, and where each one's values start in a tile line.
+    mine: Vec<usize>,
     offsets: Vec<usize>,
     line: usize,
     work: Vec<Mat<f64>>,
@@ -130,11 +141,16 @@ struct Factors {
     busy: std::time::Duration,
 }
 
+impl std::fmt::Debug for Factors {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Factors").field("channels", &self.mine).finish_non_exhaustive()
+    }
+}
+
 impl Factors {
-    fn new(columns: ChannelColumns) -> Self {
+    fn new(columns: ChannelColumns, mine: Vec<usize>) -> Self {
         let params = Default::default();
-        let channels = columns.columns.len();
-        let widths: Vec<usize> = (0..channels).map(|c| columns.width(c)).collect();
+        let widths: Vec<usize> = mine.iter().map(|&c| columns.width(c)).collect();
         let blocks: Vec<usize> =
             widths.iter().map(|&w| recommended_block_size::<f64>(w + BLOCK_ROWS, w)).collect();
         let req = widths
@@ -143,13 +159,14 @@ impl Factors {
             .map(|(&w, &b)| qr_in_place_scratch::<f64>(w + BLOCK_ROWS, w, b, Par::Seq, params))
             .reduce(|a, b| a.or(b))
             .unwrap_or_else(faer::dyn_stack::StackReq::empty);
-        let (offsets, line) = columns.offsets();
+        let (all_offsets, line) = columns.offsets();
         let widest = widths.iter().copied().max().unwrap_or(1);
         let block = blocks.iter().copied().max().unwrap_or(1);
         Self {
             work: widths.iter().map(|&w| Mat::zeros(w + BLOCK_ROWS, w)).collect(),
             columns,
-            offsets,
+            offsets: mine.iter().map(|&c| all_offsets[c]).collect(),
+            mine,
             line,
             blocks,
             householder: Mat::zeros(block, widest),
@@ -200,16 +217,16 @@ impl Factors {
         self.busy += started.elapsed();
     }
 
-    /// Each channel's factor in the columns of all `p` unknowns and `y` (`(p + 1)²`, upper
-    /// triangular: a channel's `j`-th column lands at its unknown's index, never left of
-    /// `j`), and the time spent reducing.
-    fn into_factors(self) -> (Vec<Mat<f64>>, std::time::Duration) {
+    /// Each of its channels' factor in the columns of all `p` unknowns and `y` (`(p + 1)²`,
+    /// upper triangular: a channel's `j`-th column lands at its unknown's index, never left
+    /// of `j`), with the channel's index; and the time spent reducing.
+    fn into_factors(self) -> Done {
         let p = self.columns.p;
         let factors = self
             .work
             .iter()
-            .enumerate()
-            .map(|(c, work)| {
+            .zip(&self.mine)
+            .map(|(work, &c)| {
                 let cols = self.columns.of(c);
                 let w = cols.len() + 1;
                 let mut full = Mat::<f64>::zeros(p + 1, p + 1);
@@ -218,11 +235,37 @@ impl Factors {
                         full[(i, to)] = work[(i, j)];
                     }
                 }
-                full
+                (c, full)
             })
             .collect();
         (factors, self.busy)
     }
+}
+
+/// What a [`Factors`] ends with: `(channel, factor)` pairs and the time spent reducing.
+type Done = (Vec<(usize, Mat<f64>)>, std::time::Duration);
+
+/// Which channels the caller's thread reduces itself, so that it and the worker are both
+/// busy: the cheapest (a QR update costs about `w²` per row, `w` the channel's columns),
+/// while their share stays at most [`CALLER_SHARE`] of the work. None when there is one
+/// channel.
+fn callers_channels(columns: &ChannelColumns) -> Vec<usize> {
+    let channels = columns.columns.len();
+    let cost = |c: usize| (columns.width(c) as f64).powi(2);
+    let total: f64 = (0..channels).map(cost).sum();
+    let mut by_cost: Vec<usize> = (0..channels).collect();
+    by_cost.sort_by(|&a, &b| cost(a).total_cmp(&cost(b)));
+    let mut share = 0.0;
+    let mut mine = Vec::new();
+    for c in by_cost.into_iter().take(channels.saturating_sub(1)) {
+        share += cost(c);
+        if share > CALLER_SHARE * total {
+            break;
+        }
+        mine.push(c);
+    }
+    mine.sort_unstable();
+    mine
 }
 
 impl Accumulator {
@@ -248,9 +291,11 @@ impl Accumulator {
         for _ in 0..SPARE_BLOCKS {
             give_back.send(vec![0.0; size]).expect("the receiver is here");
         }
+        let local = callers_channels(&columns);
+        let theirs: Vec<usize> = (0..channels).filter(|c| !local.contains(c)).collect();
         let worker_columns = columns.clone();
         let worker = Feeder::spawn("identify-qr", SPARE_BLOCKS, move |blocks| {
-            let mut factors = Factors::new(worker_columns);
+            let mut factors = Factors::new(worker_columns, theirs);
             for block in blocks {
                 factors.reduce(&block);
                 // The caller has stopped (finished or dropped): nothing to give back to.
@@ -262,6 +307,7 @@ impl Accumulator {
         });
         Self {
             p: columns.p,
+            local: Factors::new(columns.clone(), local),
             columns,
             offsets,
             line,
@@ -335,21 +381,27 @@ impl Accumulator {
         let data = std::mem::replace(&mut self.filling, next);
         let block = Block { data, rows: self.fill };
         self.fill = 0;
+        self.local.reduce(&block);
         self.worker.send(block);
     }
 
     /// Finish: the per-channel factors, measurement means and standard deviations.
     pub fn finish(mut self) -> Reduced {
         self.hand_over();
-        let (factors, qr_time) = self.worker.finish();
+        let (mut factors, qr_time) = self.worker.finish();
+        let local = std::mem::replace(&mut self.local, Factors::new(self.columns.clone(), Vec::new()));
+        let (mine, local_qr_time) = local.into_factors();
+        factors.extend(mine);
+        factors.sort_by_key(|(c, _)| *c);
         let n = self.rows.max(1) as f64;
         Reduced {
             p: self.p,
             rows: self.rows,
             std: self.m2.iter().map(|m| (m / n).sqrt()).collect(),
             mean: std::mem::take(&mut self.mean),
-            factors,
+            factors: factors.into_iter().map(|(_, f)| f).collect(),
             qr_time,
+            local_qr_time,
         }
     }
 }
@@ -376,6 +428,9 @@ pub struct Reduced {
     pub factors: Vec<Mat<f64>>,
     /// Time the worker thread spent in the QR updates.
     pub qr_time: std::time::Duration,
+    /// Time the caller's thread spent in the QR updates of its own channels (inside
+    /// [`Accumulator::push`] and [`Accumulator::finish`]).
+    pub local_qr_time: std::time::Duration,
 }
 
 /// A weighted solution.

@@ -84,8 +84,11 @@ pub struct StageTimes {
     /// Rows copied into the QR thread's blocks, and waiting for it when it is behind, on
     /// the rows thread.
     pub hand_off: Duration,
-    /// The QR updates, on the QR thread.
+    /// The QR updates of the channels the QR thread reduces.
     pub qr: Duration,
+    /// The QR updates of the cheapest channels, which the rows thread reduces itself so
+    /// that both threads are busy.
+    pub qr_rows: Duration,
     /// Weighting, solving and the statistics after the last sample.
     pub solve: Duration,
     /// Wall time of the whole identification.
@@ -619,6 +622,9 @@ fn finish(
     check_enough_samples(emitted, p, count)?;
     let reduced: Reduced = acc.finish();
     times.qr = reduced.qr_time;
+    times.qr_rows = reduced.local_qr_time;
+    // The rows thread's own QR ran inside its hand-overs.
+    times.hand_off = times.hand_off.saturating_sub(reduced.local_qr_time);
     let solving = Instant::now();
     let (weights, solution) = weighted_solution(&reduced, count);
     let excitation = Excitation::of(&solution.r, reduced.rows as f64, count);

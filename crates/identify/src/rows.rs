@@ -31,16 +31,45 @@ pub trait RowModel: Send + Sync {
     /// and the selection give, without the full rows in between.
     ///
     /// # Panics
-    /// As [`RowModel::rows`]; if `layout` has motor columns (no wrench row has them).
+    /// As [`RowModel::rows`]; if `layout` has motor columns (no wrench row has them) or a
+    /// column is past `layout`.
     fn wrench_base_rows(
         &self,
         layout: &Layout,
-        columns: &[usize],
+        columns: &Picked,
         q: &[f64],
         qd: &[f64],
         qdd: &[f64],
         out: &mut [f64],
     );
+}
+
+/// Columns to pick out of the full rows, in the caller's order (a base structure's
+/// leading columns come in pivot order), prepared once so that the rows of every sample are
+/// written in column order ([`RowModel::wrench_base_rows`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Picked {
+    /// `(column, position in the caller's order)`, sorted by column.
+    by_column: Vec<(usize, usize)>,
+}
+
+impl Picked {
+    /// Pick `columns` (each at most once), in this order.
+    pub fn new(columns: &[usize]) -> Self {
+        let mut by_column: Vec<(usize, usize)> = columns.iter().copied().zip(0..).collect();
+        by_column.sort_unstable();
+        Self { by_column }
+    }
+
+    /// Columns picked.
+    pub fn len(&self) -> usize {
+        self.by_column.len()
+    }
+
+    /// No column picked.
+    pub fn is_empty(&self) -> bool {
+        self.by_column.is_empty()
+    }
 }
 
 struct Sized<const N: usize> {
@@ -114,7 +143,7 @@ macro_rules! sized_rows {
             fn wrench_base_rows(
                 &self,
                 layout: &Layout,
-                columns: &[usize],
+                columns: &Picked,
                 q: &[f64],
                 qd: &[f64],
                 qdd: &[f64],
@@ -122,14 +151,24 @@ macro_rules! sized_rows {
             ) {
                 assert!(!layout.motor, "the wrench rows have no motor columns");
                 let (q, qd, qdd) = (vector::<$n>(q), vector::<$n>(qd), vector::<$n>(qdd));
-                let y = self.chain.base_regressor::<$p>(&q, &qd, &qdd, &self.base);
-                let (p, offset) = (columns.len(), layout.offset.then(|| layout.offset_start()));
-                for c in 0..6 {
-                    for (o, &k) in out[c * p..(c + 1) * p].iter_mut().zip(columns) {
-                        *o = match offset {
-                            Some(start) if k >= start => f64::from(u8::from(k - start == c)),
-                            _ => -y[(c, k)],
-                        };
+                let (p, links) = (columns.len(), PARAMS_PER_LINK * $n);
+                // In column order, each link's columns are the next run of them.
+                let mut at = 0;
+                self.chain.base_regressor_each(&q, &qd, &qdd, &self.base, |i, b| {
+                    let end = (PARAMS_PER_LINK * (i + 1)).min(links);
+                    while let Some(&(k, j)) = columns.by_column.get(at).filter(|(k, _)| *k < end) {
+                        for c in 0..6 {
+                            out[c * p + j] = -b[(c, k - PARAMS_PER_LINK * i)];
+                        }
+                        at += 1;
+                    }
+                });
+                // Past the links' columns: the sensor offsets, one per channel.
+                for &(k, j) in &columns.by_column[at..] {
+                    let start = layout.offset_start();
+                    assert!(layout.offset && k >= start && k < layout.len(), "column {k} is neither a link's nor an offset");
+                    for c in 0..6 {
+                        out[c * p + j] = f64::from(u8::from(k - start == c));
                     }
                 }
             }
@@ -209,13 +248,16 @@ mod tests {
         let chain = models::builtin("kraken_7dof").unwrap();
         let layout = Layout { dof: 7, motor: false, offset: true };
         let model = row_model(&chain, BaseMotion::EARTH);
-        let columns: Vec<usize> = (0..layout.len()).filter(|k| k % 3 != 1).collect();
+        // Not in column order, as a base structure's pivots are not: offsets, then links.
+        let mut columns: Vec<usize> = (0..layout.len()).filter(|k| k % 3 != 1).collect();
+        columns.rotate_right(4);
+        columns.swap(7, 20);
         let (q, qd, qdd) =
             ([0.3, -0.5, 0.7, 1.1, -0.2, 0.4, 0.9], [0.5, -0.3, 0.2, 0.8, -1.0, 0.1, 0.4], [1.0; 7]);
         let mut full = vec![0.0; 6 * layout.len()];
         model.rows(&layout, Channels { wrench: true, torques: false }, &q, &qd, &qdd, &mut full);
         let mut some = vec![f64::NAN; 6 * columns.len()];
-        model.wrench_base_rows(&layout, &columns, &q, &qd, &qdd, &mut some);
+        model.wrench_base_rows(&layout, &Picked::new(&columns), &q, &qd, &qdd, &mut some);
         for c in 0..6 {
             for (i, &k) in columns.iter().enumerate() {
                 assert_eq!(

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use crate::accumulate::{Accumulator, ChannelColumns};
 use crate::feeder::Feeder;
 use crate::layout::{Channels, Layout};
-use crate::rows::RowModel;
+use crate::rows::{Picked, RowModel};
 use crate::signal::{BlockFilter, Filtered};
 use crate::structure::BaseStructure;
 
@@ -74,6 +74,8 @@ struct Worker {
     layout: Layout,
     channels: Channels,
     structure: BaseStructure,
+    /// The structure's leading columns, prepared for [`RowModel::wrench_base_rows`].
+    picked: Picked,
     acc: Accumulator,
     post: Option<Box<BlockFilter>>,
     full: Vec<f64>,
@@ -108,6 +110,7 @@ impl RowStage {
             full: vec![0.0; count * layout.len()],
             base: vec![0.0; count * p],
             pair: Vec::with_capacity(count * (p + 1)),
+            picked: Picked::new(&structure.independent),
             model,
             layout,
             channels,
@@ -217,7 +220,7 @@ impl Worker {
             }
         } else {
             // The base wrench alone: its base columns straight from the regressor.
-            self.model.wrench_base_rows(&layout, &self.structure.independent, q, qd, qdd, &mut self.base);
+            self.model.wrench_base_rows(&layout, &self.picked, q, qd, qdd, &mut self.base);
         }
         let Some(post) = self.post.as_mut() else {
             if let Some(t0) = started {

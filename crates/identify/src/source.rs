@@ -8,7 +8,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use kraken_telemetry::log::{
-    CycleMsg, JointStateMsg, LogError, LogStream, StreamMessage, TOPIC_BASE_WRENCH, TOPIC_CYCLE,
+    CycleMsg, JointStateMsg, LogError, LogStream, StreamMessage, StreamRef, TOPIC_BASE_WRENCH, TOPIC_CYCLE,
     TOPIC_JOINT_STATES, WrenchMsg,
 };
 use serde::{Deserialize, Serialize};
@@ -400,9 +400,20 @@ impl<'a> Decoder<'a> {
 
     /// Joint state `index` at `t`: positions in model order, then efforts when used
     /// ([`Self::width`] entries of the returned vector).
-    fn joint_state(&mut self, msg: &JointStateMsg, index: usize, t: f64) -> Result<[f64; JV], IdentifyError> {
+    /// `names_changed`: the message's names differ from the previous one's (a log may list
+    /// the joints in another order part-way, or drop one: the order is found again, or it is
+    /// an error).
+    fn joint_state(
+        &mut self,
+        msg: &JointStateMsg,
+        names_changed: bool,
+        index: usize,
+        t: f64,
+    ) -> Result<[f64; JV], IdentifyError> {
         if self.map.is_none() {
             self.map = Some(self.first_joint_state(msg, index, t)?);
+        } else if names_changed {
+            self.map = Some(self.joint_order(msg)?);
         }
         let m = self.map.as_ref().expect("just set");
         let (n, efforts, topic) = (self.joint_names.len(), self.efforts, &self.topics.joint_states);
@@ -441,6 +452,20 @@ impl<'a> Decoder<'a> {
         index: usize,
         t: f64,
     ) -> Result<Vec<usize>, IdentifyError> {
+        let m = self.joint_order(msg)?;
+        self.efforts = match self.use_efforts {
+            Some(true) if msg.effort.len() != msg.names.len() => {
+                let reason = "joint torques were asked for but the joint states carry no efforts";
+                return Err(self.bad(&self.topics.joint_states, index, t, reason.into()));
+            }
+            Some(u) => u,
+            None => msg.effort.len() == msg.names.len() && !msg.effort.is_empty(),
+        };
+        Ok(m)
+    }
+
+    /// Where each of the model's joints is in `msg`'s names.
+    fn joint_order(&self, msg: &JointStateMsg) -> Result<Vec<usize>, IdentifyError> {
         let mut m = Vec::with_capacity(self.joint_names.len());
         for name in self.joint_names {
             match msg.names.iter().position(|x| x == name) {
@@ -454,14 +479,6 @@ impl<'a> Decoder<'a> {
                 }
             }
         }
-        self.efforts = match self.use_efforts {
-            Some(true) if msg.effort.len() != msg.names.len() => {
-                let reason = "joint torques were asked for but the joint states carry no efforts";
-                return Err(self.bad(&self.topics.joint_states, index, t, reason.into()));
-            }
-            Some(u) => u,
-            None => msg.effort.len() == msg.names.len() && !msg.effort.is_empty(),
-        };
         Ok(m)
     }
 
@@ -534,26 +551,27 @@ pub fn read_samples(
     let (mut read, mut align) = (Duration::ZERO, Duration::ZERO);
     loop {
         let started = timed.then(Instant::now);
-        let Some(message) = stream.next().transpose()? else { break };
+        // Borrowed messages: nothing is allocated per message.
+        let Some(message) = stream.next_ref().transpose()? else { break };
         let in_order = match message {
-            StreamMessage::JointState { msg, .. } => {
+            StreamRef::JointState { msg, names_changed, .. } => {
                 let index = stats.joint_states;
                 stats.joint_states += 1;
                 let t = decoder.time(msg.stamp_ns);
-                let v = decoder.joint_state(&msg, index, t)?;
+                let v = decoder.joint_state(msg, names_changed, index, t)?;
                 aligner.push_joint_state(t, &v[..decoder.width()])
             }
-            StreamMessage::Wrench { msg, .. } => {
+            StreamRef::Wrench { msg, .. } => {
                 let index = stats.wrenches;
                 stats.wrenches += 1;
                 let t = decoder.time(msg.stamp_ns);
-                aligner.push_wrench(t - delay, decoder.wrench(&msg, index, t)?)
+                aligner.push_wrench(t - delay, decoder.wrench(msg, index, t)?)
             }
-            StreamMessage::Cycle { msg, .. } => {
+            StreamRef::Cycle { msg, .. } => {
                 let index = cycles;
                 cycles += 1;
                 let t = decoder.time(msg.stamp_ns);
-                aligner.push_base(t, decoder.base(&msg, index, t)?)
+                aligner.push_base(t, decoder.base(msg, index, t)?)
             }
         };
         let decoded = timed.then(Instant::now);

@@ -81,3 +81,48 @@ fn streams_are_aligned_and_a_hole_splits_the_log() {
     let n = sink.samples.len();
     assert!((4_495..=4_500).contains(&n), "{n} samples");
 }
+
+/// A log whose joint states list the joints in another order part-way (a recorder restarted,
+/// a bag merged) is read in the model's order throughout; one that drops a joint part-way
+/// is refused, naming it, not read with the first message's order.
+#[test]
+fn joint_order_is_followed_when_it_changes_part_way() {
+    let dir = tempfile::tempdir().unwrap();
+    let meta = |names: &[String]| LogMeta {
+        joint_names: names.to_vec(),
+        base_frame: "base".into(),
+        sensor_frame: "jr3".into(),
+        model: String::new(),
+    };
+    let (ab, ba) = (vec!["a".to_string(), "b".to_string()], vec!["b".to_string(), "a".to_string()]);
+    let write = |name: &str, later: &[String]| {
+        let path = dir.path().join(name);
+        let mut log = TopicWriter::create(&path, &meta(&ab)).unwrap();
+        for k in 0..2_000u64 {
+            let t = k as f64 * 2e-3;
+            let stamp_ns = (t * 1e9).round() as u64;
+            let w = WrenchMsg { stamp_ns, frame_id: "jr3".into(), force: [t, 0.0, 0.0], torque: [0.0; 3] };
+            log.wrench("/base_wrench", &w).unwrap();
+            // q_a = t, q_b = -3 t, in whatever order the message lists them.
+            let names = if k < 1_000 { ab.clone() } else { later.to_vec() };
+            let position = names.iter().map(|n| if n == "a" { t } else { -3.0 * t }).collect();
+            let js = JointStateMsg { stamp_ns, names, position, velocity: vec![], effort: vec![] };
+            log.joint_state("/joint_states", &js).unwrap();
+        }
+        log.finish().unwrap();
+        path
+    };
+
+    let reordered = write("reordered.mcap", &ba);
+    let mut sink = Collect::default();
+    read_samples(&reordered, &Topics::default(), &ab, None, &mut sink).unwrap();
+    assert!(sink.samples.len() > 1_900, "{} samples", sink.samples.len());
+    for (t, q, _) in &sink.samples {
+        assert!((q[0] - t).abs() < 1e-9 && (q[1] + 3.0 * t).abs() < 1e-9, "q at {t}: {q:?}");
+    }
+
+    let dropped = write("dropped.mcap", &["a".to_string(), "c".to_string()]);
+    let err = read_samples(&dropped, &Topics::default(), &ab, None, &mut Collect::default()).unwrap_err();
+    let text = err.to_string();
+    assert!(matches!(err, kraken_identify::IdentifyError::JointNames { .. }) && text.contains('b'), "{text}");
+}

@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 
 use kraken_dynamics::MAX_DOF;
 use kraken_telemetry::log::{
-    LogError, LogMeta, LogOptions, LogWriter, OFFERED_QOS_PROFILES, QOS_KEY, read_log,
+    JointStateMsg, LogError, LogMeta, LogOptions, LogStream, LogWriter, OFFERED_QOS_PROFILES, QOS_KEY,
+    StreamMessage, StreamRef, TopicWriter, WrenchMsg, read_log,
 };
 use kraken_telemetry::{CycleTiming, TelemetrySample};
 
@@ -1010,4 +1011,70 @@ fn a_log_without_the_contact_marker_reads_the_same() {
     assert!(!old.truncated, "{:?}", old.truncation);
     assert_eq!(old.samples(), data);
     assert_eq!(old, now);
+}
+
+/// The borrowing reader gives what the iterator gives, says when a joint state's names
+/// change, and allocates nothing per message once its buffers have grown (the chunks'
+/// decompression aside).
+#[test]
+fn borrowed_messages_equal_owned_ones_and_allocate_nothing_per_message() {
+    kraken_testkit::assert_counting();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("stream.mcap");
+    let names = |k: u64| -> Vec<String> {
+        let mut n = vec!["shoulder".to_string(), "elbow".to_string()];
+        // The order changes once, at message 3000.
+        if k >= 3000 {
+            n.reverse();
+        }
+        n
+    };
+    let mut log = TopicWriter::create(&path, &meta()).unwrap();
+    let n = 6000u64;
+    for k in 0..n {
+        let t = k as f64 * 2e-3;
+        let stamp_ns = (t * 1e9) as u64;
+        let js = JointStateMsg {
+            stamp_ns,
+            names: names(k),
+            position: vec![t, -t],
+            velocity: vec![1.0, -1.0],
+            effort: vec![0.5 * t, 0.25],
+        };
+        log.joint_state("/joint_states", &js).unwrap();
+        let w = WrenchMsg { stamp_ns, frame_id: "jr3".into(), force: [t, 2.0, 3.0], torque: [4.0, 5.0, t] };
+        log.wrench("/base_wrench", &w).unwrap();
+    }
+    log.finish().unwrap();
+
+    let topics = ["/joint_states", "/base_wrench"];
+    let owned: Vec<StreamMessage> =
+        LogStream::open(&path, &topics).unwrap().collect::<Result<_, _>>().unwrap();
+    assert_eq!(owned.len(), 2 * n as usize);
+    let mut stream = LogStream::open(&path, &topics).unwrap();
+    let (mut k, mut changes, mut joint_states) = (0, Vec::new(), 0u64);
+    let mut allocated = 0;
+    loop {
+        let before = kraken_testkit::allocations();
+        let Some(m) = stream.next_ref() else { break };
+        let m = m.unwrap();
+        // Past the first message of each topic, counted (comparing below allocates).
+        if k >= 2 {
+            allocated += kraken_testkit::allocations() - before;
+        }
+        if let StreamRef::JointState { names_changed, .. } = m {
+            if names_changed {
+                changes.push(joint_states);
+            }
+            joint_states += 1;
+        }
+        assert_eq!(m.to_owned(), owned[k], "message {k}");
+        k += 1;
+    }
+    assert_eq!(k, owned.len());
+    assert_eq!(changes, vec![0, 3000], "the first joint state and the one whose order changed");
+    // A handful per chunk (decompression) and the changed names; the owned reader makes
+    // five per joint state and two per wrench.
+    let chunks = chunks(&std::fs::read(&path).unwrap()).len();
+    assert!(allocated <= 4 * chunks + 4, "{allocated} allocations for {k} messages in {chunks} chunks");
 }

@@ -200,16 +200,39 @@ impl<'a> CdrReader<'a> {
     }
 
     pub(crate) fn string(&mut self, field: &'static str) -> Result<String, CdrError> {
+        self.str(field).map(str::to_owned)
+    }
+
+    /// A string borrowed from the message.
+    pub(crate) fn str(&mut self, field: &'static str) -> Result<&'a str, CdrError> {
+        let text = self.str_bytes(field)?;
+        std::str::from_utf8(text).map_err(|_| CdrError::BadString(field))
+    }
+
+    /// A string's bytes (without its NUL), not yet checked to be UTF-8.
+    fn str_bytes(&mut self, field: &'static str) -> Result<&'a [u8], CdrError> {
         let n = self.count(field, 1, MAX_STRING_BYTES)?;
         let bytes = &self.body[self.pos..self.pos + n];
         self.pos += n;
         // Some writers encode the empty string as length 0, without the NUL.
-        let text = match bytes.split_last() {
-            None => &[][..],
-            Some((0, text)) => text,
-            Some(_) => return Err(CdrError::BadString(field)),
-        };
-        String::from_utf8(text.to_vec()).map_err(|_| CdrError::BadString(field))
+        match bytes.split_last() {
+            None => Ok(&[][..]),
+            Some((0, text)) => Ok(text),
+            Some(_) => Err(CdrError::BadString(field)),
+        }
+    }
+
+    /// A string into `out`, reusing its allocation; whether it changed. The same bytes as
+    /// `out` holds are valid UTF-8 without being checked again.
+    pub(crate) fn string_into(&mut self, field: &'static str, out: &mut String) -> Result<bool, CdrError> {
+        let bytes = self.str_bytes(field)?;
+        if out.as_bytes() == bytes {
+            return Ok(false);
+        }
+        let s = std::str::from_utf8(bytes).map_err(|_| CdrError::BadString(field))?;
+        out.clear();
+        out.push_str(s);
+        Ok(true)
     }
 
     pub(crate) fn f64_array<const N: usize>(&mut self, field: &'static str) -> Result<[f64; N], CdrError> {
@@ -221,13 +244,51 @@ impl<'a> CdrReader<'a> {
     }
 
     pub(crate) fn f64_seq(&mut self, field: &'static str) -> Result<Vec<f64>, CdrError> {
-        let n = self.count(field, 8, MAX_SEQUENCE_LEN)?;
-        (0..n).map(|_| self.f64(field)).collect()
+        let mut out = Vec::new();
+        self.f64_seq_into(field, &mut out)?;
+        Ok(out)
     }
 
-    pub(crate) fn string_seq(&mut self, field: &'static str) -> Result<Vec<String>, CdrError> {
+    /// A sequence of `float64` into `out` (cleared first), reusing its allocation.
+    pub(crate) fn f64_seq_into(&mut self, field: &'static str, out: &mut Vec<f64>) -> Result<(), CdrError> {
+        let n = self.count(field, 8, MAX_SEQUENCE_LEN)?;
+        out.clear();
+        if n == 0 {
+            return Ok(());
+        }
+        // The elements are 8-aligned after the count; `count` checked `8 n` bytes are left
+        // but not the padding before them.
+        let start = self.pos + (8 - self.pos % 8) % 8;
+        let bytes = self.body.get(start..start + 8 * n).ok_or(CdrError::Eof(field))?;
+        let le = self.little_endian;
+        out.extend(bytes.chunks_exact(8).map(|b| {
+            let mut v: [u8; 8] = b.try_into().expect("8 bytes");
+            if !le {
+                v.reverse();
+            }
+            f64::from_le_bytes(v)
+        }));
+        self.pos = start + 8 * n;
+        Ok(())
+    }
+
+    /// A sequence of strings into `out`, reusing its strings; whether any changed (in value
+    /// or count).
+    pub(crate) fn string_seq_into(
+        &mut self,
+        field: &'static str,
+        out: &mut Vec<String>,
+    ) -> Result<bool, CdrError> {
         let n = self.count(field, 4, MAX_SEQUENCE_LEN)?;
-        (0..n).map(|_| self.string(field)).collect()
+        let mut changed = n != out.len();
+        out.truncate(n);
+        for i in 0..n {
+            match out.get_mut(i) {
+                Some(old) => changed |= self.string_into(field, old)?,
+                None => out.push(self.string(field)?),
+            }
+        }
+        Ok(changed)
     }
 }
 

@@ -25,10 +25,14 @@ fn write_header(w: &mut CdrWriter<'_>, stamp_ns: u64, frame_id: &str) {
 }
 
 fn read_header(r: &mut CdrReader<'_>) -> Result<(u64, String), CdrError> {
+    let stamp = read_stamp(r)?;
+    Ok((stamp, r.string("header.frame_id")?))
+}
+
+fn read_stamp(r: &mut CdrReader<'_>) -> Result<u64, CdrError> {
     let sec = r.i32("header.stamp.sec")?;
     let nanosec = r.u32("header.stamp.nanosec")?;
-    let frame_id = r.string("header.frame_id")?;
-    Ok((join_ns(sec, nanosec), frame_id))
+    Ok(join_ns(sec, nanosec))
 }
 
 /// The names a sample's messages carry besides its values.
@@ -126,6 +130,17 @@ impl JointStateMsg {
         decode_joint_state(data)
     }
 
+    /// [`JointStateMsg::from_cdr`] into `self`, reusing its buffers (a reader of many
+    /// messages allocates nothing once they are large enough and the names repeat);
+    /// whether the names differ from those `self` held. On an error `self` holds part of
+    /// the message.
+    ///
+    /// # Errors
+    /// As [`JointStateMsg::from_cdr`].
+    pub fn read_cdr(&mut self, data: &[u8]) -> Result<bool, CdrError> {
+        decode_joint_state_into(data, self)
+    }
+
     /// Encode as CDR into `buf` (cleared first); the header's frame id is empty.
     pub fn to_cdr(&self, buf: &mut Vec<u8>) {
         encode_joint_state(buf, self.stamp_ns, &self.names, &self.position, &self.velocity, &self.effort);
@@ -133,15 +148,23 @@ impl JointStateMsg {
 }
 
 pub(crate) fn decode_joint_state(data: &[u8]) -> Result<JointStateMsg, CdrError> {
+    let mut msg = JointStateMsg::default();
+    decode_joint_state_into(data, &mut msg)?;
+    Ok(msg)
+}
+
+/// [`decode_joint_state`] into `msg`, reusing its buffers (nothing allocated once they are
+/// large enough and the names repeat); whether the names differ from those `msg` held.
+pub(crate) fn decode_joint_state_into(data: &[u8], msg: &mut JointStateMsg) -> Result<bool, CdrError> {
     let mut r = CdrReader::new(data)?;
-    let (stamp_ns, _frame) = read_header(&mut r)?;
-    Ok(JointStateMsg {
-        stamp_ns,
-        names: r.string_seq("name")?,
-        position: r.f64_seq("position")?,
-        velocity: r.f64_seq("velocity")?,
-        effort: r.f64_seq("effort")?,
-    })
+    msg.stamp_ns = read_stamp(&mut r)?;
+    // A joint state has no frame: its frame id is read (checked) and dropped.
+    r.str("header.frame_id")?;
+    let changed = r.string_seq_into("name", &mut msg.names)?;
+    r.f64_seq_into("position", &mut msg.position)?;
+    r.f64_seq_into("velocity", &mut msg.velocity)?;
+    r.f64_seq_into("effort", &mut msg.effort)?;
+    Ok(changed)
 }
 
 /// One `geometry_msgs/msg/WrenchStamped`.
@@ -187,14 +210,19 @@ impl WrenchMsg {
 }
 
 pub(crate) fn decode_wrench(data: &[u8]) -> Result<WrenchMsg, CdrError> {
+    let mut msg = WrenchMsg::default();
+    decode_wrench_into(data, &mut msg)?;
+    Ok(msg)
+}
+
+/// [`decode_wrench`] into `msg`, reusing its frame id's allocation.
+pub(crate) fn decode_wrench_into(data: &[u8], msg: &mut WrenchMsg) -> Result<(), CdrError> {
     let mut r = CdrReader::new(data)?;
-    let (stamp_ns, frame_id) = read_header(&mut r)?;
-    Ok(WrenchMsg {
-        stamp_ns,
-        frame_id,
-        force: r.f64_array("wrench.force")?,
-        torque: r.f64_array("wrench.torque")?,
-    })
+    msg.stamp_ns = read_stamp(&mut r)?;
+    r.string_into("header.frame_id", &mut msg.frame_id)?;
+    msg.force = r.f64_array("wrench.force")?;
+    msg.torque = r.f64_array("wrench.torque")?;
+    Ok(())
 }
 
 /// One `kraken_msgs/msg/Cycle`: what the cycle did besides joints and wrenches.

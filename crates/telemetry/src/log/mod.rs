@@ -63,7 +63,7 @@ pub use schemas::{
     TOPIC_CONTACT, TOPIC_CYCLE, TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES,
     WRENCH_STAMPED_TYPE,
 };
-pub use stream::{LogStream, StreamMessage, TopicWriter};
+pub use stream::{LogStream, StreamMessage, StreamRef, TopicWriter};
 pub use writer::{LogProducer, LogWriter, sync_parent_dir};
 
 /// What a log says about the arm besides the samples (stored in the `kraken` metadata

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use mcap::records::{MessageHeader, Metadata};
 
 use super::messages::{
-    CycleMsg, decode_cycle, decode_joint_state, decode_wrench, encode_joint_state, encode_wrench,
+    CycleMsg, decode_cycle, decode_joint_state_into, decode_wrench_into, encode_joint_state, encode_wrench,
 };
 use super::records::{ChannelInfo, Event, MAX_CHANNELS, Stop, Walk, lengths_fit, op, top_level};
 use super::schemas::{
@@ -50,6 +50,55 @@ pub enum StreamMessage {
     },
 }
 
+/// A decoded message of a [`LogStream`], borrowed from the stream until the next one
+/// ([`LogStream::next_ref`]): reading this way allocates nothing per message.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StreamRef<'a> {
+    /// A `sensor_msgs/msg/JointState` on topic `topic` (index into the topics asked for).
+    JointState {
+        /// Index of the topic in [`LogStream::open`]'s list.
+        topic: usize,
+        /// The message.
+        msg: &'a JointStateMsg,
+        /// Its names differ from those of the topic's previous message (true for the
+        /// first).
+        names_changed: bool,
+    },
+    /// A `geometry_msgs/msg/WrenchStamped` on topic `topic`.
+    Wrench {
+        /// Index of the topic in [`LogStream::open`]'s list.
+        topic: usize,
+        /// The message.
+        msg: &'a WrenchMsg,
+    },
+    /// A `kraken_msgs/msg/Cycle` on topic `topic`.
+    Cycle {
+        /// Index of the topic in [`LogStream::open`]'s list.
+        topic: usize,
+        /// The message.
+        msg: &'a CycleMsg,
+    },
+}
+
+impl StreamRef<'_> {
+    /// The message as an owned [`StreamMessage`].
+    pub fn to_owned(&self) -> StreamMessage {
+        match *self {
+            Self::JointState { topic, msg, .. } => StreamMessage::JointState { topic, msg: msg.clone() },
+            Self::Wrench { topic, msg } => StreamMessage::Wrench { topic, msg: msg.clone() },
+            Self::Cycle { topic, msg } => StreamMessage::Cycle { topic, msg: Box::new(msg.clone()) },
+        }
+    }
+}
+
+/// Each topic's last decoded message, whose buffers the next one reuses.
+#[derive(Default)]
+struct Decoded {
+    joint_state: JointStateMsg,
+    wrench: WrenchMsg,
+    cycle: CycleMsg,
+}
+
 /// Streams the messages of chosen topics of an MCAP log in file order, in bounded memory.
 ///
 /// Chunk CRCs are checked. A file cut short yields its intact messages and then
@@ -63,6 +112,8 @@ pub struct LogStream {
     /// a channel not asked for.
     channels: HashMap<u16, Option<(usize, Kind)>>,
     counts: Vec<usize>,
+    /// Per topic.
+    decoded: Vec<Decoded>,
     truncation: Option<String>,
     metadata: BTreeMap<String, String>,
     done: bool,
@@ -116,6 +167,7 @@ impl LogStream {
             topics: topics.iter().map(|t| (*t).to_owned()).collect(),
             channels: HashMap::new(),
             counts: vec![0; topics.len()],
+            decoded: topics.iter().map(|_| Decoded::default()).collect(),
             truncation: None,
             metadata: metadata.unwrap_or_default(),
             done: false,
@@ -173,13 +225,14 @@ fn classify(
     Ok(Some((topic, kind)))
 }
 
-impl Iterator for LogStream {
-    type Item = Result<StreamMessage, LogError>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        let Self { path, reader, topics, channels, counts, truncation, done, .. } = self;
+impl LogStream {
+    /// The next message, borrowed until the next call: what [`Iterator::next`] yields, but
+    /// decoded into buffers the stream keeps (nothing allocated per message), and for a
+    /// joint state whether its names changed. `None` at the end (or after an error).
+    pub fn next_ref(&mut self) -> Option<Result<StreamRef<'_>, LogError>> {
+        let Self { path, reader, topics, channels, counts, decoded, truncation, done, .. } = self;
         while !*done {
-            let step = reader.next_with(|table, event| -> Result<Option<StreamMessage>, LogError> {
+            let step = reader.next_with(|table, event| -> Result<Option<(usize, Kind, bool)>, LogError> {
                 let Event::Message { channel, data } = event else { return Ok(None) };
                 let kind = match channels.get(&channel) {
                     Some(k) => *k,
@@ -192,27 +245,40 @@ impl Iterator for LogStream {
                 let Some((topic, kind)) = kind else { return Ok(None) };
                 let index = counts[topic];
                 counts[topic] += 1;
-                let bad = |reason: String| LogError::BadMessage {
-                    path: path.clone(),
-                    topic: topics[topic].clone(),
-                    index,
-                    reason,
+                let d = &mut decoded[topic];
+                // The first message's names count as changed (from none).
+                let first = index == 0;
+                let result = match kind {
+                    Kind::JointState => decode_joint_state_into(data, &mut d.joint_state).map(|c| c || first),
+                    Kind::Wrench => decode_wrench_into(data, &mut d.wrench).map(|()| false),
+                    Kind::Cycle => decode_cycle(data).map(|m| {
+                        d.cycle = m;
+                        false
+                    }),
                 };
-                let message = match kind {
-                    Kind::JointState => {
-                        decode_joint_state(data).map(|msg| StreamMessage::JointState { topic, msg })
-                    }
-                    Kind::Wrench => decode_wrench(data).map(|msg| StreamMessage::Wrench { topic, msg }),
-                    Kind::Cycle => {
-                        decode_cycle(data).map(|msg| StreamMessage::Cycle { topic, msg: Box::new(msg) })
-                    }
-                };
-                message.map(Some).map_err(|e| bad(e.to_string()))
+                match result {
+                    Ok(changed) => Ok(Some((topic, kind, changed))),
+                    Err(e) => Err(LogError::BadMessage {
+                        path: path.clone(),
+                        topic: topics[topic].clone(),
+                        index,
+                        reason: e.to_string(),
+                    }),
+                }
             });
             match step {
                 None => *done = true,
                 Some(Ok(Ok(None))) => {}
-                Some(Ok(Ok(Some(message)))) => return Some(Ok(message)),
+                Some(Ok(Ok(Some((topic, kind, names_changed))))) => {
+                    let d = &decoded[topic];
+                    return Some(Ok(match kind {
+                        Kind::JointState => {
+                            StreamRef::JointState { topic, msg: &d.joint_state, names_changed }
+                        }
+                        Kind::Wrench => StreamRef::Wrench { topic, msg: &d.wrench },
+                        Kind::Cycle => StreamRef::Cycle { topic, msg: &d.cycle },
+                    }));
+                }
                 Some(Ok(Err(e))) => {
                     *done = true;
                     return Some(Err(e));
@@ -229,6 +295,14 @@ impl Iterator for LogStream {
             }
         }
         None
+    }
+}
+
+impl Iterator for LogStream {
+    type Item = Result<StreamMessage, LogError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_ref().map(|m| m.map(|m| m.to_owned()))
     }
 }
 
