@@ -25,6 +25,12 @@ const COEFFICIENT_TOLERANCE: f64 = 1e-9;
 /// pivoting.
 const OFFSET_PIVOT_WEIGHT: f64 = 10.0;
 
+/// How much larger each column is made than the next one for the pivoting (relative), so
+/// that columns the data cannot tell apart (equal up to sign: a ± pair such as
+/// `mcz_3 - mcy_4`) have the earlier one lead whatever the round-off of the rows. Far above
+/// round-off (1e-16), far below anything the rank or the coefficients notice.
+const TIE_BREAK: f64 = 1e-10;
+
 /// The base parameters of a model for a choice of channels.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BaseStructure {
@@ -154,6 +160,10 @@ impl BaseStructure {
                 *n /= OFFSET_PIVOT_WEIGHT;
             }
         }
+        // Ties to the earlier column (the weights are undone with the scaling below).
+        for (c, n) in norms.iter_mut().enumerate() {
+            *n /= 1.0 + (cols - c) as f64 * TIE_BREAK;
+        }
         let largest = norms.iter().copied().fold(0.0, f64::max);
         let seen: Vec<usize> = (0..cols).filter(|&c| norms[c] > 1e-12 * largest.max(1e-300)).collect();
         if seen.is_empty() {
@@ -241,11 +251,8 @@ impl BaseStructure {
     pub fn definition(&self, i: usize) -> String {
         let names = self.layout.names();
         let mut s = names[self.independent[i]].clone();
-        for (k, &d) in self.k[i].iter().zip(&self.dependent) {
-            if *k == 0.0 {
-                continue;
-            }
-            let (sign, mag) = if *k < 0.0 { ('-', -k) } else { ('+', *k) };
+        for (d, k) in self.terms(i).into_iter().skip(1) {
+            let (sign, mag) = if k < 0.0 { ('-', -k) } else { ('+', k) };
             if (mag - 1.0).abs() < 1e-9 {
                 s.push_str(&format!(" {sign} {}", names[d]));
             } else {
@@ -255,10 +262,18 @@ impl BaseStructure {
         s
     }
 
-    /// The terms (column, coefficient) of base parameter `i`, the leading column first.
+    /// The terms (column, coefficient) of base parameter `i`, the leading column first, the
+    /// others in column order.
     pub fn terms(&self, i: usize) -> Vec<(usize, f64)> {
+        let mut others: Vec<(usize, f64)> = self.k[i]
+            .iter()
+            .zip(&self.dependent)
+            .filter(|(k, _)| **k != 0.0)
+            .map(|(k, &d)| (d, *k))
+            .collect();
+        others.sort_by_key(|&(d, _)| d);
         let mut out = vec![(self.independent[i], 1.0)];
-        out.extend(self.k[i].iter().zip(&self.dependent).filter(|(k, _)| **k != 0.0).map(|(k, &d)| (d, *k)));
+        out.extend(others);
         out
     }
 
@@ -349,6 +364,46 @@ mod tests {
                 for (a, b) in again.iter().zip(&beta) {
                     assert!((a - b).abs() < 1e-9);
                 }
+            }
+        }
+    }
+
+    /// Round-off does not choose the base parameters: rows perturbed by a few ulps (as
+    /// another build of the regressor gives them) have the same leading columns and the same
+    /// definitions, a column the data cannot tell from another (`mcz_3` and `mcy_4` of the
+    /// 7-joint arm, equal up to sign) led by the earlier one, and the other terms written in
+    /// column order.
+    #[test]
+    fn ties_go_to_the_earlier_column_whatever_the_round_off() {
+        let chain = models::builtin("kraken_7dof").unwrap();
+        let model = row_model(&chain, BaseMotion::EARTH);
+        let channels = Channels { wrench: true, torques: false };
+        let layout = Layout { dof: 7, motor: false, offset: true };
+        let mut rng = Rng::new(11);
+        let samples = 40;
+        let mut y = Mat::<f64>::zeros(6 * samples, layout.len());
+        let mut buf = vec![0.0; 6 * layout.len()];
+        for s in 0..samples {
+            let (q, qd, qdd) = random_state(&mut rng, 7, &limits(&chain));
+            model.rows(&layout, channels, &q, &qd, &qdd, &mut buf);
+            for (k, v) in buf.iter().enumerate() {
+                y[(6 * s + k / layout.len(), k % layout.len())] = *v;
+            }
+        }
+        let reference = BaseStructure::from_rows(y.as_ref(), layout, channels).unwrap();
+        let names = layout.names();
+        let lead = |s: &BaseStructure, col: &str| s.base_of(names.iter().position(|n| n == col).unwrap());
+        let pair = lead(&reference, "mcz_3").expect("identifiable");
+        assert_eq!(reference.definition(pair), "mcz_3 - mcy_4");
+        for seed in 0..8 {
+            let mut noise = Rng::new(100 + seed);
+            let perturbed = Mat::<f64>::from_fn(y.nrows(), y.ncols(), |i, j| {
+                y[(i, j)] * (1.0 + 4.0 * f64::EPSILON * noise.range(-1.0, 1.0))
+            });
+            let s = BaseStructure::from_rows(perturbed.as_ref(), layout, channels).unwrap();
+            assert_eq!(s.independent, reference.independent, "seed {seed}");
+            for i in 0..s.rank() {
+                assert_eq!(s.definition(i), reference.definition(i), "seed {seed}, base parameter {i}");
             }
         }
     }
