@@ -220,25 +220,26 @@ pub fn manipulability<const R: usize, const N: usize>(j: &SMatrix<f64, R, N>) ->
     sqrt_det_gram(&(j * j.transpose()))
 }
 
-/// `sqrt(det(G))` of a Gram matrix (symmetric, positive semi-definite): the closed-form
-/// determinant up to 3 x 3 (the position's rows, the lab arm's joints), else the product of
-/// its Cholesky factor's diagonal; zero when it is singular.
+/// `sqrt(det(G))` of a Gram matrix (symmetric, positive semi-definite): the product of the
+/// pivots of its elimination (those of its Cholesky factor, squared) without the square
+/// roots, in place on a copy; zero when a pivot is not positive (singular).
 fn sqrt_det_gram<const R: usize>(g: &SMatrix<f64, R, R>) -> f64 {
-    let det = match R {
-        1 => Some(g[(0, 0)]),
-        2 => Some(g[(0, 0)] * g[(1, 1)] - g[(0, 1)] * g[(1, 0)]),
-        3 => Some(
-            g[(0, 0)] * (g[(1, 1)] * g[(2, 2)] - g[(1, 2)] * g[(2, 1)])
-                - g[(0, 1)] * (g[(1, 0)] * g[(2, 2)] - g[(1, 2)] * g[(2, 0)])
-                + g[(0, 2)] * (g[(1, 0)] * g[(2, 1)] - g[(1, 1)] * g[(2, 0)]),
-        ),
-        _ => None,
-    };
-    if let Some(det) = det {
-        return libm::sqrt(det.max(0.0));
+    let mut a = *g;
+    let mut det = 1.0;
+    for k in 0..R {
+        let pivot = a[(k, k)];
+        if pivot.is_nan() || pivot <= 0.0 {
+            return 0.0;
+        }
+        det *= pivot;
+        for i in k + 1..R {
+            let f = a[(i, k)] / pivot;
+            for j in k + 1..R {
+                a[(i, j)] -= f * a[(k, j)];
+            }
+        }
     }
-    let g = g + SMatrix::<f64, R, R>::identity() * 1e-300;
-    g.cholesky().map_or(0.0, |c| c.l_dirty().diagonal().iter().product())
+    libm::sqrt(det)
 }
 
 /// The manipulability of the tool's directions `axes` controls (the pose, or the

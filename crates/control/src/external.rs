@@ -150,13 +150,8 @@ mod tests {
     /// of that 6 x 3 system gives it, for any wrench (explained or not).
     #[test]
     fn the_tool_force_is_the_least_squares_force() {
-        let mut s = 0x5DEE_CE66_D1CE_4E5B_u64;
-        let mut next = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = kraken_testkit::Rng::new(4);
+        let mut next = move || rng.uniform(-1.0, 1.0);
         for _ in 0..200 {
             let p = Vec3::new(next(), next(), next()) * 2.0;
             let w = Wrench::from_fn(|_, _| 10.0 * next());

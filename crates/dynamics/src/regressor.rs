@@ -388,13 +388,8 @@ mod tests {
     /// base), and the torque projection equals the twist row times the block.
     #[test]
     fn base_block_equals_the_local_block_moved_to_the_base() {
-        let mut s = 0x9E37_79B9_7F4A_7C15_u64;
-        let mut next = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
-        };
+        let mut rng = kraken_testkit::Rng::new(21);
+        let mut next = move || rng.uniform(-2.0, 2.0);
         for _ in 0..100 {
             let mut v = || Vec3::new(next(), next(), next());
             let (w, wd, a, p, e) = (v(), v(), v(), v(), v());

@@ -6,10 +6,12 @@
 //! the noise each one shows) and gives each channel's residual exactly:
 //! `|R_c [beta; -1]|²` is the sum of squared residuals of channel `c`.
 //!
-//! The reductions run on a worker thread, so that producing the rows (the caller's thread)
+//! Most reductions run on a worker thread, so that producing the rows (the caller's thread)
 //! and the QR updates overlap: samples are gathered into one block buffer while the worker
 //! folds earlier ones into the factors (`SPARE_BLOCKS` buffers in flight; the caller waits
-//! only when the worker is that many blocks behind). Each channel's factor holds only the
+//! only when the worker is that many blocks behind). The caller folds the cheapest
+//! channels of each block itself before handing it over (at most `CALLER_SHARE` of the
+//! work), so that neither thread sits waiting for the other. Each channel's factor holds only the
 //! columns its rows can contain ([`ChannelColumns`]) and is updated in place (`qr_in_place`
 //! on a preallocated `(w + BLOCK_ROWS) x w` matrix, `w` those columns and `y`), so nothing
 //! is allocated per block.
