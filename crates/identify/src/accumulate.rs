@@ -33,8 +33,9 @@ const SPARE_BLOCKS: usize = 4;
 const _: () = assert!(BLOCK_ROWS.is_multiple_of(TILE));
 
 /// The largest share of the QR work the caller's thread takes on itself (it also makes the
-/// rows: measured on the 7-joint base wrench, a rows thread with about 40 % of the QR is as
-/// busy as the worker with the rest).
+/// rows). On the 7-joint base wrench 40 % gives the rows thread (rows and its QR) and the
+/// worker times within a third of each other; 10 % measured the same end to end within this
+/// VM's noise: the reading thread, not this split, sets the pace there.
 const CALLER_SHARE: f64 = 0.4;
 
 /// Rows interleaved in one tile of a [`Block`] (one cache line of `f64`).
@@ -391,8 +392,7 @@ impl Accumulator {
     pub fn finish(mut self) -> Reduced {
         self.hand_over();
         let (mut factors, qr_time) = self.worker.finish();
-        let local = std::mem::replace(&mut self.local, Factors::new(self.columns.clone(), Vec::new()));
-        let (mine, local_qr_time) = local.into_factors();
+        let (mine, local_qr_time) = self.local.into_factors();
         factors.extend(mine);
         factors.sort_by_key(|(c, _)| *c);
         let n = self.rows.max(1) as f64;
