@@ -39,7 +39,9 @@ pub struct AdmittanceLimits {
     pub stiffness: (f64, f64),
     /// Smallest and largest damping ratio.
     pub damping_ratio: (f64, f64),
-    /// Largest relative change per second of mass and stiffness (e.g. 2.0: doubling in 0.5 s).
+    /// Largest factor by which mass and stiffness change in one second (4.0: at most 4x, or
+    /// a quarter, per second; 2.0: doubling each second), a number greater than 1. The
+    /// damping ratio moves by at most this much (absolute) per second.
     pub rate_per_s: f64,
 }
 
@@ -170,7 +172,7 @@ impl<const A: usize> Admittance<A> {
     pub fn step(&mut self, force: &[f64; A], dt: f64) -> ([f64; A], [f64; A], [f64; A]) {
         let mut acc = [0.0; A];
         for i in 0..A {
-            self.params[i] = approach(&self.params[i], &self.target[i], self.limits.rate_per_s * dt);
+            self.params[i] = approach(&self.params[i], &self.target[i], self.limits.rate_per_s, dt);
             let p = self.params[i];
             let (m, k, d) = (p.mass, p.stiffness, p.damping());
             // State s = (x, v), s' = A s + b f with A = [[0, 1], [-k/m, -d/m]], b = [0, 1/m].
@@ -194,6 +196,7 @@ impl<const A: usize> Admittance<A> {
 }
 
 fn validate(p: &AxisParams, l: &AdmittanceLimits) -> Result<(), ParamError> {
+    check_rate(l.rate_per_s)?;
     if !(p.mass.is_finite() && p.stiffness.is_finite() && p.damping_ratio.is_finite()) {
         return Err(ParamError::NotFinite);
     }
@@ -209,11 +212,30 @@ fn validate(p: &AxisParams, l: &AdmittanceLimits) -> Result<(), ParamError> {
     Ok(())
 }
 
-/// Move `from` towards `to`, mass and stiffness by at most a factor `exp(rate)` (stiffness
-/// also by `rate` absolute near zero), the damping ratio by at most `rate` per call.
-fn approach(from: &AxisParams, to: &AxisParams, rate: f64) -> AxisParams {
-    let geometric = |a: f64, b: f64, floor: f64| geometric_step(a, b, floor, rate);
-    let toward = |a: f64, b: f64| a + (b - a).clamp(-rate, rate);
+/// A rate limit must be a factor greater than 1 per second (1 or less would never reach, or
+/// move away from, the target).
+pub(crate) fn check_rate(rate_per_s: f64) -> Result<(), ParamError> {
+    if rate_per_s.is_finite() && rate_per_s > 1.0 {
+        Ok(())
+    } else {
+        Err(ParamError::Setting("rate_per_s (a factor per second, greater than 1)"))
+    }
+}
+
+/// The factor a value may change by in one period `dt` at `rate_per_s` per second:
+/// `rate_per_s^dt`, so that the periods of one second compose to `rate_per_s`.
+pub(crate) fn step_factor(rate_per_s: f64, dt: f64) -> f64 {
+    libm::exp(libm::log(rate_per_s) * dt)
+}
+
+/// Move `from` towards `to` over one period `dt`: mass and stiffness by at most a factor
+/// `rate_per_s^dt` (stiffness below 0.01 moving as if it were 0.01, so zero is reached and
+/// left), the damping ratio by at most `rate_per_s * dt`.
+fn approach(from: &AxisParams, to: &AxisParams, rate_per_s: f64, dt: f64) -> AxisParams {
+    let factor = step_factor(rate_per_s, dt);
+    let ratio_step = rate_per_s * dt;
+    let geometric = |a: f64, b: f64, floor: f64| geometric_step(a, b, floor, factor);
+    let toward = |a: f64, b: f64| a + (b - a).clamp(-ratio_step, ratio_step);
     AxisParams {
         mass: geometric(from.mass, to.mass, 1e-6),
         stiffness: geometric(from.stiffness, to.stiffness, 0.01),
@@ -221,11 +243,10 @@ fn approach(from: &AxisParams, to: &AxisParams, rate: f64) -> AxisParams {
     }
 }
 
-/// One step of `a` towards `b` by at most a factor `exp(rate)`; below `floor` the value
+/// One step of `a` towards `b` by at most a factor `step` (> 1); below `floor` the value
 /// moves as if it were `floor` and lands on `b` (so a zero stiffness is reached and left).
-pub(crate) fn geometric_step(a: f64, b: f64, floor: f64, rate: f64) -> f64 {
+pub(crate) fn geometric_step(a: f64, b: f64, floor: f64, step: f64) -> f64 {
     let (a1, b1) = (a.max(floor), b.max(floor));
-    let step = libm::exp(rate);
     let next = if b1 > a1 { (a1 * step).min(b1) } else { (a1 / step).max(b1) };
     if b <= floor && next <= floor * step { b } else { next }
 }
@@ -285,5 +306,50 @@ mod tests {
             a.step(&[0.0; 3], 0.002);
         }
         assert_eq!(a.params()[0].stiffness, 100.0, "and the target is reached");
+    }
+
+    /// Seconds for the stiffness in force to reach `to` from `from` at `limits`.
+    fn seconds_to_reach(from: f64, to: f64, limits: AdmittanceLimits) -> f64 {
+        let dt = 0.002;
+        let p = AxisParams { mass: 0.5, stiffness: from, damping_ratio: 1.0 };
+        let mut a = Admittance::<1>::new(p, limits).unwrap();
+        a.set_target(AxisParams { stiffness: to, ..p }).unwrap();
+        let mut cycles = 0;
+        while a.params()[0].stiffness != to {
+            let before = a.params()[0].stiffness;
+            a.step(&[0.0], dt);
+            // Above the floor of 0.01 N/m, never more than a factor rate_per_s^dt a cycle.
+            let ratio = a.params()[0].stiffness.max(0.01) / before.max(0.01);
+            let most = libm::pow(limits.rate_per_s, dt) * (1.0 + 1e-12);
+            assert!(ratio.max(1.0 / ratio) <= most, "one cycle's factor {ratio}");
+            cycles += 1;
+            assert!(cycles < 1_000_000, "{from} -> {to} never reached");
+        }
+        cycles as f64 * dt
+    }
+
+    #[test]
+    fn a_stiffness_changes_by_the_rate_limit_per_second_and_no_faster() {
+        // 1 -> 1000 N/m at 4x per second: log(1000) / log(4) = 4.98 s (it took 0.126 s when
+        // each cycle multiplied by exp(4 dt), 55x per second).
+        let t = seconds_to_reach(1.0, 1000.0, AdmittanceLimits::DEFAULT);
+        let expected = libm::log(1000.0) / libm::log(4.0);
+        assert!((t - expected).abs() <= 0.002 + 1e-9, "1 -> 1000 N/m took {t} s, expected {expected} s");
+        // Down again at the same rate, and 2.0 doubles each second.
+        assert!((seconds_to_reach(1000.0, 1.0, AdmittanceLimits::DEFAULT) - expected).abs() <= 0.002 + 1e-9);
+        let doubling = AdmittanceLimits { rate_per_s: 2.0, ..AdmittanceLimits::DEFAULT };
+        assert!((seconds_to_reach(10.0, 80.0, doubling) - 3.0).abs() <= 0.002 + 1e-9);
+        // From zero, the stiffness moves as if it were 0.01 N/m: log(1e5) / log(4) s.
+        let from_zero = seconds_to_reach(0.0, 1000.0, AdmittanceLimits::DEFAULT);
+        assert!((from_zero - libm::log(1e5) / libm::log(4.0)).abs() <= 0.004, "{from_zero}");
+    }
+
+    #[test]
+    fn a_rate_limit_that_is_not_a_factor_above_one_is_refused() {
+        let p = AxisParams { mass: 0.1, stiffness: 1.0, damping_ratio: 1.0 };
+        for rate_per_s in [1.0, 0.5, 0.0, -4.0, f64::NAN, f64::INFINITY] {
+            let limits = AdmittanceLimits { rate_per_s, ..AdmittanceLimits::DEFAULT };
+            assert!(matches!(Admittance::<1>::new(p, limits), Err(ParamError::Setting(_))), "{rate_per_s}");
+        }
     }
 }

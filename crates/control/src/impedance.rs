@@ -5,7 +5,7 @@
 //! lives in the cycle; this holds the gains in force and the ones asked for. The rotational
 //! gains act where the arm controls the tool's orientation (`crate::CartesianAxes::Pose`).
 
-use crate::admittance::{ParamError, geometric_step};
+use crate::admittance::{ParamError, check_rate, geometric_step, step_factor};
 
 /// Impedance parameters of the tool's position and orientation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -47,7 +47,8 @@ pub struct ImpedanceLimits {
     pub rotational_stiffness: (f64, f64),
     /// Smallest and largest rotational damping (N·m·s/rad).
     pub rotational_damping: (f64, f64),
-    /// Largest relative change per second of stiffness and damping (4.0: 4x in 1 s).
+    /// Largest factor by which stiffness and damping change in one second (4.0: at most 4x,
+    /// or a quarter, per second), a number greater than 1.
     pub rate_per_s: f64,
 }
 
@@ -139,7 +140,7 @@ impl LiveImpedance {
 
     /// Advance the gains by one period `dt` towards the target; returns those in force.
     pub fn step(&mut self, dt: f64) -> &ImpedanceParams {
-        let rate = self.limits.rate_per_s * dt;
+        let rate = step_factor(self.limits.rate_per_s, dt);
         for i in 0..3 {
             self.params.stiffness[i] =
                 geometric_step(self.params.stiffness[i], self.target.stiffness[i], 0.01, rate);
@@ -163,6 +164,7 @@ impl LiveImpedance {
 }
 
 fn validate(p: &ImpedanceParams, l: &ImpedanceLimits) -> Result<(), ParamError> {
+    check_rate(l.rate_per_s)?;
     let all = p
         .stiffness
         .iter()
@@ -209,20 +211,20 @@ mod tests {
         let mut steps = 0;
         while z.params().stiffness[0] != 75.0 {
             let p = *z.step(dt);
-            // Never more than a factor exp(4 dt) per cycle.
-            assert!(prev.stiffness[0] / p.stiffness[0] <= libm::exp(4.0 * dt) * (1.0 + 1e-12));
+            // Never more than a factor 4^dt per cycle: 4 per second.
+            assert!(prev.stiffness[0] / p.stiffness[0] <= 4.0_f64.powf(dt) * (1.0 + 1e-12));
             prev = p;
             steps += 1;
             assert!(steps < 10_000);
         }
-        // 300 -> 75 is a factor 4 = exp(ln 4): ln(4) / 4 s = 0.35 s at 4x per second.
-        let expected = (4.0_f64.ln() / (4.0 * dt)).ceil() as i32;
+        // 300 -> 75 is a factor 4: one second at 4x per second, 500 cycles.
+        let expected = (1.0 / dt).round() as i32;
         assert!((steps - expected).abs() <= 1, "{steps} cycles, expected {expected}");
         assert_eq!(z.params().damping, [15.0; 3]);
         assert_eq!(z.params().joint_damping, 1.0);
         assert_eq!(z.params().rotational_stiffness, [20.0; 3], "the rotational gains stay");
         z.set_rotational_target(5.0, 1.0).unwrap();
-        for _ in 0..1000 {
+        for _ in 0..1001 {
             z.step(dt);
         }
         assert_eq!((z.params().rotational_stiffness, z.params().rotational_damping), ([5.0; 3], [1.0; 3]));
@@ -243,5 +245,9 @@ mod tests {
             LiveImpedance::new(ImpedanceParams { joint_damping: -1.0, ..lab() }, ImpedanceLimits::DEFAULT)
                 .is_err()
         );
+        for rate_per_s in [1.0, 0.9, f64::NAN] {
+            let limits = ImpedanceLimits { rate_per_s, ..ImpedanceLimits::DEFAULT };
+            assert!(matches!(LiveImpedance::new(lab(), limits), Err(ParamError::Setting(_))), "{rate_per_s}");
+        }
     }
 }
