@@ -9,8 +9,9 @@
 //! side sends and writing it to the other side 20 ms later, unless it drops it. The unit is
 //! the packet, as with netem, so TCP sees real loss and retransmits.
 //!
-//! It needs root (namespaces, TUN devices); without it, or without `ip` or /dev/net/tun, it
-//! says why it is skipped and passes.
+//! It needs root (namespaces, TUN devices), `ip` (iproute2) and /dev/net/tun, as this
+//! project's CI machines have: without them it fails saying which is missing (it never
+//! passes without running).
 
 mod common;
 
@@ -273,13 +274,12 @@ fn over_a_lossy_delayed_tether_telemetry_arrives_and_each_command_runs_once() {
     // A command's request first seen on the link starts a 1.5 s outage: the client's
     // first attempt goes unanswered, it asks again under the same id, and the bridge must
     // answer the second from its memory instead of sending the command twice.
-    let tether = match Tether::new(b"\"timeout_ms\"", Duration::from_millis(1500)) {
-        Ok(t) => t,
-        Err(why) => {
-            eprintln!("SKIPPED: the tether test cannot make its link here: {why}");
-            return;
-        }
-    };
+    let tether = Tether::new(b"\"timeout_ms\"", Duration::from_millis(1500)).unwrap_or_else(|why| {
+        panic!(
+            "the tether test cannot make its link here: {why} (it needs root, `ip` from iproute2 and \
+             /dev/net/tun; it does not pass without running)"
+        )
+    });
     let dir = tempfile::tempdir().unwrap();
     let instance = format!("test-{}-tether", std::process::id());
     // The log in the test's directory, not the working directory's.
