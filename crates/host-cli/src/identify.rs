@@ -277,7 +277,7 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
     )?;
     let mut file = HydroFile { density: Some(density), ..HydroFile::default() };
     for (i, link) in chain.links().iter().enumerate() {
-        let h = fit.link_hydro(&chain, i);
+        let h = fit.link_hydro(&chain, i)?;
         let entry = LinkEntry {
             volume_m3: Some(h.volume),
             centre_m: Some([h.centre.x, h.centre.y, h.centre.z]),

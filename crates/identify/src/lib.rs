@@ -145,6 +145,23 @@ pub enum IdentifyError {
         /// The base parameters worst determined.
         poorly_excited: String,
     },
+    /// A tank test's link whose displaced mass is not positive: no volume or centre of
+    /// buoyancy can be made from it.
+    #[error(
+        "link {link}: the displaced mass rho V is {rho_v:.6} kg{}, not positive: no volume or centre of buoyancy \
+         follows from it. Likely causes: the dry parameters (--parameters) are not this arm's, the logs were not \
+         in water, or the model gives this link no volume ([water] shapes or the sidecar's volume_m3) while the \
+         data see its first moments",
+        std.map(|s| format!(" (std {s:.3e}, fitted)")).unwrap_or_else(|| " (the model's)".into())
+    )]
+    NoVolume {
+        /// The link's name.
+        link: String,
+        /// Its displaced mass (kg).
+        rho_v: f64,
+        /// Its standard deviation where fitted, `None` where the model's.
+        std: Option<f64>,
+    },
     /// No column of the regressor is seen by the chosen channels.
     #[error("the chosen channels see none of the parameters")]
     NothingToIdentify,

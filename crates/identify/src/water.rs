@@ -109,16 +109,32 @@ pub struct WaterFit {
 
 impl WaterFit {
     /// The link's identified hydrodynamics: the model's with the fitted volume and centre
-    /// of buoyancy (a link whose `rho V` is not identifiable keeps its own).
-    pub fn link_hydro(&self, chain: &HostChain, link: usize) -> LinkHydro {
+    /// of buoyancy. A link whose `rho V` is not identifiable keeps the model's volume (the
+    /// printed fit says so), its centre from the fitted first moments over that volume.
+    ///
+    /// # Errors
+    /// [`IdentifyError::NoVolume`], naming the link, where the displaced mass it would use is
+    /// not positive: a fitted `rho V <= 0` (no physical link displaces a negative volume), or
+    /// a model's volume of zero under first moments the fit did identify. Nothing is kept
+    /// in its place: a sidecar file from it would be wrong.
+    pub fn link_hydro(&self, chain: &HostChain, link: usize) -> Result<LinkHydro, IdentifyError> {
         let mut h = chain.link_hydro()[link];
         let e = &self.estimates[BUOYANCY_PER_LINK * link..BUOYANCY_PER_LINK * (link + 1)];
         let m = e[0].value;
-        if m > 0.0 {
+        let moved = e[1..].iter().any(|x| x.std.is_some());
+        let positive = m > 0.0;
+        if !positive && (e[0].std.is_some() || moved) {
+            return Err(IdentifyError::NoVolume {
+                link: chain.links()[link].name.as_str().to_owned(),
+                rho_v: m,
+                std: e[0].std,
+            });
+        }
+        if positive {
             h.volume = m / self.density;
             h.centre = Vec3::new(e[1].value, e[2].value, e[3].value) / m;
         }
-        h
+        Ok(h)
     }
 }
 

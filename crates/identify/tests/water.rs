@@ -88,3 +88,30 @@ fn a_dry_model_is_refused() {
     let e = identify_water(&host, &["x.mcap".into()], &WaterOptions::default()).unwrap_err();
     assert!(e.to_string().contains("not in water"), "{e}");
 }
+
+/// A link the model gives no volume, under first moments the data see, has no centre of
+/// buoyancy to write: refused with its name, not kept at the model's zero volume while the
+/// fitted moments are dropped (as before).
+#[test]
+fn a_link_without_volume_under_fitted_moments_is_refused_by_name() {
+    let truth = modelled();
+    let mut model = truth.clone();
+    let h = model.link_hydro()[1];
+    model.set_link_hydro(1, LinkHydro { volume: 0.0, ..h }).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("tank.mcap");
+    let speed: [f64; 2] = core::array::from_fn(|j| 0.7 * truth.joints()[j].limits.velocity);
+    common::simulate_log(truth.clone(), common::fourier(11, 0.3, 5, 1.0, speed, [0.0, 0.8]), 20.0, 5, &log);
+    let host: HostChain = model.resized().unwrap();
+    let fit = identify_water(&host, &[log], &WaterOptions::default()).unwrap();
+    // Link 1 keeps the model's volume, its centre from the fitted moments.
+    let first = fit.link_hydro(&host, 0).unwrap();
+    assert_eq!(first.volume, truth.link_hydro()[0].volume);
+    let e = fit.link_hydro(&host, 1).unwrap_err();
+    let name = host.links()[1].name.as_str().to_owned();
+    assert!(
+        matches!(&e, kraken_identify::IdentifyError::NoVolume { link, std: None, .. } if *link == name),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains(&format!("link {name}")) && e.to_string().contains("no volume"), "{e}");
+}
