@@ -8,15 +8,40 @@
 //! link's pseudo-inertia `J = [[½ tr(I_O) 1 - I_O, h], [hᵀ, m]]` positive semi-definite
 //! (Wensing, Kim & Slotine 2017: positive mass, positive inertia, triangle inequalities).
 //!
+//! # Within the uncertainty
+//!
 //! The estimates are not exact: each base parameter may move within [`SIGMAS`] of its
-//! standard deviations. `J` is affine in the free unknowns and those moves, and its smallest
-//! eigenvalue concave, so the penalty `sum over links of max(0, -lambda_min(J_l) / s_l)²`
-//! (`s_l` the link's a-priori mass, for units) is convex on that box: its minimum, found
-//! here by projected gradient descent from the result's own equivalent vector, is zero
-//! exactly when such an arm exists. A zero gives a witness (a
-//! physical parameter set with the same predictions); a positive minimum names the links
-//! that no choice can make physical.
+//! standard deviation, the result's taken times [`correlation_factor`] (the result counts
+//! every filtered sample as independent, which they are not: on simulated logs of the
+//! 7-joint arm, the estimates lie 5 to 25 of its deviations from the truth, 1 to 5 of the
+//! corrected ones). A light distal link's inertia is at the noise level (a wrist link of
+//! 0.17 kg has moments of 1e-4 kg·m², its base parameters' deviations 1e-5), so the
+//! question is whether any arm within that box is physical, not whether the estimate
+//! itself is. `J` is affine in the free unknowns and the moves, so the question is a linear
+//! matrix inequality: is there `x` in the box with every `J_l(x) ⪰ 0`?
+//!
+//! # How it is answered
+//!
+//! Each link's `J` is first scaled by its a-priori size, `Ĵ_l = D J_l D / m_l` with
+//! `D = diag(1/r_l, 1/r_l, 1/r_l, 1)` (`m_l` its a-priori mass, `r_l` its a-priori radius
+//! of gyration about its frame's origin): a congruence, so `Ĵ ⪰ 0` exactly when `J ⪰ 0`,
+//! and a 0.17 kg wrist and a 5 kg shoulder weigh alike. Then the largest margin `t` with
+//! `Ĵ_l(x) ⪰ t 1` for every link, `x` in the box, is found by the barrier method (Boyd &
+//! Vandenberghe, *Convex Optimization*, §11.3-11.4): Newton steps on
+//! `-kappa t - sum log det(Ĵ_l - t 1) - sum log(box)`, `kappa` growing 20-fold per round.
+//! The problem is convex, so the answer is exact up to [`TOLERANCE`]: a `t >= 0` met on the
+//! way is a witness (a physical parameter set with the same predictions); a centred point
+//! with `t + m / kappa < 0` (`m` the barrier's degree) proves that no `x` in the box makes
+//! every link physical. The free unknowns are kept within [`FREE_RANGE`] times their
+//! link's a-priori scale (mass, mass times radius, mass times radius squared): far beyond
+//! any arm, it only keeps the problem bounded.
+//!
+//! When no arm is physical, each link is solved alone as well: a link that cannot be
+//! physical by itself is named as such; otherwise the links cannot be physical together
+//! (the regrouped parameters they share pull against each other).
 
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
 use kraken_dynamics::PARAMS_PER_LINK;
 use nalgebra::{Matrix4, SymmetricEigen};
 
@@ -27,12 +52,14 @@ use crate::IdentificationResult;
 /// estimated just outside it.
 pub const SIGMAS: f64 = 3.0;
 
-/// A link counts as physical when its pseudo-inertia's smallest eigenvalue per kilogram is
-/// above minus this (m²): a radius of gyration 2 cm short, less than any link's size and
-/// far less than what a wrong sign makes (the lab arm's negated sensor: -4e-2 m²). The
-/// descent settles near the boundary, not on it, and the standard deviations are
-/// optimistic (filtered, oversampled data).
-pub const TOLERANCE_M2: f64 = 4e-4;
+/// A link counts as physical when its scaled pseudo-inertia's smallest eigenvalue `Ĵ` (see
+/// the module docs) is above minus this: its radius of gyration short by a part in 1e8 of
+/// its size, the solver's precision, nothing physical.
+pub const TOLERANCE: f64 = 1e-8;
+
+/// The free unknowns stay within this many times their link's a-priori scale of the
+/// estimate's equivalent vector.
+pub const FREE_RANGE: f64 = 100.0;
 
 /// A channel whose fit leaves more than this share of its spread unexplained (residual RMS
 /// over the measurement's standard deviation) is a poor fit: a right model on a simulated or
@@ -42,21 +69,28 @@ pub const POOR_FIT: f64 = 0.05;
 /// The answer of [`check`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct PhysicalCheck {
-    /// A full parameter vector with the identified base parameters whose links are all
-    /// physical (pseudo-inertia positive semi-definite), when one was found.
+    /// A full parameter vector with base parameters within [`SIGMAS`] of the identified
+    /// ones whose links are all physical (pseudo-inertia positive semi-definite), when one
+    /// exists.
     pub witness: Option<Vec<f64>>,
-    /// At the best choice found: the smallest eigenvalue of each link's pseudo-inertia,
-    /// divided by the link's a-priori mass (m²; negative: not physical).
+    /// At the best choice found: the smallest eigenvalue of each link's scaled
+    /// pseudo-inertia `Ĵ` (dimensionless; negative: not physical).
     pub margins: Vec<f64>,
+    /// When no arm is physical: the best margin each link reaches alone (the other links
+    /// left free); empty when physical. A negative one cannot be physical by itself.
+    pub margins_alone: Vec<f64>,
     /// The first base parameter that is a sum of link masses only, and its value (kg): a
     /// negative one is the plainest sign of a sensor read with the wrong sign.
     pub mass_sum: Option<(String, f64)>,
     /// The channel the fit explains worst and its `rms / spread`.
     pub worst_fit: Option<(String, f64)>,
+    /// The result's standard deviations were multiplied by this before the [`SIGMAS`] box
+    /// ([`correlation_factor`]).
+    pub std_factor: f64,
 }
 
 impl PhysicalCheck {
-    /// True when a physical arm has these base parameters.
+    /// True when a physical arm has these base parameters (within their uncertainty).
     pub fn is_physical(&self) -> bool {
         self.witness.is_some()
     }
@@ -66,19 +100,39 @@ impl PhysicalCheck {
         if self.is_physical() {
             return None;
         }
-        let links: Vec<String> = self
-            .margins
+        let describe = |l: usize, m: f64| format!("link {} (best pseudo-inertia margin {m:.3e})", l + 1);
+        let alone: Vec<String> = self
+            .margins_alone
             .iter()
             .enumerate()
-            .filter(|(_, m)| **m < -TOLERANCE_M2)
-            .map(|(l, m)| {
-                format!("link {} (best smallest pseudo-inertia eigenvalue {m:.3e} m²·kg/kg)", l + 1)
-            })
+            .filter(|(_, m)| **m < -TOLERANCE)
+            .map(|(l, m)| describe(l, *m))
             .collect();
-        let mut s = format!(
-            "no physical arm has the identified base parameters: whatever the unknowns the data cannot see, {} cannot have positive mass and inertia",
-            links.join(", ")
-        );
+        let mut s = if alone.is_empty() {
+            let together: Vec<String> = self
+                .margins
+                .iter()
+                .enumerate()
+                .filter(|(_, m)| **m < -TOLERANCE)
+                .map(|(l, m)| describe(l, *m))
+                .collect();
+            format!(
+                "no physical arm has the identified base parameters (each allowed {SIGMAS} standard deviations, \
+                 the fit's times {:.1} for the filtered samples' correlation): whatever the unknowns the data cannot \
+                 see, {} cannot all have positive mass and inertia together \
+                 (each can alone)",
+                self.std_factor,
+                together.join(", ")
+            )
+        } else {
+            format!(
+                "no physical arm has the identified base parameters (each allowed {SIGMAS} standard deviations, \
+                 the fit's times {:.1} for the filtered samples' correlation): whatever the unknowns the data cannot \
+                 see, {} cannot have positive mass and inertia",
+                self.std_factor,
+                alone.join(", ")
+            )
+        };
         if let Some((name, m)) = &self.mass_sum
             && *m <= 0.0
         {
@@ -108,40 +162,17 @@ impl PhysicalCheck {
     }
 }
 
-/// Whether some physical arm has `result`'s base parameters (the module docs say how).
+/// Whether some physical arm has `result`'s base parameters within their uncertainty (the
+/// module docs say how).
 pub fn check(result: &IdentificationResult) -> PhysicalCheck {
     let problem = Problem::new(result);
-    let mut z = problem.start.clone();
-    let mut f = problem.penalty(&z);
-    let mut step = 1.0;
-    // Convex and piecewise smooth: a few hundred descent steps with backtracking settle it.
-    for _ in 0..3000 {
-        if f == 0.0 {
-            break;
-        }
-        let g = problem.gradient(&z);
-        let norm2: f64 = g.iter().map(|v| v * v).sum();
-        if norm2 == 0.0 || !norm2.is_finite() {
-            break;
-        }
-        let mut improved = false;
-        while step > 1e-14 {
-            let trial = problem.project(z.iter().zip(&g).map(|(z, g)| z - step * g).collect());
-            let ft = problem.penalty(&trial);
-            if ft < f - 1e-4 * step * norm2 {
-                (z, f, improved) = (trial, ft, true);
-                step *= 2.0;
-                break;
-            }
-            step *= 0.5;
-        }
-        if !improved {
-            break;
-        }
-    }
-    let theta = problem.theta(&z);
-    let margins = problem.margins(&theta);
-    let witness = margins.iter().all(|m| *m >= -TOLERANCE_M2).then_some(theta);
+    let all: Vec<usize> = (0..problem.links.len()).collect();
+    let (y, _) = problem.solve(&all);
+    let theta = problem.theta(&y);
+    let margins = problem.margins(&y);
+    let physical = margins.iter().all(|m| *m >= -TOLERANCE);
+    let margins_alone =
+        if physical { Vec::new() } else { all.iter().map(|&l| problem.solve(&[l]).1).collect() };
     let worst_fit = result
         .fit
         .channels
@@ -149,7 +180,14 @@ pub fn check(result: &IdentificationResult) -> PhysicalCheck {
         .filter(|c| c.ratio.is_finite())
         .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
         .map(|c| (c.name.clone(), c.ratio));
-    PhysicalCheck { witness, margins, mass_sum: mass_sum(result), worst_fit }
+    PhysicalCheck {
+        witness: physical.then_some(theta),
+        margins,
+        margins_alone,
+        mass_sum: mass_sum(result),
+        worst_fit,
+        std_factor: correlation_factor(result),
+    }
 }
 
 /// A base parameter: its estimate, its leading column, its other (column, coefficient).
@@ -159,93 +197,299 @@ struct Base {
     terms: Vec<(usize, f64)>,
 }
 
-/// The base parameters as functions of the free unknowns.
+/// One link's `Ĵ` as an affine function of the variables: `constant + sum y_i slopes_i`.
+struct LinkLmi {
+    constant: Matrix4<f64>,
+    slopes: Vec<(usize, Matrix4<f64>)>,
+}
+
+/// The LMI: variables `y` in `[-1, 1]` (each a free unknown over its range, or a base
+/// parameter's move over its slack), each link's `Ĵ` affine in them.
 struct Problem {
-    /// The equivalent full vector the result holds (its free entries are the start).
+    /// The estimate's equivalent full vector.
     theta0: Vec<f64>,
-    /// Columns free to choose (link parameters only: friction and offsets have no
-    /// physical bound here).
-    free: Vec<usize>,
-    /// Per base parameter: what it is made of.
+    /// Per variable: the column it sets (a free unknown) or the base parameter it moves,
+    /// and its half range.
+    variables: Vec<(Variable, f64)>,
     bases: Vec<Base>,
-    /// How far each base parameter may move from its estimate: `SIGMAS` standard deviations.
-    slack: Vec<f64>,
-    /// Links and their a-priori masses (the penalty's units).
-    scale: Vec<f64>,
-    start: Vec<f64>,
+    /// Per link: `D / sqrt(m)` of the scaling `Ĵ = D J D / m`, as the two factors `1/r`, 1
+    /// over `sqrt(m)`.
+    scales: Vec<(f64, f64)>,
+    links: Vec<LinkLmi>,
+}
+
+#[derive(Clone, Copy)]
+enum Variable {
+    Free(usize),
+    Move(usize),
 }
 
 impl Problem {
     fn new(r: &IdentificationResult) -> Self {
-        let links = r.dof;
+        let links = r.dof.min(r.parameters.len() / PARAMS_PER_LINK).min(r.prior.len() / PARAMS_PER_LINK);
+        let link_columns = links * PARAMS_PER_LINK;
         let col = |name: &str| r.parameter_names.iter().position(|n| n == name);
         let mut leading = vec![false; r.parameters.len()];
         let mut bases = Vec::new();
+        let mut variables = Vec::new();
+        let correlation = correlation_factor(r);
         for b in &r.base_parameters {
             let mut terms = b.terms.iter().filter_map(|(n, c)| col(n).map(|k| (k, *c)));
             let Some((lead, _)) = terms.next() else { continue };
             leading[lead] = true;
+            let slack = SIGMAS * b.std.abs() * correlation;
+            // A move of a base parameter whose lead is not a link's (friction, an offset)
+            // changes no pseudo-inertia.
+            if lead < link_columns && slack.is_finite() && slack > 0.0 {
+                variables.push((Variable::Move(bases.len()), slack));
+            }
             bases.push(Base { value: b.value, lead, terms: terms.collect() });
         }
-        let free: Vec<usize> = (0..links * PARAMS_PER_LINK).filter(|&k| !leading[k]).collect();
-        let scale = (0..links).map(|l| r.prior[l * PARAMS_PER_LINK].abs().max(1e-3)).collect();
-        let slack: Vec<f64> = r.base_parameters.iter().map(|b| SIGMAS * b.std.abs()).collect();
-        // The free unknowns, then the base parameters' moves (from zero).
-        let start = free.iter().map(|&k| r.parameters[k]).chain(slack.iter().map(|_| 0.0)).collect();
-        Self { theta0: r.parameters.clone(), free, bases, slack, scale, start }
+        // Each link's a-priori mass and radius of gyration about its frame's origin.
+        let scales: Vec<(f64, f64)> = (0..links)
+            .map(|l| {
+                let p = &r.prior[l * PARAMS_PER_LINK..(l + 1) * PARAMS_PER_LINK];
+                let mass = if p[0].is_finite() { p[0].abs().max(1e-3) } else { 1.0 };
+                // tr(Σ) = ½ tr(I_O) = m r².
+                let radius = (0.5 * (p[4] + p[7] + p[9]) / mass).abs().sqrt();
+                let radius = if radius.is_finite() { radius.max(1e-2) } else { 0.1 };
+                (mass, radius)
+            })
+            .collect();
+        for k in (0..link_columns).filter(|&k| !leading[k]) {
+            let (mass, radius) = scales[k / PARAMS_PER_LINK];
+            let unit = match k % PARAMS_PER_LINK {
+                0 => mass,
+                1..=3 => mass * radius,
+                _ => mass * radius * radius,
+            };
+            variables.push((Variable::Free(k), FREE_RANGE * unit));
+        }
+        let mut problem = Self { theta0: r.parameters.clone(), variables, bases, scales, links: Vec::new() };
+        // `Ĵ` is affine in `y`: its constant at 0, each slope from a unit step.
+        let zero = vec![0.0; problem.variables.len()];
+        let at_zero = problem.scaled(&problem.theta(&zero));
+        problem.links = at_zero.iter().map(|&constant| LinkLmi { constant, slopes: Vec::new() }).collect();
+        let mut y = zero;
+        for i in 0..problem.variables.len() {
+            y[i] = 1.0;
+            let moved = problem.scaled(&problem.theta(&y));
+            y[i] = 0.0;
+            for (l, j) in moved.iter().enumerate() {
+                let slope = j - at_zero[l];
+                if slope.iter().any(|v| *v != 0.0) {
+                    problem.links[l].slopes.push((i, slope));
+                }
+            }
+        }
+        problem
     }
 
-    fn theta(&self, z: &[f64]) -> Vec<f64> {
+    /// The full vector at `y`.
+    fn theta(&self, y: &[f64]) -> Vec<f64> {
         let mut theta = self.theta0.clone();
-        let (free, moves) = z.split_at(self.free.len());
-        for (&k, v) in self.free.iter().zip(free) {
-            theta[k] = *v;
+        let mut moves = vec![0.0; self.bases.len()];
+        for ((v, range), y) in self.variables.iter().zip(y) {
+            match *v {
+                Variable::Free(k) => theta[k] += range * y,
+                Variable::Move(b) => moves[b] = range * y,
+            }
         }
-        for (b, d) in self.bases.iter().zip(moves) {
+        for (b, d) in self.bases.iter().zip(&moves) {
             theta[b.lead] = b.value + d - b.terms.iter().map(|(k, c)| c * theta[*k]).sum::<f64>();
         }
         theta
     }
 
-    /// `z` with the base parameters' moves kept within their slack (the projection of
-    /// projected gradient descent onto the box).
-    fn project(&self, mut z: Vec<f64>) -> Vec<f64> {
-        let n = self.free.len();
-        for (d, s) in z[n..].iter_mut().zip(&self.slack) {
-            *d = d.clamp(-s, *s);
-        }
-        z
-    }
-
-    fn margins(&self, theta: &[f64]) -> Vec<f64> {
-        self.scale
+    /// Each link's `Ĵ` of a full vector.
+    fn scaled(&self, theta: &[f64]) -> Vec<Matrix4<f64>> {
+        self.scales
             .iter()
             .enumerate()
-            .map(|(l, s)| {
-                let p = &theta[l * PARAMS_PER_LINK..(l + 1) * PARAMS_PER_LINK];
-                smallest_eigenvalue(&pseudo_inertia(p)) / s
+            .map(|(l, &(mass, radius))| {
+                let d = Matrix4::from_diagonal(&nalgebra::Vector4::new(
+                    1.0 / radius,
+                    1.0 / radius,
+                    1.0 / radius,
+                    1.0,
+                ));
+                d * pseudo_inertia(&theta[l * PARAMS_PER_LINK..(l + 1) * PARAMS_PER_LINK]) * d / mass
             })
             .collect()
     }
 
-    fn penalty(&self, z: &[f64]) -> f64 {
-        self.margins(&self.theta(z)).iter().map(|m| if *m < -TOLERANCE_M2 { m * m } else { 0.0 }).sum()
+    fn lmi(&self, l: usize, y: &[f64]) -> Matrix4<f64> {
+        let link = &self.links[l];
+        link.slopes.iter().fold(link.constant, |j, (i, s)| j + s * y[*i])
     }
 
-    /// Central differences (the penalty costs a few 4x4 eigenvalues).
-    fn gradient(&self, z: &[f64]) -> Vec<f64> {
-        let mut w = z.to_vec();
-        (0..z.len())
-            .map(|i| {
-                let h = 1e-7 * z[i].abs().max(1e-3);
-                w[i] = z[i] + h;
-                let up = self.penalty(&w);
-                w[i] = z[i] - h;
-                let down = self.penalty(&w);
-                w[i] = z[i];
-                (up - down) / (2.0 * h)
-            })
-            .collect()
+    /// Each link's smallest eigenvalue of `Ĵ` at `y`.
+    fn margins(&self, y: &[f64]) -> Vec<f64> {
+        (0..self.links.len()).map(|l| smallest_eigenvalue(&self.lmi(l, y))).collect()
+    }
+
+    /// The largest margin over the links `of` (the others left out): the point reached and
+    /// its margin. Stops as soon as the margin is not negative.
+    fn solve(&self, of: &[usize]) -> (Vec<f64>, f64) {
+        let n = self.variables.len();
+        let mut y = vec![0.0; n];
+        let start = of.iter().map(|&l| smallest_eigenvalue(&self.lmi(l, &y))).fold(f64::INFINITY, f64::min);
+        if start >= 0.0 || !start.is_finite() {
+            return (y, start);
+        }
+        let barrier = Barrier { problem: self, of, cap: 1.0 };
+        let mut t = start - 0.5 * start.abs().max(1e-2);
+        // Degree of the barrier: 4 per link, 2 per boxed variable, 1 for the cap.
+        let degree = (4 * of.len() + 2 * n + 1) as f64;
+        let mut kappa = degree / start.abs().max(1e-6);
+        for _round in 0..40 {
+            let centred = barrier.centre(&mut y, &mut t, kappa);
+            if t >= 0.0 {
+                break;
+            }
+            let gap = degree / kappa;
+            if (centred && t + gap < -TOLERANCE) || gap < 0.1 * TOLERANCE {
+                break;
+            }
+            kappa *= 20.0;
+        }
+        let reached = of.iter().map(|&l| smallest_eigenvalue(&self.lmi(l, &y))).fold(f64::INFINITY, f64::min);
+        (y, reached)
+    }
+}
+
+/// `-kappa t - sum over links of log det(Ĵ_l(y) - t 1) - sum log(1 - y_i²) - log(cap - t)`.
+struct Barrier<'a> {
+    problem: &'a Problem,
+    of: &'a [usize],
+    cap: f64,
+}
+
+impl Barrier<'_> {
+    /// The barrier's value at `(y, t)`, `None` outside its domain.
+    fn value(&self, y: &[f64], t: f64, kappa: f64) -> Option<f64> {
+        if t >= self.cap || y.iter().any(|v| v.abs() >= 1.0) {
+            return None;
+        }
+        let mut f = -kappa * t - (self.cap - t).ln();
+        for v in y {
+            f -= (1.0 - v * v).ln();
+        }
+        for &l in self.of {
+            let a = self.problem.lmi(l, y) - Matrix4::identity() * t;
+            let chol = a.cholesky()?;
+            f -= 2.0 * chol.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
+        }
+        f.is_finite().then_some(f)
+    }
+
+    /// Newton steps towards the centre for `kappa` from the strictly feasible `(y, t)`;
+    /// true when centred (stops early, not centred, when `t` reaches 0).
+    fn centre(&self, y: &mut [f64], t: &mut f64, kappa: f64) -> bool {
+        let n = y.len();
+        for _ in 0..100 {
+            let Some(f) = self.value(y, *t, kappa) else { return false };
+            // Gradient and Hessian in (y, t).
+            let mut g = vec![0.0; n + 1];
+            let mut h = Mat::<f64>::zeros(n + 1, n + 1);
+            for (i, v) in y.iter().enumerate() {
+                let (a, b) = (1.0 - v, 1.0 + v);
+                g[i] += 1.0 / a - 1.0 / b;
+                h[(i, i)] += 1.0 / (a * a) + 1.0 / (b * b);
+            }
+            let c = self.cap - *t;
+            g[n] += -kappa + 1.0 / c;
+            h[(n, n)] += 1.0 / (c * c);
+            for &l in self.of {
+                let link = &self.problem.links[l];
+                let a = self.problem.lmi(l, y) - Matrix4::identity() * *t;
+                let Some(w) = a.cholesky().map(|c| c.inverse()) else { return false };
+                let ww = w * w;
+                g[n] += w.trace();
+                h[(n, n)] += ww.trace();
+                let wbw: Vec<Matrix4<f64>> = link.slopes.iter().map(|(_, s)| w * s * w).collect();
+                for (p, (i, s)) in link.slopes.iter().enumerate() {
+                    g[*i] -= (w * s).trace();
+                    h[(*i, n)] -= (ww * s).trace();
+                    for (j, sj) in &link.slopes[..=p] {
+                        // tr(W B_i W B_j): both symmetric, an elementwise product's sum.
+                        let v = wbw[p].component_mul(sj).sum();
+                        h[(*i, *j)] += v;
+                    }
+                }
+            }
+            // Symmetric: fill the upper triangle and the t column's mirror.
+            for i in 0..=n {
+                for j in (i + 1)..=n {
+                    let v = if j == n { h[(i, n)] } else { h[(j, i)] };
+                    h[(i, j)] = v;
+                    h[(j, i)] = v;
+                }
+            }
+            // Newton step with Jacobi scaling.
+            let d: Vec<f64> = (0..=n).map(|i| 1.0 / h[(i, i)].max(1e-300).sqrt()).collect();
+            let scaled = Mat::<f64>::from_fn(n + 1, n + 1, |i, j| h[(i, j)] * d[i] * d[j]);
+            let rhs = Mat::<f64>::from_fn(n + 1, 1, |i, _| -g[i] * d[i]);
+            let step = match scaled.as_ref().llt(Side::Lower) {
+                Ok(llt) => llt.solve(rhs.as_ref()),
+                Err(_) => {
+                    let ridged = Mat::<f64>::from_fn(n + 1, n + 1, |i, j| {
+                        scaled[(i, j)] + if i == j { 1e-10 } else { 0.0 }
+                    });
+                    match ridged.as_ref().llt(Side::Lower) {
+                        Ok(llt) => llt.solve(rhs.as_ref()),
+                        Err(_) => return false,
+                    }
+                }
+            };
+            let dx: Vec<f64> = (0..=n).map(|i| step[(i, 0)] * d[i]).collect();
+            let decrement: f64 = -g.iter().zip(&dx).map(|(g, d)| g * d).sum::<f64>();
+            if !decrement.is_finite() {
+                return false;
+            }
+            if decrement / 2.0 < 1e-10 {
+                return true;
+            }
+            // Backtracking (Armijo 0.25, halving), staying strictly inside.
+            let mut s = 1.0;
+            let mut trial = y.to_vec();
+            loop {
+                for i in 0..n {
+                    trial[i] = y[i] + s * dx[i];
+                }
+                let tt = *t + s * dx[n];
+                if let Some(ft) = self.value(&trial, tt, kappa)
+                    && ft <= f - 0.25 * s * decrement
+                {
+                    y.copy_from_slice(&trial);
+                    *t = tt;
+                    break;
+                }
+                s *= 0.5;
+                if s < 1e-12 {
+                    return false;
+                }
+            }
+            if *t >= 0.0 {
+                return false;
+            }
+        }
+        false
+    }
+}
+
+/// How much larger a base parameter's standard deviation is than the result's, which takes
+/// every sample as independent: the residual passed the low-pass filter of cut-off `f_c`,
+/// so samples at rate `f_s` are correlated over about `f_s / (2 f_c)` of them and the
+/// independent ones are fewer by that factor (its square root on the deviation; 5 at
+/// 500 Hz and 10 Hz). 1 without filter settings.
+pub fn correlation_factor(r: &IdentificationResult) -> f64 {
+    let rate = r.filter.rates_hz.iter().copied().filter(|v| v.is_finite()).fold(0.0_f64, f64::max);
+    let cutoff = r.filter.cutoff_hz;
+    if rate > 0.0 && cutoff.is_finite() && cutoff > 0.0 {
+        (rate / (2.0 * cutoff)).max(1.0).sqrt()
+    } else {
+        1.0
     }
 }
 

@@ -6,7 +6,7 @@ mod common;
 
 use std::path::Path;
 
-use kraken_dynamics::{Chain, HostChain, models};
+use kraken_dynamics::{Chain, DhRow, HostChain, models};
 use kraken_identify::source::Topics;
 use kraken_identify::{FitOptions, IdentificationResult, identify_logs, validate};
 
@@ -120,7 +120,6 @@ fn seven_joint_arm_predicts_a_different_trajectory() {
 #[test]
 fn a_log_of_another_arm_is_found_unphysical() {
     use core::f64::consts::FRAC_PI_2;
-    use kraken_dynamics::DhRow;
     let dir = tempfile::tempdir().unwrap();
     let chain = models::lab_2dof();
     let speed: [f64; 2] = core::array::from_fn(|j| 0.7 * chain.joints()[j].limits.velocity);
@@ -162,4 +161,69 @@ fn a_log_of_another_arm_is_found_unphysical() {
         assert!(check.is_physical(), "{what}: {:?}", check.explanation());
         assert!((check.worst_fit.unwrap().1 - right_fit).abs() < 1e-3, "{what}");
     }
+}
+
+/// The 7-joint arm with a light wrist, as public arms are built (link 7 of 0.17 kg with
+/// moments of about 1e-4 kg·m², links 5 and 6 of 0.3 and 0.2 kg): the distal links'
+/// inertias are at the noise level of a base sensor's fit, so some of their base
+/// parameters are zero within their uncertainty and a slightly negative estimate must
+/// not make the arm unphysical.
+fn light_wrist() -> Chain<7> {
+    use kraken_dynamics::{RigidInertia, Vec3};
+    let mut chain = models::kraken_7dof();
+    for (link, mass, radius, length) in
+        [(4, 0.30, 0.040, 0.10), (5, 0.20, 0.035, 0.08), (6, 0.17, 0.035, 0.06)]
+    {
+        let body = RigidInertia::solid_cylinder(mass, radius, length, 2, Vec3::new(0.0, 0.0, 0.01));
+        chain.set_link_inertia(link, body).unwrap();
+    }
+    chain
+}
+
+#[test]
+fn a_light_wrist_is_found_physical_and_its_negated_sensor_and_a_wrong_model_are_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let chain = light_wrist();
+    let q0 = [0.0, 0.6, 0.0, 1.0, 0.0, 0.5, 0.0];
+    let result = check(chain.clone(), q0, 0.25, 60.0, 0.8, dir.path());
+    for b in result.base_parameters.iter().filter(|b| b.definition.ends_with("_7")) {
+        println!("  {}: {:.3e} +- {:.1e}", b.definition, b.value, b.std);
+    }
+    // The same arm's sensor read with the opposite sign: refused, the sign named.
+    let speed: [f64; 7] = core::array::from_fn(|j| 0.7 * chain.joints()[j].limits.velocity);
+    let negated = dir.path().join("negated.mcap");
+    let trajectory = common::fourier(11, 0.25, 5, 0.8, speed, q0);
+    common::simulate_log_with_sensor_sign(chain.clone(), trajectory, 60.0, 3, &negated, -1.0);
+    let host: HostChain = chain.resized().unwrap();
+    let options = FitOptions { use_efforts: Some(false), ..FitOptions::default() };
+    let result = identify_logs(&host, "sim", &[negated], &options, &mut |_| {}).unwrap();
+    let why = kraken_identify::physical::check(&result).explanation().expect("a negated sensor is no arm");
+    println!("negated: {why}");
+    assert!(why.contains("sign convention"), "{why}");
+    // The light wrist's log identified with the elbow's twist the other way round: another
+    // arm, no physical one, a poor fit.
+    let log = dir.path().join("train.mcap");
+    // models::kraken_7dof's table with row 4's twist -pi/2 turned to +pi/2.
+    use core::f64::consts::FRAC_PI_2;
+    let rows = [
+        DhRow::revolute(0.20, 0.0, -FRAC_PI_2, 0.0),
+        DhRow::revolute(0.0, 0.0, FRAC_PI_2, 0.0),
+        DhRow::revolute(0.40, 0.0, FRAC_PI_2, 0.0),
+        DhRow::revolute(0.0, 0.0, FRAC_PI_2, 0.0),
+        DhRow::revolute(0.39, 0.0, -FRAC_PI_2, 0.0),
+        DhRow::revolute(0.0, 0.0, FRAC_PI_2, 0.0),
+        DhRow::revolute(0.12, 0.0, 0.0, 0.0),
+    ];
+    let links: [_; 7] = core::array::from_fn(|i| chain.links()[i].inertia);
+    let mut wrong: Chain<7> = Chain::from_standard_dh(&rows, &links).unwrap();
+    for j in 0..7 {
+        wrong.set_limits(j, chain.joints()[j].limits).unwrap();
+        wrong.set_friction(j, chain.joints()[j].friction).unwrap();
+    }
+    wrong.set_tool(*chain.tool());
+    let host: HostChain = wrong.resized().unwrap();
+    let result = identify_logs(&host, "sim", &[log], &FitOptions::default(), &mut |_| {}).unwrap();
+    let why = kraken_identify::physical::check(&result).explanation().expect("another arm's model");
+    println!("wrong model: {why}");
+    assert!(why.contains("wrong model"), "{why}");
 }
