@@ -129,7 +129,10 @@ class Robot:
         located), ``point``, ``normal``, ``force`` (base frame, 3 each), ``line_moment``,
         ``miss``, ``torque_residual`` (NaN without torques), ``next_candidate``,
         ``candidates``, ``ambiguous``. Without torques the first entry along the force is
-        chosen; a line through two links is flagged ``ambiguous``."""
+        chosen; a line through two links is flagged ``ambiguous``. The point is on the line
+        of action; a line that passes within ``max_miss`` of the arm without entering it
+        is located at its point nearest the surface, ``miss`` from it (the surface point is
+        ``point - miss * normal``)."""
 
 class Identification:
     """An identification result (``host-cli identify``'s RESULT.json, or :func:`identify`):

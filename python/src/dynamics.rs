@@ -408,9 +408,12 @@ impl Robot {
     ///
     /// Returns a dict of arrays, one entry per state (stacked along a first axis for N
     /// states): `state` (0 located, 1 no force, 2 not a point force, 3 the line misses the
-    /// arm), `located` (bool), `link` (the 0-based link, -1 when not located), `point`,
-    /// `normal` (outward) and `force` (base frame, (3,) each), `line_moment` (N·m),
-    /// `miss` (m), `torque_residual` (N·m, NaN without torques), `next_candidate` (m),
+    /// arm), `located` (bool), `link` (the 0-based link, -1 when not located), `point`
+    /// (on the line of action: where it enters the surface, or for a near miss its point
+    /// nearest the surface), `normal` (outward) and `force` (base frame, (3,) each),
+    /// `line_moment` (N·m), `miss` (m, the point's distance from the surface, 0 when the
+    /// line enters it; the surface point is `point - miss * normal`), `torque_residual`
+    /// (N·m, NaN without torques), `next_candidate` (m),
     /// `candidates`, `ambiguous` (bool). Thresholds: `min_force` (N), `max_miss` (m).
     #[pyo3(signature = (q, wrench, tau_ext = None, *, min_force = LocatorConfig::DEFAULT.min_force_n, max_miss = LocatorConfig::DEFAULT.max_miss_m))]
     fn locate_contact<'py>(

@@ -46,6 +46,30 @@ def test_a_push_is_found_where_it_is() -> None:
     assert robot.locate_contact(q, [0, 0, 0, 0, 3.0, 0])["state"] == 2
 
 
+def test_a_near_miss_is_located_on_the_line_of_action() -> None:
+    """Issue 34: a line passing beside the arm within ``max_miss`` is located at its point
+    nearest the surface, which reproduces the wrench, not at the surface point beside it."""
+    robot = kraken.Robot.builtin("lab_2dof")
+    q = np.zeros(2)
+    # At q = 0 the column (link 0, radius 30 mm) stands on the z axis; a push along y whose
+    # line passes 1 cm beside it.
+    beside = np.array([0.04, 0.0, 0.12])
+    f = np.array([0.0, 10.0, 0.0])
+    w = np.concatenate([f, np.cross(beside, f)])
+    c = robot.locate_contact(q, w)
+    assert c["located"] and c["state"] == 0 and c["link"] == 0
+    assert abs(c["miss"] - 0.01) < 1e-6
+    assert np.allclose(c["point"], beside, atol=1e-6)
+    assert np.allclose(np.cross(c["point"], c["force"]), w[3:], atol=1e-9)
+    assert np.allclose(c["point"] - c["miss"] * c["normal"], [0.03, 0.0, 0.12], atol=1e-6)
+    # Farther than max_miss (3 cm by default, or as given): the line misses the arm.
+    far = np.array([0.061, 0.0, 0.12])
+    missed = robot.locate_contact(q, np.concatenate([f, np.cross(far, f)]))
+    assert missed["state"] == 3 and not missed["located"] and missed["link"] == -1
+    assert np.all(np.isnan(missed["point"]))
+    assert robot.locate_contact(q, w, max_miss=0.005)["state"] == 3
+
+
 def test_batches_equal_single_calls_in_any_memory_layout() -> None:
     robot = kraken.Robot.builtin("lab_2dof")
     rng = np.random.default_rng(7)

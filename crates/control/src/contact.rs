@@ -8,8 +8,16 @@
 //!
 //! - the entry point of the line into each collider, kept when it is on the outer surface
 //!   (not inside another collider);
-//! - when the line misses every collider (noise, an approximate surface), the surface point
-//!   nearest to the line within [`LocatorConfig::max_miss_m`].
+//! - when the line misses every collider (noise, an approximate surface), the point of the
+//!   line nearest each collider's outer surface within [`LocatorConfig::max_miss_m`].
+//!
+//! A near miss is reported on the line, not on the surface: a pure force at a point of its
+//! line of action gives the base exactly the measured wrench, and on a rigid link the
+//! joints exactly the same torques wherever along the line it acts, so the point, the
+//! torque residual and the controller's `J_cᵀ F` at it stay those of the measurement. The
+//! surface point nearest the line does neither: it is `miss` off the line, and a force
+//! there makes a moment `miss·|F|` the sensor did not see (0.15 N·m for 5 N at 3 cm). The
+//! surface point is still at hand: `point - miss_m · normal`.
 //!
 //! The choice:
 //!
@@ -33,7 +41,10 @@ use kraken_dynamics::{Chain, JointVector, Pose, Vec3, Wrench};
 /// What the locator found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ContactState {
-    /// A contact point on a link.
+    /// A contact on a link: the point where the line of action enters its outer surface,
+    /// or, when the line passes within [`LocatorConfig::max_miss_m`] of the arm without
+    /// entering it, the line's point nearest the surface ([`Contact::miss_m`] from it). The
+    /// point is on the measured line of action either way.
     Located,
     /// The force is below [`LocatorConfig::min_force_n`] and so is the moment: nothing
     /// touches the arm, as far as the sensor can tell.
@@ -85,8 +96,8 @@ pub struct LocatorConfig {
     /// Largest moment about the force's direction a point force is allowed (N·m): a point
     /// force makes none, noise makes a little.
     pub max_line_moment_nm: f64,
-    /// A line that misses every collider by at most this much (m) still locates, at the
-    /// nearest surface point.
+    /// A line that misses every collider by at most this much (m) still locates, at its
+    /// point nearest the surface.
     pub max_miss_m: f64,
     /// The external joint torques' noise (N·m): two candidates whose torque residuals
     /// differ by less are ambiguous.
@@ -118,15 +129,19 @@ pub struct Contact {
     pub state: ContactState,
     /// The link touched (0-based: link `i` moves with joint `i`).
     pub link: usize,
-    /// The contact point, base frame (m).
+    /// The contact point, base frame (m): on the line of action, where it enters the surface
+    /// or, for a near miss, where it passes nearest (the surface point is
+    /// `point - miss_m * normal`).
     pub point: Vec3,
-    /// The surface's outward normal there, base frame.
+    /// The surface's outward normal there (for a near miss at the surface point nearest the
+    /// line, pointing to the line), base frame.
     pub normal: Vec3,
     /// The force on the arm, base frame (N).
     pub force: Vec3,
     /// Moment about the force's direction, `|F·M| / |F|` (N·m): zero for a point force.
     pub line_moment_nm: f64,
-    /// How far the line passes from the surface (m): 0 when it enters it.
+    /// How far the line, and so `point`, passes from the surface (m): 0 when it enters it,
+    /// at most [`LocatorConfig::max_miss_m`].
     pub miss_m: f64,
     /// `|tau_ext - J_cᵀ F|` of the chosen point (N·m); NaN without joint torques.
     pub torque_residual_nm: f64,
@@ -157,7 +172,8 @@ impl Contact {
         }
     }
 
-    /// True when a point was found.
+    /// True when a point was found ([`ContactState::Located`]): `link`, `point` and `normal`
+    /// hold it, on the line of action, on the surface or `miss_m` beside it.
     pub fn is_located(&self) -> bool {
         self.state == ContactState::Located
     }
@@ -170,6 +186,9 @@ struct Candidate {
     normal: Vec3,
     /// Position along the line of action (m).
     along: f64,
+    /// The point of the collider's surface nearest `point` (`point` itself for an entry):
+    /// what must be on the arm's outer surface.
+    surface: Vec3,
     miss: f64,
     residual: f64,
 }
@@ -179,6 +198,7 @@ const NO_CANDIDATE: Candidate = Candidate {
     point: Vec3::new(0.0, 0.0, 0.0),
     normal: Vec3::new(0.0, 0.0, 0.0),
     along: 0.0,
+    surface: Vec3::new(0.0, 0.0, 0.0),
     miss: 0.0,
     residual: f64::NAN,
 };
@@ -253,7 +273,7 @@ impl ContactLocator {
             for (k, c) in self.geometry.colliders().iter().enumerate() {
                 let Some(link_pose) = poses.get(c.link) else { continue };
                 if let Some(cand) = self.candidate(k, &c.pose_in_base(link_pose), &p0, &d, near)
-                    && self.on_outer_surface(poses, k, &cand.point)
+                    && self.on_outer_surface(poses, k, &cand.surface)
                 {
                     found[n] = Candidate { link: c.link, ..cand };
                     n += 1;
@@ -304,7 +324,7 @@ impl ContactLocator {
     }
 
     /// The entry point of the line `p0 + l d` into collider `k` (its frame `x` in the
-    /// base), or with `near` the nearest surface point when the line passes within
+    /// base), or with `near` the line's point nearest the collider when it passes within
     /// `max_miss_m`.
     fn candidate(&self, k: usize, x: &Pose, p0: &Vec3, d: &Vec3, near: bool) -> Option<Candidate> {
         let shape = &self.geometry.colliders()[k].shape;
@@ -318,6 +338,7 @@ impl ContactLocator {
                 point: p0 + d * t0,
                 normal: r * shape.gradient(&local),
                 along: t0,
+                surface: p0 + d * t0,
                 miss: 0.0,
                 ..NO_CANDIDATE
             });
@@ -353,11 +374,13 @@ impl ContactLocator {
         if miss.is_nan() || miss > self.config.max_miss_m {
             return None;
         }
+        // The line's point (it reproduces the wrench), not the surface point beside it.
         let local = shape.closest_surface_point(&(o + dl * t));
         Some(Candidate {
-            point: x.transform_point(&local.into()).coords,
+            point: p0 + d * t,
             normal: r * shape.gradient(&(o + dl * t)),
             along: t,
+            surface: x.transform_point(&local.into()).coords,
             miss: miss.max(0.0),
             ..NO_CANDIDATE
         })
