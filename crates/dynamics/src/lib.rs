@@ -29,6 +29,7 @@ mod rnea;
 mod spatial;
 #[cfg(feature = "std")]
 pub mod urdf;
+pub mod volume;
 
 pub use chain::{Chain, Friction, Joint, JointKind, JointLimits, LimitError, Link, ModelError};
 pub use consistency::{ConsistencyReport, LinkConsistency, Violation};
