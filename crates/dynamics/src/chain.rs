@@ -684,14 +684,18 @@ impl<const N: usize> Chain<N> {
     /// ([`LinkHydro::from_geometry`] at the water's density).
     ///
     /// # Errors
-    /// As [`Chain::set_water`] and [`Chain::set_link_hydro`].
+    /// As [`Chain::set_water`], [`LinkHydro::from_geometry`] (a link's surface refused, named)
+    /// and [`Chain::set_link_hydro`]; the water is set only when all succeed.
     pub fn submerge(&mut self, water: Water, geometry: &crate::geometry::Geometry) -> Result<(), HydroError> {
-        self.set_water(Some(water))?;
-        let hydro = LinkHydro::from_geometry::<N>(geometry, water.density);
-        for (i, h) in hydro.iter().enumerate().take(self.dof) {
-            self.set_link_hydro(i, *h)?;
+        if !(water.density.is_finite() && water.density > 0.0) {
+            return Err(HydroError::BadDensity);
         }
-        Ok(())
+        let hydro = LinkHydro::from_geometry(geometry, self, water.density)?;
+        for h in &hydro[..self.dof] {
+            h.check()?;
+        }
+        self.hydro[..self.dof].copy_from_slice(&hydro[..self.dof]);
+        self.set_water(Some(water))
     }
 }
 

@@ -10,6 +10,10 @@
 //! relative to the water (`u` the water's velocity, [`BaseMotion::water_velocity`](crate::BaseMotion)):
 //!
 //! - **Buoyancy** `-rho V g` at the centre of buoyancy `c_b`: linear in `(rho V, rho V c_b)`.
+//!   From a surface ([`LinkHydro::from_geometry`]) `V` and `c_b` are those of the water the
+//!   link displaces, every point once: the union of its shapes (a tube reaching into its
+//!   own housing counts once), less what the links nearer the base already displace (see
+//!   [`LinkHydro::from_geometry`] for how shared volume is attributed).
 //! - **Added mass** (Kirchhoff's equations of a body in ideal fluid, as in Fossen 2011,
 //!   ch. 6): a symmetric 6 x 6 matrix `M_A` about the link origin, rows and columns
 //!   `[v; w]`, taking the force `M_A dv_r/dt + v_r x* M_A v_r`. It is a full 6 x 6 because
@@ -28,9 +32,10 @@
 //! to the base is a state ([`BaseMotion`](crate::BaseMotion)), the density a property of
 //! the model ([`Water`]).
 
-use crate::geometry::{Geometry, Shape};
+use crate::geometry::{Geometry, MAX_COLLIDERS, Shape};
 use crate::spatial::{Force, Motion, skew};
-use crate::{Pose, Vec3};
+use crate::volume::{self, VolumeError};
+use crate::{Chain, JointVector, Name, Pose, Vec3};
 use core::f64::consts::PI;
 use nalgebra::{SMatrix, SVector};
 
@@ -40,8 +45,9 @@ pub const SEA_WATER_DENSITY: f64 = 1025.0;
 /// Fresh water, a lab tank (kg/m³).
 pub const FRESH_WATER_DENSITY: f64 = 1000.0;
 
-/// Drag strips per link.
-pub const MAX_DRAG_STRIPS: usize = 4;
+/// Drag strips per link: a link made of more shapes than this is refused
+/// ([`SurfaceError::TooManyShapes`]), never given the drag of only some of them.
+pub const MAX_DRAG_STRIPS: usize = 8;
 
 /// Hydrodynamic parameters per link in the regressor ([`Chain::hydro_base_regressor`](crate::Chain::hydro_base_regressor)):
 /// `[rho V, rho V c_bx, rho V c_by, rho V c_bz]` then the 21 entries of the added-mass
@@ -112,38 +118,80 @@ impl LinkHydro {
     };
 
     /// A link's hydrodynamics from its surface: `shapes` are `(pose in the link frame,
-    /// shape)`. Volume and centre of buoyancy are exact for the shapes; added mass is strip
-    /// theory per shape at `density` (see [`shape_added_mass`]), moved to the link origin;
-    /// each shape is a drag strip (see [`shape_drag`]), the first [`MAX_DRAG_STRIPS`] of
-    /// them (the rest carry no drag). Assumptions, documented in `docs/underwater.md`.
-    pub fn from_shapes<'a>(shapes: impl IntoIterator<Item = (&'a Pose, &'a Shape)>, density: f64) -> Self {
+    /// shape)`, `taken` shapes (same frame) whose water is counted elsewhere (the links
+    /// nearer the base, see [`LinkHydro::from_geometry`]).
+    ///
+    /// Volume and centre of buoyancy are those of the union of `shapes` less the union of
+    /// `taken`: each point of water once, however the shapes overlap, by the integration of
+    /// [`volume::union_moments`] (relative error below 2e-5). Added mass is strip theory per
+    /// shape at `density` (see [`shape_added_mass`]), moved to the link origin and summed
+    /// (NOTE: overlaps count twice there: strip theory has no union); each shape is a drag
+    /// strip (see [`shape_drag`]). Assumptions, documented in `docs/underwater.md`.
+    ///
+    /// # Errors
+    /// [`SurfaceError::TooManyShapes`] past [`MAX_DRAG_STRIPS`] shapes (no shape's drag is
+    /// dropped); [`SurfaceError::Volume`] when the volume cannot be integrated (an invalid
+    /// shape, more than [`volume::MAX_SHAPES`] in all).
+    pub fn from_shapes(
+        shapes: &[(Pose, Shape)],
+        taken: &[(Pose, Shape)],
+        density: f64,
+    ) -> Result<Self, SurfaceError> {
+        if shapes.len() > MAX_DRAG_STRIPS {
+            return Err(SurfaceError::TooManyShapes { shapes: shapes.len() });
+        }
+        let displaced = volume::union_moments(shapes, taken).map_err(SurfaceError::Volume)?;
         let mut out = LinkHydro::NONE;
-        let mut moment = Vec3::zeros();
-        let mut strips = 0;
-        for (pose, shape) in shapes {
-            let v = shape_volume(shape);
-            out.volume += v;
-            moment += pose.translation.vector * v;
+        out.volume = displaced.volume;
+        out.centre = displaced.centroid().unwrap_or_else(Vec3::zeros);
+        for (slot, (pose, shape)) in out.drag.iter_mut().zip(shapes) {
             out.added_mass += move_added_mass(&shape_added_mass(shape, density), pose);
-            if strips < MAX_DRAG_STRIPS {
-                out.drag[strips] = Some(shape_drag(shape, pose));
-                strips += 1;
-            }
+            *slot = Some(shape_drag(shape, pose));
         }
-        if out.volume > 0.0 {
-            out.centre = moment / out.volume;
-        }
-        out
+        Ok(out)
     }
 
-    /// Every link's hydrodynamics from a surface ([`Geometry`]), links past `N` ignored.
-    pub fn from_geometry<const N: usize>(geometry: &Geometry, density: f64) -> [LinkHydro; N] {
-        core::array::from_fn(|i| {
-            LinkHydro::from_shapes(
-                geometry.colliders().iter().filter(|c| c.link == i).map(|c| (&c.origin, &c.shape)),
-                density,
-            )
-        })
+    /// Every link's hydrodynamics from a surface ([`Geometry`]) on `chain` (links past its
+    /// joints left at [`LinkHydro::NONE`], colliders on them ignored).
+    ///
+    /// Shared volume is attributed to the link nearer the base: link `k` displaces the union
+    /// of its shapes less the union of links `0..k`'s, all placed at the reference pose
+    /// `q = 0`. The links' volumes then sum to the union of the whole arm's shapes there,
+    /// each point of water displaced once. NOTE: constant per-link values cannot follow an
+    /// overlap the joints change; they are exact wherever the shared part is the same in
+    /// every pose, as when a link's tube starts inside its parent's housing on the joint's
+    /// axis, or two housings cross at one centre on it (the built-in arms: then a
+    /// shared part's buoyancy acts on that joint's axis and no attribution changes a
+    /// torque). The 7-joint arm's union changes by under 1 % over poses that do not
+    /// collide with themselves (`crates/dynamics/tests/buoyancy.rs`).
+    ///
+    /// # Errors
+    /// [`HydroError::Surface`] naming the first link refused ([`LinkHydro::from_shapes`]).
+    pub fn from_geometry<const N: usize>(
+        geometry: &Geometry,
+        chain: &Chain<N>,
+        density: f64,
+    ) -> Result<[LinkHydro; N], HydroError> {
+        let poses = chain.link_poses(&JointVector::<N>::zeros());
+        let mut out = [LinkHydro::NONE; N];
+        for (k, link) in chain.links().iter().enumerate() {
+            let to_link = poses[k].inverse();
+            let mut own = [(Pose::identity(), Shape::Sphere { radius: 1.0 }); MAX_COLLIDERS];
+            let mut taken = own;
+            let (mut n, mut m) = (0, 0);
+            for c in geometry.colliders() {
+                if c.link == k {
+                    own[n] = (c.origin, c.shape);
+                    n += 1;
+                } else if c.link < k {
+                    taken[m] = (to_link * poses[c.link] * c.origin, c.shape);
+                    m += 1;
+                }
+            }
+            out[k] = LinkHydro::from_shapes(&own[..n], &taken[..m], density)
+                .map_err(|error| HydroError::Surface { link: link.name, error })?;
+        }
+        Ok(out)
     }
 
     /// Check the parameters: finite, volume not negative, the added-mass matrix symmetric
@@ -278,6 +326,24 @@ impl DragStrip {
     }
 }
 
+/// Why a link's hydrodynamics were not made from its shapes ([`LinkHydro::from_shapes`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SurfaceError {
+    /// More shapes than drag strips a link holds.
+    #[error(
+        "{shapes} shapes, more than the {MAX_DRAG_STRIPS} drag strips a link holds (none is \
+         dropped: merge shapes, or give the link's hydrodynamics in a sidecar file)"
+    )]
+    TooManyShapes {
+        /// Shapes given.
+        shapes: usize,
+    },
+    /// The displaced volume could not be integrated.
+    #[error("its displaced volume: {0}")]
+    Volume(VolumeError),
+}
+
 /// Why hydrodynamic parameters were refused.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]
@@ -300,6 +366,14 @@ pub enum HydroError {
     /// A water density that is not a positive finite number.
     #[error("the water density is not a positive finite number (kg/m³)")]
     BadDensity,
+    /// A link's surface that gives no hydrodynamics ([`LinkHydro::from_geometry`]).
+    #[error("link '{link}': {error}")]
+    Surface {
+        /// The link.
+        link: Name,
+        /// Why.
+        error: SurfaceError,
+    },
     /// A link index past the chain's joints.
     #[error("link {link} does not exist in a chain of {dof} joints")]
     NoSuchLink {
@@ -344,7 +418,8 @@ fn cube(x: f64) -> f64 {
     x * x * x
 }
 
-/// A shape's volume (m³).
+/// A shape's volume (m³), by itself (a link's is the union of its shapes:
+/// [`LinkHydro::from_shapes`]).
 pub fn shape_volume(shape: &Shape) -> f64 {
     match *shape {
         Shape::Sphere { radius } => 4.0 / 3.0 * PI * cube(radius),

@@ -272,7 +272,7 @@ fn rotor(r: f64, l: f64, density: f64) -> Chain<1> {
         nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), core::f64::consts::FRAC_PI_2),
     );
     c.set_water(Some(Water { density })).unwrap();
-    c.set_link_hydro(0, LinkHydro::from_shapes([(&pose, &shape)], density)).unwrap();
+    c.set_link_hydro(0, LinkHydro::from_shapes(&[(pose, shape)], &[], density).unwrap()).unwrap();
     c
 }
 
@@ -372,18 +372,15 @@ fn impossible_water_is_refused() {
         (LinkHydro { added_mass: AddedMass::identity() * -1.0, ..ok }, HydroError::AddedMassNotPositive),
         (
             LinkHydro {
-                drag: [
-                    Some(DragStrip {
+                drag: core::array::from_fn(|k| {
+                    (k == 0).then_some(DragStrip {
                         from: Vec3::zeros(),
                         to: Vec3::x(),
                         diameter: 0.0,
                         cd_normal: 1.0,
                         cd_axial: 0.0,
-                    }),
-                    None,
-                    None,
-                    None,
-                ],
+                    })
+                }),
                 ..ok
             },
             HydroError::BadDrag,
