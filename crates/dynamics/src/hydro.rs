@@ -1,10 +1,10 @@
 //! The water around a submerged arm: buoyancy, added mass and drag per link.
 //!
-//! A [`Chain`](crate::Chain) in water ([`Chain::set_water`](crate::Chain::set_water)) carries
+//! A [`Chain`] in water ([`Chain::set_water`]) carries
 //! one [`LinkHydro`] per link, and every algorithm includes it: the RNEA and with it the
 //! base wrench, bias and gravity torques, the mass matrix (added mass), forward dynamics,
 //! kinetic and potential energy, and the regressors (buoyancy and added mass are linear in
-//! their parameters: [`Chain::hydro_base_regressor`](crate::Chain::hydro_base_regressor)).
+//! their parameters: [`Chain::hydro_base_regressor`]).
 //!
 //! The model, per link `i` in its own frame, with `v_r = v - u` the link's spatial velocity
 //! relative to the water (`u` the water's velocity, [`BaseMotion::water_velocity`](crate::BaseMotion)):
@@ -49,7 +49,7 @@ pub const FRESH_WATER_DENSITY: f64 = 1000.0;
 /// ([`SurfaceError::TooManyShapes`]), never given the drag of only some of them.
 pub const MAX_DRAG_STRIPS: usize = 8;
 
-/// Hydrodynamic parameters per link in the regressor ([`Chain::hydro_base_regressor`](crate::Chain::hydro_base_regressor)):
+/// Hydrodynamic parameters per link in the regressor ([`Chain::hydro_base_regressor`]):
 /// `[rho V, rho V c_bx, rho V c_by, rho V c_bz]` then the 21 entries of the added-mass
 /// matrix's upper triangle, row by row (`[v; w]` order: `m11, m12, .., m16, m22, .., m66`).
 pub const HYDRO_PARAMS_PER_LINK: usize = 4 + ADDED_MASS_PARAMS;
