@@ -274,13 +274,13 @@ fn nan_and_out_of_range_values_are_refused_naming_the_key() {
 fn more_drag_strips_than_a_link_holds_are_refused() {
     let strip = "[[links.link2.drag]]\nfrom_m = [0.0, 0.0, 0.0]\nto_m = [0.3, 0.0, 0.0]\ndiameter_m = 0.03\n\
                  cd_normal = 1.0\ncd_axial = 0.8\n";
-    let four = HydroFile::parse(&with_link(&strip.repeat(MAX_DRAG_STRIPS))).unwrap();
+    let full = HydroFile::parse(&with_link(&strip.repeat(MAX_DRAG_STRIPS))).unwrap();
     let mut arm = wet_lab();
-    four.apply(&mut arm).unwrap();
+    full.apply(&mut arm).unwrap();
     assert_eq!(arm.link_hydro()[1].drag.iter().flatten().count(), MAX_DRAG_STRIPS);
     let e = refusal(&with_link(&strip.repeat(MAX_DRAG_STRIPS + 1)));
     assert!(matches!(&e, HydroFileError::Value { key, .. } if key == "drag"), "{e}");
-    assert!(e.to_string().contains("5 strips"), "{e}");
+    assert!(e.to_string().contains(&format!("{} strips", MAX_DRAG_STRIPS + 1)), "{e}");
 }
 
 #[test]
