@@ -44,7 +44,7 @@ use kraken_dynamics::{
     BaseMotion, Chain, CycleKinematics, Jacobian, JointVector, Pose, ToolKinematics, Vec3, Wrench,
 };
 use kraken_hal::imu::{BaseMotionSensor, ImuSample};
-use kraken_hal::lowpass::TwoPole;
+use kraken_hal::lowpass::LowPass;
 use kraken_hal::{DriveModel, Encoders, Error, ErrorKind, FilterStage, ForceTorqueSensor, MotorDrives};
 use nalgebra::{Rotation3, SVector};
 
@@ -1993,28 +1993,6 @@ impl<const N: usize> Controller<N> {
             self.soft_limited |= 1 << j;
         }
         tau
-    }
-}
-
-/// Two critically damped poles per channel ([`kraken_hal::lowpass::TwoPole`], the model
-/// of a JR3 stage too).
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct LowPass<const K: usize> {
-    poles: TwoPole,
-    s: [[f64; 2]; K],
-}
-
-impl<const K: usize> LowPass<K> {
-    fn new(dt: f64, cutoff_hz: f64) -> Self {
-        Self { poles: TwoPole::new(cutoff_hz, dt), s: [[0.0; 2]; K] }
-    }
-
-    fn reset(&mut self) {
-        self.s = [[0.0; 2]; K];
-    }
-
-    fn update(&mut self, x: &[f64; K]) -> [f64; K] {
-        core::array::from_fn(|k| self.poles.update(&mut self.s[k], x[k]))
     }
 }
 

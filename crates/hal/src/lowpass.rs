@@ -2,7 +2,8 @@
 //! placed so that the pair's -3 dB frequency is the cut-off: `w_p = w_c / sqrt(sqrt(2) - 1)`.
 //!
 //! One definition for the simulator's model of a JR3 filter stage
-//! ([`crate::sim::filter`]) and the controller's low-pass of the external force.
+//! ([`crate::sim::filter`]) and the controller's low-pass of the external force
+//! ([`LowPass`]: `K` channels through the same poles).
 
 /// The filter's coefficient; each channel keeps its own two-pole state.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,6 +31,30 @@ impl TwoPole {
         state[0] = a * state[0] + (1.0 - a) * x;
         state[1] = a * state[1] + (1.0 - a) * state[0];
         state[1]
+    }
+}
+
+/// Two critically damped poles per channel ([`TwoPole`], the model of a JR3 stage too).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LowPass<const K: usize> {
+    poles: TwoPole,
+    s: [[f64; 2]; K],
+}
+
+impl<const K: usize> LowPass<K> {
+    /// `K` channels at rest, cut-off `cutoff_hz` at sample period `dt`.
+    pub fn new(dt: f64, cutoff_hz: f64) -> Self {
+        Self { poles: TwoPole::new(cutoff_hz, dt), s: [[0.0; 2]; K] }
+    }
+
+    /// Every channel back to rest (zero).
+    pub fn reset(&mut self) {
+        self.s = [[0.0; 2]; K];
+    }
+
+    /// Feed one sample `x` of each channel through; returns the outputs.
+    pub fn update(&mut self, x: &[f64; K]) -> [f64; K] {
+        core::array::from_fn(|k| self.poles.update(&mut self.s[k], x[k]))
     }
 }
 
