@@ -101,6 +101,22 @@ pub enum Command<const N: usize> {
     SetPayload(Payload),
 }
 
+impl<const N: usize> Command<N> {
+    /// A gain about a rotational axis (or of the null space), which only an arm that
+    /// controls its tool's pose has.
+    fn sets_rotation(&self) -> bool {
+        match self {
+            Command::SetRotationalAdmittance(_)
+            | Command::SetRotationalImpedance { .. }
+            | Command::SetNullSpace(_) => true,
+            Command::SetAxisAdmittance { axis, .. } | Command::SetAxisImpedance { axis, .. } => {
+                axis.is_rotational()
+            }
+            _ => false,
+        }
+    }
+}
+
 /// Why a command was refused (nothing changed).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum CommandError {
@@ -175,16 +191,7 @@ impl<const N: usize> Controller<N> {
     /// # Errors
     /// [`CommandError`]; nothing changes then.
     pub fn command(&mut self, cmd: Command<N>) -> Result<(), CommandError> {
-        let rotational = match cmd {
-            Command::SetRotationalAdmittance(_)
-            | Command::SetRotationalImpedance { .. }
-            | Command::SetNullSpace(_) => true,
-            Command::SetAxisAdmittance { axis, .. } | Command::SetAxisImpedance { axis, .. } => {
-                axis.is_rotational()
-            }
-            _ => false,
-        };
-        if rotational && self.axes != CartesianAxes::Pose {
+        if cmd.sets_rotation() && self.axes != CartesianAxes::Pose {
             return Err(CommandError::NoOrientation(self.chain.dof()));
         }
         match (cmd, self.phase) {
@@ -193,55 +200,14 @@ impl<const N: usize> Controller<N> {
                 self.begin_tare();
                 Ok(())
             }
-            (Command::Start { mode, trajectory }, Phase::Ready) => {
-                if self.cfg.heartbeat.is_some() && !self.operator_present() {
-                    return Err(CommandError::NoOperator);
-                }
-                if self.interaction == InteractionPoint::Contact && self.locator.is_none() {
-                    return Err(CommandError::NoSurface);
-                }
-                self.operator_armed = self.cfg.heartbeat.is_some();
-                self.anchor = Anchor::tool(&self.chain);
-                self.trajectory = trajectory.unwrap_or(Trajectory::Hold(self.hold_q));
-                self.run_start_s = self.time_s;
-                self.cartesian.reset();
-                self.rotational.reset();
-                self.null.reset();
-                self.joint.reset();
-                let sp = self.trajectory.at(0.0);
-                self.traj_q_prev = JointVector::from(sp.q);
-                self.q_cmd = JointVector::from(sp.q);
-                self.qd_cmd = JointVector::from(sp.qd);
-                self.qdd_cmd = JointVector::from(sp.qdd);
-                self.phase = Phase::Running(mode);
-                Ok(())
-            }
+            (Command::Start { mode, trajectory }, Phase::Ready) => self.start(mode, trajectory),
             (Command::Stop, Phase::Running(_)) => {
                 self.hold_here();
                 self.operator_armed = false;
                 self.phase = Phase::Ready;
                 Ok(())
             }
-            (Command::MoveTo { q, duration_s }, Phase::Running(_)) => {
-                for (j, qj) in q.iter().enumerate().take(self.chain.dof()) {
-                    let (lower, upper) = self.soft_bounds(j);
-                    if !(qj.is_finite() && *qj >= lower && *qj <= upper) {
-                        return Err(CommandError::SetPoint(j));
-                    }
-                }
-                if !(duration_s.is_finite() && duration_s > 0.0) {
-                    return Err(CommandError::SetPoint(0));
-                }
-                let (joint, min_duration_s) = self.move_duration(&q);
-                if duration_s < min_duration_s {
-                    return Err(CommandError::TooFast { joint, min_duration_s });
-                }
-                let t = self.time_s - self.run_start_s;
-                let from = self.trajectory.at(t).q;
-                self.trajectory =
-                    Trajectory::MinJerk(crate::trajectory::MinJerk { from, to: q, start_s: t, duration_s });
-                Ok(())
-            }
+            (Command::MoveTo { q, duration_s }, Phase::Running(_)) => self.move_to(q, duration_s),
             (Command::SetAdmittance(p), _) => {
                 self.cartesian.set_target(p).map_err(CommandError::Invalid)?;
                 self.joint.set_target(p).map_err(CommandError::Invalid)?;
@@ -258,14 +224,7 @@ impl<const N: usize> Controller<N> {
                 self.rotational.set_target(p).map_err(CommandError::Invalid)
             }
             (Command::SetNullSpace(p), _) => self.null.set_target(p).map_err(CommandError::Invalid),
-            (Command::SetAxisAdmittance { axis, params }, _) => {
-                let (adm, i) = if axis.is_rotational() {
-                    (&mut self.rotational, axis.index() - 3)
-                } else {
-                    (&mut self.cartesian, axis.index())
-                };
-                adm.set_axis_target(i, params).map_err(CommandError::Invalid)
-            }
+            (Command::SetAxisAdmittance { axis, params }, _) => self.set_axis_admittance(axis, params),
             (Command::SetAxisImpedance { axis, stiffness, damping }, _) => self
                 .impedance
                 .set_axis_target(axis.index(), stiffness, damping)
@@ -276,29 +235,7 @@ impl<const N: usize> Controller<N> {
             (Command::SetImpedance { stiffness, damping }, _) => {
                 self.impedance.set_target(stiffness, damping).map_err(CommandError::Invalid)
             }
-            (Command::ClearFaults, Phase::Fault) => {
-                self.supervisor.clear().map_err(CommandError::Clear)?;
-                self.stop = None;
-                // The force filters froze with the fault (no estimate while stopped): what
-                // they held then must not trip the reflex again in ready.
-                self.force_filter.reset();
-                self.contact_filter.reset();
-                self.contact_torque_filter.reset();
-                self.torque_filter.reset();
-                self.drives_wanted = true;
-                self.late_cycles = 0;
-                self.saturated_cycles = 0;
-                self.operator_armed = false;
-                if self.tared {
-                    self.hold_here();
-                    self.phase = Phase::Ready;
-                } else if self.last_q.is_some() {
-                    self.begin_tare();
-                } else {
-                    self.phase = Phase::Init;
-                }
-                Ok(())
-            }
+            (Command::ClearFaults, Phase::Fault) => self.clear_faults(),
             (Command::Heartbeat, _) => {
                 self.last_heartbeat_s = Some(self.time_s);
                 Ok(())
@@ -307,7 +244,92 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// A heartbeat younger than the configured timeout (false without a heartbeat setting).
+    /// [`Command::Start`] from ready: the run begins at the trajectory's start (`None`:
+    /// holding the present position), the admittances at rest, the anchor at the tool.
+    fn start(&mut self, mode: Mode, trajectory: Option<Trajectory<N>>) -> Result<(), CommandError> {
+        if self.cfg.heartbeat.is_some() && !self.operator_present() {
+            return Err(CommandError::NoOperator);
+        }
+        if self.interaction == InteractionPoint::Contact && self.locator.is_none() {
+            return Err(CommandError::NoSurface);
+        }
+        self.operator_armed = self.cfg.heartbeat.is_some();
+        self.anchor = Anchor::tool(&self.chain);
+        self.trajectory = trajectory.unwrap_or(Trajectory::Hold(self.hold_q));
+        self.run_start_s = self.time_s;
+        self.cartesian.reset();
+        self.rotational.reset();
+        self.null.reset();
+        self.joint.reset();
+        let sp = self.trajectory.at(0.0);
+        self.traj_q_prev = JointVector::from(sp.q);
+        self.q_cmd = JointVector::from(sp.q);
+        self.qd_cmd = JointVector::from(sp.qd);
+        self.qdd_cmd = JointVector::from(sp.qdd);
+        self.phase = Phase::Running(mode);
+        Ok(())
+    }
+
+    /// [`Command::MoveTo`] while running: a minimum-jerk path from the present set-point
+    /// to `q`, checked against the soft limits and the joints' speed and acceleration.
+    fn move_to(&mut self, q: [f64; N], duration_s: f64) -> Result<(), CommandError> {
+        for (j, qj) in q.iter().enumerate().take(self.chain.dof()) {
+            let (lower, upper) = self.soft_bounds(j);
+            if !(qj.is_finite() && *qj >= lower && *qj <= upper) {
+                return Err(CommandError::SetPoint(j));
+            }
+        }
+        if !(duration_s.is_finite() && duration_s > 0.0) {
+            return Err(CommandError::SetPoint(0));
+        }
+        let (joint, min_duration_s) = self.move_duration(&q);
+        if duration_s < min_duration_s {
+            return Err(CommandError::TooFast { joint, min_duration_s });
+        }
+        let t = self.time_s - self.run_start_s;
+        let from = self.trajectory.at(t).q;
+        self.trajectory =
+            Trajectory::MinJerk(crate::trajectory::MinJerk { from, to: q, start_s: t, duration_s });
+        Ok(())
+    }
+
+    /// [`Command::SetAxisAdmittance`]: the translational or the rotational admittance's axis.
+    fn set_axis_admittance(&mut self, axis: TaskAxis, params: AxisParams) -> Result<(), CommandError> {
+        let (adm, i) = if axis.is_rotational() {
+            (&mut self.rotational, axis.index() - 3)
+        } else {
+            (&mut self.cartesian, axis.index())
+        };
+        adm.set_axis_target(i, params).map_err(CommandError::Invalid)
+    }
+
+    /// [`Command::ClearFaults`] in a fault: once the causes are gone, back to ready holding
+    /// the position, or to tare (the tare never completed or was lost), or to init (no
+    /// reading yet).
+    fn clear_faults(&mut self) -> Result<(), CommandError> {
+        self.supervisor.clear().map_err(CommandError::Clear)?;
+        self.stop = None;
+        // The force filters froze with the fault (no estimate while stopped): what
+        // they held then must not trip the reflex again in ready.
+        self.force_filter.reset();
+        self.contact_filter.reset();
+        self.contact_torque_filter.reset();
+        self.torque_filter.reset();
+        self.drives_wanted = true;
+        self.late_cycles = 0;
+        self.saturated_cycles = 0;
+        self.operator_armed = false;
+        if self.tared {
+            self.hold_here();
+            self.phase = Phase::Ready;
+        } else if self.last_q.is_some() {
+            self.begin_tare();
+        } else {
+            self.phase = Phase::Init;
+        }
+        Ok(())
+    }
+
     /// The payload the model carries now.
     pub fn payload(&self) -> Payload {
         self.payload

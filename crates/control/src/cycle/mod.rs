@@ -96,11 +96,11 @@ pub struct Controller<const N: usize> {
     contact_torque_filter: LowPass<N>,
     /// The torques the drives were commanded in the last cycle (N·m; zero while off).
     last_torque: JointVector<N>,
+    /// The Cartesian spring's rest point this cycle (NaN without one): for the sample.
+    equilibrium: Vec3,
     /// `g(q)` at this cycle's measured joints (buoyancy included in water), from its
     /// kinematic workspace ([`Chain::cycle_kinematics`]): what the PD loop and the
     /// impedance compensate.
-    /// The Cartesian spring's rest point this cycle (NaN without one): for the sample.
-    equilibrium: Vec3,
     gravity_q: JointVector<N>,
     /// Where the Cartesian admittance and the impedance act.
     interaction: InteractionPoint,
@@ -144,48 +144,7 @@ impl<const N: usize> Controller<N> {
     /// # Errors
     /// [`ParamError`] when the configured admittance or impedance is outside its limits.
     pub fn new(chain: Chain<N>, cfg: ControllerConfig<N>) -> Result<Self, ParamError> {
-        cfg.stop.check().map_err(ParamError::Setting)?;
-        if cfg.estop_category == StopCategory::Stop2 {
-            return Err(ParamError::Setting("estop_category (stop 0 or stop 1)"));
-        }
-        if !(cfg.move_accel_rad_s2.is_finite() && cfg.move_accel_rad_s2 > 0.0) {
-            return Err(ParamError::Setting("move_accel_rad_s2"));
-        }
-        let m = cfg.soft_limit_margin_rad;
-        // Both soft limits inside the range, with room between them.
-        if !(m.is_finite()
-            && m >= 0.0
-            && chain.joints().iter().all(|j| j.limits.upper - j.limits.lower > 2.0 * m))
-        {
-            return Err(ParamError::Setting("soft_limit_margin_rad (below half of every joint's range)"));
-        }
-        if cfg.cartesian_axes.resolve(chain.dof()) == CartesianAxes::Pose && chain.dof() < 6 {
-            return Err(ParamError::Setting("cartesian_axes (the tool's pose needs 6 joints or more)"));
-        }
-        if let Some(posture) = cfg.posture
-            && !chain
-                .joints()
-                .iter()
-                .zip(posture)
-                .all(|(j, q)| (j.limits.lower + m..=j.limits.upper - m).contains(&q))
-        {
-            return Err(ParamError::Setting("posture (every joint within its soft limits)"));
-        }
-        let zone = cfg.null_limit_zone_rad;
-        if !(zone.is_finite() && zone >= 0.0) {
-            return Err(ParamError::Setting("null_limit_zone_rad (0 or more)"));
-        }
-        if !(cfg.max_payload_kg.is_finite() && cfg.max_payload_kg >= 0.0) {
-            return Err(ParamError::Setting("max_payload_kg (0 or more)"));
-        }
-        if !(0.0..=1.0).contains(&cfg.force_feedforward) {
-            return Err(ParamError::Setting("force_feedforward (a share, 0 to 1)"));
-        }
-        if let Some(h) = cfg.heartbeat
-            && !(h.timeout_s.is_finite() && h.timeout_s > 0.0)
-        {
-            return Err(ParamError::Setting("heartbeat timeout_s"));
-        }
+        check_config(&chain, &cfg)?;
         Ok(Self {
             estimator: JointEstimator::new(cfg.dt_s, cfg.estimator_bandwidth_hz),
             model_estimator: JointEstimator::new(cfg.dt_s, cfg.model_bandwidth_hz),
@@ -434,6 +393,54 @@ impl<const N: usize> Controller<N> {
             equilibrium: self.equilibrium.into(),
         }
     }
+}
+
+/// The settings [`Controller::new`] refuses before it builds anything (the admittance and
+/// impedance parameters are checked as they are built).
+fn check_config<const N: usize>(chain: &Chain<N>, cfg: &ControllerConfig<N>) -> Result<(), ParamError> {
+    cfg.stop.check().map_err(ParamError::Setting)?;
+    if cfg.estop_category == StopCategory::Stop2 {
+        return Err(ParamError::Setting("estop_category (stop 0 or stop 1)"));
+    }
+    if !(cfg.move_accel_rad_s2.is_finite() && cfg.move_accel_rad_s2 > 0.0) {
+        return Err(ParamError::Setting("move_accel_rad_s2"));
+    }
+    let m = cfg.soft_limit_margin_rad;
+    // Both soft limits inside the range, with room between them.
+    if !(m.is_finite()
+        && m >= 0.0
+        && chain.joints().iter().all(|j| j.limits.upper - j.limits.lower > 2.0 * m))
+    {
+        return Err(ParamError::Setting("soft_limit_margin_rad (below half of every joint's range)"));
+    }
+    if cfg.cartesian_axes.resolve(chain.dof()) == CartesianAxes::Pose && chain.dof() < 6 {
+        return Err(ParamError::Setting("cartesian_axes (the tool's pose needs 6 joints or more)"));
+    }
+    if let Some(posture) = cfg.posture
+        && !chain
+            .joints()
+            .iter()
+            .zip(posture)
+            .all(|(j, q)| (j.limits.lower + m..=j.limits.upper - m).contains(&q))
+    {
+        return Err(ParamError::Setting("posture (every joint within its soft limits)"));
+    }
+    let zone = cfg.null_limit_zone_rad;
+    if !(zone.is_finite() && zone >= 0.0) {
+        return Err(ParamError::Setting("null_limit_zone_rad (0 or more)"));
+    }
+    if !(cfg.max_payload_kg.is_finite() && cfg.max_payload_kg >= 0.0) {
+        return Err(ParamError::Setting("max_payload_kg (0 or more)"));
+    }
+    if !(0.0..=1.0).contains(&cfg.force_feedforward) {
+        return Err(ParamError::Setting("force_feedforward (a share, 0 to 1)"));
+    }
+    if let Some(h) = cfg.heartbeat
+        && !(h.timeout_s.is_finite() && h.timeout_s > 0.0)
+    {
+        return Err(ParamError::Setting("heartbeat timeout_s"));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -109,6 +109,7 @@ impl<const N: usize> Controller<N> {
         }
     }
 
+    /// A heartbeat younger than the configured timeout (false without a heartbeat setting).
     pub(super) fn operator_present(&self) -> bool {
         match (self.cfg.heartbeat, self.last_heartbeat_s) {
             (Some(h), Some(t)) => self.time_s - t <= h.timeout_s,
