@@ -188,7 +188,7 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// The arm model.
-    pub model: ModelConfig,
+    pub model: ModelSection,
     /// Control law and gains.
     pub controller: ControllerSection,
     /// Stops and the limits supervised.
@@ -196,13 +196,13 @@ pub struct Config {
     /// The operator station's heartbeat.
     pub operator: OperatorSection,
     /// What the run does.
-    pub scenario: ScenarioConfig,
+    pub scenario: ScenarioSection,
     /// The force/torque sensor: filter stage and mounting.
     pub sensor: SensorSection,
     /// Encoder calibration.
     pub encoders: EncoderSection,
     /// Hardware or simulation.
-    pub hal: HalConfig,
+    pub hal: HalSection,
     /// The simulated arm.
     pub sim: SimSection,
     /// The gripper.
@@ -212,18 +212,18 @@ pub struct Config {
     /// The base: fixed, or an ROV whose IMU the cycle reads.
     pub base: BaseSection,
     /// The MCAP log.
-    pub log: LogConfig,
+    pub log: LogSection,
     /// The real-time loop.
     #[serde(rename = "loop")]
-    pub rt: LoopConfig,
+    pub run_loop: LoopSection,
     /// Telemetry.
-    pub telemetry: TelemetryConfig,
+    pub telemetry: TelemetrySection,
 }
 
 /// `[model]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct ModelConfig {
+pub struct ModelSection {
     /// A built-in model name.
     pub name: Option<String>,
     /// A URDF file instead.
@@ -235,7 +235,7 @@ pub struct ModelConfig {
     pub parameters: Option<PathBuf>,
 }
 
-impl Default for ModelConfig {
+impl Default for ModelSection {
     fn default() -> Self {
         Self { name: Some("lab_2dof".into()), urdf: None, tip_link: None, parameters: None }
     }
@@ -881,7 +881,7 @@ impl OperatorSection {
 /// `[scenario]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct ScenarioConfig {
+pub struct ScenarioSection {
     /// What the run does.
     pub kind: ScenarioKind,
     /// The virtual push at the tool in the simulator (base frame, N).
@@ -896,7 +896,7 @@ pub struct ScenarioConfig {
     pub steps: Vec<ScriptStep>,
 }
 
-impl Default for ScenarioConfig {
+impl Default for ScenarioSection {
     fn default() -> Self {
         Self {
             kind: ScenarioKind::Default,
@@ -1029,7 +1029,7 @@ impl EncoderSection {
 /// `[hal]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct HalConfig {
+pub struct HalSection {
     /// sim | jr3-q8.
     pub backend: Backend,
     /// PCI address of the JR3 card (`jr3-q8`), e.g. "0000:03:00.0"; first JR3 found if absent.
@@ -1047,14 +1047,14 @@ pub struct HalConfig {
     pub sign_check: Option<bool>,
 }
 
-impl HalConfig {
+impl HalSection {
     /// Whether the encoder sign check runs before the loop.
     pub fn sign_check(&self) -> bool {
         self.sign_check.unwrap_or(self.backend == Backend::Jr3Q8)
     }
 }
 
-impl Default for HalConfig {
+impl Default for HalSection {
     fn default() -> Self {
         Self {
             backend: Backend::Sim,
@@ -1449,7 +1449,7 @@ impl GripperSection {
 /// `[log]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct LogConfig {
+pub struct LogSection {
     /// MCAP file to write; absent: `kraken-YYYYmmdd-HHMMSS.mcap` (the start, UTC) in the
     /// working directory. An existing file is never overwritten: the run is refused.
     pub path: Option<PathBuf>,
@@ -1460,13 +1460,13 @@ pub struct LogConfig {
     pub tf_rate_hz: f64,
 }
 
-impl Default for LogConfig {
+impl Default for LogSection {
     fn default() -> Self {
         Self { path: None, tf_rate_hz: kraken_telemetry::log::DEFAULT_TF_RATE_HZ }
     }
 }
 
-impl LogConfig {
+impl LogSection {
     fn validate(&self) -> Result<()> {
         let max = kraken_telemetry::log::MAX_TF_RATE_HZ;
         check(
@@ -1494,7 +1494,7 @@ impl LogConfig {
 /// `[loop]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct LoopConfig {
+pub struct LoopSection {
     /// Control rate (Hz).
     pub rate_hz: f64,
     /// Ask for SCHED_FIFO and mlockall.
@@ -1511,7 +1511,7 @@ pub struct LoopConfig {
     pub spin_us: f64,
 }
 
-impl Default for LoopConfig {
+impl Default for LoopSection {
     fn default() -> Self {
         Self {
             rate_hz: 500.0,
@@ -1539,12 +1539,12 @@ named_enum!(
 /// `[telemetry]`.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct TelemetryConfig {
+pub struct TelemetrySection {
     /// iceoryx2 instance name (services `kraken/<instance>/...`).
     pub instance: String,
 }
 
-impl Default for TelemetryConfig {
+impl Default for TelemetrySection {
     fn default() -> Self {
         Self { instance: "default".into() }
     }
@@ -1558,7 +1558,7 @@ impl Config {
     /// keeps `wake = "sleep"` unless it says otherwise: on a PREEMPT_RT target with an
     /// isolated CPU sleeping is usually on time, and the spin's CPU is the file's choice.
     pub fn embedded() -> Self {
-        Self { rt: LoopConfig { wake: WakeKind::Hybrid, ..LoopConfig::default() }, ..Self::default() }
+        Self { run_loop: LoopSection { wake: WakeKind::Hybrid, ..LoopSection::default() }, ..Self::default() }
     }
 
     /// Read and check a file.
@@ -1595,7 +1595,7 @@ impl Config {
     pub fn validate(&self) -> Result<()> {
         self.controller.validate()?;
         self.safety.validate()?;
-        self.operator.validate(self.rt.rate_hz)?;
+        self.operator.validate(self.run_loop.rate_hz)?;
         self.scenario.validate()?;
         self.gripper.validate(self.hal.backend)?;
         self.water.validate()?;
@@ -1605,7 +1605,7 @@ impl Config {
         if self.hal.backend == Backend::Jr3Q8 && self.hal.q8_pci.is_none() {
             bail!("hal.q8_pci: the PCI address of the Q8 card is needed with backend = \"jr3-q8\"");
         }
-        self.rt.validate()?;
+        self.run_loop.validate()?;
         self.model.validate()?;
         self.log.validate()?;
         check(!self.telemetry.instance.is_empty(), "telemetry.instance", "\"\"", "a non-empty name")?;
@@ -1710,7 +1710,7 @@ impl ControllerSection {
     }
 }
 
-impl ScenarioConfig {
+impl ScenarioSection {
     /// The keys each kind needs, given only with that kind, within their ranges.
     fn validate(&self) -> Result<()> {
         match (self.kind, &self.trajectory) {
@@ -1811,7 +1811,7 @@ impl EncoderSection {
     }
 }
 
-impl LoopConfig {
+impl LoopSection {
     /// Rate and priority within range.
     fn validate(&self) -> Result<()> {
         check(
@@ -1836,7 +1836,7 @@ impl LoopConfig {
     }
 }
 
-impl ModelConfig {
+impl ModelSection {
     /// A built-in model's name or a URDF file, not both.
     fn validate(&self) -> Result<()> {
         match (&self.name, &self.urdf) {
@@ -1862,7 +1862,7 @@ mod tests {
         let c = Config::parse("").unwrap();
         assert_eq!(c.model.name.as_deref(), Some("lab_2dof"));
         assert_eq!(c.hal.backend, Backend::Sim);
-        assert_eq!(c.rt.rate_hz, 500.0);
+        assert_eq!(c.run_loop.rate_hz, 500.0);
     }
 
     #[test]
@@ -1916,14 +1916,14 @@ mod tests {
     #[test]
     fn the_wake_mode_and_its_spin_are_checked() {
         let c = Config::parse("").unwrap();
-        assert_eq!((c.rt.wake, c.rt.spin()), (WakeKind::Sleep, None));
+        assert_eq!((c.run_loop.wake, c.run_loop.spin()), (WakeKind::Sleep, None));
         // The embedded default wakes hybrid at 450 us, and is valid.
         let e = Config::embedded();
-        assert_eq!(e.rt.spin(), Some(std::time::Duration::from_micros(450)));
+        assert_eq!(e.run_loop.spin(), Some(std::time::Duration::from_micros(450)));
         assert!(e.validate().is_ok());
-        assert_eq!(Config { rt: LoopConfig::default(), ..e }, Config::default());
+        assert_eq!(Config { run_loop: LoopSection::default(), ..e }, Config::default());
         let c = Config::parse("[loop]\nwake = \"hybrid\"\nspin_us = 300.0").unwrap();
-        assert_eq!(c.rt.spin(), Some(std::time::Duration::from_micros(300)));
+        assert_eq!(c.run_loop.spin(), Some(std::time::Duration::from_micros(300)));
         assert!(err("[loop]\nwake = \"spin\"").contains("loop.wake"));
         for bad in ["0.0", "-5.0", "2000.0", "nan"] {
             assert!(

@@ -269,7 +269,7 @@ fn controller_model(cfg: &Config, chain: &HostChain) -> Result<(HostChain, Optio
 /// The drives' watchdog timeout (s): three periods of the loop (6 ms at 500 Hz, the Q8's
 /// default), so a loop at any rate keeps it fed and a dead one stops the arm within three.
 fn watchdog_s(cfg: &Config) -> f64 {
-    3.0 / cfg.rt.rate_hz
+    3.0 / cfg.run_loop.rate_hz
 }
 
 pub(crate) fn controller_config<const N: usize>(
@@ -278,7 +278,7 @@ pub(crate) fn controller_config<const N: usize>(
 ) -> Result<ControllerConfig<N>> {
     let c = &cfg.controller;
     let mut cc = ControllerConfig::<N>::lab();
-    cc.dt_s = 1.0 / cfg.rt.rate_hz;
+    cc.dt_s = 1.0 / cfg.run_loop.rate_hz;
     let kp = c.kp.resolve(chain.dof(), "controller.kp")?;
     let kd = c.kd.resolve(chain.dof(), "controller.kd")?;
     cc.kp = core::array::from_fn(|i| kp[i]);
@@ -488,12 +488,12 @@ fn run_n<const N: usize>(
             let what = format!(
                 "{label} on the simulated arm, {} at {} Hz, JR3 {}{}",
                 mode_label(cfg),
-                cfg.rt.rate_hz,
+                cfg.run_loop.rate_hz,
                 stage.name(),
                 surroundings(cfg)
             );
             let gripper = GripperStation::from_config(cfg)?;
-            let dt = 1.0 / cfg.rt.rate_hz;
+            let dt = 1.0 / cfg.run_loop.rate_hz;
             sign_check(cfg, ctrl.chain(), &drive_models, &mut e, &mut d, || sim.borrow_mut().advance(dt))?;
             let devices = Devices { sensor: &mut s, encoders: &mut e, drives: &mut d, imu: imu.as_mut() };
             run_loop(cfg, opts, what, ctrl, scenario, devices, Some(&sim), gripper)
@@ -526,7 +526,7 @@ fn sign_check<const N: usize, E: Encoders<N>, D: MotorDrives<N>>(
     if !cfg.hal.sign_check() {
         return Ok(());
     }
-    let check = SignCheckConfig { period_s: 1.0 / cfg.rt.rate_hz, ..SignCheckConfig::DEFAULT };
+    let check = SignCheckConfig { period_s: 1.0 / cfg.run_loop.rate_hz, ..SignCheckConfig::DEFAULT };
     let gravity = Vec3::new(0.0, 0.0, -kraken_dynamics::GRAVITY_EARTH);
     let hold = |q: &[f64; N]| {
         let tau = model.gravity_torques(&kraken_dynamics::JointVector::from(*q), &gravity);
@@ -574,7 +574,7 @@ fn excitation_scenario<const N: usize>(cfg: &Config, chain: &Chain<N>) -> Result
             file.model
         );
     }
-    file.check_sampling(cfg.rt.rate_hz)
+    file.check_sampling(cfg.run_loop.rate_hz)
         .with_context(|| format!("scenario.trajectory {} at loop.rate_hz", path.display()))?;
     let fourier = file.fourier::<N>().with_context(|| format!("scenario.trajectory {}", path.display()))?;
     kraken_formats::limits::check_fourier(&fourier, file.duration_s, chain).with_context(|| {
@@ -791,10 +791,10 @@ fn hardware<const N: usize>(
     let what = format!(
         "{name} on JR3 + Q8 hardware, {} at {} Hz, JR3 {}",
         mode_label(cfg),
-        cfg.rt.rate_hz,
+        cfg.run_loop.rate_hz,
         stage.name()
     );
-    let dt = 1.0 / cfg.rt.rate_hz;
+    let dt = 1.0 / cfg.run_loop.rate_hz;
     sign_check(cfg, ctrl.chain(), &drive_models, &mut enc, &mut drives, || {
         std::thread::sleep(Duration::from_secs_f64(dt))
     })?;
@@ -866,10 +866,10 @@ where
     I: BaseMotionSensor,
 {
     let Devices { sensor, encoders, drives, mut imu } = devices;
-    let dt = 1.0 / cfg.rt.rate_hz;
-    let realtime = cfg.rt.realtime && !opts.as_fast_as_possible;
+    let dt = 1.0 / cfg.run_loop.rate_hz;
+    let realtime = cfg.run_loop.realtime && !opts.as_fast_as_possible;
     // Before the log writer and relay threads start: they inherit the CPUs left to them.
-    let helpers = cfg.rt.cpu.filter(|_| realtime).map(rt::keep_helpers_off);
+    let helpers = cfg.run_loop.cpu.filter(|_| realtime).map(rt::keep_helpers_off);
     let mut outlets = Outlets::open(cfg, opts, &what, ctrl.chain())?;
     let duration = opts.duration_s.or(scenario.length_s().map(|l| l + 1.0)).unwrap_or(f64::INFINITY);
     // Held until the loop ends: the CPUs stay out of deep idle states.
@@ -877,7 +877,7 @@ where
     let mut state = LoopState::<N>::new(Summary { what, rt: rt_status, ..Summary::default() });
 
     let mut timer = Periodic::new(Duration::from_secs_f64(dt));
-    if let Some(spin) = cfg.rt.spin() {
+    if let Some(spin) = cfg.run_loop.spin() {
         timer = timer.with_spin(spin);
     }
     let t_start = rt::now_ns();
@@ -933,7 +933,7 @@ where
     }
     drives.safe_stop();
     let mut summary = state.finish(&ctrl, timer.overruns());
-    if let Some(spin) = cfg.rt.spin().filter(|_| !opts.as_fast_as_possible) {
+    if let Some(spin) = cfg.run_loop.spin().filter(|_| !opts.as_fast_as_possible) {
         let elapsed = rt::now_ns().saturating_sub(t_start).max(1);
         summary.spin = Some((spin, timer.spun_ns() as f64 / elapsed as f64));
     }
@@ -1087,7 +1087,8 @@ fn realtime_setup(
     if !realtime {
         return (RtStatus { preempt_rt: rt::kernel_is_preempt_rt(), ..RtStatus::default() }, None);
     }
-    let (mut status, guard) = rt::setup_realtime(cfg.rt.priority, cfg.rt.cpu, cfg.rt.cpu_dma_latency);
+    let (mut status, guard) =
+        rt::setup_realtime(cfg.run_loop.priority, cfg.run_loop.cpu, cfg.run_loop.cpu_dma_latency);
     match helpers {
         Some(Ok(cpus)) => status.helpers_on = Some(cpus),
         Some(Err(why)) => status.warnings.push(why),
