@@ -3,177 +3,10 @@
 //!
 //! Every key has a default, so an empty file (or none) runs the lab arm in simulation.
 //!
-//! ```toml
-//! [model]
-//! name = "lab_2dof"            # or "kraken_7dof"; or urdf = "arm.urdf" (+ tip_link)
-//! parameters = "result.json"    # optional: `host-cli identify`'s result for the controller
+//! The full configuration, every key with its default and meaning, is
+//! `examples/full.toml` (a test checks it names every key):
 //!
-//! [controller]
-//! mode = "cartesian-admittance" # position | joint-admittance | cartesian-admittance | impedance
-//! kp = 1500.0                   # N·m/rad, every joint (or a list, one per joint)
-//! kd = 10.0
-//! feedforward = "gravity"       # what the model adds to the PD: none (the thesis) |
-//!                               # gravity | inverse-dynamics (gravity, and the inertial
-//!                               # and friction torques along the reference: computed torque)
-//! mass = 0.5                    # admittance
-//! stiffness = 3.0
-//! damping_ratio = 1.0
-//! collision_force_n = 40.0
-//! rotational_inertia = 0.05     # admittance about the tool's axes (kg·m²), where the
-//! rotational_stiffness = 5.0    # arm controls its orientation (N·m/rad)
-//! rotational_damping_ratio = 1.0
-//! impedance_rotational_stiffness = 20.0 # N·m/rad
-//! impedance_rotational_damping = 2.0    # N·m·s/rad
-//! null_inertia = 0.5            # the null space of an arm of more than 6 joints, per
-//! null_stiffness = 20.0         # joint (kg·m², N·m/rad toward the trajectory's posture):
-//! null_damping_ratio = 1.0      # a push located before the last link moves it there
-//! axes = "auto"                 # the tool directions controlled: auto (the pose with 6
-//!                               # joints or more, else the position) | translation | pose
-//! interaction = "tool"          # where Cartesian admittance and impedance act: tool |
-//!                               # contact (the located contact point; needs the surface)
-//! force_feedforward = 0.0       # share (0..=1) of the load the admittance yields to fed
-//!                               # forward to the motors as -Jᵀ W: at 1 the tool moves by
-//!                               # F / K alone, at 0 (the thesis) the position loop bends too
-//! # posture = [0.0, 0.6, 0.0, 1.2, 0.0, -0.5, 0.0] # the null space's posture (rad, one per
-//!                               # joint, within the soft limits); absent: the trajectory's
-//! null_limit_zone_rad = 0.2     # the null space keeps each joint this far inside its soft
-//!                               # limits where the tool's task leaves it free (0: off)
-//!
-//! [safety]                    # docs/FAULTS.md: every fault, its stop and its escalation
-//! stop1_decel_rad_s2 = 2.0      # stop 1: deceleration of the fastest joint
-//! stop1_settle_s = 1.0          # stop 1: time beyond the ramp to come to rest, then stop 0
-//! hold_escalate_s = 10.0        # stop 2: a cause present this long makes it a stop 1
-//! hold_max_error_rad = 0.1      # stop 2: this far off the held position makes it a stop 1
-//! max_following_error_rad = 0.2 # following-error fault while the position loop runs
-//! max_stall_periods = 10        # one wake-up this many periods late is an overrun
-//! max_late_cycles = 5           # more wake-ups in a row half a period late: an overrun
-//! estop_category = 0            # the E-stop input's stop: 0, or 1 (decelerate, then 0)
-//! move_accel_rad_s2 = 5.0       # peak acceleration of a set-point move
-//! soft_limit_margin_rad = 0.05  # the running reference stays this far inside the limits
-//! sensor_full_scale = [400.0, 400.0, 800.0, 60.0, 60.0, 60.0] # N, N·m: beyond is implausible
-//! max_wrench_step = [200.0, 200.0, 400.0, 30.0, 30.0, 30.0]   # per sample: above is implausible
-//!
-//! [operator]                    # the operator station's heartbeat (host-cli heartbeat)
-//! heartbeat = "none"            # none (the lab) | required (the ROV: a mode runs only
-//!                               # while an operator station sends heartbeats)
-//! heartbeat_timeout_s = 0.5     # required: older than this, the operator is lost
-//! heartbeat_loss_stop = 2       # required: the stop on its loss, 0, 1 or 2 (hold)
-//!
-//! [scenario]
-//! kind = "default"              # default | hold | excitation | poses | script
-//! push_n = [0.0, 0.15, 0.0]     # the virtual push at the tool (sim), base frame
-//! trajectory = "excite.toml"    # excitation only: a `host-cli excite` file (path from the
-//!                               # working directory, like log.path)
-//! poses = [[0.0, 1.57], [1.2, 1.0]] # poses only: joint angles (rad) to move to and hold
-//!                               # still, in order (for `host-cli calibrate`)
-//! hold_s = 4.0                  # poses only: seconds at rest in each pose
-//! # script only: the timeline, one action per step, `at_s` seconds after the tare (in
-//! # order); examples/kraken_7dof.toml is one:
-//! # [[scenario.steps]]
-//! # at_s = 0.0
-//! # start = "position"          # or: stop = true | tare = true | end = true
-//! # trajectory = "bell"         # with start: the thesis' bell move on joint 1 from here
-//! #                             # (absent: hold where it is)
-//! # [[scenario.steps]]
-//! # at_s = 0.5
-//! # move_to = [0.0, 0.6]        # rad, while running; duration_s = 4.0 (default: as fast
-//! #                             # as the joints allow, at least 1 s)
-//! # [[scenario.steps]]
-//! # at_s = 6.0
-//! # push_n = [0.0, 10.0, 0.0]   # sim: a push (base frame, N) for hold_s seconds, ramped
-//! # hold_s = 4.0                # in and out in 0.3 s; at the tool, or on link (0-based,
-//! # link = 3                    # as contact_link) at point_m (m, that link's frame)
-//! # point_m = [0.0, 0.0, 0.1]
-//! # [[scenario.steps]]
-//! # at_s = 12.0
-//! # set = "stiffness"           # stiffness | mass | damping_ratio, as host-cli set
-//! # value = 1000.0
-//! # axis = "translation"        # as host-cli set --axis (default translation)
-//! # (and interaction = "tool" | "contact", as host-cli set interaction; gripper = "open"
-//! # with value = the opening (m) | "grip" with value = the force (N) | "release", as
-//! # host-cli gripper)
-//!
-//! [sensor]                      # the JR3 at the base
-//! filter = "F2"                 # JR3 filter stage F0..F6 read by the controller: F0 raw
-//!                               # 8 kHz, then low passes at 500, 125, 31.25, 7.81, 1.95,
-//!                               # 0.49 Hz, delay about 1 / cut-off (docs/sensor.md: why F2)
-//! delay_consistent = "auto"     # the model's predicted wrench through the same stages
-//!                               # before it is subtracted from the reading: on | off |
-//!                               # auto (on from F3, where it wins; docs/sensor.md), or
-//!                               # true | false
-//! mounting_xyz = [0.0, 0.0, 0.0] # sensor frame origin in the base frame (m)
-//! mounting_rpy = [0.0, 0.0, 0.0] # sensor frame orientation in the base frame (rad), URDF
-//!                               # rpy: R = Rz(yaw) Ry(pitch) Rx(roll), sensor to base;
-//!                               # `host-cli calibrate` estimates it from static poses
-//!
-//! [encoders]                    # counts to joint angles; each one value or one per joint
-//! counts_per_rev = 800000.0     # counts per joint revolution (FHA-8C-100: 2000 x 4 x 100)
-//! sign = 1.0                    # +1 or -1: the angle grows (+1) or falls (-1) with counts
-//!                               # (the LS7266's raw count, as the Q8 driver reads it;
-//!                               # Quanser's library and the thesis' Simulink models report
-//!                               # minus it: a calibration from there needs sign = -1)
-//! offset_rad = 0.0              # angle at zero counts: q = sign * 2 pi counts / cpr + offset
-//! # or, instead of offset_rad, a homing reference: the counts read with the arm at a known
-//! # home pose (a reference mark, a jig) and that pose's angles:
-//! # zero_counts = [0, 0]        # q = sign * 2 pi (counts - zero_counts) / cpr + home_rad
-//! # home_rad = [0.0, 1.5708]
-//! # With neither, angles are relative to where the (incremental) encoders were powered on.
-//!
-//! [hal]
-//! backend = "sim"               # sim | jr3-q8
-//! jr3_pci = "0000:03:00.0"      # jr3-q8 only (absent: the first JR3 found); the ids
-//! q8_pci = "0000:04:00.0"       # in sysfs are checked against the card's before mapping
-//! lock_dir = "/run/lock"        # one kraken-ctl per card: kraken-ctl.pci-<address>.lock
-//!                               # (kraken-ctl.sim-<telemetry.instance>.lock simulated),
-//!                               # flock'ed, holding the pid; default $KRAKEN_LOCK_DIR,
-//!                               # else /run/lock
-//! # sign_check = true           # before the loop, a small open-loop test move of each
-//!                               # joint must be seen by its encoder in the commanded
-//!                               # direction, else the drives go off with the joint named;
-//!                               # default on for jr3-q8, off for sim
-//!
-//! [sim]
-//! seed = 1
-//! noise = true
-//! friction = true
-//! # The simulated hardware as it really is, for [sensor] and [encoders] to be calibrated
-//! # against (defaults: a sensor at the base origin, aligned; absolute encoders, sign +1):
-//! sensor_xyz = [0.0, 0.0, 0.0]  # the simulated JR3's true mounting, as mounting_xyz/rpy
-//! sensor_rpy = [0.0, 0.0, 0.0]
-//! encoder_sign = 1.0            # the simulated encoders' true sign (one or one per joint)
-//! encoder_offset_rad = 0.0      # the true angle at zero counts (one or one per joint)
-//! # The thesis' spring-like obstacle (Fig. 4.19-4.22), up to 4: a plane through point_m
-//! # (base frame, m) with its normal into free space; a point of the arm that enters it is
-//! # pushed back by stiffness x depth (N/m) plus damping x speed into it (N·s/m, never
-//! # pulling). The point: link (0-based; default the last) at link_point_m (that link's
-//! # frame; default the tool's origin on the last link, else the link's origin).
-//! # [[sim.obstacles]]
-//! # point_m = [0.0, 0.55, 0.0]
-//! # normal = [0.0, -1.0, 0.0]
-//! # stiffness_n_m = 6.0
-//! # damping_n_s_m = 0.5
-//!
-//! [gripper]                     # a gripper axis outside the arm chain (host-cli gripper)
-//! kind = "none"                 # none | sim (the simulated ROV gripper: 100 mm, 100 N)
-//! open_m = 0.08                 # the fingers' opening at the start (m)
-//! object_width_m = 0.04         # sim: an object between the fingers from the start
-//! object_stiffness_n_m = 20000.0 # sim: its stiffness when squeezed
-//!
-//! [log]
-//! path = "run.mcap"             # default kraken-YYYYmmdd-HHMMSS.mcap (start, UTC); an
-//!                               # existing file is never overwritten: the run is refused
-//!
-//! [loop]
-//! rate_hz = 500.0
-//! realtime = true               # try SCHED_FIFO + mlockall, warn and go on if refused
-//! cpu = 1                       # optional pinning; the log writer and relay threads then
-//!                               # run on the other CPUs
-//! cpu_dma_latency = true        # hold /dev/cpu_dma_latency at 0 while real time (no deep
-//!                               # idle states; as cyclictest does)
-//! wake = "sleep"                # sleep | hybrid: sleep until spin_us before each deadline,
-//! spin_us = 450.0               # then spin on the clock (on time, spin_us of CPU per period;
-//!                               # docs/realtime.md); kraken-ctl without --config: hybrid
-//! ```
+#![doc = concat!("```toml\n", include_str!("../../../examples/full.toml"), "```")]
 
 use anyhow::{Context, Result, bail};
 use kraken_control::{CartesianAxes, InteractionPoint, Mode};
@@ -2156,5 +1989,55 @@ mod tests {
         assert!(
             err("[scenario]\nkind = \"poses\"\nposes = [[0.0]]\nhold_s = 0.1").contains("scenario.hold_s")
         );
+    }
+
+    /// The fields serde expects where `unknown_key` is refused: its own list, from the
+    /// error message of `deny_unknown_fields` ("expected one of `a`, `b`").
+    fn fields_expected(toml_text: &str) -> Vec<String> {
+        let e = toml::from_str::<Config>(toml_text).unwrap_err().to_string();
+        let list = e.split("expected").nth(1).unwrap_or_else(|| panic!("no field list in: {e}"));
+        list.split('`').skip(1).step_by(2).map(str::to_owned).collect()
+    }
+
+    #[test]
+    fn the_full_example_names_every_key() {
+        let text = include_str!("../../../examples/full.toml");
+        let cfg = Config::parse(text).unwrap();
+        assert_eq!(cfg, Config::parse(text).unwrap());
+        let table: toml::Table = toml::from_str(text).unwrap();
+        // Each key given, or shown commented out (`# key = ...`), in its section.
+        let named = |section: &str, key: &str| {
+            let mut inside = false;
+            text.lines().any(|line| {
+                let l = line.trim_start_matches('#').trim();
+                if l.starts_with('[') {
+                    let name = l.trim_matches(|c| c == '[' || c == ']').split(']').next().unwrap_or("");
+                    // A table or array of tables under the section names its key.
+                    if name == format!("{section}.{key}") {
+                        return true;
+                    }
+                    inside = name == section || name.starts_with(&format!("{section}."));
+                }
+                inside && (l.starts_with(&format!("{key} =")) || l.starts_with(&format!("{key}=")))
+            })
+        };
+        let sections = fields_expected("unknown_key = 1");
+        assert!(sections.len() >= 10, "{sections:?}");
+        let mut missing = Vec::new();
+        for section in &sections {
+            if !table.contains_key(section) {
+                missing.push(format!("[{section}]"));
+                continue;
+            }
+            if !table[section].is_table() {
+                continue;
+            }
+            for key in fields_expected(&format!("[{section}]\nunknown_key = 1")) {
+                if !named(section, &key) {
+                    missing.push(format!("{section}.{key}"));
+                }
+            }
+        }
+        assert!(missing.is_empty(), "examples/full.toml lacks {missing:?}");
     }
 }
