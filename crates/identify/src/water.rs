@@ -24,10 +24,10 @@ use std::path::PathBuf;
 
 use faer::Mat;
 use faer::linalg::solvers::SolveLstsq;
-use kraken_dynamics::{BaseMotion, HostChain, JointVector, LinkHydro, MAX_DOF, Vec3};
+use kraken_dynamics::{BaseMotion, HostChain, JointVector, LinkHydro, MAX_DOF, Vec3, Water};
 
 use crate::IdentifyError;
-use crate::accumulate::Accumulator;
+use crate::accumulate::{Accumulator, Reduced};
 use crate::signal::{BlockFilter, ZeroPhaseLowPass};
 use crate::source::{BASE_MOTION_LEN, SampleSink, Topics, read_samples};
 
@@ -266,11 +266,46 @@ pub fn identify_water(
     logs: &[PathBuf],
     options: &WaterOptions,
 ) -> Result<WaterFit, IdentifyError> {
+    let water = check_settings(chain, logs, options)?;
+    let n = chain.dof();
+    let p = 6 + BUOYANCY_PER_LINK * n;
+    let (reduced, samples, read, moving) = accumulate(chain, logs, options)?;
+    let (r, z, _) = reduced.combine(&[1.0; 6]);
+    let prior = model_values(chain, p);
+    let (identified, rank) = identifiable(&r, p, options.rank_tolerance);
+    let (value, a, cols) = solve(&r, &z, &identified, &prior);
+    let (residual_rms, sigma2, inv, condition) = statistics(&reduced, &value, samples, &a);
+    if condition > options.max_condition {
+        return Err(IdentifyError::NotExciting {
+            rank,
+            expected: BUOYANCY_PER_LINK * n,
+            condition,
+            poorly_excited: "the buoyancy columns the data see".into(),
+        });
+    }
+    let estimates = estimates(&r, p, &identified, &value, &prior, &cols, sigma2, inv.as_ref());
+    Ok(WaterFit {
+        estimates,
+        rank,
+        condition,
+        samples,
+        residual_rms,
+        density: water.density,
+        samples_read: read,
+        base_motion_samples: moving,
+    })
+}
+
+/// The model's water, once the settings and inputs are checked.
+fn check_settings(
+    chain: &HostChain,
+    logs: &[PathBuf],
+    options: &WaterOptions,
+) -> Result<Water, IdentifyError> {
     let Some(water) = chain.water().copied() else {
         return Err(IdentifyError::Setting("the model is not in water: give the water's density".into()));
     };
-    let n = chain.dof();
-    if n == 0 || logs.is_empty() {
+    if chain.dof() == 0 || logs.is_empty() {
         return Err(IdentifyError::Setting("a model with joints and at least one log are needed".into()));
     }
     let settings_ok = options.cutoff_hz.is_finite()
@@ -287,6 +322,17 @@ pub fn identify_water(
                 .into(),
         ));
     }
+    Ok(water)
+}
+
+/// Every log's samples folded into the least squares: the reduced system, the samples
+/// used, those read and those with the log's base motion.
+fn accumulate(
+    chain: &HostChain,
+    logs: &[PathBuf],
+    options: &WaterOptions,
+) -> Result<(Reduced, u64, u64, u64), IdentifyError> {
+    let n = chain.dof();
     // The model without buoyancy: what the fit's columns add back.
     let mut known = chain.clone();
     for i in 0..n {
@@ -318,17 +364,23 @@ pub fn identify_water(
     if samples < 10 * p as u64 {
         return Err(IdentifyError::TooShort { samples: samples as usize, unknowns: p, needed: 10 * p });
     }
-    let reduced = sink.acc.finish();
-    let (r, z, _) = reduced.combine(&[1.0; 6]);
-    // The model's values: no offset, each link's buoyancy.
+    Ok((sink.acc.finish(), samples, sink.read, sink.moving))
+}
+
+/// The model's values of the unknowns: no offset, each link's buoyancy.
+fn model_values(chain: &HostChain, p: usize) -> Vec<f64> {
     let psi = chain.hydro_parameters::<H>();
-    let prior: Vec<f64> = (0..p)
+    (0..p)
         .map(|k| {
             let (link, j) =
                 (k.saturating_sub(6) / BUOYANCY_PER_LINK, k.saturating_sub(6) % BUOYANCY_PER_LINK);
             if k < 6 { 0.0 } else { psi[kraken_dynamics::HYDRO_PARAMS_PER_LINK * link + j] }
         })
-        .collect();
+        .collect()
+}
+
+/// Which columns the data identify (the offset's always) and the buoyancy block's rank.
+fn identifiable(r: &Mat<f64>, p: usize, rank_tolerance: f64) -> (Vec<bool>, usize) {
     // Which buoyancy columns the data see beyond the offset: a pivoted QR of the block
     // (unit-norm columns).
     let block = Mat::<f64>::from_fn(p - 6, p - 6, |i, j| r[(6 + i, 6 + j)]);
@@ -356,51 +408,76 @@ pub fn identify_water(
     identified.resize(p, false);
     let mut rank = 0;
     for k in 0..(p - 6) {
-        if rr[(k, k)].abs() > options.rank_tolerance * top {
+        if rr[(k, k)].abs() > rank_tolerance * top {
             identified[6 + perm[k]] = true;
             rank += 1;
         }
     }
-    // Least squares on the identified columns, the others at the model's values.
+    (identified, rank)
+}
+
+/// Least squares on the identified columns, the others at the model's values: every
+/// unknown's value, the identified columns of `R` and their indices.
+fn solve(r: &Mat<f64>, z: &[f64], identified: &[bool], prior: &[f64]) -> (Vec<f64>, Mat<f64>, Vec<usize>) {
+    let p = prior.len();
     let cols: Vec<usize> = (0..p).filter(|&k| identified[k]).collect();
     let fixed: Vec<usize> = (0..p).filter(|&k| !identified[k]).collect();
     let a = Mat::<f64>::from_fn(p, cols.len(), |i, j| r[(i, cols[j])]);
     let rhs =
         Mat::<f64>::from_fn(p, 1, |i, _| z[i] - fixed.iter().map(|&k| r[(i, k)] * prior[k]).sum::<f64>());
     let x = a.qr().solve_lstsq(rhs);
-    let mut value = prior.clone();
+    let mut value = prior.to_vec();
     for (j, &k) in cols.iter().enumerate() {
         value[k] = x[(j, 0)];
     }
+    (value, a, cols)
+}
+
+/// The residual's RMS per channel, its variance, the inverse normal matrix of the
+/// identified columns and their condition number (unit-norm columns).
+fn statistics(
+    reduced: &Reduced,
+    value: &[f64],
+    samples: u64,
+    a: &Mat<f64>,
+) -> ([f64; 6], f64, Option<Vec<Vec<f64>>>, f64) {
+    let p = a.nrows();
     // Residuals, noise and standard deviations.
     let mut residual_rms = [0.0; 6];
     let mut sse = 0.0;
     for (c, out) in residual_rms.iter_mut().enumerate() {
-        let s = reduced.channel_residual(c, &value);
+        let s = reduced.channel_residual(c, value);
         sse += s;
         *out = (s / samples as f64).sqrt();
     }
-    let dof_left = (6 * samples) as f64 - cols.len() as f64;
+    let dof_left = (6 * samples) as f64 - a.ncols() as f64;
     let sigma2 = sse / dof_left.max(1.0);
-    let k = cols.len();
+    let k = a.ncols();
     let ata: Vec<Vec<f64>> =
         (0..k).map(|i| (0..k).map(|j| (0..p).map(|l| a[(l, i)] * a[(l, j)]).sum()).collect()).collect();
     let inv = invert(ata);
     // Condition number of the identified columns at unit norm.
     let cn: Vec<f64> =
-        (0..cols.len()).map(|j| (0..p).map(|i| a[(i, j)].powi(2)).sum::<f64>().sqrt()).collect();
-    let unit = Mat::<f64>::from_fn(p, cols.len(), |i, j| if cn[j] > 0.0 { a[(i, j)] / cn[j] } else { 0.0 });
+        (0..a.ncols()).map(|j| (0..p).map(|i| a[(i, j)].powi(2)).sum::<f64>().sqrt()).collect();
+    let unit = Mat::<f64>::from_fn(p, a.ncols(), |i, j| if cn[j] > 0.0 { a[(i, j)] / cn[j] } else { 0.0 });
     let sv = unit.singular_values().unwrap_or_default();
     let (hi, lo) = sv.iter().fold((0.0_f64, f64::INFINITY), |(h, l), &v| (h.max(v), l.min(v)));
     let condition = if lo > 0.0 { hi / lo } else { f64::INFINITY };
-    if condition > options.max_condition {
-        return Err(IdentifyError::NotExciting {
-            rank,
-            expected: BUOYANCY_PER_LINK * n,
-            condition,
-            poorly_excited: "the buoyancy columns the data see".into(),
-        });
-    }
+    (residual_rms, sigma2, inv, condition)
+}
+
+/// Each unknown's estimate: buoyancy per link, then the offset.
+#[allow(clippy::too_many_arguments)]
+fn estimates(
+    r: &Mat<f64>,
+    p: usize,
+    identified: &[bool],
+    value: &[f64],
+    prior: &[f64],
+    cols: &[usize],
+    sigma2: f64,
+    inv: Option<&Vec<Vec<f64>>>,
+) -> Vec<Estimate> {
     let axis = ["x", "y", "z"];
     let name = |k: usize| {
         if k < 6 {
@@ -435,26 +512,13 @@ pub fn identify_water(
         }
         Some((text, v))
     };
-    let estimates = (6..p)
+    (6..p)
         .chain(0..6)
         .map(|k| {
-            let std = cols
-                .iter()
-                .position(|&c| c == k)
-                .and_then(|j| inv.as_ref().map(|m| (sigma2 * m[j][j]).sqrt()));
+            let std = cols.iter().position(|&c| c == k).and_then(|j| inv.map(|m| (sigma2 * m[j][j]).sqrt()));
             Estimate { name: name(k), value: value[k], std, prior: prior[k], combination: combination(k) }
         })
-        .collect();
-    Ok(WaterFit {
-        estimates,
-        rank,
-        condition,
-        samples,
-        residual_rms,
-        density: water.density,
-        samples_read: sink.read,
-        base_motion_samples: sink.moving,
-    })
+        .collect()
 }
 
 /// The inverse of a small symmetric positive definite matrix (Gauss-Jordan with partial
