@@ -11,8 +11,11 @@
 //! bridge: a late ROS 2 subscriber has them within a second; one asking for
 //! transient-local durability does not match).
 
-use crate::common::{Context, Telemetry};
-use crate::remote::{Access, command_key, serve_commands, zenoh_config};
+use crate::common::Context;
+use crate::link::Telemetry;
+use crate::tether::command::{command_key, serve_commands};
+use crate::tether::session::{Access, zenoh_config};
+use crate::tether::unix_time_ns;
 use anyhow::{Result, anyhow, bail};
 use kraken_telemetry::log::{ROBOT_TOPICS, RobotDescription, SAMPLE_TOPICS, TfClock, encode_sample};
 use kraken_telemetry::ros2;
@@ -119,7 +122,7 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
         }
     }
     let mut sub = Telemetry::open(ctx, 512)?;
-    let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
+    let Some(first) = crate::link::first_sample(ctx, &mut sub, Some(&stop))? else {
         bail!("interrupted before kraken-ctl '{}' published anything; nothing bridged", ctx.instance);
     };
     args.robot.check(robot.as_ref(), first.joints(), &format!("kraken-ctl '{}'", ctx.instance))?;
@@ -273,13 +276,6 @@ fn declare_topic(
 /// Announce `key` on the ROS 2 graph while the token lives.
 fn declare_token(session: &zenoh::Session, key: String) -> Result<zenoh::liveliness::LivelinessToken> {
     session.liveliness().declare_token(&key).wait().map_err(|e| anyhow!("cannot declare {key}: {e}"))
-}
-
-/// Now on the system clock, ns since the UNIX epoch (what rmw_zenoh stamps a sample with).
-pub(crate) fn unix_time_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
 }
 
 #[cfg(test)]

@@ -1,16 +1,13 @@
-//! What the subcommands share: the instance and timeout, sending one command, mode names,
+//! What the subcommands share: the instance and timeout, the client's name, mode names,
 //! the arm's model (`--model`, `--tip-link`).
 
 use anyhow::Context as _;
-use kraken_telemetry::TelemetrySample;
 use kraken_telemetry::ipc::{
-    MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION, OperatorCommand,
+    MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION,
 };
-use kraken_telemetry::ipc::{TelemetrySubscriber, telemetry_service_name};
 use std::path::Path;
-use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::{Result, bail};
@@ -38,106 +35,6 @@ pub(crate) struct Context {
     pub(crate) domain: u32,
 }
 
-/// kraken-ctl's telemetry: its shared memory on this host, or a bridge's topics over Zenoh.
-pub(crate) enum Telemetry {
-    /// On the same host.
-    Local(TelemetrySubscriber),
-    /// Across the tether (`--remote`).
-    Remote(Box<crate::remote::RemoteTelemetry>),
-}
-
-impl Telemetry {
-    /// Subscribe as `ctx` says: `--remote`'s bridge, else kraken-ctl's shared memory with a
-    /// queue of `buffer` samples.
-    ///
-    /// # Errors
-    /// kraken-ctl's service, or the bridge, cannot be reached.
-    pub(crate) fn open(ctx: &Context, buffer: usize) -> Result<Self> {
-        Ok(match &ctx.remote {
-            Some(endpoint) => Self::Remote(Box::new(crate::remote::RemoteTelemetry::connect(
-                endpoint,
-                ctx.credentials.as_deref(),
-                ctx.domain,
-            )?)),
-            None => Self::Local(
-                TelemetrySubscriber::with_buffer(&ctx.instance, buffer)
-                    .context("cannot subscribe to kraken-ctl")?,
-            ),
-        })
-    }
-
-    /// The newest sample, dropping older ones.
-    ///
-    /// # Errors
-    /// A broken subscriber.
-    pub(crate) fn latest(&mut self) -> Result<Option<TelemetrySample>> {
-        match self {
-            Self::Local(s) => Ok(s.latest()?),
-            Self::Remote(r) => Ok(r.latest()),
-        }
-    }
-
-    /// Hand every sample that has arrived to `f`, oldest first; how many.
-    ///
-    /// # Errors
-    /// A broken subscriber.
-    pub(crate) fn receive_all(&mut self, f: impl FnMut(&TelemetrySample)) -> Result<usize> {
-        match self {
-            Self::Local(s) => Ok(s.receive_all(f)?),
-            Self::Remote(r) => Ok(r.receive_all(f)),
-        }
-    }
-
-    /// Samples received so far.
-    pub(crate) fn received(&self) -> u64 {
-        match self {
-            Self::Local(s) => s.received(),
-            Self::Remote(r) => r.received,
-        }
-    }
-
-    /// Cycles missing between the samples received.
-    pub(crate) fn lost(&self) -> u64 {
-        match self {
-            Self::Local(s) => s.lost(),
-            Self::Remote(r) => r.lost,
-        }
-    }
-
-    /// Joint names the stream carries (over Zenoh, the joint states' names), if any.
-    pub(crate) fn joint_names(&self) -> &[String] {
-        match self {
-            Self::Local(_) => &[],
-            Self::Remote(r) => &r.joint_names,
-        }
-    }
-
-    /// What was lost on the way that the cycle numbers do not show (over Zenoh: cycles
-    /// given up incomplete, messages that did not decode).
-    pub(crate) fn losses(&self) -> Option<(u64, u64)> {
-        match self {
-            Self::Local(_) => None,
-            Self::Remote(r) => Some((r.incomplete, r.undecodable)),
-        }
-    }
-
-    /// Over Zenoh, per topic, what its messages show of the link (count, loss, latency).
-    pub(crate) fn link_report(&self) -> Vec<String> {
-        match self {
-            Self::Local(_) => Vec::new(),
-            Self::Remote(r) => r.link_report(),
-        }
-    }
-
-    /// Where it comes from, for messages.
-    pub(crate) fn source(&self, ctx: &Context) -> String {
-        match (self, &ctx.remote) {
-            (Self::Remote(_), Some(endpoint)) => format!("kraken-ctl '{}' via {endpoint}", ctx.instance),
-            _ => format!("kraken-ctl '{}'", ctx.instance),
-        }
-    }
-}
-
 /// A positive number of seconds.
 pub(crate) fn parse_seconds(s: &str) -> Result<Duration, String> {
     let secs: f64 = s.parse().map_err(|_| format!("{s:?} is not a number of seconds"))?;
@@ -146,14 +43,6 @@ pub(crate) fn parse_seconds(s: &str) -> Result<Duration, String> {
     } else {
         Err(format!("{s} s is outside 0..3600 s"))
     }
-}
-
-/// Send `cmd`, print `accepted` or `refused: <reason>`, exit 0 or 1.
-pub(crate) fn send(ctx: &Context, cmd: &OperatorCommand) -> anyhow::Result<ExitCode> {
-    // On this host a stop goes on its own path, which a flood of other commands cannot fill.
-    let reply = crate::remote::Commander::for_command(ctx, cmd)?.send(cmd, ctx.timeout)?;
-    outln!("{reply}")?;
-    Ok(if reply.is_accepted() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
 
 /// Who sends: `host-cli@<hostname>:<pid>`, as kraken-ctl reports it.
@@ -383,43 +272,6 @@ pub(crate) fn stop_on_signals() -> Result<Arc<AtomicBool>> {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handlers")?;
     }
     Ok(stop)
-}
-
-/// kraken-ctl's first telemetry sample on `sub`, waited for up to `ctx.timeout` (polling
-/// every millisecond); `None` when `stop` is raised first (Ctrl-C while waiting).
-///
-/// # Errors
-/// No sample within the timeout, naming the service and the instance; a broken subscriber.
-pub(crate) fn first_sample(
-    ctx: &Context,
-    sub: &mut Telemetry,
-    stop: Option<&AtomicBool>,
-) -> Result<Option<TelemetrySample>> {
-    let waited = std::time::Instant::now();
-    loop {
-        if let Some(s) = sub.latest()? {
-            return Ok(Some(s));
-        }
-        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-            return Ok(None);
-        }
-        if waited.elapsed() >= ctx.timeout {
-            if let Some(endpoint) = &ctx.remote {
-                bail!(
-                    "no telemetry from the bridge at {endpoint} within {:.1} s: is `host-cli bridge` running there beside kraken-ctl, on --domain {}?",
-                    ctx.timeout.as_secs_f64(),
-                    ctx.domain
-                );
-            }
-            bail!(
-                "no telemetry on '{}' within {:.1} s: is kraken-ctl running with --instance {}?",
-                telemetry_service_name(&ctx.instance),
-                ctx.timeout.as_secs_f64(),
-                ctx.instance
-            );
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
 }
 
 /// What a live subscriber's log or bridge names besides the samples: the joints (`joints`

@@ -100,8 +100,8 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     let stop = crate::common::stop_on_signals()?;
     // A model that does not load is refused before anything waits for telemetry.
     let robot = args.robot.description()?;
-    let mut sub = crate::common::Telemetry::open(ctx, kraken_telemetry::ipc::SUBSCRIBER_BUFFER)?;
-    let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
+    let mut sub = crate::link::Telemetry::open(ctx, kraken_telemetry::ipc::SUBSCRIBER_BUFFER)?;
+    let Some(first) = crate::link::first_sample(ctx, &mut sub, Some(&stop))? else {
         return Ok(ExitCode::SUCCESS);
     };
     if !args.joints.is_empty() && args.joints.len() != first.joints() {

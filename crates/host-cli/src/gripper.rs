@@ -1,6 +1,7 @@
 //! `host-cli gripper open 0.08 | grip 30 | release`: the gripper axis outside the arm chain.
 
-use crate::common::{Context, send};
+use crate::common::Context;
+use crate::link::send;
 use kraken_telemetry::ipc::{GRIPPER_GRIP, GRIPPER_OPEN, GRIPPER_RELEASE, OperatorCommand};
 use std::process::ExitCode;
 

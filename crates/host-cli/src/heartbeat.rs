@@ -38,7 +38,7 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
     let beat = OperatorCommand::heartbeat();
     // Over the tether with --remote: link loss is then a lost heartbeat, and the controller's
     // configured stop follows.
-    let mut client = crate::remote::Commander::for_command(ctx, &beat)?;
+    let mut client = crate::link::Commander::for_command(ctx, &beat)?;
     let (mut sent, mut linked) = (0u64, None);
     let start = Instant::now();
     while !stop.load(Ordering::Relaxed) && args.count.is_none_or(|n| sent < n) {

@@ -24,15 +24,16 @@ mod foxglove;
 mod gripper;
 mod heartbeat;
 mod identify;
+mod link;
 mod monitor;
 mod plot;
 mod record;
-mod remote;
 mod report;
 mod set;
 mod start;
 mod stop;
 mod tare;
+mod tether;
 
 use clap::{Parser, Subcommand};
 use common::Context;

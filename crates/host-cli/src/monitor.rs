@@ -42,8 +42,8 @@ pub(crate) struct Stats {
 /// Watch the telemetry until interrupted (or once).
 pub(crate) fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
     let period = Duration::from_secs_f64(1.0 / args.rate);
-    let mut sub = crate::common::Telemetry::open(ctx, kraken_telemetry::ipc::SUBSCRIBER_BUFFER)?;
-    let Some(mut latest) = crate::common::first_sample(ctx, &mut sub, None)? else {
+    let mut sub = crate::link::Telemetry::open(ctx, kraken_telemetry::ipc::SUBSCRIBER_BUFFER)?;
+    let Some(mut latest) = crate::link::first_sample(ctx, &mut sub, None)? else {
         return Ok(ExitCode::SUCCESS);
     };
     let mut window = Instant::now();

@@ -1,7 +1,8 @@
 //! `host-cli record OUT.mcap`: a separate process recording the live telemetry of a running
 //! kraken-ctl into the same MCAP format kraken-ctl writes itself.
 
-use crate::common::{Context, Telemetry};
+use crate::common::Context;
+use crate::link::Telemetry;
 use anyhow::{Context as _, Result, bail};
 use kraken_telemetry::log::LogWriter;
 use std::path::PathBuf;
@@ -31,7 +32,7 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     let robot = args.robot.description()?;
     // A deep queue: the recorder drains it every few milliseconds and must lose nothing.
     let mut sub = Telemetry::open(ctx, 512)?;
-    let Some(first) = crate::common::first_sample(ctx, &mut sub, Some(&stop))? else {
+    let Some(first) = crate::link::first_sample(ctx, &mut sub, Some(&stop))? else {
         bail!("interrupted before {} published anything; nothing recorded", sub.source(ctx));
     };
     args.robot.check(robot.as_ref(), first.joints(), &sub.source(ctx))?;

@@ -1,7 +1,8 @@
 //! `host-cli set stiffness 3 [--axis rz] | mass 0.5 | damping 0.9 | mode admittance |
 //! point q1 q2 ... | interaction contact | payload 0.3 [--com x y z] [--radius r]`.
 
-use crate::common::{Context, ModeArg, send};
+use crate::common::{Context, ModeArg};
+use crate::link::send;
 use kraken_telemetry::ipc::{AxisSelection, InteractionPoint, OperatorCommand};
 use std::process::ExitCode;
 

@@ -1,6 +1,7 @@
 //! `host-cli start MODE`: start a mode from ready.
 
-use crate::common::{Context, ModeArg, send};
+use crate::common::{Context, ModeArg};
+use crate::link::send;
 use kraken_telemetry::ipc::OperatorCommand;
 use std::process::ExitCode;
 

@@ -1,6 +1,7 @@
 //! `host-cli tare`: re-tare the force sensor.
 
-use crate::common::{Context, send};
+use crate::common::Context;
+use crate::link::send;
 use kraken_telemetry::ipc::OperatorCommand;
 use std::process::ExitCode;
 
