@@ -6,6 +6,10 @@
 //! Sequences are a `u32` element count, then the elements; fixed arrays are the elements
 //! alone. An empty sequence has no padding after its count (Fast-CDR and the Python
 //! readers align per element).
+//!
+//! The `std_msgs/msg/Header` (a `builtin_interfaces/Time` stamp, then the frame id) that
+//! every stamped message starts with is written and read here too ([`write_header`],
+//! [`read_header`], [`read_stamp`]).
 
 /// Encapsulation header of little-endian plain CDR (`CDR_LE`).
 pub(crate) const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
@@ -292,6 +296,41 @@ impl<'a> CdrReader<'a> {
     }
 }
 
+/// Nanoseconds per second.
+const NS: u64 = 1_000_000_000;
+
+/// `builtin_interfaces/Time` of a time in ns (seconds saturate at `i32::MAX`, year 2038 of
+/// a controller that never restarts).
+fn split_ns(t: u64) -> (i32, u32) {
+    (i32::try_from(t / NS).unwrap_or(i32::MAX), (t % NS) as u32)
+}
+
+/// Time in ns of a `builtin_interfaces/Time`; times before zero read as zero.
+fn join_ns(sec: i32, nanosec: u32) -> u64 {
+    u64::try_from(sec).map_or(0, |s| s * NS + u64::from(nanosec))
+}
+
+/// A `std_msgs/msg/Header`: the stamp (`builtin_interfaces/Time`), then the frame id.
+pub(crate) fn write_header(w: &mut CdrWriter<'_>, stamp_ns: u64, frame_id: &str) {
+    let (sec, nanosec) = split_ns(stamp_ns);
+    w.i32(sec);
+    w.u32(nanosec);
+    w.string(frame_id);
+}
+
+/// [`write_header`] read back: the stamp (ns) and the frame id.
+pub(crate) fn read_header(r: &mut CdrReader<'_>) -> Result<(u64, String), CdrError> {
+    let stamp = read_stamp(r)?;
+    Ok((stamp, r.string("header.frame_id")?))
+}
+
+/// A header's `builtin_interfaces/Time` stamp, in ns.
+pub(crate) fn read_stamp(r: &mut CdrReader<'_>) -> Result<u64, CdrError> {
+    let sec = r.i32("header.stamp.sec")?;
+    let nanosec = r.u32("header.stamp.nanosec")?;
+    Ok(join_ns(sec, nanosec))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -358,5 +397,13 @@ mod tests {
         let mut buf = Vec::new();
         CdrWriter::new(&mut buf).string(&"x".repeat(MAX_STRING_BYTES - 1));
         assert_eq!(CdrReader::new(&buf).unwrap().string("s").unwrap().len(), MAX_STRING_BYTES - 1);
+    }
+
+    #[test]
+    fn stamps_split_into_sec_and_nanosec() {
+        assert_eq!(split_ns(1_500_000_007), (1, 500_000_007));
+        assert_eq!(join_ns(1, 500_000_007), 1_500_000_007);
+        assert_eq!(join_ns(-1, 5), 0);
+        assert_eq!(split_ns(u64::MAX).0, i32::MAX);
     }
 }

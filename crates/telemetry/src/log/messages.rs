@@ -1,39 +1,8 @@
 //! The decoded messages of a log and their CDR encoding.
 
-use super::cdr::{CdrError, CdrReader, CdrWriter};
+use super::cdr::{CdrError, CdrReader, CdrWriter, read_header, read_stamp, write_header};
+use super::marker::encode_contact_marker;
 use crate::CycleTiming;
-
-/// Nanoseconds per second.
-const NS: u64 = 1_000_000_000;
-
-/// `builtin_interfaces/Time` of a time in ns (seconds saturate at `i32::MAX`, year 2038 of
-/// a controller that never restarts).
-fn split_ns(t: u64) -> (i32, u32) {
-    (i32::try_from(t / NS).unwrap_or(i32::MAX), (t % NS) as u32)
-}
-
-/// Time in ns of a `builtin_interfaces/Time`; times before zero read as zero.
-fn join_ns(sec: i32, nanosec: u32) -> u64 {
-    u64::try_from(sec).map_or(0, |s| s * NS + u64::from(nanosec))
-}
-
-pub(crate) fn write_header(w: &mut CdrWriter<'_>, stamp_ns: u64, frame_id: &str) {
-    let (sec, nanosec) = split_ns(stamp_ns);
-    w.i32(sec);
-    w.u32(nanosec);
-    w.string(frame_id);
-}
-
-fn read_header(r: &mut CdrReader<'_>) -> Result<(u64, String), CdrError> {
-    let stamp = read_stamp(r)?;
-    Ok((stamp, r.string("header.frame_id")?))
-}
-
-fn read_stamp(r: &mut CdrReader<'_>) -> Result<u64, CdrError> {
-    let sec = r.i32("header.stamp.sec")?;
-    let nanosec = r.u32("header.stamp.nanosec")?;
-    Ok(join_ns(sec, nanosec))
-}
 
 /// The names a sample's messages carry besides its values.
 pub(crate) struct Frames<'a> {
@@ -557,93 +526,9 @@ pub(crate) fn decode_cycle(data: &[u8]) -> Result<CycleMsg, CdrError> {
     Ok(msg)
 }
 
-/// Length of the `/kraken/contact` arrow per newton of contact force (m/N): 1 cm per N.
-pub const CONTACT_ARROW_M_PER_N: f64 = 0.01;
-/// Shaft diameter of the contact arrow (m), the marker's `scale.x`.
-pub const CONTACT_ARROW_SHAFT_DIAMETER_M: f64 = 0.008;
-/// Head diameter of the contact arrow (m), the marker's `scale.y`.
-pub const CONTACT_ARROW_HEAD_DIAMETER_M: f64 = 0.016;
-/// Head length of the contact arrow (m), the marker's `scale.z`.
-pub const CONTACT_ARROW_HEAD_LENGTH_M: f64 = 0.02;
-/// Colour of the contact arrow, `[r, g, b, a]` in 0..1: red.
-pub const CONTACT_ARROW_RGBA: [f32; 4] = [1.0, 0.15, 0.1, 1.0];
-/// Namespace (`ns`) of the contact marker.
-pub const CONTACT_MARKER_NS: &str = "kraken/contact";
-/// Id of the contact marker in its namespace: one arrow, replaced each cycle.
-pub const CONTACT_MARKER_ID: i32 = 0;
-/// `visualization_msgs/msg/Marker` `type` ARROW.
-pub const MARKER_ARROW: i32 = 0;
-/// `visualization_msgs/msg/Marker` `action` ADD (also MODIFY).
-pub const MARKER_ADD: i32 = 0;
-/// `visualization_msgs/msg/Marker` `action` DELETE (the marker of the same `ns` and `id`).
-pub const MARKER_DELETE: i32 = 2;
-
-/// `contact_state` of a located contact (`kraken_control::contact::ContactState::code`).
-const CONTACT_LOCATED: u32 = kraken_control::contact::ContactState::Located.code() as u32;
-
-/// What `/kraken/contact` shows of a sample: an arrow onto the located contact point, or
-/// the removal of the last one. The log and the live relay draw the same from it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ContactMarker {
-    /// ADD an ARROW through `points = [tail, head]` (base frame, m): `head` is the contact
-    /// point, `tail = point - force * CONTACT_ARROW_M_PER_N`, so the arrow points into the
-    /// surface along the force on the arm and its length shows the force (1 cm per N).
-    Arrow {
-        /// `[tail, head]`.
-        points: [[f64; 3]; 2],
-    },
-    /// DELETE the arrow: no contact located this cycle.
-    Delete,
-}
-
-impl ContactMarker {
-    /// The marker of sample `s`: an arrow when its contact is located (`contact_state` 0)
-    /// with a finite point and force, otherwise a deletion.
-    pub fn of(s: &crate::TelemetrySample) -> Self {
-        let (p, f) = (s.contact_point, s.contact_force);
-        if s.contact_state != CONTACT_LOCATED || !p.iter().chain(&f).all(|v| v.is_finite()) {
-            return Self::Delete;
-        }
-        let tail = core::array::from_fn(|i| p[i] - f[i] * CONTACT_ARROW_M_PER_N);
-        Self::Arrow { points: [tail, p] }
-    }
-
-    /// The marker's `action`: [`MARKER_ADD`] or [`MARKER_DELETE`].
-    pub fn action(&self) -> i32 {
-        match self {
-            Self::Arrow { .. } => MARKER_ADD,
-            Self::Delete => MARKER_DELETE,
-        }
-    }
-
-    /// The marker's `points`: `[tail, head]` for an arrow, none for a deletion.
-    pub fn points(&self) -> &[[f64; 3]] {
-        match self {
-            Self::Arrow { points } => points,
-            Self::Delete => &[],
-        }
-    }
-}
-
-/// The `visualization_msgs/msg/Marker` of `s` on `/kraken/contact`, field for field in
-/// the order of the schema text (`schemas::MARKER_MSG`); allocates nothing once `buf` has
-/// grown to a message.
-pub(crate) fn encode_contact_marker(buf: &mut Vec<u8>, s: &crate::TelemetrySample, frame_id: &str) {
-    let mut w = CdrWriter::new(buf);
-    super::robot::write_marker(&mut w, s.time_ns, frame_id, &super::ViewMarker::contact(s));
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn stamps_split_into_sec_and_nanosec() {
-        assert_eq!(split_ns(1_500_000_007), (1, 500_000_007));
-        assert_eq!(join_ns(1, 500_000_007), 1_500_000_007);
-        assert_eq!(join_ns(-1, 5), 0);
-        assert_eq!(split_ns(u64::MAX).0, i32::MAX);
-    }
 
     #[test]
     fn wrench_stamped_layout() {

@@ -38,6 +38,7 @@
 //! ```
 
 mod cdr;
+mod marker;
 mod messages;
 mod reader;
 mod records;
@@ -50,11 +51,12 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 pub use cdr::{CdrError, MAX_SEQUENCE_LEN, MAX_STRING_BYTES};
-pub use messages::{
+pub use marker::{
     CONTACT_ARROW_HEAD_DIAMETER_M, CONTACT_ARROW_HEAD_LENGTH_M, CONTACT_ARROW_M_PER_N, CONTACT_ARROW_RGBA,
-    CONTACT_ARROW_SHAFT_DIAMETER_M, CONTACT_MARKER_ID, CONTACT_MARKER_NS, ContactMarker, CycleMsg,
-    JointStateMsg, MARKER_ADD, MARKER_ARROW, MARKER_DELETE, WrenchMsg, encode_sample,
+    CONTACT_ARROW_SHAFT_DIAMETER_M, CONTACT_MARKER_ID, CONTACT_MARKER_NS, ContactMarker, MARKER_ADD,
+    MARKER_ARROW, MARKER_DELETE, MarkerFrame, ViewMarker,
 };
+pub use messages::{CycleMsg, JointStateMsg, WrenchMsg, encode_sample};
 pub use reader::{
     LogContents, MAX_LOG_BYTES, MAX_LOG_MESSAGE_BYTES, MAX_LOG_MESSAGES, read_log, sample_from,
 };
@@ -63,7 +65,7 @@ pub use robot::{
     BASE_WRENCH_ARROW_M_PER_N, DEFAULT_TF_RATE_HZ, DescriptionError, EQUILIBRIUM_RADIUS_M,
     FORCE_ARROW_M_PER_N, FrameTransform, MARKER_NS_APPLIED_FORCE, MARKER_NS_BASE_WRENCH, MARKER_NS_COMMAND,
     MARKER_NS_EQUILIBRIUM, MARKER_NS_EXTERNAL_FORCE, MARKERS, MAX_DESCRIPTION_BYTES, MAX_TF_RATE_HZ,
-    MarkerFrame, RobotDescription, TRIAD_AXIS_M, TfClock, ViewMarker,
+    RobotDescription, TRIAD_AXIS_M, TfClock,
 };
 pub use schemas::{
     CYCLE_MSG, CYCLE_TYPE, GAPS_METADATA_NAME, JOINT_STATE_TYPE, MARKER_ARRAY_TYPE, MARKER_TYPE,

@@ -8,8 +8,11 @@ use kraken_dynamics::urdf::{FrameTree, UrdfError, UrdfOptions};
 use kraken_dynamics::{HostChain, JointVector, Pose, Vec3};
 use nalgebra::{Rotation3, Translation3, UnitQuaternion};
 
-use super::cdr::CdrWriter;
-use super::messages::write_header;
+use super::cdr::{CdrWriter, write_header};
+use super::marker::{
+    ARROW, CONTACT_ARROW_M_PER_N, CONTACT_ARROW_RGBA, IDENTITY, MARKER_ADD, MARKER_DELETE, MarkerFrame,
+    SPHERE, ViewMarker, write_marker,
+};
 use crate::TelemetrySample;
 
 /// Longest URDF a description holds (bytes): it is one message of the log, well inside
@@ -23,7 +26,7 @@ pub const MAX_TF_RATE_HZ: f64 = 500.0;
 
 /// Metres of arrow per newton of the external, contact and applied forces (as the contact
 /// marker: 1 cm per N).
-pub const FORCE_ARROW_M_PER_N: f64 = super::CONTACT_ARROW_M_PER_N;
+pub const FORCE_ARROW_M_PER_N: f64 = CONTACT_ARROW_M_PER_N;
 /// Metres of arrow per newton of the base sensor's force: it carries the arm's weight, so
 /// shorter (5 mm per N).
 pub const BASE_WRENCH_ARROW_M_PER_N: f64 = 0.005;
@@ -108,97 +111,6 @@ impl FrameTransform<'_> {
             child,
             translation: [t.x, t.y, t.z],
             rotation: quaternion_xyzw(&pose.rotation),
-        }
-    }
-}
-
-/// The frame a marker is drawn in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum MarkerFrame {
-    /// The base frame (the chain's root).
-    Base,
-    /// The force sensor's frame.
-    Sensor,
-}
-
-/// One marker of `/kraken/markers`, as `visualization_msgs/msg/Marker` has it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ViewMarker {
-    /// Namespace (`MARKER_NS_*`).
-    pub ns: &'static str,
-    /// Id within the namespace.
-    pub id: i32,
-    /// Marker type: 0 ARROW, 2 SPHERE.
-    pub kind: i32,
-    /// 0 ADD, 2 DELETE (nothing to draw this time: not finite, not known, not in a mode
-    /// that has it).
-    pub action: i32,
-    /// The frame of `pose` and `points`.
-    pub frame: MarkerFrame,
-    /// Position `[x, y, z]` then orientation `[x, y, z, w]`.
-    pub pose: [f64; 7],
-    /// ARROW through points: shaft diameter, head diameter, head length; ARROW by pose:
-    /// length, width, height; SPHERE: diameters.
-    pub scale: [f64; 3],
-    /// RGBA, 0..1.
-    pub color: [f32; 4],
-    /// An arrow's `[tail, head]`; empty for the others.
-    pub points: [[f64; 3]; 2],
-    /// How many of `points` are used (0 or 2).
-    pub point_count: usize,
-}
-
-/// Marker type ARROW.
-const ARROW: i32 = super::MARKER_ARROW;
-/// Marker type SPHERE.
-const SPHERE: i32 = 2;
-const IDENTITY: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
-const ARROW_SCALE: [f64; 3] = [
-    super::CONTACT_ARROW_SHAFT_DIAMETER_M,
-    super::CONTACT_ARROW_HEAD_DIAMETER_M,
-    super::CONTACT_ARROW_HEAD_LENGTH_M,
-];
-
-impl ViewMarker {
-    fn arrow(ns: &'static str, frame: MarkerFrame, color: [f32; 4], tail: Vec3, head: Vec3) -> Self {
-        let finite = tail.iter().chain(head.iter()).all(|v| v.is_finite());
-        Self {
-            ns,
-            id: 0,
-            kind: ARROW,
-            action: if finite { super::MARKER_ADD } else { super::MARKER_DELETE },
-            frame,
-            pose: IDENTITY,
-            scale: ARROW_SCALE,
-            color,
-            points: if finite { [tail.into(), head.into()] } else { [[0.0; 3]; 2] },
-            point_count: if finite { 2 } else { 0 },
-        }
-    }
-
-    /// The marker's points in use.
-    pub fn points(&self) -> &[[f64; 3]] {
-        &self.points[..self.point_count]
-    }
-
-    /// `/kraken/contact`'s marker of sample `s` ([`ContactMarker`](super::ContactMarker)):
-    /// an arrow onto the located contact point, in the base frame, or its deletion.
-    pub fn contact(s: &TelemetrySample) -> Self {
-        let marker = super::ContactMarker::of(s);
-        let mut points = [[0.0; 3]; 2];
-        let used = marker.points();
-        points[..used.len()].copy_from_slice(used);
-        Self {
-            ns: super::CONTACT_MARKER_NS,
-            id: super::CONTACT_MARKER_ID,
-            kind: ARROW,
-            action: marker.action(),
-            frame: MarkerFrame::Base,
-            pose: IDENTITY,
-            scale: ARROW_SCALE,
-            color: super::CONTACT_ARROW_RGBA,
-            points,
-            point_count: used.len(),
         }
     }
 }
@@ -393,7 +305,7 @@ impl RobotDescription {
         let external = ViewMarker::arrow(
             MARKER_NS_EXTERNAL_FORCE,
             MarkerFrame::Base,
-            super::CONTACT_ARROW_RGBA,
+            CONTACT_ARROW_RGBA,
             point - force * FORCE_ARROW_M_PER_N,
             point,
         );
@@ -410,7 +322,7 @@ impl RobotDescription {
             ns: MARKER_NS_EQUILIBRIUM,
             id: 0,
             kind: SPHERE,
-            action: if eq.iter().all(|x| x.is_finite()) { super::MARKER_ADD } else { super::MARKER_DELETE },
+            action: if eq.iter().all(|x| x.is_finite()) { MARKER_ADD } else { MARKER_DELETE },
             frame: MarkerFrame::Base,
             pose: if eq.iter().all(|x| x.is_finite()) {
                 [eq.x, eq.y, eq.z, 0.0, 0.0, 0.0, 1.0]
@@ -441,7 +353,7 @@ impl RobotDescription {
                 ns: MARKER_NS_COMMAND,
                 id: i as i32,
                 kind: ARROW,
-                action: if finite { super::MARKER_ADD } else { super::MARKER_DELETE },
+                action: if finite { MARKER_ADD } else { MARKER_DELETE },
                 frame: MarkerFrame::Base,
                 pose: if finite { [p.x, p.y, p.z, q[0], q[1], q[2], q[3]] } else { IDENTITY },
                 scale: [TRIAD_AXIS_M, 0.006, 0.006],
@@ -519,33 +431,6 @@ fn encode_markers(buf: &mut Vec<u8>, stamp_ns: u64, markers: &[ViewMarker], base
         };
         write_marker(&mut w, stamp_ns, frame, m);
     }
-}
-
-/// One `visualization_msgs/msg/Marker`, field for field in the order of the schema text
-/// (`schemas::MARKER_MSG`): alone on `/kraken/contact`, or an element of a `MarkerArray`.
-pub(crate) fn write_marker(w: &mut CdrWriter<'_>, stamp_ns: u64, frame_id: &str, m: &ViewMarker) {
-    write_header(w, stamp_ns, frame_id);
-    w.string(m.ns);
-    w.i32(m.id);
-    w.i32(m.kind);
-    w.i32(m.action);
-    w.f64_array(&m.pose);
-    w.f64_array(&m.scale);
-    for c in m.color {
-        w.f32(c);
-    }
-    // lifetime 0 (until the next marker replaces or deletes it), not frame locked.
-    w.i32(0);
-    w.u32(0);
-    w.bool(false);
-    w.len(m.point_count);
-    for p in m.points() {
-        w.f64_array(p);
-    }
-    w.len(0); // colors
-    w.string(""); // text
-    w.string(""); // mesh_resource
-    w.bool(false); // mesh_use_embedded_materials
 }
 
 #[cfg(test)]
