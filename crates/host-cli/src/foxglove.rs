@@ -111,7 +111,7 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     let names = crate::common::joint_names(&args.joints, &[], robot.as_ref());
     let runtime = server_runtime()?;
     let fox = ::foxglove::Context::new();
-    let (relay, latched) = Relay::new(&fox, names, robot)?;
+    let (relay, latched) = Channels::new(&fox, names, robot)?;
     let server = start_server(&runtime, ctx, args, &fox, latched)?;
     let mut out = std::io::stdout().lock();
     writeln!(
@@ -183,7 +183,7 @@ fn start_server(
 /// The samples the [`Decimator`] takes, relayed and counted.
 struct Forwarder {
     decimate: Decimator,
-    relay: Relay,
+    relay: Channels,
     relayed: u64,
 }
 
@@ -641,14 +641,14 @@ impl Marker<'_> {
 
 /// The six channels, the robot's with `--model`, and what the messages need besides the
 /// sample.
-struct Relay {
+struct Channels {
     joint_states: Arc<RawChannel>,
     joint_commands: Arc<RawChannel>,
     base_wrench: Arc<RawChannel>,
     external_wrench: Arc<RawChannel>,
     cycle: Arc<RawChannel>,
     contact: Arc<RawChannel>,
-    robot: Option<RobotRelay>,
+    robot: Option<RobotChannels>,
     /// Names given with `--joints` or the model's (empty: `joint1`...).
     given_names: Vec<String>,
     names: Vec<String>,
@@ -657,7 +657,7 @@ struct Relay {
 
 /// `/tf` and `/kraken/markers` of the model, on the tf clock; the latched messages' newest
 /// stamp.
-struct RobotRelay {
+struct RobotChannels {
     robot: RobotDescription,
     tf: Arc<RawChannel>,
     markers: Arc<RawChannel>,
@@ -706,7 +706,7 @@ impl ::foxglove::websocket::ServerListener for Latched {
     }
 }
 
-impl Relay {
+impl Channels {
     fn new(
         fox: &Arc<::foxglove::Context>,
         given_names: Vec<String>,
@@ -731,7 +731,7 @@ impl Relay {
                     robot: robot.clone(),
                     newest_ns: std::sync::atomic::AtomicU64::new(0),
                 });
-                Some(RobotRelay {
+                Some(RobotChannels {
                     tf: channel(TOPIC_TF, TF_MESSAGE_TYPE, tf_schema())?,
                     markers: channel(TOPIC_MARKERS, MARKER_ARRAY_TYPE, marker_array_schema())?,
                     clock: TfClock::new(robot.tf_period_ns()),

@@ -1,5 +1,8 @@
 //! `host-cli`: the operator's command line for a running kraken-ctl. It watches the live
-//! telemetry (`monitor`), records it (`record`), relays it to Foxglove (`foxglove`) and sends operator commands (`set`, `start`, `stop`, `tare`,
+//! telemetry (`monitor`), records it (`record`), relays it to Foxglove (`foxglove`),
+//! publishes it over Zenoh for a topside computer and serves the commands from there
+//! (`bridge`; the Zenoh side in `tether`, the local/remote choice of every live
+//! subcommand's `--remote` in `link`) and sends operator commands (`set`, `start`, `stop`, `tare`,
 //! `clear`, `gripper`, `heartbeat`), each answered `accepted` or `refused: <reason>`; off line it designs excitations
 //! (`excite`), identifies the model from logs (`identify`), checks it (`validate`) and
 //! calibrates the force/torque sensor's mounting from static poses (`calibrate`), and re-runs

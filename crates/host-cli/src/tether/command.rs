@@ -137,13 +137,13 @@ impl Answered {
 }
 
 /// kraken-ctl's two command paths, opened when first needed.
-struct Relay {
+struct CommandPaths {
     instance: String,
     commands: Option<CommandClient>,
     stop: Option<CommandClient>,
 }
 
-impl Relay {
+impl CommandPaths {
     /// Send `req` to kraken-ctl; every outcome is a verdict (a timeout too: the command was
     /// not executed, or its answer was lost; either way it is not sent again).
     fn forward(&mut self, req: &RemoteRequest) -> RemoteReply {
@@ -190,7 +190,7 @@ pub(crate) fn serve_commands(
     let queryable = session.declare_queryable(&key).wait().map_err(|e| anyhow!("cannot serve {key}: {e}"))?;
     let instance = instance.to_owned();
     Ok(std::thread::spawn(move || {
-        let mut relay = Relay { instance, commands: None, stop: None };
+        let mut relay = CommandPaths { instance, commands: None, stop: None };
         let mut answered = Answered::default();
         let (mut served, mut repeats) = (0u64, 0u64);
         while !stop.load(Ordering::Relaxed) {
