@@ -1,7 +1,7 @@
 //! The tether (docs/tether.md): the Zenoh session and its credentials ([`session`]), the
 //! operator commands a bridge serves and a topside client sends ([`command`]), and a
 //! bridge's telemetry received topside ([`telemetry`]). It knows nothing of the
-//! subcommands: `bridge` and [`link`](crate::link) use it.
+//! subcommands: `bridge` and `link` use it.
 
 pub(crate) mod command;
 pub(crate) mod session;
