@@ -8,6 +8,6 @@ use libfuzzer_sys::fuzz_target;
 fuzz_target!(|text: &str| {
     let Ok(cfg) = Config::parse(text) else { return };
     cfg.validate().expect("an accepted configuration validates");
-    assert!(cfg.rt.rate_hz.is_finite() && (10.0..=4000.0).contains(&cfg.rt.rate_hz));
+    assert!(cfg.run_loop.rate_hz.is_finite() && (10.0..=4000.0).contains(&cfg.run_loop.rate_hz));
     let _ = cfg.sensor.filter_stage();
 });
