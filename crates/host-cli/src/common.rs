@@ -59,9 +59,9 @@ pub(crate) enum ModeArg {
     Position,
     /// Joint-space admittance.
     JointAdmittance,
-    /// Cartesian admittance of the tool.
-    #[value(alias = "cartesian-admittance")]
-    Admittance,
+    /// Cartesian admittance of the tool (`admittance` too).
+    #[value(alias = "admittance")]
+    CartesianAdmittance,
     /// Cartesian impedance.
     #[value(alias = "cartesian-impedance")]
     Impedance,
@@ -73,7 +73,7 @@ impl ModeArg {
         match self {
             Self::Position => MODE_POSITION,
             Self::JointAdmittance => MODE_JOINT_ADMITTANCE,
-            Self::Admittance => MODE_CARTESIAN_ADMITTANCE,
+            Self::CartesianAdmittance => MODE_CARTESIAN_ADMITTANCE,
             Self::Impedance => MODE_IMPEDANCE,
         }
     }
@@ -89,11 +89,19 @@ mod tests {
         for (m, name) in [
             (ModeArg::Position, "position"),
             (ModeArg::JointAdmittance, "joint-admittance"),
-            (ModeArg::Admittance, "admittance"),
+            (ModeArg::CartesianAdmittance, "cartesian-admittance"),
             (ModeArg::Impedance, "impedance"),
         ] {
             assert_eq!(Some(m.code()), parse_mode(name));
+            // Printed as the library's name, kebab case.
+            let printed = clap::ValueEnum::to_possible_value(&m).unwrap();
+            assert_eq!(printed.get_name(), name);
         }
+        // The short spelling is still taken.
+        assert_eq!(
+            <ModeArg as clap::ValueEnum>::from_str("admittance", false),
+            Ok(ModeArg::CartesianAdmittance)
+        );
     }
 
     #[test]
