@@ -287,7 +287,25 @@ pub fn union_moments(solid: &[(Pose, Shape)], minus: &[(Pose, Shape)]) -> Result
     // Inner samples: INNER_SAMPLES at least, and 6 per thinnest dimension.
     let samples = INNER_SAMPLES.max(libm::ceil(6.0 * size[b] / thinnest) as usize).min(4096);
     let dv = size[b] / samples as f64;
-    let max_panel = size[c] / OUTER_PANELS as f64;
+    let total = across_lines(&lines, breaks, size[c] / OUTER_PANELS as f64, lo[b], dv, samples);
+    let mut moment = Vec3::zeros();
+    moment[a] = total.ray;
+    moment[b] = total.inner;
+    moment[c] = total.outer;
+    Ok(Moments { volume: total.volume, moment })
+}
+
+/// The integral across the lines: Gauss-Legendre along the outer axis on panels of at most
+/// `max_panel` between the `breaks`, each row along the inner axis from `inner_lo` by
+/// [`row_integral`] (`samples` steps of `dv`).
+fn across_lines(
+    lines: &Lines<'_>,
+    breaks: &[f64],
+    max_panel: f64,
+    inner_lo: f64,
+    dv: f64,
+    samples: usize,
+) -> Sums {
     let mut total = Sums::default();
     for w in breaks.windows(2) {
         let (u0, u1) = (w[0], w[1]);
@@ -300,7 +318,7 @@ pub fn union_moments(solid: &[(Pose, Shape)], minus: &[(Pose, Shape)]) -> Result
             let start = u0 + width * p as f64;
             for (x, weight) in GAUSS {
                 let (u, wgt) = mapped(start, start + width, x, weight);
-                let row = row_integral(&lines, u, lo[b], dv, samples);
+                let row = row_integral(lines, u, inner_lo, dv, samples);
                 total.volume += wgt * row.volume;
                 total.ray += wgt * row.ray;
                 total.inner += wgt * row.inner;
@@ -308,11 +326,7 @@ pub fn union_moments(solid: &[(Pose, Shape)], minus: &[(Pose, Shape)]) -> Result
             }
         }
     }
-    let mut moment = Vec3::zeros();
-    moment[a] = total.ray;
-    moment[b] = total.inner;
-    moment[c] = total.outer;
-    Ok(Moments { volume: total.volume, moment })
+    total
 }
 
 /// 4-point Gauss-Legendre on `[-1, 1]`: nodes and weights.

@@ -386,63 +386,10 @@ impl Barrier<'_> {
     /// Newton steps towards the centre for `kappa` from the strictly feasible `(y, t)`;
     /// true when centred (stops early, not centred, when `t` reaches 0).
     fn centre(&self, y: &mut [f64], t: &mut f64, kappa: f64) -> bool {
-        let n = y.len();
         for _ in 0..100 {
             let Some(f) = self.value(y, *t, kappa) else { return false };
-            // Gradient and Hessian in (y, t).
-            let mut g = vec![0.0; n + 1];
-            let mut h = Mat::<f64>::zeros(n + 1, n + 1);
-            for (i, v) in y.iter().enumerate() {
-                let (a, b) = (1.0 - v, 1.0 + v);
-                g[i] += 1.0 / a - 1.0 / b;
-                h[(i, i)] += 1.0 / (a * a) + 1.0 / (b * b);
-            }
-            let c = self.cap - *t;
-            g[n] += -kappa + 1.0 / c;
-            h[(n, n)] += 1.0 / (c * c);
-            for &l in self.of {
-                let link = &self.problem.links[l];
-                let a = self.problem.lmi(l, y) - Matrix4::identity() * *t;
-                let Some(w) = a.cholesky().map(|c| c.inverse()) else { return false };
-                let ww = w * w;
-                g[n] += w.trace();
-                h[(n, n)] += ww.trace();
-                let wbw: Vec<Matrix4<f64>> = link.slopes.iter().map(|(_, s)| w * s * w).collect();
-                for (p, (i, s)) in link.slopes.iter().enumerate() {
-                    g[*i] -= (w * s).trace();
-                    h[(*i, n)] -= (ww * s).trace();
-                    for (j, sj) in &link.slopes[..=p] {
-                        // tr(W B_i W B_j): both symmetric, an elementwise product's sum.
-                        let v = wbw[p].component_mul(sj).sum();
-                        h[(*i, *j)] += v;
-                    }
-                }
-            }
-            // Symmetric: fill the upper triangle and the t column's mirror.
-            for i in 0..=n {
-                for j in (i + 1)..=n {
-                    let v = if j == n { h[(i, n)] } else { h[(j, i)] };
-                    h[(i, j)] = v;
-                    h[(j, i)] = v;
-                }
-            }
-            // Newton step with Jacobi scaling.
-            let d: Vec<f64> = (0..=n).map(|i| 1.0 / h[(i, i)].max(1e-300).sqrt()).collect();
-            let scaled = Mat::<f64>::from_fn(n + 1, n + 1, |i, j| h[(i, j)] * d[i] * d[j]);
-            let rhs = Mat::<f64>::from_fn(n + 1, 1, |i, _| -g[i] * d[i]);
-            let step = match scaled.as_ref().llt(Side::Lower) {
-                Ok(llt) => llt.solve(rhs.as_ref()),
-                Err(_) => {
-                    let ridged = Mat::<f64>::from_fn(n + 1, n + 1, |i, j| {
-                        scaled[(i, j)] + if i == j { 1e-10 } else { 0.0 }
-                    });
-                    match ridged.as_ref().llt(Side::Lower) {
-                        Ok(llt) => llt.solve(rhs.as_ref()),
-                        Err(_) => return false,
-                    }
-                }
-            };
-            let dx: Vec<f64> = (0..=n).map(|i| step[(i, 0)] * d[i]).collect();
+            let Some((g, h)) = self.derivatives(y, *t, kappa) else { return false };
+            let Some(dx) = newton_step(&h, &g) else { return false };
             let decrement: f64 = -g.iter().zip(&dx).map(|(g, d)| g * d).sum::<f64>();
             if !decrement.is_finite() {
                 return false;
@@ -450,25 +397,8 @@ impl Barrier<'_> {
             if decrement / 2.0 < 1e-10 {
                 return true;
             }
-            // Backtracking (Armijo 0.25, halving), staying strictly inside.
-            let mut s = 1.0;
-            let mut trial = y.to_vec();
-            loop {
-                for i in 0..n {
-                    trial[i] = y[i] + s * dx[i];
-                }
-                let tt = *t + s * dx[n];
-                if let Some(ft) = self.value(&trial, tt, kappa)
-                    && ft <= f - 0.25 * s * decrement
-                {
-                    y.copy_from_slice(&trial);
-                    *t = tt;
-                    break;
-                }
-                s *= 0.5;
-                if s < 1e-12 {
-                    return false;
-                }
+            if !self.line_search(y, t, kappa, f, &dx, decrement) {
+                return false;
             }
             if *t >= 0.0 {
                 return false;
@@ -476,6 +406,103 @@ impl Barrier<'_> {
         }
         false
     }
+
+    /// The barrier's gradient and Hessian in `(y, t)`, `None` outside its domain.
+    fn derivatives(&self, y: &[f64], t: f64, kappa: f64) -> Option<(Vec<f64>, Mat<f64>)> {
+        let n = y.len();
+        // Gradient and Hessian in (y, t).
+        let mut g = vec![0.0; n + 1];
+        let mut h = Mat::<f64>::zeros(n + 1, n + 1);
+        for (i, v) in y.iter().enumerate() {
+            let (a, b) = (1.0 - v, 1.0 + v);
+            g[i] += 1.0 / a - 1.0 / b;
+            h[(i, i)] += 1.0 / (a * a) + 1.0 / (b * b);
+        }
+        let c = self.cap - t;
+        g[n] += -kappa + 1.0 / c;
+        h[(n, n)] += 1.0 / (c * c);
+        for &l in self.of {
+            let link = &self.problem.links[l];
+            let a = self.problem.lmi(l, y) - Matrix4::identity() * t;
+            let w = a.cholesky().map(|c| c.inverse())?;
+            let ww = w * w;
+            g[n] += w.trace();
+            h[(n, n)] += ww.trace();
+            let wbw: Vec<Matrix4<f64>> = link.slopes.iter().map(|(_, s)| w * s * w).collect();
+            for (p, (i, s)) in link.slopes.iter().enumerate() {
+                g[*i] -= (w * s).trace();
+                h[(*i, n)] -= (ww * s).trace();
+                for (j, sj) in &link.slopes[..=p] {
+                    // tr(W B_i W B_j): both symmetric, an elementwise product's sum.
+                    let v = wbw[p].component_mul(sj).sum();
+                    h[(*i, *j)] += v;
+                }
+            }
+        }
+        // Symmetric: fill the upper triangle and the t column's mirror.
+        for i in 0..=n {
+            for j in (i + 1)..=n {
+                let v = if j == n { h[(i, n)] } else { h[(j, i)] };
+                h[(i, j)] = v;
+                h[(j, i)] = v;
+            }
+        }
+        Some((g, h))
+    }
+
+    /// Backtracking from `(y, t)` along `dx` (Armijo 0.25, halving), staying strictly
+    /// inside; false when no step decreases the barrier.
+    fn line_search(
+        &self,
+        y: &mut [f64],
+        t: &mut f64,
+        kappa: f64,
+        f: f64,
+        dx: &[f64],
+        decrement: f64,
+    ) -> bool {
+        let n = y.len();
+        let mut s = 1.0;
+        let mut trial = y.to_vec();
+        loop {
+            for i in 0..n {
+                trial[i] = y[i] + s * dx[i];
+            }
+            let tt = *t + s * dx[n];
+            if let Some(ft) = self.value(&trial, tt, kappa)
+                && ft <= f - 0.25 * s * decrement
+            {
+                y.copy_from_slice(&trial);
+                *t = tt;
+                return true;
+            }
+            s *= 0.5;
+            if s < 1e-12 {
+                return false;
+            }
+        }
+    }
+}
+
+/// The Newton step `-H⁻¹ g`, solved with Jacobi scaling (a tiny ridge if `H` is singular
+/// to rounding); `None` if it cannot be.
+fn newton_step(h: &Mat<f64>, g: &[f64]) -> Option<Vec<f64>> {
+    let n = g.len() - 1;
+    let d: Vec<f64> = (0..=n).map(|i| 1.0 / h[(i, i)].max(1e-300).sqrt()).collect();
+    let scaled = Mat::<f64>::from_fn(n + 1, n + 1, |i, j| h[(i, j)] * d[i] * d[j]);
+    let rhs = Mat::<f64>::from_fn(n + 1, 1, |i, _| -g[i] * d[i]);
+    let step = match scaled.as_ref().llt(Side::Lower) {
+        Ok(llt) => llt.solve(rhs.as_ref()),
+        Err(_) => {
+            let ridged =
+                Mat::<f64>::from_fn(n + 1, n + 1, |i, j| scaled[(i, j)] + if i == j { 1e-10 } else { 0.0 });
+            match ridged.as_ref().llt(Side::Lower) {
+                Ok(llt) => llt.solve(rhs.as_ref()),
+                Err(_) => return None,
+            }
+        }
+    };
+    Some((0..=n).map(|i| step[(i, 0)] * d[i]).collect())
 }
 
 /// How much larger a base parameter's standard deviation is than the result's, which takes
@@ -541,5 +568,43 @@ mod tests {
         assert!(smallest_eigenvalue(&pseudo_inertia(&moved)) > 0.0);
         let neg: Vec<f64> = moved.iter().map(|v| -v).collect();
         assert!(smallest_eigenvalue(&pseudo_inertia(&neg)) < 0.0);
+    }
+
+    /// One link, one variable `y` in (-1, 1): `Ĵ(y) = C + y B`, its best margin by hand.
+    fn one_variable(constant: Matrix4<f64>, slope: Matrix4<f64>) -> (Vec<f64>, f64) {
+        let problem = Problem {
+            theta0: Vec::new(),
+            variables: vec![(Variable::Free(0), 1.0)],
+            bases: Vec::new(),
+            scales: Vec::new(),
+            links: vec![LinkLmi { constant, slopes: vec![(0, slope)] }],
+        };
+        problem.solve(&[0])
+    }
+
+    #[test]
+    fn the_barrier_finds_what_the_closed_form_says() {
+        let diag = |a: f64| Matrix4::from_diagonal(&nalgebra::Vector4::new(a, 1.0, 1.0, 1.0));
+        let e00 = diag(1.0) - diag(0.0);
+        // diag(-0.5 + y, 1, 1, 1): physical from y = 0.5 on.
+        let (y, margin) = one_variable(diag(-0.5), e00);
+        assert!(margin >= 0.0 && y[0] >= 0.5 - 1e-12 && y[0] < 1.0, "{y:?} {margin}");
+        // diag(-1.5 + y, 1, 1, 1): at best -0.5 (y -> 1), never physical.
+        let (_, margin) = one_variable(diag(-1.5), e00);
+        assert!(margin < -TOLERANCE && margin <= -0.5 + 1e-12, "{margin}");
+        // [[1, 3 + y], [3 + y, 1]] and 1, 1: eigenvalues 1 -+ (3 + y), at best -1 (y -> -1).
+        let mut c = Matrix4::identity();
+        c[(0, 1)] = 3.0;
+        c[(1, 0)] = 3.0;
+        let mut b = Matrix4::zeros();
+        b[(0, 1)] = 1.0;
+        b[(1, 0)] = 1.0;
+        let (_, margin) = one_variable(c, b);
+        assert!(margin < -TOLERANCE && margin <= -1.0 + 1e-12, "{margin}");
+        // ... and with 1.5 instead of 3: physical (margin up to 0.5 at y = -1).
+        c[(0, 1)] = 1.5;
+        c[(1, 0)] = 1.5;
+        let (y, margin) = one_variable(c, b);
+        assert!(margin >= 0.0 && y[0] <= -0.5 + 1e-12, "{y:?} {margin}");
     }
 }

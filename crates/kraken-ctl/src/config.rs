@@ -2002,8 +2002,8 @@ mod tests {
     #[test]
     fn the_full_example_names_every_key() {
         let text = include_str!("../../../examples/full.toml");
-        let cfg = Config::parse(text).unwrap();
-        assert_eq!(cfg, Config::parse(text).unwrap());
+        // Valid as it stands: every value in range, the keys of one backend and mode.
+        Config::parse(text).unwrap();
         let table: toml::Table = toml::from_str(text).unwrap();
         // Each key given, or shown commented out (`# key = ...`), in its section.
         let named = |section: &str, key: &str| {
