@@ -591,7 +591,7 @@ mod tests {
         assert!(margin >= 0.0 && y[0] >= 0.5 - 1e-12 && y[0] < 1.0, "{y:?} {margin}");
         // diag(-1.5 + y, 1, 1, 1): at best -0.5 (y -> 1), never physical.
         let (_, margin) = one_variable(diag(-1.5), e00);
-        assert!(margin < -TOLERANCE && margin <= -0.5 + 1e-12, "{margin}");
+        assert!(margin <= -0.5 + 1e-12, "{margin}");
         // [[1, 3 + y], [3 + y, 1]] and 1, 1: eigenvalues 1 -+ (3 + y), at best -1 (y -> -1).
         let mut c = Matrix4::identity();
         c[(0, 1)] = 3.0;
@@ -600,7 +600,7 @@ mod tests {
         b[(0, 1)] = 1.0;
         b[(1, 0)] = 1.0;
         let (_, margin) = one_variable(c, b);
-        assert!(margin < -TOLERANCE && margin <= -1.0 + 1e-12, "{margin}");
+        assert!(margin <= -1.0 + 1e-12, "{margin}");
         // ... and with 1.5 instead of 3: physical (margin up to 0.5 at y = -1).
         c[(0, 1)] = 1.5;
         c[(1, 0)] = 1.5;
