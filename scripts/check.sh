@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # Crates that must build without std for the Cortex-M target (see docs/ARCHITECTURE.md).
-NO_STD_CRATES=(kraken-dynamics kraken-hal kraken-control)
+NO_STD_CRATES=(kraken-rng kraken-dynamics kraken-hal kraken-control)
 EMBEDDED_TARGET=thumbv7em-none-eabihf
 
 step() { printf '\n==> %s\n' "$*"; }

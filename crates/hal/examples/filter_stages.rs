@@ -11,7 +11,7 @@
 use kraken_hal::FilterStage;
 use kraken_hal::sim::SensorModel;
 use kraken_hal::sim::filter::{JR3_RATE_HZ, Jr3Cascade};
-use kraken_hal::sim::rng::Rng;
+use kraken_rng::Rng;
 
 fn main() {
     let dt = 1.0 / JR3_RATE_HZ;

@@ -4,11 +4,11 @@
 
 use super::error::SimError;
 use super::plant::SimArm;
-use super::rng::Rng;
 use crate::error::ErrorType;
 use crate::imu::{BaseMotionSensor, ImuSample};
 use core::cell::RefCell;
 use kraken_dynamics::Vec3;
+use kraken_rng::Rng;
 
 /// The simulated IMU's errors, per axis (base frame).
 #[derive(Clone, Copy, Debug, PartialEq)]

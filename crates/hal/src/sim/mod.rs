@@ -29,7 +29,6 @@ mod handles;
 mod imu;
 mod models;
 mod plant;
-pub mod rng;
 pub mod world;
 
 pub use error::SimError;

@@ -5,11 +5,11 @@ use super::error::SimError;
 use super::faults::{self, Fault};
 use super::filter::{JR3_RATE_HZ, Jr3Cascade};
 use super::models::SimConfig;
-use super::rng::Rng;
 use super::world::World;
 use crate::drive::{JointMask, clamp_volts};
 use crate::ft::{AxisMask, FilterStage, SensorStatus, StaleWatch, WrenchSample};
 use kraken_dynamics::{BaseMotion, JointVector, RigidInertia, Vec3, Wrench, point_wrench, wrench_to_frame};
+use kraken_rng::Rng;
 use nalgebra::SMatrix;
 
 /// The simulated arm (see the [module docs](super)).
