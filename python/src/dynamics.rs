@@ -9,11 +9,12 @@ use crate::arrays::{Input, check_finite, input, output, shape_str, vec1, vector}
 use crate::errors::err;
 use kraken_control::contact::{Contact, ContactLocator, LocatorConfig};
 use kraken_dynamics::geometry::Geometry;
-use kraken_dynamics::urdf::{UrdfError, UrdfOptions, geometry_from_urdf_file, geometry_from_urdf_str};
+use kraken_dynamics::urdf::{UrdfError, UrdfOptions, geometry_from_urdf_str};
 use kraken_dynamics::{
     BaseMotion, GRAVITY_EARTH, HYDRO_PARAMS_PER_LINK, HostChain, JointVector, MAX_DOF, PARAMS_PER_LINK, Vec3,
     models,
 };
+use kraken_dynamics::{ModelSource, SourceError};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use std::path::PathBuf;
@@ -152,11 +153,8 @@ impl Robot {
     #[staticmethod]
     #[pyo3(signature = (path, *, tip_link = None))]
     fn from_urdf(path: PathBuf, tip_link: Option<String>) -> PyResult<Self> {
-        let shown = path.display().to_string();
         let options = UrdfOptions { tip_link: tip_link.as_deref() };
-        let chain = HostChain::from_urdf_file(&path, options).map_err(|e| urdf_error(&shown, e))?;
-        let surface = geometry_from_urdf_file(&path, options);
-        Ok(Self::checked(chain)?.with_surface(surface.map(|g| g.geometry).map_err(|e| e.to_string())))
+        Self::load(ModelSource::Urdf { path: &path, options })
     }
 
     /// A robot from URDF text.
@@ -172,9 +170,7 @@ impl Robot {
     /// A built-in model: "lab_2dof" (the thesis' lab arm) or "kraken_7dof".
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
-        let chain = models::builtin(name).map_err(|e| err(format!("{name:?}: {e}")))?;
-        let surface = models::builtin_geometry(name).map_err(|e| e.to_string());
-        Ok(Self::checked(chain)?.with_surface(surface))
+        Self::load(ModelSource::Builtin(name))
     }
 
     /// Names of the built-in models.
@@ -502,6 +498,17 @@ impl Robot {
     }
 
     /// The same robot with `surface` for `locate_contact` (checked against its links).
+    /// The robot of `source`, with its surface when it has a usable one.
+    fn load(source: ModelSource<'_>) -> PyResult<Self> {
+        let shown = source.name();
+        let chain = source.chain().map_err(|e| match e {
+            SourceError::Urdf(e) => urdf_error(&shown, e),
+            e => err(format!("{shown:?}: {e}")),
+        })?;
+        let surface = source.surface().map(|u| u.geometry).map_err(|e| e.to_string());
+        Ok(Self::checked(chain)?.with_surface(surface))
+    }
+
     pub(crate) fn with_surface(mut self, surface: Result<Geometry, String>) -> Self {
         self.surface = surface.and_then(|g| {
             g.check(self.chain.dof()).map_err(|e| e.to_string())?;

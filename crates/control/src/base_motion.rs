@@ -9,8 +9,9 @@
 //! The water's velocity relative to the base is the vehicle navigation's (an INS aided by
 //! a DVL) when the sample has it, else taken as zero: the drag and added-mass forces of the
 //! base's own motion through the water are then not in the model (an IMU alone cannot
-//! give a drift-free velocity). Every sample is checked: finite, the counter advancing, gravity of plausible magnitude
-//! (an attitude filter that lost itself), accelerations and rates an ROV can have.
+//! give a drift-free velocity). Every sample is checked: finite, the counter advancing,
+//! gravity of plausible magnitude (an attitude filter that lost itself), accelerations and
+//! rates an ROV can have.
 
 use crate::estimate::JointEstimator;
 use kraken_dynamics::{BaseMotion, GRAVITY_EARTH, Vec3};

@@ -4,9 +4,10 @@
 //! within the amplifier's limit. Grip by force: the same PD on a set-point that closes at
 //! `close_speed_m_s`, the current limited to `force / newton_per_amp`; the object stops the
 //! fingers, the set-point goes on closing, and the current saturates at the limit: they
-//! squeeze it with that force (the current is the force: no force sensor in the fingers). The grip is *holding* once the
-//! fingers have stopped on something, not on each other, at the current limit. Stepped
-//! beside the arm's cycle (its own device, its own period), no allocation.
+//! squeeze it with that force (the current is the force: no force sensor in the fingers).
+//! The grip is *holding* once the fingers have stopped on something, not on each other, at
+//! the current limit. Stepped beside the arm's cycle (its own device, its own period), no
+//! allocation.
 
 use kraken_hal::GripperMotor;
 

@@ -26,6 +26,8 @@ pub mod models;
 mod name;
 mod regressor;
 mod rnea;
+#[cfg(feature = "std")]
+mod source;
 mod spatial;
 #[cfg(feature = "std")]
 pub mod urdf;
@@ -40,6 +42,8 @@ pub use kinematics::{CycleKinematics, ToolKinematics};
 pub use name::{Name, NameTooLong};
 pub use regressor::{LinkRegressor, PARAMS_PER_LINK_WITH_FRICTION};
 pub use rnea::{BaseMotion, DynamicsError, GRAVITY_EARTH, InverseDynamics};
+#[cfg(feature = "std")]
+pub use source::{ModelSource, SourceError};
 pub use spatial::{Wrench, point_wrench, wrench_to_frame};
 
 /// Largest joint count of the host-side chain type [`HostChain`].

@@ -5,15 +5,13 @@ use anyhow::Context as _;
 use kraken_telemetry::ipc::{
     MODE_CARTESIAN_ADMITTANCE, MODE_IMPEDANCE, MODE_JOINT_ADMITTANCE, MODE_POSITION,
 };
-use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::{Result, bail};
 use clap::Args as ClapArgs;
-use kraken_dynamics::urdf::UrdfOptions;
-use kraken_dynamics::{HostChain, models};
+use kraken_dynamics::{HostChain, ModelSource, models};
 
 /// Frame of the external wrench and the tool force in what host-cli writes and relays.
 pub(crate) const BASE_FRAME: &str = kraken_dynamics::frames::BASE;
@@ -130,19 +128,16 @@ impl ModelArgs {
     /// # Errors
     /// Neither a built-in name nor a readable, valid URDF.
     pub(crate) fn load(&self) -> Result<HostChain> {
-        let (spec, tip_link) = (self.name.as_str(), self.tip_link.as_deref());
-        if let Ok(chain) = models::builtin(spec) {
-            if tip_link.is_some() {
-                bail!("--tip-link only applies to a URDF model");
-            }
-            return Ok(chain);
-        }
-        let path = Path::new(spec);
-        if !path.exists() {
-            bail!("model `{spec}` is neither a built-in model {:?} nor a file", models::BUILTIN_MODELS);
-        }
-        HostChain::from_urdf_file(path, UrdfOptions { tip_link })
-            .with_context(|| format!("cannot load URDF {spec}"))
+        let source = self.source()?;
+        source.chain().with_context(|| format!("cannot load URDF {}", self.name))
+    }
+
+    /// Where `--model` comes from (nothing read yet).
+    ///
+    /// # Errors
+    /// Neither a built-in name nor a file; `--tip-link` with a built-in model.
+    pub(crate) fn source(&self) -> Result<ModelSource<'_>> {
+        Ok(ModelSource::from_spec(&self.name, self.tip_link.as_deref())?)
     }
 }
 
@@ -232,18 +227,13 @@ fn robot_description(
     tf_rate_hz: f64,
 ) -> Result<kraken_telemetry::log::RobotDescription> {
     use kraken_telemetry::log::RobotDescription;
-    let description = if let Ok(chain) = models::builtin(spec) {
-        if tip_link.is_some() {
-            bail!("--tip-link only applies to a URDF model");
+    let description = match ModelSource::from_spec(spec, tip_link)? {
+        ModelSource::Builtin(name) => {
+            let chain = models::builtin(name)?;
+            let geometry = models::builtin_geometry(name).ok();
+            RobotDescription::from_chain(&chain, geometry.as_ref(), spec, SENSOR_FRAME)
         }
-        let geometry = models::builtin_geometry(spec).ok();
-        RobotDescription::from_chain(&chain, geometry.as_ref(), spec, SENSOR_FRAME)
-    } else {
-        let path = Path::new(spec);
-        if !path.is_file() {
-            bail!("model `{spec}` is neither a built-in model {:?} nor a file", models::BUILTIN_MODELS);
-        }
-        RobotDescription::from_urdf_file(path, UrdfOptions { tip_link }, SENSOR_FRAME)
+        ModelSource::Urdf { path, options } => RobotDescription::from_urdf_file(path, options, SENSOR_FRAME),
     };
     let description = description.and_then(|d| d.with_tf_rate(tf_rate_hz));
     description.with_context(|| format!("--model {spec}"))

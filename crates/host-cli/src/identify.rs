@@ -214,20 +214,13 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
         density.is_finite() && (900.0..=1100.0).contains(&density),
         "--density {density}: in 900..=1100 kg/m³"
     );
-    let surface = match kraken_dynamics::models::builtin_geometry(&args.model.name) {
-        Ok(g) => Some(g),
-        Err(_) => {
-            let opts = kraken_dynamics::urdf::UrdfOptions { tip_link: args.model.tip_link.as_deref() };
-            match kraken_dynamics::urdf::geometry_from_urdf_file(std::path::Path::new(&args.model.name), opts)
-            {
-                Ok(u) => Some(u.geometry),
-                Err(e) => {
-                    eprintln!(
-                        "host-cli: the model's surface: {e}; its links start without buoyancy, added mass or drag"
-                    );
-                    None
-                }
-            }
+    let surface = match args.model.source()?.surface() {
+        Ok(u) => Some(u.geometry),
+        Err(e) => {
+            eprintln!(
+                "host-cli: the model's surface: {e}; its links start without buoyancy, added mass or drag"
+            );
+            None
         }
     };
     let water = Water { density };

@@ -3,11 +3,11 @@
 //! publishes it over Zenoh for a topside computer and serves the commands from there
 //! (`bridge`; the Zenoh side in `tether`, the local/remote choice of every live
 //! subcommand's `--remote` in `link`) and sends operator commands (`set`, `start`, `stop`, `tare`,
-//! `clear`, `gripper`, `heartbeat`), each answered `accepted` or `refused: <reason>`; off line it designs excitations
-//! (`excite`), identifies the model from logs (`identify`), checks it (`validate`) and
-//! calibrates the force/torque sensor's mounting from static poses (`calibrate`), and re-runs
-//! the thesis' experiments as figures (`report`). This file only wires the
-//! command line to one module per subcommand.
+//! `clear`, `gripper`, `heartbeat`), each answered `accepted` or `refused: <reason>`; off
+//! line it designs excitations (`excite`), identifies the model from logs (`identify`),
+//! checks it (`validate`) and calibrates the force/torque sensor's mounting from static
+//! poses (`calibrate`), and re-runs the thesis' experiments as figures (`report`). This
+//! file only wires the command line to one module per subcommand.
 
 /// `println!` that hands a write error back (`?`) instead of panicking: `host-cli ... | head`
 /// closes the pipe early, and [`main`] then ends quietly as a Unix tool does.

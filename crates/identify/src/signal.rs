@@ -113,8 +113,9 @@ impl ZeroPhaseLowPass {
 /// The cut-off to use for a signal: eight times the frequency `f_sig` below which 99 % of
 /// the power of its rate lies. The wrench holds products of the motion's harmonics, up to
 /// about `2 f_sig`, which then sits at `fc / 4` where the zero-phase gain is 0.99998 (the
-/// fit needs the filter flat over the wrench's band, not just the motion's). The spectrum is (from the Hann-windowed spectrum of `x` weighted by `f²`, every 1/T up to
-/// 0.2 `rate`), kept within `[1 Hz, 0.2 rate]`.
+/// fit needs the filter flat over the wrench's band, not just the motion's). The spectrum
+/// is (from the Hann-windowed spectrum of `x` weighted by `f²`, every 1/T up to 0.2
+/// `rate`), kept within `[1 Hz, 0.2 rate]`.
 pub fn choose_cutoff(channels: &[Vec<f64>], rate_hz: f64) -> f64 {
     let mut f_sig: f64 = 0.0;
     for x in channels {

@@ -2,11 +2,12 @@
 //! publisher stamps each sample just before `publish`, a subscriber in another thread
 //! busy-polls and subtracts the stamp on receipt. Prints min / median / p99 / p99.9 / max.
 //!
-//! `cargo run --release -p kraken-telemetry --example ipc_latency -- [SAMPLES] [RATE_HZ] [sleep|spin] [direct|relay]`
-//! (defaults 20 000 samples at 2 000 Hz, sleep, relay). `relay` is what kraken-ctl does:
-//! the loop hands the sample to the relay thread (`LoopLink::publish`, the cost shown)
-//! which publishes it; `direct` publishes from the loop thread itself. `sleep` waits for each period like the
-//! control loop (the CPU may idle, and a cold cache and wake-up show in the figures);
+//! `cargo run --release -p kraken-telemetry --example ipc_latency -- [SAMPLES] [RATE_HZ]
+//! [sleep|spin] [direct|relay]` (defaults 20 000 samples at 2 000 Hz, sleep, relay).
+//! `relay` is what kraken-ctl does: the loop hands the sample to the relay thread
+//! (`LoopLink::publish`, the cost shown) which publishes it; `direct` publishes from the
+//! loop thread itself. `sleep` waits for each period like the control loop (the CPU may
+//! idle, and a cold cache and wake-up show in the figures);
 //! `spin` busy-waits, as a loop on an isolated core that never idles.
 
 use kraken_telemetry::TelemetrySample;

@@ -1,7 +1,8 @@
 //! Telemetry and commands over iceoryx2 between real ports: every field survives the trip,
 //! a slow subscriber loses old samples without stalling the publisher, publishing allocates
-//! nothing of its own after the first call (iceoryx2 0.10 allocates one block per sample), commands get accepted or refused with a reason, and a
-//! client without a server times out. Each test has its own instance name.
+//! nothing of its own after the first call (iceoryx2 0.10 allocates one block per sample),
+//! commands get accepted or refused with a reason, and a client without a server times out.
+//! Each test has its own instance name.
 
 use kraken_dynamics::MAX_DOF;
 use kraken_telemetry::ipc::{

@@ -105,8 +105,9 @@ pub const GRIPPER_RELEASE: u32 = 2;
 /// of joint values for `SetPoint`, the interaction point for `SetInteraction` (0 tool,
 /// 1 contact), and for `SetStiffness`, `SetMass` and `SetDampingRatio` the axes they apply
 /// to (`kraken_control::cartesian::AxisSelection`: 0 the translational ones, today's
-/// scalar form; 1..=6 x, y, z, rx, ry, rz; 7 the rotational ones; 8 the null space); `values[0]` is the parameter of `SetStiffness`,
-/// `SetMass` and `SetDampingRatio`. Unused fields are zero.
+/// scalar form; 1..=6 x, y, z, rx, ry, rz; 7 the rotational ones; 8 the null space);
+/// `values[0]` is the parameter of `SetStiffness`, `SetMass` and `SetDampingRatio`. Unused
+/// fields are zero.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct OperatorCommand {

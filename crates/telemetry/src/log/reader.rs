@@ -164,7 +164,8 @@ pub const MAX_LOG_MESSAGES: u64 = 20_000_000;
 /// Most message payload [`read_log`] decodes (bytes, summed over the messages).
 pub const MAX_LOG_MESSAGE_BYTES: u64 = 4 << 30;
 
-/// Read a log back (our own reader, for host tools and Python): recovers every intact message of a truncated file and says it was truncated.
+/// Read a log back (our own reader, for host tools and Python): recovers every intact
+/// message of a truncated file and says it was truncated.
 ///
 /// Chunk CRCs are checked; reading stops at the first damaged or incomplete record. Memory
 /// stays bounded whatever the file says (the limits: the [module docs](super)).
