@@ -403,13 +403,26 @@ class SimArm:
         noise: bool = True,
         filter: int = 1,
         brakes: bool = False,
+        truth: str | dict[str, Any] | None = None,
     ) -> None:
         """At rest at ``q0`` (rad), drives off; ``filter`` is the JR3 stage read (0 to 6).
         With ``brakes``, fail-safe brakes lock the joints while the drives are off (a step
-        without ``volts`` or ``torque``), as on the real arm; without, they are free."""
+        without ``volts`` or ``torque``), as on the real arm; without, they are free.
+        ``truth`` is what the plant's arm is against ``robot``: ``None`` or ``"nominal"``
+        (the model itself), ``"perturbed"`` (every term, seed 1), or
+        ``{"seed": int, "terms": [names]}`` with names from ``inertia``,
+        ``joint_offsets``, ``mounting``, ``amplifier_gains``, ``friction``, ``cable``
+        (kraken-hal ``sim::Truth``; default seed 1, every term)."""
     def step(self, dt: float, *, volts: ArrayLike | None = None, torque: ArrayLike | None = None) -> None:
         """Advance ``dt`` s with the drives commanded in ``volts`` or ``torque`` (N·m, via
         the drive model); neither switches the drives off."""
+    @property
+    def truth(self) -> dict[str, Any]:
+        """What the plant's arm is against its model: ``seed``, ``terms`` (names on),
+        ``masses`` (n,), ``coms`` (n, 3), ``inertias`` (n, 3, 3, about the centre of mass),
+        ``joint_offsets`` (rad, added to the model's), ``amplifier_gains``,
+        ``friction_scales`` (1: the model's), ``mounting`` (4x4: the sensor's true pose in
+        its modelled one), ``cable`` (bool)."""
     def read_wrench(self) -> ArrayF64:
         """The JR3 reading, (6,): the load on the sensor (minus the base wrench), sensor frame."""
     def read_positions(self) -> ArrayF64:

@@ -21,7 +21,7 @@ use kraken_control::{
 use kraken_dynamics::{Chain, HostChain, JointVector, Vec3};
 use kraken_hal::sim::filter::JR3_RATE_HZ;
 use kraken_hal::sim::world::ScriptedForce;
-use kraken_hal::sim::{SimArm as Sim, SimConfig};
+use kraken_hal::sim::{SimArm as Sim, SimConfig, Truth, TruthRanges, TruthTerms};
 use kraken_hal::{
     DriveModel, EncoderScale, Encoders, ErrorKind, ErrorType, FilterStage, ForceTorqueSensor, JointMask,
     MotorDrives, SensorStatus, StopInput, WrenchSample, clamp_volts,
@@ -680,18 +680,56 @@ fn shaped(name: &str, obj: &Bound<'_, PyAny>, len: usize) -> PyResult<Vec<f64>> 
 struct SimState<const N: usize> {
     cell: Mutex<RefCell<Sim<N>>>,
     torque_per_volt: [f64; N],
+    truth: Truth<N>,
 }
 
-fn new_sim<const N: usize>(
-    robot: &Robot,
-    q0: &[f64],
+/// `SimArm(truth=...)`: `None` or `"nominal"` (the model itself), `"perturbed"` (every
+/// term, seed 1), or a dict `{"seed": int, "terms": [names]}` (default seed 1, every term).
+fn truth_spec(truth: Option<&Bound<'_, PyAny>>) -> PyResult<(u64, TruthTerms)> {
+    let Some(t) = truth else { return Ok((0, TruthTerms::NONE)) };
+    if let Ok(name) = t.extract::<String>() {
+        return match name.as_str() {
+            "nominal" => Ok((0, TruthTerms::NONE)),
+            "perturbed" => Ok((1, TruthTerms::ALL)),
+            other => Err(err(format!(
+                "truth {other:?}: \"nominal\", \"perturbed\" or a dict {{\"seed\", \"terms\"}}"
+            ))),
+        };
+    }
+    let d = t
+        .cast::<PyDict>()
+        .map_err(|_| err("truth: \"nominal\", \"perturbed\" or a dict {\"seed\", \"terms\"}"))?;
+    let (mut seed, mut terms) = (1, TruthTerms::ALL);
+    for (k, v) in d.iter() {
+        match k.extract::<String>()?.as_str() {
+            "seed" => seed = v.extract::<u64>().map_err(|_| err("truth seed: a non-negative integer"))?,
+            "terms" => {
+                terms = TruthTerms::NONE;
+                for name in v.extract::<Vec<String>>().map_err(|_| err("truth terms: a list of names"))? {
+                    terms = terms.with(&name).map_err(|e| err(format!("truth term {name:?}: {e}")))?;
+                }
+            }
+            other => return Err(err(format!("truth: unknown key {other:?} (seed, terms)"))),
+        }
+    }
+    Ok((seed, terms))
+}
+
+/// `SimArm`'s keyword arguments.
+#[derive(Clone, Copy)]
+struct SimOptions {
     seed: u64,
     friction: bool,
     noise: bool,
     filter: u8,
     brakes: bool,
-) -> PyResult<SimState<N>> {
+    truth: (u64, TruthTerms),
+}
+
+fn new_sim<const N: usize>(robot: &Robot, q0: &[f64], o: &SimOptions) -> PyResult<SimState<N>> {
+    let SimOptions { seed, friction, noise, filter, brakes, truth: (truth_seed, terms) } = *o;
     let chain = resized::<N>(&robot.chain)?;
+    let truth = Truth::draw(&chain, truth_seed, terms, &TruthRanges::DEFAULT);
     let mut cfg = SimConfig::new(chain);
     cfg.initial_q = core::array::from_fn(|i| q0[i]);
     cfg.seed = seed;
@@ -705,13 +743,15 @@ fn new_sim<const N: usize>(
     }
     let stage = FilterStage::from_index(filter)
         .ok_or_else(|| err(format!("filter {filter}: JR3 stages are 0 to 6")))?;
+    // The drive model a controller is given: the nominal one, whatever the truth's gains.
     let torque_per_volt = core::array::from_fn(|i| cfg.motors[i].drive.torque_per_volt());
+    truth.apply(&mut cfg).map_err(|e| err(format!("truth: {e}")))?;
     let cell = RefCell::new(Sim::new(cfg));
     {
         let (mut s, _, _) = Sim::handles(&cell);
         s.set_filter(stage).map_err(|e| err(format!("sensor filter: {e}")))?;
     }
-    Ok(SimState { cell: Mutex::new(cell), torque_per_volt })
+    Ok(SimState { cell: Mutex::new(cell), torque_per_volt, truth })
 }
 
 impl<const N: usize> SimState<N> {
@@ -801,7 +841,8 @@ fn jv<const N: usize>(v: &JointVector<N>) -> Vec<f64> {
 impl SimArm {
     /// A simulated `robot` at rest at `q0` (rad; default zeros), drives off.
     #[new]
-    #[pyo3(signature = (robot, *, q0 = None, seed = 1, friction = true, noise = true, filter = 1, brakes = false))]
+    #[pyo3(signature = (robot, *, q0 = None, seed = 1, friction = true, noise = true, filter = 1, brakes = false, truth = None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         robot: &Robot,
         q0: Option<&Bound<'_, PyAny>>,
@@ -810,7 +851,9 @@ impl SimArm {
         noise: bool,
         filter: u8,
         brakes: bool,
+        truth: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let options = SimOptions { seed, friction, noise, filter, brakes, truth: truth_spec(truth)? };
         let n = robot.chain.dof();
         let q0 = match q0 {
             Some(q) => vector("q0", q, n)?,
@@ -819,7 +862,7 @@ impl SimArm {
         if robot.base.gravity != kraken_dynamics::BaseMotion::EARTH.gravity {
             return Err(err("SimArm simulates standard gravity along -z of the base only"));
         }
-        let inner = make_dof!(AnySim, n, new_sim(robot, &q0, seed, friction, noise, filter, brakes));
+        let inner = make_dof!(AnySim, n, new_sim(robot, &q0, &options));
         Ok(Self { inner, dof: n })
     }
 
@@ -924,6 +967,38 @@ impl SimArm {
     #[getter]
     fn dof(&self) -> usize {
         self.dof
+    }
+
+    /// What the simulated arm is, against the model it was given (a dict): `seed`, `terms`
+    /// (names on), per link `masses` (kg), `coms` (link frame, m, (n, 3)) and `inertias`
+    /// (about the centre of mass, (n, 3, 3)); per joint `joint_offsets` (rad, added to the
+    /// model's), `amplifier_gains` and `friction_scales` (1: the model's); `mounting` (4x4:
+    /// the sensor's true pose in its modelled one); `cable` (bool).
+    #[getter]
+    fn truth<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        with_dof!(AnySim, &self.inner, s => {
+            let t = &s.truth;
+            let n = self.dof;
+            let names: Vec<&str> = TruthTerms::NAMES.into_iter().filter(|k| t.terms.get(k) == Some(true)).collect();
+            d.set_item("seed", t.seed)?;
+            d.set_item("terms", names)?;
+            d.set_item("masses", vec1(py, &t.links[..n].iter().map(|l| l.mass).collect::<Vec<_>>()))?;
+            d.set_item("coms", mat2(py, n, 3, t.links[..n].iter().flat_map(|l| l.com.iter().copied().collect::<Vec<_>>()).collect())?)?;
+            let inertia: Vec<f64> = t.links[..n].iter().flat_map(|l| (0..9).map(|k| l.inertia_com[(k / 3, k % 3)]).collect::<Vec<_>>()).collect();
+            d.set_item("inertias", {
+                use numpy::PyArrayMethods as _;
+                numpy::PyArray1::from_vec(py, inertia).reshape([n, 3, 3])?
+            })?;
+            d.set_item("joint_offsets", vec1(py, &t.joint_offset[..n]))?;
+            d.set_item("amplifier_gains", vec1(py, &t.amplifier_gain[..n]))?;
+            d.set_item("friction_scales", vec1(py, &t.friction_scale[..n]))?;
+            let h = t.mounting.to_homogeneous();
+            d.set_item("mounting", mat2(py, 4, 4, (0..16).map(|k| h[(k / 4, k % 4)]).collect())?)?;
+            d.set_item("cable", t.cable.is_some())?;
+            Ok::<_, PyErr>(())
+        })?;
+        Ok(d)
     }
 
     /// Simulated time (s).

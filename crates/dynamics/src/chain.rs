@@ -567,6 +567,24 @@ impl<const N: usize> Chain<N> {
         Ok(())
     }
 
+    /// Replace a joint's offset (the DH `offset` column, added to `q` before the motion):
+    /// where the arm's true zero sits against its encoders' (a simulated arm's truth, a
+    /// calibration).
+    ///
+    /// # Errors
+    /// As [`Chain::set_link_inertia`].
+    pub fn set_joint_offset(&mut self, joint: usize, offset: f64) -> Result<(), ModelError> {
+        if joint >= self.dof {
+            return Err(ModelError::TooManyJoints { capacity: self.dof });
+        }
+        if !offset.is_finite() {
+            return Err(ModelError::NotFinite { index: joint });
+        }
+        self.joints[joint].offset = offset;
+        self.cache[joint] = JointCache::new(&self.joints[joint], &self.links[joint]);
+        Ok(())
+    }
+
     /// Replace a joint's friction.
     ///
     /// # Errors
@@ -712,6 +730,31 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
     use nalgebra::{Rotation3, Translation3};
+
+    /// A joint's offset moved by `d` is the same arm read at `q + d` on that joint: poses
+    /// and torques (the cached transforms follow the new offset).
+    #[test]
+    fn a_moved_joint_offset_is_the_arm_at_shifted_angles() {
+        let chain = crate::models::kraken_7dof();
+        let mut moved = chain.clone();
+        let d = [0.01, -0.02, 0.0, 0.03, -0.01, 0.02, -0.03];
+        for (j, dj) in d.iter().enumerate() {
+            let o = chain.joints()[j].offset;
+            moved.set_joint_offset(j, o + dj).unwrap();
+        }
+        let q = crate::JointVector::<7>::from_fn(|i, _| 0.3 * i as f64 - 0.8);
+        let shifted = q + crate::JointVector::<7>::from_column_slice(&d);
+        let (a, b) = (moved.link_poses(&q), chain.link_poses(&shifted));
+        for (pa, pb) in a.iter().zip(&b) {
+            assert_relative_eq!(pa.to_homogeneous(), pb.to_homogeneous(), epsilon = 1e-12);
+        }
+        let (qd, qdd) = (crate::JointVector::<7>::repeat(0.4), crate::JointVector::<7>::repeat(-0.7));
+        let base = crate::BaseMotion::fixed(Vec3::new(0.0, 0.0, -9.81));
+        let ta = moved.inverse_dynamics(&q, &qd, &qdd, &base, None).torque;
+        let tb = chain.inverse_dynamics(&shifted, &qd, &qdd, &base, None).torque;
+        assert_relative_eq!(ta, tb, epsilon = 1e-10);
+        assert!(moved.set_joint_offset(7, 0.0).is_err() && moved.set_joint_offset(0, f64::NAN).is_err());
+    }
 
     #[test]
     fn closed_form_transform_equals_composed_transforms() {

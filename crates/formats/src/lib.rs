@@ -8,6 +8,8 @@
 //! - [`limits`]: the check of a trajectory against an arm's joint limits;
 //! - [`hydro`]: the hydrodynamics sidecar (`kraken-hydro/1`, TOML) that replaces a chain's
 //!   per-link water parameters by link name (`docs/hydro-format.md`);
+//! - [`truth`]: the simulated arm's truth (`kraken-truth/1`, JSON) that `kraken-ctl` writes
+//!   beside a simulation's log, for tools to compare with (never read by the controller);
 //! - [`durable`]: how they are written (atomically, synced).
 //!
 //! Serde and the model only: no logs, no linear algebra, so the target binary links this
@@ -19,3 +21,4 @@ pub mod hydro;
 pub mod identification;
 pub mod layout;
 pub mod limits;
+pub mod truth;

@@ -29,6 +29,7 @@ mod handles;
 mod imu;
 mod models;
 mod plant;
+mod truth;
 pub mod world;
 
 pub use error::SimError;
@@ -36,5 +37,8 @@ pub use faults::{Fault, FaultEvent, MAX_FAULTS};
 pub use gripper::{GripObject, SimGripper, SimGripperConfig};
 pub use handles::{SimDrives, SimEncoders, SimSensor};
 pub use imu::{ImuModel, SimImu};
-pub use models::{MotorModel, SensorModel, SimConfig};
+pub use models::{JointEffects, MotorModel, SensorModel, SimConfig};
 pub use plant::SimArm;
+pub use truth::{
+    COGGING_CYCLES_PER_REV, STRIBECK_VELOCITY_RAD_S, Truth, TruthRanges, TruthTerms, UnknownTerm,
+};

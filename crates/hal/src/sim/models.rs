@@ -72,6 +72,79 @@ impl SensorModel {
     };
 }
 
+/// What a joint does that the model has no term for (a simulated arm's truth,
+/// [`super::Truth`]); [`JointEffects::NONE`] for the model's own joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointEffects {
+    /// Stribeck rise (N·m): the breakaway torque at rest exceeds the Coulomb level by this,
+    /// fading as `exp(-(qd / v_s)²)`.
+    pub stribeck_rise_nm: f64,
+    /// Stribeck velocity `v_s` (rad/s); positive where the rise is.
+    pub stribeck_velocity_rad_s: f64,
+    /// Position ripple amplitude (N·m): the joint feels `A sin(n q + phase)` whatever it
+    /// does (the harmonic drive's torque ripple).
+    pub cogging_nm: f64,
+    /// Ripple cycles per output turn `n`.
+    pub cogging_cycles_per_rev: f64,
+    /// Ripple phase (rad).
+    pub cogging_phase_rad: f64,
+    /// Backlash (rad): the encoder, on the motor side, leads the link by half of it in the
+    /// direction the motor pushes.
+    pub backlash_rad: f64,
+}
+
+impl JointEffects {
+    /// None: the model's joint.
+    pub const NONE: JointEffects = JointEffects {
+        stribeck_rise_nm: 0.0,
+        stribeck_velocity_rad_s: 0.0,
+        cogging_nm: 0.0,
+        cogging_cycles_per_rev: 0.0,
+        cogging_phase_rad: 0.0,
+        backlash_rad: 0.0,
+    };
+
+    /// Torque band (N·m) over which the backlash changes side.
+    pub const BACKLASH_TORQUE_BAND_NM: f64 = 0.05;
+
+    /// The Stribeck rise's torque against the motion at `qd` (N·m), with the plant's
+    /// Coulomb smoothing `eps`: friction, so off with [`SimConfig::friction`].
+    pub fn stribeck(&self, qd: f64, eps: f64) -> f64 {
+        if self.stribeck_rise_nm == 0.0 || self.stribeck_velocity_rad_s <= 0.0 {
+            return 0.0;
+        }
+        let x = qd / self.stribeck_velocity_rad_s;
+        self.stribeck_rise_nm * libm::exp(-x * x) * libm::tanh(qd / eps)
+    }
+
+    /// The ripple's torque taken from the joint at `q` (N·m): conservative, the slope of
+    /// [`JointEffects::ripple_energy`].
+    pub fn ripple(&self, q: f64) -> f64 {
+        if self.cogging_nm == 0.0 {
+            return 0.0;
+        }
+        self.cogging_nm * libm::sin(self.cogging_cycles_per_rev * q + self.cogging_phase_rad)
+    }
+
+    /// The ripple's potential energy at `q` (J): `-(A / n) cos(n q + phase)`.
+    pub fn ripple_energy(&self, q: f64) -> f64 {
+        if self.cogging_nm == 0.0 || self.cogging_cycles_per_rev == 0.0 {
+            return 0.0;
+        }
+        -self.cogging_nm / self.cogging_cycles_per_rev
+            * libm::cos(self.cogging_cycles_per_rev * q + self.cogging_phase_rad)
+    }
+
+    /// Where the encoder reads the joint (rad) with the link at `q` and the motor pushing
+    /// with `torque`.
+    pub fn encoder_angle(&self, q: f64, torque: f64) -> f64 {
+        if self.backlash_rad == 0.0 {
+            return q;
+        }
+        q + 0.5 * self.backlash_rad * libm::tanh(torque / Self::BACKLASH_TORQUE_BAND_NM)
+    }
+}
+
 /// Everything the simulated arm is made of.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimConfig<const N: usize> {
@@ -83,6 +156,8 @@ pub struct SimConfig<const N: usize> {
     pub friction: bool,
     /// Velocity (rad/s) below which Coulomb friction is smoothed (`tanh(qd / v)`).
     pub coulomb_smoothing_rad_s: f64,
+    /// What each joint does beyond the chain's friction (none for the model's arm).
+    pub joint_effects: [JointEffects; N],
     /// Encoder scales.
     pub encoders: [EncoderScale; N],
     /// The JR3.
@@ -116,6 +191,7 @@ impl<const N: usize> SimConfig<N> {
             motors: [MotorModel::FHA8C_100; N],
             friction: true,
             coulomb_smoothing_rad_s: 0.01,
+            joint_effects: [JointEffects::NONE; N],
             encoders: [EncoderScale::FHA8C_100; N],
             sensor: SensorModel::LAB,
             stale_reads: 4,

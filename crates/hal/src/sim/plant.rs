@@ -4,7 +4,7 @@
 use super::error::SimError;
 use super::faults::{self, Fault};
 use super::filter::{JR3_RATE_HZ, Jr3Cascade};
-use super::models::SimConfig;
+use super::models::{JointEffects, SimConfig};
 use super::world::World;
 use crate::drive::{JointMask, clamp_volts};
 use crate::ft::{AxisMask, FilterStage, SensorStatus, StaleWatch, WrenchSample};
@@ -199,7 +199,8 @@ impl<const N: usize> SimArm<N> {
     }
 
     /// Kinetic plus potential energy of links and rotors (J), for a fixed base; in water
-    /// with the added mass's kinetic energy (still water) and buoyancy's potential.
+    /// with the added mass's kinetic energy (still water) and buoyancy's potential; with a
+    /// truth's drive ripple, its potential.
     pub fn mechanical_energy(&self) -> f64 {
         let g = self.cfg.world.base_motion(self.t_s).gravity;
         let rotors: f64 = self
@@ -209,9 +210,12 @@ impl<const N: usize> SimArm<N> {
             .enumerate()
             .map(|(i, m)| 0.5 * m.rotor_inertia * self.qd[i] * self.qd[i])
             .sum();
+        let ripple: f64 =
+            (0..self.cfg.chain.dof()).map(|i| self.cfg.joint_effects[i].ripple_energy(self.q[i])).sum();
         self.cfg.chain.kinetic_energy(&self.q, &self.qd, &BaseMotion::ZERO)
             + rotors
             + self.cfg.chain.potential_energy(&self.q, &g)
+            + ripple
     }
 
     /// The lateness a [`Fault::LateCycle`] asks the runtime to add to this cycle, if one is
@@ -302,6 +306,20 @@ impl<const N: usize> SimArm<N> {
         f
     }
 
+    /// The joints' effects beyond the chain's friction (a truth's Stribeck rise, with
+    /// friction on, and its ripple); zero for the model's arm.
+    fn joint_effects(&self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
+        let eps = self.cfg.coulomb_smoothing_rad_s.max(1e-9);
+        let e = &self.cfg.joint_effects;
+        JointVector::<N>::from_fn(|i, _| {
+            if i >= self.cfg.chain.dof() {
+                return 0.0;
+            }
+            let stribeck = if self.cfg.friction { e[i].stribeck(qd[i], eps) } else { 0.0 };
+            stribeck + e[i].ripple(q[i])
+        })
+    }
+
     /// Forward dynamics with rotor inertias: `(M + diag(I_r)) qdd = tau - f - b(q, qd, ext)`.
     fn accelerations(&self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
         let base = self.cfg.world.base_motion(self.t_s);
@@ -315,7 +333,10 @@ impl<const N: usize> SimArm<N> {
         let applied = JointVector::<N>::from_fn(|i, _| {
             if i < self.cfg.chain.dof() { self.cfg.motors[i].available(self.torque[i], qd[i]) } else { 0.0 }
         });
-        let rhs = applied - self.friction(qd) - bias;
+        let mut rhs = applied - self.friction(qd) - bias;
+        if self.cfg.joint_effects != [JointEffects::NONE; N] {
+            rhs -= self.joint_effects(q, qd);
+        }
         match nalgebra::Cholesky::new(m) {
             Some(c) => c.solve(&rhs),
             // A plant with massless links and rotors is a configuration error; hold still
@@ -443,7 +464,10 @@ impl<const N: usize> SimArm<N> {
     }
 
     pub(super) fn encoder_counts(&self) -> [i64; N] {
-        let mut c: [i64; N] = core::array::from_fn(|i| self.cfg.encoders[i].counts(self.q[i]));
+        let mut c: [i64; N] = core::array::from_fn(|i| {
+            let seen = self.cfg.joint_effects[i].encoder_angle(self.q[i], self.torque[i]);
+            self.cfg.encoders[i].counts(seen)
+        });
         for f in self.active_faults() {
             if let Fault::EncoderGlitch { joint, counts } = f
                 && joint < N
