@@ -4,7 +4,7 @@
 //! control through a short scenario (tare, bell move, a virtual push at the tool, release,
 //! hold) in real time, writes `kraken.mcap` and prints a summary. `--config FILE` chooses
 //! model, gains, mode, scenario, HAL backend (`sim` or `jr3-q8`), log path and loop
-//! settings (see `config.rs` for every key).
+//! settings (see `config/` for every key).
 
 mod lock;
 mod rt;
