@@ -1,5 +1,11 @@
-//! What a run does, as a timeline of controller commands (and, on the simulator, pushes)
-//! counted from the moment the controller is tared and ready.
+//! What a run does: a timeline of controller commands (and, on the simulator, pushes).
+//!
+//! The timeline counts from the moment the controller is tared and ready; the scenario a
+//! configuration asks for, checked against the arm, is built in `from_config`.
+
+mod from_config;
+
+pub(crate) use from_config::{configured, mode_label};
 
 use kraken_control::trajectory::{Bell, Fourier, Trajectory};
 use kraken_control::{Command, Mode, Phase};
