@@ -1,5 +1,7 @@
-//! One controller per card: an exclusive `flock` on a file named after each device a run
-//! drives, taken before the device is opened, its log created or its services offered.
+//! One controller per card: an exclusive `flock` on a file named after each device.
+//!
+//! A run takes the lock of each device it drives before the device is opened, its log
+//! created or its services offered.
 //!
 //! The files are `<lock dir>/kraken-ctl.<device>.lock` with `<device>` `pci-<address>` for
 //! a JR3 or Q8 card and `sim-<instance>` for the simulated arm of a telemetry instance. The

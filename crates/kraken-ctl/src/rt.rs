@@ -1,5 +1,7 @@
-//! The real-time side: absolute-deadline periods on `CLOCK_MONOTONIC`, real-time
-//! scheduling when the system allows it, and fixed-size histograms of timing.
+//! The real-time side: periods, real-time scheduling and histograms of timing.
+//!
+//! Absolute-deadline periods on `CLOCK_MONOTONIC`, real-time scheduling when the system
+//! allows it, and fixed-size histograms of timing.
 
 use nix::sys::time::TimeSpec;
 use nix::time::{ClockId, ClockNanosleepFlags, clock_gettime, clock_nanosleep};

@@ -1,5 +1,7 @@
-//! `[controller]`, `[safety]` and `[operator]`: the control law and its gains, how stops are
-//! carried out, and the operator station's heartbeat.
+//! `[controller]`, `[safety]` and `[operator]`: control law, gains, stops and heartbeat.
+//!
+//! The control law and its gains, how stops are carried out and what the supervisor
+//! checks beyond the model's limits, and the operator station's heartbeat.
 
 use super::values::{AxesSetting, InteractionSetting, ModeSetting, PerJoint, Setting, named_enum};
 use super::{check, check_debug};

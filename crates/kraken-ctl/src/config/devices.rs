@@ -1,5 +1,7 @@
-//! `[hal]`, `[sensor]`, `[encoders]` and `[gripper]`: the backend and the devices it opens,
-//! the JR3's filter and mounting, the encoders' calibration, the gripper.
+//! `[hal]`, `[sensor]`, `[encoders]` and `[gripper]`: the devices and their calibration.
+//!
+//! The backend and the cards it opens, the JR3's filter stage and mounting, what the
+//! encoders' counts mean, and the gripper beside the arm.
 
 use super::values::{FilterSetting, PerJoint, PerJointCounts, Setting, named_enum, pose_of};
 use super::{check, check_debug};

@@ -1,5 +1,4 @@
-//! `[loop]`, `[log]` and `[telemetry]`: the real-time loop, the MCAP log and the iceoryx2
-//! services of a run.
+//! `[loop]`, `[log]` and `[telemetry]`: the real-time loop, the MCAP log, the services.
 
 use super::check;
 use super::values::named_enum;

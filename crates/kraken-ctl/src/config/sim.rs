@@ -1,5 +1,7 @@
-//! `[sim]`, `[water]` and `[base]`: the simulated arm and its world, the water the arm is in,
-//! and the base it stands on.
+//! `[sim]`, `[water]` and `[base]`: the simulated arm, the water and the base it stands on.
+//!
+//! The simulated arm as it really is and its world (a moving ROV, a current, obstacles),
+//! the water the arm is in, and what an IMU sample of a moving base must satisfy.
 
 use super::devices::Backend;
 use super::values::{PerJoint, named_enum};

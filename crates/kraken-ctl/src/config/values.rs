@@ -1,5 +1,8 @@
-//! What the sections share: a value per joint, a name read as a setting, the named enums,
-//! and a pose from the URDF's `xyz` and `rpy`.
+//! What the sections share: per-joint values, names read as settings, named enums, poses.
+//!
+//! A value for every joint or one per joint ([`PerJoint`]), a value of another crate read
+//! by its name ([`Setting`]), the configuration's own enums of names (`named_enum!`), and
+//! a pose from the URDF's `xyz` and `rpy` ([`pose_of`]).
 
 use anyhow::{Result, bail};
 use kraken_control::{CartesianAxes, InteractionPoint, Mode};

@@ -1,5 +1,7 @@
-//! The periodic loop: each cycle's wake-up, the scenario's and the operator's commands,
-//! the controller's step, and the sample to telemetry and the log.
+//! The periodic loop and the parts of each cycle.
+//!
+//! Each cycle: the wake-up, the scenario's and the operator's commands, the controller's
+//! step, and the sample to telemetry and the log.
 
 use super::devices::Devices;
 use super::operator::{GripperStation, answer_all};

@@ -1,5 +1,6 @@
-//! The devices a run drives: the simulated arm, or the JR3 and Q8 cards, each checked
-//! (locks, encoder signs) before the loop starts.
+//! The devices a run drives: the simulated arm, or the JR3 and Q8 cards.
+//!
+//! Each is locked and checked (the encoder signs) before the loop starts.
 
 use super::cycle_loop::run_loop;
 use super::operator::GripperStation;

@@ -1,5 +1,4 @@
-//! The arm's model: the plant's and the controller's, the surface contacts are located on,
-//! and the water both are in.
+//! The arm's model: the plant's and the controller's, their surface and their water.
 
 use crate::config::Config;
 use anyhow::{Context, Result};

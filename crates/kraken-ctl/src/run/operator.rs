@@ -1,5 +1,7 @@
-//! Operator commands: each answered by the controller (or the gripper beside the arm), and
-//! described as the operator typed it for the audit line.
+//! Operator commands: answered by the controller or the gripper, and described.
+//!
+//! Each command is answered by the controller (or the gripper beside the arm), and an
+//! accepted one described as the operator typed it for the audit line.
 
 use crate::config::{Config, GripperKind};
 use anyhow::Result;

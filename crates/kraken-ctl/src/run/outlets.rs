@@ -1,5 +1,7 @@
-//! Where the loop's samples go: the MCAP log (with what draws the arm) and the relay
-//! thread (telemetry out, operator commands in).
+//! Where the loop's samples go: the MCAP log and the relay thread.
+//!
+//! The log carries what draws the arm; the relay thread sends telemetry out and takes
+//! operator commands in.
 
 use super::operator::describe;
 use super::{RunOptions, Summary};

@@ -1,5 +1,6 @@
-//! The configuration as settings: the controller's, and the devices' scales, drives,
-//! watchdog and locks.
+//! The configuration as settings: the controller's, and the devices'.
+//!
+//! The devices': the encoders' scales, the drives, the watchdog, the locks, the JR3.
 
 use crate::config::{Config, ControllerSection, Feedforward, SafetySection};
 use crate::lock;

@@ -1,5 +1,4 @@
-//! The scenario a configuration asks for, checked against the arm before anything is
-//! opened or moves.
+//! The scenario a configuration asks for, checked against the arm before anything moves.
 
 use super::{Action, Scenario, thesis_bell};
 use crate::config::{
