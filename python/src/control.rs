@@ -438,7 +438,7 @@ impl Controller {
             kp,
             kd,
             gravity_compensation,
-            axis: AxisParams { mass, stiffness, damping_ratio },
+            axis: AxisParams { inertia: mass, stiffness, damping_ratio },
             collision_force_n: collision_force,
             tare_cycles: tare_cycles.max(1),
             tare_settle_cycles,
@@ -498,7 +498,7 @@ impl Controller {
     /// (and the joint admittance) by default, or `axis` one of `x` .. `rz`, `rotation`.
     #[pyo3(signature = (mass, stiffness, damping_ratio, *, axis = "translation"))]
     fn set_admittance(&mut self, mass: f64, stiffness: f64, damping_ratio: f64, axis: &str) -> PyResult<()> {
-        let params = AxisParams { mass, stiffness, damping_ratio };
+        let params = AxisParams { inertia: mass, stiffness, damping_ratio };
         let axes = axis_selection(axis)?;
         with_dof!(AnyCtrl, &mut self.inner, c => c.command("set_admittance", admittance_command(axes, params)))
     }

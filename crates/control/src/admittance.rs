@@ -7,11 +7,12 @@
 //! and the axis moves its parameters towards the target at a bounded rate, so the arm does
 //! not jump.
 
-/// Parameters of one axis: mass (kg or kg·m²), stiffness (N/m or N·m/rad), damping ratio.
+/// Parameters of one axis: inertia (kg or kg·m²), stiffness (N/m or N·m/rad), damping ratio.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AxisParams {
-    /// Virtual mass, > 0.
-    pub mass: f64,
+    /// Virtual inertia, > 0: a mass (kg) along a translation, a moment of inertia (kg·m²)
+    /// about a rotation or a joint. Operators set it as the axis' "mass".
+    pub inertia: f64,
     /// Virtual stiffness, >= 0 (0: pure damper, the arm yields and stays).
     pub stiffness: f64,
     /// Damping ratio `xi`, >= 0 (>= 0.707 avoids overshoot, >= 1 none at all).
@@ -23,9 +24,9 @@ impl AxisParams {
     /// pure damper still stops.
     pub fn damping(&self) -> f64 {
         if self.stiffness > 0.0 {
-            2.0 * self.damping_ratio * libm::sqrt(self.mass * self.stiffness)
+            2.0 * self.damping_ratio * libm::sqrt(self.inertia * self.stiffness)
         } else {
-            2.0 * self.damping_ratio * self.mass
+            2.0 * self.damping_ratio * self.inertia
         }
     }
 }
@@ -33,8 +34,8 @@ impl AxisParams {
 /// Allowed ranges and the largest rate of change of the parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdmittanceLimits {
-    /// Smallest and largest mass.
-    pub mass: (f64, f64),
+    /// Smallest and largest inertia (kg or kg·m²).
+    pub inertia: (f64, f64),
     /// Smallest and largest stiffness.
     pub stiffness: (f64, f64),
     /// Smallest and largest damping ratio.
@@ -49,7 +50,7 @@ impl AdmittanceLimits {
     /// Ranges that hold the thesis' values with margin: M in 0.01..100, K in 0..10 000,
     /// xi in 0.3..5, changing by at most 4x per second.
     pub const DEFAULT: AdmittanceLimits = AdmittanceLimits {
-        mass: (0.01, 100.0),
+        inertia: (0.01, 100.0),
         stiffness: (0.0, 10_000.0),
         damping_ratio: (0.3, 5.0),
         rate_per_s: 4.0,
@@ -61,8 +62,8 @@ impl AdmittanceLimits {
 pub enum ParamError {
     /// A value that is not finite.
     NotFinite,
-    /// Mass outside its range.
-    Mass(f64),
+    /// Inertia (the virtual mass) outside its range.
+    Inertia(f64),
     /// Stiffness outside its range.
     Stiffness(f64),
     /// Damping ratio outside its range.
@@ -81,7 +82,9 @@ impl core::fmt::Display for ParamError {
         match self {
             Self::NotFinite => write!(f, "admittance parameters must be finite numbers"),
             Self::Setting(name) => write!(f, "{name} must be finite and positive"),
-            Self::Mass(v) => write!(f, "mass {v} is outside the allowed range"),
+            Self::Inertia(v) => {
+                write!(f, "virtual mass {v} (kg, or kg·m² about a rotation) is outside the allowed range")
+            }
             Self::Stiffness(v) => write!(f, "stiffness {v} is outside the allowed range"),
             Self::DampingRatio(v) => write!(f, "damping ratio {v} is outside the allowed range"),
             Self::Damping(v) => write!(f, "damping {v} N·s/m is outside the allowed range"),
@@ -174,7 +177,7 @@ impl<const A: usize> Admittance<A> {
         for i in 0..A {
             self.params[i] = approach(&self.params[i], &self.target[i], self.limits.rate_per_s, dt);
             let p = self.params[i];
-            let (m, k, d) = (p.mass, p.stiffness, p.damping());
+            let (m, k, d) = (p.inertia, p.stiffness, p.damping());
             // State s = (x, v), s' = A s + b f with A = [[0, 1], [-k/m, -d/m]], b = [0, 1/m].
             // Trapezoidal: (I - A h/2) s1 = (I + A h/2) s0 + b h (f0 + f1) / 2.
             let h2 = dt / 2.0;
@@ -197,11 +200,11 @@ impl<const A: usize> Admittance<A> {
 
 fn validate(p: &AxisParams, l: &AdmittanceLimits) -> Result<(), ParamError> {
     check_rate(l.rate_per_s)?;
-    if !(p.mass.is_finite() && p.stiffness.is_finite() && p.damping_ratio.is_finite()) {
+    if !(p.inertia.is_finite() && p.stiffness.is_finite() && p.damping_ratio.is_finite()) {
         return Err(ParamError::NotFinite);
     }
-    if p.mass < l.mass.0 || p.mass > l.mass.1 {
-        return Err(ParamError::Mass(p.mass));
+    if p.inertia < l.inertia.0 || p.inertia > l.inertia.1 {
+        return Err(ParamError::Inertia(p.inertia));
     }
     if p.stiffness < l.stiffness.0 || p.stiffness > l.stiffness.1 {
         return Err(ParamError::Stiffness(p.stiffness));
@@ -237,7 +240,7 @@ fn approach(from: &AxisParams, to: &AxisParams, rate_per_s: f64, dt: f64) -> Axi
     let geometric = |a: f64, b: f64, floor: f64| geometric_step(a, b, floor, factor);
     let toward = |a: f64, b: f64| a + (b - a).clamp(-ratio_step, ratio_step);
     AxisParams {
-        mass: geometric(from.mass, to.mass, 1e-6),
+        inertia: geometric(from.inertia, to.inertia, 1e-6),
         stiffness: geometric(from.stiffness, to.stiffness, 0.01),
         damping_ratio: toward(from.damping_ratio, to.damping_ratio),
     }
@@ -277,12 +280,13 @@ mod tests {
     fn step_response_has_the_steady_state_frequency_and_overshoot_of_the_model() {
         for (m, k) in [(0.1, 1.0), (0.1, 3.0), (0.5, 1.0), (0.5, 3.0)] {
             // Steady state F / K, for a well damped axis.
-            let (peak, last, _) = run(AxisParams { mass: m, stiffness: k, damping_ratio: 1.0 }, 0.5, 30.0);
+            let (peak, last, _) = run(AxisParams { inertia: m, stiffness: k, damping_ratio: 1.0 }, 0.5, 30.0);
             assert!((last - 0.5 / k).abs() < 1e-6 * (0.5 / k), "{m} {k}: {last}");
             assert!(peak <= 0.5 / k * (1.0 + 1e-9), "no overshoot for xi = 1");
             // Lightly damped: first peak at pi / w_d, overshoot exp(-pi xi / sqrt(1 - xi²)).
             let xi = 0.2;
-            let (peak, _, t_peak) = run(AxisParams { mass: m, stiffness: k, damping_ratio: xi }, 0.5, 30.0);
+            let (peak, _, t_peak) =
+                run(AxisParams { inertia: m, stiffness: k, damping_ratio: xi }, 0.5, 30.0);
             let wn = libm::sqrt(k / m);
             let wd = wn * libm::sqrt(1.0 - xi * xi);
             let overshoot = libm::exp(-core::f64::consts::PI * xi / libm::sqrt(1.0 - xi * xi));
@@ -293,10 +297,10 @@ mod tests {
 
     #[test]
     fn parameter_changes_are_validated_and_smoothed() {
-        let p = AxisParams { mass: 0.1, stiffness: 1.0, damping_ratio: 1.0 };
+        let p = AxisParams { inertia: 0.1, stiffness: 1.0, damping_ratio: 1.0 };
         let mut a = Admittance::<3>::new(p, AdmittanceLimits::DEFAULT).unwrap();
         assert_eq!(a.set_target(AxisParams { stiffness: f64::NAN, ..p }), Err(ParamError::NotFinite));
-        assert_eq!(a.set_target(AxisParams { mass: -1.0, ..p }), Err(ParamError::Mass(-1.0)));
+        assert_eq!(a.set_target(AxisParams { inertia: -1.0, ..p }), Err(ParamError::Inertia(-1.0)));
         assert_eq!(a.set_target(AxisParams { stiffness: 1e9, ..p }), Err(ParamError::Stiffness(1e9)));
         assert_eq!(a.params()[0], p, "refused targets change nothing");
         a.set_target(AxisParams { stiffness: 100.0, ..p }).unwrap();
@@ -311,7 +315,7 @@ mod tests {
     /// Seconds for the stiffness in force to reach `to` from `from` at `limits`.
     fn seconds_to_reach(from: f64, to: f64, limits: AdmittanceLimits) -> f64 {
         let dt = 0.002;
-        let p = AxisParams { mass: 0.5, stiffness: from, damping_ratio: 1.0 };
+        let p = AxisParams { inertia: 0.5, stiffness: from, damping_ratio: 1.0 };
         let mut a = Admittance::<1>::new(p, limits).unwrap();
         a.set_target(AxisParams { stiffness: to, ..p }).unwrap();
         let mut cycles = 0;
@@ -346,7 +350,7 @@ mod tests {
 
     #[test]
     fn a_rate_limit_that_is_not_a_factor_above_one_is_refused() {
-        let p = AxisParams { mass: 0.1, stiffness: 1.0, damping_ratio: 1.0 };
+        let p = AxisParams { inertia: 0.1, stiffness: 1.0, damping_ratio: 1.0 };
         for rate_per_s in [1.0, 0.5, 0.0, -4.0, f64::NAN, f64::INFINITY] {
             let limits = AdmittanceLimits { rate_per_s, ..AdmittanceLimits::DEFAULT };
             assert!(matches!(Admittance::<1>::new(p, limits), Err(ParamError::Setting(_))), "{rate_per_s}");

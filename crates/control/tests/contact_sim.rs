@@ -374,7 +374,7 @@ fn elbow_push_with(
     });
     let sim = RefCell::new(SimArm::new(sim_cfg));
     let mut cfg = ControllerConfig::<2>::lab();
-    cfg.cartesian = AxisParams { mass: 2.0, stiffness: ELBOW_K, damping_ratio: 1.0 };
+    cfg.cartesian = AxisParams { inertia: 2.0, stiffness: ELBOW_K, damping_ratio: 1.0 };
     cfg.impedance = ImpedanceParams::uniform(ELBOW_K, 30.0, 20.0, 2.0, 1.0);
     cfg.interaction = interaction;
     let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();

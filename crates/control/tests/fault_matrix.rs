@@ -552,7 +552,7 @@ proptest::proptest! {
                 Act::Clear => Command::ClearFaults,
                 Act::MoveTo(dq, t) => Command::MoveTo { q: [HORIZONTAL[0] + dq, HORIZONTAL[1]], duration_s: t },
                 Act::Admittance(k, m) => Command::SetAdmittance(kraken_control::admittance::AxisParams {
-                    mass: m,
+                    inertia: m,
                     stiffness: k,
                     damping_ratio: 1.0,
                 }),

@@ -127,7 +127,7 @@ fn the_7_joint_pose_laws_allocate_nothing() {
     ctrl_cfg.collision_force_n = 1e6;
     // A stiff tool (the lab's 3 N/m would let the push run the arm into a speed limit).
     ctrl_cfg.cartesian =
-        kraken_control::admittance::AxisParams { mass: 5.0, stiffness: 500.0, damping_ratio: 1.0 };
+        kraken_control::admittance::AxisParams { inertia: 5.0, stiffness: 500.0, damping_ratio: 1.0 };
     let mut ctrl = Controller::new(chain, ctrl_cfg).unwrap();
     ctrl.set_surface(models::kraken_7dof_geometry(), LocatorConfig::DEFAULT).unwrap();
     let start = allocations();
@@ -182,7 +182,7 @@ fn the_7_joint_arm_under_water_on_a_moving_base_allocates_nothing() {
     ctrl_cfg.drives = sized;
     ctrl_cfg.collision_force_n = 1e6;
     ctrl_cfg.cartesian =
-        kraken_control::admittance::AxisParams { mass: 5.0, stiffness: 500.0, damping_ratio: 1.0 };
+        kraken_control::admittance::AxisParams { inertia: 5.0, stiffness: 500.0, damping_ratio: 1.0 };
     ctrl_cfg.sensor_filter_replica = Some(kraken_hal::FilterStage::F2);
     ctrl_cfg.inertia_feedforward = true;
     let mut ctrl = Controller::new(chain, ctrl_cfg).unwrap();

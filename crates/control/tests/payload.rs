@@ -34,7 +34,7 @@ fn pick_up_and_put_down(tell: bool) -> (Felt, Controller<2>) {
     sc.initial_q = [0.0, core::f64::consts::FRAC_PI_2];
     let sim = RefCell::new(SimArm::new(sc));
     let mut cfg = ControllerConfig::<2>::lab();
-    cfg.cartesian = AxisParams { mass: 0.5, stiffness: K, damping_ratio: 1.0 };
+    cfg.cartesian = AxisParams { inertia: 0.5, stiffness: K, damping_ratio: 1.0 };
     let mut ctrl = Controller::new(chain.clone(), cfg).unwrap();
     let (mut sensor, mut enc, mut drives) = SimArm::handles(&sim);
     sensor.set_filter(FilterStage::F2).unwrap();

@@ -53,8 +53,8 @@ fn rig(q0: [f64; 7]) -> (SimConfig<7>, ControllerConfig<7>) {
     let mut cfg = ControllerConfig::<7>::lab();
     cfg.drives = drives;
     cfg.sensor_full_scale = sim_cfg.sensor.full_scale;
-    cfg.cartesian = AxisParams { mass: 5.0, stiffness: K, damping_ratio: 1.0 };
-    cfg.rotational = AxisParams { mass: 0.2, stiffness: K_ROT, damping_ratio: 1.0 };
+    cfg.cartesian = AxisParams { inertia: 5.0, stiffness: K, damping_ratio: 1.0 };
+    cfg.rotational = AxisParams { inertia: 0.2, stiffness: K_ROT, damping_ratio: 1.0 };
     cfg.impedance = ImpedanceParams::uniform(K, 80.0, K_ROT, 2.0, 1.0);
     (sim_cfg, cfg)
 }

@@ -92,7 +92,7 @@ fn admittance_step_has_the_commanded_dynamics() {
             let mut sim = lab_sim();
             sim.world.forces[0] = push(Vec3::new(0.0, f, 0.0), 1.0, 60.0);
             let mut cfg = ControllerConfig::<2>::lab();
-            cfg.cartesian = AxisParams { mass: m, stiffness: k, damping_ratio: xi };
+            cfg.cartesian = AxisParams { inertia: m, stiffness: k, damping_ratio: xi };
             cfg.admittance_limits.damping_ratio.0 = 0.1;
             let mut rig = Rig::new(sim, cfg);
             rig.ready();
@@ -336,7 +336,7 @@ fn obstacle_contact_force_and_deviation_are_as_predicted() {
         damping: 0.5,
     });
     let mut cfg = ControllerConfig::<2>::lab();
-    cfg.cartesian = AxisParams { mass: 0.5, stiffness: k, damping_ratio: 1.0 };
+    cfg.cartesian = AxisParams { inertia: 0.5, stiffness: k, damping_ratio: 1.0 };
     let mut rig = Rig::new(sim, cfg);
     rig.ready();
     rig.ctrl.command(Command::Start { mode: Mode::CartesianAdmittance, trajectory: None }).unwrap();
@@ -425,12 +425,12 @@ fn stiffness_changes_smoothly_while_running() {
     rig.run(8.0, |_, _| {});
     let before = rig.tool().y;
     rig.ctrl
-        .command(Command::SetAdmittance(AxisParams { mass: 0.5, stiffness: 1.0, damping_ratio: 1.0 }))
+        .command(Command::SetAdmittance(AxisParams { inertia: 0.5, stiffness: 1.0, damping_ratio: 1.0 }))
         .unwrap();
     assert!(
         rig.ctrl
             .command(Command::SetAdmittance(AxisParams {
-                mass: 0.5,
+                inertia: 0.5,
                 stiffness: f64::NAN,
                 damping_ratio: 1.0
             }))
@@ -457,7 +457,7 @@ fn joint_admittance_yields_by_tau_over_k() {
     let mut sim = lab_sim();
     sim.world.forces[0] = push(Vec3::new(0.0, f, 0.0), 1.0, 60.0);
     let mut cfg = ControllerConfig::<2>::lab();
-    cfg.joint = AxisParams { mass: 0.5, stiffness: k, damping_ratio: 1.0 };
+    cfg.joint = AxisParams { inertia: 0.5, stiffness: k, damping_ratio: 1.0 };
     let mut rig = Rig::new(sim, cfg);
     rig.ready();
     rig.ctrl.command(Command::Start { mode: Mode::JointAdmittance, trajectory: None }).unwrap();
@@ -486,7 +486,7 @@ fn seven_joint_arm_yields_by_f_over_k() {
         ramp_s: 0.0,
     });
     let mut cfg = ControllerConfig::<7>::lab();
-    cfg.cartesian = AxisParams { mass: 2.0, stiffness: k, damping_ratio: 1.0 };
+    cfg.cartesian = AxisParams { inertia: 2.0, stiffness: k, damping_ratio: 1.0 };
     let mut rig = Rig::new(sim, cfg);
     rig.ready();
     let y0 = rig.tool().y;
@@ -612,7 +612,7 @@ fn soft_limits_keep_every_mode_inside_the_joint_limits() {
         sim.chain.set_limits(0, kraken_dynamics::JointLimits { lower: -0.15, upper: 0.15, ..l }).unwrap();
         sim.world.forces[0] = push(Vec3::new(0.0, force, 0.0), 1.0, 60.0);
         let mut cfg = ControllerConfig::<2>::lab();
-        cfg.joint = AxisParams { mass: 0.5, stiffness: 3.0, damping_ratio: 1.0 };
+        cfg.joint = AxisParams { inertia: 0.5, stiffness: 3.0, damping_ratio: 1.0 };
         let mut rig = Rig::new(sim, cfg);
         rig.ready();
         let (lower, upper) = rig.ctrl.soft_bounds(0);

@@ -209,7 +209,7 @@ fn admittance_push_under_water_on_a_moving_base() {
     let (k, f) = (100.0, 4.0);
     let run = |case: Case| -> (f64, f64) {
         let mut cfg = ControllerConfig::<2>::lab();
-        cfg.cartesian = AxisParams { mass: 1.0, stiffness: k, damping_ratio: 1.0 };
+        cfg.cartesian = AxisParams { inertia: 1.0, stiffness: k, damping_ratio: 1.0 };
         cfg.collision_force_n = 1e3;
         let mut rig = Rig::new(case, cfg);
         rig.sim.borrow_mut().world_mut().forces[0] = Some(ScriptedForce {

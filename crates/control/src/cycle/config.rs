@@ -147,7 +147,7 @@ impl<const N: usize> ControllerConfig<N> {
     /// The thesis' lab settings: 500 Hz, PD 1500 / 10 with gravity compensation, SC-610
     /// drives, admittance M = 0.5, K = 3, xi = 1.
     pub fn lab() -> Self {
-        let axis = AxisParams { mass: 0.5, stiffness: 3.0, damping_ratio: 1.0 };
+        let axis = AxisParams { inertia: 0.5, stiffness: 3.0, damping_ratio: 1.0 };
         Self {
             dt_s: 0.002,
             kp: [1500.0; N],
@@ -163,9 +163,9 @@ impl<const N: usize> ControllerConfig<N> {
             base: BaseMotion::EARTH,
             imu: BaseMotionConfig::ROV,
             cartesian: axis,
-            rotational: AxisParams { mass: 0.05, stiffness: 5.0, damping_ratio: 1.0 },
+            rotational: AxisParams { inertia: 0.05, stiffness: 5.0, damping_ratio: 1.0 },
             cartesian_axes: CartesianAxes::Auto,
-            null_space: AxisParams { mass: 0.5, stiffness: 20.0, damping_ratio: 1.0 },
+            null_space: AxisParams { inertia: 0.5, stiffness: 20.0, damping_ratio: 1.0 },
             posture: None,
             null_limit_zone_rad: 0.2,
             joint: axis,

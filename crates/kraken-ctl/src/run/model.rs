@@ -3,51 +3,50 @@
 use crate::config::Config;
 use anyhow::{Context, Result};
 use kraken_dynamics::geometry::Geometry;
-use kraken_dynamics::urdf::{UrdfOptions, geometry_from_urdf_file};
-use kraken_dynamics::{HostChain, Water, models};
+use kraken_dynamics::urdf::UrdfOptions;
+use kraken_dynamics::{HostChain, ModelSource, Water};
 use kraken_formats::hydro::HydroFile;
 use kraken_formats::identification::IdentificationResult;
+
+/// Where the configured model comes from: `model.urdf`, else the built-in `model.name`.
+fn source(cfg: &Config) -> ModelSource<'_> {
+    match &cfg.model.urdf {
+        Some(path) => {
+            ModelSource::Urdf { path, options: UrdfOptions { tip_link: cfg.model.tip_link.as_deref() } }
+        }
+        None => ModelSource::Builtin(cfg.model.name.as_deref().unwrap_or_default()),
+    }
+}
 
 /// Load the configured model as a host chain.
 ///
 /// # Errors
 /// An unknown model or a bad URDF.
 pub(crate) fn load_model(cfg: &Config) -> Result<(String, HostChain)> {
-    if let Some(path) = &cfg.model.urdf {
-        let opts = UrdfOptions { tip_link: cfg.model.tip_link.as_deref() };
-        let chain = HostChain::from_urdf_file(path, opts)
-            .with_context(|| format!("model.urdf {}", path.display()))?;
-        return Ok((path.display().to_string(), chain));
-    }
-    let name = cfg.model.name.clone().unwrap_or_default();
-    let chain = models::builtin(&name).with_context(|| format!("model.name {name}"))?;
-    Ok((name, chain))
+    let source = source(cfg);
+    let chain = source.chain().with_context(|| match source {
+        ModelSource::Urdf { path, .. } => format!("model.urdf {}", path.display()),
+        ModelSource::Builtin(name) => format!("model.name {name}"),
+    })?;
+    Ok((source.name(), chain))
 }
 
 /// The arm's surface for the contact locator: the built-in model's, or the URDF's
 /// `<collision>` elements (what was approximated or left out said on stderr); `None`, with
 /// the reason on stderr, when there is none: the run goes on without contact location.
 pub(super) fn contact_surface(cfg: &Config) -> Option<Geometry> {
-    let found = match &cfg.model.urdf {
-        Some(path) => {
-            let opts = UrdfOptions { tip_link: cfg.model.tip_link.as_deref() };
-            geometry_from_urdf_file(path, opts).map_err(|e| e.to_string()).map(|u| {
-                for note in &u.notes {
-                    eprintln!("kraken-ctl: contact location: {note}");
-                }
-                if !u.uncovered.is_empty() {
-                    eprintln!(
-                        "kraken-ctl: contact location: no <collision> on {}: contacts there are not located",
-                        u.uncovered.join(", ")
-                    );
-                }
-                u.geometry
-            })
+    let found = source(cfg).surface().map_err(|e| e.to_string()).map(|u| {
+        for note in &u.notes {
+            eprintln!("kraken-ctl: contact location: {note}");
         }
-        None => {
-            models::builtin_geometry(cfg.model.name.as_deref().unwrap_or_default()).map_err(|e| e.to_string())
+        if !u.uncovered.is_empty() {
+            eprintln!(
+                "kraken-ctl: contact location: no <collision> on {}: contacts there are not located",
+                u.uncovered.join(", ")
+            );
         }
-    };
+        u.geometry
+    });
     match found {
         Ok(g) if !g.is_empty() => Some(g),
         Ok(_) => {

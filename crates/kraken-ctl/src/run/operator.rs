@@ -203,7 +203,7 @@ fn set_parameter<const N: usize>(
     }
     let with = |p: AxisParams| match kind {
         CommandKind::SetStiffness => AxisParams { stiffness: value, ..p },
-        CommandKind::SetMass => AxisParams { mass: value, ..p },
+        CommandKind::SetMass => AxisParams { inertia: value, ..p },
         _ => AxisParams { damping_ratio: value, ..p },
     };
     Ok(ctrl.command(match axes {
@@ -294,7 +294,7 @@ mod tests {
         cycles(&sim, &mut ctrl, 1);
         accepted(&mut ctrl, &OperatorCommand::set_mass(0.1));
         let t = ctrl.cartesian_target();
-        assert_eq!((t.stiffness, t.mass, t.damping_ratio), (1.0, 0.1, 1.0));
+        assert_eq!((t.stiffness, t.inertia, t.damping_ratio), (1.0, 0.1, 1.0));
         // And the parameters in force get there.
         cycles(&sim, &mut ctrl, 1000);
         assert_eq!(ctrl.cartesian_params(), t);
@@ -419,7 +419,7 @@ mod tests {
         let reply = answer(&mut ctrl, &OperatorCommand::set_mass(0.3).on_axes(rz));
         assert!(reply.is_accepted(), "{reply}");
         let before = cfg.rotational;
-        assert_eq!(ctrl.axis_target(TaskAxis::Rz), AxisParams { stiffness: 8.0, mass: 0.3, ..before });
+        assert_eq!(ctrl.axis_target(TaskAxis::Rz), AxisParams { stiffness: 8.0, inertia: 0.3, ..before });
         assert_eq!(ctrl.axis_target(TaskAxis::Rx), before);
         assert_eq!(ctrl.axis_target(TaskAxis::Y), cfg.cartesian);
         let y = AxisSelection::Axis(TaskAxis::Y);

@@ -77,11 +77,11 @@ fn set_admittance_and_impedance<const N: usize>(
     c: &ControllerSection,
     chain: &Chain<N>,
 ) -> Result<()> {
-    let axis = AxisParams { mass: c.mass, stiffness: c.stiffness, damping_ratio: c.damping_ratio };
+    let axis = AxisParams { inertia: c.mass, stiffness: c.stiffness, damping_ratio: c.damping_ratio };
     cc.cartesian = axis;
     cc.joint = axis;
     cc.rotational = AxisParams {
-        mass: c.rotational_inertia,
+        inertia: c.rotational_inertia,
         stiffness: c.rotational_stiffness,
         damping_ratio: c.rotational_damping_ratio,
     };
@@ -99,8 +99,11 @@ fn set_admittance_and_impedance<const N: usize>(
         );
     }
     cc.cartesian_axes = c.axes.0;
-    cc.null_space =
-        AxisParams { mass: c.null_inertia, stiffness: c.null_stiffness, damping_ratio: c.null_damping_ratio };
+    cc.null_space = AxisParams {
+        inertia: c.null_inertia,
+        stiffness: c.null_stiffness,
+        damping_ratio: c.null_damping_ratio,
+    };
     cc.collision_force_n = c.collision_force_n;
     cc.interaction = c.interaction.0;
     cc.force_feedforward = c.force_feedforward;
