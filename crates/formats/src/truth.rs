@@ -507,6 +507,15 @@ mod tests {
         walk(&serde_json::to_value(a).unwrap(), &serde_json::to_value(b).unwrap(), "");
     }
 
+    /// The module's example (the fuzz target's seed) is a valid file of one link.
+    #[test]
+    fn the_documented_example_parses() {
+        let f = TruthFile::parse(include_str!("../../../fuzz/corpus/truth_json/one_link.json")).unwrap();
+        assert_eq!((f.links.len(), f.terms.len(), f.cable.as_ref().map(|c| c.link)), (1, 6, Some(0)));
+        let t: Truth<2> = f.to_truth().unwrap();
+        assert_eq!(t.links[0].mass, 2.1);
+    }
+
     #[test]
     fn an_impossible_truth_is_refused_by_its_key() {
         let chain = models::lab_2dof();

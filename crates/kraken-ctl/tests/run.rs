@@ -631,3 +631,59 @@ fn the_underwater_example_runs_its_scenario() {
     println!("push 4 N at 100 N/m: the tool moved {moved:.4} m");
     assert!((moved / 0.04 - 1.0).abs() < 0.1, "{moved}");
 }
+
+/// `[sim] truth`: a perturbed arm writes what it really is beside the log (`run.truth.json`,
+/// `kraken-truth/1`), and moved away from where it was tared its estimate feels what the
+/// model does not explain (its weight elsewhere, the cable stretched); the nominal arm
+/// writes none and feels almost nothing. A bad term is named.
+#[test]
+fn a_perturbed_arm_says_what_it_is_beside_its_log() {
+    let held_force = |truth: &str, name: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let extra = format!(
+            "[scenario]\nkind = \"script\"\n[[scenario.steps]]\nat_s = 0.0\nstart = \"position\"\n\
+             [[scenario.steps]]\nat_s = 0.2\nmove_to = [1.0, 1.2]\nduration_s = 2.0\n\
+             [sim]\nnoise = false\n{truth}\n"
+        );
+        let cfg = config(dir.path(), &instance(name), &extra);
+        let out = kraken_ctl()
+            .arg("--config")
+            .arg(&cfg)
+            .args(["--as-fast-as-possible", "--duration", "3"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let log = read_log(&dir.path().join("run.mcap")).unwrap();
+        // The last second, at rest in the new pose: the estimated external force's largest.
+        let n = log.external_wrench.len();
+        let force = log.external_wrench[n - 500..]
+            .iter()
+            .map(|w| w.force.iter().map(|f| f * f).sum::<f64>().sqrt())
+            .fold(0.0_f64, f64::max);
+        let sidecar = dir.path().join("run.truth.json");
+        let truth = sidecar.exists().then(|| kraken_formats::truth::TruthFile::load(&sidecar).unwrap());
+        (force, truth)
+    };
+    let (nominal, none) = held_force("truth = \"nominal\"", "truth-nominal");
+    assert!(none.is_none(), "the model itself writes no truth");
+    let (perturbed, truth) =
+        held_force("truth = { seed = 3, terms = [\"inertia\", \"cable\"] }", "truth-drawn");
+    let truth = truth.expect("a drawn truth is written beside the log");
+    assert_eq!((truth.model.as_str(), truth.seed), ("lab_2dof", 3));
+    assert_eq!(truth.terms, ["inertia", "cable"]);
+    assert!(truth.cable.is_some() && truth.links.len() == 2);
+    println!(
+        "at rest after a move, estimated external force: nominal {nominal:.3} N, perturbed {perturbed:.3} N"
+    );
+    assert!(nominal < 0.2, "the model feels almost nothing of itself: {nominal} N");
+    assert!(
+        perturbed > 1.0 && perturbed > 5.0 * nominal,
+        "a perturbed arm feels its own mismatch: {perturbed} N"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), &instance("truth-bad"), "[sim]\ntruth = { terms = [\"cables\"] }\n");
+    let out = kraken_ctl().arg("--config").arg(&cfg).arg("--as-fast-as-possible").output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("sim.truth.terms: \"cables\""), "{stderr}");
+}

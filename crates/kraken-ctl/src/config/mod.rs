@@ -35,7 +35,10 @@ pub use devices::{
 };
 pub use runtime::{LogSection, LoopSection, TelemetrySection, WakeKind};
 pub use scenario::{GripperAction, ScenarioKind, ScenarioSection, ScriptStep, SetParameter, StepTrajectory};
-pub use sim::{BaseKind, BaseSection, Medium, ObstacleSection, SimImuKind, SimSection, WaterSection};
+pub use sim::{
+    BaseKind, BaseSection, Medium, ObstacleSection, SimImuKind, SimSection, TruthSetting, TruthTable,
+    WaterSection,
+};
 pub use values::{
     AxesSetting, FilterSetting, InteractionSetting, ModeSetting, Named, PerJoint, PerJointCounts,
     PerJointValue, Setting, pose_of,

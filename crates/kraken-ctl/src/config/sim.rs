@@ -42,6 +42,65 @@ pub struct SimSection {
     pub imu: SimImuKind,
     /// Spring-like plane obstacles (at most [`kraken_hal::sim::world::MAX_ITEMS`]).
     pub obstacles: Vec<ObstacleSection>,
+    /// What the simulated arm is against the model (`kraken_hal::sim::Truth`).
+    pub truth: TruthSetting,
+}
+
+/// `[sim] truth`: `"nominal"` (the plant is the model itself), `"perturbed"` (every term of
+/// [`kraken_hal::sim::TruthTerms`], seed 1), or a table `{ seed = 7, terms = ["inertia",
+/// ...] }` (default seed 1, every term).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum TruthSetting {
+    /// `"nominal"` or `"perturbed"`.
+    Named(String),
+    /// A seed and the terms on.
+    Drawn(TruthTable),
+}
+
+/// `[sim.truth]` as a table.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TruthTable {
+    /// The seed the truth is drawn from (not the noise's).
+    #[serde(default = "one")]
+    pub seed: u64,
+    /// The terms on, by name.
+    #[serde(default = "every_term")]
+    pub terms: Vec<String>,
+}
+
+fn one() -> u64 {
+    1
+}
+
+fn every_term() -> Vec<String> {
+    kraken_hal::sim::TruthTerms::NAMES.iter().map(|n| (*n).to_owned()).collect()
+}
+
+impl TruthSetting {
+    /// The seed and terms to draw (no terms: the model itself).
+    ///
+    /// # Errors
+    /// An unknown name or term, naming the key and what it may be.
+    pub fn terms(&self) -> Result<(u64, kraken_hal::sim::TruthTerms)> {
+        use kraken_hal::sim::TruthTerms;
+        match self {
+            Self::Named(n) if n == "nominal" => Ok((0, TruthTerms::NONE)),
+            Self::Named(n) if n == "perturbed" => Ok((1, TruthTerms::ALL)),
+            Self::Named(n) => {
+                bail!("sim.truth = {n:?}: \"nominal\", \"perturbed\" or a table {{ seed, terms }}")
+            }
+            Self::Drawn(t) => {
+                let mut terms = TruthTerms::NONE;
+                for name in &t.terms {
+                    terms =
+                        terms.with(name).map_err(|e| anyhow::anyhow!("sim.truth.terms: {name:?}: {e}"))?;
+                }
+                Ok((t.seed, terms))
+            }
+        }
+    }
 }
 
 impl Default for SimSection {
@@ -61,6 +120,7 @@ impl Default for SimSection {
             current_m_s: [0.0; 3],
             imu: SimImuKind::MemsDvl,
             obstacles: Vec::new(),
+            truth: TruthSetting::Named("nominal".into()),
         }
     }
 }
@@ -77,6 +137,7 @@ impl SimSection {
     }
 
     pub(super) fn validate_motion(&self) -> Result<()> {
+        self.truth.terms()?;
         let most = kraken_hal::sim::world::MAX_ITEMS;
         if self.obstacles.len() > most {
             bail!("sim.obstacles: {} given, the simulator holds at most {most}", self.obstacles.len());
@@ -332,6 +393,21 @@ impl BaseSection {
 mod tests {
     use crate::config::tests::err;
     use crate::config::{Config, Feedforward};
+
+    /// `[sim] truth` by name or as a table; unknown names, terms and keys are named.
+    #[test]
+    fn the_truth_is_a_name_or_a_seed_and_terms() {
+        use kraken_hal::sim::TruthTerms;
+        let terms = |toml: &str| Config::parse(toml).unwrap().sim.truth.terms().unwrap();
+        assert_eq!(terms(""), (0, TruthTerms::NONE));
+        assert_eq!(terms("[sim]\ntruth = \"perturbed\""), (1, TruthTerms::ALL));
+        assert_eq!(terms("[sim.truth]\nseed = 4"), (4, TruthTerms::ALL));
+        let only = TruthTerms::NONE.with("mounting").unwrap().with("friction").unwrap();
+        assert_eq!(terms("[sim]\ntruth = { terms = [\"friction\", \"mounting\"] }"), (1, only));
+        assert!(err("[sim]\ntruth = \"real\"").contains("sim.truth = \"real\""));
+        assert!(err("[sim.truth]\nterms = [\"cables\"]").contains("sim.truth.terms: \"cables\""));
+        assert!(Config::parse("[sim.truth]\nsed = 4").is_err());
+    }
 
     /// The feed-forward by name; obstacles checked key by key, at most four.
     #[test]

@@ -43,12 +43,15 @@ where
     D: MotorDrives<N>,
     I: BaseMotionSensor,
 {
-    let Devices { sensor, encoders, drives, mut imu } = devices;
+    let Devices { sensor, encoders, drives, mut imu, truth } = devices;
     let dt = 1.0 / cfg.run_loop.rate_hz;
     let realtime = cfg.run_loop.realtime && !opts.as_fast_as_possible;
     // Before the log writer and relay threads start: they inherit the CPUs left to them.
     let helpers = cfg.run_loop.cpu.filter(|_| realtime).map(rt::keep_helpers_off);
     let mut outlets = Outlets::open(cfg, opts, &what, ctrl.chain())?;
+    if let Some(t) = &truth {
+        outlets.write_truth(t)?;
+    }
     let duration = opts.duration_s.or(scenario.length_s().map(|l| l + 1.0)).unwrap_or(f64::INFINITY);
     // Held until the loop ends: the CPUs stay out of deep idle states.
     let (rt_status, _dma_latency) = realtime_setup(cfg, realtime, helpers);

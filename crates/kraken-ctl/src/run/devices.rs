@@ -11,7 +11,8 @@ use crate::lock;
 use crate::scenario::mode_label;
 use anyhow::{Context, Result};
 use kraken_dynamics::{Chain, Vec3};
-use kraken_hal::sim::{SimArm, SimConfig};
+use kraken_formats::truth::TruthFile;
+use kraken_hal::sim::{SimArm, SimConfig, Truth, TruthRanges, TruthTerms};
 use kraken_hal::{BaseMotionSensor, DriveModel, Encoders, ForceTorqueSensor, MotorDrives};
 use std::cell::RefCell;
 use std::path::Path;
@@ -36,7 +37,8 @@ pub(super) fn simulated<const N: usize>(
     // Before the simulated card exists, its log is created or its services offered.
     let instance = &cfg.telemetry.instance;
     let _lock = lock::take(&lock_dir(cfg), &format!("sim-{instance}"), "telemetry.instance")?;
-    let sim = RefCell::new(SimArm::new(sim_config(cfg, name, chain, &drives)?));
+    let (sim_cfg, truth) = sim_config(cfg, name, chain, &drives)?;
+    let sim = RefCell::new(SimArm::new(sim_cfg));
     let mut imu =
         (cfg.base.kind == BaseKind::Imu).then(|| SimArm::imu(&sim, cfg.sim.imu.model(cfg.sim.seed)));
     let (mut s, e, mut d) = SimArm::handles(&sim);
@@ -54,16 +56,34 @@ pub(super) fn simulated<const N: usize>(
     let gripper = GripperStation::from_config(cfg)?;
     let dt = 1.0 / cfg.run_loop.rate_hz;
     sign_check(cfg, ctrl.chain(), &drive_models, &mut e, &mut d, || sim.borrow_mut().advance(dt))?;
-    let devices = Devices { sensor: &mut s, encoders: &mut e, drives: &mut d, imu: imu.as_mut() };
+    let devices = Devices { sensor: &mut s, encoders: &mut e, drives: &mut d, imu: imu.as_mut(), truth };
     run_loop(cfg, opts, what, ctrl, scenario, devices, Some(&sim), gripper)
 }
 
 /// The simulated arm `chain` as it really is: its drives, noise, friction, start pose,
-/// sensor mounting and encoders (`[sim]`), watchdog, moving base, current and obstacles.
+/// sensor mounting and encoders (`[sim]`), watchdog, moving base, current and obstacles,
+/// and its truth against the model (`sim.truth`, with the file that says it unless the
+/// plant is the model).
 ///
 /// # Errors
-/// A `[sim]` list of the wrong length, or an obstacle on a link the arm lacks.
+/// A `[sim]` list of the wrong length, an obstacle on a link the arm lacks, a truth that
+/// cannot be drawn.
 fn sim_config<const N: usize>(
+    cfg: &Config,
+    name: &str,
+    chain: Chain<N>,
+    drives: &[DriveModel; N],
+) -> Result<(SimConfig<N>, Option<TruthFile>)> {
+    let (seed, terms) = cfg.sim.truth.terms()?;
+    let truth = Truth::draw(&chain, seed, terms, &TruthRanges::DEFAULT);
+    let file = (terms != TruthTerms::NONE).then(|| TruthFile::from_truth(name, &chain, &truth));
+    let mut sim_cfg = configured_plant(cfg, name, chain, drives)?;
+    truth.apply(&mut sim_cfg).context("sim.truth")?;
+    Ok((sim_cfg, file))
+}
+
+/// The plant of [`sim_config`] before its truth.
+fn configured_plant<const N: usize>(
     cfg: &Config,
     name: &str,
     chain: Chain<N>,
@@ -175,8 +195,13 @@ pub(super) fn hardware<const N: usize>(
     sign_check(cfg, ctrl.chain(), &drive_models, &mut enc, &mut drives, || {
         std::thread::sleep(Duration::from_secs_f64(dt))
     })?;
-    let devices =
-        Devices { sensor: &mut jr3, encoders: &mut enc, drives: &mut drives, imu: None::<&mut NoImu> };
+    let devices = Devices {
+        sensor: &mut jr3,
+        encoders: &mut enc,
+        drives: &mut drives,
+        imu: None::<&mut NoImu>,
+        truth: None,
+    };
     run_loop::<N, _, _, _, _>(cfg, opts, what, ctrl, scenario, devices, None, None)
 }
 
@@ -228,6 +253,9 @@ pub(super) struct Devices<'a, S, E, D, I> {
     pub(super) encoders: &'a mut E,
     pub(super) drives: &'a mut D,
     pub(super) imu: Option<&'a mut I>,
+    /// What a simulated arm really is, written beside the log (none on the real arm, and
+    /// none for a simulated arm that is its model).
+    pub(super) truth: Option<TruthFile>,
 }
 
 /// The IMU of a build that has none for its backend ([`BaseKind::Imu`] is refused there).

@@ -9,9 +9,10 @@ use crate::config::Config;
 use anyhow::{Context, Result};
 use kraken_dynamics::urdf::UrdfOptions;
 use kraken_dynamics::{Chain, models};
+use kraken_formats::truth::TruthFile;
 use kraken_telemetry::ipc::{CommandKind, LoopLink, Relay};
 use kraken_telemetry::log::{LogMeta, LogProducer, LogWriter, RobotDescription};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Where the loop's samples go: the MCAP log (its writer thread and the ring to it) and the
 /// relay thread (telemetry out, operator commands in).
@@ -62,6 +63,17 @@ impl Outlets {
         Ok(Self { log_path, writer, log, relay, link })
     }
 
+    /// Write what the simulated arm really is beside the log: `run.mcap` gets
+    /// `run.truth.json` (`kraken-truth/1`), for tools to compare with; the controller
+    /// never reads it.
+    ///
+    /// # Errors
+    /// The file cannot be written, naming it.
+    pub(super) fn write_truth(&self, truth: &TruthFile) -> Result<()> {
+        let path = truth_path(&self.log_path);
+        truth.save(&path).with_context(|| format!("the simulated arm's truth {}", path.display()))
+    }
+
     /// Stop the relay, finish the log, and note what each did in `summary` (a log that
     /// failed too: the summary is printed all the same, `Summary::log_error` says why).
     pub(super) fn finish(self, summary: &mut Summary) {
@@ -93,6 +105,11 @@ impl Outlets {
             }
         }
     }
+}
+
+/// The truth sidecar of the log `log`: its extension replaced by `truth.json`.
+pub(crate) fn truth_path(log: &Path) -> PathBuf {
+    log.with_extension("truth.json")
 }
 
 /// What draws the arm in the log (`log.tf_rate_hz` > 0): a URDF model's own file, passed
