@@ -53,14 +53,14 @@
 use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
 use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 use anyhow::{Context as _, Result, bail};
+use kraken_telemetry::TelemetrySample;
 use kraken_telemetry::ipc::{fault_names, mode_name, phase_name};
 use kraken_telemetry::log::{
-    CYCLE_TYPE, FrameTransform, JOINT_STATE_TYPE, MARKER_ARRAY_TYPE, MARKER_TYPE, MarkerFrame,
+    CYCLE_TYPE, CycleView, FrameTransform, JOINT_STATE_TYPE, MARKER_ARRAY_TYPE, MARKER_TYPE, MarkerFrame,
     RobotDescription, STRING_TYPE, TF_MESSAGE_TYPE, TOPIC_BASE_WRENCH, TOPIC_CONTACT, TOPIC_CYCLE,
     TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES, TOPIC_MARKERS, TOPIC_ROBOT_DESCRIPTION,
     TOPIC_TF, TOPIC_TF_STATIC, TfClock, ViewMarker, WRENCH_STAMPED_TYPE,
 };
-use kraken_telemetry::{CycleTiming, TelemetrySample};
 use serde::Serialize;
 use serde_json::json;
 use std::io::{IsTerminal as _, Write};
@@ -410,15 +410,14 @@ struct Cycle<'a> {
 }
 
 impl<'a> Cycle<'a> {
-    /// The cycle message of `s`. The relay's one exhaustive look at the sample: a new
-    /// field does not compile until it has a place here or on another channel (`send`).
+    /// The cycle message of `s`, built from the log's view of it ([`CycleView::of_sample`],
+    /// the one exhaustive look at the sample): a new field of the view does not compile
+    /// until it has a place here.
     fn new(s: &'a TelemetrySample) -> Self {
-        let n = s.joints();
-        let TelemetrySample {
-            time_ns,
+        let CycleView {
+            stamp_ns,
+            frame_id,
             cycle,
-            dof: _, // the length of the joint arrays
-            gripper_state,
             phase,
             mode,
             stop,
@@ -426,23 +425,23 @@ impl<'a> Cycle<'a> {
             sensor_counter,
             soft_limited,
             warnings,
-            q: _,          // joint states
-            qd: _,         // joint states
-            q_cmd: _,      // joint commands
-            torque_cmd: _, // joint states and commands
-            wrench_raw: _, // base wrench
-            wrench_ext: _, // external wrench
-            qdd,
-            volts,
-            tool_force,
+            wake_late_ns,
+            compute_ns,
+            period_ns,
+            overruns,
+            spin_ns,
             unexplained,
-            manipulability,
-            gripper_width,
-            gripper_force,
+            tool_force,
+            volts,
+            acceleration,
             contact_state,
             contact_link,
             contact_point,
             contact_force,
+            manipulability,
+            gripper_width,
+            gripper_force,
+            gripper_state,
             base_gravity,
             base_angular_velocity,
             base_angular_acceleration,
@@ -450,45 +449,44 @@ impl<'a> Cycle<'a> {
             water_velocity,
             equilibrium,
             applied_force,
-            timing: CycleTiming { wake_late_ns, compute_ns, period_ns, overruns, spin_ns },
-        } = s;
+        } = CycleView::of_sample(s, BASE_FRAME);
         Self {
-            header: Header::new(*time_ns, BASE_FRAME),
-            cycle: *cycle,
-            phase: *phase,
-            phase_name: phase_name(*phase),
-            mode: *mode,
-            mode_name: mode_name(u32::from(*mode)).unwrap_or("none"),
-            stop: *stop,
-            faults: *faults,
-            fault_names: fault_names(*faults).collect(),
-            sensor_counter: *sensor_counter,
-            soft_limited: *soft_limited,
-            warnings: *warnings,
-            wake_late_ns: *wake_late_ns,
-            compute_ns: *compute_ns,
-            period_ns: *period_ns,
-            overruns: *overruns,
-            spin_ns: *spin_ns,
-            unexplained: *unexplained,
-            tool_force: *tool_force,
-            volts: &volts[..n],
-            acceleration: &qdd[..n],
-            contact_state: *contact_state,
-            contact_link: *contact_link,
-            contact_point: *contact_point,
-            contact_force: *contact_force,
-            manipulability: *manipulability,
-            gripper_width: *gripper_width,
-            gripper_force: *gripper_force,
-            gripper_state: *gripper_state,
-            base_gravity: *base_gravity,
-            base_angular_velocity: *base_angular_velocity,
-            base_angular_acceleration: *base_angular_acceleration,
-            base_linear_acceleration: *base_linear_acceleration,
-            water_velocity: *water_velocity,
-            equilibrium: *equilibrium,
-            applied_force: *applied_force,
+            header: Header::new(stamp_ns, frame_id),
+            cycle,
+            phase,
+            phase_name: phase_name(phase),
+            mode,
+            mode_name: mode_name(u32::from(mode)).unwrap_or("none"),
+            stop,
+            faults,
+            fault_names: fault_names(faults).collect(),
+            sensor_counter,
+            soft_limited,
+            warnings,
+            wake_late_ns,
+            compute_ns,
+            period_ns,
+            overruns,
+            spin_ns,
+            unexplained,
+            tool_force,
+            volts,
+            acceleration,
+            contact_state,
+            contact_link,
+            contact_point,
+            contact_force,
+            manipulability,
+            gripper_width,
+            gripper_force,
+            gripper_state,
+            base_gravity,
+            base_angular_velocity,
+            base_angular_acceleration,
+            base_linear_acceleration,
+            water_velocity,
+            equilibrium,
+            applied_force,
         }
     }
 }
@@ -1025,6 +1023,7 @@ fn marker_schema() -> serde_json::Value {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use kraken_telemetry::log::CycleVisitor;
 
     #[test]
     fn decimation_follows_the_sample_clock() {
@@ -1167,5 +1166,173 @@ mod tests {
         assert!(parse_rate("-1").is_err());
         assert!(parse_rate("0.01").is_err());
         assert!(parse_rate("nan").is_err());
+    }
+    /// A sample with every field its own value, non-finite and signed zeros among them.
+    fn rich_sample() -> TelemetrySample {
+        let mut s = TelemetrySample {
+            time_ns: 1_234_567_890_123,
+            cycle: 617_283,
+            dof: 3,
+            phase: 3,
+            mode: 2,
+            stop: 1,
+            gripper_state: 4,
+            faults: (1 << 4) | (1 << 1),
+            sensor_counter: 99,
+            soft_limited: 0b101,
+            warnings: 1,
+            contact_state: 0,
+            contact_link: 2,
+            ..Default::default()
+        };
+        for j in 0..s.q.len() {
+            let x = j as f64;
+            s.q[j] = 0.1 * x + 0.01;
+            s.qd[j] = -0.2 * x;
+            s.qdd[j] = 1.5 + x;
+            s.q_cmd[j] = 0.3 - x;
+            s.torque_cmd[j] = 2.0 * x - 0.7;
+            s.volts[j] = -3.25 + x;
+        }
+        s.wrench_raw = [1.0, -2.0, -15.0, 0.1, 0.2, 0.3];
+        s.wrench_ext = [0.5, f64::NAN, -1.5, 0.0, -0.0, 1e-9];
+        s.tool_force = [1.0 / 3.0, -0.0, 1e-300];
+        s.unexplained = 0.125;
+        s.manipulability = f64::NAN;
+        s.gripper_width = 0.0385;
+        s.gripper_force = f64::INFINITY;
+        s.contact_point = [0.25, -0.5, 1.0];
+        s.contact_force = [2.0, 0.0, -4.0];
+        s.base_gravity = [0.0, 0.0, -9.81];
+        s.base_angular_velocity = [0.01, 0.02, 0.03];
+        s.base_angular_acceleration = [-0.1, 0.2, -0.3];
+        s.base_linear_acceleration = [1.25, -2.5, 5.0];
+        s.water_velocity = [0.4, 0.0, -0.05];
+        s.equilibrium = [f64::NAN; 3];
+        s.applied_force = [1e10, -1e-10, 123_456.789];
+        s.timing = kraken_telemetry::CycleTiming {
+            wake_late_ns: 12_345,
+            compute_ns: 67_890,
+            period_ns: 2_000_123,
+            overruns: 3,
+            spin_ns: 450_000,
+        };
+        s
+    }
+
+    /// The JSON schema type of each cycle field as the log's writer walks them
+    /// ([`CycleView::visit`]).
+    #[derive(Default)]
+    struct JsonLayout(Vec<(&'static str, serde_json::Value)>);
+
+    impl CycleVisitor for JsonLayout {
+        fn header(&mut self, _: u64, _: &str) {
+            self.0.push(("header", header_schema()["type"].clone()));
+        }
+        fn u8(&mut self, name: &'static str, _: u8) {
+            self.0.push((name, json!("integer")));
+        }
+        fn u32(&mut self, name: &'static str, _: u32) {
+            self.0.push((name, json!("integer")));
+        }
+        fn i32(&mut self, name: &'static str, _: i32) {
+            self.0.push((name, json!("integer")));
+        }
+        fn u64(&mut self, name: &'static str, _: u64) {
+            self.0.push((name, json!("integer")));
+        }
+        fn f64(&mut self, name: &'static str, _: f64) {
+            self.0.push((name, json!(["number", "null"])));
+        }
+        fn f64x3(&mut self, name: &'static str, _: &[f64; 3]) {
+            self.0.push((name, json!("array")));
+        }
+        fn f64_seq(&mut self, name: &'static str, _: &[f64]) {
+            self.0.push((name, json!("array")));
+        }
+    }
+
+    /// The top-level keys of a JSON object in the order they are written.
+    struct Keys(Vec<String>);
+
+    impl<'de> serde::Deserialize<'de> for Keys {
+        fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            struct Visit;
+            impl<'de> serde::de::Visitor<'de> for Visit {
+                type Value = Keys;
+                fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                    f.write_str("an object")
+                }
+                fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Keys, A::Error> {
+                    let mut keys = Vec::new();
+                    while let Some(k) = map.next_key::<String>()? {
+                        map.next_value::<serde::de::IgnoredAny>()?;
+                        keys.push(k);
+                    }
+                    Ok(Keys(keys))
+                }
+            }
+            d.deserialize_map(Visit)
+        }
+    }
+
+    /// The `/kraken/cycle` JSON carries the log's fields, walked as the CDR writer walks
+    /// them, each of the type the JSON schema gives it, plus the three names; and its keys
+    /// come in the wire order but for the names beside their codes and `spin_ns` with the
+    /// loop timing (the JSON's order before the shared walk: JSON objects are unordered,
+    /// but the bytes stay those of before).
+    #[test]
+    fn the_cycle_json_is_the_logs_walk_plus_the_names() {
+        let mut layout = JsonLayout::default();
+        CycleView::of_sample(&TelemetrySample::default(), BASE_FRAME).visit(&mut layout);
+        let schema = cycle_schema();
+        let props = schema["properties"].as_object().unwrap();
+        for (name, ty) in &layout.0 {
+            assert_eq!(&props[*name]["type"], ty, "{name}");
+            if ty == "array" {
+                assert_eq!(props[*name]["items"]["type"], json!(["number", "null"]), "{name}");
+            }
+        }
+        assert_eq!(props["header"], header_schema());
+        let mut extra: Vec<&str> =
+            props.keys().map(String::as_str).filter(|k| !layout.0.iter().any(|(n, _)| n == k)).collect();
+        extra.sort_unstable();
+        assert_eq!(extra, ["fault_names", "mode_name", "phase_name"]);
+
+        let mut want: Vec<&str> = Vec::new();
+        for (name, _) in &layout.0 {
+            match *name {
+                "spin_ns" => continue,
+                "overruns" => want.extend(["overruns", "spin_ns"]),
+                "phase" => want.extend(["phase", "phase_name"]),
+                "mode" => want.extend(["mode", "mode_name"]),
+                "faults" => want.extend(["faults", "fault_names"]),
+                _ => want.push(name),
+            }
+        }
+        let json = serde_json::to_string(&Cycle::new(&rich_sample())).unwrap();
+        let Keys(keys) = serde_json::from_str(&json).unwrap();
+        assert_eq!(keys, want);
+    }
+
+    /// The `/kraken/cycle` JSON of a sample as the relay wrote it before the layout was
+    /// written once (recorded from that relay): the same keys, order and numbers.
+    #[test]
+    fn the_cycle_json_is_the_bytes_of_before_the_shared_walk() {
+        let want = concat!(
+            r#"{"header":{"stamp":{"sec":1234,"nanosec":567890123},"frame_id":"base"},"cycle":617283,"#,
+            r#""phase":3,"phase_name":"running","mode":2,"mode_name":"Cartesian admittance","stop":1,"#,
+            r#""faults":18,"fault_names":["velocity limit","not finite"],"sensor_counter":99,"#,
+            r#""soft_limited":5,"warnings":1,"wake_late_ns":12345,"compute_ns":67890,"period_ns":2000123,"#,
+            r#""overruns":3,"spin_ns":450000,"unexplained":0.125,"tool_force":[0.3333333333333333,-0.0,"#,
+            r#"1e-300],"volts":[-3.25,-2.25,-1.25],"acceleration":[1.5,2.5,3.5],"contact_state":0,"#,
+            r#""contact_link":2,"contact_point":[0.25,-0.5,1.0],"contact_force":[2.0,0.0,-4.0],"#,
+            r#""manipulability":null,"gripper_width":0.0385,"gripper_force":null,"gripper_state":4,"#,
+            r#""base_gravity":[0.0,0.0,-9.81],"base_angular_velocity":[0.01,0.02,0.03],"#,
+            r#""base_angular_acceleration":[-0.1,0.2,-0.3],"base_linear_acceleration":[1.25,-2.5,5.0],"#,
+            r#""water_velocity":[0.4,0.0,-0.05],"equilibrium":[null,null,null],"#,
+            r#""applied_force":[10000000000.0,-1e-10,123456.789]}"#,
+        );
+        assert_eq!(serde_json::to_string(&Cycle::new(&rich_sample())).unwrap(), want);
     }
 }

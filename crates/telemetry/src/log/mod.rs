@@ -38,6 +38,7 @@
 //! ```
 
 mod cdr;
+mod cycle;
 mod marker;
 mod messages;
 mod reader;
@@ -51,12 +52,13 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 pub use cdr::{CdrError, MAX_SEQUENCE_LEN, MAX_STRING_BYTES};
+pub use cycle::{CycleMsg, CycleView, CycleVisitor};
 pub use marker::{
     CONTACT_ARROW_HEAD_DIAMETER_M, CONTACT_ARROW_HEAD_LENGTH_M, CONTACT_ARROW_M_PER_N, CONTACT_ARROW_RGBA,
     CONTACT_ARROW_SHAFT_DIAMETER_M, CONTACT_MARKER_ID, CONTACT_MARKER_NS, ContactMarker, MARKER_ADD,
     MARKER_ARROW, MARKER_DELETE, MarkerFrame, ViewMarker,
 };
-pub use messages::{CycleMsg, JointStateMsg, WrenchMsg, encode_sample};
+pub use messages::{JointStateMsg, WrenchMsg, encode_sample};
 pub use reader::{
     LogContents, MAX_LOG_BYTES, MAX_LOG_MESSAGE_BYTES, MAX_LOG_MESSAGES, read_log, sample_from,
 };

@@ -7,7 +7,8 @@ use kraken_dynamics::MAX_DOF;
 use mcap::records::Record;
 
 use super::cdr::CdrError;
-use super::messages::{decode_cycle, decode_joint_state, decode_wrench};
+use super::cycle::decode_cycle;
+use super::messages::{decode_joint_state, decode_wrench};
 use super::records::{ChannelInfo, Event, Stop, Walk, lengths_fit, op, top_level};
 use super::schemas::{MESSAGE_ENCODING, METADATA_NAME, SCHEMA_ENCODING, TOPICS};
 use super::{CycleMsg, Gap, JointStateMsg, LogError, WrenchMsg};

@@ -14,9 +14,8 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata};
 
-use super::messages::{
-    CycleMsg, decode_cycle, decode_joint_state_into, decode_wrench_into, encode_joint_state, encode_wrench,
-};
+use super::cycle::{CycleMsg, decode_cycle};
+use super::messages::{decode_joint_state_into, decode_wrench_into, encode_joint_state, encode_wrench};
 use super::records::{ChannelInfo, Event, MAX_CHANNELS, Stop, Walk, lengths_fit, op, top_level};
 use super::schemas::{
     CYCLE_TYPE, JOINT_STATE_TYPE, MESSAGE_ENCODING, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE, QOS_KEY,
