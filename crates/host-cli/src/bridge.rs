@@ -17,11 +17,12 @@ use crate::tether::command::{command_key, serve_commands};
 use crate::tether::session::{Access, zenoh_config};
 use crate::tether::unix_time_ns;
 use anyhow::{Result, anyhow, bail};
-use kraken_telemetry::log::{ROBOT_TOPICS, RobotDescription, SAMPLE_TOPICS, TfClock, encode_sample};
+use kraken_telemetry::log::{ROBOT_TOPICS, RobotDescription, SAMPLE_TOPICS, encode_sample};
 use kraken_telemetry::ros2;
+use kraken_telemetry::{RateLimiter, Rewind};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -75,67 +76,61 @@ fn parse_rate(s: &str) -> Result<(String, f64), String> {
 /// Bridge until the duration ends, Ctrl-C, or kraken-ctl stops publishing.
 pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
     let stop = crate::common::stop_on_signals()?;
-    let access = Access {
-        users: args.users.clone(),
-        operator: args.operator.clone(),
-        credentials: ctx.credentials.clone(),
-    };
-    let session = zenoh::open(zenoh_config("peer", &args.listen, &args.connect, &access)?)
-        .wait()
-        .map_err(|e| anyhow!("cannot open the Zenoh session on {:?}: {e}", args.listen))?;
+    let session = open_session(ctx, args)?;
     // Commands are served on their own thread: a verdict kraken-ctl takes a while to give
     // does not hold up the telemetry.
     let commands = match &args.operator {
         Some(_) => Some(serve_commands(&session, &ctx.instance, Arc::clone(&stop))?),
         None => None,
     };
-    // The ROS 2 graph: the bridge is node `kraken_bridge`, one publisher per topic, each
-    // announced by its liveliness token (as rmw_zenoh announces its own).
-    let node = ros2::Node {
-        domain_id: ctx.domain,
-        zid: session.zid().to_string(),
-        id: 0,
-        namespace: "/".into(),
-        name: "kraken_bridge".into(),
-    };
-    let mut tokens = vec![declare_token(&session, ros2::node_token(&node))?];
-    let mut publishers = Vec::new();
-    let mut gids = Vec::new();
-    let mut periods = Vec::new();
-    for (entity, (topic, ty)) in (1..).zip(SAMPLE_TOPICS) {
-        let (publisher, gid, token) = declare_topic(&session, &node, ctx.domain, entity, topic, ty)?;
-        publishers.push(publisher);
-        gids.push(gid);
-        tokens.push(token);
-        let hz = args.rates.iter().rev().find(|(t, _)| t == topic).map(|(_, hz)| *hz);
-        periods.push(hz.map_or(0, |hz| (1e9 / hz) as u64));
-    }
-    let robot = args.robot.description()?;
-    let mut robot_publishers = Vec::new();
-    let mut robot_gids = Vec::new();
-    if robot.is_some() {
-        for (entity, (topic, ty)) in (1 + SAMPLE_TOPICS.len() as u32..).zip(ROBOT_TOPICS) {
-            let (publisher, gid, token) = declare_topic(&session, &node, ctx.domain, entity, topic, ty)?;
-            robot_publishers.push(publisher);
-            robot_gids.push(gid);
-            tokens.push(token);
-        }
-    }
+    let Graph { tokens, samples, robot } = Graph::declare(&session, ctx, args)?;
     let mut sub = Telemetry::open(ctx, 512)?;
     let Some(first) = crate::link::first_sample(ctx, &mut sub, Some(&stop))? else {
         bail!("interrupted before kraken-ctl '{}' published anything; nothing bridged", ctx.instance);
     };
-    args.robot.check(robot.as_ref(), first.joints(), &format!("kraken-ctl '{}'", ctx.instance))?;
-    let joints = crate::common::joint_names(&args.joints, &[], robot.as_ref());
+    let description = robot.as_ref().map(|r| &r.robot);
+    args.robot.check(description, first.joints(), &format!("kraken-ctl '{}'", ctx.instance))?;
+    let joints = crate::common::joint_names(&args.joints, &[], description);
     let meta = crate::common::live_meta(&joints, first.joints(), String::new())?;
-    let mut robot = robot.map(|r| RobotTopics {
-        latched: TfClock::new(LATCHED_PERIOD_NS),
-        tf: TfClock::new(r.tf_period_ns()),
-        robot: r,
-        publishers: robot_publishers,
-        gids: robot_gids,
-        sequence: [0; ROBOT_TOPICS.len()],
-    });
+    announce(ctx, args)?;
+    let mut bridge = Bridge { samples, robot, meta, buf: Vec::new(), counts: Counts::default() };
+    bridge.publish(&first);
+    bridge.relay(ctx, args, &stop, &mut sub)?;
+    drop(bridge.samples);
+    drop(tokens);
+    stop.store(true, Ordering::Relaxed);
+    let answered =
+        commands.map(|t| t.join().map_err(|_| anyhow!("the command thread panicked"))).transpose()?;
+    session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
+    let Counts { samples, sent, failed } = bridge.counts;
+    outln!("bridged {samples} samples: {sent} messages published, {failed} failed")?;
+    if let Some((served, repeats)) = answered {
+        outln!("answered {served} command requests ({repeats} repeats answered without sending again)")?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The Zenoh session on `--listen`/`--connect`, with the access `--users` and `--operator`
+/// give.
+///
+/// # Errors
+/// The configuration is refused or the session does not open.
+fn open_session(ctx: &Context, args: &Args) -> Result<zenoh::Session> {
+    let access = Access {
+        users: args.users.clone(),
+        operator: args.operator.clone(),
+        credentials: ctx.credentials.clone(),
+    };
+    zenoh::open(zenoh_config("peer", &args.listen, &args.connect, &access)?)
+        .wait()
+        .map_err(|e| anyhow!("cannot open the Zenoh session on {:?}: {e}", args.listen))
+}
+
+/// Say on stdout what is bridged, where, and whose commands pass.
+///
+/// # Errors
+/// Stdout cannot be written.
+fn announce(ctx: &Context, args: &Args) -> Result<()> {
     outln!(
         "bridging kraken-ctl '{}' to Zenoh (listening on {}), domain {}; {}",
         ctx.instance,
@@ -147,73 +142,162 @@ pub(crate) fn run(ctx: &Context, args: &Args) -> Result<ExitCode> {
             (None, None) => "telemetry only (no --users, no --operator)".to_owned(),
         }
     )?;
-    let mut buf = Vec::new();
-    // Each topic's next due stamp: it advances by the period (not from the last sent
-    // stamp, which the loop's jitter would stretch), so the average rate is the one asked.
-    let mut next_due: Vec<Option<u64>> = vec![None; SAMPLE_TOPICS.len()];
-    // Each publisher's count of messages, rmw_zenoh's sequence number (from 1).
-    let mut sequence = [0i64; SAMPLE_TOPICS.len()];
-    let (mut samples, mut sent, mut failed) = (0u64, 0u64, 0u64);
-    let mut publish = |s: &kraken_telemetry::TelemetrySample| {
-        samples += 1;
-        // A failed put is counted (and reported at the end), not an error that stops the rest.
-        let Ok(()) = encode_sample(s, &meta, &mut buf, |i, bytes| -> Result<(), std::convert::Infallible> {
-            let t = s.time_ns;
-            if next_due[i].is_none_or(|due| t >= due) {
-                // After a pause (no samples for a while) the schedule restarts from now.
-                let due = next_due[i].map_or(t, |d| d + periods[i]);
-                next_due[i] = Some(if due <= t { t + periods[i] } else { due });
-                sequence[i] += 1;
-                let attachment = ros2::Attachment {
-                    sequence_number: sequence[i],
-                    source_timestamp_ns: unix_time_ns(),
-                    source_gid: gids[i],
-                };
-                match publishers[i].put(bytes.to_vec()).attachment(attachment.encode().to_vec()).wait() {
+    Ok(())
+}
+
+/// The bridge on the ROS 2 graph: node `kraken_bridge`, one publisher per topic, each
+/// announced by its liveliness token (as rmw_zenoh announces its own).
+struct Graph {
+    /// The node's token, then each publisher's.
+    tokens: Vec<zenoh::liveliness::LivelinessToken>,
+    samples: SampleTopics,
+    /// With `--model`.
+    robot: Option<RobotTopics>,
+}
+
+impl Graph {
+    /// Declare the node and the sample topics' publishers, then load `--model` and declare
+    /// the robot topics'.
+    ///
+    /// # Errors
+    /// A key, publisher or token Zenoh refuses; a model that does not load.
+    fn declare(session: &zenoh::Session, ctx: &Context, args: &Args) -> Result<Self> {
+        let node = ros2::Node {
+            domain_id: ctx.domain,
+            zid: session.zid().to_string(),
+            id: 0,
+            namespace: "/".into(),
+            name: "kraken_bridge".into(),
+        };
+        let mut tokens = vec![declare_token(session, ros2::node_token(&node))?];
+        let (publishers, gids) = declare_topics(session, &node, ctx.domain, 1, &SAMPLE_TOPICS, &mut tokens)?;
+        let limits = SAMPLE_TOPICS
+            .iter()
+            .map(|(topic, _)| {
+                let hz = args.rates.iter().rev().find(|(t, _)| t == topic).map(|(_, hz)| *hz);
+                // Truncated, and a jump back waits for the old schedule: as the bridge's own
+                // schedule did before the shared limiter.
+                RateLimiter::with_rewind(hz.map_or(0, |hz| (1e9 / hz) as u64), Rewind::Wait)
+            })
+            .collect();
+        let samples = SampleTopics { publishers, gids, limits, sequence: [0; SAMPLE_TOPICS.len()] };
+        let robot = match args.robot.description()? {
+            Some(robot) => {
+                let first = 1 + SAMPLE_TOPICS.len() as u32;
+                let (publishers, gids) =
+                    declare_topics(session, &node, ctx.domain, first, &ROBOT_TOPICS, &mut tokens)?;
+                Some(RobotTopics {
+                    latched: RateLimiter::new(LATCHED_PERIOD_NS),
+                    tf: RateLimiter::new(robot.tf_period_ns()),
+                    robot,
+                    publishers,
+                    gids,
+                    sequence: [0; ROBOT_TOPICS.len()],
+                })
+            }
+            None => None,
+        };
+        Ok(Self { tokens, samples, robot })
+    }
+}
+
+/// Messages bridged so far.
+#[derive(Debug, Default)]
+struct Counts {
+    samples: u64,
+    /// Messages published.
+    sent: u64,
+    /// Puts that failed: counted (and reported at the end), not an error that stops the rest.
+    failed: u64,
+}
+
+/// What turns samples into publications: the topics, the joints and frames of the
+/// messages, the encode buffer and the counts.
+struct Bridge {
+    samples: SampleTopics,
+    robot: Option<RobotTopics>,
+    meta: kraken_telemetry::log::LogMeta,
+    buf: Vec<u8>,
+    counts: Counts,
+}
+
+impl Bridge {
+    /// Publish what is due of sample `s`.
+    fn publish(&mut self, s: &kraken_telemetry::TelemetrySample) {
+        self.counts.samples += 1;
+        let (ok, bad) = self.samples.publish(s, &self.meta, &mut self.buf);
+        (self.counts.sent, self.counts.failed) = (self.counts.sent + ok, self.counts.failed + bad);
+        if let Some(r) = &mut self.robot {
+            let (ok, bad) = r.publish(s, &mut self.buf);
+            (self.counts.sent, self.counts.failed) = (self.counts.sent + ok, self.counts.failed + bad);
+        }
+    }
+
+    /// Publish every sample that arrives until the duration ends, Ctrl-C, or kraken-ctl
+    /// has been quiet for the timeout (at least a second).
+    ///
+    /// # Errors
+    /// The subscription fails.
+    fn relay(&mut self, ctx: &Context, args: &Args, stop: &AtomicBool, sub: &mut Telemetry) -> Result<()> {
+        let start = Instant::now();
+        let mut quiet_since = Instant::now();
+        while !stop.load(Ordering::Relaxed) && args.duration.is_none_or(|d| start.elapsed() < d) {
+            let n = sub.receive_all(|s| self.publish(s))?;
+            if n > 0 {
+                quiet_since = Instant::now();
+            } else if quiet_since.elapsed() > ctx.timeout.max(Duration::from_secs(1)) {
+                eprintln!("host-cli: kraken-ctl stopped publishing; the bridge ends");
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Ok(())
+    }
+}
+
+/// The sample topics over Zenoh: their publishers and rates.
+struct SampleTopics {
+    /// Of [`SAMPLE_TOPICS`], in order.
+    publishers: Vec<zenoh::pubsub::Publisher<'static>>,
+    gids: Vec<[u8; 16]>,
+    /// Each topic's `--rate` on the controller's clock (default every sample): the next
+    /// due stamp advances by the period (not from the last sent stamp, which the loop's
+    /// jitter would stretch), so the average rate is the one asked; after a pause (no
+    /// samples for a while) the schedule restarts from the next sample.
+    limits: Vec<RateLimiter>,
+    /// Each publisher's count of messages, rmw_zenoh's sequence number (from 1).
+    sequence: [i64; SAMPLE_TOPICS.len()],
+}
+
+impl SampleTopics {
+    /// The sample's messages due at `s`; how many were published and how many failed.
+    fn publish(
+        &mut self,
+        s: &kraken_telemetry::TelemetrySample,
+        meta: &kraken_telemetry::log::LogMeta,
+        buf: &mut Vec<u8>,
+    ) -> (u64, u64) {
+        let (mut sent, mut failed) = (0, 0);
+        let Ok(()) = encode_sample(s, meta, buf, |i, bytes| -> Result<(), std::convert::Infallible> {
+            if self.limits[i].due(s.time_ns) {
+                match put(&self.publishers[i], self.gids[i], &mut self.sequence[i], bytes.to_vec()) {
                     Ok(()) => sent += 1,
                     Err(_) => failed += 1,
                 }
             }
             Ok(())
         });
-        if let Some(r) = &mut robot {
-            let (ok, bad) = r.publish(s, &mut buf);
-            (sent, failed) = (sent + ok, failed + bad);
-        }
-    };
-    publish(&first);
-    let start = Instant::now();
-    let mut quiet_since = Instant::now();
-    while !stop.load(Ordering::Relaxed) && args.duration.is_none_or(|d| start.elapsed() < d) {
-        let n = sub.receive_all(&mut publish)?;
-        if n > 0 {
-            quiet_since = Instant::now();
-        } else if quiet_since.elapsed() > ctx.timeout.max(Duration::from_secs(1)) {
-            eprintln!("host-cli: kraken-ctl stopped publishing; the bridge ends");
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(2));
+        (sent, failed)
     }
-    drop(publishers);
-    drop(tokens);
-    stop.store(true, Ordering::Relaxed);
-    let answered =
-        commands.map(|t| t.join().map_err(|_| anyhow!("the command thread panicked"))).transpose()?;
-    session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
-    outln!("bridged {samples} samples: {sent} messages published, {failed} failed")?;
-    if let Some((served, repeats)) = answered {
-        outln!("answered {served} command requests ({repeats} repeats answered without sending again)")?;
-    }
-    Ok(ExitCode::SUCCESS)
 }
 
 /// The robot's topics over Zenoh: their publishers and clocks.
 struct RobotTopics {
     robot: RobotDescription,
     /// `/robot_description` and `/tf_static`, once a second.
-    latched: TfClock,
+    latched: RateLimiter,
     /// `/tf` and `/kraken/markers`.
-    tf: TfClock,
+    tf: RateLimiter,
     /// Of [`ROBOT_TOPICS`], in order.
     publishers: Vec<zenoh::pubsub::Publisher<'static>>,
     gids: Vec<[u8; 16]>,
@@ -240,19 +324,53 @@ impl RobotTopics {
                 2 => self.robot.tf_cdr(t, &s.q[..n], buf),
                 _ => self.robot.markers_cdr(s, buf),
             }
-            self.sequence[i] += 1;
-            let attachment = ros2::Attachment {
-                sequence_number: self.sequence[i],
-                source_timestamp_ns: unix_time_ns(),
-                source_gid: self.gids[i],
-            };
-            match self.publishers[i].put(buf.clone()).attachment(attachment.encode().to_vec()).wait() {
+            match put(&self.publishers[i], self.gids[i], &mut self.sequence[i], buf.clone()) {
                 Ok(()) => sent += 1,
                 Err(_) => failed += 1,
             }
         }
         (sent, failed)
     }
+}
+
+/// Put `bytes` on `publisher` with rmw_zenoh's attachment: the next of its `sequence`
+/// numbers (counted here, a failed put too), the time now, its `gid`.
+///
+/// # Errors
+/// Zenoh's, when the put fails.
+fn put(
+    publisher: &zenoh::pubsub::Publisher<'static>,
+    gid: [u8; 16],
+    sequence: &mut i64,
+    bytes: Vec<u8>,
+) -> zenoh::Result<()> {
+    *sequence += 1;
+    let attachment =
+        ros2::Attachment { sequence_number: *sequence, source_timestamp_ns: unix_time_ns(), source_gid: gid };
+    publisher.put(bytes).attachment(attachment.encode().to_vec()).wait()
+}
+
+/// Publishers of `topics` (with their types), publisher `first`, `first + 1`, ... of
+/// `node`: the publishers and their gids, their tokens pushed onto `tokens`.
+///
+/// # Errors
+/// As [`declare_topic`].
+fn declare_topics(
+    session: &zenoh::Session,
+    node: &ros2::Node,
+    domain: u32,
+    first: u32,
+    topics: &[(&str, &str)],
+    tokens: &mut Vec<zenoh::liveliness::LivelinessToken>,
+) -> Result<(Vec<zenoh::pubsub::Publisher<'static>>, Vec<[u8; 16]>)> {
+    let (mut publishers, mut gids) = (Vec::new(), Vec::new());
+    for (entity, (topic, ty)) in (first..).zip(topics) {
+        let (publisher, gid, token) = declare_topic(session, node, domain, entity, topic, ty)?;
+        publishers.push(publisher);
+        gids.push(gid);
+        tokens.push(token);
+    }
+    Ok((publishers, gids))
 }
 
 /// A publisher of `topic` (type `ty`) under its rmw_zenoh key, publisher `entity` of

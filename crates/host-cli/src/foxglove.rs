@@ -53,14 +53,14 @@
 use crate::common::{BASE_FRAME, Context, SENSOR_FRAME};
 use ::foxglove::{PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 use anyhow::{Context as _, Result, bail};
-use kraken_telemetry::TelemetrySample;
 use kraken_telemetry::ipc::{fault_names, mode_name, phase_name};
 use kraken_telemetry::log::{
     CYCLE_TYPE, CycleView, FrameTransform, JOINT_STATE_TYPE, MARKER_ARRAY_TYPE, MARKER_TYPE, MarkerFrame,
     RobotDescription, STRING_TYPE, TF_MESSAGE_TYPE, TOPIC_BASE_WRENCH, TOPIC_CONTACT, TOPIC_CYCLE,
     TOPIC_EXTERNAL_WRENCH, TOPIC_JOINT_COMMANDS, TOPIC_JOINT_STATES, TOPIC_MARKERS, TOPIC_ROBOT_DESCRIPTION,
-    TOPIC_TF, TOPIC_TF_STATIC, TfClock, ViewMarker, WRENCH_STAMPED_TYPE,
+    TOPIC_TF, TOPIC_TF_STATIC, ViewMarker, WRENCH_STAMPED_TYPE,
 };
+use kraken_telemetry::{RateLimiter, TelemetrySample};
 use serde::Serialize;
 use serde_json::json;
 use std::io::{IsTerminal as _, Write};
@@ -284,13 +284,13 @@ fn url(host: &str, port: u16) -> String {
 }
 
 /// Picks the first sample at or after each tick of a grid of `1/rate` of sample time (the
-/// tf clock's rule, [`TfClock`]); every sample at rate 0.
+/// [`RateLimiter`]'s rule, as `/tf`'s); every sample at rate 0.
 #[derive(Debug)]
-struct Decimator(TfClock);
+struct Decimator(RateLimiter);
 
 impl Decimator {
     fn new(rate_hz: f64) -> Self {
-        Self(TfClock::new(if rate_hz > 0.0 { (1e9 / rate_hz).round() as u64 } else { 0 }))
+        Self(RateLimiter::new(if rate_hz > 0.0 { (1e9 / rate_hz).round() as u64 } else { 0 }))
     }
 
     /// Whether to relay the sample of time `t_ns`.
@@ -653,13 +653,13 @@ struct Channels {
     buf: Vec<u8>,
 }
 
-/// `/tf` and `/kraken/markers` of the model, on the tf clock; the latched messages' newest
+/// `/tf` and `/kraken/markers` of the model, at the tf rate; the latched messages' newest
 /// stamp.
 struct RobotChannels {
     robot: RobotDescription,
     tf: Arc<RawChannel>,
     markers: Arc<RawChannel>,
-    clock: TfClock,
+    clock: RateLimiter,
     latched: Arc<Latched>,
 }
 
@@ -732,7 +732,7 @@ impl Channels {
                 Some(RobotChannels {
                     tf: channel(TOPIC_TF, TF_MESSAGE_TYPE, tf_schema())?,
                     markers: channel(TOPIC_MARKERS, MARKER_ARRAY_TYPE, marker_array_schema())?,
-                    clock: TfClock::new(robot.tf_period_ns()),
+                    clock: RateLimiter::new(robot.tf_period_ns()),
                     robot,
                     latched,
                 })

@@ -10,6 +10,10 @@ pub use sample::{CycleTiming, LogPlace, SAMPLE_FIELDS, SampleField, TelemetrySam
 
 pub mod log;
 
+pub mod rate;
+
+pub use rate::{RateLimiter, Rewind};
+
 pub mod ros2;
 
 pub mod ipc;

@@ -366,37 +366,6 @@ impl RobotDescription {
     }
 }
 
-/// Picks the samples of a `/tf` grid: the first sample at or after each tick of
-/// `period_ns` of sample time (a jump back, a restarted controller, or a gap of more than
-/// a period starts a new grid).
-#[derive(Clone, Copy, Debug)]
-pub struct TfClock {
-    period_ns: u64,
-    next_ns: Option<u64>,
-}
-
-impl TfClock {
-    /// A clock ticking every `period_ns` (0: every sample).
-    pub fn new(period_ns: u64) -> Self {
-        Self { period_ns, next_ns: None }
-    }
-
-    /// Whether the sample stamped `t_ns` gets a `/tf`.
-    pub fn due(&mut self, t_ns: u64) -> bool {
-        let p = self.period_ns;
-        if p == 0 {
-            return true;
-        }
-        let next = match self.next_ns {
-            Some(next) if t_ns < next && next - t_ns <= p => return false,
-            Some(next) if t_ns >= next && t_ns - next < p => next + p,
-            _ => t_ns.saturating_add(p),
-        };
-        self.next_ns = Some(next);
-        true
-    }
-}
-
 /// `std_msgs/msg/String` of `text`.
 fn encode_string(buf: &mut Vec<u8>, text: &str) {
     let mut w = CdrWriter::new(buf);
@@ -436,35 +405,6 @@ fn encode_markers(buf: &mut Vec<u8>, stamp_ns: u64, markers: &[ViewMarker], base
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The first sample at or after each tick: a 2 ms stream at 20 ms keeps every tenth,
-    /// a jittered stream stays on the grid, a gap or a restart starts a new grid.
-    #[test]
-    fn the_tf_clock_keeps_the_first_sample_of_each_tick() {
-        let mut c = TfClock::new(20_000_000);
-        let kept: Vec<u64> = (0..100u64).map(|k| 5_000_000 + 2_000_000 * k).filter(|&t| c.due(t)).collect();
-        assert_eq!(kept.len(), 10);
-        assert!(kept.windows(2).all(|w| w[1] - w[0] == 20_000_000), "{kept:?}");
-        // Jitter of +-0.9 ms around 2 ms: still one per 20 ms tick, on the grid.
-        let mut c = TfClock::new(20_000_000);
-        let mut rng = kraken_testkit::Rng::new(4);
-        let stamps: Vec<u64> =
-            (0..1000u64).map(|k| 2_000_000 * k + (rng.uniform(0.0, 900_000.0)) as u64).collect();
-        let kept: Vec<u64> = stamps.iter().copied().filter(|&t| c.due(t)).collect();
-        assert!((99..=101).contains(&kept.len()), "{}", kept.len());
-        for (j, t) in kept.iter().enumerate() {
-            let tick = kept[0] + 20_000_000 * j as u64;
-            assert!(*t >= tick && *t - tick < 3_000_000, "{j}: {t} vs tick {tick}");
-        }
-        // A gap of a second: the next sample is kept and starts the grid again.
-        let mut c = TfClock::new(20_000_000);
-        assert!(c.due(0) && !c.due(2_000_000) && c.due(1_000_000_000) && !c.due(1_010_000_000));
-        // A restarted controller (the clock back at zero): kept at once.
-        assert!(c.due(0));
-        // Period 0: every sample.
-        let mut every = TfClock::new(0);
-        assert!((0..10).all(|k| every.due(k)));
-    }
 
     /// The lab arm's markers: the base arrow is the raw force at 5 mm per N, the external
     /// arrow ends at the tool (nothing located) or at the contact point, NaN fields delete.

@@ -13,13 +13,13 @@ use kraken_dynamics::MAX_DOF;
 use mcap::records::{MessageHeader, Metadata};
 
 use super::messages::{Frames, encode_sample_into};
-use super::robot::{RobotDescription, TfClock};
+use super::robot::RobotDescription;
 use super::schemas::{
     GAPS_METADATA_NAME, MESSAGE_ENCODING, MESSAGES_PER_SAMPLE, METADATA_NAME, OFFERED_QOS_PROFILES, PROFILE,
     QOS_KEY, ROBOT_TOPICS, SCHEMA_ENCODING, TOPICS, VIEW_TOPICS, schema_text,
 };
 use super::{Gap, LogError, LogMeta, LogOptions, LogStats};
-use crate::TelemetrySample;
+use crate::{RateLimiter, TelemetrySample};
 
 /// Counters shared by the producer, the writer thread and the [`LogWriter`] handle.
 #[derive(Default)]
@@ -236,7 +236,7 @@ struct RobotChannels {
     robot: std::sync::Arc<RobotDescription>,
     /// Channel ids of [`ROBOT_TOPICS`].
     channels: [u16; ROBOT_TOPICS.len()],
-    clock: TfClock,
+    clock: RateLimiter,
     /// `/robot_description` and `/tf_static` are written (before the first sample).
     latched: bool,
 }
@@ -306,7 +306,7 @@ impl Sink {
                     let schema = mcap.add_schema(ty, SCHEMA_ENCODING, text.as_bytes()).map_err(mc)?;
                     *channel = mcap.add_channel(schema, topic, MESSAGE_ENCODING, &qos).map_err(mc)?;
                 }
-                let clock = TfClock::new(robot.tf_period_ns());
+                let clock = RateLimiter::new(robot.tf_period_ns());
                 Some(RobotChannels {
                     robot: std::sync::Arc::clone(robot),
                     channels: ids,
