@@ -91,6 +91,44 @@ fn calibrate_recovers_a_mis_mounted_sensor_from_a_static_poses_run() {
     assert!((peak - 0.15).abs() < 0.03, "peak {peak} N for a 0.15 N push\n{out}");
 }
 
+/// A drawn truth's mounting error (`[sim] truth`, the term `mounting` alone): the poses run
+/// writes it beside its log, and `host-cli calibrate`, told only the translation, finds the
+/// rotation the sidecar says within 1 mrad.
+#[test]
+fn calibrate_finds_the_mounting_error_a_drawn_truth_wrote_beside_its_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let poses = "[scenario]\nkind = \"poses\"\nposes = [[0.0, 1.57], [0.8, 1.2], [-0.8, 1.0], [0.0, 0.5]]\n\
+                 hold_s = 3.0\n[sim]\ntruth = { seed = 4, terms = [\"mounting\"] }\n";
+    let (log, out) = kraken_run(dir.path(), "drawn", poses, &[]);
+    assert!(out.contains("faults: none"), "{out}");
+    let truth = kraken_formats::truth::TruthFile::load(&dir.path().join("drawn.truth.json")).unwrap();
+    assert_eq!(truth.terms, ["mounting"]);
+    let (xyz, rpy) = (truth.mounting.xyz_m, truth.mounting.rpy_rad);
+    let json = dir.path().join("cal.json");
+    let (ok, out, err) = run(host_cli()
+        .args([
+            "calibrate",
+            "--model",
+            "lab_2dof",
+            // `=`: a value that starts with a minus sign is not an option.
+            &format!("--mounting-xyz={},{},{}", xyz[0], xyz[1], xyz[2]),
+        ])
+        .args(["--json", json.to_str().unwrap(), log.to_str().unwrap()]));
+    assert!(ok, "{out}\n{err}");
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let found = &doc["calibration"]["mounting_rpy"];
+    let num = |i: usize| found[i].as_f64().unwrap();
+    let got = Rotation3::from_euler_angles(num(0), num(1), num(2));
+    let drawn = Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]);
+    println!(
+        "drawn mounting error {:.2} mrad, calibration off by {:.3} mrad",
+        drawn.angle() * 1e3,
+        got.angle_to(&drawn) * 1e3
+    );
+    assert!(drawn.angle() > 5e-3, "seed 4 draws a visible error: {rpy:?}");
+    assert!(got.angle_to(&drawn) < 1e-3, "calibration {found} against the truth {rpy:?}");
+}
+
 #[test]
 fn calibrate_refuses_logs_without_enough_static_poses() {
     let dir = tempfile::tempdir().unwrap();
