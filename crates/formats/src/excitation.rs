@@ -39,6 +39,10 @@ use serde::{Deserialize, Serialize};
 /// The value of [`ExcitationFile::format`].
 pub const FORMAT: &str = "kraken-excitation/1";
 
+/// Largest excitation file a reader accepts (bytes), checked before reading: the largest
+/// design (12 joints of `MAX_HARMONICS` coefficient pairs) is a few kB.
+pub const MAX_EXCITATION_FILE_BYTES: usize = 1 << 20;
+
 /// Lowest fundamental a file may have (Hz): a period of at most 1000 s, so the check of one
 /// period against the limits ([`crate::limits::check_fourier`], at 1 ms) stays within a
 /// million samples and cannot stall start-up.
@@ -160,9 +164,10 @@ impl ExcitationFile {
     /// Read and check a file.
     ///
     /// # Errors
-    /// Unreadable, not this format, or [`ExcitationFile::check`] fails.
+    /// Unreadable or larger than [`MAX_EXCITATION_FILE_BYTES`], not this format, or
+    /// [`ExcitationFile::check`] fails.
     pub fn load(path: &Path) -> Result<Self, ExcitationFileError> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::bounded::read_text(path, MAX_EXCITATION_FILE_BYTES, "an excitation file")
             .map_err(|source| ExcitationFileError::Io { path: path.to_owned(), source })?;
         let file: Self = toml::from_str(&text)
             .map_err(|e| ExcitationFileError::Parse { path: path.to_owned(), reason: e.to_string() })?;

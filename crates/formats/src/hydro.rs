@@ -32,7 +32,6 @@
 //! every link passes. The density is not applied: the caller puts the arm in its water.
 
 use std::collections::BTreeMap;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use kraken_dynamics::hydro::{AddedMass, DragStrip, MAX_DRAG_STRIPS, move_added_mass};
@@ -230,24 +229,8 @@ impl HydroFile {
     /// [`HydroFileError::Io`] naming the path (unreadable, not UTF-8, or too large), the
     /// path in [`HydroFileError::Toml`]'s message, else as [`HydroFile::parse`].
     pub fn load(path: &Path) -> Result<Self, HydroFileError> {
-        let io = |source: std::io::Error| HydroFileError::Io { path: path.to_owned(), source };
-        let too_large = |bytes: u64| {
-            io(std::io::Error::new(
-                std::io::ErrorKind::FileTooLarge,
-                HydroFileError::TooLarge { bytes, limit: MAX_HYDRO_FILE_BYTES },
-            ))
-        };
-        let file = std::fs::File::open(path).map_err(io)?;
-        let size = file.metadata().map_err(io)?.len();
-        if size > MAX_HYDRO_FILE_BYTES as u64 {
-            return Err(too_large(size));
-        }
-        // The metadata may not tell (a pipe, a file growing): read one byte past the limit.
-        let mut text = String::new();
-        file.take(MAX_HYDRO_FILE_BYTES as u64 + 1).read_to_string(&mut text).map_err(io)?;
-        if text.len() > MAX_HYDRO_FILE_BYTES {
-            return Err(too_large(text.len() as u64));
-        }
+        let text = crate::bounded::read_text(path, MAX_HYDRO_FILE_BYTES, "a hydrodynamics file")
+            .map_err(|source| HydroFileError::Io { path: path.to_owned(), source })?;
         Self::parse(&text).map_err(|e| match e {
             HydroFileError::Toml(why) => HydroFileError::Toml(format!("{}: {why}", path.display())),
             e => e,

@@ -58,6 +58,10 @@ pub struct SourceStats {
 /// The `format` of the files this version writes.
 pub const FORMAT: &str = "kraken-identification/1";
 
+/// Largest result file a reader accepts (bytes), checked before reading: a 12-joint result
+/// with every channel and log noted is a few hundred kB.
+pub const MAX_RESULT_FILE_BYTES: usize = 16 << 20;
+
 /// One base parameter.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BaseParameter {
@@ -192,9 +196,10 @@ impl IdentificationResult {
     /// Read and check a result file.
     ///
     /// # Errors
-    /// [`ResultFileError::Bad`] if unreadable, not this format, or inconsistent.
+    /// [`ResultFileError::Bad`] if unreadable, larger than [`MAX_RESULT_FILE_BYTES`], not
+    /// this format, or inconsistent.
     pub fn load(path: &Path) -> Result<Self, ResultFileError> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::bounded::read_text(path, MAX_RESULT_FILE_BYTES, "a result file")
             .map_err(|e| ResultFileError::Bad { path: path.to_owned(), reason: e.to_string() })?;
         Self::from_json(&text, path)
     }

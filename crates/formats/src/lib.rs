@@ -10,11 +10,13 @@
 //!   per-link water parameters by link name (`docs/hydro-format.md`);
 //! - [`truth`]: the simulated arm's truth (`kraken-truth/1`, JSON) that `kraken-ctl` writes
 //!   beside a simulation's log, for tools to compare with (never read by the controller);
-//! - [`durable`]: how they are written (atomically, synced).
+//! - [`durable`]: how they are written (atomically, synced), and [`bounded`]: how they are
+//!   read (within a size limit).
 //!
 //! Serde and the model only: no logs, no linear algebra, so the target binary links this
 //! and not the identification crate.
 
+pub mod bounded;
 pub mod durable;
 pub mod excitation;
 pub mod hydro;

@@ -25,7 +25,6 @@
 //! `friction_scale` multiply the model's (1: exact); `mounting` is the sensor's true pose in
 //! its modelled one (URDF xyz and roll-pitch-yaw); `cable` is `null` without one.
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use kraken_dynamics::{Chain, Mat3, Pose, RigidInertia, Vec3};
@@ -317,17 +316,18 @@ impl TruthFile {
     }
 
     /// Read and check a file, refusing one larger than [`MAX_TRUTH_FILE_BYTES`] before
-    /// parsing it.
+    /// reading it.
     ///
     /// # Errors
-    /// [`TruthFileError::Io`] naming the path, else as [`TruthFile::parse`].
+    /// [`TruthFileError::Io`] naming the path (unreadable, not UTF-8, or too large), the
+    /// path in [`TruthFileError::Json`]'s message, else as [`TruthFile::parse`].
     pub fn load(path: &Path) -> Result<Self, TruthFileError> {
-        let io = |source: std::io::Error| TruthFileError::Io { path: path.to_owned(), source };
-        let mut text = String::new();
-        std::fs::File::open(path)
-            .and_then(|f| f.take(MAX_TRUTH_FILE_BYTES as u64 + 1).read_to_string(&mut text))
-            .map_err(io)?;
-        Self::parse(&text)
+        let text = crate::bounded::read_text(path, MAX_TRUTH_FILE_BYTES, "a truth file")
+            .map_err(|source| TruthFileError::Io { path: path.to_owned(), source })?;
+        Self::parse(&text).map_err(|e| match e {
+            TruthFileError::Json(why) => TruthFileError::Json(format!("{}: {why}", path.display())),
+            e => e,
+        })
     }
 
     /// Write the file (pretty JSON), atomically and synced.
