@@ -13,8 +13,7 @@
 //!              "inertia_com_kg_m2": [[0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.002]]}],
 //!   "joints": [{"name": "joint1", "offset_rad": 0.004, "amplifier_gain": 1.03,
 //!               "friction_scale": 0.9, "stribeck_rise_nm": 0.1, "stribeck_velocity_rad_s": 0.05,
-//!               "cogging_nm": 0.02, "cogging_cycles_per_rev": 200, "cogging_phase_rad": 1.2,
-//!               "backlash_rad": 0.0002}],
+//!               "cogging_nm": 0.02, "cogging_cycles_per_rev": 200, "cogging_phase_rad": 1.2}],
 //!   "mounting": {"xyz_m": [0.001, 0, -0.002], "rpy_rad": [0.01, 0, 0.005]},
 //!   "cable": {"link": 0, "point_link_m": [0.05, 0, 0], "anchor_base_m": [0.3, 0, 0.25],
 //!             "preload_n": 1.0, "rest_length_m": 0.25, "stiffness_n_per_m": 100.0}
@@ -99,8 +98,6 @@ pub struct TruthJoint {
     pub cogging_cycles_per_rev: f64,
     /// Ripple phase (rad).
     pub cogging_phase_rad: f64,
-    /// Backlash (rad).
-    pub backlash_rad: f64,
 }
 
 /// The sensor's true pose in its modelled one.
@@ -204,7 +201,6 @@ impl TruthFile {
                     cogging_nm: e.cogging_nm,
                     cogging_cycles_per_rev: e.cogging_cycles_per_rev,
                     cogging_phase_rad: e.cogging_phase_rad,
-                    backlash_rad: e.backlash_rad,
                 }
             })
             .collect();
@@ -295,7 +291,6 @@ impl TruthFile {
                 cogging_nm: j.cogging_nm,
                 cogging_cycles_per_rev: j.cogging_cycles_per_rev,
                 cogging_phase_rad: j.cogging_phase_rad,
-                backlash_rad: j.backlash_rad,
             };
         }
         Ok(t)
@@ -377,7 +372,6 @@ impl TruthFile {
                 ("cogging_nm", j.cogging_nm),
                 ("cogging_cycles_per_rev", j.cogging_cycles_per_rev),
                 ("cogging_phase_rad", j.cogging_phase_rad),
-                ("backlash_rad", j.backlash_rad),
             ];
             for (k, v) in values {
                 if !v.is_finite() {
@@ -389,12 +383,9 @@ impl TruthFile {
                     return Err(bad(key(k), format!("{v}: a positive factor")));
                 }
             }
-            for (k, v) in
-                [("stribeck_velocity_rad_s", j.stribeck_velocity_rad_s), ("backlash_rad", j.backlash_rad)]
-            {
-                if v < 0.0 {
-                    return Err(bad(key(k), format!("{v} is negative")));
-                }
+            if j.stribeck_velocity_rad_s < 0.0 {
+                let v = j.stribeck_velocity_rad_s;
+                return Err(bad(key("stribeck_velocity_rad_s"), format!("{v} is negative")));
             }
         }
         let m = &self.mounting;

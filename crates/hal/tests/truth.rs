@@ -1,6 +1,6 @@
 //! The simulated arm's own truth against closed forms and conservation: drawn arms are
 //! physical and within their ranges, reproducible per seed and term; the amplifier gain,
-//! the sensor's mounting, the ripple, the Stribeck rise, the backlash and the cable each do
+//! the sensor's mounting, the ripple, the Stribeck rise and the cable each do
 //! what their formula says; and the nominal truth is today's arm, bit for bit.
 
 use approx::assert_relative_eq;
@@ -184,7 +184,6 @@ fn the_ripple_is_conservative_and_the_stribeck_rise_fades_with_speed() {
         cogging_nm: 0.1,
         cogging_cycles_per_rev: 200.0,
         cogging_phase_rad: 0.7,
-        backlash_rad: 0.0005,
     };
     // Stribeck: the full rise near rest (past the smoothing), e^-1 of it at v_s, none fast.
     assert_relative_eq!(e.stribeck(0.002, 1e-4), 0.4 * (-0.0016_f64).exp(), max_relative = 1e-6);
@@ -199,10 +198,6 @@ fn the_ripple_is_conservative_and_the_stribeck_rise_fades_with_speed() {
     let period = core::f64::consts::TAU / 200.0;
     let mean: f64 = (0..1000).map(|k| e.ripple(0.3 + period * k as f64 / 1000.0)).sum::<f64>() / 1000.0;
     assert!(mean.abs() < 1e-12, "{mean}");
-    // Backlash: the encoder leads by half the band in the direction pushed.
-    assert_relative_eq!(e.encoder_angle(1.0, 10.0), 1.00025, epsilon = 1e-12);
-    assert_relative_eq!(e.encoder_angle(1.0, -10.0), 0.99975, epsilon = 1e-12);
-    assert_eq!(e.encoder_angle(1.0, 0.0), 1.0);
 
     // In the plant: a frictionless, unbraked arm with ripple on every joint conserves its
     // energy with the ripple's potential.
@@ -222,33 +217,6 @@ fn the_ripple_is_conservative_and_the_stribeck_rise_fades_with_speed() {
         worst = worst.max((arm.mechanical_energy() - e0).abs());
     }
     assert!(worst / e0.abs() < 1e-7, "energy drift {worst} of {e0}");
-}
-
-#[test]
-fn backlash_shows_in_the_encoder_by_the_side_the_motor_pushes() {
-    let chain = models::lab_2dof();
-    let mut t = Truth::nominal(&chain);
-    t.terms = TruthTerms::NONE.with("friction").unwrap();
-    t.effects[0].backlash_rad = 0.001;
-    let cell = RefCell::new(sim(chain, &t, |c| c.motors.iter_mut().for_each(|m| m.rotor_inertia = 1e9)));
-    let (_, mut e, mut d) = SimArm::handles(&cell);
-    d.enable().unwrap();
-    let mut at = |volts: f64| {
-        d.command_volts(&[volts, 0.0]).unwrap();
-        cell.borrow_mut().advance(0.004);
-        let counts = e.read_counts().unwrap()[0];
-        (counts, cell.borrow().q()[0])
-    };
-    let (plus, q_plus) = at(2.0);
-    let (minus, q_minus) = at(-2.0);
-    let scale = kraken_hal::EncoderScale::FHA8C_100;
-    // The joint barely moved (held by its rotor); the reading jumped by the band.
-    assert!((q_plus - q_minus).abs() < 1e-6);
-    assert_relative_eq!(
-        scale.angle_rad(plus) - scale.angle_rad(minus),
-        0.001,
-        epsilon = 2.0 * scale.angle_rad(1)
-    );
 }
 
 #[test]

@@ -88,9 +88,6 @@ pub struct JointEffects {
     pub cogging_cycles_per_rev: f64,
     /// Ripple phase (rad).
     pub cogging_phase_rad: f64,
-    /// Backlash (rad): the encoder, on the motor side, leads the link by half of it in the
-    /// direction the motor pushes.
-    pub backlash_rad: f64,
 }
 
 impl JointEffects {
@@ -101,11 +98,7 @@ impl JointEffects {
         cogging_nm: 0.0,
         cogging_cycles_per_rev: 0.0,
         cogging_phase_rad: 0.0,
-        backlash_rad: 0.0,
     };
-
-    /// Torque band (N·m) over which the backlash changes side.
-    pub const BACKLASH_TORQUE_BAND_NM: f64 = 0.05;
 
     /// The Stribeck rise's torque against the motion at `qd` (N·m), with the plant's
     /// Coulomb smoothing `eps`: friction, so off with [`SimConfig::friction`].
@@ -133,15 +126,6 @@ impl JointEffects {
         }
         -self.cogging_nm / self.cogging_cycles_per_rev
             * libm::cos(self.cogging_cycles_per_rev * q + self.cogging_phase_rad)
-    }
-
-    /// Where the encoder reads the joint (rad) with the link at `q` and the motor pushing
-    /// with `torque`.
-    pub fn encoder_angle(&self, q: f64, torque: f64) -> f64 {
-        if self.backlash_rad == 0.0 {
-            return q;
-        }
-        q + 0.5 * self.backlash_rad * libm::tanh(torque / Self::BACKLASH_TORQUE_BAND_NM)
     }
 }
 

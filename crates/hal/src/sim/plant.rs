@@ -464,10 +464,7 @@ impl<const N: usize> SimArm<N> {
     }
 
     pub(super) fn encoder_counts(&self) -> [i64; N] {
-        let mut c: [i64; N] = core::array::from_fn(|i| {
-            let seen = self.cfg.joint_effects[i].encoder_angle(self.q[i], self.torque[i]);
-            self.cfg.encoders[i].counts(seen)
-        });
+        let mut c: [i64; N] = core::array::from_fn(|i| self.cfg.encoders[i].counts(self.q[i]));
         for f in self.active_faults() {
             if let Fault::EncoderGlitch { joint, counts } = f
                 && joint < N

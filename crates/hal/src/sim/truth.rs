@@ -11,7 +11,7 @@
 //! | `joint_offsets` | each joint's zero against its encoder |
 //! | `mounting` | the sensor's pose in the base frame (rotation and translation) |
 //! | `amplifier_gains` | each amplifier's transconductance (A/V) |
-//! | `friction` | viscous and Coulomb levels, a Stribeck rise at low speed, the harmonic drive's position ripple (cogging) and a little backlash |
+//! | `friction` | viscous and Coulomb levels, a Stribeck rise at low speed, the harmonic drive's position ripple (cogging); no backlash (see [`TruthRanges`]) |
 //! | `cable` | the thesis' cable: the motors' leads pulling on link 1 from the frame, elastic and pose-dependent |
 //!
 //! # Physical by construction
@@ -41,7 +41,7 @@ pub struct TruthTerms {
     pub mounting: bool,
     /// The amplifiers' gains.
     pub amplifier_gains: bool,
-    /// Friction, cogging, backlash.
+    /// Friction and cogging.
     pub friction: bool,
     /// The cable's pull.
     pub cable: bool,
@@ -140,8 +140,6 @@ pub struct TruthRanges {
     pub stribeck: f64,
     /// Cogging amplitude: at most this fraction of the joint's Coulomb level (N·m per N·m).
     pub cogging: f64,
-    /// Backlash (rad): the full dead band, drawn in `[0, backlash_rad]`.
-    pub backlash_rad: f64,
 }
 
 impl TruthRanges {
@@ -149,8 +147,13 @@ impl TruthRanges {
     /// table). **Assumed** values: mass ±15 %, centre of mass ±15 % of the radius of
     /// gyration, second moments ±20 %, joint zeros ±10 mrad (0.57°), mounting ±20 mrad
     /// and ±3 mm, amplifier gains ±10 %, friction ±30 % with a Stribeck rise up to +50 %,
-    /// cogging up to 10 % of the Coulomb level, backlash up to 0.5 mrad (a harmonic drive
-    /// has almost none).
+    /// cogging up to 10 % of the Coulomb level.
+    ///
+    /// There is no backlash: a harmonic drive has almost none, and its lost motion is the
+    /// flexspline's compliance, which needs the rotor as a body of its own on a stiff spring.
+    /// Neither simple form is honest: the encoder jumping across the band with the torque's
+    /// sign makes a 500 Hz PD chatter across it, and the rotor crossing a rigid gap and
+    /// meeting the link inelastically rattles at the 8 kHz step.
     pub const DEFAULT: TruthRanges = TruthRanges {
         mass: 0.15,
         com: 0.15,
@@ -162,7 +165,6 @@ impl TruthRanges {
         friction: 0.30,
         stribeck: 0.50,
         cogging: 0.10,
-        backlash_rad: 0.0005,
     };
 }
 
@@ -263,7 +265,6 @@ impl<const N: usize> Truth<N> {
                     cogging_nm: coulomb * rng.uniform(0.0, ranges.cogging),
                     cogging_cycles_per_rev: COGGING_CYCLES_PER_REV,
                     cogging_phase_rad: rng.uniform(0.0, core::f64::consts::TAU),
-                    backlash_rad: rng.uniform(0.0, ranges.backlash_rad),
                 };
             }
         }
