@@ -52,7 +52,7 @@ fn calibrate_recovers_a_mis_mounted_sensor_from_a_static_poses_run() {
     let (toml, json) = (d("sensor.toml"), d("cal.json"));
     let xyz = format!("{},{},{}", XYZ[0], XYZ[1], XYZ[2]);
     let (ok, out, err) = run(host_cli()
-        .args(["calibrate", "--model", "lab_2dof", "--mounting-xyz", &xyz])
+        .args(["calibrate", "--model", "lab_2dof", "--yaw", "fit", "--mounting-xyz", &xyz])
         .args(["--out", toml.to_str().unwrap(), "--json", json.to_str().unwrap(), log.to_str().unwrap()]));
     assert!(ok, "{out}\n{err}");
     println!("{out}{err}");
@@ -93,7 +93,7 @@ fn calibrate_recovers_a_mis_mounted_sensor_from_a_static_poses_run() {
 
 /// A drawn truth's mounting error (`[sim] truth`, the term `mounting` alone): the poses run
 /// writes it beside its log, and `host-cli calibrate`, told only the translation, finds the
-/// rotation the sidecar says within 1 mrad.
+/// rotation the sidecar says within 1 mrad (the model is the arm's: `--yaw fit`).
 #[test]
 fn calibrate_finds_the_mounting_error_a_drawn_truth_wrote_beside_its_log() {
     let dir = tempfile::tempdir().unwrap();
@@ -110,6 +110,9 @@ fn calibrate_finds_the_mounting_error_a_drawn_truth_wrote_beside_its_log() {
             "calibrate",
             "--model",
             "lab_2dof",
+            // The model is the arm's own: its yaw can be fitted.
+            "--yaw",
+            "fit",
             // `=`: a value that starts with a minus sign is not an option.
             &format!("--mounting-xyz={},{},{}", xyz[0], xyz[1], xyz[2]),
         ])
@@ -160,4 +163,74 @@ fn calibrate_refuses_logs_without_enough_static_poses() {
     assert!(!ok && err.contains("rest options"), "{err}");
     let (ok, _, err) = run(host_cli().args(["calibrate", "--model", "lab_2dof", "/nonexistent.mcap"]));
     assert!(!ok && err.contains("nonexistent"), "{err}");
+}
+
+/// The calibration in the pipeline, on an arm that is not its model (`[sim] truth`, every
+/// term but the cable, seed 1: masses, centres of mass, joint zeros, the sensor's mounting,
+/// amplifier gains, friction): `host-cli calibrate` on a poses run finds the sensor's tilt,
+/// `host-cli identify --sensor` fits an excitation run through it, and on a second
+/// trajectory `host-cli validate` finds that model better than the one fitted without:
+/// above all Mz, into which the tilt turns the large moments about x and y.
+#[test]
+fn the_model_identified_through_the_calibration_beats_the_one_without() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n);
+    let truth = "[sim]\ntruth = { seed = 1, terms = [\"inertia\", \"joint_offsets\", \"mounting\", \
+                 \"amplifier_gains\", \"friction\"] }\n";
+    let poses = "[scenario]\nkind = \"poses\"\nposes = [[0.0, 1.57], [0.8, 1.2], [-0.8, 1.0], [0.0, 0.5], \
+                 [1.5, 1.9], [-1.5, 0.3]]\nhold_s = 3.0\n";
+    let (log, _) = kraken_run(dir.path(), "poses", &format!("{truth}{poses}"), &[]);
+    let sensor = d("sensor.toml");
+    let (ok, out, err) =
+        run(host_cli().args(["calibrate", "--model", "lab_2dof", "--out"]).arg(&sensor).arg(&log));
+    assert!(ok, "{out}\n{err}");
+    let drawn = kraken_formats::truth::TruthFile::load(&d("poses.truth.json")).unwrap().mounting.rpy_rad;
+    let found = kraken_formats::identification::SensorMounting::load_toml(&sensor).unwrap().rpy_rad;
+    let vertical =
+        |r: [f64; 3]| Rotation3::from_euler_angles(r[0], r[1], r[2]).inverse() * nalgebra::Vector3::z();
+    let tilt_error = (vertical(found) - vertical(drawn)).norm();
+    println!(
+        "drawn mounting {drawn:?}, calibrated {found:?}: the vertical off by {:.3} mrad",
+        tilt_error * 1e3
+    );
+    assert!(tilt_error < 1e-3, "the tilt off by {tilt_error} rad");
+
+    let mut logs = Vec::new();
+    for (name, design) in
+        [("excite", vec!["--duration", "30"]), ("check", vec!["--seed", "2", "--duration", "20"])]
+    {
+        let traj = d(&format!("{name}-design.toml"));
+        let (ok, out, err) =
+            run(host_cli().args(["excite", "--model", "lab_2dof"]).args(&design).arg("--out").arg(&traj));
+        assert!(ok, "{out}\n{err}");
+        let scenario = format!("[scenario]\nkind = \"excitation\"\ntrajectory = \"{}\"\n", traj.display());
+        let (log, out) = kraken_run(dir.path(), name, &format!("{truth}{scenario}"), &[]);
+        assert!(out.contains("faults: none"), "{out}");
+        logs.push(log);
+    }
+    let ratios = |with: bool| {
+        let (result, json) = (d(&format!("result-{with}.json")), d(&format!("validate-{with}.json")));
+        let mut identify = host_cli();
+        identify.args(["identify", "--model", "lab_2dof", "--out"]).arg(&result).arg(&logs[0]);
+        if with {
+            identify.arg("--sensor").arg(&sensor);
+        }
+        let (ok, out, err) = run(&mut identify);
+        assert!(ok, "{out}\n{err}");
+        let (ok, out, err) = run(host_cli()
+            .args(["validate", "--model", "lab_2dof", "--result"])
+            .arg(&result)
+            .arg("--json")
+            .arg(&json)
+            .arg(&logs[1]));
+        assert!(ok, "{out}\n{err}");
+        println!("{}:\n{out}", if with { "through the calibration" } else { "without" });
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        v.as_array().unwrap()[..6].iter().map(|c| c["ratio"].as_f64().unwrap()).collect::<Vec<_>>()
+    };
+    let (without, with) = (ratios(false), ratios(true));
+    let worst = |r: &[f64]| r.iter().cloned().fold(0.0, f64::max);
+    assert!(worst(&with) < 0.05, "through the calibration, every wrench channel within 5 %: {with:?}");
+    assert!(worst(&with) < 0.5 * worst(&without), "{with:?} against {without:?}");
+    assert!(with[5] < 0.25 * without[5], "Mz: {} against {}", with[5], without[5]);
 }

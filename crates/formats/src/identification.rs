@@ -140,6 +140,68 @@ pub struct FitStatistics {
     pub logs: Vec<SourceStats>,
 }
 
+/// How the force/torque sensor sits in the arm's base frame: its origin (m) and its
+/// rotation (roll, pitch, yaw about fixed x, y, z, rad: the URDF's convention and kraken-ctl's
+/// `[sensor] mounting_xyz`, `mounting_rpy`; `host-cli calibrate` finds the rotation).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SensorMounting {
+    /// The sensor's origin in the base frame (m).
+    pub xyz_m: [f64; 3],
+    /// The sensor's rotation in the base frame (rad).
+    pub rpy_rad: [f64; 3],
+}
+
+impl SensorMounting {
+    /// The sensor's pose in the base frame.
+    pub fn pose(&self) -> kraken_dynamics::Pose {
+        let (x, r) = (self.xyz_m, self.rpy_rad);
+        kraken_dynamics::Pose::from_parts(
+            nalgebra::Translation3::new(x[0], x[1], x[2]),
+            nalgebra::Rotation3::from_euler_angles(r[0], r[1], r[2]),
+        )
+    }
+
+    /// Whether every value is finite.
+    pub fn is_finite(&self) -> bool {
+        self.xyz_m.iter().chain(&self.rpy_rad).all(|v| v.is_finite())
+    }
+
+    /// The `[sensor]` table's `mounting_xyz` and `mounting_rpy` of a TOML file (what
+    /// `host-cli calibrate --out` writes; a kraken-ctl configuration has them too; a key
+    /// left out is zero, other keys and tables are not this reader's).
+    ///
+    /// # Errors
+    /// [`ResultFileError::Bad`]: unreadable, larger than [`MAX_SENSOR_FILE_BYTES`], not
+    /// TOML, without a `[sensor]` table, or a value that is not a finite number.
+    pub fn load_toml(path: &Path) -> Result<Self, ResultFileError> {
+        #[derive(Deserialize)]
+        struct File {
+            sensor: Option<Section>,
+        }
+        #[derive(Deserialize)]
+        struct Section {
+            #[serde(default)]
+            mounting_xyz: [f64; 3],
+            #[serde(default)]
+            mounting_rpy: [f64; 3],
+        }
+        let bad = |reason: String| ResultFileError::Bad { path: path.to_owned(), reason };
+        let text = crate::bounded::read_text(path, MAX_SENSOR_FILE_BYTES, "a sensor file")
+            .map_err(|e| bad(e.to_string()))?;
+        let file: File = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let s = file.sensor.ok_or_else(|| bad("no [sensor] table (mounting_xyz, mounting_rpy)".into()))?;
+        let m = SensorMounting { xyz_m: s.mounting_xyz, rpy_rad: s.mounting_rpy };
+        if !m.is_finite() {
+            return Err(bad(format!("[sensor] mounting {m:?} is not finite")));
+        }
+        Ok(m)
+    }
+}
+
+/// The largest sensor mounting file [`SensorMounting::load_toml`] reads (1 MiB): a
+/// calibration or a configuration is a few kilobytes.
+pub const MAX_SENSOR_FILE_BYTES: usize = 1 << 20;
+
 /// An identification result (`RESULT.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IdentificationResult {
@@ -155,8 +217,14 @@ pub struct IdentificationResult {
     pub layout: Layout,
     /// The channels fitted.
     pub channels: Channels,
-    /// Gravity in the sensor frame (m/s²).
+    /// Gravity in the frame the wrench was fitted in (m/s²): the sensor's, or with
+    /// [`IdentificationResult::sensor_mounting`] the base's.
     pub gravity: [f64; 3],
+    /// The sensor's mounting the fit took the readings through, into the base frame (the
+    /// wrench channels, the offset and the gravity are then the base's); absent: the sensor
+    /// frame is the base frame. A controller using this result must mount its sensor so.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_mounting: Option<SensorMounting>,
     /// Velocity band of the Coulomb term the torque rows were fitted with (rad/s,
     /// `tanh(qd / band)`; 0, also for files written before it existed: the ideal sign).
     #[serde(default)]
@@ -238,6 +306,9 @@ impl IdentificationResult {
         if !r.parameters.iter().chain(&r.gravity).all(|v| v.is_finite()) {
             return Err(bad("a parameter is not finite".into()));
         }
+        if r.sensor_mounting.is_some_and(|m| !m.is_finite()) {
+            return Err(bad("sensor_mounting is not finite".into()));
+        }
         if !(r.coulomb_band_rad_s.is_finite() && r.coulomb_band_rad_s >= 0.0) {
             return Err(bad(format!(
                 "coulomb_band_rad_s = {}: the Coulomb velocity band must be 0 or positive",
@@ -315,6 +386,7 @@ mod tests {
             layout,
             channels: Channels { wrench: true, torques: true },
             gravity: [0.0, 0.0, -9.81],
+            sensor_mounting: None,
             coulomb_band_rad_s: 0.0,
             parameter_names: layout.names(),
             prior: vec![0.0; n],

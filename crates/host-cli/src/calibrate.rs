@@ -9,7 +9,9 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::Args as ClapArgs;
 use kraken_dynamics::BaseMotion;
-use kraken_identify::calibrate::{RestOptions, SensorCalibration, calibrate_sensor, static_poses_from_log};
+use kraken_identify::calibrate::{
+    RestOptions, SensorCalibration, Yaw, calibrate_sensor, static_poses_from_log,
+};
 
 use crate::common::ModelArgs;
 
@@ -22,6 +24,13 @@ pub(crate) struct CalibrateArgs {
     /// (it shifts only the moment bias found).
     #[arg(long, value_name = "X,Y,Z", value_delimiter = ',', default_values_t = [0.0, 0.0, 0.0], allow_negative_numbers = true)]
     mounting_xyz: Vec<f64>,
+    /// The sensor's turn about the base's vertical (rad): kept at this value (from the
+    /// drawing) with only the tilt (roll, pitch) estimated, or `fit` to estimate it from the
+    /// moments, which is only as good as the model's horizontal centres of mass (an
+    /// identified model; the lab arm's second link's centre of mass 12 mm to the side turns it by
+    /// 14 mrad).
+    #[arg(long, default_value = "0", value_parser = parse_yaw, allow_negative_numbers = true)]
+    yaw: Yaw,
     /// A joint slower than this (rad/s) is at rest.
     #[arg(long, default_value_t = RestOptions::default().max_speed_rad_s)]
     rest_speed: f64,
@@ -56,7 +65,7 @@ pub(crate) fn calibrate(args: &CalibrateArgs) -> Result<ExitCode> {
         [x, y, z] => [*x, *y, *z],
         other => bail!("--mounting-xyz: three numbers, got {other:?}"),
     };
-    let cal = calibrate_sensor(&chain, &poses, xyz, &BaseMotion::EARTH).with_context(|| {
+    let cal = calibrate_sensor(&chain, &poses, xyz, args.yaw, &BaseMotion::EARTH).with_context(|| {
         format!("cannot calibrate from {} ({} poses at rest)", args.log.display(), poses.len())
     })?;
     for (i, p) in poses.iter().enumerate() {
@@ -65,7 +74,7 @@ pub(crate) fn calibrate(args: &CalibrateArgs) -> Result<ExitCode> {
             p.q, p.window_s[0], p.window_s[1], p.samples
         );
     }
-    let toml = sensor_toml(&cal, &args.log.display().to_string());
+    let toml = sensor_toml(&cal, args.yaw, &args.log.display().to_string());
     // Through `outln!`: a closed pipe (`| head`) ends quietly instead of panicking.
     outln!("{}", toml.trim_end())?;
     // A residual far above the spread means the model does not explain the readings.
@@ -90,8 +99,19 @@ pub(crate) fn calibrate(args: &CalibrateArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `--yaw`: `fit` or a number of radians.
+fn parse_yaw(s: &str) -> Result<Yaw, String> {
+    if s == "fit" {
+        return Ok(Yaw::Fit);
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(Yaw::Fixed(v)),
+        _ => Err(format!("{s:?}: `fit` or the yaw in radians")),
+    }
+}
+
 /// The `[sensor]` keys kraken-ctl takes, with what they rest on as comments.
-fn sensor_toml(c: &SensorCalibration, source: &str) -> String {
+fn sensor_toml(c: &SensorCalibration, yaw: Yaw, source: &str) -> String {
     let mut s = String::new();
     let b = c.bias;
     let _ = writeln!(s, "# host-cli calibrate from {source}: {} static poses", c.poses);
@@ -110,6 +130,10 @@ fn sensor_toml(c: &SensorCalibration, source: &str) -> String {
     let x = c.mounting_xyz;
     let _ = writeln!(s, "mounting_xyz = [{}, {}, {}] # as given: not observable at rest", x[0], x[1], x[2]);
     let r = c.mounting_rpy;
-    let _ = writeln!(s, "mounting_rpy = [{:.6}, {:.6}, {:.6}]", r[0], r[1], r[2]);
+    let yaw = match yaw {
+        Yaw::Fit => "yaw fitted",
+        Yaw::Fixed(_) => "yaw as given (--yaw fit to estimate it)",
+    };
+    let _ = writeln!(s, "mounting_rpy = [{:.6}, {:.6}, {:.6}] # roll, pitch fitted; {yaw}", r[0], r[1], r[2]);
     s
 }

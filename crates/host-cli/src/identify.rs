@@ -46,6 +46,12 @@ pub(crate) struct IdentifyArgs {
     /// joint-torque rows and the predictions; 0 is the ideal sign, which chatters at rest.
     #[arg(long, default_value_t = kraken_identify::estimate::DEFAULT_COULOMB_BAND_RAD_S)]
     coulomb_band: f64,
+    /// The sensor's mounting: a TOML file whose `[sensor]` table has `mounting_xyz` and
+    /// `mounting_rpy` (what `host-cli calibrate --out` writes; a kraken-ctl configuration has
+    /// them too). Each reading is taken through it into the base frame and the result
+    /// records it (`validate` then uses it); default: the sensor frame is the base frame.
+    #[arg(long, value_name = "FILE", conflicts_with = "water")]
+    sensor: Option<PathBuf>,
     /// Write the result even when no physical arm has its base parameters (a sign
     /// convention, a wrong model or an external load is then the likely cause).
     #[arg(long)]
@@ -139,6 +145,10 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
         offset: !args.no_offset,
         max_condition: args.max_condition,
         coulomb_band_rad_s: args.coulomb_band,
+        sensor_mounting: match &args.sensor {
+            Some(path) => Some(kraken_formats::identification::SensorMounting::load_toml(path)?),
+            None => None,
+        },
         ..FitOptions::default()
     };
     let bar = spinner("identifying");
@@ -156,6 +166,14 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
         eprintln!("{}", describe_times(&times));
     }
     print_result(&result)?;
+    if let (Some(m), Some(path)) = (&result.sensor_mounting, &args.sensor) {
+        outln!(
+            "readings taken into the base frame through the sensor mounting of {}: xyz {:?} m, rpy {:?} rad",
+            path.display(),
+            m.xyz_m,
+            m.rpy_rad
+        )?;
+    }
     for log in &result.fit.logs {
         if log.segments > 1 {
             outln!(

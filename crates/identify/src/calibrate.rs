@@ -27,6 +27,14 @@
 //! - `p` is not observable at rest: `p x f_b` is the same in every pose, so an error in `p`
 //!   moves only `b_m` (by `Rᵀ (δp x f_b)`), never `R`. `p` comes from the drawing
 //!   (`sensor.mounting_xyz`) and the bias found is that for the `p` given.
+//! - The resting moments lie in the horizontal plane, so their plane fixes the sensor's
+//!   tilt (which way the base's vertical points in the sensor frame: roll and pitch) whatever
+//!   the model's centres of mass; the turn within the plane (yaw, about the vertical) is only
+//!   as good as the model's horizontal centres of mass: the lab arm's second link's 12 mm to
+//!   the side turns it by 14 mrad, and an arm drawn from the simulator's default ranges
+//!   (`kraken_hal::sim::TruthRanges`) by up to 0.1 rad. [`Yaw::Fixed`] keeps the yaw given (from
+//!   the drawing) and takes only the tilt from the fit: for a model not yet identified.
+//!   [`Yaw::Fit`] estimates it too: for a model whose masses are known (an identified one).
 
 use std::path::Path;
 
@@ -156,13 +164,25 @@ pub struct SensorCalibration {
     pub poses: usize,
 }
 
+/// What to do with the sensor's turn about the base's vertical (see the [module docs](self)).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Yaw {
+    /// Estimate it from the moments: trusts the model's horizontal centres of mass.
+    Fit,
+    /// Keep this yaw (rad, from the drawing) and take only the tilt (roll, pitch) from the
+    /// fit: `R = Rz(yaw) Ry(pitch) Rx(roll)` leaves the vertical's direction in the sensor
+    /// frame to roll and pitch alone.
+    Fixed(f64),
+}
+
 /// Smallest second singular value of the centred loads accepted (N·m rms per pose).
 pub const MIN_SPREAD: f64 = 0.05;
 /// Smallest ratio of the second singular value to the first accepted.
 pub const MIN_RATIO: f64 = 0.05;
 
 /// Estimate the mounting rotation and the bias from `poses` at rest (see the
-/// [module docs](self)), with the sensor origin at `mounting_xyz` (base frame, m).
+/// [module docs](self)), with the sensor origin at `mounting_xyz` (base frame, m) and its
+/// `yaw` fitted or kept.
 ///
 /// # Errors
 /// Fewer than three poses, a pose with the wrong number of joints or not finite, or poses
@@ -172,8 +192,14 @@ pub fn calibrate_sensor(
     chain: &HostChain,
     poses: &[StaticPose],
     mounting_xyz: [f64; 3],
+    yaw: Yaw,
     base: &BaseMotion,
 ) -> Result<SensorCalibration, CalibrationError> {
+    if let Yaw::Fixed(y) = yaw
+        && !y.is_finite()
+    {
+        return Err(CalibrationError::Setting(format!("yaw {y} is not finite")));
+    }
     if !mounting_xyz.iter().all(|v| v.is_finite()) {
         return Err(CalibrationError::Setting(format!("mounting xyz {mounting_xyz:?} is not finite")));
     }
@@ -199,8 +225,15 @@ pub fn calibrate_sensor(
     }
     let k = poses.len() as f64;
     let spread = check_spread(&S, k)?;
-    let Q = best_rotation(&H)?;
-    let R = Rotation3::from_matrix_unchecked(Q.transpose());
+    let fitted = Rotation3::from_matrix_unchecked(best_rotation(&H)?.transpose());
+    let R = match yaw {
+        Yaw::Fit => fitted,
+        Yaw::Fixed(y) => {
+            let (roll, pitch, _) = fitted.euler_angles();
+            Rotation3::from_euler_angles(roll, pitch, y)
+        }
+    };
+    let Q = R.matrix().transpose();
     let (b_f, b_m) = (r0[0] - Q * L0[0], r0[1] - Q * L0[1]);
     let (mut ef, mut em) = (0.0, 0.0);
     for (l, r) in loads.iter().zip(&reads) {
@@ -452,7 +485,7 @@ pub fn static_poses_from_log(
         poses: Vec::new(),
         longest: 0.0,
     };
-    read_samples(path, &Topics::default(), joint_names, Some(false), &mut finder)?;
+    read_samples(path, &Topics::default(), joint_names, Some(false), None, &mut finder)?;
     if finder.poses.is_empty() {
         return Err(CalibrationError::NotAtRest {
             longest_s: finder.longest,
@@ -488,6 +521,36 @@ mod tests {
 
     const BIAS: [f64; 6] = [1.5, -0.8, 3.0, 0.12, -0.05, 0.02];
 
+    /// Readings of an arm whose second link's centre of mass is 12 mm to the side of the
+    /// model's: fitted, the yaw turns by the lever's angle; kept, the tilt is still exact
+    /// (the vertical's direction in the sensor frame, which the centres of mass cannot turn).
+    #[test]
+    fn a_model_off_sideways_turns_the_fitted_yaw_but_not_the_tilt() {
+        let model = models::builtin("lab_2dof").unwrap();
+        let mut arm = model.clone();
+        let mut link = arm.links()[1].inertia;
+        link.com += Vec3::new(0.0, 0.012, 0.0);
+        arm.set_link_inertia(1, link).unwrap();
+        let rot = Rotation3::from_euler_angles(0.02, -0.015, 0.01);
+        let mount = Pose::from_parts(Translation3::identity(), rot);
+        let qs = [[0.0, 1.57], [0.8, 1.2], [-0.8, 1.0], [0.0, 0.5], [1.5, 1.9]];
+        let poses: Vec<_> = qs.iter().map(|q| pose(q, reading(&arm, q, &mount, &BIAS))).collect();
+        let vertical = |r: &Rotation3<f64>| r.inverse() * Vec3::z();
+        let fit = calibrate_sensor(&model, &poses, [0.0; 3], Yaw::Fit, &BaseMotion::EARTH).unwrap();
+        let kept = calibrate_sensor(&model, &poses, [0.0; 3], Yaw::Fixed(0.01), &BaseMotion::EARTH).unwrap();
+        let rpy = |c: &SensorCalibration| {
+            Rotation3::from_euler_angles(c.mounting_rpy[0], c.mounting_rpy[1], c.mounting_rpy[2])
+        };
+        let yaw_error = (fit.mounting_rpy[2] - 0.01).abs();
+        assert!(yaw_error > 0.005, "the fitted yaw is off by {yaw_error} rad");
+        assert_eq!(kept.mounting_rpy[2], 0.01);
+        assert!(rpy(&kept).angle_to(&rot) < 1e-9, "{:?}", kept.mounting_rpy);
+        assert!((vertical(&rpy(&fit)) - vertical(&rot)).norm() < 1e-9, "the fitted tilt holds too");
+        assert!(
+            calibrate_sensor(&model, &poses, [0.0; 3], Yaw::Fixed(f64::NAN), &BaseMotion::EARTH).is_err()
+        );
+    }
+
     #[test]
     fn a_rotated_offset_sensor_is_recovered_from_four_poses() {
         let chain = models::builtin("lab_2dof").unwrap();
@@ -496,7 +559,7 @@ mod tests {
         let mount = Pose::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), rot);
         let qs = [[0.0, 1.57], [1.2, 1.0], [-1.0, -0.8], [2.5, 0.4]];
         let poses: Vec<_> = qs.iter().map(|q| pose(q, reading(&chain, q, &mount, &BIAS))).collect();
-        let c = calibrate_sensor(&chain, &poses, xyz, &BaseMotion::EARTH).unwrap();
+        let c = calibrate_sensor(&chain, &poses, xyz, Yaw::Fit, &BaseMotion::EARTH).unwrap();
         let got = Rotation3::from_euler_angles(c.mounting_rpy[0], c.mounting_rpy[1], c.mounting_rpy[2]);
         assert!(got.angle_to(&rot) < 1e-9, "{:?}", c.mounting_rpy);
         for k in 0..6 {
@@ -504,7 +567,7 @@ mod tests {
         }
         assert!(c.residual_rms[0] < 1e-9 && c.residual_rms[1] < 1e-9);
         // A wrong origin moves the moment bias only, never the rotation.
-        let c2 = calibrate_sensor(&chain, &poses, [0.0; 3], &BaseMotion::EARTH).unwrap();
+        let c2 = calibrate_sensor(&chain, &poses, [0.0; 3], Yaw::Fit, &BaseMotion::EARTH).unwrap();
         let got2 = Rotation3::from_euler_angles(c2.mounting_rpy[0], c2.mounting_rpy[1], c2.mounting_rpy[2]);
         assert!(got2.angle_to(&rot) < 1e-9);
         assert!((0..3).all(|k| (c2.bias[k] - BIAS[k]).abs() < 1e-9));
@@ -519,16 +582,16 @@ mod tests {
         let qs = [[0.3, 1.57], [0.3, 1.0], [0.3, -0.8], [0.3, 0.2]];
         let poses: Vec<_> =
             qs.iter().map(|q| pose(q, reading(&chain, q, &Pose::identity(), &BIAS))).collect();
-        let e = calibrate_sensor(&chain, &poses, [0.0; 3], &BaseMotion::EARTH).unwrap_err();
+        let e = calibrate_sensor(&chain, &poses, [0.0; 3], Yaw::Fit, &BaseMotion::EARTH).unwrap_err();
         assert!(matches!(e, CalibrationError::RankDeficient { rank: 1, .. }), "{e}");
         assert!(e.to_string().contains("too similar"), "{e}");
         // Two poses: too few, whatever they are.
-        let e = calibrate_sensor(&chain, &poses[..2], [0.0; 3], &BaseMotion::EARTH).unwrap_err();
+        let e = calibrate_sensor(&chain, &poses[..2], [0.0; 3], Yaw::Fit, &BaseMotion::EARTH).unwrap_err();
         assert!(matches!(e, CalibrationError::TooFewPoses { found: 2, .. }), "{e}");
         // A NaN reading is named by its pose.
         let mut bad = poses.clone();
         bad[2].wrench_sensor[4] = f64::NAN;
-        let e = calibrate_sensor(&chain, &bad, [0.0; 3], &BaseMotion::EARTH).unwrap_err();
+        let e = calibrate_sensor(&chain, &bad, [0.0; 3], Yaw::Fit, &BaseMotion::EARTH).unwrap_err();
         assert!(e.to_string().starts_with("pose 2:"), "{e}");
     }
 }

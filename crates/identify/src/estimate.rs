@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use faer::Mat;
 use kraken_dynamics::{BaseMotion, HostChain};
+use kraken_formats::identification::SensorMounting;
 
 use crate::IdentifyError;
 use crate::accumulate::{Reduced, Solution};
@@ -43,6 +44,10 @@ pub struct FitOptions {
     /// the ideal sign. A rate estimated at rest is noise around zero, and the ideal sign
     /// turns it into `+-fc` of chatter. Stored in the result, whose predictions use it.
     pub coulomb_band_rad_s: f64,
+    /// The sensor's mounting in the base frame: each reading is taken through it into the
+    /// base frame before the fit (`host-cli calibrate` finds the rotation); `None`: the
+    /// sensor frame is the base frame. Stored in the result.
+    pub sensor_mounting: Option<SensorMounting>,
 }
 
 impl Default for FitOptions {
@@ -55,6 +60,7 @@ impl Default for FitOptions {
             max_condition: 1e5,
             gravity: [0.0, 0.0, -kraken_dynamics::GRAVITY_EARTH],
             coulomb_band_rad_s: DEFAULT_COULOMB_BAND_RAD_S,
+            sensor_mounting: None,
         }
     }
 }
@@ -385,7 +391,8 @@ fn identify(
     let mut stats = Vec::new();
     for path in logs {
         let mut sink = Sink::new(&mut pipeline, options.gravity);
-        let s = read_samples(path, &options.topics, &joint_names, Some(use_efforts), &mut sink)?;
+        let mounting = options.sensor_mounting.as_ref();
+        let s = read_samples(path, &options.topics, &joint_names, Some(use_efforts), mounting, &mut sink)?;
         sink.result(path)?;
         stats.push(s);
     }
@@ -642,6 +649,7 @@ fn finish(
         layout,
         channels,
         gravity: options.gravity,
+        sensor_mounting: options.sensor_mounting,
         coulomb_band_rad_s: options.coulomb_band_rad_s,
         parameter_names: names.clone(),
         base_parameters: base_parameters(&structure, &names, &solution.beta, &std),

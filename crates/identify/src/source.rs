@@ -14,6 +14,7 @@ use kraken_telemetry::log::{
 use serde::{Deserialize, Serialize};
 
 use crate::IdentifyError;
+use kraken_formats::identification::SensorMounting;
 
 /// The topics to read.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -375,11 +376,22 @@ struct Decoder<'a> {
     /// Per model joint, its index in the log's joint states (set by the first one).
     map: Option<Vec<usize>>,
     efforts: bool,
+    /// The base's pose in the sensor frame, to take the readings into the base frame.
+    base_in_sensor: Option<kraken_dynamics::Pose>,
 }
 
 impl<'a> Decoder<'a> {
     fn new(path: &'a Path, topics: &'a Topics, joint_names: &'a [String], use_efforts: Option<bool>) -> Self {
-        Self { path, topics, joint_names, use_efforts, t0_ns: None, map: None, efforts: false }
+        Self {
+            path,
+            topics,
+            joint_names,
+            use_efforts,
+            t0_ns: None,
+            map: None,
+            efforts: false,
+            base_in_sensor: None,
+        }
     }
 
     /// Seconds from the log's first message.
@@ -516,7 +528,10 @@ impl<'a> Decoder<'a> {
             let axis = crate::layout::WRENCH_CHANNEL_NAMES[k];
             return Err(self.bad(&self.topics.base_wrench, index, t, format!("{axis} is {}", v[k])));
         }
-        Ok(v)
+        Ok(match &self.base_in_sensor {
+            Some(pose) => kraken_dynamics::wrench_to_frame(&kraken_dynamics::Wrench::from(v), pose).into(),
+            None => v,
+        })
     }
 }
 
@@ -525,6 +540,8 @@ impl<'a> Decoder<'a> {
 /// `joint_names` is the model's joint order; the log's joint states may list them in any
 /// order. `use_efforts`: `Some(true)` requires efforts, `Some(false)` ignores them, `None`
 /// uses them when the first joint state has them (the returned stats say which).
+/// `sensor`: the sensor's mounting in the base frame, each wrench taken through it into the
+/// base frame (about the base's origin); `None` gives the readings as logged.
 ///
 /// # Errors
 /// The log unreadable, truncated, without messages on a topic, joint names that do not match,
@@ -534,6 +551,7 @@ pub fn read_samples(
     topics: &Topics,
     joint_names: &[String],
     use_efforts: Option<bool>,
+    sensor: Option<&SensorMounting>,
     sink: &mut dyn SampleSink,
 ) -> Result<SourceStats, IdentifyError> {
     let with_base = sink.wants_base_motion() && probe_base_motion(path)?;
@@ -545,6 +563,7 @@ pub fn read_samples(
     let mut stream = LogStream::open(path, &wanted)?;
     let mut stats = SourceStats { path: path.to_owned(), ..SourceStats::default() };
     let mut decoder = Decoder::new(path, topics, joint_names, use_efforts);
+    decoder.base_in_sensor = sensor.map(|m| m.pose().inverse());
     let mut aligner = Aligner::new(joint_names.len(), with_base);
     let mut cycles = 0;
     let timed = sink.timed();

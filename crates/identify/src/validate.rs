@@ -296,7 +296,8 @@ pub fn validate_logs(
     let mut sink = Sink::new(&mut predictor, channels, result.filter.cutoff_hz, dof, keep);
     let mut stats = Vec::new();
     for path in logs {
-        let s = read_samples(path, &options.topics, &joint_names, Some(torques), &mut sink)?;
+        let mounting = result.sensor_mounting.as_ref();
+        let s = read_samples(path, &options.topics, &joint_names, Some(torques), mounting, &mut sink)?;
         if let Some(e) = sink.error.take() {
             return Err(e);
         }

@@ -355,7 +355,7 @@ fn accumulate(
         error: None,
     };
     for path in logs {
-        read_samples(path, &options.topics, &names, Some(false), &mut sink)?;
+        read_samples(path, &options.topics, &names, Some(false), None, &mut sink)?;
         if let Some(e) = sink.error.take() {
             return Err(e);
         }

@@ -64,7 +64,7 @@ fn streams_are_aligned_and_a_hole_splits_the_log() {
 
     let mut sink = Collect::default();
     let model_order = vec!["a".to_string(), "b".to_string()];
-    let stats = read_samples(&path, &Topics::default(), &model_order, None, &mut sink).unwrap();
+    let stats = read_samples(&path, &Topics::default(), &model_order, None, None, &mut sink).unwrap();
     assert_eq!((stats.segments, sink.segments.len(), sink.ended), (2, 2, 2));
     assert!((stats.joint_state_rate_hz - 500.0).abs() < 1e-6 && (stats.wrench_rate_hz - 1000.0).abs() < 1e-6);
     assert!(!stats.efforts);
@@ -75,6 +75,21 @@ fn streams_are_aligned_and_a_hole_splits_the_log() {
         // Model order, whatever the log's order.
         assert!((q[0] - t).abs() < 1e-9 && (q[1] + 2.0 * t).abs() < 1e-9, "q at {t}: {q:?}");
         assert!((w[0] - 10.0 * t).abs() < 1e-9, "Fx at {t}: {}", w[0]);
+    }
+    // Through a mounting (the sensor turned a quarter about z, 0.1 m above the base's
+    // origin) the reading comes in the base frame about its origin: the force turned onto
+    // y, and its moment about the origin `p x F = (0, 0, 0.1) x (0, 10 t, 0) = (-t, 0, 0)`.
+    let mounting = kraken_formats::identification::SensorMounting {
+        xyz_m: [0.0, 0.0, 0.1],
+        rpy_rad: [0.0, 0.0, core::f64::consts::FRAC_PI_2],
+    };
+    let mut turned = Collect::default();
+    read_samples(&path, &Topics::default(), &model_order, None, Some(&mounting), &mut turned).unwrap();
+    assert_eq!(turned.samples.len(), sink.samples.len());
+    for (t, _, w) in &turned.samples {
+        let t = t + 2.5e-4;
+        let expected = [0.0, 10.0 * t, 0.0, -t, 0.0, 0.0];
+        assert!(w.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-9), "at {t}: {w:?}");
     }
     // Every joint state both streams cover is a grid point: 2 500 before the hole (the
     // first wrench comes 0.25 ms after the first joint state), 2 000 after it, minus the
@@ -117,14 +132,14 @@ fn joint_order_is_followed_when_it_changes_part_way() {
 
     let reordered = write("reordered.mcap", &ba);
     let mut sink = Collect::default();
-    read_samples(&reordered, &Topics::default(), &ab, None, &mut sink).unwrap();
+    read_samples(&reordered, &Topics::default(), &ab, None, None, &mut sink).unwrap();
     assert!(sink.samples.len() > 1_900, "{} samples", sink.samples.len());
     for (t, q, _) in &sink.samples {
         assert!((q[0] - t).abs() < 1e-9 && (q[1] + 3.0 * t).abs() < 1e-9, "q at {t}: {q:?}");
     }
 
     let dropped = write("dropped.mcap", &["a".to_string(), "c".to_string()]);
-    let err = read_samples(&dropped, &Topics::default(), &ab, None, &mut Collect::default()).unwrap_err();
+    let err = read_samples(&dropped, &Topics::default(), &ab, None, None, &mut Collect::default()).unwrap_err();
     let text = err.to_string();
     assert!(matches!(err, kraken_identify::IdentifyError::JointNames { .. }) && text.contains('b'), "{text}");
 }

@@ -102,12 +102,28 @@ pub(super) fn submerge(
 /// when given (and a note of where they came from), else `chain` itself.
 ///
 /// # Errors
-/// An unreadable result or one identified for another arm, naming the key.
+/// An unreadable result, one identified for another arm, or one fitted through another
+/// sensor mounting than `[sensor]`'s, naming the key.
 pub(super) fn controller_model(cfg: &Config, chain: &HostChain) -> Result<(HostChain, Option<String>)> {
     let Some(path) = &cfg.model.parameters else { return Ok((chain.clone(), None)) };
     let key = || format!("model.parameters {}", path.display());
     let result = IdentificationResult::load(path).with_context(key)?;
     let model = result.apply_to(chain, path).with_context(key)?;
+    let fitted = result.sensor_mounting.unwrap_or_default();
+    let ours = (cfg.sensor.mounting_xyz, cfg.sensor.mounting_rpy);
+    let same = |a: &[f64; 3], b: &[f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6);
+    if !(same(&fitted.xyz_m, &ours.0) && same(&fitted.rpy_rad, &ours.1)) {
+        anyhow::bail!(
+            "{}: identified with the sensor mounted at xyz {:?} m, rpy {:?} rad, but [sensor] mounts it at \
+             xyz {:?}, rpy {:?}: the model's wrench would be read through another frame (set [sensor] \
+             mounting_xyz and mounting_rpy as the identification's --sensor file says, or identify again)",
+            key(),
+            fitted.xyz_m,
+            fitted.rpy_rad,
+            ours.0,
+            ours.1
+        );
+    }
     let note = format!(
         "identified parameters from {} ({} base parameters)",
         path.display(),
