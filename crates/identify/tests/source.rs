@@ -139,7 +139,8 @@ fn joint_order_is_followed_when_it_changes_part_way() {
     }
 
     let dropped = write("dropped.mcap", &["a".to_string(), "c".to_string()]);
-    let err = read_samples(&dropped, &Topics::default(), &ab, None, None, &mut Collect::default()).unwrap_err();
+    let err =
+        read_samples(&dropped, &Topics::default(), &ab, None, None, &mut Collect::default()).unwrap_err();
     let text = err.to_string();
     assert!(matches!(err, kraken_identify::IdentifyError::JointNames { .. }) && text.contains('b'), "{text}");
 }

@@ -1,6 +1,7 @@
 //! `kraken-ctl` as a user runs it: the binary on the simulated arm, its log, its live
 //! telemetry and operator commands, a bad configuration, and a stop by signal.
 
+use kraken_formats::identification::{IdentificationResult, SensorMounting};
 use kraken_telemetry::ipc::{CommandClient, CommandReply, OperatorCommand, TelemetrySubscriber};
 use kraken_telemetry::log::read_log;
 use nix::sys::signal::Signal;
@@ -305,6 +306,27 @@ fn parameters_for_another_arm_or_no_file_are_refused() {
         assert!(!out.status.success());
         assert!(stderr.contains("model.parameters") && stderr.contains(expect), "{stderr}");
         assert!(!dir.path().join("run.mcap").exists(), "nothing ran");
+    }
+    // Fitted through a tilted sensor, run with [sensor] saying it sits square: refused,
+    // naming both mountings; run with the same mounting, accepted.
+    let tilted = dir.path().join("tilted.json");
+    identified("lab_2dof", &tilted);
+    let mut r = IdentificationResult::load(&tilted).unwrap();
+    r.sensor_mounting = Some(SensorMounting { xyz_m: [0.0; 3], rpy_rad: [0.02, -0.01, 0.0] });
+    r.save(&tilted).unwrap();
+    for (sensor, ok) in [("", false), ("[sensor]\nmounting_rpy = [0.02, -0.01, 0.0]\n", true)] {
+        let extra = format!("[model]\nname = \"lab_2dof\"\nparameters = \"{}\"\n{sensor}", tilted.display());
+        let cfg = config(dir.path(), &instance("mounting"), &extra);
+        let mut ctl = kraken_ctl();
+        let out =
+            ctl.arg("--config").arg(&cfg).arg("--as-fast-as-possible").args(["--duration", "0.1"]).output();
+        let out = out.unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.success(), ok, "{sensor}: {stderr}");
+        if !ok {
+            assert!(stderr.contains("model.parameters") && stderr.contains("[0.02, -0.01, 0.0]"), "{stderr}");
+        }
+        let _ = std::fs::remove_file(dir.path().join("run.mcap"));
     }
 }
 
