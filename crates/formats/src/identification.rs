@@ -174,6 +174,16 @@ impl SensorMounting {
     /// [`ResultFileError::Bad`]: unreadable, larger than [`MAX_SENSOR_FILE_BYTES`], not
     /// TOML, without a `[sensor]` table, or a value that is not a finite number.
     pub fn load_toml(path: &Path) -> Result<Self, ResultFileError> {
+        let text = crate::bounded::read_text(path, MAX_SENSOR_FILE_BYTES, "a sensor file")
+            .map_err(|e| ResultFileError::Bad { path: path.to_owned(), reason: e.to_string() })?;
+        Self::parse_toml(&text).map_err(|reason| ResultFileError::Bad { path: path.to_owned(), reason })
+    }
+
+    /// [`SensorMounting::load_toml`] on text.
+    ///
+    /// # Errors
+    /// Why the text is not a `[sensor]` mounting.
+    pub fn parse_toml(text: &str) -> Result<Self, String> {
         #[derive(Deserialize)]
         struct File {
             sensor: Option<Section>,
@@ -185,14 +195,11 @@ impl SensorMounting {
             #[serde(default)]
             mounting_rpy: [f64; 3],
         }
-        let bad = |reason: String| ResultFileError::Bad { path: path.to_owned(), reason };
-        let text = crate::bounded::read_text(path, MAX_SENSOR_FILE_BYTES, "a sensor file")
-            .map_err(|e| bad(e.to_string()))?;
-        let file: File = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
-        let s = file.sensor.ok_or_else(|| bad("no [sensor] table (mounting_xyz, mounting_rpy)".into()))?;
+        let file: File = toml::from_str(text).map_err(|e| e.to_string())?;
+        let s = file.sensor.ok_or("no [sensor] table (mounting_xyz, mounting_rpy)")?;
         let m = SensorMounting { xyz_m: s.mounting_xyz, rpy_rad: s.mounting_rpy };
         if !m.is_finite() {
-            return Err(bad(format!("[sensor] mounting {m:?} is not finite")));
+            return Err(format!("[sensor] mounting {m:?} is not finite"));
         }
         Ok(m)
     }
@@ -374,6 +381,24 @@ pub fn with_coulomb_band(chain: &HostChain, band: f64) -> HostChain {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sensor_mounting_is_the_sensor_table_and_nothing_else_is_one() {
+        let m = SensorMounting::parse_toml(
+            "[model]\nname = \"x\"\n[sensor]\nfilter = \"F2\"\nmounting_rpy = [0.1, 0, -0.2]\n",
+        )
+        .unwrap();
+        assert_eq!(m, SensorMounting { xyz_m: [0.0; 3], rpy_rad: [0.1, 0.0, -0.2] });
+        for (text, why) in [
+            ("[controller]\nkp = 1.0\n", "no [sensor] table"),
+            ("[sensor]\nmounting_rpy = [0.1, 0]\n", "3"),
+            ("[sensor]\nmounting_xyz = [nan, 0, 0]\n", "not finite"),
+            ("[sensor\n", "TOML"),
+        ] {
+            let e = SensorMounting::parse_toml(text).unwrap_err();
+            assert!(e.contains(why) || (why == "TOML" && !e.is_empty()), "{text:?}: {e}");
+        }
+    }
 
     fn result(dof: usize) -> IdentificationResult {
         let layout = Layout { dof, motor: true, offset: true };
