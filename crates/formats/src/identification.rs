@@ -241,7 +241,9 @@ pub struct IdentificationResult {
     /// The model's a-priori values of every unknown.
     pub prior: Vec<f64>,
     /// An equivalent full parameter vector: the a-priori values where the data cannot see
-    /// a parameter separately, the rest set so that its base parameters are the estimates.
+    /// a parameter separately, the rest set so that its base parameters are the estimates;
+    /// where that leaves a link unphysical, those unseen values moved until every link is
+    /// (`kraken_identify::physical::physical_equivalent`), when some choice makes them so.
     /// It predicts every channel exactly as the base parameters do.
     pub parameters: Vec<f64>,
     /// The base parameters.

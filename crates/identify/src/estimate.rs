@@ -641,7 +641,7 @@ fn finish(
     let names = layout.names();
     let prior = layout.prior(chain);
     let theta = structure.full_from_base(&solution.beta, &prior);
-    let result = IdentificationResult {
+    let mut result = IdentificationResult {
         format: crate::result::FORMAT.into(),
         model: model_name.to_owned(),
         dof: chain.dof(),
@@ -674,6 +674,12 @@ fn finish(
             logs,
         },
     };
+    // The same predictions from links that are each physical, where the a-priori values
+    // of what the data cannot see leave one that is not.
+    if let Some(physical) = crate::physical::physical_equivalent(&result) {
+        result.offset = options.offset.then(|| offset_report(&structure, layout, &physical, &names));
+        result.parameters = physical;
+    }
     times.solve = solving.elapsed();
     Ok(result)
 }

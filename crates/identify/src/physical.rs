@@ -165,14 +165,14 @@ impl PhysicalCheck {
 /// Whether some physical arm has `result`'s base parameters within their uncertainty (the
 /// module docs say how).
 pub fn check(result: &IdentificationResult) -> PhysicalCheck {
-    let problem = Problem::new(result);
+    let problem = Problem::new(result, true);
     let all: Vec<usize> = (0..problem.links.len()).collect();
-    let (y, _) = problem.solve(&all);
+    let (y, _) = problem.solve(&all, 0.0);
     let theta = problem.theta(&y);
     let margins = problem.margins(&y);
     let physical = margins.iter().all(|m| *m >= -TOLERANCE);
     let margins_alone =
-        if physical { Vec::new() } else { all.iter().map(|&l| problem.solve(&[l]).1).collect() };
+        if physical { Vec::new() } else { all.iter().map(|&l| problem.solve(&[l], 0.0).1).collect() };
     let worst_fit = result
         .fit
         .channels
@@ -190,7 +190,50 @@ pub fn check(result: &IdentificationResult) -> PhysicalCheck {
     }
 }
 
+/// The margin of each link's scaled pseudo-inertia `Ĵ` (see the module docs)
+/// [`physical_equivalent`] keeps: every principal moment a millionth of the link's
+/// a-priori `m r²` clear of zero, so that no rounding makes a link unphysical again.
+pub const EQUIVALENT_MARGIN: f64 = 1e-6;
+
+/// A full parameter vector with `result`'s base parameters exactly (so with its predictions)
+/// whose links are all physical: the unknowns the data cannot see moved from the result's
+/// values as little as will do, in units of their link's a-priori scale (the smallest box
+/// about them, found by bisection, in which every link's margin reaches
+/// [`EQUIVALENT_MARGIN`]). `None` when the result's own vector is physical already, or when
+/// no choice of those unknowns makes every link physical with these base parameters exactly
+/// (then [`check`] may still find an arm within their uncertainty).
+///
+/// The result's vector fills the unknowns the data cannot see with their a-priori values,
+/// which with identified base parameters can leave a link unphysical (a negative principal
+/// moment) although the predictions are a physical arm's: a controller or a robot
+/// description that needs each link's inertia takes this one instead.
+pub fn physical_equivalent(result: &IdentificationResult) -> Option<Vec<f64>> {
+    let problem = Problem::new(result, false);
+    let all: Vec<usize> = (0..problem.links.len()).collect();
+    let zero = vec![0.0; problem.variables.len()];
+    if problem.margins(&zero).iter().all(|m| *m > 0.0) {
+        return None;
+    }
+    let within = |scale: f64| {
+        let shrunk = problem.shrunk(scale);
+        let (y, margin) = shrunk.solve(&all, EQUIVALENT_MARGIN);
+        (margin >= EQUIVALENT_MARGIN).then(|| shrunk.theta(&y))
+    };
+    let mut best = within(1.0)?;
+    let (mut lo, mut hi) = (0.0, 1.0);
+    // Feasible in a box, feasible in any larger one: bisect the box to a part in 1e4.
+    while hi - lo > 1e-4 * hi {
+        let mid = 0.5 * (lo + hi);
+        match within(mid) {
+            Some(theta) => (best, hi) = (theta, mid),
+            None => lo = mid,
+        }
+    }
+    Some(best)
+}
+
 /// A base parameter: its estimate, its leading column, its other (column, coefficient).
+#[derive(Clone)]
 struct Base {
     value: f64,
     lead: usize,
@@ -198,6 +241,7 @@ struct Base {
 }
 
 /// One link's `Ĵ` as an affine function of the variables: `constant + sum y_i slopes_i`.
+#[derive(Clone)]
 struct LinkLmi {
     constant: Matrix4<f64>,
     slopes: Vec<(usize, Matrix4<f64>)>,
@@ -205,6 +249,7 @@ struct LinkLmi {
 
 /// The LMI: variables `y` in `[-1, 1]` (each a free unknown over its range, or a base
 /// parameter's move over its slack), each link's `Ĵ` affine in them.
+#[derive(Clone)]
 struct Problem {
     /// The estimate's equivalent full vector.
     theta0: Vec<f64>,
@@ -225,7 +270,9 @@ enum Variable {
 }
 
 impl Problem {
-    fn new(r: &IdentificationResult) -> Self {
+    /// The problem of `r`; `moves`: the base parameters may move within their uncertainty
+    /// (else they stay at their estimates, and only the unknowns the data cannot see vary).
+    fn new(r: &IdentificationResult, moves: bool) -> Self {
         let links = r.dof.min(r.parameters.len() / PARAMS_PER_LINK).min(r.prior.len() / PARAMS_PER_LINK);
         let link_columns = links * PARAMS_PER_LINK;
         let col = |name: &str| r.parameter_names.iter().position(|n| n == name);
@@ -240,7 +287,7 @@ impl Problem {
             let slack = SIGMAS * b.std.abs() * correlation;
             // A move of a base parameter whose lead is not a link's (friction, an offset)
             // changes no pseudo-inertia.
-            if lead < link_columns && slack.is_finite() && slack > 0.0 {
+            if moves && lead < link_columns && slack.is_finite() && slack > 0.0 {
                 variables.push((Variable::Move(bases.len()), slack));
             }
             bases.push(Base { value: b.value, lead, terms: terms.collect() });
@@ -283,6 +330,20 @@ impl Problem {
             }
         }
         problem
+    }
+
+    /// The same problem with every variable's range times `scale`.
+    fn shrunk(&self, scale: f64) -> Self {
+        let mut p = self.clone();
+        for (_, range) in &mut p.variables {
+            *range *= scale;
+        }
+        for link in &mut p.links {
+            for (_, slope) in &mut link.slopes {
+                *slope *= scale;
+            }
+        }
+        p
     }
 
     /// The full vector at `y`.
@@ -329,22 +390,22 @@ impl Problem {
     }
 
     /// The largest margin over the links `of` (the others left out): the point reached and
-    /// its margin. Stops as soon as the margin is not negative.
-    fn solve(&self, of: &[usize]) -> (Vec<f64>, f64) {
+    /// its margin. Stops as soon as the margin reaches `target` (below 1, the cap).
+    fn solve(&self, of: &[usize], target: f64) -> (Vec<f64>, f64) {
         let n = self.variables.len();
         let mut y = vec![0.0; n];
         let start = of.iter().map(|&l| smallest_eigenvalue(&self.lmi(l, &y))).fold(f64::INFINITY, f64::min);
-        if start >= 0.0 || !start.is_finite() {
+        if start >= target || !start.is_finite() {
             return (y, start);
         }
-        let barrier = Barrier { problem: self, of, cap: 1.0 };
+        let barrier = Barrier { problem: self, of, cap: 1.0, target };
         let mut t = start - 0.5 * start.abs().max(1e-2);
         // Degree of the barrier: 4 per link, 2 per boxed variable, 1 for the cap.
         let degree = (4 * of.len() + 2 * n + 1) as f64;
         let mut kappa = degree / start.abs().max(1e-6);
         for _round in 0..40 {
             let centred = barrier.centre(&mut y, &mut t, kappa);
-            if t >= 0.0 {
+            if t >= target {
                 break;
             }
             let gap = degree / kappa;
@@ -363,6 +424,8 @@ struct Barrier<'a> {
     problem: &'a Problem,
     of: &'a [usize],
     cap: f64,
+    /// The margin at which to stop.
+    target: f64,
 }
 
 impl Barrier<'_> {
@@ -384,7 +447,7 @@ impl Barrier<'_> {
     }
 
     /// Newton steps towards the centre for `kappa` from the strictly feasible `(y, t)`;
-    /// true when centred (stops early, not centred, when `t` reaches 0).
+    /// true when centred (stops early, not centred, when `t` reaches the target).
     fn centre(&self, y: &mut [f64], t: &mut f64, kappa: f64) -> bool {
         for _ in 0..100 {
             let Some(f) = self.value(y, *t, kappa) else { return false };
@@ -400,7 +463,7 @@ impl Barrier<'_> {
             if !self.line_search(y, t, kappa, f, &dx, decrement) {
                 return false;
             }
-            if *t >= 0.0 {
+            if *t >= self.target {
                 return false;
             }
         }
@@ -579,7 +642,7 @@ mod tests {
             scales: Vec::new(),
             links: vec![LinkLmi { constant, slopes: vec![(0, slope)] }],
         };
-        problem.solve(&[0])
+        problem.solve(&[0], 0.0)
     }
 
     #[test]

@@ -227,3 +227,45 @@ fn a_light_wrist_is_found_physical_and_its_negated_sensor_and_a_wrong_model_are_
     println!("wrong model: {why}");
     assert!(why.contains("wrong model"), "{why}");
 }
+
+/// A model whose a-priori mass of the lab arm's second link is a twelfth of the arm's: the
+/// data cannot see that mass separately (it shares a base parameter with the other and the
+/// offset), so the a-priori value fills it and, with the identified first moments, puts the
+/// link's centre of mass 1.8 m out and its inertia about it negative. The result's vector
+/// moves what the data cannot see until every link is physical (the dynamics crate's own
+/// check of the principal moments, a second formulation of the pseudo-inertia's), with its
+/// base parameters exactly the estimates.
+#[test]
+fn a_result_s_links_are_physical_when_its_base_parameters_are() {
+    let dir = tempfile::tempdir().unwrap();
+    let arm = models::lab_2dof();
+    let speed: [f64; 2] = core::array::from_fn(|j| 0.7 * arm.joints()[j].limits.velocity);
+    let log = dir.path().join("train.mcap");
+    common::simulate_log(arm.clone(), common::fourier(11, 0.3, 5, 1.0, speed, [0.0, 0.8]), 40.0, 3, &log);
+    let mut model: HostChain = arm.resized().unwrap();
+    let link = model.links()[1].inertia;
+    let light = kraken_dynamics::RigidInertia::new(0.05, link.com, link.inertia_com);
+    model.set_link_inertia(1, light).unwrap();
+    let options = FitOptions { use_efforts: Some(false), ..FitOptions::default() };
+    let result = identify_logs(&model, "sim", &[log], &options, &mut |_| {}).unwrap();
+    let m2 = result.parameter_names.iter().position(|n| n == "m_2").unwrap();
+    assert_eq!(result.prior[m2], 0.05);
+    assert!(result.parameters[m2] > 0.05, "m_2 = {}", result.parameters[m2]);
+    let identified = result.apply_to(&model, Path::new("result")).unwrap();
+    let report = identified.consistency();
+    assert!(report.is_consistent(), "{report}");
+    for b in &result.base_parameters {
+        let value: f64 = b
+            .terms
+            .iter()
+            .map(|(n, c)| c * result.parameters[result.parameter_names.iter().position(|p| p == n).unwrap()])
+            .sum();
+        assert!(
+            (value - b.value).abs() <= 1e-9 * b.value.abs().max(1.0),
+            "{}: {value} against {}",
+            b.name,
+            b.value
+        );
+    }
+    assert!(kraken_identify::physical::check(&result).is_physical());
+}
