@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
-use common::{host_cli, kraken_ctl, run};
+use common::{host_cli, kraken_ctl, run, validate_lab};
 
 use nalgebra::Rotation3;
 
@@ -217,16 +217,9 @@ fn the_model_identified_through_the_calibration_beats_the_one_without() {
         }
         let (ok, out, err) = run(&mut identify);
         assert!(ok, "{out}\n{err}");
-        let (ok, out, err) = run(host_cli()
-            .args(["validate", "--model", "lab_2dof", "--result"])
-            .arg(&result)
-            .arg("--json")
-            .arg(&json)
-            .arg(&logs[1]));
-        assert!(ok, "{out}\n{err}");
+        let (out, ratios) = validate_lab(&result, &logs[1], &json);
         println!("{}:\n{out}", if with { "through the calibration" } else { "without" });
-        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-        v.as_array().unwrap()[..6].iter().map(|c| c["ratio"].as_f64().unwrap()).collect::<Vec<_>>()
+        ratios[..6].iter().map(|(_, r)| *r).collect::<Vec<_>>()
     };
     let (without, with) = (ratios(false), ratios(true));
     let worst = |r: &[f64]| r.iter().cloned().fold(0.0, f64::max);

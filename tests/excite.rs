@@ -6,7 +6,7 @@
 use std::process::Command;
 
 mod common;
-use common::{host_cli, kraken_ctl, run};
+use common::{host_cli, kraken_ctl, run, validate_lab};
 
 use kraken_formats::excitation::ExcitationFile;
 use kraken_telemetry::log::read_log;
@@ -94,18 +94,8 @@ fn excite_run_on_the_simulated_arm_then_identify() {
     println!("designed (one period, unweighted) {after:.2}, identify's (whole log, weighted) {scaled:.2}");
     assert!(scaled < 100.0, "{scaled}");
 
-    let json = d("validate.json");
-    let (ok, out, err) = run(host_cli()
-        .args(["validate", "--model", "lab_2dof", "--result"])
-        .arg(&result)
-        .arg("--json")
-        .arg(&json)
-        .arg(&log));
-    assert!(ok, "{out}\n{err}");
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    for c in v.as_array().unwrap() {
-        let ratio = c["ratio"].as_f64().unwrap();
-        assert!(ratio < 0.05, "{}: {ratio}", c["name"]);
+    for (name, ratio) in validate_lab(&result, &log, &d("validate.json")).1 {
+        assert!(ratio < 0.05, "{name}: {ratio}");
     }
 }
 
@@ -171,20 +161,9 @@ fn readme_steps_predict_every_channel_within_two_percent() {
             .arg(&result)
             .arg(d("excite.mcap")));
         assert!(ok, "{out}\n{err}");
-        let (ok, out, err) = run(host_cli()
-            .args(["validate", "--model", "lab_2dof", "--result"])
-            .arg(&result)
-            .arg("--json")
-            .arg(&json)
-            .arg(d("check.mcap")));
-        assert!(ok, "{out}\n{err}");
+        let (out, ratios) = validate_lab(&result, &d("check.mcap"), &json);
         println!("--coulomb-band {band}:\n{out}");
-        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-        v.as_array()
-            .unwrap()
-            .iter()
-            .map(|c| (c["name"].as_str().unwrap().to_owned(), c["ratio"].as_f64().unwrap()))
-            .collect::<Vec<_>>()
+        ratios
     };
     let default = ratios(&kraken_identify::estimate::DEFAULT_COULOMB_BAND_RAD_S.to_string());
     assert_eq!(default.len(), 8, "six wrench and two torque channels: {default:?}");

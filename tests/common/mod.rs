@@ -55,6 +55,22 @@ pub(crate) fn run(cmd: &mut Command) -> (bool, String, String) {
     )
 }
 
+/// `host-cli validate` of the lab arm's `result` on `log`, its channels written to
+/// `json`: what it printed, and each channel's name and error ratio (rms over spread).
+#[allow(dead_code)] // not every test binary validates
+pub(crate) fn validate_lab(result: &Path, log: &Path, json: &Path) -> (String, Vec<(String, f64)>) {
+    let (ok, out, err) = run(host_cli()
+        .args(["validate", "--model", "lab_2dof", "--result"])
+        .arg(result)
+        .arg("--json")
+        .arg(json)
+        .arg(log));
+    assert!(ok, "{out}\n{err}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    let ratios = v.as_array().unwrap().iter();
+    (out, ratios.map(|c| (c["name"].as_str().unwrap().to_owned(), c["ratio"].as_f64().unwrap())).collect())
+}
+
 /// A kraken-ctl configuration file in `dir` for a test that talks to a live run: telemetry
 /// `instance`, no real-time scheduling, the card's lock in `dir`, a supervisor that lets a
 /// loaded test machine's late wake-ups pass (these tests are about other things), then the
