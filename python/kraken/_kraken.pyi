@@ -147,7 +147,9 @@ class Identification:
         ``FileNotFoundError`` if missing."""
     def predict_base_wrench(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
         """The sensor reading predicted (load on the sensor, sensor frame, with the
-        identified offset), shape (6,) or (N, 6)."""
+        identified offset; a result fitted through a sensor mounting, ``host-cli identify
+        --sensor``, predicts in the base frame and turns it into the sensor's), shape (6,)
+        or (N, 6)."""
     def predict_joint_torques(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> ArrayF64:
         """Joint torques predicted (rigid body, plus friction and rotor inertia when fitted),
         shape (n,) or (N, n)."""

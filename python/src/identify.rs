@@ -25,6 +25,10 @@ pub struct Identification {
     model: Robot,
     offset: [f64; 6],
     rotor_inertia: Vec<f64>,
+    /// The sensor's pose in the base frame when the fit took the readings through one
+    /// (`host-cli identify --sensor`): its predictions are then turned back into the sensor
+    /// frame.
+    sensor_in_base: Option<kraken_dynamics::Pose>,
 }
 
 impl Identification {
@@ -52,7 +56,8 @@ impl Identification {
                 }
             })
             .collect();
-        Ok(Self { result, model, offset, rotor_inertia })
+        let sensor_in_base = result.sensor_mounting.map(|m| m.pose());
+        Ok(Self { result, model, offset, rotor_inertia, sensor_in_base })
     }
 }
 
@@ -106,7 +111,8 @@ impl Identification {
     }
 
     /// The sensor reading the identified model predicts (load on the sensor, sensor frame,
-    /// including the identified offset), shape (6,) or (N, 6).
+    /// including the identified offset; a fit through a sensor mounting predicts in the
+    /// base frame and turns it into the sensor's), shape (6,) or (N, 6).
     fn predict_base_wrench<'py>(
         &self,
         py: Python<'py>,
@@ -114,15 +120,17 @@ impl Identification {
         qd: &Bound<'py, PyAny>,
         qdd: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let offset = self.offset;
+        let (offset, sensor) = (self.offset, self.sensor_in_base);
         self.model.kernel(vec![6]).run(
             py,
             [("q", q), ("qd", qd), ("qdd", qdd)],
             move |c, b, [q, qd, qdd], o| {
                 let w = c.base_wrench(q, qd, qdd, b);
-                for k in 0..6 {
-                    o[k] = offset[k] - w[k];
+                let mut reading = kraken_dynamics::Wrench::from_fn(|k, _| offset[k] - w[k]);
+                if let Some(pose) = &sensor {
+                    reading = kraken_dynamics::wrench_to_frame(&reading, pose);
                 }
+                o[..6].copy_from_slice(reading.as_slice());
             },
         )
     }

@@ -72,6 +72,26 @@ def test_a_saved_result_loads_and_predicts_the_same(tmp_path: Path) -> None:
         kraken.Identification.load(path, robot=kraken.Robot.builtin("kraken_7dof"))
 
 
+def test_a_result_fitted_through_a_sensor_mounting_predicts_in_the_sensor_frame(tmp_path: Path) -> None:
+    # A result whose fit took the readings through a mounting (``host-cli identify
+    # --sensor``) predicts in the base frame; the reading it returns is turned into the
+    # sensor's. A quarter turn about z, 0.1 m up: F_s = R^T F_b, M_s = R^T (M_b - p x F_b).
+    robot = kraken.Robot.builtin("lab_2dof")
+    t, q, qd, qdd = motion(robot, 40.0)
+    ident = kraken.identify(robot, t, q, OFFSET - robot.base_wrench(q, qd, qdd), model="lab_2dof")
+    base = ident.predict_base_wrench(q[:50], qd[:50], qdd[:50])
+    doc = json.loads(ident.to_json())
+    doc["sensor_mounting"] = {"xyz_m": [0.0, 0.0, 0.1], "rpy_rad": [0.0, 0.0, np.pi / 2]}
+    path = tmp_path / "mounted.json"
+    path.write_text(json.dumps(doc))
+    mounted = kraken.Identification.load(path).predict_base_wrench(q[:50], qd[:50], qdd[:50])
+    f, m = base[:, :3], base[:, 3:]
+    p = np.array([0.0, 0.0, 0.1])
+    rt = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # R^T of Rz(pi/2)
+    expected = np.hstack([f @ rt.T, (m - np.cross(p, f)) @ rt.T])
+    assert np.allclose(mounted, expected, atol=1e-9)
+
+
 def test_bad_input_raises() -> None:
     robot = kraken.Robot.builtin("lab_2dof")
     t, q, qd, qdd = motion(robot, 20.0)
