@@ -6,6 +6,9 @@
 
 pub mod sample;
 
+#[cfg(any(test, feature = "fixtures"))]
+pub mod fixtures;
+
 pub use sample::{CycleTiming, LogPlace, SAMPLE_FIELDS, SampleField, TelemetrySample, WARN_LOG_FAILED};
 
 pub mod log;
