@@ -219,9 +219,26 @@ fn describe_times(t: &StageTimes) -> String {
 
 /// `host-cli identify --water`: the buoyancy fit, written as a hydrodynamics sidecar.
 fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
-    use kraken_dynamics::Water;
-    use kraken_formats::hydro::{HydroFile, LinkEntry};
     use kraken_identify::water::{WaterOptions, identify_water};
+    let chain = water_chain(args)?;
+    let options = WaterOptions {
+        topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
+        cutoff_hz: args.cutoff.unwrap_or(WaterOptions::default().cutoff_hz),
+        max_condition: args.max_condition,
+        sensor_delay_s: args.sensor_delay * 1e-3,
+        ..WaterOptions::default()
+    };
+    let fit = identify_water(&chain, &args.logs, &options).context("buoyancy fit failed; nothing written")?;
+    print_water_fit(&fit, chain.dof(), args)?;
+    write_hydro(&fit, &chain, args)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The arm in water before the buoyancy fit: the model (with `--parameters`' rigid ones),
+/// submerged at `--density` with its surface's hydrodynamics, then `--hydro`'s.
+fn water_chain(args: &IdentifyArgs) -> Result<kraken_dynamics::HostChain> {
+    use kraken_dynamics::Water;
+    use kraken_formats::hydro::HydroFile;
     let mut chain = args.model.load()?;
     if let Some(path) = &args.parameters {
         let result = IdentificationResult::load(path)?;
@@ -250,21 +267,17 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
         let file = HydroFile::load(path).with_context(|| format!("--hydro {}", path.display()))?;
         file.apply(&mut chain).with_context(|| format!("--hydro {}", path.display()))?;
     }
-    let options = WaterOptions {
-        topics: Topics { joint_states: args.joint_states.clone(), base_wrench: args.base_wrench.clone() },
-        cutoff_hz: args.cutoff.unwrap_or(WaterOptions::default().cutoff_hz),
-        max_condition: args.max_condition,
-        sensor_delay_s: args.sensor_delay * 1e-3,
-        ..WaterOptions::default()
-    };
-    let fit = identify_water(&chain, &args.logs, &options).context("buoyancy fit failed; nothing written")?;
+    Ok(chain)
+}
+
+/// The buoyancy fit's table: each estimate, what the logs can identify of it, residuals.
+fn print_water_fit(fit: &kraken_identify::water::WaterFit, dof: usize, args: &IdentifyArgs) -> Result<()> {
     outln!(
-        "buoyancy of {} links from {} samples at {} kg/m³: rank {} of {}, condition number {:.1}",
-        chain.dof(),
+        "buoyancy of {dof} links from {} samples at {} kg/m³: rank {} of {}, condition number {:.1}",
         fit.samples,
-        density,
+        args.density,
         fit.rank,
-        kraken_identify::water::BUOYANCY_PER_LINK * chain.dof(),
+        kraken_identify::water::BUOYANCY_PER_LINK * dof,
         fit.condition
     )?;
     let base = if fit.base_motion_samples == 0 {
@@ -286,9 +299,19 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
         "residual RMS Fx..Mz: {}",
         fit.residual_rms.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" ")
     )?;
-    let mut file = HydroFile { density: Some(density), ..HydroFile::default() };
+    Ok(())
+}
+
+/// The fitted buoyancy as the `kraken-hydro/1` sidecar at `--out`, whole or not at all.
+fn write_hydro(
+    fit: &kraken_identify::water::WaterFit,
+    chain: &kraken_dynamics::HostChain,
+    args: &IdentifyArgs,
+) -> Result<()> {
+    use kraken_formats::hydro::{HydroFile, LinkEntry};
+    let mut file = HydroFile { density: Some(args.density), ..HydroFile::default() };
     for (i, link) in chain.links().iter().enumerate() {
-        let h = fit.link_hydro(&chain, i)?;
+        let h = fit.link_hydro(chain, i)?;
         let entry = LinkEntry {
             volume_m3: Some(h.volume),
             centre_m: Some([h.centre.x, h.centre.y, h.centre.z]),
@@ -300,7 +323,7 @@ fn identify_water(args: &IdentifyArgs) -> Result<ExitCode> {
     kraken_formats::durable::write_atomically(&args.out, text.as_bytes())
         .map_err(|(path, e)| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
     outln!("wrote {} (kraken-ctl: [water] hydro = \"{}\")", args.out.display(), args.out.display())?;
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 fn print_result(r: &IdentificationResult) -> Result<()> {
