@@ -32,6 +32,16 @@ pub enum ResultFileError {
     },
 }
 
+/// Why a sensor mounting file could not be read ([`SensorMounting::load_toml`]).
+#[derive(Debug, thiserror::Error)]
+#[error("sensor mounting file {}: {reason}", .path.display())]
+pub struct SensorFileError {
+    /// The file.
+    pub path: PathBuf,
+    /// What is wrong.
+    pub reason: String,
+}
+
 /// Counts of what a log gave.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SourceStats {
@@ -171,12 +181,13 @@ impl SensorMounting {
     /// left out is zero, other keys and tables are not this reader's).
     ///
     /// # Errors
-    /// [`ResultFileError::Bad`]: unreadable, larger than [`MAX_SENSOR_FILE_BYTES`], not
-    /// TOML, without a `[sensor]` table, or a value that is not a finite number.
-    pub fn load_toml(path: &Path) -> Result<Self, ResultFileError> {
+    /// [`SensorFileError`]: unreadable, larger than [`MAX_SENSOR_FILE_BYTES`], not TOML,
+    /// without a `[sensor]` table, or a value that is not a finite number.
+    pub fn load_toml(path: &Path) -> Result<Self, SensorFileError> {
+        let bad = |reason: String| SensorFileError { path: path.to_owned(), reason };
         let text = crate::bounded::read_text(path, MAX_SENSOR_FILE_BYTES, "a sensor file")
-            .map_err(|e| ResultFileError::Bad { path: path.to_owned(), reason: e.to_string() })?;
-        Self::parse_toml(&text).map_err(|reason| ResultFileError::Bad { path: path.to_owned(), reason })
+            .map_err(|e| bad(e.to_string()))?;
+        Self::parse_toml(&text).map_err(bad)
     }
 
     /// [`SensorMounting::load_toml`] on text.

@@ -146,7 +146,9 @@ pub(crate) fn identify(args: &IdentifyArgs) -> Result<ExitCode> {
         max_condition: args.max_condition,
         coulomb_band_rad_s: args.coulomb_band,
         sensor_mounting: match &args.sensor {
-            Some(path) => Some(kraken_formats::identification::SensorMounting::load_toml(path)?),
+            Some(path) => {
+                Some(kraken_formats::identification::SensorMounting::load_toml(path).context("--sensor")?)
+            }
             None => None,
         },
         ..FitOptions::default()
